@@ -1,0 +1,120 @@
+"""The ``fingergait`` command: a thin layer over the library API.
+
+Every failure the user can fix is an ``InputError``: printed one line per
+defect on stderr, exit status 2, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from pathlib import Path
+
+from pipeline.errors import InputError
+from pipeline.stage import DEMO_RAW, StageContext
+
+from .stages import STAGES
+
+# Commands owned by their modules: each exposes add_arguments(parser) and command(args) -> int.
+MODULE_COMMANDS = {
+    "import": ("pipeline.importers", "convert lab exports (CSV/TSV, PhysioNet WFDB, gaitpdb) into the raw data contract"),
+    "stats": ("pipeline.stats", "one-way ANOVA and pooled-MSe Bonferroni pairwise t tests on any per-trial table"),
+}
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: the repository root)")
+    parser.add_argument("--params", type=Path, default=None, help="params YAML file (default: built-in defaults)")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="fingergait", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="every stage end to end")
+    run.add_argument("raw", nargs="?", type=Path, default=None, help="study folder (default: the embedded demo study)")
+    _common(run)
+
+    validate = sub.add_parser("validate", help="check a study against the raw data contract")
+    validate.add_argument("raw", type=Path)
+    validate.add_argument("--params", type=Path, default=None)
+
+    demo = sub.add_parser("demo-data", help="write the synthetic demo study with its ground truth")
+    demo.add_argument("dir", type=Path)
+    demo.add_argument("--seed", type=int, default=0)
+
+    stage = sub.add_parser("stage", help="run one stage, as dvc.yaml calls it")
+    stage.add_argument("name", choices=list(STAGES))
+    stage.add_argument("--raw", type=Path, default=None)
+    stage.add_argument("--only", action="append", default=None,
+                       help="restrict a per-subject stage to SUBJECT_CONDITION (repeatable)")
+    _common(stage)
+
+    for name, (module, help_text) in MODULE_COMMANDS.items():
+        command = sub.add_parser(name, help=help_text)
+        if importlib.util.find_spec(module) is not None:
+            importlib.import_module(module).add_arguments(command)
+    return parser
+
+
+def _validate(args) -> int:
+    from pipeline.params import from_mapping, read_params_file
+    from pipeline.validate import Params, validate_study
+
+    params = from_mapping(Params, read_params_file(args.params).get("validate"), str(args.params), "validate")
+    study, defects, index = validate_study(args.raw, params)
+    for defect in defects:
+        print(("" if defect.fatal else "note: ") + str(defect), file=sys.stderr)
+    fatal = sum(d.fatal for d in defects)
+    print(f"{study.root}: {len(index)} runs, {fatal} defects, {len(defects) - fatal} notes")
+    return 1 if fatal else 0
+
+
+def _demo(args) -> int:
+    from pipeline.demo import write_demo_study
+
+    write_demo_study(args.dir, seed=args.seed)
+    print(args.dir)
+    return 0
+
+
+def _stage(args) -> int:
+    from .stages import stage_module
+
+    context = StageContext.create(args.raw, args.out, args.params, args.jobs)
+    stage_module(args.name).run(context, only=args.only)
+    return 0
+
+
+def _run(args) -> int:
+    from .run import run_all
+
+    context = StageContext.create(args.raw, args.out, args.params, args.jobs)
+    if args.raw is None and not (DEMO_RAW / "dataset_description.json").exists():
+        from pipeline.demo import write_demo_study
+
+        write_demo_study(DEMO_RAW, seed=0)
+    report = run_all(context)
+    print(report)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    handlers = {"run": _run, "validate": _validate, "demo-data": _demo, "stage": _stage}
+    try:
+        if args.command in handlers:
+            return handlers[args.command](args)
+        return importlib.import_module(MODULE_COMMANDS[args.command][0]).command(args)
+    except InputError as exc:
+        for defect in exc.defects:
+            print(f"fingergait: {defect}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("fingergait: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
