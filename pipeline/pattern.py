@@ -60,7 +60,7 @@ def pattern_from_masks(masks: Mapping[str, np.ndarray], period_s: float = float(
         n = touching.size
         edges = np.diff(np.concatenate([[False], touching, [False]]).astype(np.int8))
         onsets, offsets = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        intervals[finger] = tuple((round(on / n, 6), round(off / n, 6)) for on, off in zip(onsets, offsets))
+        intervals[finger] = tuple((round(float(on) / n, 6), round(float(off) / n, 6)) for on, off in zip(onsets, offsets))
     return ContactPattern(intervals, period_s, n_cycles, tuple(masks))
 
 
