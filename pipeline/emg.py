@@ -1,0 +1,154 @@
+"""Surface-EMG processing chains, any sampling rate, any number of channels.
+
+Two chains, chosen by name:
+
+``thesis``
+    The chain of the thesis' Ch. 3.3.3: zero-phase Butterworth low-pass of the
+    raw signal at 30 Hz, then full-wave rectification.
+``seniam``
+    The conventional SENIAM/pyemgpipeline chain: zero-phase Butterworth
+    band-pass (20–450 Hz), full-wave rectification, zero-phase Butterworth
+    low-pass envelope (6 Hz).
+
+Both remove each segment's mean first (the DC offset of the amplifier), as
+pyemgpipeline does.  ``filter_order`` is the order of the designed Butterworth
+filter, which is run forward and backward (``scipy.signal.sosfiltfilt``): zero
+phase, the magnitude response squared, so the effective order is doubled.
+pyemgpipeline's ``bf_order``/``le_order`` count the effective order instead
+(its 4 is our 2).
+
+NaN samples (gaps, non-finite values) never smear into their neighbours: each
+channel's finite stretches are filtered separately; a stretch too short to
+filter comes out as NaN.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy import signal as sps
+
+from .errors import Defect, InputError
+
+ChainName = Literal["thesis", "seniam"]
+CHAINS = ("thesis", "seniam")
+
+
+@dataclass(frozen=True)
+class EmgChain:
+    """One processing chain with its settings (the report's Methods text reads them)."""
+
+    name: ChainName = "thesis"
+    filter_order: int = 4
+    thesis_lowpass_hz: float = 30.0
+    seniam_band_hz: tuple[float, float] = (20.0, 450.0)
+    seniam_envelope_hz: float = 6.0
+    remove_dc: bool = True
+
+    def __post_init__(self):
+        if self.name not in CHAINS:
+            raise ValueError(f"EMG chain {self.name!r} is not one of {', '.join(CHAINS)}")
+        if self.filter_order < 1:
+            raise ValueError(f"filter_order must be at least 1, got {self.filter_order}")
+        low, high = self.seniam_band_hz
+        if not 0 < low < high:
+            raise ValueError(f"seniam_band_hz must be (low, high) with 0 < low < high, got {self.seniam_band_hz}")
+        if self.thesis_lowpass_hz <= 0 or self.seniam_envelope_hz <= 0:
+            raise ValueError("EMG cut-off frequencies must be positive")
+
+    def cutoffs_hz(self) -> list[float]:
+        if self.name == "thesis":
+            return [self.thesis_lowpass_hz]
+        return [*self.seniam_band_hz, self.seniam_envelope_hz]
+
+    def describe(self) -> dict:
+        """The settings as ISEK asks a paper to report them (type, order, cut-offs, direction)."""
+        steps = ["DC offset removal (segment mean)"] if self.remove_dc else []
+        if self.name == "thesis":
+            steps += [f"Butterworth low-pass {self.thesis_lowpass_hz:g} Hz", "full-wave rectification"]
+        else:
+            low, high = self.seniam_band_hz
+            steps += [f"Butterworth band-pass {low:g}-{high:g} Hz", "full-wave rectification",
+                      f"Butterworth low-pass envelope {self.seniam_envelope_hz:g} Hz"]
+        return {
+            "chain": self.name,
+            "steps": steps,
+            "filter": "Butterworth, second-order sections, applied forward and backward (scipy.signal.sosfiltfilt, zero phase)",
+            "design_order": self.filter_order,
+            "effective_order": 2 * self.filter_order,
+            "cutoffs_hz": self.cutoffs_hz(),
+            "remove_dc": self.remove_dc,
+        }
+
+
+def _check_cutoffs(chain: EmgChain, rate_hz: float, source: str) -> None:
+    nyquist = rate_hz / 2
+    too_high = [c for c in chain.cutoffs_hz() if c >= nyquist]
+    if too_high:
+        raise InputError(Defect(source, "EMG filter",
+                                f"cut-off {too_high[0]:g} Hz of the {chain.name!r} chain is at or above the Nyquist "
+                                f"frequency {nyquist:g} Hz of the {rate_hz:g} Hz signal: expected a cut-off below "
+                                f"{nyquist:g} Hz (lower it in params or record at a higher rate)"))
+
+
+def _sections(chain: EmgChain, rate_hz: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """The first filter (on the raw signal) and the envelope filter (after rectification), if any."""
+    order = chain.filter_order
+    if chain.name == "thesis":
+        return sps.butter(order, chain.thesis_lowpass_hz, "lowpass", fs=rate_hz, output="sos"), None
+    band = sps.butter(order, chain.seniam_band_hz, "bandpass", fs=rate_hz, output="sos")
+    envelope = sps.butter(order, chain.seniam_envelope_hz, "lowpass", fs=rate_hz, output="sos")
+    return band, envelope
+
+
+def min_samples(sos: np.ndarray) -> int:
+    """The shortest stretch sosfiltfilt can filter with its default padding."""
+    return 3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())) + 1
+
+
+def finite_segments(column: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the runs of finite samples."""
+    finite = np.isfinite(column)
+    edges = np.diff(np.concatenate([[0], finite.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+
+
+def _process_segment(x: np.ndarray, chain: EmgChain, first: np.ndarray, envelope: np.ndarray | None) -> np.ndarray:
+    if chain.remove_dc:
+        x = x - x.mean()
+    y = np.abs(sps.sosfiltfilt(first, x))
+    if envelope is not None:
+        y = sps.sosfiltfilt(envelope, y)
+    return y
+
+
+def process(data: np.ndarray, rate_hz: float, chain: EmgChain = EmgChain(), source: str = "EMG") -> np.ndarray:
+    """Processed EMG, same shape as ``data`` ((samples,) or (samples, channels)).
+
+    ``source`` names the file (and topic) in error messages.  Raises InputError
+    for a cut-off at or above Nyquist, or when no channel has a finite stretch
+    long enough to filter.
+    """
+    data = np.asarray(data, dtype=float)
+    if data.ndim not in (1, 2):
+        raise InputError(Defect(source, "EMG", f"expected samples or samples x channels, got shape {data.shape}"))
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise InputError(Defect(source, "EMG", f"sampling rate {rate_hz!r}: expected a positive number of Hz"))
+    _check_cutoffs(chain, rate_hz, source)
+    first, envelope = _sections(chain, rate_hz)
+    needed = max(min_samples(first), min_samples(envelope) if envelope is not None else 0)
+    columns = data.reshape(data.shape[0], -1)
+    out = np.full(columns.shape, np.nan)
+    longest = 0
+    for c in range(columns.shape[1]):
+        for start, stop in finite_segments(columns[:, c]):
+            longest = max(longest, stop - start)
+            if stop - start >= needed:
+                out[start:stop, c] = _process_segment(columns[start:stop, c], chain, first, envelope)
+    if longest < needed:
+        raise InputError(Defect(source, "EMG",
+                                f"signal too short to filter: the longest finite stretch has {longest} samples "
+                                f"({longest / rate_hz:.4f} s at {rate_hz:g} Hz), the {chain.name!r} chain "
+                                f"(order {chain.filter_order}) needs at least {needed}"))
+    return out.reshape(data.shape)

@@ -1,0 +1,216 @@
+"""One-way ANOVA and the pooled-MSe pairwise t of the thesis' Appendix A, on any per-trial table.
+
+For each family (one combination of the grouping columns) the levels of the
+factor are compared pairwise with
+
+    t = (mean_a - mean_b) / sqrt(MSe (1/n_a + 1/n_b)),   df = N - k,
+
+MSe being the one-way ANOVA error mean square over all k levels of the family
+(statsmodels OLS).  This is R's ``pairwise.t.test`` with ``pool.sd = TRUE``;
+p-values are two-sided and adjusted over the k(k-1)/2 pairs of the family
+(Bonferroni: min(1, p x pairs); Holm as an option).
+
+Also the command ``fingergait stats TABLE --value COL --factor COL [--by COL ...]``
+and the across-subject linear mixed model (statsmodels MixedLM).
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+import warnings
+from pathlib import Path
+from typing import Literal, Sequence
+
+import numpy as np
+import pandas as pd
+import statsmodels.formula.api as smf
+from scipy import stats as sps
+from statsmodels.stats.multitest import multipletests
+
+from .atomic import write_csv
+from .errors import Defect, InputError
+
+Adjust = Literal["bonferroni", "holm"]
+ADJUSTMENTS = ("bonferroni", "holm")
+
+
+def significance(p_adjusted: float) -> str:
+    """Table 3.2's marks: ** p < 0.01, * p < 0.05, NS otherwise."""
+    if np.isfinite(p_adjusted) and p_adjusted < 0.01:
+        return "**"
+    if np.isfinite(p_adjusted) and p_adjusted < 0.05:
+        return "*"
+    return "NS"
+
+
+def _sorted_levels(values: pd.Series) -> list:
+    levels = list(pd.unique(values))
+    try:
+        return sorted(levels, key=float)
+    except (TypeError, ValueError):
+        return sorted(levels, key=str)
+
+
+def one_way_anova(values: np.ndarray, groups: np.ndarray) -> dict:
+    """F, p, MSe and error df of a one-way ANOVA (statsmodels OLS on the factor as categorical)."""
+    frame = pd.DataFrame({"y": values, "g": pd.Categorical(groups.astype(str))})
+    k, n = frame["g"].nunique(), len(frame)
+    if k < 2 or n - k < 1:
+        return {"f": np.nan, "p": np.nan, "mse": np.nan, "df": n - k}
+    fit = smf.ols("y ~ C(g)", data=frame).fit()
+    mse = float(fit.mse_resid)
+    if mse > 0:
+        f, p = float(fit.fvalue), float(fit.f_pvalue)
+    else:
+        f = p = np.nan
+    return {"f": f, "p": p, "mse": mse, "df": int(round(fit.df_resid))}
+
+
+def pairwise_family(values: np.ndarray, groups: np.ndarray) -> pd.DataFrame:
+    """Every pair of levels of one family: the pooled-MSe t test (unadjusted p)."""
+    levels = _sorted_levels(pd.Series(groups))
+    anova = one_way_anova(values, groups)
+    rows = []
+    for a, b in itertools.combinations(levels, 2):
+        xa, xb = values[groups == a], values[groups == b]
+        se = np.sqrt(anova["mse"] * (1 / xa.size + 1 / xb.size)) if anova["mse"] > 0 else np.nan
+        t = (xa.mean() - xb.mean()) / se if np.isfinite(se) else np.nan
+        p = 2 * sps.t.sf(abs(t), anova["df"]) if np.isfinite(t) else np.nan
+        rows.append({"level_a": a, "level_b": b, "n_a": xa.size, "n_b": xb.size,
+                     "mean_a": xa.mean(), "mean_b": xb.mean(),
+                     "sd_a": xa.std(ddof=1) if xa.size > 1 else np.nan,
+                     "sd_b": xb.std(ddof=1) if xb.size > 1 else np.nan,
+                     "mse": anova["mse"], "df": anova["df"], "t": t, "p": p,
+                     "anova_f": anova["f"], "anova_p": anova["p"]})
+    frame = pd.DataFrame(rows)
+    if frame.empty:
+        return frame
+    tested = frame["p"].notna()
+    for method in ADJUSTMENTS:
+        adjusted = np.full(len(frame), np.nan)
+        if tested.any():
+            # Families are the pairs actually tested (R's p.adjust ignores NA the same way).
+            adjusted[tested.to_numpy()] = multipletests(frame.loc[tested, "p"], method=method)[1]
+        frame[f"p_{method}"] = adjusted
+    return frame
+
+
+def pairwise_tests(table: pd.DataFrame, value: str, factor: str, by: Sequence[str] = (),
+                   adjust: Adjust = "bonferroni") -> pd.DataFrame:
+    """Pairwise pooled-MSe t tests per family of ``by``; rows with a missing value are dropped.
+
+    Columns: the ``by`` columns, level_a, level_b (level_a < level_b), n, mean
+    and sd of each, mse, df, t, p, p_bonferroni, p_holm, significance (from
+    the ``adjust`` method), anova_f, anova_p.
+    """
+    if adjust not in ADJUSTMENTS:
+        raise ValueError(f"adjust must be one of {', '.join(ADJUSTMENTS)}, got {adjust!r}")
+    by = list(by)
+    data = table.dropna(subset=[value, factor])
+    families = data.groupby(by, sort=True, dropna=False) if by else [((), data)]
+    parts = []
+    for key, family in families:
+        result = pairwise_family(family[value].to_numpy(dtype=float), family[factor].to_numpy())
+        if result.empty:
+            continue
+        key = key if isinstance(key, tuple) else (key,)
+        for column, level in zip(by, key):
+            result.insert(by.index(column), column, level)
+        parts.append(result)
+    columns = by + ["level_a", "level_b", "n_a", "n_b", "mean_a", "mean_b", "sd_a", "sd_b", "mse", "df",
+                    "t", "p", "p_bonferroni", "p_holm", "significance", "anova_f", "anova_p"]
+    if not parts:
+        return pd.DataFrame(columns=columns)
+    out = pd.concat(parts, ignore_index=True)
+    out["significance"] = out[f"p_{adjust}"].map(significance)
+    return out[columns]
+
+
+# --------------------------------------------------------------------------- mixed model
+
+
+def mixed_model(table: pd.DataFrame, value: str, formula_rhs: str, group: str) -> pd.DataFrame:
+    """Linear mixed model ``value ~ formula_rhs`` with a random intercept per ``group``.
+
+    One row per fixed-effect term: estimate, se, z, p, 95 % CI, and the fit's
+    convergence, number of observations and groups.
+    """
+    data = table.dropna(subset=[value])
+    n_groups = data[group].nunique()
+    if n_groups < 2 or len(data) <= n_groups + 2:
+        return pd.DataFrame(columns=["term", "estimate", "se", "z", "p", "ci_low", "ci_high",
+                                     "converged", "n_obs", "n_groups"])
+    model = smf.mixedlm(f"Q('{value}') ~ {formula_rhs}", data, groups=data[group])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = model.fit(reml=True, method=["lbfgs", "powell"])
+    converged = bool(fit.converged) and not any("converge" in str(w.message).lower() for w in caught)
+    ci = fit.conf_int()
+    terms = [t for t in fit.fe_params.index]
+    return pd.DataFrame({
+        "term": terms,
+        "estimate": fit.fe_params[terms].to_numpy(),
+        "se": fit.bse_fe[terms].to_numpy(),
+        "z": fit.tvalues[terms].to_numpy(),
+        "p": fit.pvalues[terms].to_numpy(),
+        "ci_low": ci.loc[terms, 0].to_numpy(),
+        "ci_high": ci.loc[terms, 1].to_numpy(),
+        "converged": converged,
+        "n_obs": int(fit.nobs),
+        "n_groups": n_groups,
+    })
+
+
+# --------------------------------------------------------------------------- command
+
+
+def read_table(path: Path) -> pd.DataFrame:
+    """A per-trial CSV or TSV table (tab-separated when the name ends in .tsv or .tab)."""
+    separator = "\t" if path.suffix.lower() in (".tsv", ".tab") else ","
+    try:
+        return pd.read_csv(path, sep=separator)
+    except FileNotFoundError:
+        raise InputError(Defect(str(path), "", "file not found: expected a per-trial CSV or TSV table")) from None
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise InputError(Defect(str(path), "", f"not a readable CSV/TSV table ({str(exc).splitlines()[0]})")) from None
+
+
+def _check_columns(path: Path, table: pd.DataFrame, value: str, factor: str, by: Sequence[str]) -> None:
+    defects = [Defect(str(path), f"column {c!r}", f"not in the table (columns: {', '.join(map(str, table.columns))})")
+               for c in [value, factor, *by] if c not in table.columns]
+    if not defects and not pd.api.types.is_numeric_dtype(table[value]):
+        converted = pd.to_numeric(table[value], errors="coerce")
+        bad = table[value][converted.isna() & table[value].notna()]
+        if len(bad):
+            defects.append(Defect(str(path), f"column {value!r} row {int(bad.index[0]) + 2}",
+                                  f"value {bad.iloc[0]!r} is not a number"))
+    if defects:
+        raise InputError(defects)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("table", type=Path, help="per-trial table (CSV, or TSV when named .tsv)")
+    parser.add_argument("--value", required=True, help="column of the per-trial values")
+    parser.add_argument("--factor", required=True, help="column whose levels are compared pairwise (e.g. mass)")
+    parser.add_argument("--by", action="append", default=[], metavar="COL",
+                        help="grouping column: one family of tests per combination (repeatable)")
+    parser.add_argument("--adjust", choices=ADJUSTMENTS, default="bonferroni",
+                        help="adjustment the significance column uses (both are always listed)")
+    parser.add_argument("--out", type=Path, default=None, help="write the result as CSV here (default: stdout)")
+
+
+def command(args) -> int:
+    table = read_table(args.table)
+    _check_columns(args.table, table, args.value, args.factor, args.by)
+    table[args.value] = pd.to_numeric(table[args.value], errors="coerce")
+    result = pairwise_tests(table, args.value, args.factor, args.by, args.adjust)
+    if result.empty:
+        raise InputError(Defect(str(args.table), f"column {args.factor!r}",
+                                "fewer than two levels with values: nothing to compare"))
+    if args.out is None:
+        sys.stdout.write(result.to_csv(index=False, lineterminator="\n", float_format="%.10g"))
+    else:
+        write_csv(args.out, result)
+        print(args.out)
+    return 0
