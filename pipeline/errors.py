@@ -3,6 +3,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# A defect line quotes text from the data (topics, labels, metadata values); a
+# hostile or corrupt file must not be able to break the line or flood the terminal.
+_MAX_FIELD_CHARS = 300
+
+
+def printable(text: str, limit: int = _MAX_FIELD_CHARS) -> str:
+    """``text`` with control and other non-printable characters escaped, cut to ``limit`` characters."""
+    text = str(text)
+    if not text.isprintable():
+        text = "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
+    return text if len(text) <= limit else text[:limit] + f"… ({len(text)} characters)"
+
 
 @dataclass(frozen=True)
 class Defect:
@@ -19,8 +31,8 @@ class Defect:
     fatal: bool = True
 
     def __str__(self) -> str:
-        where = f": {self.where}" if self.where else ""
-        return f"{self.file}{where}: {self.problem}"
+        where = f": {printable(self.where)}" if self.where else ""
+        return f"{printable(self.file, 1000)}{where}: {printable(self.problem)}"
 
 
 class InputError(Exception):

@@ -15,6 +15,7 @@ from .errors import Defect
 
 TASKS = ("grasp", "rotate")
 LABEL = re.compile(r"[A-Za-z0-9]+")
+RUN_NUMBER = re.compile(r"[0-9]+")
 RUN_FILE = re.compile(
     r"sub-(?P<subject>[^_/]+)_task-(?P<task>[^_/]+)_acq-(?P<condition>[^_/]+)_run-(?P<run>[^_/]+)\.mcap"
 )
@@ -64,7 +65,7 @@ def parse_run_filename(path: Path) -> tuple[RunFile | None, list[Defect]]:
             defects.append(Defect(str(path), "file name", f"{key} label {match[key]!r} is not letters and digits only"))
     if match["task"] not in TASKS:
         defects.append(Defect(str(path), "file name", f"task {match['task']!r} is not one of {', '.join(TASKS)}"))
-    if not match["run"].isdigit():
+    if not RUN_NUMBER.fullmatch(match["run"]):
         defects.append(Defect(str(path), "file name", f"run {match['run']!r} is not a number"))
     if defects:
         return None, defects

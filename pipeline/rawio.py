@@ -11,17 +11,17 @@ from __future__ import annotations
 import json
 import math
 import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
+import orjson
 from mcap.writer import CompressionType, Writer
 
-from .errors import Defect
-from .layout import RunFile, parse_run_filename
+from .errors import Defect, printable
+from .layout import RUN_NUMBER, RunFile, parse_run_filename
 
 SAMPLE_BLOCK = "fingergait.SampleBlock"
 EVENT = "fingergait.Event"
@@ -149,11 +149,12 @@ class RunWriter:
     wrong types) exactly as a broken recorder would.
     """
 
-    def __init__(self, path: str | Path, compression: str = "zstd", chunk_size: int = 1 << 20):
+    def __init__(self, path: str | Path, compression: str = "zstd", chunk_size: int = 1 << 20, chunked: bool = True):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream = open(self.path, "wb")
-        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
+        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=COMPRESSIONS[compression],
+                              use_chunking=chunked)
         self._writer.start(profile="", library="fingergait")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -229,6 +230,101 @@ class RunWriter:
 
 
 # --------------------------------------------------------------------------- reading
+#
+# The MCAP container is parsed here rather than through mcap.reader: a corrupt
+# length field must never make the reader allocate what the file does not hold
+# (every length is checked against the bytes that are really there, chunks are
+# decompressed with a bounded output), every record's byte offset is known for
+# the defect message, and the per-message work is a few struct unpacks.
+
+MAGIC = b"\x89MCAP0\r\n"
+# Writers cut chunks of a few MB; a chunk declaring more than this is corrupt.
+MAX_CHUNK_BYTES = 256 << 20
+# A topic's sample grid may hold gaps, but not vastly more slots than samples
+# received: a corrupt timestamp would otherwise ask for gigabytes of NaN.
+_GRID_SLACK_VALUES = 1 << 24
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA = 1, 2, 3, 4, 5, 6, 12
+_RECORD = struct.Struct("<BQ")
+_MESSAGE = struct.Struct("<HIQQ")
+_OPCODE_NAMES = {1: "header", 2: "footer", 3: "schema", 4: "channel", 5: "message", 6: "chunk", 7: "message index",
+                 8: "chunk index", 9: "attachment", 10: "attachment index", 11: "statistics", 12: "metadata",
+                 13: "metadata index", 14: "summary offset", 15: "data end"}
+_SAMPLE_TYPES = frozenset((int, float, type(None)))
+
+
+class _CorruptRecord(ValueError):
+    """A record whose fields run past its end or are not what the MCAP spec says."""
+
+
+class _Fields:
+    """Sequential reader of one record's fields, bounded by the record's own length."""
+
+    def __init__(self, body: memoryview):
+        self.body, self.pos = body, 0
+
+    def take(self, size: int) -> memoryview:
+        if size > len(self.body) - self.pos:
+            raise _CorruptRecord(f"a field of {size} bytes runs past the end of the record")
+        piece = self.body[self.pos:self.pos + size]
+        self.pos += size
+        return piece
+
+    def uint(self, size: int) -> int:
+        return int.from_bytes(self.take(size), "little")
+
+    def string(self) -> str:
+        return str(self.take(self.uint(4)), "utf-8")
+
+    def blob(self, length_size: int = 4) -> memoryview:
+        return self.take(self.uint(length_size))
+
+    def string_map(self) -> dict[str, str]:
+        entries = _Fields(self.blob())
+        values = {}
+        while entries.pos < len(entries.body):
+            key = entries.string()
+            values[key] = entries.string()
+        return values
+
+
+def _records(data: memoryview, start: int):
+    """(offset, opcode, body) of each record from ``start``; stops at a length that overruns the data."""
+    pos, end = start, len(data)
+    while pos < end:
+        if end - pos < _RECORD.size:
+            raise _CorruptRecord(f"byte {pos}: {end - pos} stray bytes where a record header (9 bytes) was expected")
+        opcode, length = _RECORD.unpack_from(data, pos)
+        body_start = pos + _RECORD.size
+        if length > end - body_start:
+            name = _OPCODE_NAMES.get(opcode, f"opcode 0x{opcode:02x}")
+            raise _CorruptRecord(f"byte {pos}: {name} record declares {length} bytes but only "
+                                 f"{end - body_start} follow")
+        yield pos, opcode, data[body_start:body_start + length]
+        pos = body_start + length
+
+
+def _decompress(compression: str, data: memoryview, size: int) -> bytes:
+    """A chunk's records, never producing (or allocating) more than the declared ``size`` + 1 bytes."""
+    if compression == "":
+        return bytes(data)
+    if compression == "zstd":
+        import zstandard
+
+        # stream_reader ignores the frame's own content-size field, which may be corrupt too.
+        reader = zstandard.ZstdDecompressor().stream_reader(bytes(data), read_across_frames=True)
+        pieces, total = [], 0
+        while total <= size:
+            piece = reader.read(min(size + 1 - total, 1 << 22))
+            if not piece:
+                break
+            pieces.append(piece)
+            total += len(piece)
+        return b"".join(pieces)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.LZ4FrameDecompressor().decompress(bytes(data), max_length=size + 1)
+    raise _CorruptRecord(f"unknown chunk compression {compression!r}: expected zstd, lz4 or none")
 
 
 @dataclass
@@ -242,8 +338,104 @@ class _Blocks:
     arrays: list[np.ndarray] = field(default_factory=list)
 
 
+@dataclass
+class _Wrenches:
+    """WrenchStamped payloads of one topic, packed by payload length for one vectorised decode."""
+
+    schema: object
+    by_length: dict[int, bytearray] = field(default_factory=dict)
+    first: bytes | None = None
+
+
+@dataclass(frozen=True)
+class _Channel:
+    topic: str
+    message_encoding: str
+    schema_name: str
+    schema: object
+
+
 def _seconds(ns: int) -> str:
     return f"t={ns / 1e9:.6f} s"
+
+
+def _spells_boolean(payload: bytes) -> bool:
+    """Whether the JSON text contains ``true`` or ``false`` anywhere (single-byte finds are fast)."""
+    for letter, word in ((b"t", b"true"), (b"f", b"false")):
+        at = payload.find(letter)
+        while at != -1:
+            if payload.startswith(word, at):
+                return True
+            at = payload.find(letter, at + 1)
+    return False
+
+
+def _block_array(data: list, payload: bytes) -> np.ndarray | None:
+    """A block's ``data`` (one list per channel) as a (samples, channels) float array; None if not numbers/null."""
+    try:
+        array = np.array(data)
+    except (ValueError, TypeError, OverflowError):
+        return None
+    if array.ndim != 2:
+        return None
+    # numpy quietly turns JSON true/false into 1.0/0.0 next to numbers, so a payload
+    # that spells them anywhere gets the exact (slower) per-value type check.
+    if array.dtype.kind == "O" or _spells_boolean(payload):
+        types = set()
+        for column in data:
+            types.update(map(type, column))
+        if not types <= _SAMPLE_TYPES:
+            return None
+        return np.array(data, dtype=float).T  # None (JSON null) becomes NaN
+    if array.dtype.kind not in "fiu":
+        return None
+    return array.astype(float, copy=False).T
+
+
+def _wrench_layout(raw: np.ndarray, byte_order: str) -> list[tuple[np.ndarray, int]]:
+    """Split same-length CDR payloads by frame_id length: (row mask, offset of the six float64)."""
+    n, length = raw.shape
+    if length < 16:
+        return []
+    string_length = raw[:, 12:16].copy().view(byte_order + "u4").ravel()
+    layouts = []
+    for size in np.unique(string_length):
+        # header.stamp (2 × 4 bytes) and the frame_id length prefix come first; the
+        # string includes its NUL; the doubles are 8-aligned from the end of the 4-byte encapsulation header.
+        offset = 4 + (12 + int(size) + 7) // 8 * 8
+        if size < 1 or offset + 48 > length:
+            continue
+        rows = string_length == size
+        rows &= raw[:, 16 + int(size) - 1] == 0
+        layouts.append((rows, offset))
+    return layouts
+
+
+def _decode_wrenches(by_length: dict[int, bytearray]) -> tuple[np.ndarray, np.ndarray, int]:
+    """Stamps (ns) and rows (Fx..Tz) of every decodable payload, and how many were not decodable."""
+    stamps, rows, bad = [], [], 0
+    for length, packed in by_length.items():
+        raw = np.frombuffer(packed, dtype=np.uint8).reshape(-1, length)
+        decoded = np.zeros(raw.shape[0], dtype=bool)
+        for kind, byte_order in ((1, "<"), (0, ">")):  # CDR_LE, CDR_BE encapsulation
+            of_kind = (raw[:, 0] == 0) & (raw[:, 1] == kind)
+            if not of_kind.any():
+                continue
+            for rows_mask, offset in _wrench_layout(raw, byte_order):
+                take = of_kind & rows_mask & ~decoded
+                if not take.any():
+                    continue
+                part = raw[take]
+                sec = part[:, 4:8].copy().view(byte_order + "i4").ravel().astype(np.int64)
+                nanosec = part[:, 8:12].copy().view(byte_order + "u4").ravel().astype(np.int64)
+                valid = nanosec < 1_000_000_000
+                stamps.append((sec * 1_000_000_000 + nanosec)[valid])
+                rows.append(part[:, offset:offset + 48].copy().view(byte_order + "f8").astype(float)[valid])
+                decoded[np.flatnonzero(take)[valid]] = True
+        bad += int((~decoded).sum())
+    if not stamps:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 6)), bad
+    return np.concatenate(stamps), np.concatenate(rows), bad
 
 
 class _Reader:
@@ -253,8 +445,10 @@ class _Reader:
         self.run = run
         self.defects: list[Defect] = []
         self.metadata: dict[str, str] | None = None
+        self.schemas: dict[int, tuple[str, str, bytes]] = {}
+        self.channels: dict[int, _Channel] = {}
         self.blocks: dict[str, _Blocks] = {}
-        self.wrenches: dict[str, tuple[list[int], list[list[float]]]] = {}
+        self.wrenches: dict[str, _Wrenches] = {}
         self.events: list[tuple[int, str, str]] = []
         self.ignored: set[str] = set()
         self.bad_messages: dict[str, int] = {}
@@ -262,43 +456,155 @@ class _Reader:
     def defect(self, where: str, problem: str, fatal: bool = True) -> None:
         self.defects.append(Defect(self.file, where, problem, fatal))
 
+    def bad_message(self, topic: str, where: str, problem: str) -> None:
+        # A corrupt recorder repeats itself; name the first bad message and count the rest.
+        self.bad_messages[topic] = self.bad_messages.get(topic, 0) + 1
+        if self.bad_messages[topic] == 1:
+            self.defect(where, problem)
+
+    # -- container
+
+    def read(self) -> None:
+        try:
+            data = memoryview(self.path.read_bytes())
+        except OSError as exc:
+            self.defect("", f"cannot be read ({exc.strerror or exc})")
+            return
+        if bytes(data[:8]) != MAGIC:
+            self.defect("byte 0", f"not an MCAP file: expected the magic bytes {MAGIC!r}, found {bytes(data[:8])!r}")
+            return
+        footer_end = None
+        try:
+            for offset, opcode, body in _records(data, len(MAGIC)):
+                if offset == len(MAGIC) and opcode != _OP_HEADER:
+                    self.defect("byte 8", "expected the MCAP header record first")
+                self.top_record(offset, opcode, body)
+                if opcode == _OP_FOOTER:
+                    footer_end = offset + _RECORD.size + len(body)
+                    break
+        except _CorruptRecord as exc:
+            self.defect("", f"truncated or corrupt MCAP file: {exc}")
+            return
+        if footer_end is None:
+            self.defect(f"byte {len(data)}", "truncated MCAP file: it ends before the footer record and closing magic")
+        elif bytes(data[footer_end:]) != MAGIC:
+            self.defect(f"byte {footer_end}", "truncated or corrupt MCAP file: expected the closing magic bytes after the footer")
+
+    def top_record(self, offset: int, opcode: int, body: memoryview) -> None:
+        try:
+            if opcode == _OP_CHUNK:
+                self.chunk(offset, body)
+            elif opcode == _OP_METADATA:
+                fields = _Fields(body)
+                name, values = fields.string(), fields.string_map()
+                if name == "recording":
+                    if self.metadata is not None:
+                        self.defect("metadata", "more than one 'recording' metadata record")
+                    self.metadata = values
+            else:
+                self.record(offset, opcode, body)
+        except (_CorruptRecord, UnicodeDecodeError) as exc:
+            name = _OPCODE_NAMES.get(opcode, f"opcode 0x{opcode:02x}")
+            self.defect(f"byte {offset}", f"corrupt {name} record ({exc})")
+
+    def chunk(self, offset: int, body: memoryview) -> None:
+        fields = _Fields(body)
+        fields.take(16)  # message start and end time: the messages carry their own
+        size, crc = fields.uint(8), fields.uint(4)
+        compression = fields.string()
+        compressed = fields.blob(8)
+        if size > MAX_CHUNK_BYTES:
+            raise _CorruptRecord(f"declares {size} uncompressed bytes; at most {MAX_CHUNK_BYTES} expected")
+        try:
+            records = _decompress(compression, compressed, size)
+        except (_CorruptRecord, ValueError, RuntimeError, MemoryError) as exc:
+            # zstandard raises ZstdError (a ValueError), lz4 RuntimeError
+            raise _CorruptRecord(f"does not decompress as {compression}: {str(exc)[:80]}") from None
+        if len(records) != size:
+            raise _CorruptRecord(f"decompresses to {len(records)}{'+' if len(records) > size else ''} bytes, "
+                                 f"its header says {size}")
+        if crc and zlib.crc32(records) != crc:
+            raise _CorruptRecord("CRC of its records does not match: the data is corrupt")
+        for inner_offset, opcode, inner in _records(memoryview(records), 0):
+            self.record(offset, opcode, inner, f"byte {offset} (chunk) + {inner_offset}")
+
+    def record(self, offset: int, opcode: int, body: memoryview, where: str | None = None) -> None:
+        """A schema, channel or message record (at top level or inside a chunk); others are skipped."""
+        if opcode == _OP_MESSAGE:
+            if len(body) < _MESSAGE.size:
+                raise _CorruptRecord("message record shorter than its fixed fields")
+            channel_id, _, log_time, _ = _MESSAGE.unpack_from(body)
+            channel = self.channels.get(channel_id)
+            if channel is None:
+                self.bad_message("", where or f"byte {offset}",
+                                 f"message on channel id {channel_id}, which no channel record defines")
+            else:
+                self.message(channel, body[_MESSAGE.size:], log_time)
+        elif opcode == _OP_SCHEMA:
+            fields = _Fields(body)
+            schema_id, name, encoding = fields.uint(2), fields.string(), fields.string()
+            self.schemas.setdefault(schema_id, (name, encoding, bytes(fields.blob())))
+        elif opcode == _OP_CHANNEL:
+            fields = _Fields(body)
+            channel_id, schema_id, topic, encoding = fields.uint(2), fields.uint(2), fields.string(), fields.string()
+            name, _, _ = schema = self.schemas.get(schema_id, ("", "", b""))
+            if schema_id and schema_id not in self.schemas:
+                self.defect(where or f"byte {offset}", f"channel {topic} refers to schema id {schema_id}, which no schema record defines")
+            self.channels.setdefault(channel_id, _Channel(topic, encoding, name, schema))
+
     # -- messages
 
-    def sample_block(self, topic: str, payload: bytes, log_time: int) -> None:
+    def message(self, channel: _Channel, payload: memoryview, log_time: int) -> None:
+        topic, name, encoding = channel.topic, channel.schema_name, channel.message_encoding
+        if topic not in KNOWN_TOPICS:
+            self.ignored.add(topic)
+        elif topic == "/events":
+            if name != EVENT or encoding != "json":
+                self.bad_message(topic, topic, f"schema {name!r} in {encoding!r}: expected {EVENT} in json")
+            else:
+                self.event(payload, log_time)
+        elif name == SAMPLE_BLOCK and encoding == "json":
+            self.sample_block(topic, payload, log_time)
+        elif topic == "/force" and name == WRENCH and encoding == "cdr":
+            wrenches = self.wrenches.setdefault(topic, _Wrenches(channel.schema))
+            if wrenches.first is None:
+                wrenches.first = bytes(payload)
+            wrenches.by_length.setdefault(len(payload), bytearray()).extend(payload)
+        else:
+            self.bad_message(topic, topic, f"schema {name!r} in {encoding!r}: expected {SAMPLE_BLOCK} in json"
+                                           + (f" or {WRENCH} in cdr" if topic == "/force" else ""))
+
+    def sample_block(self, topic: str, payload: memoryview, log_time: int) -> None:
         where = f"{topic} {_seconds(log_time)}"
+        payload = bytes(payload)  # for the fast bytes.find in _spells_boolean
         try:
-            body = json.loads(payload)
-        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
-            self.bad_message(where, "message is not valid JSON")
+            body = orjson.loads(payload)
+        except orjson.JSONDecodeError:
+            self.bad_message(topic, where, "message is not valid JSON (expected a SampleBlock object)")
             return
         if not isinstance(body, dict):
-            self.bad_message(where, "expected a JSON object SampleBlock")
+            self.bad_message(topic, where, f"message is a JSON {type(body).__name__}: expected a SampleBlock object")
             return
         t0, rate, channels, units, data = (body.get(k) for k in ("t0", "rate_hz", "channels", "units", "data"))
-        if not isinstance(t0, int) or isinstance(t0, bool) or t0 < 0:
-            self.bad_message(where, f"t0 is {t0!r}: expected a non-negative integer of nanoseconds")
+        if type(t0) is not int or t0 < 0:
+            self.bad_message(topic, where, f"t0 is {printable(repr(t0), 40)}: expected a non-negative integer of nanoseconds")
             return
-        if not isinstance(rate, (int, float)) or isinstance(rate, bool) or not math.isfinite(rate) or not 0 < rate <= 1e7:
-            self.bad_message(where, f"rate_hz is {rate!r}: expected a positive number of Hz")
+        if type(rate) not in (int, float) or not 0 < rate <= 1e7:
+            self.bad_message(topic, where, f"rate_hz is {printable(repr(rate), 40)}: expected a positive number of Hz (at most 1e7)")
             return
-        if (not isinstance(channels, list) or not channels or not all(isinstance(c, str) for c in channels)
-                or not isinstance(units, list) or len(units) != len(channels)
-                or not all(isinstance(u, str) for u in units)):
-            self.bad_message(where, "channels and units must be lists of strings of the same length")
+        if (type(channels) is not list or not channels or not all(type(c) is str for c in channels)
+                or type(units) is not list or len(units) != len(channels) or not all(type(u) is str for u in units)):
+            self.bad_message(topic, where, "channels and units must be non-empty lists of strings of the same length")
             return
-        if not isinstance(data, list) or len(data) != len(channels):
-            self.bad_message(where, f"data must hold one list per channel ({len(channels)})")
+        if type(data) is not list or len(data) != len(channels) or not all(type(c) is list for c in data):
+            self.bad_message(topic, where, f"data must hold one list of samples per channel ({len(channels)})")
             return
-        if not all(isinstance(col, list) for col in data) or len({len(col) for col in data}) != 1:
-            self.bad_message(where, "all channels of a block must have the same number of samples")
+        if len({len(column) for column in data}) != 1:
+            self.bad_message(topic, where, "all channels of a block must have the same number of samples")
             return
-        try:
-            # None (JSON null) becomes NaN; strings, bools and nested lists are refused.
-            if any(isinstance(v, (bool, str, list, dict)) for col in data for v in col):
-                raise TypeError
-            array = np.array(data, dtype=float).T
-        except (TypeError, ValueError, OverflowError):
-            self.bad_message(where, "samples must be numbers or null")
+        array = _block_array(data, payload)
+        if array is None:
+            self.bad_message(topic, where, "samples must be numbers or null")
             return
         blocks = self.blocks.setdefault(topic, _Blocks())
         if blocks.rate_hz is None:
@@ -307,99 +613,71 @@ class _Reader:
             self.defect(where, f"rate_hz changes within the topic ({blocks.rate_hz:g} Hz, then {rate:g} Hz)")
             return
         elif tuple(channels) != blocks.channels or tuple(units) != blocks.units:
-            self.defect(where, f"channels or units change within the topic (expected {list(blocks.channels)} in {list(blocks.units)})")
+            self.defect(where, f"channels or units change within the topic (expected {list(blocks.channels)} "
+                               f"in {list(blocks.units)}, found {channels} in {units})")
             return
         blocks.starts.append(t0)
         blocks.arrays.append(array)
 
-    def bad_message(self, where: str, problem: str) -> None:
-        # A corrupt recorder repeats itself; name the first bad message and count the rest.
-        topic = where.split(" ")[0]
-        self.bad_messages[topic] = self.bad_messages.get(topic, 0) + 1
-        if self.bad_messages[topic] == 1:
-            self.defect(where, problem)
-
-    def wrench(self, topic: str, decoded, log_time: int) -> None:
+    def event(self, payload: memoryview, log_time: int) -> None:
         try:
-            stamp = int(decoded.header.stamp.sec) * 1_000_000_000 + int(decoded.header.stamp.nanosec)
-            force, torque = decoded.wrench.force, decoded.wrench.torque
-            row = [float(force.x), float(force.y), float(force.z), float(torque.x), float(torque.y), float(torque.z)]
-        except (AttributeError, TypeError, ValueError):
-            self.bad_message(f"{topic} {_seconds(log_time)}", "WrenchStamped message lacks header.stamp or wrench")
-            return
-        stamps, rows = self.wrenches.setdefault(topic, ([], []))
-        stamps.append(stamp)
-        rows.append(row)
-
-    def event(self, payload: bytes, log_time: int) -> None:
-        try:
-            body = json.loads(payload)
-            t, kind, label = body["t"], body["kind"], body.get("label", "")
-            if not isinstance(t, int) or not isinstance(kind, str) or not isinstance(label, str):
-                raise TypeError
-        except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, RecursionError):
-            self.bad_message(f"/events {_seconds(log_time)}", 'expected {"t": <int ns>, "kind": <str>, "label": <str>}')
+            body = orjson.loads(payload)
+        except orjson.JSONDecodeError:
+            body = None
+        t, kind, label = (body.get(k, "" if k == "label" else None) for k in ("t", "kind", "label")) if isinstance(body, dict) else (None,) * 3
+        if type(t) is not int or type(kind) is not str or type(label) is not str:
+            self.bad_message("/events", f"/events {_seconds(log_time)}",
+                             'expected {"t": <int ns>, "kind": <str>, "label": <str>}')
             return
         self.events.append((t, kind, label))
 
-    # -- whole file
+    def wrench_signal(self, topic: str, wrenches: _Wrenches) -> _Gridded | None:
+        """Decode a topic's WrenchStamped payloads; the first is cross-checked against mcap_ros2's decoder."""
+        from mcap_ros2._dynamic import generate_dynamic
 
-    def read(self) -> None:
-        from mcap_ros2.decoder import DecoderFactory
-
-        ros2 = DecoderFactory()
+        name, _, schema = wrenches.schema
+        _, first, _ = _decode_wrenches({len(wrenches.first): bytearray(wrenches.first)})
         try:
-            with open(self.path, "rb") as stream:
-                reader = make_reader(stream)
-                reader.get_header()  # raises on a file that is not MCAP
-                for record in reader.iter_metadata():
-                    if record.name == "recording":
-                        if self.metadata is not None:
-                            self.defect("metadata", "more than one 'recording' metadata record")
-                        self.metadata = dict(record.metadata)
-                stream.seek(0)
-                reader = make_reader(stream)
-                for schema, channel, message in reader.iter_messages(log_time_order=False):
-                    self.message(schema, channel, message, ros2)
-        except (McapError, EOFError, ValueError, KeyError, struct.error, OSError, RuntimeError, MemoryError,
-                OverflowError, UnicodeDecodeError, IndexError, TypeError, AssertionError) as exc:
-            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            self.defect("", f"not a readable MCAP file ({reason[:120]})")
-
-    def message(self, schema, channel, message, ros2) -> None:
-        topic = channel.topic
-        if topic not in KNOWN_TOPICS:
-            self.ignored.add(topic)
-            return
-        name = schema.name if schema is not None else ""
-        if topic == "/events":
-            if name != EVENT or channel.message_encoding != "json":
-                self.bad_message(topic, f"expected schema {EVENT} in json")
-                return
-            self.event(message.data, message.log_time)
-        elif name == SAMPLE_BLOCK and channel.message_encoding == "json":
-            self.sample_block(topic, message.data, message.log_time)
-        elif topic == "/force" and name == WRENCH and channel.message_encoding == "cdr":
-            try:
-                decoded = ros2.decoder_for(channel.message_encoding, schema)(message.data)
-            except Exception:  # the CDR decoder raises anything on corrupt bytes
-                self.bad_message(f"{topic} {_seconds(message.log_time)}", "CDR payload does not decode as WrenchStamped")
-                return
-            self.wrench(topic, decoded, message.log_time)
-        else:
-            self.bad_message(topic, f"unexpected schema {name!r} in {channel.message_encoding!r}: expected "
-                                    f"{SAMPLE_BLOCK} in json" + (f" or {WRENCH} in cdr" if topic == "/force" else ""))
+            reference = generate_dynamic(name, schema.decode())[name](wrenches.first)
+            force, torque = reference.wrench.force, reference.wrench.torque
+            expected = np.array([force.x, force.y, force.z, torque.x, torque.y, torque.z], dtype=float)
+        except Exception:  # noqa: BLE001 - mcap_ros2 raises anything on a bad schema text or payload
+            expected = None
+        if expected is None or len(first) != 1 or not np.array_equal(first[0], expected, equal_nan=True):
+            self.defect(topic, f"WrenchStamped payloads do not decode per the {WRENCH} definition "
+                               "(CDR: header.stamp, header.frame_id, then wrench.force and wrench.torque as float64)")
+            return None
+        stamps, rows, bad = _decode_wrenches(wrenches.by_length)
+        if bad:
+            self.defect(topic, f"{bad} WrenchStamped payloads do not decode as CDR {WRENCH}")
+        return _grid_wrenches(self, topic, stamps, rows)
 
 
-def _grid_blocks(reader: _Reader, topic: str, blocks: _Blocks) -> tuple[int, "Signal"]:
+# (time of the first sample in ns, the signal on its grid, which grid rows hold a received sample)
+_Gridded = tuple[int, Signal, np.ndarray]
+
+
+def _grid_too_large(reader: _Reader, topic: str, slots: int, received: int, channels: int, rate: float) -> bool:
+    if slots * channels <= 4 * received * channels + _GRID_SLACK_VALUES:
+        return False
+    reader.defect(topic, f"timestamps span {slots} samples ({slots / rate:.6g} s at {rate:g} Hz) but only {received} "
+                         "were recorded: a timestamp is corrupt (topic not read)")
+    reader.bad_messages[topic] = reader.bad_messages.get(topic, 0) + 1
+    return True
+
+
+def _grid_blocks(reader: _Reader, topic: str, blocks: _Blocks) -> _Gridded | None:
     """Place blocks on one sample grid; report gaps and overlaps; fill gaps with NaN."""
     order = np.argsort(blocks.starts, kind="stable")
     starts = [blocks.starts[i] for i in order]
     arrays = [blocks.arrays[i] for i in order]
     rate = blocks.rate_hz
     t_first = starts[0]
+    # Blocks may start up to half a sample period off the grid: rounding absorbs that.
     offsets = [int(round((t - t_first) * rate / 1e9)) for t in starts]
     total = max(o + a.shape[0] for o, a in zip(offsets, arrays))
+    if _grid_too_large(reader, topic, total, sum(a.shape[0] for a in arrays), len(blocks.channels), rate):
+        return None
     data = np.full((total, len(blocks.channels)), np.nan)
     filled = np.zeros(total, dtype=bool)
     expected = 0
@@ -412,45 +690,53 @@ def _grid_blocks(reader: _Reader, topic: str, blocks: _Blocks) -> tuple[int, "Si
                           f"gap of {missing} samples ({missing / rate:.4f} s) before the block at {_seconds(t0)}")
         elif offset < expected:
             reader.defect(f"{topic} {_seconds(t0)}",
-                          f"block overlaps the previous one by {expected - offset} samples")
+                          f"block overlaps the previous one by {expected - offset} samples "
+                          f"({(expected - offset) / rate:.4f} s): expected it to start at "
+                          f"{_seconds(t_first + int(expected * 1e9 / rate))}")
         fresh = ~filled[offset:offset + array.shape[0]]
         data[offset:offset + array.shape[0]][fresh] = array[fresh]
         filled[offset:offset + array.shape[0]] = True
         expected = max(expected, offset + array.shape[0])
-    signal = Signal(topic, rate, blocks.channels, blocks.units, 0.0, data, tuple(gaps))
-    return t_first, signal
+    return t_first, Signal(topic, rate, blocks.channels, blocks.units, 0.0, data, tuple(gaps)), filled
 
 
-def _grid_wrenches(reader: _Reader, topic: str, stamps: list[int], rows: list[list[float]]) -> tuple[int, "Signal"]:
-    order = np.argsort(stamps, kind="stable")
-    stamps_arr = np.asarray(stamps, dtype=np.int64)[order]
-    values = np.asarray(rows, dtype=float)[order]
-    if len(stamps_arr) < 2:
+def _grid_wrenches(reader: _Reader, topic: str, stamps: np.ndarray, values: np.ndarray) -> _Gridded | None:
+    """Put per-sample stamps on a regular grid at the rate they imply; jitter is tolerated, gaps reported."""
+    if len(stamps) < 2:
         reader.defect(topic, "fewer than 2 WrenchStamped samples: cannot infer the sampling rate")
-        return int(stamps_arr[0]), Signal(topic, 1.0, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, 0.0, values)
-    steps = np.diff(stamps_arr)
-    period = float(np.median(steps[steps > 0])) if (steps > 0).any() else 1e6
-    # Stamps jitter: step from sample to sample in whole periods (a step of < half a
-    # period is an overlap), so jitter never accumulates into a drift.
+        return None
+    order = np.argsort(stamps, kind="stable")
+    stamps, values = stamps[order], values[order]
+    steps = np.diff(stamps)
+    if not (steps > 0).any():
+        reader.defect(topic, "all WrenchStamped samples have the same stamp: cannot infer the sampling rate")
+        return None
+    period = float(np.median(steps[steps > 0]))
+    # Step from sample to sample in whole periods (a step of < half a period is an
+    # overlap), so jitter never accumulates into a drift.
     step_slots = np.rint(steps / period).astype(np.int64)
     slots = np.concatenate([[0], np.cumsum(step_slots)])
-    duplicate = np.concatenate([[False], step_slots == 0])
-    if slots[-1] > 0:
-        period = float(np.polyfit(slots[~duplicate], stamps_arr[~duplicate] - stamps_arr[0], 1)[0])
     total = int(slots[-1]) + 1
-    data = np.full((total, 6), np.nan)
+    if _grid_too_large(reader, topic, total, len(stamps), 6, 1e9 / period):
+        return None
+    duplicate = np.concatenate([[False], step_slots == 0])
+    period = float(np.polyfit(slots[~duplicate], (stamps[~duplicate] - stamps[0]).astype(float), 1)[0])
     if duplicate.any():
         first = int(np.flatnonzero(duplicate)[0])
-        reader.defect(f"{topic} {_seconds(int(stamps_arr[first]))}",
-                      f"{int(duplicate.sum())} WrenchStamped samples overlap earlier ones (same stamp slot)")
+        reader.defect(f"{topic} {_seconds(int(stamps[first]))}",
+                      f"{int(duplicate.sum())} WrenchStamped samples overlap earlier ones (less than half a period apart)")
+    data = np.full((total, 6), np.nan)
     data[slots[~duplicate]] = values[~duplicate]
+    received = np.zeros(total, dtype=bool)
+    received[slots[~duplicate]] = True
     gaps = []
-    jumps = np.flatnonzero(step_slots > 1)
-    for j in jumps:
-        missing = int(slots[j + 1] - slots[j] - 1)
+    for j in np.flatnonzero(step_slots > 1):
+        missing = int(step_slots[j] - 1)
         gaps.append(((slots[j] + 1) * period / 1e9, missing * period / 1e9))
-        reader.defect(f"{topic} {_seconds(int(stamps_arr[j]))}", f"gap of {missing} samples ({missing * period / 1e9:.4f} s)")
-    return int(stamps_arr[0]), Signal(topic, 1e9 / period, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, 0.0, data, tuple(gaps))
+        reader.defect(f"{topic} {_seconds(int(stamps[j]))}",
+                      f"gap of {missing} samples ({missing * period / 1e9:.4f} s) before the sample at {_seconds(int(stamps[j + 1]))}")
+    signal = Signal(topic, 1e9 / period, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, 0.0, data, tuple(gaps))
+    return int(stamps[0]), signal, received
 
 
 def _check_metadata(reader: _Reader, run: RunFile | None) -> dict[str, str]:
@@ -470,7 +756,7 @@ def _check_metadata(reader: _Reader, run: RunFile | None) -> dict[str, str]:
             if key in metadata and metadata[key] != expected:
                 reader.defect("metadata", f"{key} is {metadata[key]!r} but the file name says {expected!r}")
         if "run" in metadata:
-            if not metadata["run"].strip().isdigit():
+            if not RUN_NUMBER.fullmatch(metadata["run"]):
                 reader.defect("metadata", f"run is {metadata['run']!r}: expected an integer")
             elif int(metadata["run"]) != run.run:
                 reader.defect("metadata", f"run is {metadata['run']!r} but the file name says {run.run}")
@@ -490,27 +776,23 @@ def _check_metadata(reader: _Reader, run: RunFile | None) -> dict[str, str]:
     return metadata
 
 
-def read_run(path: str | Path, run: RunFile | None = None) -> Recording:
-    """Read one run file into a Recording; problems are listed in ``defects``, never raised."""
-    path = Path(path)
-    if run is None:
-        run, _ = parse_run_filename(path)
+def _read_run(path: Path, run: RunFile | None) -> Recording:
     reader = _Reader(path, run)
     reader.read()
     metadata = _check_metadata(reader, run)
     task = run.task if run else metadata.get("task", "")
-    starts: dict[str, int] = {}
-    signals: dict[str, Signal] = {}
+    gridded: dict[str, _Gridded | None] = {}
     for topic, blocks in reader.blocks.items():
-        if blocks.starts:
-            starts[topic], signals[topic] = _grid_blocks(reader, topic, blocks)
-    for topic, (stamps, rows) in reader.wrenches.items():
-        if topic in signals:
+        gridded[topic] = _grid_blocks(reader, topic, blocks)
+    for topic, wrenches in reader.wrenches.items():
+        if topic in gridded:
             reader.defect(topic, "recorded both as SampleBlock and as WrenchStamped")
-            continue
-        starts[topic], signals[topic] = _grid_wrenches(reader, topic, stamps, rows)
+        else:
+            gridded[topic] = reader.wrench_signal(topic, wrenches)
+    starts = {topic: g[0] for topic, g in gridded.items() if g is not None}
+    signals = {topic: g[1] for topic, g in gridded.items() if g is not None}
     for topic in REQUIRED_TOPICS.get(task, ()):
-        if topic not in signals and topic not in reader.bad_messages:
+        if topic not in signals and topic not in reader.bad_messages and topic not in gridded:
             reader.defect(topic, f"missing required topic {topic} for task {task!r}")
     if "/force" in signals:
         missing = [c for c in FORCE_CHANNELS[:3] if c not in signals["/force"].channels]
@@ -522,21 +804,39 @@ def read_run(path: str | Path, run: RunFile | None = None) -> Recording:
         shift = (starts[topic] - origin) / 1e9
         gaps = tuple((s + shift, d) for s, d in signal.gaps)
         signals[topic] = Signal(signal.topic, signal.rate_hz, signal.channels, signal.units, shift, signal.data, gaps)
-        bad = int((~np.isfinite(signal.data)).sum()) - sum(int(round(d * signal.rate_hz)) * signal.data.shape[1] for _, d in signal.gaps)
-        if bad > 0:
-            reader.defect(topic, f"{bad} non-finite sample values (null, NaN or inf)")
+        nonfinite = ~np.isfinite(signal.data) & gridded[topic][2][:, None]  # gaps are reported as gaps
+        bad = int(nonfinite.sum())
+        if bad:
+            first = int(np.argmax(nonfinite.any(axis=1)))
+            reader.defect(f"{topic} t={shift + first / signal.rate_hz:.6f} s",
+                          f"{bad} non-finite sample values (null, NaN or inf), the first here: expected finite numbers")
     for topic in sorted(reader.ignored):
         reader.defect(topic, "unknown topic, ignored", fatal=False)
     events = sorted((Event((t - origin) / 1e9, kind, label) for t, kind, label in reader.events), key=lambda e: e.t_s)
+    metadata_run = metadata.get("run", "")
     return Recording(
         path=path,
         subject=run.subject if run else metadata.get("subject", ""),
         task=task,
         condition=run.condition if run else metadata.get("condition", ""),
-        run=run.run if run else int(metadata["run"]) if metadata.get("run", "").isdigit() else 0,
+        run=run.run if run else int(metadata_run) if RUN_NUMBER.fullmatch(metadata_run) else 0,
         metadata=metadata,
         signals=signals,
         events=events,
         defects=reader.defects,
         ignored_topics=sorted(reader.ignored),
     )
+
+
+def read_run(path: str | Path, run: RunFile | None = None) -> Recording:
+    """Read one run file into a Recording; problems are listed in ``defects``, never raised."""
+    path = Path(path)
+    if run is None:
+        run, _ = parse_run_filename(path)
+    try:
+        return _read_run(path, run)
+    except Exception as exc:  # noqa: BLE001 - the fuzz tests keep this unreachable; users must never see a traceback
+        return Recording(path, run.subject if run else "", run.task if run else "", run.condition if run else "",
+                         run.run if run else 0, {},
+                         defects=[Defect(str(path), "", f"internal error while reading this file "
+                                                        f"({type(exc).__name__}: {exc}); please report it")])
