@@ -1,45 +1,768 @@
-"""Stage ``report``: the self-contained HTML report (reports/index.html).
+"""Stage ``report``: self-contained HTML pages of every stage's results, QC, Methods and provenance.
 
-Reads only files under derived/ (never the simulation code), so every stage's
-results reach the report the same way.  Every string from the data is
-escaped by Jinja2's autoescape.
+Reads only files under derived/ (plus dataset_description.json and the raw
+files' hashes), never another stage's code, so every stage's results reach the
+report the same way and a stage that has not run shows as "stage not run".
+Readers tolerate extra keys and columns: stages land at different times.
+
+Pages: ``reports/index.html`` (the whole study) and ``reports/sub-<label>.html``
+(one subject).  Figures are embedded as base64 data URIs and CSS is inline, so
+a page makes no request but for itself.  Every string from the data is escaped
+by Jinja2's autoescape; no template uses ``|safe``.  Beside the pages:
+``provenance.json`` and ``methods.md`` (the Methods text to paste into a paper).
 """
 from __future__ import annotations
 
+import base64
+import io
 import json
+import math
+import re
 from dataclasses import dataclass
+from pathlib import Path
 
 import jinja2
+import numpy as np
 import pandas as pd
 
-from .atomic import write_text
+from . import methods, provenance
+from .atomic import write_json, write_text
+from .layout import is_label
+from .stage import REPO_ROOT
+
+TEMPLATES = Path(__file__).with_name("templates")
+FIGURE_SUFFIXES = (".png", ".svg", ".jpg", ".jpeg", ".gif")
+# Columns that hold labels: read as text so a subject "07" never becomes the number 7.
+TEXT_COLUMNS = ("subject", "condition", "muscle", "finger", "motion", "task", "file", "exclusion_reason",
+                "significance", "reason")
+CPG_KEYS = ("tau", "tau_prime", "beta", "u0", "weights", "neuron_fingers", "period_s", "pattern", "pattern_error")
+SIM_KEYS = ("sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
+            "pattern_error_vs_human", "realtime_factor")
+DISTURBANCE_KEYS = ("dropped", "rotation_rate_before_rad_s", "rotation_rate_during_rad_s",
+                    "rotation_rate_after_rad_s", "max_displacement_m")
+STAGE_DIRS = {"validate": "validate", "grasp": "grasp", "contact": "contact", "cpg": "cpg",
+              "fingertip": "sim", "disturbance": "sim", "size_sweep": "sim"}
+_RUN_NAME = re.compile(r"(?P<subject>[A-Za-z0-9]+)_(?P<condition>[A-Za-z0-9]+)")
 
 
 @dataclass(frozen=True)
 class Params:
     title: str = "fingergait report"
+    # Figures wider than this are downscaled before embedding (keeps pages a few MB at most).
+    figure_max_width_px: int = 900
+    # Per section and page; the rest are listed by name (subject pages show each subject's own).
+    max_figures_per_section: int = 8
+    # Longer tables are cut, saying how many rows were left out (the CSV under derived/ has them all).
+    max_table_rows: int = 400
+
+    def __post_init__(self):
+        for name in ("figure_max_width_px", "max_figures_per_section", "max_table_rows"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
 
 
-_INDEX = jinja2.Environment(autoescape=True, undefined=jinja2.StrictUndefined).from_string("""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>{{ title }} — {{ study }}</title>
-<style>body{font-family:system-ui,sans-serif;max-width:70em;margin:2em auto;padding:0 1em}
-table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:.2em .5em}.fatal{color:#b00}</style>
-</head><body>
-<h1>{{ title }}</h1>
-<p>Study: <strong>{{ study }}</strong></p>
-<h2 id="recordings">Recordings</h2>
-{{ recordings | safe }}
-<h2 id="qc">Quality control</h2>
-{% if defects %}<ul>{% for d in defects %}<li class="{{ 'fatal' if d.fatal else 'note' }}">{{ d.file }}{% if d.where %} · {{ d.where }}{% endif %}: {{ d.problem }}</li>{% endfor %}</ul>
-{% else %}<p>No defects found.</p>{% endif %}
-</body></html>
-""")
+# --------------------------------------------------------------------------- reading derived/
+
+
+class Reader:
+    """Reads derived files, turning every unreadable one into a QC note instead of an exception."""
+
+    def __init__(self, derived: Path):
+        self.derived = derived
+        self.notes: list[dict] = []
+
+    def note(self, stage: str, path: Path, problem: str) -> None:
+        self.notes.append({"stage": stage, "file": self.rel(path), "problem": problem})
+
+    def rel(self, path: Path) -> str:
+        return path.relative_to(self.derived.parent).as_posix() if path.is_relative_to(self.derived.parent) else str(path)
+
+    def json(self, stage: str, path: Path):
+        if not path.is_file():
+            return None
+        try:
+            return json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            self.note(stage, path, f"not readable JSON ({str(exc).splitlines()[0][:120]})")
+            return None
+
+    def csv(self, stage: str, path: Path, required: tuple[str, ...] = ()) -> pd.DataFrame | None:
+        if not path.is_file():
+            return None
+        try:
+            frame = pd.read_csv(path, dtype={c: str for c in TEXT_COLUMNS})
+        except (OSError, UnicodeDecodeError, ValueError, pd.errors.ParserError) as exc:
+            self.note(stage, path, f"not a readable CSV table ({str(exc).splitlines()[0][:120]})")
+            return None
+        missing = [c for c in required if c not in frame.columns]
+        if missing:
+            self.note(stage, path, f"missing columns {', '.join(missing)}")
+            return None
+        for column in TEXT_COLUMNS:
+            if column in frame.columns:
+                frame[column] = frame[column].fillna("")
+        return frame
+
+
+def _as_bool(series: pd.Series) -> pd.Series:
+    return series.astype(str).str.strip().str.lower().isin(("true", "1", "yes"))
+
+
+def _figures(root: Path) -> list[Path]:
+    if not root.is_dir():
+        return []
+    return sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in FIGURE_SUFFIXES)
+
+
+def _run_name(text: str) -> tuple[str, str] | None:
+    match = _RUN_NAME.fullmatch(text)
+    return (match["subject"], match["condition"]) if match else None
+
+
+def load(derived: Path) -> tuple[dict, list[dict]]:
+    """Everything the report shows, per stage; a stage that has not run is None."""
+    read = Reader(derived)
+    data = {"validate": _load_validate(read), "grasp": _load_grasp(read), "contact": _load_contact(read),
+            "cpg": _load_cpg(read), "sim": _load_sim(read)}
+    data["stage_qc"] = _load_stage_qc(read)
+    return data, read.notes
+
+
+def _load_validate(read: Reader):
+    base = read.derived / "validate"
+    qc = read.json("validate", base / "qc.json")
+    recordings = read.csv("validate", base / "recordings.csv", ("subject", "task", "condition", "run"))
+    if qc is None and recordings is None:
+        return None
+    defects = []
+    for item in (qc or {}).get("defects", []) if isinstance(qc, dict) else []:
+        if isinstance(item, dict):
+            defects.append({"file": str(item.get("file", "")), "where": str(item.get("where", "")),
+                            "problem": str(item.get("problem", "")), "fatal": bool(item.get("fatal", True))})
+    return {"study": str(qc.get("study", "")) if isinstance(qc, dict) else "", "defects": defects,
+            "recordings": recordings}
+
+
+def _load_grasp(read: Reader):
+    base = read.derived / "grasp"
+    precontact = read.csv("grasp", base / "precontact.csv",
+                          ("subject", "condition", "object_mass_g", "muscle", "precontact_mean", "excluded"))
+    bonferroni = read.csv("grasp", base / "bonferroni.csv",
+                          ("subject", "condition", "muscle", "mass_a_g", "mass_b_g", "p_bonferroni", "significance"))
+    if precontact is None and bonferroni is None:
+        return None
+    if precontact is not None:
+        precontact["excluded"] = _as_bool(precontact["excluded"])
+    mixed = {}
+    for path in sorted(base.glob("mixed*")):
+        if path.suffix == ".json":
+            mixed[read.rel(path)] = read.json("grasp", path)
+        elif path.suffix == ".csv":
+            mixed[read.rel(path)] = read.csv("grasp", path)
+    return {"precontact": precontact, "bonferroni": bonferroni, "mixed": mixed,
+            "figures": _figures(base / "figures"), "other": _other_files(read, base, {"precontact.csv", "bonferroni.csv"})}
+
+
+def _load_contact(read: Reader):
+    base = read.derived / "contact"
+    cycles = read.csv("contact", base / "cycles.csv", ("subject", "condition", "cycle", "duration_s", "kept"))
+    typical = read.csv("contact", base / "typical_patterns.csv",
+                       ("subject", "condition", "finger", "onset_phase", "offset_phase"))
+    summary = read.json("contact", base / "summary.json")
+    if cycles is None and typical is None and summary is None:
+        return None
+    if cycles is not None:
+        cycles["kept"] = _as_bool(cycles["kept"])
+    return {"cycles": cycles, "typical": typical, "summary": summary, "figures": _figures(base / "figures"),
+            "other": _other_files(read, base, {"cycles.csv", "typical_patterns.csv", "summary.json"})}
+
+
+def _load_cpg(read: Reader):
+    base = read.derived / "cpg"
+    fits = []
+    for path in sorted(base.glob("*.json")) if base.is_dir() else []:
+        names = _run_name(path.stem)
+        if names is None:
+            continue
+        fit = read.json("cpg", path)
+        if not isinstance(fit, dict):
+            if fit is not None:
+                read.note("cpg", path, "expected a JSON object")
+            continue
+        missing = [k for k in CPG_KEYS if k not in fit]
+        if missing:
+            read.note("cpg", path, f"missing keys {', '.join(missing)}")
+        fits.append({"subject": names[0], "condition": names[1], "fit": fit, "file": read.rel(path)})
+    figures = _figures(base / "figures")
+    if not fits and not figures:
+        return None
+    return {"fits": fits, "figures": figures}
+
+
+def _load_sim(read: Reader):
+    base = read.derived / "sim"
+    if not base.is_dir():
+        return None
+    runs = []
+    for folder in sorted(p for p in base.iterdir() if p.is_dir() and p.name != "figures"):
+        names = _run_name(folder.name)
+        if names is None:
+            continue
+        metrics = read.json("fingertip", folder / "metrics.json")
+        if metrics is not None and not isinstance(metrics, dict):
+            read.note("fingertip", folder / "metrics.json", "expected a JSON object")
+            metrics = None
+        if isinstance(metrics, dict):
+            missing = [k for k in SIM_KEYS if k not in metrics]
+            if missing:
+                read.note("fingertip", folder / "metrics.json", f"missing keys {', '.join(missing)}")
+        runs.append({"subject": names[0], "condition": names[1], "metrics": metrics, "figures": _figures(folder)})
+    disturbance = read.json("disturbance", base / "disturbance.json")
+    size_sweep = read.csv("size_sweep", base / "size_sweep.csv", ("motion", "diameter_mm"))
+    size_summary = read.json("size_sweep", base / "size_sweep.json")
+    figures = _figures(base / "figures")
+    if not runs and disturbance is None and size_sweep is None and size_summary is None and not figures:
+        return None
+    return {"runs": runs, "disturbance": disturbance if isinstance(disturbance, dict) else None,
+            "size_sweep": size_sweep, "size_summary": size_summary, "figures": figures,
+            "other": _other_files(read, base, {"disturbance.json", "size_sweep.csv", "size_sweep.json"})}
+
+
+def _other_files(read: Reader, base: Path, known: set[str]) -> list[dict]:
+    """Tables and JSON a stage wrote beyond the contract (shown as they are, so nothing is hidden)."""
+    other = []
+    for path in sorted(base.glob("*")) if base.is_dir() else []:
+        if path.name in known or path.name in ("methods.json", "qc.json") or path.name.startswith("mixed"):
+            continue
+        if path.suffix == ".csv":
+            frame = read.csv(base.name, path)
+            if frame is not None:
+                other.append({"name": read.rel(path), "table": frame})
+        elif path.suffix == ".json":
+            value = read.json(base.name, path)
+            if value is not None:
+                other.append({"name": read.rel(path), "json": value})
+    return other
+
+
+def _load_stage_qc(read: Reader) -> list[dict]:
+    """Notes a stage left in derived/<stage>/qc.json (validate's defects are shown on their own)."""
+    notes = []
+    for folder in sorted(p for p in read.derived.glob("*") if p.is_dir() and p.name != "validate"):
+        value = read.json(folder.name, folder / "qc.json")
+        if value is None:
+            continue
+        items = []
+        if isinstance(value, dict):
+            for key in ("notes", "defects", "warnings", "excluded", "problems"):
+                if isinstance(value.get(key), list):
+                    items.extend(value[key])
+        elif isinstance(value, list):
+            items = value
+        for item in items:
+            if isinstance(item, dict):
+                text = "; ".join(f"{k}: {v}" for k, v in sorted(item.items()) if k not in ("subject", "stage"))
+                notes.append({"stage": folder.name, "subject": str(item.get("subject", "")), "text": text})
+            else:
+                notes.append({"stage": folder.name, "subject": "", "text": str(item)})
+    return notes
+
+
+# --------------------------------------------------------------------------- figures
+
+
+class Figures:
+    """Encodes figure files as data URIs once per run (index and subject pages share them)."""
+
+    def __init__(self, read_notes: list[dict], derived: Path, max_width: int):
+        self.notes = read_notes
+        self.derived = derived
+        self.max_width = max_width
+        self.cache: dict[Path, dict | None] = {}
+
+    def get(self, path: Path) -> dict | None:
+        if path not in self.cache:
+            self.cache[path] = self._encode(path)
+        return self.cache[path]
+
+    def _encode(self, path: Path) -> dict | None:
+        name = path.relative_to(self.derived).as_posix()
+        caption = path.stem.replace("_", " ")
+        raw = path.read_bytes()
+        if path.suffix.lower() == ".svg":
+            return {"uri": "data:image/svg+xml;base64," + base64.b64encode(raw).decode(), "name": name,
+                    "caption": caption, "width": None, "height": None}
+        from PIL import Image, UnidentifiedImageError
+
+        try:
+            with Image.open(io.BytesIO(raw)) as image:
+                image.load()
+                if path.suffix.lower() == ".gif" and getattr(image, "n_frames", 1) > 1:
+                    # An animation is embedded as it is (its frames are its point); one too large is a QC note.
+                    if len(raw) > 4 << 20:
+                        self.notes.append({"stage": "report", "file": name, "problem": "animation over 4 MB not embedded"})
+                        return None
+                    return {"uri": "data:image/gif;base64," + base64.b64encode(raw).decode(), "name": name,
+                            "caption": caption, "width": image.width, "height": image.height}
+                if image.width > self.max_width:
+                    height = max(1, round(image.height * self.max_width / image.width))
+                    image = image.resize((self.max_width, height), Image.Resampling.LANCZOS)
+                if image.mode not in ("RGB", "RGBA", "L", "LA", "P"):
+                    image = image.convert("RGBA")
+                buffer = io.BytesIO()
+                image.save(buffer, format="PNG", optimize=True)
+                width, height = image.width, image.height
+        except (UnidentifiedImageError, OSError, ValueError) as exc:
+            self.notes.append({"stage": "report", "file": name, "problem": f"figure not readable ({exc})"})
+            return None
+        return {"uri": "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode(), "name": name,
+                "caption": caption, "width": width, "height": height}
+
+
+def figure_subjects(path: Path, subjects: set[str]) -> set[str]:
+    """Subjects a figure belongs to, from the words of its path (``sub-A_rhythm.png``, ``A_d65/film.png``)."""
+    words = set(re.split(r"[/_.\-]", path.as_posix()))
+    return {s for s in subjects if s in words}
+
+
+# --------------------------------------------------------------------------- views
+
+
+def _fmt_mass(value) -> str:
+    return f"{float(value):g}"
+
+
+def table(frame: pd.DataFrame | None, max_rows: int, columns: list[str] | None = None) -> dict | None:
+    if frame is None:
+        return None
+    if columns is not None:
+        frame = frame[[c for c in columns if c in frame.columns]]
+    rows = frame.head(max_rows).to_numpy(dtype=object).tolist()
+    return {"columns": [str(c) for c in frame.columns], "rows": rows, "omitted": max(0, len(frame) - max_rows)}
+
+
+def _subset(frame: pd.DataFrame | None, subject: str | None) -> pd.DataFrame | None:
+    if frame is None or subject is None or "subject" not in frame.columns:
+        return frame
+    return frame[frame["subject"] == subject]
+
+
+def significance_grid(bonferroni: pd.DataFrame) -> list[dict]:
+    """Table 3.2: per condition and muscle, mass pairs × subjects with **, * or NS (p_bonferroni in the tooltip)."""
+    grids = []
+    frame = bonferroni.copy()
+    frame["pair"] = frame["mass_a_g"].map(_fmt_mass) + "–" + frame["mass_b_g"].map(_fmt_mass)
+    # The thesis orders adjacent pairs first (300–600, 600–900) and the widest last (300–900).
+    frame["span"] = frame["mass_b_g"].astype(float) - frame["mass_a_g"].astype(float)
+    subjects = sorted(frame["subject"].unique())
+    for (condition, muscle), group in frame.groupby(["condition", "muscle"], sort=True):
+        pairs = group.sort_values(["span", "mass_a_g"]).drop_duplicates("pair")["pair"].tolist()
+        cells = {(r.pair, r.subject): (r.significance, r.p_bonferroni) for r in group.itertuples()}
+        rows = [{"pair": pair, "cells": [cells.get((pair, s)) for s in subjects]} for pair in pairs]
+        grids.append({"condition": condition, "muscle": muscle, "subjects": subjects, "rows": rows})
+    return grids
+
+
+def precontact_summary(precontact: pd.DataFrame) -> pd.DataFrame:
+    """Per subject, condition, muscle and mass: trials, exclusions, mean and SD of the kept trials."""
+    rows = []
+    keys = ["subject", "condition", "muscle", "object_mass_g"]
+    for key, group in precontact.groupby(keys, sort=True):
+        kept = group.loc[~group["excluded"], "precontact_mean"].astype(float)
+        rows.append({**dict(zip(keys, key)), "trials": len(group), "excluded": int(group["excluded"].sum()),
+                     "mean": float(kept.mean()) if len(kept) else math.nan,
+                     "sd": float(kept.std(ddof=1)) if len(kept) > 1 else math.nan})
+    return pd.DataFrame(rows, columns=keys + ["trials", "excluded", "mean", "sd"])
+
+
+def cycle_summary(cycles: pd.DataFrame) -> pd.DataFrame:
+    rows = []
+    for (subject, condition), group in cycles.groupby(["subject", "condition"], sort=True):
+        kept = group.loc[group["kept"], "duration_s"].astype(float)
+        rows.append({"subject": subject, "condition": condition, "cycles": len(group), "kept": int(group["kept"].sum()),
+                     "mean_kept_duration_s": float(kept.mean()) if len(kept) else math.nan,
+                     "sd_kept_duration_s": float(kept.std(ddof=1)) if len(kept) > 1 else math.nan})
+    return pd.DataFrame(rows, columns=["subject", "condition", "cycles", "kept", "mean_kept_duration_s",
+                                       "sd_kept_duration_s"])
+
+
+def _intervals(rows: pd.DataFrame) -> dict[str, list[tuple[float, float]]]:
+    out: dict[str, list[tuple[float, float]]] = {}
+    for row in rows.itertuples():
+        out.setdefault(row.finger, []).append((float(row.onset_phase), float(row.offset_phase)))
+    return out
+
+
+def _json_intervals(pattern) -> dict[str, list[tuple[float, float]]]:
+    """A pattern as JSON: {finger: [[on, off], …]} or rows like typical_patterns.csv."""
+    out: dict[str, list[tuple[float, float]]] = {}
+    try:
+        if isinstance(pattern, dict):
+            for finger, spans in pattern.items():
+                out[str(finger)] = [(float(a), float(b)) for a, b in spans]
+        elif isinstance(pattern, list):
+            for row in pattern:
+                out.setdefault(str(row["finger"]), []).append((float(row["onset_phase"]), float(row["offset_phase"])))
+    except (TypeError, ValueError, KeyError):
+        return {}
+    return out
+
+
+def pattern_chart(human: dict, fitted: dict | None = None) -> dict:
+    """Rows of a gait diagram: per finger, the human's touch intervals and (optionally) a fitted network's."""
+    fingers = list(dict.fromkeys([*human, *(fitted or {})]))
+    rows = []
+    for finger in fingers:
+        spans = human.get(finger, [])
+        rows.append({"finger": finger, "human": spans, "fitted": (fitted or {}).get(finger, []) if fitted is not None else None,
+                     "duty": sum(b - a for a, b in spans)})
+    return {"rows": rows, "compare": fitted is not None}
+
+
+def typical_patterns(typical: pd.DataFrame) -> list[dict]:
+    patterns = []
+    for (subject, condition), group in typical.groupby(["subject", "condition"], sort=True):
+        n_cycles = int(group["n_cycles"].max()) if "n_cycles" in group.columns and len(group) else None
+        patterns.append({"subject": subject, "condition": condition, "n_cycles": n_cycles,
+                         "chart": pattern_chart(_intervals(group))})
+    return patterns
+
+
+def _for_subject(value, subject: str):
+    """The part of a free-form summary that belongs to one subject, or None if it cannot be told."""
+    if isinstance(value, dict):
+        if subject in value:
+            return value[subject]
+        for key in ("subjects", "by_subject", "per_subject"):
+            if isinstance(value.get(key), dict) and subject in value[key]:
+                return value[key][subject]
+            if isinstance(value.get(key), list):
+                hits = [v for v in value[key] if isinstance(v, dict) and str(v.get("subject")) == subject]
+                if hits:
+                    return hits
+    if isinstance(value, list):
+        hits = [v for v in value if isinstance(v, dict) and str(v.get("subject")) == subject]
+        return hits or None
+    return None
+
+
+class Pages:
+    """Builds the template context of the index page (subject=None) or of one subject's page."""
+
+    def __init__(self, data: dict, notes: list[dict], figures: Figures, params: Params, subjects: list[str]):
+        self.data, self.notes, self.figures, self.params = data, notes, figures, params
+        self.subjects = subjects
+
+    def figure_block(self, paths: list[Path], subject: str | None) -> dict:
+        known = set(self.subjects)
+        if subject is not None:
+            chosen = [p for p in paths if subject in figure_subjects(p.relative_to(self.figures.derived), known)]
+        else:
+            # Study-wide figures first, then subjects' figures in order, up to the limit.
+            general = [p for p in paths if not figure_subjects(p.relative_to(self.figures.derived), known)]
+            chosen = general + [p for p in paths if p not in general]
+        shown = [f for f in (self.figures.get(p) for p in chosen[:self.params.max_figures_per_section]) if f]
+        return {"shown": shown, "more": [p.relative_to(self.figures.derived).as_posix()
+                                         for p in chosen[self.params.max_figures_per_section:]]}
+
+    def tab(self, frame, columns=None):
+        return table(frame, self.params.max_table_rows, columns)
+
+    def grasp(self, subject):
+        grasp = self.data["grasp"]
+        if grasp is None:
+            return None
+        precontact = _subset(grasp["precontact"], subject)
+        bonferroni = _subset(grasp["bonferroni"], subject)
+        return {
+            "grids": significance_grid(bonferroni) if bonferroni is not None and len(bonferroni) else [],
+            "summary": self.tab(precontact_summary(precontact)) if precontact is not None else None,
+            "trials": self.tab(precontact) if precontact is not None and subject is not None else None,
+            "bonferroni": self.tab(bonferroni),
+            "mixed": [{"name": name, "table": self.tab(value) if isinstance(value, pd.DataFrame) else None,
+                       "json": None if isinstance(value, pd.DataFrame) else value}
+                      for name, value in grasp["mixed"].items() if value is not None] if subject is None else [],
+            "figures": self.figure_block(grasp["figures"], subject),
+            "other": self.other(grasp["other"], subject),
+        }
+
+    def contact(self, subject):
+        contact = self.data["contact"]
+        if contact is None:
+            return None
+        cycles = _subset(contact["cycles"], subject)
+        typical = _subset(contact["typical"], subject)
+        summary = contact["summary"]
+        if subject is not None and summary is not None:
+            summary = _for_subject(summary, subject)
+        return {
+            "cycles": self.tab(cycle_summary(cycles)) if cycles is not None else None,
+            "patterns": typical_patterns(typical) if typical is not None else None,
+            "typical": self.tab(typical) if typical is not None else None,
+            "summary": summary,
+            "figures": self.figure_block(contact["figures"], subject),
+            "other": self.other(contact["other"], subject),
+        }
+
+    def cpg(self, subject):
+        cpg = self.data["cpg"]
+        if cpg is None:
+            return None
+        typical = self.data["contact"]["typical"] if self.data["contact"] else None
+        fits = []
+        for entry in cpg["fits"]:
+            if subject is not None and entry["subject"] != subject:
+                continue
+            fit = entry["fit"]
+            human = {}
+            if typical is not None:
+                human = _intervals(typical[(typical["subject"] == entry["subject"])
+                                           & (typical["condition"] == entry["condition"])])
+            fitted = _json_intervals(fit.get("pattern"))
+            weights = fit.get("weights") if isinstance(fit.get("weights"), list) else None
+            fingers = [str(f) for f in fit.get("neuron_fingers", [])] if isinstance(fit.get("neuron_fingers"), list) else []
+            scalars = {k: v for k, v in sorted(fit.items()) if k not in ("weights", "pattern", "neuron_fingers")}
+            fits.append({**entry, "scalars": scalars, "weights": weights, "neurons": fingers,
+                         "chart": pattern_chart(human, fitted) if human or fitted else None})
+        return {"fits": fits, "figures": self.figure_block(cpg["figures"], subject)}
+
+    def sim(self, subject):
+        sim = self.data["sim"]
+        if sim is None:
+            return None
+        runs = [r for r in sim["runs"] if subject is None or r["subject"] == subject]
+        metric_keys = list(SIM_KEYS) + sorted({k for r in runs if r["metrics"] for k in r["metrics"]} - set(SIM_KEYS))
+        metrics = pd.DataFrame([{"subject": r["subject"], "condition": r["condition"],
+                                 **{k: (r["metrics"] or {}).get(k) for k in metric_keys}} for r in runs],
+                               columns=["subject", "condition", *metric_keys]) if runs else None
+        films = []
+        for run in runs:
+            if run["figures"]:
+                shown = [f for f in (self.figures.get(p) for p in run["figures"][:self.params.max_figures_per_section]) if f]
+                films.append({"subject": run["subject"], "condition": run["condition"], "shown": shown})
+        disturbance = None
+        if sim["disturbance"] is not None and subject is None:
+            rows = []
+            for arm in ("with_feedback", "without_feedback"):
+                values = sim["disturbance"].get(arm)
+                if isinstance(values, dict):
+                    keys = list(DISTURBANCE_KEYS) + sorted(set(values) - set(DISTURBANCE_KEYS))
+                    rows.append({"run": arm.replace("_", " "), **{k: values.get(k) for k in keys}})
+            extra = {k: v for k, v in sorted(sim["disturbance"].items()) if k not in ("with_feedback", "without_feedback")}
+            disturbance = {"table": self.tab(pd.DataFrame(rows)) if rows else None, "extra": extra}
+        if subject is not None:
+            figure_block = self.figure_block(sim["figures"], subject)
+        else:
+            figure_block = self.figure_block(sim["figures"], None)
+        return {
+            "metrics": self.tab(metrics) if metrics is not None else None,
+            "films": films if subject is not None else films[:self.params.max_figures_per_section],
+            "films_more": max(0, len(films) - self.params.max_figures_per_section) if subject is None else 0,
+            "disturbance": disturbance,
+            "size_sweep": self.tab(sim["size_sweep"]) if subject is None else None,
+            "size_summary": sim["size_summary"] if subject is None else None,
+            "figures": figure_block,
+            "other": self.other(sim["other"], subject),
+        }
+
+    def other(self, items: list[dict], subject: str | None) -> list[dict]:
+        out = []
+        for item in items:
+            if "table" in item:
+                frame = _subset(item["table"], subject)
+                if subject is None or "subject" in item["table"].columns:
+                    out.append({"name": item["name"], "table": self.tab(frame), "json": None})
+            elif subject is None:
+                out.append({"name": item["name"], "table": None, "json": item["json"]})
+            else:
+                part = _for_subject(item["json"], subject)
+                if part is not None:
+                    out.append({"name": item["name"], "table": None, "json": part})
+        return out
+
+    def qc(self, subject):
+        validate = self.data["validate"]
+        defects = None
+        if validate is not None:
+            defects = [d for d in validate["defects"]
+                       if subject is None or d["file"].startswith(f"sub-{subject}/") or f"sub-{subject}" in d["where"]]
+        grasp, contact = self.data["grasp"], self.data["contact"]
+        exclusions = rejected = None
+        if grasp is not None and grasp["precontact"] is not None:
+            frame = _subset(grasp["precontact"], subject)
+            exclusions = self.tab(frame[frame["excluded"]],
+                                  ["subject", "condition", "object_mass_g", "run", "trial", "muscle",
+                                   "contact_onset_s", "exclusion_reason"])
+        if contact is not None and contact["cycles"] is not None:
+            frame = _subset(contact["cycles"], subject)
+            rejected = self.tab(frame[~frame["kept"]],
+                                ["subject", "condition", "run", "cycle", "start_s", "duration_s", "reason"])
+        stage_notes = [n for n in self.data["stage_qc"] if subject is None or n["subject"] in ("", subject)]
+        sims_dropped = [f"{r['subject']}_{r['condition']}" for r in (self.data["sim"] or {}).get("runs", [])
+                        if isinstance(r["metrics"], dict) and r["metrics"].get("dropped") is True
+                        and (subject is None or r["subject"] == subject)]
+        return {"defects": defects, "exclusions": exclusions, "rejected": rejected, "stage_notes": stage_notes,
+                "report_notes": self.notes if subject is None else [], "sims_dropped": sims_dropped}
+
+    def recordings(self, subject):
+        validate = self.data["validate"]
+        if validate is None or validate["recordings"] is None:
+            return None
+        return self.tab(_subset(validate["recordings"], subject))
+
+    def context(self, subject: str | None) -> dict:
+        return {"recordings": self.recordings(subject), "grasp": self.grasp(subject), "contact": self.contact(subject),
+                "cpg": self.cpg(subject), "sim": self.sim(subject), "qc": self.qc(subject)}
+
+
+# --------------------------------------------------------------------------- rendering
+
+
+def environment() -> jinja2.Environment:
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), autoescape=True,
+                             undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
+    env.filters["num"] = format_value
+    env.tests["mapping"] = lambda v: isinstance(v, dict)
+    env.tests["listing"] = lambda v: isinstance(v, (list, tuple))
+    env.tests["records"] = lambda v: (isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+                                      and all(set(x) == set(v[0]) for x in v))
+    return env
+
+
+def format_value(value) -> str:
+    """Numbers to 4 significant digits, missing values as a dash; everything else as text."""
+    if value is None:
+        return "—"
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        if math.isnan(value):
+            return "—"
+        return f"{float(value):.4g}"
+    return str(value)
+
+
+def study_facts(context, validate) -> dict:
+    """Name and description from the raw dataset_description.json (qc.json's name when raw is absent)."""
+    description = {}
+    path = Path(context.raw) / "dataset_description.json"
+    if path.is_file():
+        try:
+            loaded = json.loads(path.read_text(encoding="utf-8"))
+            description = loaded if isinstance(loaded, dict) else {}
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            description = {}
+    name = description.get("Name") if isinstance(description.get("Name"), str) else None
+    if name is None:
+        name = (validate or {}).get("study") or Path(context.raw).name
+    fields = [(str(k), v if isinstance(v, str) else json.dumps(v, sort_keys=True, ensure_ascii=False))
+              for k, v in sorted(description.items()) if k != "Name"]
+    return {"name": name, "fields": fields}
+
+
+def subjects_of(data: dict) -> list[str]:
+    found: set[str] = set()
+    validate = data["validate"]
+    if validate and validate["recordings"] is not None:
+        found |= set(validate["recordings"]["subject"])
+    for stage, key in (("grasp", "precontact"), ("grasp", "bonferroni"), ("contact", "cycles"), ("contact", "typical")):
+        if data[stage] is not None and data[stage][key] is not None:
+            found |= set(data[stage][key]["subject"])
+    for fit in (data["cpg"] or {}).get("fits", []):
+        found.add(fit["subject"])
+    for run in (data["sim"] or {}).get("runs", []):
+        found.add(run["subject"])
+    # Only labels can name a page file; anything else would be a defect validate already reported.
+    return sorted(s for s in found if is_label(str(s)))
+
+
+def stage_status(data: dict) -> list[dict]:
+    return [{"stage": name, "ran": data[key] is not None, "outputs": f"derived/{key}/"}
+            for name, key in (("validate", "validate"), ("grasp", "grasp"), ("contact", "contact"),
+                              ("cpg", "cpg"), ("simulation", "sim"))]
+
+
+def summary_counts(data: dict, subjects: list[str]) -> dict:
+    counts = {"subjects": len(subjects)}
+    validate = data["validate"]
+    if validate and validate["recordings"] is not None:
+        recordings = validate["recordings"]
+        counts["runs"] = len(recordings)
+        counts["tasks"] = {task: int((recordings["task"] == task).sum()) for task in sorted(recordings["task"].unique())}
+        counts["conditions"] = sorted(recordings["condition"].unique())
+        counts["defects"] = sum(d["fatal"] for d in validate["defects"])
+        counts["notes"] = sum(not d["fatal"] for d in validate["defects"])
+    return counts
+
+
+def render(context, params: Params) -> dict[str, str]:
+    """Every page of the report: {file name: HTML}; plus the provenance record and the Methods text."""
+    data, notes = load(context.derived)
+    subjects = subjects_of(data)
+    prov = provenance.collect(context, REPO_ROOT)
+    methods_text = methods.methods_sections(context.derived, prov["params"], data_facts(data))
+    figures = Figures(notes, context.derived, params.figure_max_width_px)
+    pages = Pages(data, notes, figures, params, subjects)
+    env = environment()
+    common = {"title": params.title, "study": study_facts(context, data["validate"]), "subjects": subjects,
+              "status": stage_status(data)}
+    out = {}
+    for subject in subjects:
+        out[f"sub-{subject}.html"] = env.get_template("subject.html").render(
+            **common, subject=subject, **pages.context(subject))
+    # The index last: figure and reader notes found while building subject pages belong in its QC section.
+    index_context = pages.context(None)
+    out["index.html"] = env.get_template("index.html").render(
+        **common, subject=None, counts=summary_counts(data, subjects), **index_context, methods=methods_text,
+        provenance=prov)
+    return {"pages": out, "provenance": prov, "methods": methods_text}
+
+
+def data_facts(data: dict) -> dict:
+    """What the Methods text says about the data itself (rates, muscles, masses, fingers, counts)."""
+    facts: dict = {}
+    validate = data["validate"]
+    if validate and validate["recordings"] is not None:
+        recordings = validate["recordings"]
+        for column in recordings.columns:
+            if column.endswith("_rate_hz"):
+                rates = sorted(float(r) for r in recordings[column].dropna().unique())
+                if rates:
+                    facts[column] = rates
+        for task in ("grasp", "rotate"):
+            subset = recordings[recordings["task"] == task]
+            if len(subset):
+                facts[f"{task}_subjects"] = int(subset["subject"].nunique())
+                facts[f"{task}_runs"] = len(subset)
+                facts[f"{task}_conditions"] = sorted(subset["condition"].unique())
+    grasp = data["grasp"]
+    if grasp and grasp["precontact"] is not None:
+        pre = grasp["precontact"]
+        facts["muscles"] = sorted(pre["muscle"].unique())
+        facts["masses_g"] = sorted(float(m) for m in pre["object_mass_g"].unique())
+        facts["grasps"] = int(len(pre.drop_duplicates([c for c in ("subject", "condition", "run", "trial") if c in pre.columns])))
+        facts["excluded_rows"] = int(pre["excluded"].sum())
+        facts["precontact_rows"] = len(pre)
+    contact = data["contact"]
+    if contact and contact["typical"] is not None:
+        facts["fingers"] = list(dict.fromkeys(contact["typical"]["finger"]))
+    if contact and contact["cycles"] is not None:
+        facts["cycles"] = len(contact["cycles"])
+        facts["cycles_kept"] = int(contact["cycles"]["kept"].sum())
+    return facts
 
 
 def run(context, only=None) -> None:
+    # The report always covers the whole study; ``only`` (a per-subject restriction) does not apply.
     params = context.stage_params("report", Params)
-    qc = json.loads((context.derived / "validate" / "qc.json").read_text(encoding="utf-8"))
-    recordings = pd.read_csv(context.derived / "validate" / "recordings.csv")
-    html = _INDEX.render(title=params.title, study=qc["study"], defects=qc["defects"],
-                         recordings=recordings.to_html(index=False, escape=True, border=0))
-    write_text(context.reports / "index.html", html)
+    rendered = render(context, params)
+    reports = Path(context.reports)
+    for stale in sorted(reports.glob("sub-*.html")):
+        if stale.name not in rendered["pages"]:
+            stale.unlink()
+    for name, html in sorted(rendered["pages"].items()):
+        write_text(reports / name, html)
+    write_json(reports / "provenance.json", rendered["provenance"])
+    write_text(reports / "methods.md", methods.as_markdown(rendered["methods"]))

@@ -1,0 +1,358 @@
+"""The Methods text: paragraphs generated from the settings a run actually used, ready to paste.
+
+Sources, later ones winning: each stage's parameters as the run saw them
+(params file over defaults, from provenance) and the settings the stage itself
+recorded in ``derived/<stage>/methods.json`` (what it really applied, e.g. the
+EMG filter's design).  ``methods.json`` is free-form: a JSON object, nested or
+flat; a key ``text`` (a string or a list of strings) is appended verbatim.
+Settings are found by their key name at any depth, so a stage may group them.
+
+EMG filtering is described as the ISEK reporting list asks (Merletti & Di
+Torino 1999; Stegeman & Hermens): filter type, order, cut-offs and direction
+(a forward-backward filter doubles the effective order), rectification,
+smoothing, sampling rate.  Every sentence whose settings are absent is left
+out rather than guessed.  The full settings table is kept beside the text.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+# Where each stage writes its outputs (the three simulation stages share derived/sim/).
+STAGE_DIRS = {"validate": "validate", "grasp": "grasp", "contact": "contact", "cpg": "cpg",
+              "fingertip": "sim", "disturbance": "sim", "size_sweep": "sim"}
+TITLES = {"validate": "Data and quality control", "grasp": "Grip force and EMG (grasp-and-lift)",
+          "contact": "Fingertip contact patterns", "cpg": "CPG fitting",
+          "fingertip": "Fingertip simulation", "disturbance": "Disturbance test",
+          "size_sweep": "Four-finger hand: object-size sweep"}
+_MISSING = object()
+
+
+def flatten(value, prefix: str = "") -> dict:
+    """Nested settings as {"a.b": leaf}; lists of scalars stay one value."""
+    if isinstance(value, dict):
+        out = {}
+        for key in sorted(value, key=str):
+            out.update(flatten(value[key], f"{prefix}{key}."))
+        return out
+    return {prefix[:-1]: value}
+
+
+def find(settings: dict, *names: str, default=_MISSING):
+    """The first of ``names`` found as a key at any depth of ``settings`` (shallowest first)."""
+    flat = flatten(settings)
+    for name in names:
+        hits = sorted((k for k in flat if k == name or k.endswith("." + name)), key=lambda k: k.count("."))
+        if hits:
+            return flat[hits[0]]
+    return None if default is _MISSING else default
+
+
+def _num(value, unit: str = "") -> str:
+    if isinstance(value, bool) or value is None:
+        return str(value)
+    if isinstance(value, (int, float)):
+        return f"{value:g}{(' ' + unit) if unit else ''}"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_num(v) for v in value) + ((" " + unit) if unit else "")
+    return f"{value}{(' ' + unit) if unit else ''}"
+
+
+def _range(values, unit: str) -> str:
+    values = sorted(set(values))
+    if len(values) == 1:
+        return _num(values[0], unit)
+    return f"{_num(values[0])}–{_num(values[-1], unit)}"
+
+
+def _list(items) -> str:
+    items = [str(i) for i in items]
+    if len(items) <= 2:
+        return " and ".join(items)
+    return ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def read_stage_settings(derived: Path, stage: str) -> dict:
+    """What the stage recorded in its methods.json ({} when absent or unreadable)."""
+    candidates = [derived / stage / "methods.json"]
+    if STAGE_DIRS[stage] != stage:
+        candidates += [derived / STAGE_DIRS[stage] / f"{stage}_methods.json", derived / STAGE_DIRS[stage] / "methods.json"]
+    for path in candidates:
+        if not path.is_file():
+            continue
+        try:
+            value = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            continue
+        if not isinstance(value, dict):
+            continue
+        # A methods.json shared by the simulation stages may hold one section per stage.
+        if path.name == "methods.json" and path.parent.name != stage and isinstance(value.get(stage), dict):
+            return value[stage]
+        return value
+    return {}
+
+
+# --------------------------------------------------------------------------- sentences per stage
+
+
+def validate_text(s: dict, facts: dict) -> list[str]:
+    out = []
+    for task, what in (("grasp", "grasp-and-lift"), ("rotate", "in-hand rotation")):
+        if facts.get(f"{task}_runs"):
+            conditions = facts.get(f"{task}_conditions", [])
+            out.append(f"{facts[f'{task}_subjects']} participants contributed {facts[f'{task}_runs']} {what} runs"
+                       + (f" (conditions: {_list(conditions)})" if conditions else "") + ".")
+    rates = []
+    for topic, what in (("force", "force–torque"), ("emg", "surface EMG"), ("fsr", "fingertip FSR")):
+        if facts.get(f"{topic}_rate_hz"):
+            rates.append(f"{what} at {_range(facts[f'{topic}_rate_hz'], 'Hz')}")
+    if rates:
+        out.append("Signals were sampled as follows: " + "; ".join(rates) + ".")
+    if out:
+        strict = find(s, "strict")
+        out.append("Every run was checked against the raw-data contract; "
+                   + ("runs with any data defect were refused." if strict else
+                      "gaps and non-finite samples were marked missing, and every trial or cycle touching them was excluded."))
+    return out
+
+
+def grasp_text(s: dict, facts: dict) -> list[str]:
+    out = []
+    muscles = facts.get("muscles")
+    rate = facts.get("emg_rate_hz")
+    if muscles:
+        out.append(f"Surface EMG of {_list(muscles)} was recorded" + (f" at {_range(rate, 'Hz')}." if rate else "."))
+    chain = find(s, "chain", "emg_chain")
+    order = find(s, "design_order", "filter_order", "emg_filter_order")
+    effective = find(s, "effective_order")
+    if effective is None and isinstance(order, int):
+        effective = 2 * order
+    direction = (f"applied forward and backward (zero phase; design order {_num(order)}, effective order {_num(effective)})"
+                 if order is not None else "applied forward and backward (zero phase)")
+    remove_dc = find(s, "remove_dc")
+    dc = "After removal of the DC offset (segment mean), the" if remove_dc else "The"
+    if chain == "thesis":
+        cutoff = find(s, "thesis_lowpass_hz", "lowpass_hz")
+        out.append(f"{dc} raw EMG was low-pass filtered with a Butterworth filter"
+                   + (f" at {_num(cutoff, 'Hz')}" if cutoff is not None else "")
+                   + f", {direction}, and then full-wave rectified, as in Kurita's Ch. 3.3.3.")
+    elif chain == "seniam":
+        band = find(s, "seniam_band_hz", "band_hz")
+        envelope = find(s, "seniam_envelope_hz", "envelope_hz")
+        band_text = f" {_num(band[0])}–{_num(band[1], 'Hz')}" if isinstance(band, (list, tuple)) and len(band) == 2 else ""
+        out.append(f"{dc} raw EMG was band-pass filtered with a Butterworth filter{band_text}, {direction}, full-wave "
+                   "rectified and smoothed with a Butterworth low-pass"
+                   + (f" at {_num(envelope, 'Hz')}" if envelope is not None else "") + " of the same order and direction.")
+    if find(s, "filter_segments", default=True):
+        if chain in ("thesis", "seniam"):
+            out.append("Each run of finite samples was filtered separately so that missing samples could not spread "
+                       "into neighbouring trials.")
+    on = find(s, "on_threshold_n", "contact_threshold_n", "onset_threshold_n")
+    off = find(s, "off_threshold_n", "release_threshold_n")
+    if on is not None:
+        text = (f"Grip force was the absolute value of the force component normal to the grip surface, with its baseline "
+                f"removed; contact onset was the first sample at which it exceeded {_num(on, 'N')} above baseline")
+        if off is not None:
+            text += f", and release where it fell below {_num(off, 'N')} (hysteresis)"
+        min_contact, min_release = find(s, "min_contact_s"), find(s, "min_release_s")
+        if min_contact is not None and min_release is not None:
+            text += (f"; contacts shorter than {_num(min_contact, 's')} were discarded and releases shorter than "
+                     f"{_num(min_release, 's')} bridged, so that each contact episode counted as one grasp")
+        out.append(text + ".")
+    window = find(s, "precontact_window_s", "window_s")
+    if window is not None:
+        text = f"Pre-contact activity was the mean processed EMG over the {_num(window, 's')} before contact onset"
+        if facts.get("precontact_rows"):
+            text += (f" ({facts['grasps']} grasps; {facts['excluded_rows']} of {facts['precontact_rows']} "
+                     "grasp × muscle values excluded)")
+        out.append(text + "; trials whose window began before the recording, contained missing samples or reached "
+                          "saturation were excluded.")
+    adjust = find(s, "adjust", "adjustment", "p_adjust", "correction")
+    masses = facts.get("masses_g")
+    if adjust is not None or masses:
+        adjust_name = {"bonferroni": "Bonferroni", "holm": "Holm"}.get(str(adjust).lower(), str(adjust or "Bonferroni"))
+        out.append("For each participant, condition and muscle, pre-contact activity was compared across object masses"
+                   + (f" ({_list(_num(m) for m in masses)} g)" if masses else "")
+                   + " by one-way ANOVA followed by pairwise t tests on the pooled ANOVA error mean square "
+                     f"(t = (mean_a − mean_b) / √(MSe (1/n_a + 1/n_b)), df = N − k, two-sided), {adjust_name}-adjusted "
+                     "within each family of pairs; ** marks p < 0.01 and * p < 0.05 (Kurita, Appendix A).")
+    if find(s, "mixed_model", default=True) is not False and masses:
+        out.append("Across participants, a linear mixed model (value ~ mass × condition, random intercept per "
+                   "participant; statsmodels MixedLM) was fitted to the non-excluded trials.")
+    return out
+
+
+def contact_text(s: dict, facts: dict) -> list[str]:
+    out = []
+    fingers = facts.get("fingers")
+    rate = facts.get("fsr_rate_hz")
+    if fingers or rate:
+        out.append("Fingertip contact was recorded with force-sensing resistors"
+                   + (f" on the {_list(fingers)}" if fingers else "") + (f" at {_range(rate, 'Hz')}" if rate else "") + ".")
+    fraction, hysteresis = find(s, "level_fraction"), find(s, "hysteresis")
+    if fraction is not None:
+        text = ("Each channel was binarized into touch and release with the recording's own threshold where given, "
+                "otherwise with a per-channel two-level rule (sliding median touch and release levels"
+                + (f" over {_num(find(s, 'level_window_s'), 's')}" if find(s, "level_window_s") is not None else "")
+                + f"; touch above {_num(fraction)} of the span above the release level")
+        if hysteresis is not None:
+            text += f", with a hysteresis of ±{_num(hysteresis)} of the span"
+        text += ")"
+        touch, release = find(s, "min_touch_s"), find(s, "min_release_s")
+        if touch is not None and release is not None:
+            text += (f"; releases shorter than {_num(release, 's')} were bridged and touches shorter than "
+                     f"{_num(touch, 's')} dropped")
+        out.append(text + ".")
+    reference = find(s, "reference_finger", "reference_channel", "reference")
+    low = find(s, "min_cycle_s", "cycle_min_s")
+    high = find(s, "max_cycle_s", "cycle_max_s")
+    accepted = find(s, "accepted_cycle_s", "cycle_range_s")
+    if isinstance(accepted, (list, tuple)) and len(accepted) == 2:
+        low, high = accepted
+    if reference is not None:
+        text = f"Cycles were cut at the touch onsets of the {reference}; incomplete first and last cycles were discarded"
+        if low is not None and high is not None:
+            text += f", and cycles lasting {_num(low)}–{_num(high, 's')} were kept"
+        if facts.get("cycles"):
+            text += f" ({facts['cycles_kept']} of {facts['cycles']})"
+        out.append(text + ".")
+    period = find(s, "target_period_s", "period_s")
+    if period is not None:
+        out.append(f"Kept cycles were resampled linearly to {_num(period, 's')}, averaged and binarized again at "
+                   f"{_num(find(s, 'binarize_at', 'average_threshold', default=0.5))} to give each participant's typical "
+                   "contact pattern (Kurita, Ch. 4.2.3); duty factors, circular mean and spread of touch-onset phases and "
+                   "the switching sequence of contact sets were derived from it.")
+    tolerance = find(s, "rule_tolerance", "coincidence_tolerance", "tolerance")
+    if tolerance is not None:
+        out.append(f"A touch and a release were taken to coincide when within {_num(tolerance)} of the cycle.")
+    return out
+
+
+def cpg_text(s: dict, facts: dict) -> list[str]:
+    out = ["Each typical pattern was fitted by a Matsuoka oscillator network with one neuron per finger "
+           "(τ u̇_i = −u_i − Σ_j a_ij y_j − β v_i + u0, τ′ v̇_i = −v_i + y_i, y_i = max(0, u_i); weights a_ij ≥ 0, "
+           "mutual inhibition), a finger touching while its neuron's output is positive (Kurita, Ch. 5)."]
+    if not s:
+        return out
+    optimizer = find(s, "optimizer", "method")
+    dt = find(s, "dt_s", "step_s", "dt")
+    text = []
+    if optimizer is not None:
+        text.append(f"Parameters were found with {'CMA-ES (cma)' if str(optimizer).lower() in ('cma', 'cma-es', 'cmaes') else optimizer}")
+    else:
+        text.append("Parameters were found by global optimization")
+    population, iterations = find(s, "popsize", "population", "population_size"), find(s, "max_iter", "iterations", "maxiter", "generations")
+    if population is not None:
+        text.append(f"population {_num(population)}")
+    if iterations is not None:
+        text.append(f"at most {_num(iterations)} iterations")
+    seed = find(s, "seed")
+    if seed is not None:
+        text.append(f"seed {_num(seed)}")
+    sentence = text[0] + (f" ({', '.join(text[1:])})" if len(text) > 1 else "")
+    sentence += (", minimizing the pattern mismatch (fraction of the cycle, summed over fingers, where network and "
+                 "human patterns differ) plus the relative period error")
+    weight = find(s, "period_weight")
+    if weight is not None:
+        sentence += f" weighted by {_num(weight)}"
+    out.append(sentence + ".")
+    if dt is not None:
+        duration = find(s, "duration_s", "sim_duration_s", "integration_s")
+        out.append(f"Networks were integrated with fixed-step fourth-order Runge–Kutta at {_num(dt, 's')}"
+                   + (f" for {_num(duration, 's')}" if duration is not None else "")
+                   + ", and period and pattern were measured on the steady oscillation.")
+    starts = find(s, "n_starts", "initial_states", "n_initial_states")
+    if starts is not None:
+        out.append(f"A fit was accepted only if the pattern was reached from {_num(starts)} generic initial states.")
+    return out
+
+
+def fingertip_text(s: dict, facts: dict) -> list[str]:
+    if not s:
+        return []
+    parts = []
+    diameter = find(s, "object_diameter_mm", "diameter_mm")
+    mass = find(s, "object_mass_kg", "mass_kg")
+    gravity = find(s, "gravity_m_s2", "gravity")
+    friction = find(s, "friction")
+    timestep = find(s, "timestep_s", "dt_s", "timestep")
+    text = "Each fitted network drove four force-controlled fingertips holding a cylinder in MuJoCo (dm_control)"
+    for value, fmt in ((diameter, "diameter {} mm"), (mass, "mass {} kg"), (gravity, "gravity {} m/s²"),
+                       (friction, "fingertip friction {}"), (timestep, "time step {} s")):
+        if value is not None:
+            parts.append(fmt.format(_num(value)))
+    if parts:
+        text += " (" + ", ".join(parts) + ")"
+    out = [text + ", with the approach, rotation, release and return motions of Kurita's Eqs. 5.5–5.8 triggered by the "
+                  "neurons' outputs."]
+    k_s, s_min = find(s, "k_s", "feedback_gain"), find(s, "s_min")
+    if k_s is not None:
+        out.append(f"Force feedback entered as S_i = −k_s·max(0, s_zi + s_min) with k_s = {_num(k_s)}"
+                   + (f" and s_min = {_num(s_min)}" if s_min is not None else "") + " (Eq. 5.4).")
+    duration = find(s, "sim_duration_s", "duration_s")
+    if duration is not None:
+        out.append(f"Each validation run lasted {_num(duration, 's')} of simulated time; the simulated fingertip contacts "
+                   "were analysed by the same contact stage as the human recordings.")
+    return out
+
+
+def disturbance_text(s: dict, facts: dict) -> list[str]:
+    if not s:
+        return []
+    force, start, end = find(s, "force_n", "disturbance_n"), find(s, "start_s"), find(s, "end_s", "stop_s")
+    text = "A vertical external force"
+    if force is not None:
+        text += f" of {_num(force, 'N')}"
+    if start is not None and end is not None:
+        text += f" was applied to the object from {_num(start)} to {_num(end, 's')}"
+    else:
+        text += " was applied to the object"
+    return [text + ", with and without the force feedback S_i (Kurita, Fig. 5.8)."]
+
+
+def size_sweep_text(s: dict, facts: dict) -> list[str]:
+    if not s:
+        return []
+    diameters = find(s, "diameters_mm", "rotate_diameters_mm")
+    lift = find(s, "lift_diameters_mm")
+    text = ("A four-finger hand with three joints per finger (Kurita, Table 6.2 ranges) was driven by the two-neuron "
+            "CPG with joint-margin feedback (Eqs. 6.1–6.4)")
+    if diameters is not None:
+        text += f"; cylinders of {_list(_num(d) for d in diameters)} mm were rotated"
+    if lift is not None:
+        text += f" and {_list(_num(d) for d in lift)} mm lifted"
+    return [text + ", and cycle, contact and non-contact periods and rotation per cycle were measured over the steady cycles."]
+
+
+WRITERS = {"validate": validate_text, "grasp": grasp_text, "contact": contact_text, "cpg": cpg_text,
+           "fingertip": fingertip_text, "disturbance": disturbance_text, "size_sweep": size_sweep_text}
+
+
+def methods_sections(derived: Path, params_used: dict, facts: dict) -> list[dict]:
+    """One section per stage that ran: title, paragraph, and the full settings it was written from."""
+    sections = []
+    for stage, writer in WRITERS.items():
+        recorded = read_stage_settings(Path(derived), stage)
+        ran = (Path(derived) / STAGE_DIRS[stage]).is_dir()
+        if not ran and not recorded:
+            continue
+        settings = {**params_used.get(stage, {}), **recorded}
+        own = settings.pop("text", None)
+        sentences = writer(settings, facts)
+        if isinstance(own, str):
+            sentences.append(own)
+        elif isinstance(own, list):
+            sentences.extend(str(t) for t in own)
+        if not sentences:
+            continue
+        sections.append({"stage": stage, "title": TITLES[stage], "text": " ".join(sentences),
+                         "settings": sorted((k, json.dumps(v, ensure_ascii=False) if not isinstance(v, str) else v)
+                                            for k, v in flatten(settings).items() if k)})
+    return sections
+
+
+def as_markdown(sections: list[dict]) -> str:
+    if not sections:
+        return "# Methods\n\nNo stage has run yet.\n"
+    return "# Methods\n\n" + "".join(f"## {s['title']}\n\n{s['text']}\n\n" for s in sections)

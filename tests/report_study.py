@@ -1,0 +1,183 @@
+"""A small study and a derived/ tree for the report tests.
+
+The raw study is real MCAP written with ``RunWriter`` and is validated by the
+real ``fingergait stage validate``; the later stages' outputs are written by
+hand in the exact formats of the results contract (shared/spec/results.md), with
+values chosen so the tests know what each table must show.  Strings from the
+data carry hostile markup: the study name, its description, an EMG channel
+name and FSR channel names (which reach the report through a validate defect).
+"""
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from fingergait.cli import main as fingergait
+from pipeline.rawio import RunWriter
+
+HOSTILE_NAME = "<script>alert(1)</script>"
+HOSTILE_DESCRIPTION = '"><img src=x onerror=alert(1)>'
+HOSTILE_MUSCLE = "<b>AdP</b>"
+HOSTILE_FINGER = "<img src=y onerror=alert(2)>"
+SUBJECTS = ("A", "07")
+MASSES = (300, 600, 900)
+T0 = 1_700_000_000_000_000_000
+
+
+def write_raw(root: Path) -> Path:
+    rng = np.random.default_rng(0)
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "dataset_description.json").write_text(json.dumps(
+        {"Name": HOSTILE_NAME, "Description": HOSTILE_DESCRIPTION, "License": "CC0-1.0"}), encoding="utf-8")
+    (root / "participants.tsv").write_text(
+        "participant_id\n" + "".join(f"sub-{s}\n" for s in SUBJECTS), encoding="utf-8")
+    for subject in SUBJECTS:
+        for run, mass in enumerate(MASSES, start=1):
+            path = root / f"sub-{subject}" / f"sub-{subject}_task-grasp_acq-rhythm_run-{run:02d}.mcap"
+            with RunWriter(path) as writer:
+                writer.metadata({"subject": subject, "task": "grasp", "condition": "rhythm", "run": run,
+                                 "object_mass_g": mass, "grip_axis": "x", "load_axis": "z"})
+                force = np.zeros((2000, 6))
+                force[800:1600, 0] = 5.0
+                writer.samples("/force", T0, 1000.0, ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"],
+                               ["N", "N", "N", "N*m", "N*m", "N*m"], force)
+                emg = rng.normal(0, 0.01, (4000, 2))
+                writer.samples("/emg", T0, 2000.0, ["AbPB", HOSTILE_MUSCLE], ["mV", "mV"], emg)
+        path = root / f"sub-{subject}" / f"sub-{subject}_task-rotate_acq-d65_run-01.mcap"
+        # Subject 07's FSR lacks the reference channel: validate reports it, naming the hostile channels.
+        fingers = ["thumb", "index", "middle", "ring"] if subject == "A" else [HOSTILE_FINGER, "index"]
+        with RunWriter(path) as writer:
+            writer.metadata({"subject": subject, "task": "rotate", "condition": "d65", "run": 1,
+                             "object_diameter_mm": 65})
+            phase = np.arange(500) / 50.0 / 0.8
+            fsr = np.stack([(np.sin(2 * np.pi * (phase - k / 4)) > 0).astype(float) for k in range(len(fingers))], 1)
+            writer.samples("/fsr", T0, 50.0, fingers, ["V"] * len(fingers), fsr)
+    return root
+
+
+def _png(seed: int, width: int = 1600, height: int = 800) -> bytes:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(width / 100, height / 100), dpi=100)
+    fig.gca().plot(np.random.default_rng(seed).normal(size=50))
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def _csv(path: Path, header: list[str], rows: list[list]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lines = [",".join(header)] + [",".join(_field(v) for v in row) for row in rows]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _field(value) -> str:
+    text = str(value)
+    return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\n') else text
+
+
+def _json(path: Path, value) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(value, indent=1), encoding="utf-8")
+
+
+# Bonferroni significance per subject and pair for AbPB (rhythm), as the tests expect to see it.
+SIGNIFICANCE = {("A", 300, 600): ("NS", 0.41), ("A", 600, 900): ("**", 0.003), ("A", 300, 900): ("**", 0.0004),
+                ("07", 300, 600): ("*", 0.021), ("07", 600, 900): ("NS", 0.2), ("07", 300, 900): ("**", 0.001)}
+
+
+def write_grasp(derived: Path) -> None:
+    base = derived / "grasp"
+    rows = []
+    for subject in SUBJECTS:
+        for run, mass in enumerate(MASSES, start=1):
+            for trial in (1, 2):
+                for muscle in ("AbPB", HOSTILE_MUSCLE):
+                    excluded = subject == "A" and run == 1 and trial == 2
+                    rows.append([subject, "rhythm", mass, run, trial, muscle, 0.8 + trial, 0.01 * mass / 300 + 0.001 * trial,
+                                 excluded, "gap in the pre-contact window" if excluded else ""])
+    _csv(base / "precontact.csv", ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
+                                   "precontact_mean", "excluded", "exclusion_reason"], rows)
+    rows = []
+    for (subject, a, b), (mark, p) in SIGNIFICANCE.items():
+        for muscle in ("AbPB", HOSTILE_MUSCLE):
+            rows.append([subject, "rhythm", muscle, a, b, 2, 2, 0.01, 0.02, 0.001, 0.001, 1e-6, 3, 2.5, p / 3, p, mark])
+    _csv(base / "bonferroni.csv", ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a",
+                                   "mean_b", "sd_a", "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance"], rows)
+    _json(base / "mixed_model.json", {"formula": "precontact_mean ~ mass * condition", "groups": "subject",
+                                      "coefficients": [{"term": "mass", "estimate": 3.3e-5, "p": 0.002}]})
+    _json(base / "methods.json", {"emg": {"chain": "thesis", "filter_order": 4, "design_order": 4, "effective_order": 8,
+                                          "thesis_lowpass_hz": 30.0, "remove_dc": True},
+                                  "contact_rule": {"on_threshold_n": 0.2, "off_threshold_n": 0.1,
+                                                   "min_contact_s": 0.2, "min_release_s": 0.3},
+                                  "precontact_window_s": 0.4, "adjust": "bonferroni"})
+    (base / "figures").mkdir(parents=True, exist_ok=True)
+    (base / "figures" / "table_3_2.png").write_bytes(_png(1))
+    (base / "figures" / "precontact_A.png").write_bytes(_png(2, 600, 400))
+    (base / "figures" / "precontact_07.png").write_bytes(_png(3, 600, 400))
+
+
+def write_contact(derived: Path) -> None:
+    base = derived / "contact"
+    rows = [["A", "d65", 1, c, 0.8 * c, 0.9 if c == 3 else 0.78, c != 3] for c in range(1, 6)]
+    _csv(base / "cycles.csv", ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept"], rows)
+    _csv(base / "typical_patterns.csv", ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"],
+         [["A", "d65", "thumb", 0.0, 0.5, 4], ["A", "d65", "index", 0.25, 0.75, 4],
+          ["A", "d65", "middle", 0.5, 1.0, 4], ["A", "d65", "ring", 0.75, 1.0, 4], ["A", "d65", "ring", 0.0, 0.25, 4]])
+    _json(base / "summary.json", {"A": {"d65": {"duty_factor": {"thumb": 0.5, "index": 0.5},
+                                                "switching": [["thumb", "ring"], ["thumb", "index"]]}}})
+    _json(base / "methods.json", {"reference_channel": "thumb", "min_cycle_s": 0.7, "max_cycle_s": 0.8,
+                                  "target_period_s": 0.8, "level_fraction": 0.1, "hysteresis": 0.05})
+    (base / "figures").mkdir(parents=True, exist_ok=True)
+    (base / "figures" / "raster_A_d65.png").write_bytes(_png(4, 800, 300))
+
+
+def write_cpg(derived: Path) -> None:
+    _json(derived / "cpg" / "A_d65.json", {
+        "tau": 0.1, "tau_prime": 0.6, "beta": 2.5, "u0": 1.0,
+        "weights": [[0, 2.1, 0, 0.3], [0.3, 0, 2.1, 0], [0, 0.3, 0, 2.1], [2.1, 0, 0.3, 0]],
+        "neuron_fingers": ["thumb", "index", "middle", "ring"], "period_s": 0.81,
+        "pattern": {"thumb": [[0.0, 0.45]], "index": [[0.25, 0.75]], "middle": [[0.5, 1.0]], "ring": [[0.0, 0.25], [0.75, 1.0]]},
+        "pattern_error": 0.05, "seed": 0})
+
+
+def write_sim(derived: Path) -> None:
+    base = derived / "sim"
+    _json(base / "A_d65" / "metrics.json", {"sim_duration_s": 30.0, "rotation_rad": 4.2, "rotation_rad_per_cycle": 0.11,
+                                            "dropped": False, "max_tilt_rad": 0.05, "pattern_error_vs_human": 0.12,
+                                            "realtime_factor": 9.5})
+    (base / "A_d65" / "filmstrip.png").write_bytes(_png(5, 1200, 240))
+    _json(base / "disturbance.json", {
+        "with_feedback": {"dropped": False, "rotation_rate_before_rad_s": 0.2, "rotation_rate_during_rad_s": 0.01,
+                          "rotation_rate_after_rad_s": 0.19, "max_displacement_m": 0.004},
+        "without_feedback": {"dropped": True, "rotation_rate_before_rad_s": 0.2, "rotation_rate_during_rad_s": 0.15,
+                             "rotation_rate_after_rad_s": 0.0, "max_displacement_m": 0.05}})
+    _csv(base / "size_sweep.csv", ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncontact_period_s",
+                                   "rotation_rad_per_cycle", "lift_m_per_cycle", "n_cycles", "dropped"],
+         [["rotate", 50, 6.8, 4.0, 2.8, 1.047, "", 5, False], ["rotate", 75, 6.3, 3.4, 2.9, 0.785, "", 5, False],
+          ["lift", 50, 6.5, 3.8, 2.7, "", 0.01, 4, False]])
+    _json(base / "size_sweep.json", {"thesis_ratio": {"period_75_over_50": 0.926}})
+
+
+def build(tmp: Path, stages=("grasp", "contact", "cpg", "sim")) -> tuple[Path, Path]:
+    """Write the raw study, run the real validate stage, add the chosen stages' outputs; return (raw, out)."""
+    raw = write_raw(tmp / "raw")
+    out = tmp / "out"
+    assert fingergait(["stage", "validate", "--raw", str(raw), "--out", str(out)]) == 0
+    writers = {"grasp": write_grasp, "contact": write_contact, "cpg": write_cpg, "sim": write_sim}
+    for stage in stages:
+        writers[stage](out / "derived")
+    return raw, out
+
+
+def report(raw: Path, out: Path, params_file: Path | None = None) -> int:
+    args = ["stage", "report", "--raw", str(raw), "--out", str(out)]
+    if params_file is not None:
+        args += ["--params", str(params_file)]
+    return fingergait(args)
