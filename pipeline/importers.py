@@ -1,0 +1,882 @@
+"""``fingergait import``: lab exports into the raw data contract (one MCAP run file each).
+
+Three input formats, one sub-command each::
+
+    fingergait import csv FILE [FILE ...] --out STUDY [options]
+    fingergait import wfdb RECORD.hea [RECORD.hea ...] --out STUDY [options]
+    fingergait import gaitpdb FILE.txt|FILE.csv [...] --out STUDY [options]
+
+**csv** -- a CSV/TSV (or whitespace-separated) table with a time column makes one run; several
+files make one run together (e.g. ``force.csv`` and ``emg.csv`` on the same clock).  Each file is
+described by a sidecar JSON (``--sidecar FILE.json``, one per input file in order; by default
+``<file stem>.json`` next to the file when it exists) and/or by options::
+
+    {"topic": "/fsr",                        # or "topics": {"/force": {...}, "/emg": {...}}
+     "time_column": "t", "time_unit": "s",   # s, ms, us or ns; default column "time" or "t"
+     "channels": {"col_in_file": "thumb", ...},   # column -> channel (a list keeps the names;
+                                                  # default: every column except the time)
+     "units": {"thumb": "V", ...},           # or one unit for all channels
+     "rate_hz": 50,                          # optional: declared rate (default: inferred)
+     "metadata": {"subject": "A", "task": "rotate", "condition": "d65", "run": 1,
+                  "object_diameter_mm": "65"}}
+
+The multi-topic form maps column groups of one file to topics:
+``"topics": {"/force": {"channels": {"fx": "Fx", ...}}, "/emg": {"channels": {...}, "units": "mV"}}``.
+Options (override the sidecar): ``--time-column``, ``--time-unit``, ``--rate``, ``--delimiter``
+(every file); ``--topic``, ``--channel COLUMN[=NAME]``, ``--unit [CHANNEL=]UNIT`` (one file only);
+``--task``, ``--subject``, ``--condition``, ``--run``, ``--meta KEY=VALUE`` (the run).
+Default units: /force Fx Fy Fz in N and Tx Ty Tz in N*m, /fsr in a.u.; /emg needs mV or uV.
+
+**wfdb** -- a PhysioNet WFDB record (e.g. gaitndd footswitch records ``control1.hea`` with its
+``.let``/``.rit`` signal files) becomes a ``rotate`` run whose ``/fsr`` channels are the record's
+signals (gaitndd's ``left-foot``/``right-foot`` are named ``left``/``right``), in physical units
+(ADC units / gain, as ``wfdb`` returns them); a header without units gives ``a.u.``.
+
+**gaitpdb** -- a PhysioNet gaitpdb file (time, 8 insole sensors per foot in N, the two foot totals;
+whitespace-separated ``.txt`` or a comma-separated conversion with a header row) becomes a ``rotate``
+run at the documented 100 Hz with ``/fsr`` channels L1..L8, R1..R8, Ltotal, Rtotal in N.
+
+Labels: subject/condition/run given as options or sidecar metadata are used as given and refused
+unless letters and digits.  Otherwise they come from the file name: BIDS entities (``sub-``,
+``task-``, ``acq-``, ``run-``) if present, else the name with everything but letters and digits
+dropped (gaitndd ``control1`` -> subject ``control1``; gaitpdb ``GaCo01_01`` -> subject ``GaCo01``,
+run 1, condition ``walk``, or ``dualtask`` for Ga walk 10); condition defaults to ``walk`` for gait
+records and must be given for CSV.  ``rotate`` runs need ``--meta object_diameter_mm=MM`` (the
+contract requires it; gait records have no object, so give the value your analysis should carry).
+
+Time and rate: the rate is inferred from the time column -- the median step, refined by a least
+squares fit over the whole file and written as the shortest decimal that stays within a tenth of a
+sample of that fit over the run -- unless declared (``--rate``/``rate_hz``; gaitpdb: 100 Hz).
+Steps are counted in whole sample periods, one at a time: a step may miss a whole number of
+periods by up to half a period (time stamps jittering by up to a quarter period), and drift
+between the clock and a declared rate never accumulates.  Time
+going backwards or repeating, or a step under half a period, is refused.  A gap (a step of two or
+more periods) and a NaN cell are refused with their line, unless ``--allow-gaps``: then they are
+written as the contract's real gaps and nulls (which ``validate`` reports and ``run`` excludes).
+
+Output: ``STUDY/sub-<subject>/sub-<subject>_task-<task>_acq-<condition>_run-<NN>.mcap``; the
+study's participants.tsv and dataset_description.json are created or extended.  Input files are
+never modified.  Every run file is written to a temporary name in its folder, read back and
+checked against the contract, and only then renamed into place -- all inputs of one command or
+none.  An existing run file is refused unless ``--overwrite``.
+
+Examples::
+
+    fingergait import csv fsr_log.csv --out study --task rotate --subject A --condition d65 \\
+        --run 1 --time-column t --unit V --meta object_diameter_mm=65
+    fingergait import csv force.csv emg.csv --sidecar force.json --sidecar emg.json --out study
+    fingergait import wfdb ../shared/data/physionet-gaitndd/control1.hea \\
+        ../shared/data/physionet-gaitndd/park1.hea --out gait --meta object_diameter_mm=1
+    fingergait import gaitpdb ../shared/data/physionet-gaitpdb/GaCo01_01.txt --out gait \\
+        --meta object_diameter_mm=1
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import json
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import write_json, write_text
+from .errors import Defect, InputError
+from .layout import TASKS, is_label, run_path
+from .rawio import FORCE_CHANNELS, KNOWN_TOPICS, REQUIRED_METADATA, COMPRESSIONS, RunWriter, read_run
+
+TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
+EMG_UNITS = ("mV", "uV")
+DEFAULT_UNITS = {"/force": {**{c: "N" for c in FORCE_CHANNELS[:3]}, **{c: "N*m" for c in FORCE_CHANNELS[3:]}},
+                 "/fsr": {}}
+DEFAULT_TIME_COLUMNS = ("time", "t")
+GAITPDB_RATE_HZ = 100.0
+GAITPDB_CHANNELS = tuple(f"L{i}" for i in range(1, 9)) + tuple(f"R{i}" for i in range(1, 9)) + ("Ltotal", "Rtotal")
+SOURCES = {
+    "gaitndd": {"Name": "PhysioNet Gait in Neurodegenerative Disease Database 1.0.0",
+                "URL": "https://physionet.org/content/gaitndd/1.0.0/", "License": "ODC-By-1.0"},
+    "gaitpdb": {"Name": "PhysioNet Gait in Parkinson's Disease 1.0.0",
+                "URL": "https://physionet.org/content/gaitpdb/1.0.0/", "License": "ODC-By-1.0"},
+}
+MAX_LISTED_DEFECTS = 10
+_SIDECAR_KEYS = {"topic", "topics", "channels", "units", "time_column", "time_unit", "rate_hz", "delimiter", "metadata"}
+_BIDS_ENTITY = re.compile(r"(?:^|_)(sub|task|acq|run)-([^_]+)")
+_GAITPDB_NAME = re.compile(r"(?P<study>[A-Za-z]{2})(?P<group>Co|Pt)(?P<number>\d+)_(?P<walk>\d+)")
+
+
+# --------------------------------------------------------------------------- records
+
+
+@dataclass(frozen=True)
+class Table:
+    """A numeric table as read from a text file; ``lines`` are the file's line numbers (1-based)."""
+
+    path: Path
+    columns: tuple[str, ...]
+    lines: np.ndarray
+    values: np.ndarray
+
+    def column(self, name: str) -> np.ndarray:
+        return self.values[:, self.columns.index(name)]
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Where each row of a table falls on a regular sample grid."""
+
+    rate_hz: float
+    slots: np.ndarray  # sample index of each row from the first row (gaps skip slots)
+
+    @property
+    def segments(self) -> list[tuple[int, int]]:
+        """(first row, end row) of each run of consecutive samples."""
+        breaks = np.flatnonzero(np.diff(self.slots) > 1) + 1
+        edges = [0, *breaks.tolist(), len(self.slots)]
+        return list(zip(edges[:-1], edges[1:]))
+
+
+@dataclass(frozen=True)
+class TopicData:
+    topic: str
+    channels: tuple[str, ...]
+    units: tuple[str, ...]
+    t0_ns: int
+    grid: Grid
+    data: np.ndarray  # rows × channels
+
+
+@dataclass
+class ImportedRun:
+    """One run ready to be written: labels, metadata, topics, and where it came from."""
+
+    sources: list[Path]
+    subject: str
+    task: str
+    condition: str
+    run: int
+    metadata: dict[str, str]
+    topics: list[TopicData]
+    participant: dict[str, str] = field(default_factory=dict)
+    source_dataset: str | None = None
+
+
+def _refuse(file, where: str, problem: str) -> InputError:
+    return InputError(Defect(str(file), where, problem))
+
+
+def _limited(defects: list[Defect]) -> list[Defect]:
+    if len(defects) <= MAX_LISTED_DEFECTS:
+        return defects
+    rest = len(defects) - MAX_LISTED_DEFECTS
+    return defects[:MAX_LISTED_DEFECTS] + [Defect(defects[0].file, "", f"... and {rest} more like these")]
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def _delimiter(path: Path, first_line: str, delimiter: str | None) -> str | None:
+    """The cell separator; None means runs of whitespace."""
+    if delimiter is not None:
+        return {"tab": "\t", "\\t": "\t", "whitespace": None, "comma": ","}.get(delimiter, delimiter)
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        return ","
+    if suffix in (".tsv", ".tab"):
+        return "\t"
+    if "," in first_line:
+        return ","
+    if "\t" in first_line and " " not in first_line.strip():
+        return "\t"
+    return None
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def read_table(path: str | Path, delimiter: str | None = None) -> Table:
+    """A numeric text table with an optional header row (without one, columns are named 1, 2, ...).
+
+    Blank lines are skipped; every other line must have as many cells as the first.  A cell
+    that is not a number is refused with its line and column; ``NaN`` is a number (missing).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise _refuse(path, "", "no such file") from None
+    except IsADirectoryError:
+        raise _refuse(path, "", "is a folder: expected a CSV/TSV file") from None
+    except UnicodeDecodeError as exc:
+        raise _refuse(path, f"byte {exc.start}", "not UTF-8 text: expected a CSV/TSV export") from None
+    lines = text.splitlines()
+    numbered = [(n, line) for n, line in enumerate(lines, start=1) if line.strip()]
+    if not numbered:
+        raise _refuse(path, "", "empty file: expected a table with a time column")
+    separator = _delimiter(path, numbered[0][1], delimiter)
+    if separator is None:
+        rows = [line.split() for _, line in numbered]
+    else:
+        rows = [[cell.strip() for cell in row] for row in csv.reader((line for _, line in numbered), delimiter=separator)]
+    numbers = [n for n, _ in numbered]
+    if all(_is_number(cell) for cell in rows[0]):
+        columns = tuple(str(i) for i in range(1, len(rows[0]) + 1))
+    else:
+        columns = tuple(rows[0])
+        empty = [i + 1 for i, name in enumerate(columns) if not name]
+        duplicate = sorted({name for name in columns if columns.count(name) > 1})
+        if empty or duplicate:
+            raise _refuse(path, f"line {numbers[0]} (header)",
+                          f"column names must be unique and non-empty (empty: {empty}, repeated: {duplicate})")
+        rows, numbers = rows[1:], numbers[1:]
+    if not rows:
+        raise _refuse(path, "", "no data rows after the header")
+    defects = [Defect(str(path), f"line {n}", f"{len(row)} cells: expected {len(columns)} like the first line")
+               for n, row in zip(numbers, rows) if len(row) != len(columns)]
+    if defects:
+        raise InputError(_limited(defects))
+    try:
+        values = np.array(rows, dtype=float)
+    except ValueError:
+        for n, row in zip(numbers, rows):
+            for c, cell in enumerate(row):
+                if not _is_number(cell):
+                    what = "empty cell" if not cell else f"{cell!r} is not a number"
+                    defects.append(Defect(str(path), f"line {n}, column {c + 1} ({columns[c]!r})",
+                                          f"{what}: expected a number (NaN for a missing sample)"))
+        raise InputError(_limited(defects)) from None
+    return Table(path, columns, np.asarray(numbers), values)
+
+
+# --------------------------------------------------------------------------- time
+
+
+def _shortest_rate(rate_hz: float, span_samples: int) -> float:
+    """The shortest decimal rate whose grid stays within 0.1 sample of ``rate_hz`` over the span."""
+    for digits in range(1, 17):
+        rounded = float(f"{rate_hz:.{digits}g}")
+        if abs(span_samples / rounded - span_samples / rate_hz) * rate_hz <= 0.1:
+            return rounded
+    return rate_hz
+
+
+def sample_grid(times_s: np.ndarray, lines: np.ndarray, file, column: str,
+                rate_hz: float | None = None, allow_gaps: bool = False) -> Grid:
+    """Place each row's time on a regular grid at ``rate_hz`` (inferred when None).
+
+    Steps are rounded to whole sample periods one at a time, so jitter of up to half a
+    period is tolerated and never accumulates; a step of two or more periods is a gap.
+    """
+    where = lambda i: f"line {lines[i]}, column {column!r}"  # noqa: E731 - row index -> location
+    times_s = np.asarray(times_s, dtype=float)
+    bad = np.flatnonzero(~np.isfinite(times_s))
+    if bad.size:
+        raise _refuse(file, where(bad[0]), f"time is {times_s[bad[0]]}: expected a finite number")
+    if times_s.size < 2:
+        raise _refuse(file, "", f"{times_s.size} sample: at least 2 are needed to infer the sampling rate")
+    steps = np.diff(times_s)
+    backwards = np.flatnonzero(steps <= 0)
+    if backwards.size:
+        i = int(backwards[0])
+        raise _refuse(file, where(i + 1), f"time {times_s[i + 1]:.9g} s does not follow {times_s[i]:.9g} s "
+                                          f"(line {lines[i]}): expected strictly increasing time")
+    period = 1.0 / rate_hz if rate_hz else float(np.median(steps))
+    slots_per_step = np.rint(steps / period).astype(np.int64)
+    short = np.flatnonzero(slots_per_step == 0)
+    if short.size:
+        i = int(short[0])
+        raise _refuse(file, where(i + 1), f"step of {steps[i]:.6g} s is under half the sampling period "
+                                          f"({period:.6g} s): expected regularly sampled rows")
+    gaps = np.flatnonzero(slots_per_step > 1)
+    if gaps.size and not allow_gaps:
+        defects = [Defect(str(file), where(int(i) + 1),
+                          f"gap of {slots_per_step[i] - 1} samples ({steps[i]:.6g} s step at {1 / period:.6g} Hz): "
+                          "expected consecutive samples (pass --allow-gaps to write it as a gap)") for i in gaps]
+        raise InputError(_limited(defects))
+    slots = np.concatenate([[0], np.cumsum(slots_per_step)])
+    if not rate_hz:
+        fitted_period = float(np.polyfit(slots, times_s - times_s[0], 1)[0]) if slots[-1] > 0 else period
+        rate_hz = _shortest_rate(1.0 / fitted_period, int(slots[-1]))
+    return Grid(float(rate_hz), slots)
+
+
+def _missing_samples(data: np.ndarray, lines: np.ndarray, columns: list[str], file, allow_gaps: bool) -> None:
+    if allow_gaps:
+        return
+    rows, cols = np.nonzero(~np.isfinite(data))
+    defects = [Defect(str(file), f"line {lines[r]}, column {columns[c]!r}",
+                      f"{data[r, c]} sample: expected a finite number (pass --allow-gaps to write it as missing)")
+               for r, c in zip(rows, cols)]
+    if defects:
+        raise InputError(_limited(defects))
+
+
+# --------------------------------------------------------------------------- labels and metadata
+
+
+def _label(value, what: str, file) -> str:
+    text = str(value).strip()
+    if not is_label(text):
+        raise _refuse(file, what, f"{text!r} is not a label: expected letters and digits only (e.g. A, 07, P12)")
+    return text
+
+
+def sanitized_label(text: str) -> str:
+    """A label made from a file name: letters and digits kept, everything else dropped."""
+    return re.sub(r"[^A-Za-z0-9]", "", text)
+
+
+def _run_number(value, file) -> int:
+    text = str(value).strip()
+    if not text.isdigit():
+        raise _refuse(file, "run", f"{text!r} is not a run number: expected digits")
+    return int(text)
+
+
+def _parse_assignments(items: list[str] | None, option: str) -> dict[str, str]:
+    result = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise _refuse("", option, f"{item!r}: expected KEY=VALUE")
+        result[key.strip()] = value.strip()
+    return result
+
+
+def _metadata_value(value) -> str:
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise ValueError
+    return str(value)
+
+
+@dataclass(frozen=True)
+class RunLabels:
+    """Subject, task, condition and run as given on the command line (None where not given)."""
+
+    subject: str | None = None
+    task: str | None = None
+    condition: str | None = None
+    run: int | None = None
+    metadata: dict[str, str] = field(default_factory=dict)
+
+
+def _finish_run(file, given: dict[str, str], derived: dict[str, str], labels: RunLabels) -> tuple[dict[str, str], tuple]:
+    """Metadata with subject/task/condition/run resolved: options > given metadata > file name.
+
+    Given labels are refused when malformed; derived ones were sanitized already.
+    """
+    metadata = {**given, **labels.metadata}
+    for key in ("subject", "task", "condition", "run"):
+        value = getattr(labels, key)
+        if value is not None:
+            metadata[key] = str(value)
+    for key in ("subject", "condition"):
+        if key in metadata:
+            metadata[key] = _label(metadata[key], key, file)
+        elif derived.get(key):
+            metadata[key] = derived[key]
+        else:
+            raise _refuse(file, key, f"no {key} label: give --{key} or metadata.{key} in the sidecar")
+    task = metadata.get("task", derived.get("task"))
+    if task not in TASKS:
+        raise _refuse(file, "task", f"task is {task!r}: expected one of {', '.join(TASKS)} (give --task)")
+    metadata["task"] = task
+    metadata["run"] = str(_run_number(metadata.get("run", derived.get("run", "1")), file))
+    for key in REQUIRED_METADATA[task]:
+        if key not in metadata:
+            raise _refuse(file, key, f"missing metadata {key!r}, required for task {task!r}: "
+                                     f"give --meta {key}=VALUE or put it in the sidecar's metadata")
+    return metadata, (metadata["subject"], task, metadata["condition"], int(metadata["run"]))
+
+
+def _name_labels(path: Path) -> dict[str, str]:
+    """Labels from a file name: BIDS entities if any, else the sanitized stem as subject."""
+    entities = dict(_BIDS_ENTITY.findall(path.stem))
+    if entities:
+        names = {"sub": "subject", "task": "task", "acq": "condition", "run": "run"}
+        return {names[k]: (v if k == "task" else sanitized_label(v)) for k, v in entities.items()}
+    return {"subject": sanitized_label(path.stem)}
+
+
+# --------------------------------------------------------------------------- csv
+
+
+@dataclass(frozen=True)
+class CsvOptions:
+    """Command-line overrides of the sidecars (None where not given)."""
+
+    time_column: str | None = None
+    time_unit: str | None = None
+    rate_hz: float | None = None
+    delimiter: str | None = None
+    topic: str | None = None
+    channels: tuple[str, ...] = ()
+    units: tuple[str, ...] = ()
+    allow_gaps: bool = False
+
+
+def read_sidecar(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        sidecar = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise _refuse(path, "", "no such sidecar file") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise _refuse(path, "", f"not valid JSON ({exc})") from None
+    if not isinstance(sidecar, dict):
+        raise _refuse(path, "", "expected a JSON object")
+    unknown = sorted(set(sidecar) - _SIDECAR_KEYS)
+    if unknown:
+        raise _refuse(path, ", ".join(unknown), f"unknown sidecar keys: expected some of {', '.join(sorted(_SIDECAR_KEYS))}")
+    if "topics" in sidecar and {"topic", "channels", "units"} & set(sidecar):
+        raise _refuse(path, "topics", "give either \"topics\" or \"topic\"/\"channels\"/\"units\", not both")
+    return sidecar
+
+
+def _channel_map(spec, table: Table, time_column: str, source) -> dict[str, str]:
+    """column -> channel name, from a sidecar/option spec (dict, list or None = all columns)."""
+    if spec is None:
+        mapping = {c: c for c in table.columns if c != time_column}
+    elif isinstance(spec, list) and all(isinstance(c, str) for c in spec):
+        mapping = {c: c for c in spec}
+    elif isinstance(spec, dict) and all(isinstance(k, str) and isinstance(v, str) for k, v in spec.items()):
+        mapping = dict(spec)
+    else:
+        raise _refuse(source, "channels", "expected {\"column\": \"channel\", ...} or a list of column names")
+    missing = [c for c in mapping if c not in table.columns]
+    if missing:
+        raise _refuse(table.path, "header", f"no column {', '.join(map(repr, missing))}: the file has {list(table.columns)}")
+    names = list(mapping.values())
+    if not mapping or any(not n.strip() for n in names) or len(set(names)) != len(names):
+        raise _refuse(source, "channels", f"channel names must be unique and non-empty, got {names}")
+    return mapping
+
+
+def _channel_units(topic: str, channels: list[str], spec, source) -> list[str]:
+    if isinstance(spec, str):
+        spec = {c: spec for c in channels}
+    elif spec is None:
+        spec = {}
+    elif not (isinstance(spec, dict) and all(isinstance(v, str) for v in spec.values())):
+        raise _refuse(source, f"{topic} units", "expected a unit string or {\"channel\": \"unit\", ...}")
+    unknown = sorted(set(spec) - set(channels))
+    if unknown:
+        raise _refuse(source, f"{topic} units", f"units given for unknown channels {unknown} (channels: {channels})")
+    defaults = DEFAULT_UNITS.get(topic, {})
+    units = []
+    for channel in channels:
+        unit = spec.get(channel, defaults.get(channel, "a.u." if topic == "/fsr" else None))
+        if unit is None or (topic == "/emg" and unit not in EMG_UNITS):
+            raise _refuse(source, f"{topic} {channel}", f"unit is {unit!r}: EMG channels need one of {', '.join(EMG_UNITS)}"
+                          if topic == "/emg" else f"no unit for channel {channel!r}: give --unit {channel}=UNIT")
+        units.append(unit)
+    return units
+
+
+def _option_units(items: tuple[str, ...]):
+    """``--unit V`` (all channels) or ``--unit thumb=V`` (one channel)."""
+    if not items:
+        return None
+    if len(items) == 1 and "=" not in items[0]:
+        return items[0]
+    return _parse_assignments(list(items), "--unit")
+
+
+def _csv_topics(table: Table, sidecar: dict, options: CsvOptions, source, task: str | None) -> tuple[str, list[tuple]]:
+    """The time column and [(topic, {column: channel}, units)] of one file."""
+    time_column = options.time_column or sidecar.get("time_column")
+    if time_column is None:
+        time_column = next((c for c in table.columns if c.lower() in DEFAULT_TIME_COLUMNS), None)
+        if time_column is None:
+            raise _refuse(table.path, "header", f"no time column: expected a column named 'time' or 't' "
+                                                f"(give --time-column; columns: {list(table.columns)})")
+    elif time_column not in table.columns:
+        raise _refuse(table.path, "header", f"no time column {time_column!r}: the file has {list(table.columns)}")
+    if options.topic or options.channels or options.units:
+        spec = {"topic": options.topic or sidecar.get("topic"),
+                "channels": _parse_channel_options(options.channels) if options.channels else sidecar.get("channels"),
+                "units": _option_units(options.units) if options.units else sidecar.get("units")}
+        topics = {spec["topic"]: spec}
+    elif "topics" in sidecar:
+        topics = sidecar["topics"]
+        if (not isinstance(topics, dict) or not topics
+                or not all(isinstance(v, dict) and set(v) <= {"channels", "units"} for v in topics.values())):
+            raise _refuse(source, "topics", "expected {\"/topic\": {\"channels\": ..., \"units\": ...}, ...}")
+    else:
+        topics = {sidecar.get("topic"): sidecar}
+    result, used = [], {}
+    for topic, spec in topics.items():
+        if topic is None:
+            if task != "rotate":
+                raise _refuse(source, "topic", "no topic: give --topic or \"topic\" in the sidecar (/force, /emg or /fsr)")
+            topic = "/fsr"
+        if topic not in DATA_TOPICS:
+            raise _refuse(source, "topic", f"topic {topic!r}: expected one of {', '.join(DATA_TOPICS)}")
+        mapping = _channel_map(spec.get("channels"), table, time_column, source)
+        if time_column in mapping:
+            raise _refuse(source, topic, f"the time column {time_column!r} cannot also be a channel")
+        for column in mapping:
+            if column in used:
+                raise _refuse(source, topic, f"column {column!r} is already mapped to {used[column]}")
+            used[column] = topic
+        result.append((topic, mapping, _channel_units(topic, list(mapping.values()), spec.get("units"), source)))
+    return time_column, result
+
+
+def _parse_channel_options(items: tuple[str, ...]) -> dict[str, str]:
+    """``--channel COLUMN`` keeps the name; ``--channel COLUMN=NAME`` renames."""
+    mapping = {}
+    for item in items:
+        column, _, name = item.partition("=")
+        mapping[column.strip()] = (name or column).strip()
+    return mapping
+
+
+def csv_run(paths: list[str | Path], sidecars: list[str | Path] | None = None,
+            options: CsvOptions = CsvOptions(), labels: RunLabels = RunLabels()) -> ImportedRun:
+    """One run from one or more CSV/TSV files sharing a clock (one topic group per file or column group)."""
+    paths = [Path(p) for p in paths]
+    if not paths:
+        raise InputError("no input file given")
+    if sidecars and len(sidecars) not in (1, len(paths)):
+        raise _refuse("", "--sidecar", f"{len(sidecars)} sidecars for {len(paths)} files: give one per file, in order")
+    if len(paths) > 1 and (options.topic or options.channels or options.units):
+        raise _refuse("", "--topic/--channel/--unit", "these describe one file: with several files, give a sidecar per file")
+    given: dict[str, str] = {}
+    loaded = []
+    for i, path in enumerate(paths):
+        sidecar_path = Path(sidecars[i if len(sidecars) > 1 else 0]) if sidecars else path.with_suffix(".json")
+        sidecar = read_sidecar(sidecar_path) if sidecars or sidecar_path.is_file() else {}
+        source = sidecar_path if sidecar else path
+        metadata = sidecar.get("metadata", {})
+        if not isinstance(metadata, dict):
+            raise _refuse(source, "metadata", "expected a JSON object of strings and numbers")
+        for key, value in metadata.items():
+            try:
+                text = _metadata_value(value)
+            except ValueError:
+                raise _refuse(source, f"metadata.{key}", f"{value!r}: expected a string or a number") from None
+            if given.get(key, text) != text:
+                raise _refuse(source, f"metadata.{key}", f"{text!r} disagrees with {given[key]!r} from another sidecar")
+            given[key] = text
+        loaded.append((path, sidecar, source))
+    metadata, key = _finish_run(paths[0], given, _name_labels(paths[0]), labels)
+    task = metadata["task"]
+    pending = []  # (topic, channels, units, grid, data, first time in s)
+    for path, sidecar, source in loaded:
+        table = read_table(path, options.delimiter or sidecar.get("delimiter"))
+        time_column, groups = _csv_topics(table, sidecar, options, source, task)
+        unit = options.time_unit or sidecar.get("time_unit", "s")
+        if unit not in TIME_UNITS_S:
+            raise _refuse(source, "time_unit", f"{unit!r}: expected one of {', '.join(TIME_UNITS_S)}")
+        rate = options.rate_hz or sidecar.get("rate_hz")
+        if rate is not None and (isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < 1e7):
+            raise _refuse(source, "rate_hz", f"{rate!r}: expected a positive number of Hz")
+        times_s = table.column(time_column) * TIME_UNITS_S[unit]
+        grid = sample_grid(times_s, table.lines, path, time_column, rate, options.allow_gaps)
+        for topic, mapping, units in groups:
+            if any(p[0] == topic for p in pending):
+                raise _refuse(path, topic, f"topic {topic} comes from more than one file or column group")
+            columns = list(mapping)
+            data = table.values[:, [table.columns.index(c) for c in columns]]
+            _missing_samples(data, table.lines, columns, path, options.allow_gaps)
+            pending.append((topic, tuple(mapping.values()), tuple(units), grid, data, float(times_s[0])))
+    # Keep the files' common clock; shift it only if it starts before 0 (t0 must be >= 0).
+    origin = min(0.0, *(p[5] for p in pending))
+    topics = [TopicData(topic, channels, units, int(round((start - origin) * 1e9)), grid, data)
+              for topic, channels, units, grid, data, start in pending]
+    metadata.setdefault("source_format", "csv")
+    metadata.setdefault("source_files", ",".join(p.name for p in paths))
+    return ImportedRun(paths, *key, metadata=metadata, topics=topics)
+
+
+# --------------------------------------------------------------------------- PhysioNet
+
+
+def _record_header(path: Path) -> tuple[Path, Path]:
+    """``control1.hea`` or ``control1`` -> (record path without extension, as wfdb wants it; header)."""
+    record = path.with_name(path.name.removesuffix(".hea"))
+    return record, record.with_name(record.name + ".hea")
+
+
+def _header_has_units(header: Path) -> bool:
+    """Whether the header's signal lines give units (``gain/unit``); wfdb fills in mV if not."""
+    lines = [line.split() for line in header.read_text(encoding="latin-1").splitlines()
+             if line.strip() and not line.startswith("#")]
+    return all(len(fields) > 2 and "/" in fields[2] for fields in lines[1:])
+
+
+def _gait_labels(path: Path, derived: dict[str, str], labels: RunLabels, metadata: dict[str, str]):
+    given = {**metadata, "task": "rotate"}
+    if labels.task not in (None, "rotate"):
+        raise _refuse(path, "task", f"gait records import as task 'rotate', not {labels.task!r}")
+    if not derived.get("subject"):
+        raise _refuse(path, "subject", "no letters or digits in the file name to make a subject label: give --subject")
+    return _finish_run(path, given, derived, labels)
+
+
+def wfdb_run(path: str | Path, labels: RunLabels = RunLabels(), allow_gaps: bool = False) -> ImportedRun:
+    """One PhysioNet WFDB footswitch record (e.g. gaitndd ``control1.hea``) as a rotate-like run."""
+    import wfdb
+
+    record_path, header = _record_header(Path(path))
+    if not header.is_file():
+        raise _refuse(header, "", "no such WFDB header file")
+    try:
+        record = wfdb.rdrecord(str(record_path))
+    except Exception as exc:  # wfdb raises anything (ValueError, IndexError, OSError...) on bad records
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise _refuse(header, "", f"not a readable WFDB record ({reason[:120]})") from None
+    if any(n != 1 for n in (record.samps_per_frame or [1])) or record.p_signal is None:
+        raise _refuse(header, "", "expected one sample per frame for every signal (a single-rate record)")
+    names = [name.removesuffix("-foot") for name in record.sig_name]
+    if len(set(names)) != len(names):
+        names = list(record.sig_name)
+    units = list(record.units) if _header_has_units(header) else ["a.u."] * len(names)
+    data = np.asarray(record.p_signal, dtype=float)
+    lines = np.arange(1, data.shape[0] + 1)  # "line" = sample number in a binary record
+    _missing_samples(data, lines, names, header, allow_gaps)
+    grid = Grid(float(record.fs), np.arange(data.shape[0]))
+    group = re.match(r"[A-Za-z]*", record.record_name).group(0)
+    signal_files = {Path(f).suffix for f in record.file_name}
+    dataset = "gaitndd" if signal_files == {".let", ".rit"} else None
+    metadata, key = _gait_labels(header, {"subject": sanitized_label(record.record_name), "condition": "walk"},
+                                 labels, {
+                                     "source_format": "wfdb", "source_files": header.name,
+                                     "source_signals": ",".join(record.sig_name),
+                                     "source_adc_gain": ",".join(f"{g:g}" for g in record.adc_gain),
+                                     "source_units": "none given" if units[0] == "a.u." else ",".join(units),
+                                 })
+    return ImportedRun([header], *key, metadata=metadata,
+                       topics=[TopicData("/fsr", tuple(names), tuple(units), 0, grid, data)],
+                       participant={"group": group} if group else {}, source_dataset=dataset)
+
+
+def gaitpdb_run(path: str | Path, labels: RunLabels = RunLabels(), allow_gaps: bool = False) -> ImportedRun:
+    """One PhysioNet gaitpdb walk (19 columns: time, L1..L8, R1..R8 in N, the foot totals)."""
+    path = Path(path)
+    table = read_table(path)
+    if len(table.columns) != 1 + len(GAITPDB_CHANNELS):
+        raise _refuse(path, "header", f"{len(table.columns)} columns: expected 19 "
+                                      "(time, L1..L8, R1..R8, total left, total right)")
+    grid = sample_grid(table.values[:, 0], table.lines, path, table.columns[0], GAITPDB_RATE_HZ, allow_gaps)
+    data = table.values[:, 1:]
+    _missing_samples(data, table.lines, list(GAITPDB_CHANNELS), path, allow_gaps)
+    match = _GAITPDB_NAME.fullmatch(path.stem)
+    if match:
+        walk = int(match["walk"])
+        # In the Ga study walk 10 is the dual task (PhysioNet's format notes).
+        condition = "dualtask" if match["study"] == "Ga" and walk == 10 else "walk"
+        derived = {"subject": f"{match['study']}{match['group']}{match['number']}", "condition": condition, "run": str(walk)}
+        participant = {"group": "control" if match["group"] == "Co" else "PD"}
+    else:
+        derived = {"subject": sanitized_label(path.stem.split("_")[0]), "condition": "walk"}
+        participant = {}
+    t0_ns = int(round(table.values[0, 0] * 1e9))
+    if t0_ns < 0:
+        raise _refuse(path, f"line {table.lines[0]}", "the first time is negative: expected seconds from 0")
+    metadata, key = _gait_labels(path, derived, labels, {"source_format": "gaitpdb", "source_files": path.name})
+    return ImportedRun([path], *key, metadata=metadata,
+                       topics=[TopicData("/fsr", GAITPDB_CHANNELS, ("N",) * len(GAITPDB_CHANNELS), t0_ns, grid, data)],
+                       participant=participant, source_dataset="gaitpdb")
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _write_temporary(target: Path, imported: ImportedRun, compression: str) -> Path:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    temporary = Path(name)
+    try:
+        with RunWriter(temporary, compression=compression) as writer:
+            writer.metadata(imported.metadata)
+            for topic in imported.topics:
+                period_ns = 1e9 / topic.grid.rate_hz
+                for first, end in topic.grid.segments:
+                    t0 = topic.t0_ns + int(round(int(topic.grid.slots[first]) * period_ns))
+                    writer.samples(topic.topic, t0, topic.grid.rate_hz, topic.channels, topic.units,
+                                   topic.data[first:end])
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+    return temporary
+
+
+def _check_written(temporary: Path, target: Path, imported: ImportedRun, allow_gaps: bool) -> list[Defect]:
+    """Read the written file back through ingest: it must be in the contract."""
+    from .layout import RunFile
+
+    recording = read_run(temporary, RunFile(target, imported.subject, imported.task, imported.condition, imported.run))
+    # Gaps and nulls are what --allow-gaps asked for; rawio words their defects this way.
+    tolerated = ("gap of ", ) + (("non-finite sample values",) if allow_gaps else ())
+    return [Defect(str(target), d.where, d.problem) for d in recording.fatal_defects
+            if not (allow_gaps and any(t in d.problem for t in tolerated))]
+
+
+def _update_participants(root: Path, runs: list[ImportedRun]) -> None:
+    path = root / "participants.tsv"
+    header, rows = ["participant_id"], []
+    if path.is_file():
+        lines = path.read_text(encoding="utf-8").splitlines()
+        if not lines or lines[0].split("\t")[0] != "participant_id":
+            raise _refuse(path, "header", "expected the first column to be participant_id")
+        header = lines[0].split("\t")
+        rows = [dict(zip(header, line.split("\t"))) for line in lines[1:] if line.strip()]
+    known = {row.get("participant_id") for row in rows}
+    for imported in runs:
+        for column in imported.participant:
+            if column not in header:
+                header.append(column)
+        pid = f"sub-{imported.subject}"
+        if pid not in known:
+            rows.append({"participant_id": pid, **imported.participant})
+            known.add(pid)
+    text = "\t".join(header) + "\n" + "".join("\t".join(row.get(c, "n/a") or "n/a" for c in header) + "\n" for row in rows)
+    if not path.is_file() or path.read_text(encoding="utf-8") != text:
+        write_text(path, text)
+
+
+def _update_description(root: Path, runs: list[ImportedRun], name: str | None) -> None:
+    path = root / "dataset_description.json"
+    if path.is_file():
+        try:
+            description = json.loads(path.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise _refuse(path, "", f"not valid JSON ({exc})") from None
+        if not isinstance(description, dict):
+            raise _refuse(path, "", "expected a JSON object")
+    else:
+        description = {"Name": name or root.resolve().name,
+                       "GeneratedBy": [{"Name": "fingergait import"}]}
+    sources = description.get("SourceDatasets", [])
+    for dataset in sorted({r.source_dataset for r in runs if r.source_dataset}):
+        if SOURCES[dataset] not in sources:
+            sources.append(SOURCES[dataset])
+    if sources:
+        description["SourceDatasets"] = sources
+        if "License" not in description and {s["License"] for s in sources} == {"ODC-By-1.0"} and not path.is_file():
+            description["License"] = "ODC-By-1.0"
+    write_json(path, description)
+
+
+def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str = "zstd",
+               overwrite: bool = False, allow_gaps: bool = False, name: str | None = None) -> list[Path]:
+    """Write imported runs into a study folder: all of them, checked, or none."""
+    out_root = Path(out_root)
+    targets: dict[Path, ImportedRun] = {}
+    defects = []
+    inputs = {p.resolve() for r in runs for p in r.sources}
+    for imported in runs:
+        target = run_path(out_root, imported.subject, imported.task, imported.condition, imported.run)
+        if target in targets:
+            defects.append(Defect(str(imported.sources[0]), "", f"maps to the same run file {target.name} as "
+                                  f"{targets[target].sources[0]}: give distinct --subject/--condition/--run"))
+        elif target.resolve() in inputs:
+            defects.append(Defect(str(target), "", "is also an input file: choose another --out folder"))
+        elif target.exists() and not overwrite:
+            defects.append(Defect(str(target), "", "exists already: pass --overwrite to replace it"))
+        targets[target] = imported
+    if defects:
+        raise InputError(defects)
+    written: dict[Path, Path] = {}
+    try:
+        for target, imported in targets.items():
+            written[target] = _write_temporary(target, imported, compression)
+            defects.extend(_check_written(written[target], target, imported, allow_gaps))
+        if defects:
+            raise InputError(defects)
+        for target, temporary in written.items():
+            os.replace(temporary, target)
+    finally:
+        for temporary in written.values():
+            with contextlib.suppress(FileNotFoundError):
+                temporary.unlink()
+    _update_participants(out_root, runs)
+    _update_description(out_root, runs, name)
+    return list(targets)
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def _labels(args) -> RunLabels:
+    return RunLabels(subject=args.subject, task=getattr(args, "task", None), condition=args.condition,
+                     run=args.run, metadata=_parse_assignments(args.meta, "--meta"))
+
+
+def _positive_rate(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of Hz") from None
+    if not 0 < value < 1e7 or not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive number of Hz")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.description = __doc__.split("\n\n")[0]
+    formats = parser.add_subparsers(dest="import_format", required=True, metavar="FORMAT")
+    csv_parser = formats.add_parser("csv", help="CSV/TSV tables with a time column (one run from all files)")
+    csv_parser.add_argument("files", nargs="+", type=Path, help="CSV/TSV files on one clock")
+    csv_parser.add_argument("--sidecar", action="append", type=Path, default=None,
+                            help="sidecar JSON per file, in order (default: <file>.json when it exists)")
+    csv_parser.add_argument("--task", choices=TASKS, default=None)
+    csv_parser.add_argument("--time-column", default=None, help="name (or 1-based number without header); default time or t")
+    csv_parser.add_argument("--time-unit", choices=list(TIME_UNITS_S), default=None, help="default s")
+    csv_parser.add_argument("--rate", type=_positive_rate, default=None, help="declared rate in Hz (default: inferred)")
+    csv_parser.add_argument("--delimiter", default=None, help="',', tab, whitespace (default: from the extension)")
+    csv_parser.add_argument("--topic", choices=DATA_TOPICS, default=None, help="topic of the channels (one file)")
+    csv_parser.add_argument("--channel", action="append", default=[], metavar="COLUMN[=NAME]",
+                            help="column to import, optionally renamed (repeatable; default: all but time)")
+    csv_parser.add_argument("--unit", action="append", default=[], metavar="[CHANNEL=]UNIT",
+                            help="unit of every channel, or of one (repeatable)")
+    wfdb_parser = formats.add_parser("wfdb", help="PhysioNet WFDB footswitch records (e.g. gaitndd) as rotate runs")
+    wfdb_parser.add_argument("files", nargs="+", type=Path, help="record headers (.hea), one run each")
+    gaitpdb_parser = formats.add_parser("gaitpdb", help="PhysioNet gaitpdb insole files as rotate runs")
+    gaitpdb_parser.add_argument("files", nargs="+", type=Path, help=".txt or .csv walks, one run each")
+    for sub in (csv_parser, wfdb_parser, gaitpdb_parser):
+        sub.add_argument("--out", type=Path, required=True, help="study folder to create or extend")
+        sub.add_argument("--subject", default=None, help="subject label (default: from the file name)")
+        sub.add_argument("--condition", default=None, help="condition label (acq-; gait default: walk)")
+        sub.add_argument("--run", type=int, default=None, help="run number (default: from the file name, else 1)")
+        sub.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
+                         help="recording metadata, e.g. object_diameter_mm=65 (repeatable)")
+        sub.add_argument("--allow-gaps", action="store_true",
+                         help="write time gaps and NaN cells as the contract's gaps/nulls instead of refusing")
+        sub.add_argument("--compression", choices=list(COMPRESSIONS), default="zstd")
+        sub.add_argument("--overwrite", action="store_true", help="replace existing run files")
+        sub.add_argument("--name", default=None, help="study Name for a new dataset_description.json")
+
+
+def command(args) -> int:
+    labels = _labels(args)
+    if args.import_format == "csv":
+        options = CsvOptions(args.time_column, args.time_unit, args.rate, args.delimiter, args.topic,
+                             tuple(args.channel), tuple(args.unit), args.allow_gaps)
+        runs = [csv_run(args.files, args.sidecar, options, labels)]
+    else:
+        reader = wfdb_run if args.import_format == "wfdb" else gaitpdb_run
+        runs, defects = [], []
+        for path in args.files:
+            try:
+                runs.append(reader(path, labels, args.allow_gaps))
+            except InputError as exc:
+                defects.extend(exc.defects)
+        if defects:
+            raise InputError(defects)
+    for target in write_runs(args.out, runs, args.compression, args.overwrite, args.allow_gaps, args.name):
+        print(target)
+    return 0
