@@ -26,7 +26,6 @@ import numpy as np
 import pandas as pd
 import statsmodels.formula.api as smf
 from scipy import stats as sps
-from statsmodels.stats.multitest import multipletests
 
 from .atomic import write_csv
 from .errors import Defect, InputError
@@ -42,6 +41,20 @@ def significance(p_adjusted: float) -> str:
     if np.isfinite(p_adjusted) and p_adjusted < 0.05:
         return "*"
     return "NS"
+
+
+def adjust_p(p: np.ndarray, method: Adjust) -> np.ndarray:
+    """Family-wise adjusted p-values, as R's p.adjust: Bonferroni min(1, m p); Holm's step-down
+    max over j <= i of min(1, (m - j + 1) p_(j))."""
+    p = np.asarray(p, dtype=float)
+    m = p.size
+    if method == "bonferroni":
+        return np.minimum(1.0, m * p)
+    order = np.argsort(p, kind="stable")
+    stepped = np.minimum(1.0, np.maximum.accumulate((m - np.arange(m)) * p[order]))
+    adjusted = np.empty(m)
+    adjusted[order] = stepped
+    return adjusted
 
 
 def _sorted_levels(values: pd.Series) -> list:
@@ -91,7 +104,7 @@ def pairwise_family(values: np.ndarray, groups: np.ndarray) -> pd.DataFrame:
         adjusted = np.full(len(frame), np.nan)
         if tested.any():
             # Families are the pairs actually tested (R's p.adjust ignores NA the same way).
-            adjusted[tested.to_numpy()] = multipletests(frame.loc[tested, "p"], method=method)[1]
+            adjusted[tested.to_numpy()] = adjust_p(frame.loc[tested, "p"].to_numpy(), method)
         frame[f"p_{method}"] = adjusted
     return frame
 
@@ -141,21 +154,29 @@ def mixed_model(table: pd.DataFrame, value: str, formula_rhs: str, group: str) -
     if n_groups < 2 or len(data) <= n_groups + 2:
         return pd.DataFrame(columns=["term", "estimate", "se", "z", "p", "ci_low", "ci_high",
                                      "converged", "n_obs", "n_groups"])
-    model = smf.mixedlm(f"Q('{value}') ~ {formula_rhs}", data, groups=data[group])
+    # Fit on the value in units of its SD: MixedLM's optimiser fails on tiny variances
+    # (EMG in mV is ~1e-2); estimates, SEs and CIs are scaled back, z and p do not change.
+    scale = float(data[value].std()) or 1.0
+    scaled = data.assign(**{value: data[value] / scale})
+    model = smf.mixedlm(f"Q('{value}') ~ {formula_rhs}", scaled, groups=scaled[group])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fit = model.fit(reml=True, method=["lbfgs", "powell"])
-    converged = bool(fit.converged) and not any("converge" in str(w.message).lower() for w in caught)
-    ci = fit.conf_int()
-    terms = [t for t in fit.fe_params.index]
+        # Not L-BFGS: with this statsmodels/numpy it stops at a degenerate point (intercept SE ~1e6).
+        fit = model.fit(reml=True, method=["bfgs", "powell"])
+        terms = list(fit.fe_params.index)
+        ci = fit.conf_int().loc[terms]
+        estimate, se = fit.fe_params[terms].to_numpy(), fit.bse_fe[terms].to_numpy()
+        z, p = fit.tvalues[terms].to_numpy(), fit.pvalues[terms].to_numpy()
+    converged = (bool(fit.converged) and bool(np.isfinite(se).all())
+                 and not any("converge" in str(w.message).lower() for w in caught))
     return pd.DataFrame({
         "term": terms,
-        "estimate": fit.fe_params[terms].to_numpy(),
-        "se": fit.bse_fe[terms].to_numpy(),
-        "z": fit.tvalues[terms].to_numpy(),
-        "p": fit.pvalues[terms].to_numpy(),
-        "ci_low": ci.loc[terms, 0].to_numpy(),
-        "ci_high": ci.loc[terms, 1].to_numpy(),
+        "estimate": estimate * scale,
+        "se": se * scale,
+        "z": z,
+        "p": p,
+        "ci_low": ci[0].to_numpy() * scale,
+        "ci_high": ci[1].to_numpy() * scale,
         "converged": converged,
         "n_obs": int(fit.nobs),
         "n_groups": n_groups,

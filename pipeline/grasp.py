@@ -1,0 +1,428 @@
+"""Stage ``grasp``: force and EMG of grasp-and-lift runs, pre-contact windows, ANOVA + Bonferroni (thesis Ch. 3).
+
+For each ``grasp`` run (read one at a time): grip and load force from the
+recording's axes, contact episodes (``pipeline.force``), the EMG chain
+(``pipeline.emg``), and per grasp and muscle the mean processed EMG over the
+pre-contact window [onset - window, onset).  Trials touched by a gap, a
+non-finite sample, saturation or a window starting before the recording are
+kept in the table with their reason and left out of the statistics.
+
+Outputs under ``derived/grasp/``: ``precontact.csv`` and ``bonferroni.csv`` (the
+results contract), ``grasps.csv`` (force measures per grasp),
+``mixed_model.csv`` (across subjects), ``significance_grid.csv`` (Table 3.2),
+``summary.json`` (DVC metrics), ``methods.json`` (the settings, for the
+report's Methods paragraph) and ``figures/``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+from . import grasp_figures
+from .atomic import write_bytes, write_csv, write_json
+from .emg import EmgChain, process
+from .errors import Defect, InputError
+from .force import ContactRule, detect_contacts, grasp_forces, grip_and_load, load_force
+from .layout import scan_study
+from .rawio import Recording, Signal
+from .stats import mixed_model, pairwise_tests
+from .validate import Params as ValidateParams
+from .validate import iter_recordings
+
+PRECONTACT_COLUMNS = ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
+                      "precontact_mean", "excluded", "exclusion_reason", "emg_unit"]
+BONFERRONI_COLUMNS = ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a", "mean_b",
+                      "sd_a", "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance", "p_holm",
+                      "anova_f", "anova_p"]
+GRASP_COLUMNS = ["subject", "condition", "object_mass_g", "run", "trial", "contact_onset_s", "release_s",
+                 "contact_duration_s", "peak_grip_n", "hold_grip_n", "hold_load_n", "grip_load_ratio",
+                 "safety_margin", "excluded", "exclusion_reason"]
+MIXED_COLUMNS = ["muscle", "model", "data", "unit", "term", "estimate", "se", "z", "p", "ci_low", "ci_high",
+                 "converged", "n_obs", "n_groups"]
+# Reasons in the order they are listed when several apply.
+REASONS = ("window before recording start", "window beyond recording end", "gap", "non-finite", "saturation")
+# Factors to millivolts, for pooling EMG recorded in different units.
+TO_MILLIVOLT = {"V": 1e3, "mV": 1.0, "uV": 1e-3, "µV": 1e-3, "μV": 1e-3}
+
+
+@dataclass(frozen=True)
+class Params:
+    # EMG chain: "thesis" (zero-phase Butterworth low-pass, then full-wave rectification, Ch. 3.3.3)
+    # or "seniam" (band-pass, rectification, low-pass envelope).
+    emg_chain: Literal["thesis", "seniam"] = "thesis"
+    # Butterworth design order; each filter runs forward and backward, doubling the effective order.
+    filter_order: int = 4
+    thesis_lowpass_hz: float = 30.0
+    seniam_band_hz: tuple[float, float] = (20.0, 450.0)
+    seniam_envelope_hz: float = 6.0
+    # Subtract each finite stretch's mean before filtering (the amplifier's DC offset).
+    remove_dc: bool = True
+    # Contact: grip force above contact_threshold_n (above baseline) starts a grasp, the trailing
+    # edge below release_threshold_n ends it; shorter breaks merge, shorter contacts are dropped.
+    contact_threshold_n: float = 0.2
+    release_threshold_n: float = 0.1
+    min_contact_s: float = 0.2
+    min_release_s: float = 0.3
+    # Pre-contact window [onset - precontact_window_s, onset) (the thesis' 0.4 s pre-contact period).
+    precontact_window_s: float = 0.4
+    # Saturation: |raw EMG| at or above this level (EMG unit); null = detect clipping, i.e.
+    # saturation_min_samples consecutive samples stuck at the channel's extreme value.
+    saturation_level: float | None = None
+    saturation_min_samples: int = 3
+    # Hold phase: load force at or above this fraction of its plateau.
+    hold_load_fraction: float = 0.9
+    # Friction coefficient mu for the safety margin mu*f_g/f_l (Eq. 3.2); null = not computed.
+    friction_coefficient: float | None = None
+    # Adjustment the significance column uses (p_bonferroni and p_holm are both written).
+    adjust: Literal["bonferroni", "holm"] = "bonferroni"
+    # Muscle of the time-locked, bar and Table 3.2 figures (the thesis' AbPB).
+    figure_muscle: str = "AbPB"
+    # Span of the time-locked averages around contact onset, s.
+    timelock_s: tuple[float, float] = (-1.0, 1.5)
+
+    def __post_init__(self):
+        self.chain()
+        self.contact_rule()
+        if not self.precontact_window_s > 0:
+            raise ValueError(f"precontact_window_s must be positive, got {self.precontact_window_s}")
+        if self.saturation_min_samples < 2:
+            raise ValueError("saturation_min_samples must be at least 2")
+        if self.saturation_level is not None and self.saturation_level <= 0:
+            raise ValueError("saturation_level must be positive (or null)")
+        if not 0 < self.hold_load_fraction <= 1:
+            raise ValueError("hold_load_fraction must be in (0, 1]")
+        if self.friction_coefficient is not None and self.friction_coefficient <= 0:
+            raise ValueError("friction_coefficient must be positive (or null)")
+        if len(self.timelock_s) != 2 or not self.timelock_s[0] < 0 < self.timelock_s[1]:
+            raise ValueError("timelock_s must be (before, after) with before < 0 < after")
+
+    def chain(self) -> EmgChain:
+        return EmgChain(self.emg_chain, self.filter_order, self.thesis_lowpass_hz, tuple(self.seniam_band_hz),
+                        self.seniam_envelope_hz, self.remove_dc)
+
+    def contact_rule(self) -> ContactRule:
+        return ContactRule(self.contact_threshold_n, self.release_threshold_n, self.min_contact_s,
+                           self.min_release_s)
+
+
+# --------------------------------------------------------------------------- one run
+
+
+@dataclass
+class TimeLocked:
+    """Running sums of traces time-locked to contact onset, for one subject, condition and mass."""
+
+    grip_sum: np.ndarray
+    grip_count: np.ndarray
+    emg_sum: np.ndarray
+    emg_count: np.ndarray
+    emg_unit: str = ""
+
+    def add(self, grip: np.ndarray, emg: np.ndarray | None) -> None:
+        self.grip_sum += np.nan_to_num(grip)
+        self.grip_count += np.isfinite(grip)
+        if emg is not None:
+            self.emg_sum += np.nan_to_num(emg)
+            self.emg_count += np.isfinite(emg)
+
+    def means(self) -> tuple[np.ndarray, np.ndarray]:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.grip_sum / self.grip_count, self.emg_sum / self.emg_count
+
+
+@dataclass
+class RunResult:
+    precontact: list[dict] = field(default_factory=list)
+    grasps: list[dict] = field(default_factory=list)
+    traces: list[tuple[np.ndarray, np.ndarray | None, str]] = field(default_factory=list)
+
+
+def saturation_mask(raw: np.ndarray, params: Params) -> np.ndarray:
+    """Samples (rows) x channels flagged as saturated."""
+    mask = np.zeros(raw.shape, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        for c in range(raw.shape[1]):
+            x = raw[:, c]
+            if params.saturation_level is not None:
+                mask[:, c] = np.abs(x) >= params.saturation_level
+                continue
+            finite = np.isfinite(x)
+            if not finite.any():
+                continue
+            at_rail = (x == np.nanmax(x)) | (x == np.nanmin(x))
+            edges = np.diff(np.concatenate([[0], at_rail.astype(np.int8), [0]]))
+            for start, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+                if stop - start >= params.saturation_min_samples:
+                    mask[start:stop, c] = True
+    return mask
+
+
+def _overlaps(gaps: tuple[tuple[float, float], ...], start_s: float, stop_s: float) -> bool:
+    return any(g0 < stop_s and g0 + d > start_s for g0, d in gaps)
+
+
+def _window(signal: Signal, start_s: float, stop_s: float) -> slice:
+    """Samples with start_s <= t < stop_s."""
+    i0 = math.ceil((start_s - signal.start_s) * signal.rate_hz - 1e-6)
+    i1 = math.ceil((stop_s - signal.start_s) * signal.rate_hz - 1e-6)
+    return slice(max(i0, 0), max(i1, 0))
+
+
+def _ordered(reasons: set[str]) -> str:
+    return "; ".join(r for r in REASONS if r in reasons)
+
+
+def analyse_run(recording: Recording, params: Params, timelock_grid: np.ndarray) -> RunResult:
+    """Every grasp of one run: force measures, pre-contact EMG per muscle, time-locked traces."""
+    force, emg = recording.signals["/force"], recording.signals["/emg"]
+    source = str(recording.path)
+    grip, load_raw, _ = grip_and_load(force.data, force.channels, recording.metadata["grip_axis"],
+                                      recording.metadata["load_axis"])
+    episodes = detect_contacts(grip, force.rate_hz, params.contact_rule())
+    load = load_force(load_raw, episodes, force.rate_hz)
+    envelope = process(emg.data, emg.rate_hz, params.chain(), source=f"{source}: /emg")
+    saturated = saturation_mask(emg.data, params)
+    recording_start = max(force.start_s, emg.start_s)
+    tolerance = 0.5 / emg.rate_hz
+    window = params.precontact_window_s
+    key = {"subject": recording.subject, "condition": recording.condition,
+           "object_mass_g": recording.number("object_mass_g"), "run": recording.run}
+    result = RunResult()
+    for trial, episode in enumerate(episodes, start=1):
+        measures = grasp_forces(grip, load, episode, force.rate_hz, force.start_s, params.hold_load_fraction,
+                                params.friction_coefficient)
+        onset = measures.contact_onset_s
+        in_contact = slice(episode.start, episode.stop)
+        force_reasons = set()
+        if _overlaps(force.gaps, onset, measures.release_s):
+            force_reasons.add("gap")
+        elif not np.isfinite(force.data[in_contact, :3]).all():
+            force_reasons.add("non-finite")
+        result.grasps.append({**key, "trial": trial, **dataclasses.asdict(measures),
+                              "contact_duration_s": measures.release_s - onset,
+                              "excluded": bool(force_reasons), "exclusion_reason": _ordered(force_reasons)})
+
+        # Reasons that apply to every muscle of this grasp.
+        common = set()
+        if onset - window < recording_start - tolerance:
+            common.add("window before recording start")
+        if onset > emg.start_s + emg.n_samples / emg.rate_hz + tolerance:
+            common.add("window beyond recording end")
+        force_window = _window(force, onset - window, onset)
+        if _overlaps(force.gaps, onset - window, onset) or _overlaps(emg.gaps, onset - window, onset):
+            common.add("gap")
+        elif not np.isfinite(force.data[force_window, :3]).all():
+            common.add("non-finite")
+        samples = _window(emg, onset - window, onset)
+        for c, muscle in enumerate(emg.channels):
+            reasons = set(common)
+            if "gap" not in reasons and not np.isfinite(emg.data[samples, c]).all():
+                reasons.add("non-finite")
+            if saturated[samples, c].any():
+                reasons.add("saturation")
+            values = envelope[samples, c]
+            if not reasons and (values.size == 0 or not np.isfinite(values).all()):
+                reasons.add("non-finite")  # a finite stretch too short to filter
+            result.precontact.append({**key, "trial": trial, "muscle": muscle, "contact_onset_s": onset,
+                                      "precontact_mean": float(values.mean()) if not reasons else float("nan"),
+                                      "excluded": bool(reasons), "exclusion_reason": _ordered(reasons),
+                                      "emg_unit": emg.unit(muscle)})
+        grip_trace = np.interp(onset + timelock_grid, force.time, grip, left=np.nan, right=np.nan)
+        emg_trace = None
+        if params.figure_muscle in emg.channels:
+            emg_trace = np.interp(onset + timelock_grid, emg.time, envelope[:, emg.channels.index(params.figure_muscle)],
+                                  left=np.nan, right=np.nan)
+        result.traces.append((grip_trace, emg_trace, emg.unit(params.figure_muscle) if emg_trace is not None else ""))
+    return result
+
+
+# --------------------------------------------------------------------------- the stage
+
+
+def _tolerated(defect: Defect) -> bool:
+    """Data defects the stage handles by excluding the trials they touch."""
+    return defect.problem.startswith("gap of") or "non-finite" in defect.problem or not defect.fatal
+
+
+def _check_recording(recording: Recording, strict: bool) -> list[Defect]:
+    problems = [d for d in recording.fatal_defects if strict or not _tolerated(d)]
+    for topic in ("/force", "/emg"):
+        if topic not in recording.signals and not any(d.where.startswith(topic) for d in problems):
+            problems.append(Defect(str(recording.path), topic, f"missing required topic {topic} for task 'grasp'"))
+    return problems
+
+
+def common_unit_values(table: pd.DataFrame) -> tuple[pd.Series, str]:
+    """precontact_mean in one unit: as recorded if the study uses one, else converted to mV."""
+    units = sorted(set(table["emg_unit"]))
+    if len(units) <= 1:
+        return table["precontact_mean"], units[0] if units else ""
+    unknown = [u for u in units if u not in TO_MILLIVOLT]
+    if unknown:
+        raise InputError(Defect("/emg", "units", f"EMG recorded in {', '.join(units)}: cannot pool unit(s) "
+                                                 f"{', '.join(unknown)} (expected {', '.join(TO_MILLIVOLT)})"))
+    return table["precontact_mean"] * table["emg_unit"].map(TO_MILLIVOLT), "mV"
+
+
+def bonferroni_table(precontact: pd.DataFrame, adjust: str) -> pd.DataFrame:
+    kept = precontact[~precontact["excluded"]].copy()
+    if kept.empty:
+        return pd.DataFrame(columns=BONFERRONI_COLUMNS)
+    kept["value"], _ = common_unit_values(kept)
+    result = pairwise_tests(kept, "value", "object_mass_g", ["subject", "condition", "muscle"], adjust)
+    result = result.rename(columns={"level_a": "mass_a_g", "level_b": "mass_b_g"})
+    return result[BONFERRONI_COLUMNS]
+
+
+def mixed_models(precontact: pd.DataFrame) -> pd.DataFrame:
+    """Across subjects, per muscle: value ~ mass x condition (random intercept per subject),
+    and value ~ mass within each condition."""
+    kept = precontact[~precontact["excluded"]].copy()
+    parts = []
+    if kept.empty:
+        return pd.DataFrame(columns=MIXED_COLUMNS)
+    kept["value"], unit = common_unit_values(kept)
+    kept["mass_kg"] = kept["object_mass_g"] / 1000
+    for muscle, data in kept.groupby("muscle", sort=True):
+        models = [("mass_kg * C(condition)", "all conditions", data)] if data["condition"].nunique() > 1 else []
+        models += [("mass_kg", f"condition={c}", d) for c, d in data.groupby("condition", sort=True)]
+        for formula, scope, subset in models:
+            fit = mixed_model(subset, "value", formula, "subject")
+            if fit.empty:
+                continue
+            fit.insert(0, "muscle", muscle)
+            fit.insert(1, "model", f"value ~ {formula} + (1 | subject)")
+            fit.insert(2, "data", scope)
+            fit.insert(3, "unit", unit)
+            parts.append(fit)
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=MIXED_COLUMNS)
+
+
+def significance_grid(bonferroni: pd.DataFrame) -> pd.DataFrame:
+    """Table 3.2 in long form: one row per condition, muscle, pair and subject."""
+    if bonferroni.empty:
+        return pd.DataFrame(columns=["condition", "muscle", "pair", "subject", "significance"])
+    grid = bonferroni[["condition", "muscle", "subject", "significance"]].copy()
+    grid["pair"] = [f"{a:g}-{b:g}" for a, b in zip(bonferroni["mass_a_g"], bonferroni["mass_b_g"])]
+    return grid[["condition", "muscle", "pair", "subject", "significance"]]
+
+
+def methods(params: Params, context_params_source: str) -> dict:
+    import scipy
+    import statsmodels
+
+    rule = params.contact_rule()
+    return {
+        "emg": params.chain().describe(),
+        "force": {
+            "grip": "absolute value of the grip_axis component after removing its unloaded baseline",
+            "load": "absolute value of the load_axis component minus its median out of contact",
+            "contact_onset": f"grip force first above {rule.on_threshold_n:g} N over baseline",
+            "release": f"trailing edge below {rule.off_threshold_n:g} N",
+            "hysteresis_n": [rule.off_threshold_n, rule.on_threshold_n],
+            "min_contact_s": rule.min_contact_s,
+            "min_release_s": rule.min_release_s,
+            "hold_phase": f"load force at or above {params.hold_load_fraction:g} of its plateau (95th percentile)",
+            "friction_coefficient": params.friction_coefficient,
+            "safety_margin": "mu * f_g / f_l (thesis Eq. 3.2)",
+        },
+        "precontact_window_s": params.precontact_window_s,
+        "precontact_measure": "mean processed EMG over [onset - window, onset)",
+        "exclusions": list(REASONS),
+        "saturation": (f"|EMG| >= {params.saturation_level:g}" if params.saturation_level is not None else
+                       f">= {params.saturation_min_samples} consecutive samples at the channel's extreme value"),
+        "tests": {
+            "anova": "one-way ANOVA over masses per subject x condition x muscle (statsmodels OLS)",
+            "pairwise": "pooled-MSe t test of the thesis' Appendix A, df = N - k, two-sided (R pairwise.t.test, pool.sd = TRUE)",
+            "adjustment": params.adjust,
+            "adjustments_reported": ["bonferroni", "holm"],
+            "significance": "** p_adj < 0.01, * p_adj < 0.05, NS otherwise",
+            "mixed_model": "statsmodels MixedLM, REML: value ~ mass_kg * C(condition) + (1 | subject), per muscle",
+        },
+        "software": {"numpy": np.__version__, "scipy": scipy.__version__, "statsmodels": statsmodels.__version__,
+                     "pandas": pd.__version__},
+        "params_source": context_params_source,
+    }
+
+
+def _summary(precontact: pd.DataFrame, grasps: pd.DataFrame, bonferroni: pd.DataFrame, n_runs: int,
+             params: Params) -> dict:
+    reasons: dict[str, int] = {}
+    for text in precontact.loc[precontact["excluded"], "exclusion_reason"]:
+        for reason in text.split("; "):
+            reasons[reason] = reasons.get(reason, 0) + 1
+    significant = bonferroni[bonferroni["significance"] != "NS"]
+    pairs: dict[str, list[str]] = {}
+    for row in significant.itertuples():
+        pairs.setdefault(f"{row.condition}/{row.muscle}", []).append(
+            f"{row.subject}:{row.mass_a_g:g}-{row.mass_b_g:g}{row.significance}")
+    return {
+        "emg_chain": params.emg_chain,
+        "runs": n_runs,
+        "grasps": int(len(grasps)),
+        "precontact_rows": int(len(precontact)),
+        "excluded_rows": int(precontact["excluded"].sum()) if len(precontact) else 0,
+        "exclusions_by_reason": dict(sorted(reasons.items())),
+        "tests": int(len(bonferroni)),
+        "significant_pairs": int(len(significant)),
+        "significant": {k: sorted(v) for k, v in sorted(pairs.items())},
+    }
+
+
+def _frame(rows: list[dict], columns: list[str], order: list[str]) -> pd.DataFrame:
+    frame = pd.DataFrame(rows, columns=columns)
+    if frame.empty:
+        return frame
+    return frame.sort_values(order, kind="stable").reset_index(drop=True)
+
+
+def run(context, only=None) -> None:
+    params = context.stage_params("grasp", Params)
+    strict = context.stage_params("validate", ValidateParams).strict
+    study = scan_study(context.raw)
+    runs = [r for r in study.runs_of("grasp") if only is None or f"{r.subject}_{r.condition}" in only]
+    study = dataclasses.replace(study, runs=runs)
+    grid = np.round(np.arange(params.timelock_s[0], params.timelock_s[1] + 1e-9, 0.01), 6)
+    precontact, grasps, problems = [], [], [d for d in study.defects if d.fatal and strict]
+    locked: dict[tuple[str, str, float], TimeLocked] = {}
+    for recording in iter_recordings(study, "grasp"):
+        found = _check_recording(recording, strict)
+        if found:
+            problems.extend(found)
+            continue
+        result = analyse_run(recording, params, grid)
+        precontact.extend(result.precontact)
+        grasps.extend(result.grasps)
+        key = (recording.subject, recording.condition, recording.number("object_mass_g"))
+        for grip_trace, emg_trace, unit in result.traces:
+            entry = locked.setdefault(key, TimeLocked(np.zeros(grid.size), np.zeros(grid.size),
+                                                      np.zeros(grid.size), np.zeros(grid.size), unit))
+            entry.add(grip_trace, emg_trace)
+    if problems:
+        raise InputError(problems)
+
+    order = ["subject", "condition", "object_mass_g", "run", "trial"]
+    precontact_table = _frame(precontact, PRECONTACT_COLUMNS, order + ["muscle"])
+    grasp_table = _frame(grasps, GRASP_COLUMNS, order)
+    bonferroni = bonferroni_table(precontact_table, params.adjust)
+    mixed = mixed_models(precontact_table)
+    grid_table = significance_grid(bonferroni)
+    figures = grasp_figures.all_figures(precontact_table, grid_table, locked, grid, params.figure_muscle,
+                                         params.precontact_window_s, params.adjust)
+
+    out = context.derived / "grasp"
+    write_csv(out / "precontact.csv", precontact_table)
+    write_csv(out / "bonferroni.csv", bonferroni)
+    write_csv(out / "grasps.csv", grasp_table)
+    write_csv(out / "mixed_model.csv", mixed)
+    write_csv(out / "significance_grid.csv", grid_table)
+    for name, png in figures.items():
+        write_bytes(out / "figures" / name, png)
+    write_json(out / "methods.json", methods(params, context.params_source))
+    write_json(out / "summary.json", _summary(precontact_table, grasp_table, bonferroni, len(runs), params))
