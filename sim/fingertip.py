@@ -1,0 +1,274 @@
+"""Stage ``fingertip``: each subject's fitted CPG drives the Ch. 5.3 fingertip simulator.
+
+Library API:
+
+- ``CpgDriver`` (a Matsuoka network, optionally with the force feedback of
+  Eq. 5.4) and ``PatternDriver`` (a fixed phase pattern, e.g. a demo subject's
+  typical pattern replayed by rule) produce each finger's neural output; the
+  rises and falls of that output are the motion triggers.
+- ``simulate_rotation(driver, duration_s, …) -> Episode`` runs the closed loop
+  in dm_control: sensors → feedback → CPG → triggers → motions → forces → physics.
+- ``rotation_metrics(episode)`` gives the metrics.json keys of results.md.
+
+The stage, per ``derived/cpg/<subject>_<condition>.json``: simulate, write the
+fingertip contacts as a ``/fsr`` run in the raw data contract
+(``derived/sim/<s>_<c>/fsr.mcap``), analyse it with the contact stage's library
+against the human typical pattern, and write metrics.json, figures and a filmstrip.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.errors import Defect, InputError
+from pipeline.pattern import ContactPattern
+
+from . import physics_util
+from .fingertip_model import (FINGERS, ControlGains, FeedbackLaw, FingertipPhysics, FingertipTask, ModelSpec)
+from .matsuoka import MatsuokaNetwork, NetworkBatch, integrate_batch, motion_triggers, output, rk4_step
+
+# The topology of the thesis' Fig. 5.1 network (row i: the neurons inhibiting neuron i,
+# order thumb, index, middle, ring).  The thesis draws but does not tabulate it; this is
+# the binary topology, among all 4096 with one shared weight, whose steady pattern comes
+# closest to the pattern it describes (thumb, index and ring release in turn with two of
+# them touching, the middle touching while the ring is off) among those that never leave
+# the object to a pair of fingers that cannot hold it (index–middle and middle–ring are
+# 60° apart, outside the friction cone of μ = 1), found by exhaustive search with
+# sim.matsuoka.integrate_batch at the Fig. 5.2 constants.  A cyclic inhibition
+# thumb ← index ← ring ← thumb, with the middle finger inhibited by index and ring.
+THESIS_CH5_TOPOLOGY = np.array([[0, 1, 0, 0],
+                                [0, 0, 0, 1],
+                                [0, 1, 0, 1],
+                                [1, 0, 0, 0]], dtype=float)
+
+
+def thesis_chapter5_network(table: str = "5.1") -> MatsuokaNetwork:
+    """The thesis' Ch. 5 network: Fig. 5.2 (τ=0.3, τ′=1.5, u0=7, β=3, w=2.2) or Table 5.1 (0.9, 12, 7, 3, 2.3)."""
+    constants = {"5.2": (0.3, 1.5, 3.0, 7.0, 2.2), "5.1": (0.9, 12.0, 3.0, 7.0, 2.3)}
+    if table not in constants:
+        raise ValueError(f"table must be '5.1' or '5.2', got {table!r}")
+    tau, tau_prime, beta, u0, w = constants[table]
+    return MatsuokaNetwork(tau, tau_prime, beta, u0, w * THESIS_CH5_TOPOLOGY, FINGERS)
+
+
+# --------------------------------------------------------------------------- drivers
+
+
+def _onset_phases(pattern: ContactPattern | None, fingers) -> np.ndarray:
+    """Per finger of FINGERS: phase of its touch onset (the interval not continuing one that ends at 1)."""
+    phases = np.full(len(FINGERS), np.nan)
+    for finger in fingers:
+        spans = pattern.intervals.get(finger, ()) if pattern is not None else ()
+        ends = {round(off, 6) for _, off in spans}
+        for on, _ in spans:
+            if not (on == 0.0 and 1.0 in ends):
+                phases[FINGERS.index(finger)] = on
+                break
+        else:
+            if spans:
+                phases[FINGERS.index(finger)] = 0.0
+    return phases
+
+
+class CpgDriver:
+    """A Matsuoka network started on its steady oscillation; feedback S_i from the fingertip sensors."""
+
+    def __init__(self, network: MatsuokaNetwork, feedback: FeedbackLaw | None = None, dt: float = 0.005,
+                 warmup_periods: float = 30.0):
+        unknown = [f for f in network.neuron_fingers if f not in FINGERS]
+        if unknown or len(set(network.neuron_fingers)) != network.n_neurons:
+            raise ValueError(f"neuron_fingers must name distinct fingers among {', '.join(FINGERS)}, "
+                             f"got {list(network.neuron_fingers)}")
+        self.network, self.feedback = network, feedback
+        self.neuron_fingers = network.neuron_fingers
+        self.finger_of_neuron = np.array([FINGERS.index(f) for f in network.neuron_fingers])
+        # Warm up long enough for the adaptation (τ′) to settle several times over.
+        warmup = max(20.0, warmup_periods * network.tau_prime)
+        steady = integrate_batch(NetworkBatch.of([network]), warmup, dt)
+        period = float(steady.period_s[0])
+        if not math.isfinite(period):
+            raise ValueError("the network does not oscillate (no steady period)")
+        self.period_s = period
+        self.contact_durations_s = np.full(len(FINGERS), np.nan)
+        self.contact_durations_s[self.finger_of_neuron] = steady.duty[0] * period
+        self.onset_phases = _onset_phases(steady.patterns[0], self.neuron_fingers)
+        self.u, self.v = steady.final_u[0].copy(), steady.final_v[0].copy()
+        self.s = np.zeros(network.n_neurons)
+
+    def step(self, dt: float, s_z: np.ndarray) -> np.ndarray:
+        """Advance by dt with the fingertips' vertical sensor values; return the outputs y (per neuron)."""
+        if self.feedback is not None:
+            self.s = self.feedback(s_z[self.finger_of_neuron])
+            self.u, self.v = rk4_step(self.network, self.u, self.v, dt, self.s)
+        else:
+            self.u, self.v = rk4_step(self.network, self.u, self.v, dt)
+        return output(self.u)
+
+
+class PatternDriver:
+    """A fixed contact pattern replayed by rule: output 1 while the finger's phase is a touch phase."""
+
+    def __init__(self, pattern: ContactPattern, period_s: float, resolution: int = 1000):
+        if not (math.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"period_s must be positive, got {period_s!r}")
+        self.neuron_fingers = tuple(f for f in pattern.fingers if f in FINGERS)
+        self.finger_of_neuron = np.array([FINGERS.index(f) for f in self.neuron_fingers])
+        self.masks = np.array([pattern.mask(f, resolution) for f in self.neuron_fingers], dtype=float)
+        self.period_s, self.resolution, self.t = float(period_s), resolution, 0.0
+        self.contact_durations_s = np.full(len(FINGERS), np.nan)
+        self.contact_durations_s[self.finger_of_neuron] = [pattern.duty_factor(f) * period_s
+                                                           for f in self.neuron_fingers]
+        self.onset_phases = _onset_phases(pattern, self.neuron_fingers)
+        self.s = np.zeros(len(self.neuron_fingers))
+
+    def step(self, dt: float, s_z: np.ndarray) -> np.ndarray:
+        self.t += dt
+        k = int((self.t / self.period_s % 1.0) * self.resolution) % self.resolution
+        return self.masks[:, k]
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """A constant external force on the object (thesis Fig. 5.8: 3.0 N along +z, 25.0–26.5 s)."""
+
+    force_n: tuple[float, float, float] = (0.0, 0.0, 3.0)
+    start_s: float = 25.0
+    end_s: float = 26.5
+
+
+@dataclass
+class Episode:
+    """Everything recorded at the control rate during one closed-loop run."""
+
+    t: np.ndarray
+    object_position: np.ndarray  # (T, 3)
+    yaw: np.ndarray  # unwrapped rotation about the vertical [rad]
+    tilt: np.ndarray
+    touch: np.ndarray  # (T, 4) normal force on each fingertip [N]
+    s_z: np.ndarray  # (T, 4) vertical fingertip sensor value [N]
+    y: np.ndarray  # (T, N) neural output
+    feedback: np.ndarray  # (T, N) S_i
+    mode: np.ndarray  # (T, 4) motion of each finger (fingertip_model.MOTION_NAMES)
+    neuron_fingers: tuple[str, ...]
+    period_s: float
+    settle_s: float
+    desired_center: np.ndarray
+    wall_s: float
+    disturbance: Disturbance | None = None
+    frames: list = field(default_factory=list)  # (t, RGB array) when a renderer was given
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t[-1])
+
+    @property
+    def displacement(self) -> np.ndarray:
+        return np.linalg.norm(self.object_position - self.desired_center, axis=1)
+
+
+def rotation_direction(contact_durations_s: np.ndarray, onset_phases: np.ndarray) -> int:
+    """The sweep direction that keeps the holding fingers apart.
+
+    A touching finger sweeps until it lets go; if the fingers touch in
+    counter-clockwise order (thumb 0, index 2π/3, ring 4π/3 rad), sweeping
+    clockwise moves each finger away from the next one to land, so the pair
+    left holding the object when a finger lets go spreads out instead of
+    closing up to less than the 90° a two-finger grasp needs with μ = 1.
+    """
+    order = [i for i in (0, 1, 3) if np.isfinite(contact_durations_s[i]) and np.isfinite(onset_phases[i])]
+    if len(order) < 3:
+        return 1
+    phases = np.asarray([onset_phases[i] for i in order]) - onset_phases[order[0]]
+    phases %= 1.0
+    return -1 if phases[1] < phases[2] else 1
+
+
+def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), gains: ControlGains = ControlGains(),
+                      control_dt: float = 0.005, settle_s: float = 0.5, disturbance: Disturbance | None = None,
+                      renderer=None, frame_times_s=()) -> Episode:
+    """Run the fingertip simulator closed-loop for ``duration_s`` simulated seconds.
+
+    The fingertips first grasp the object together (all four approach and
+    hold for ``settle_s``); from then on the driver's motion triggers alone
+    move them.  Control (sensors, CPG, force laws) runs every ``control_dt``;
+    the physics every ``spec.timestep_s`` with the forces held in between.
+    """
+    substeps = int(round(control_dt / spec.timestep_s))
+    if substeps < 1 or abs(substeps * spec.timestep_s - control_dt) > 1e-9:
+        raise ValueError(f"control_dt={control_dt} must be a whole multiple of the physics timestep {spec.timestep_s}")
+    sim = FingertipPhysics(spec)
+    task = FingertipTask(sim, gains, driver.period_s, driver.contact_durations_s,
+                         rotation_direction(driver.contact_durations_s, driver.onset_phases))
+    task.hold_until_s = settle_s
+    n = int(round(duration_s / control_dt))
+    n_neurons = len(driver.neuron_fingers)
+    t = np.arange(n + 1) * control_dt
+    position, quaternion = np.zeros((n + 1, 3)), np.zeros((n + 1, 4))
+    touch, s_z = np.zeros((n + 1, 4)), np.zeros((n + 1, 4))
+    y_log, s_log = np.zeros((n + 1, n_neurons)), np.zeros((n + 1, n_neurons))
+    mode = np.zeros((n + 1, 4), dtype=np.int8)
+    driven = np.zeros(4, dtype=bool)
+    driven[driver.finger_of_neuron] = True
+    finger_of_neuron = driver.finger_of_neuron
+    finger_y = np.zeros(4)
+    task.command(0.0, driven, np.zeros(4, dtype=bool))
+    frame_times = sorted(frame_times_s)
+    frames = []
+    started = False
+    push = np.asarray(disturbance.force_n, dtype=float) if disturbance is not None else None
+    wall = time.perf_counter()
+    for k in range(n + 1):
+        now = t[k]
+        sensor_z = sim.tip_sensor_forces()[:, 2]
+        position[k], quaternion[k] = sim.object_position(), sim.object_quaternion()
+        touch[k], s_z[k], mode[k] = sim.touch(), sensor_z, task.mode
+        if frame_times and now >= frame_times[0] - 1e-9 and renderer is not None:
+            frames.append((float(now), renderer(sim.physics)))
+            frame_times.pop(0)
+        if k == n:
+            y_log[k], s_log[k] = y_log[k - 1], s_log[k - 1]
+            break
+        y = driver.step(control_dt, sensor_z)
+        y_log[k], s_log[k] = y, driver.s
+        new_finger_y = finger_y.copy()
+        new_finger_y[finger_of_neuron] = y
+        if now + control_dt >= settle_s:
+            if not started:
+                # Hand over to the CPG: fingers whose neuron is silent let go.
+                task.command(now, np.zeros(4, dtype=bool), driven & (new_finger_y <= 0))
+                started = True
+            else:
+                contact, release = motion_triggers(finger_y, new_finger_y)
+                task.command(now, contact & driven, release & driven)
+        finger_y = new_finger_y
+        sim.set_tip_forces(task.control(now))
+        if push is not None:
+            active = disturbance.start_s <= now < disturbance.end_s
+            sim.set_object_force(push if active else np.zeros(3))
+        sim.step(substeps)
+    wall = time.perf_counter() - wall
+    yaw, tilt = physics_util.yaw_and_tilt(quaternion)
+    return Episode(t, position, yaw - yaw[0], tilt, touch, s_z, y_log, s_log, mode, tuple(driver.neuron_fingers),
+                   driver.period_s, settle_s, task.o_d.copy(), wall, disturbance, frames)
+
+
+def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
+    """The simulation keys of metrics.json except pattern_error_vs_human."""
+    rotation = float(episode.yaw[-1] - episode.yaw[0])
+    cycles = (episode.duration_s - episode.settle_s) / episode.period_s
+    return {
+        "sim_duration_s": episode.duration_s,
+        "rotation_rad": rotation,
+        "rotation_rad_per_cycle": rotation / cycles if cycles > 0 else float("nan"),
+        "dropped": bool(episode.displacement.max() > drop_distance_m),
+        "max_tilt_rad": float(episode.tilt.max()),
+        "realtime_factor": episode.duration_s / episode.wall_s if episode.wall_s > 0 else float("inf"),
+    }

@@ -1,0 +1,480 @@
+"""The thesis' Ch. 5.3 fingertip simulator, rebuilt in MuJoCo through dm_control.mjcf.
+
+Model (``build_model``): a vertical cylinder (65 mm, 1.0 kg, gravity 0.1 m/s²,
+so it weighs 0.1 N) held in the air by four force-controlled fingertips and
+nothing else — the thesis' "hand model consists of only fingertips without
+links".  Each fingertip is a sphere on three slide joints driven by three
+force motors, starting at 0, 2π/3, π and 4π/3 rad around the object (thumb,
+index, middle, ring).  Fingertip–object friction 1.0 with soft, elliptic-cone
+contact and torsional friction (condim 6), since a two-finger grasp can only
+resist pivoting about the line through its contacts through torsional friction.
+Each fingertip carries a touch sensor (the contact log's FSR) and a 3-axis force
+sensor (the thesis' fingertip force sensor, whose vertical value s_z feeds Eq. 5.4).
+
+Controller (``FingertipTask``): the four motions of Fig. 5.4 per finger —
+approach, rotate, release, back — started by the CPG's motion triggers (a
+contact command starts approach → rotate, a return command release → back),
+with the force laws of Eqs. 5.5–5.8 and the object-position PD compensation
+the thesis adds to the rotating fingers.  ``feedback_input`` is Eq. 5.4.
+
+All positions are in metres, forces in newtons, angles in radians.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from . import physics_util  # noqa: F401  (selects the GL backend before dm_control loads)
+
+import mujoco
+import numpy as np
+from dm_control import mjcf
+
+FINGERS = ("thumb", "index", "middle", "ring")
+HOME_ANGLES = (0.0, 2.0 * math.pi / 3.0, math.pi, 4.0 * math.pi / 3.0)
+
+# Collision groups: fingertips touch only the object, the object also the floor.
+_TIP_TYPE, _OBJECT_TYPE, _FLOOR_TYPE = 2, 1, 4
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Physical constants of the fingertip simulator (thesis Ch. 5.3.1 where it gives them)."""
+
+    object_diameter_mm: float = 65.0
+    object_height_mm: float = 60.0
+    object_mass_kg: float = 1.0
+    gravity_m_s2: float = 0.1
+    friction: float = 1.0
+    # Torsional (spin) and rolling friction lengths [m] of the soft fingertip contact.
+    torsional_friction_m: float = 0.005
+    rolling_friction_m: float = 0.0001
+    tip_radius_mm: float = 8.0
+    tip_mass_kg: float = 0.05
+    # Radial gap between a fingertip at its home point and the object surface.
+    home_clearance_mm: float = 6.0
+    # Desired object centre o_d (the thesis' (0, 0, 30) mm above its reference; here above the floor).
+    center_height_m: float = 0.1
+    timestep_s: float = 0.001
+    impratio: float = 10.0
+    max_tip_force_n: float = 20.0
+
+    def __post_init__(self):
+        for name in ("object_diameter_mm", "object_height_mm", "object_mass_kg", "gravity_m_s2", "friction",
+                     "tip_radius_mm", "tip_mass_kg", "home_clearance_mm", "center_height_m", "timestep_s",
+                     "impratio", "max_tip_force_n"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        if self.torsional_friction_m < 0 or self.rolling_friction_m < 0:
+            raise ValueError("torsional_friction_m and rolling_friction_m must be >= 0")
+        if self.center_height_m <= self.object_height_mm / 2000.0:
+            raise ValueError("center_height_m must lift the object clear of the floor")
+
+    @property
+    def object_radius(self) -> float:
+        return self.object_diameter_mm / 2000.0
+
+    @property
+    def tip_radius(self) -> float:
+        return self.tip_radius_mm / 1000.0
+
+    @property
+    def contact_radius(self) -> float:
+        """Distance from the object axis to a touching fingertip's centre."""
+        return self.object_radius + self.tip_radius
+
+    @property
+    def home_radius(self) -> float:
+        return self.contact_radius + self.home_clearance_mm / 1000.0
+
+    @property
+    def object_weight_n(self) -> float:
+        return self.object_mass_kg * self.gravity_m_s2
+
+    def home_points(self) -> np.ndarray:
+        """(4, 3) home positions q_d of the fingertips (world frame)."""
+        angles = np.asarray(HOME_ANGLES)
+        return np.column_stack([self.home_radius * np.cos(angles), self.home_radius * np.sin(angles),
+                                np.full(4, self.center_height_m)])
+
+
+def build_model(spec: ModelSpec = ModelSpec()) -> mjcf.RootElement:
+    """The MJCF model: floor, free cylinder, four fingertips with motors and sensors."""
+    root = mjcf.RootElement(model="fingertip_rotation")
+    root.compiler.angle = "radian"
+    root.option.timestep = spec.timestep_s
+    root.option.gravity = (0.0, 0.0, -spec.gravity_m_s2)
+    root.option.cone = "elliptic"
+    root.option.impratio = spec.impratio
+    root.option.integrator = "implicitfast"
+    getattr(root.visual, "global").offwidth = 640
+    getattr(root.visual, "global").offheight = 480
+    root.asset.add("texture", name="grid", type="2d", builtin="checker", rgb1=(0.82, 0.84, 0.86),
+                   rgb2=(0.72, 0.74, 0.77), width=256, height=256)
+    root.asset.add("material", name="grid", texture="grid", texrepeat=(8, 8))
+    root.worldbody.add("light", pos=(0.0, -0.3, 0.6), dir=(0.0, 0.5, -1.0), diffuse=(0.8, 0.8, 0.8))
+    root.worldbody.add("camera", name="oblique", pos=(0.0, -0.32, 0.32), xyaxes=(1, 0, 0, 0, 0.7, 0.71))
+    root.worldbody.add("geom", name="floor", type="plane", size=(0.3, 0.3, 0.01), material="grid",
+                       contype=_FLOOR_TYPE, conaffinity=_OBJECT_TYPE)
+
+    friction = (spec.friction, spec.torsional_friction_m, spec.rolling_friction_m)
+    cylinder = root.worldbody.add("body", name="object", pos=(0.0, 0.0, spec.center_height_m))
+    cylinder.add("freejoint", name="object")
+    cylinder.add("geom", name="object", type="cylinder", size=(spec.object_radius, spec.object_height_mm / 2000.0),
+                 mass=spec.object_mass_kg, rgba=(0.85, 0.55, 0.2, 1.0), friction=friction, condim=6,
+                 contype=_OBJECT_TYPE, conaffinity=_TIP_TYPE | _FLOOR_TYPE)
+    # A stripe on the top face makes the rotation visible in the filmstrip.
+    cylinder.add("geom", name="object_mark", type="box", pos=(spec.object_radius / 2, 0.0, spec.object_height_mm / 2000.0),
+                 size=(spec.object_radius / 2, 0.003, 0.0005), mass=0.0, rgba=(0.2, 0.2, 0.25, 1.0),
+                 contype=0, conaffinity=0)
+
+    pad_mass = spec.tip_mass_kg * 0.02
+    for finger, home in zip(FINGERS, spec.home_points()):
+        tip = root.worldbody.add("body", name=finger, pos=tuple(home), gravcomp=1.0)
+        for axis, direction in zip("xyz", np.eye(3)):
+            tip.add("joint", name=f"{finger}_{axis}", type="slide", axis=tuple(direction), damping=0.0)
+        tip.add("inertial", pos=(0, 0, 0), mass=spec.tip_mass_kg - pad_mass,
+                diaginertia=(1e-6, 1e-6, 1e-6))
+        # The elastic pad is a light child body welded to the tip: MuJoCo's force sensor
+        # reports the force between a body and its parent, so the sensor sits on the pad
+        # and reads (almost exactly, the pad weighing 2 % of the tip) the contact force.
+        pad = tip.add("body", name=f"{finger}_pad", gravcomp=1.0)
+        pad.add("geom", name=finger, type="sphere", size=(spec.tip_radius,), mass=pad_mass,
+                rgba=(0.3, 0.45, 0.8, 1.0), friction=friction, condim=6, contype=_TIP_TYPE, conaffinity=0)
+        # The touch site must enclose the geom: touch sums normal forces of contacts inside it.
+        pad.add("site", name=f"{finger}_touch", type="sphere", size=(spec.tip_radius * 1.15,), rgba=(0, 0, 0, 0))
+        pad.add("site", name=f"{finger}_force", type="sphere", size=(spec.tip_radius * 0.2,), rgba=(0, 0, 0, 0))
+        for axis in "xyz":
+            root.actuator.add("motor", name=f"{finger}_{axis}", joint=f"{finger}_{axis}", gear=(1.0,),
+                              ctrllimited=True, ctrlrange=(-spec.max_tip_force_n, spec.max_tip_force_n))
+        root.sensor.add("touch", name=f"{finger}_touch", site=f"{finger}_touch")
+        root.sensor.add("force", name=f"{finger}_force", site=f"{finger}_force")
+    return root
+
+
+class FingertipPhysics:
+    """The compiled model plus index arrays into MuJoCo's state, resolved once by name.
+
+    Named elements are looked up through ``physics.bind`` when the object is
+    built; the per-step reads use the resulting addresses into the flat mjData
+    arrays because a bind call costs microseconds and the control loop runs
+    thousands of times per simulated second.
+    """
+
+    def __init__(self, spec: ModelSpec = ModelSpec()):
+        self.spec = spec
+        self.mjcf_model = build_model(spec)
+        self.physics = mjcf.Physics.from_mjcf_model(self.mjcf_model)
+        find = self.mjcf_model.find
+        joints = [find("joint", f"{f}_{a}") for f in FINGERS for a in "xyz"]
+        self.tip_qpos = np.asarray(self.physics.bind(joints).qposadr, dtype=int).reshape(4, 3)
+        self.tip_qvel = np.asarray(self.physics.bind(joints).dofadr, dtype=int).reshape(4, 3)
+        actuators = [find("actuator", f"{f}_{a}") for f in FINGERS for a in "xyz"]
+        self.tip_ctrl = np.asarray([self.physics.model.name2id(a.full_identifier, "actuator") for a in actuators])
+        touch = [find("sensor", f"{f}_touch") for f in FINGERS]
+        self.touch_adr = np.asarray(self.physics.bind(touch).adr, dtype=int)
+        force = [find("sensor", f"{f}_force") for f in FINGERS]
+        self.force_adr = np.asarray(self.physics.bind(force).adr, dtype=int)[:, None] + np.arange(3)
+        free = find("joint", "object")
+        self.object_qpos = int(self.physics.bind(free).qposadr)
+        self.object_qvel = int(self.physics.bind(free).dofadr)
+        self.object_body = int(self.physics.bind(find("body", "object")).element_id)
+        self.tip_geoms = np.asarray(self.physics.bind([find("geom", f) for f in FINGERS]).element_id, dtype=int)
+        self.object_geom = int(self.physics.bind(find("geom", "object")).element_id)
+        self.home = spec.home_points()
+        self._contact_force = np.zeros(6)
+        self._model, self._data = self.physics.model.ptr, self.physics.data.ptr
+
+    # ---- state
+    def reset(self) -> None:
+        with self.physics.reset_context():
+            pass
+
+    def step(self, n_steps: int = 1) -> None:
+        """Advance the physics by ``n_steps`` MuJoCo steps (raw mj_step; controls held)."""
+        mujoco.mj_step(self._model, self._data, n_steps)
+
+    @property
+    def time(self) -> float:
+        return float(self._data.time)
+
+    def tip_positions(self) -> np.ndarray:
+        """(4, 3) world positions of the fingertip centres."""
+        return self.home + self._data.qpos[self.tip_qpos]
+
+    def tip_velocities(self) -> np.ndarray:
+        return self._data.qvel[self.tip_qvel]
+
+    def object_position(self) -> np.ndarray:
+        return self._data.qpos[self.object_qpos:self.object_qpos + 3].copy()
+
+    def object_quaternion(self) -> np.ndarray:
+        return self._data.qpos[self.object_qpos + 3:self.object_qpos + 7].copy()
+
+    def object_velocity(self) -> np.ndarray:
+        """Linear velocity of the object centre (world frame)."""
+        return self._data.qvel[self.object_qvel:self.object_qvel + 3].copy()
+
+    def touch(self) -> np.ndarray:
+        """(4,) normal contact force on each fingertip [N] (the simulated FSR)."""
+        return self._data.sensordata[self.touch_adr]
+
+    def tip_contact_forces(self) -> np.ndarray:
+        """(4, 3) force the object exerts on each fingertip, world frame (the fingertip force sensor).
+
+        Summed over the fingertip's contacts with ``mj_contactForce``, which
+        returns the force in the contact frame acting on the contact's second geom.
+        """
+        forces = np.zeros((4, 3))
+        data = self._data
+        for k in range(data.ncon):
+            contact = data.contact[k]
+            g1, g2 = contact.geom1, contact.geom2
+            if self.object_geom not in (g1, g2):
+                continue
+            tip = np.flatnonzero(self.tip_geoms == (g2 if g1 == self.object_geom else g1))
+            if tip.size == 0:
+                continue
+            mujoco.mj_contactForce(self._model, data, k, self._contact_force)
+            world = contact.frame.reshape(3, 3).T @ self._contact_force[:3]
+            # contact.frame's normal points from geom1 to geom2; the force acts on geom2.
+            forces[tip[0]] += world if g2 != self.object_geom else -world
+        return forces
+
+    def set_tip_forces(self, forces: np.ndarray) -> None:
+        self._data.ctrl[self.tip_ctrl] = np.asarray(forces).reshape(-1)
+
+    def set_object_force(self, force) -> None:
+        self._data.xfrc_applied[self.object_body, :3] = force
+
+    def tip_sensor_forces(self) -> np.ndarray:
+        """(4, 3) fingertip force sensor readings: the force the object exerts on each fingertip.
+
+        MuJoCo's force sensor reports the force the pad exerts on its parent,
+        i.e. minus the contact force on the pad; the sign is flipped so that a
+        fingertip pressed upward by the object reads +z, as in the thesis' Fig. 5.9.
+        """
+        return -self._data.sensordata[self.force_adr]
+
+
+# --------------------------------------------------------------------------- controller
+
+APPROACH, ROTATE, RELEASE, BACK = 0, 1, 2, 3
+MOTION_NAMES = ("approach", "rotate", "release", "back")
+
+
+@dataclass(frozen=True)
+class ControlGains:
+    """Force laws of Eqs. 5.5–5.8 and the timing of the four motions.
+
+    Gains are per fingertip; motion durations are fractions of the driving
+    CPG's period so the controller works at any rhythm (the thesis' networks
+    run at 1.2–4 s, human rotation at about 0.8 s).
+    """
+
+    kp_rotate: float = 60.0  # k_p1 [N/m], Eq. 5.6
+    kv_rotate: float = 2.0  # k_v1 [N s/m]
+    kp_back: float = 30.0  # k_p2 [N/m], Eq. 5.8
+    kv_back: float = 2.0  # k_v2 [N s/m]
+    approach_force_n: float = 0.4  # |f_appr|, inward
+    release_force_n: float = 0.4  # |f_rele|, outward
+    # Eq. 5.7: f_c is the least grip that carries the load through friction, times this margin.
+    grip_safety: float = 2.0
+    grip_min_n: float = 0.3
+    # PD compensation of the object position, shared among the rotating fingers.
+    kp_object: float = 300.0
+    kv_object: float = 10.0
+    # The finger that touches longest sweeps this far per contact; all fingers move
+    # the object at the same angular rate, so the others sweep in proportion.
+    finger_sweep_rad: float = math.pi / 3
+    # Upper bound of each finger's sweep from its home angle (thesis: π for thumb,
+    # index and ring, π/12 for the middle finger).
+    max_sweep_rad: tuple[float, float, float, float] = (math.pi, math.pi, math.pi, math.pi)
+    # Release ends when the fingertip is this fraction of the home clearance off the
+    # surface, or after this fraction of the period at the latest.
+    release_fraction_of_period: float = 0.1
+    touch_threshold_n: float = 0.01
+
+    def __post_init__(self):
+        for name in ("kp_rotate", "kv_rotate", "kp_back", "kv_back", "approach_force_n", "release_force_n",
+                     "grip_safety", "finger_sweep_rad", "release_fraction_of_period", "touch_threshold_n"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        for name in ("grip_min_n", "kp_object", "kv_object"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0")
+        if len(self.max_sweep_rad) != 4 or any(not s > 0 for s in self.max_sweep_rad):
+            raise ValueError("max_sweep_rad needs four positive angles (thumb, index, middle, ring)")
+
+
+@dataclass(frozen=True)
+class FeedbackLaw:
+    """Eq. 5.4: S_i = −k_s · max(0, s_zi + s_min), s_zi the fingertip's vertical sensor value.
+
+    ``s_min_n`` is the thesis' s_min: the feedback starts once the object pushes
+    a fingertip upward by more than −s_min newtons (the fingertips normally carry
+    the 0.1 N weight, s_z ≈ −0.05 N each, so a negative s_min below that keeps the
+    feedback silent without a disturbance).
+    """
+
+    gain: float = 3.0  # k_s [1/N]
+    s_min_n: float = -0.2
+
+    def __post_init__(self):
+        if not (math.isfinite(self.gain) and self.gain > 0):
+            raise ValueError(f"feedback gain k_s must be positive, got {self.gain!r}")
+        if not math.isfinite(self.s_min_n):
+            raise ValueError("s_min_n must be finite")
+
+    def __call__(self, s_z: np.ndarray) -> np.ndarray:
+        return -self.gain * np.maximum(0.0, np.asarray(s_z) + self.s_min_n)
+
+
+class FingertipTask:
+    """The four motions of each finger and their force laws, started by motion triggers.
+
+    ``contact_durations_s`` (per finger, NaN for a finger its driver never
+    moves) and ``period_s`` come from the driver's steady rhythm; they set the
+    common angular rate of the object (``rotation_rate``) and each finger's sweep.
+    Every touching finger sweeps in ``direction`` (+1 counter-clockwise seen
+    from above) and holds still at the end of its planned sweep, so a contact
+    held longer than the rhythm planned halts the rotation (thesis Fig. 5.8).
+    """
+
+    def __init__(self, physics: FingertipPhysics, gains: ControlGains, period_s: float,
+                 contact_durations_s: np.ndarray, direction: int = 1):
+        self.physics = physics
+        self.spec = physics.spec
+        self.gains = gains
+        self.period_s = float(period_s)
+        durations = np.asarray(contact_durations_s, dtype=float)
+        longest = np.nanmax(durations) if np.isfinite(durations).any() else self.period_s
+        self.rotation_rate = gains.finger_sweep_rad / longest
+        planned = np.where(np.isfinite(durations), self.rotation_rate * durations, 0.0)
+        # Python lists: the control loop reads them element by element.
+        self.sweep_limit = np.minimum(planned, np.asarray(gains.max_sweep_rad)).tolist()
+        if direction not in (1, -1):
+            raise ValueError("direction must be +1 (counter-clockwise seen from above) or -1")
+        self.direction = direction
+        self.home_angle = list(HOME_ANGLES)
+        self.mode = [BACK] * 4
+        self.mode_start = [0.0] * 4
+        self.touch_angle = list(HOME_ANGLES)
+        self.hold_angle = list(HOME_ANGLES)
+        self.target = np.zeros((4, 3))
+        self.o_d = np.array([0.0, 0.0, self.spec.center_height_m])
+        # Before this time rotating fingers only hold (the initial grasp).
+        self.hold_until_s = 0.0
+
+    # ---- motion triggers
+    def command(self, t: float, contact: np.ndarray, release: np.ndarray) -> None:
+        """Apply the CPG's contact / return commands (boolean per finger)."""
+        for i in np.flatnonzero(contact):
+            self.mode[i], self.mode_start[i] = APPROACH, t
+            self.hold_angle[i] = np.nan  # set from the fingertip's angle at the next control step
+        for i in np.flatnonzero(release):
+            self.mode[i], self.mode_start[i] = RELEASE, t
+
+    # ---- force laws
+    def control(self, t: float) -> list[float]:
+        """Fingertip forces (12 floats: x, y, z per finger); also advances approach→rotate, release→back.
+
+        Plain Python floats on purpose: with four fingers, numpy's per-call cost
+        would make the controller dearer than the physics it drives.
+        """
+        g, spec, phys = self.gains, self.spec, self.physics
+        tips = phys.tip_positions().tolist()
+        vel = phys.tip_velocities().tolist()
+        touch = phys.touch().tolist()
+        cx, cy, cz = phys.object_position().tolist()
+        cvx, cvy, cvz = phys.object_velocity().tolist()
+        o_z = float(self.o_d[2])
+        r_contact, home_r = spec.contact_radius, spec.home_radius
+        clearance = spec.home_clearance_mm / 1000.0
+        mode, start, home = self.mode, self.mode_start, self.home_angle
+        geometry = []
+        for i in range(4):
+            (px, py, pz), (vx, vy, vz) = tips[i], vel[i]
+            rx, ry = px - cx, py - cy
+            rho = math.hypot(rx, ry)
+            erx, ery = rx / rho, ry / rho
+            # The angle unwrapped around the finger's home, so sweeps compare with it.
+            angle = home[i] + math.remainder(math.atan2(ry, rx) - home[i], 2.0 * math.pi)
+            v_r, v_t = vx * erx + vy * ery, -vx * ery + vy * erx
+            geometry.append((erx, ery, rho, angle, v_r, v_t, pz, vz))
+            touching = touch[i] > g.touch_threshold_n
+            if mode[i] == APPROACH:
+                if math.isnan(self.hold_angle[i]):
+                    self.hold_angle[i] = angle
+                if touching:
+                    mode[i], start[i], self.touch_angle[i] = ROTATE, t, angle
+            elif mode[i] == RELEASE:
+                if (rho - r_contact > 0.5 * clearance and not touching) or \
+                        t - start[i] > g.release_fraction_of_period * self.period_s:
+                    mode[i], start[i] = BACK, t
+
+        forces = [0.0] * 12
+        rotating = [i for i in range(4) if mode[i] == ROTATE]
+        if rotating:
+            n = len(rotating)
+            # Object-position PD compensation, shared by the rotating fingers.
+            share = [(g.kp_object * (0.0 - cx) - g.kv_object * cvx) / n,
+                     (g.kp_object * (0.0 - cy) - g.kv_object * cvy) / n,
+                     (g.kp_object * (o_z - cz) - g.kv_object * cvz) / n]
+            carried, load = {}, 0.0
+            for i in rotating:
+                erx, ery, rho, angle, v_r, v_t, pz, vz = geometry[i]
+                # Progress along the sweep from home, in the direction of rotation.
+                swept = self.rotation_rate * max(t - max(start[i], self.hold_until_s), 0.0)
+                touched = self.direction * (self.touch_angle[i] - home[i])
+                limit = self.sweep_limit[i]
+                progress = max(min(touched + swept, limit), min(touched, limit))
+                theta_d = home[i] + self.direction * progress
+                self.target[i] = (cx + r_contact * math.cos(theta_d), cy + r_contact * math.sin(theta_d), o_z)
+                # Eq. 5.6 in cylindrical coordinates about the object axis: tangential and
+                # vertical PD to the target p_d on the contact circle (radial is the grip's).
+                f_t = g.kp_rotate * r_contact * (theta_d - angle) - g.kv_rotate * v_t
+                f_z = g.kp_rotate * (o_z - pz) - g.kv_rotate * vz
+                fx, fy, fz = -f_t * ery + share[0], f_t * erx + share[1], f_z + share[2]
+                carried[i] = (fx, fy, fz)
+                # Eq. 5.7: the load this finger must pass through friction (what it pushes
+                # along the surface plus its share of the weight).
+                along = -fx * ery + fy * erx
+                load = max(load, math.hypot(along, fz) + spec.object_weight_n / n)
+            grip = max(g.grip_min_n, g.grip_safety * load / spec.friction)
+            # Grip directions: squeeze towards the other rotating fingers (inward normals
+            # minus their mean) so the grip forces cancel on the object; alone, push inward.
+            mean_x = sum(-geometry[i][0] for i in rotating) / n
+            mean_y = sum(-geometry[i][1] for i in rotating) / n
+            for i in rotating:
+                inx, iny = -geometry[i][0], -geometry[i][1]
+                sx, sy = (inx - mean_x, iny - mean_y) if n > 1 else (inx, iny)
+                norm = math.hypot(sx, sy)
+                if norm > 0.3:
+                    sx, sy = sx / norm, sy / norm
+                else:
+                    sx, sy = inx, iny
+                fx, fy, fz = carried[i]
+                forces[3 * i:3 * i + 3] = (fx + grip * sx, fy + grip * sy, fz)
+        for i in range(4):
+            if mode[i] == ROTATE:
+                continue
+            erx, ery, rho, angle, v_r, v_t, pz, vz = geometry[i]
+            f_z = g.kp_back * (o_z - pz) - g.kv_back * vz
+            if mode[i] == APPROACH:
+                # f_appr: a set inward force, holding the angle the approach started at.
+                f_r = -g.approach_force_n - g.kv_back * v_r
+                f_t = g.kp_back * rho * (self.hold_angle[i] - angle) - g.kv_back * v_t
+            elif mode[i] == RELEASE:
+                # f_rele: a set outward force.
+                f_r = g.release_force_n - g.kv_back * v_r
+                f_t = -g.kv_back * v_t
+            else:
+                # Eq. 5.8 in cylindrical coordinates about the object, so the way home
+                # follows the arc around the object instead of a chord through it.
+                f_r = g.kp_back * (home_r - rho) - g.kv_back * v_r
+                f_t = g.kp_back * rho * (home[i] - angle) - g.kv_back * v_t
+            forces[3 * i:3 * i + 3] = (f_r * erx - f_t * ery, f_r * ery + f_t * erx, f_z)
+        return forces
