@@ -4,7 +4,8 @@ Sources, later ones winning: each stage's parameters as the run saw them
 (params file over defaults, from provenance) and the settings the stage itself
 recorded in ``derived/<stage>/methods.json`` (what it really applied, e.g. the
 EMG filter's design).  ``methods.json`` is free-form: a JSON object, nested or
-flat; a key ``text`` (a string or a list of strings) is appended verbatim.
+flat; a key ``text`` (a string or a list of strings) is the stage's own paragraph and is used
+instead of the generated one (the sentences about the recorded data are kept).
 Settings are found by their key name at any depth, so a stage may group them.
 
 EMG filtering is described as the ISEK reporting list asks (Merletti & Di
@@ -117,12 +118,15 @@ def validate_text(s: dict, facts: dict) -> list[str]:
     return out
 
 
+def grasp_facts(facts: dict) -> list[str]:
+    muscles, rate = facts.get("muscles"), facts.get("emg_rate_hz")
+    if not muscles:
+        return []
+    return [f"Surface EMG of {_list(muscles)} was recorded" + (f" at {_range(rate, 'Hz')}." if rate else ".")]
+
+
 def grasp_text(s: dict, facts: dict) -> list[str]:
     out = []
-    muscles = facts.get("muscles")
-    rate = facts.get("emg_rate_hz")
-    if muscles:
-        out.append(f"Surface EMG of {_list(muscles)} was recorded" + (f" at {_range(rate, 'Hz')}." if rate else "."))
     chain = find(s, "chain", "emg_chain")
     order = find(s, "design_order", "filter_order", "emg_filter_order")
     effective = find(s, "effective_order")
@@ -183,13 +187,16 @@ def grasp_text(s: dict, facts: dict) -> list[str]:
     return out
 
 
+def contact_facts(facts: dict) -> list[str]:
+    fingers, rate = facts.get("fingers"), facts.get("fsr_rate_hz")
+    if not fingers and not rate:
+        return []
+    return ["Fingertip contact was recorded with force-sensing resistors"
+            + (f" on the {_list(fingers)}" if fingers else "") + (f" at {_range(rate, 'Hz')}" if rate else "") + "."]
+
+
 def contact_text(s: dict, facts: dict) -> list[str]:
     out = []
-    fingers = facts.get("fingers")
-    rate = facts.get("fsr_rate_hz")
-    if fingers or rate:
-        out.append("Fingertip contact was recorded with force-sensing resistors"
-                   + (f" on the {_list(fingers)}" if fingers else "") + (f" at {_range(rate, 'Hz')}" if rate else "") + ".")
     fraction, hysteresis = find(s, "level_fraction"), find(s, "hysteresis")
     if fraction is not None:
         text = ("Each channel was binarized into touch and release with the recording's own threshold where given, "
@@ -327,6 +334,8 @@ def size_sweep_text(s: dict, facts: dict) -> list[str]:
 
 WRITERS = {"validate": validate_text, "grasp": grasp_text, "contact": contact_text, "cpg": cpg_text,
            "fingertip": fingertip_text, "disturbance": disturbance_text, "size_sweep": size_sweep_text}
+# Sentences about the data itself (what was recorded), kept even where a stage writes its own Methods text.
+FACTS = {"grasp": grasp_facts, "contact": contact_facts}
 
 
 def methods_sections(derived: Path, params_used: dict, facts: dict) -> list[dict]:
@@ -339,11 +348,11 @@ def methods_sections(derived: Path, params_used: dict, facts: dict) -> list[dict
             continue
         settings = {**params_used.get(stage, {}), **recorded}
         own = settings.pop("text", None)
-        sentences = writer(settings, facts)
-        if isinstance(own, str):
-            sentences.append(own)
-        elif isinstance(own, list):
-            sentences.extend(str(t) for t in own)
+        if isinstance(own, list):
+            own = " ".join(str(t) for t in own)
+        # A stage's own paragraph knows its algorithm best; generated sentences stand in where it wrote none.
+        sentences = FACTS.get(stage, lambda f: [])(facts)
+        sentences += [own] if isinstance(own, str) and own.strip() else writer(settings, facts)
         if not sentences:
             continue
         sections.append({"stage": stage, "title": TITLES[stage], "text": " ".join(sentences),

@@ -160,7 +160,7 @@ def _load_grasp(read: Reader):
         elif path.suffix == ".csv":
             mixed[read.rel(path)] = read.csv("grasp", path)
     return {"precontact": precontact, "bonferroni": bonferroni, "mixed": mixed,
-            "figures": _figures(base / "figures"), "other": _other_files(read, base, {"precontact.csv", "bonferroni.csv"})}
+            "figures": _figures(base / "figures"), "other": _other_files(read, base, {"precontact.csv", "bonferroni.csv", "significance_grid.csv"})}
 
 
 def _load_contact(read: Reader):
@@ -245,24 +245,39 @@ def _other_files(read: Reader, base: Path, known: set[str]) -> list[dict]:
     return other
 
 
+_SUBJECT_FILE = re.compile(r"sub-(?P<subject>[A-Za-z0-9]+)/")
+
+
 def _load_stage_qc(read: Reader) -> list[dict]:
-    """Notes a stage left in derived/<stage>/qc.json (validate's defects are shown on their own)."""
+    """Notes a stage left in derived/<stage>/qc.json or under "qc" in its summary.json.
+
+    validate's defects are shown on their own.  A note belongs to a subject when
+    it says so or names a file in the subject's folder.
+    """
     notes = []
     for folder in sorted(p for p in read.derived.glob("*") if p.is_dir() and p.name != "validate"):
-        value = read.json(folder.name, folder / "qc.json")
-        if value is None:
-            continue
         items = []
-        if isinstance(value, dict):
-            for key in ("notes", "defects", "warnings", "excluded", "problems"):
-                if isinstance(value.get(key), list):
-                    items.extend(value[key])
-        elif isinstance(value, list):
-            items = value
+        qc = read.json(folder.name, folder / "qc.json")
+        summary = read.json(folder.name, folder / "summary.json")
+        for value in (qc, summary.get("qc") if isinstance(summary, dict) else None):
+            if isinstance(value, dict):
+                for key in ("notes", "defects", "warnings", "excluded", "problems"):
+                    if isinstance(value.get(key), list):
+                        items.extend(value[key])
+            elif isinstance(value, list):
+                items.extend(value)
         for item in items:
             if isinstance(item, dict):
-                text = "; ".join(f"{k}: {v}" for k, v in sorted(item.items()) if k not in ("subject", "stage"))
-                notes.append({"stage": folder.name, "subject": str(item.get("subject", "")), "text": text})
+                subject = str(item.get("subject", ""))
+                match = _SUBJECT_FILE.match(str(item.get("file", "")))
+                if not subject and match:
+                    subject = match["subject"]
+                if {"file", "problem"} <= set(item):
+                    where = f" · {item['where']}" if item.get("where") else ""
+                    text = f"{item['file']}{where}: {item['problem']}"
+                else:
+                    text = "; ".join(f"{k}: {v}" for k, v in sorted(item.items()) if k not in ("subject", "stage"))
+                notes.append({"stage": folder.name, "subject": subject, "text": text})
             else:
                 notes.append({"stage": folder.name, "subject": "", "text": str(item)})
     return notes
@@ -428,12 +443,51 @@ def typical_patterns(typical: pd.DataFrame) -> list[dict]:
     return patterns
 
 
+def contact_groups(summary, subject: str | None) -> list[dict] | None:
+    """The contact stage's summary.json ({"groups": [...]}) as per-group tables, or None for another layout."""
+    if not isinstance(summary, dict) or not isinstance(summary.get("groups"), list):
+        return None
+    views = []
+    for group in summary["groups"]:
+        if not isinstance(group, dict) or (subject is not None and str(group.get("subject")) != subject):
+            continue
+        duty = group.get("duty_factor") if isinstance(group.get("duty_factor"), dict) else {}
+        onset = group.get("onset_phase") if isinstance(group.get("onset_phase"), dict) else {}
+        fingers = list(dict.fromkeys([*duty, *onset]))
+        rows = []
+        for finger in fingers:
+            d = duty.get(finger) if isinstance(duty.get(finger), dict) else {"typical": duty.get(finger)}
+            o = onset.get(finger) if isinstance(onset.get(finger), dict) else {}
+            rows.append([finger, d.get("typical"), d.get("cycles_mean"), d.get("cycles_sd"), o.get("n"),
+                         o.get("mean_phase"), o.get("resultant_length"), o.get("circular_sd_phase")])
+        switching = group.get("switching") if isinstance(group.get("switching"), dict) else {}
+        sequence = [{"fingers": ", ".join(str(f) for f in step.get("fingers", [])) or "none",
+                     "onset": step.get("onset_phase"), "offset": step.get("offset_phase")}
+                    for step in switching.get("sequence", []) if isinstance(step, dict)]
+        time_in = switching.get("time_in_grasp") if isinstance(switching.get("time_in_grasp"), dict) else {}
+        rules = group.get("rules") if isinstance(group.get("rules"), list) else []
+        shown = {"subject", "condition", "duty_factor", "onset_phase", "switching", "rules", "pattern"}
+        views.append({
+            "subject": str(group.get("subject", "")), "condition": str(group.get("condition", "")),
+            "fingers": {"columns": ["finger", "duty (typical)", "duty (cycles mean)", "duty (cycles SD)", "onsets",
+                                    "onset mean phase", "resultant length R", "circular SD (phase)"],
+                        "rows": rows, "omitted": 0} if rows else None,
+            "sequence": sequence,
+            "time_in": sorted((int(k), v.get("fraction"), v.get("seconds")) for k, v in time_in.items()
+                              if str(k).isdigit() and isinstance(v, dict)),
+            "rules": table(pd.DataFrame([r for r in rules if isinstance(r, dict)]), 100) if rules else None,
+            "rules_hold": group.get("rules_hold"),
+            "rest": {k: v for k, v in sorted(group.items()) if k not in shown},
+        })
+    return views
+
+
 def _for_subject(value, subject: str):
     """The part of a free-form summary that belongs to one subject, or None if it cannot be told."""
     if isinstance(value, dict):
         if subject in value:
             return value[subject]
-        for key in ("subjects", "by_subject", "per_subject"):
+        for key in ("groups", "subjects", "by_subject", "per_subject"):
             if isinstance(value.get(key), dict) and subject in value[key]:
                 return value[key][subject]
             if isinstance(value.get(key), list):
@@ -449,9 +503,11 @@ def _for_subject(value, subject: str):
 class Pages:
     """Builds the template context of the index page (subject=None) or of one subject's page."""
 
-    def __init__(self, data: dict, notes: list[dict], figures: Figures, params: Params, subjects: list[str]):
+    def __init__(self, data: dict, notes: list[dict], figures: Figures, params: Params, subjects: list[str],
+                 contact_settings: dict):
         self.data, self.notes, self.figures, self.params = data, notes, figures, params
         self.subjects = subjects
+        self.contact_settings = contact_settings
 
     def figure_block(self, paths: list[Path], subject: str | None) -> dict:
         known = set(self.subjects)
@@ -493,9 +549,13 @@ class Pages:
         cycles = _subset(contact["cycles"], subject)
         typical = _subset(contact["typical"], subject)
         summary = contact["summary"]
+        groups = contact_groups(summary, subject)
+        if groups is not None:
+            summary = {k: v for k, v in summary.items() if k not in ("groups", "qc")} or None
         if subject is not None and summary is not None:
             summary = _for_subject(summary, subject)
         return {
+            "groups": groups,
             "cycles": self.tab(cycle_summary(cycles)) if cycles is not None else None,
             "patterns": typical_patterns(typical) if typical is not None else None,
             "typical": self.tab(typical) if typical is not None else None,
@@ -595,14 +655,26 @@ class Pages:
                                    "contact_onset_s", "exclusion_reason"])
         if contact is not None and contact["cycles"] is not None:
             frame = _subset(contact["cycles"], subject)
-            rejected = self.tab(frame[~frame["kept"]],
-                                ["subject", "condition", "run", "cycle", "start_s", "duration_s", "reason"])
+            rejected = frame[~frame["kept"]].copy()
+            if "exclusion_reason" not in rejected.columns:
+                rejected["exclusion_reason"] = [self.cycle_reason(d) for d in rejected["duration_s"]]
+            rejected = self.tab(rejected, ["subject", "condition", "run", "cycle", "start_s", "duration_s",
+                                           "exclusion_reason"])
         stage_notes = [n for n in self.data["stage_qc"] if subject is None or n["subject"] in ("", subject)]
         sims_dropped = [f"{r['subject']}_{r['condition']}" for r in (self.data["sim"] or {}).get("runs", [])
                         if isinstance(r["metrics"], dict) and r["metrics"].get("dropped") is True
                         and (subject is None or r["subject"] == subject)]
         return {"defects": defects, "exclusions": exclusions, "rejected": rejected, "stage_notes": stage_notes,
                 "report_notes": self.notes if subject is None else [], "sims_dropped": sims_dropped}
+
+    def cycle_reason(self, duration_s) -> str:
+        """Why a cycle was not kept, when cycles.csv does not say: its duration, or else a gap it touches."""
+        low, high = methods.find(self.contact_settings, "min_cycle_s"), methods.find(self.contact_settings, "max_cycle_s")
+        if not isinstance(low, (int, float)) or not isinstance(high, (int, float)):
+            return "not kept by the contact stage"
+        if not low <= float(duration_s) <= high:
+            return f"duration {float(duration_s):.4g} s outside {low:g}–{high:g} s"
+        return "touches a gap or non-finite samples"
 
     def recordings(self, subject):
         validate = self.data["validate"]
@@ -704,7 +776,8 @@ def render(context, params: Params) -> dict[str, str]:
     prov = provenance.collect(context, REPO_ROOT)
     methods_text = methods.methods_sections(context.derived, prov["params"], data_facts(data))
     figures = Figures(notes, context.derived, params.figure_max_width_px)
-    pages = Pages(data, notes, figures, params, subjects)
+    contact_settings = {**prov["params"].get("contact", {}), **methods.read_stage_settings(context.derived, "contact")}
+    pages = Pages(data, notes, figures, params, subjects, contact_settings)
     env = environment()
     common = {"title": params.title, "study": study_facts(context, data["validate"]), "subjects": subjects,
               "status": stage_status(data)}

@@ -110,13 +110,15 @@ def write_grasp(derived: Path) -> None:
             rows.append([subject, "rhythm", muscle, a, b, 2, 2, 0.01, 0.02, 0.001, 0.001, 1e-6, 3, 2.5, p / 3, p, mark])
     _csv(base / "bonferroni.csv", ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a",
                                    "mean_b", "sd_a", "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance"], rows)
-    _json(base / "mixed_model.json", {"formula": "precontact_mean ~ mass * condition", "groups": "subject",
-                                      "coefficients": [{"term": "mass", "estimate": 3.3e-5, "p": 0.002}]})
-    _json(base / "methods.json", {"emg": {"chain": "thesis", "filter_order": 4, "design_order": 4, "effective_order": 8,
-                                          "thesis_lowpass_hz": 30.0, "remove_dc": True},
-                                  "contact_rule": {"on_threshold_n": 0.2, "off_threshold_n": 0.1,
-                                                   "min_contact_s": 0.2, "min_release_s": 0.3},
-                                  "precontact_window_s": 0.4, "adjust": "bonferroni"})
+    _csv(base / "mixed_model.csv", ["muscle", "model", "data", "unit", "term", "estimate", "se", "z", "p", "ci_low",
+                                    "ci_high", "converged", "n_obs", "n_groups"],
+         [["AbPB", "value ~ mass_kg * C(condition) + (1 | subject)", "all", "mV", "mass_kg", 0.0331, 0.005, 6.6,
+           4.1e-11, 0.023, 0.043, True, 22, 2]])
+    # The nesting of the grasp stage's own methods.json (pipeline/grasp.py: methods()).
+    _json(base / "methods.json", {"emg": {"chain": "seniam", "design_order": 2, "effective_order": 4,
+                                          "cutoffs_hz": [20.0, 450.0, 6.0], "remove_dc": True},
+                                  "force": {"hysteresis_n": [0.1, 0.2], "min_contact_s": 0.2, "min_release_s": 0.3},
+                                  "precontact_window_s": 0.4, "tests": {"adjustment": "bonferroni"}})
     (base / "figures").mkdir(parents=True, exist_ok=True)
     (base / "figures" / "table_3_2.png").write_bytes(_png(1))
     (base / "figures" / "precontact_A.png").write_bytes(_png(2, 600, 400))
@@ -130,10 +132,23 @@ def write_contact(derived: Path) -> None:
     _csv(base / "typical_patterns.csv", ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"],
          [["A", "d65", "thumb", 0.0, 0.5, 4], ["A", "d65", "index", 0.25, 0.75, 4],
           ["A", "d65", "middle", 0.5, 1.0, 4], ["A", "d65", "ring", 0.75, 1.0, 4], ["A", "d65", "ring", 0.0, 0.25, 4]])
-    _json(base / "summary.json", {"A": {"d65": {"duty_factor": {"thumb": 0.5, "index": 0.5},
-                                                "switching": [["thumb", "ring"], ["thumb", "index"]]}}})
-    _json(base / "methods.json", {"reference_channel": "thumb", "min_cycle_s": 0.7, "max_cycle_s": 0.8,
-                                  "target_period_s": 0.8, "level_fraction": 0.1, "hysteresis": 0.05})
+    # The layout of the contact stage's summary.json (pipeline/contact.py: write_outputs()).
+    _json(base / "summary.json", {
+        "groups": [{"subject": "A", "condition": "d65", "runs": [1], "n_cycles": 5, "n_kept": 4,
+                    "duty_factor": {"thumb": {"typical": 0.5, "cycles_mean": 0.49, "cycles_sd": 0.02}},
+                    "onset_phase": {"thumb": {"n": 4, "mean_phase": 0.0, "resultant_length": 0.98,
+                                              "circular_sd_phase": 0.03}},
+                    "switching": {"sequence": [{"fingers": ["thumb", "ring"], "onset_phase": 0.0, "offset_phase": 0.25},
+                                               {"fingers": ["thumb", "index"], "onset_phase": 0.25, "offset_phase": 0.5}],
+                                  "time_in_grasp": {"2": {"fraction": 1.0, "seconds": 0.8}}},
+                    "rules": [{"rule": "thumb>ring", "touch": "thumb", "release": "ring", "release_lag_phase": 0.25,
+                               "holds": False}],
+                    "rules_hold": False}],
+        "qc": [{"file": "sub-A/sub-A_task-rotate_acq-d65_run-01.mcap", "where": "/fsr middle",
+                "problem": "QC-NOTE-A channel flat"}]})
+    _json(base / "methods.json", {"settings": {"reference_channel": "thumb", "min_cycle_s": 0.7, "max_cycle_s": 0.8,
+                                               "target_period_s": 0.8},
+                                  "text": "CONTACT-OWN-TEXT cycles were cut at thumb onsets."})
     (base / "figures").mkdir(parents=True, exist_ok=True)
     (base / "figures" / "raster_A_d65.png").write_bytes(_png(4, 800, 300))
 

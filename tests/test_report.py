@@ -1,0 +1,302 @@
+"""The report stage: pages, escaping, Table 3.2, QC, Methods, provenance, absent stages.
+
+Inputs: a real MCAP study validated by the real ``fingergait stage validate``
+plus hand-written stage outputs in the results contract's formats
+(tests/report_study.py).  The HTML is checked with Python's own HTML parser
+(an independent reader of what a browser would build), not by searching for
+the strings the templates write.
+"""
+from __future__ import annotations
+
+import base64
+import hashlib
+import io
+import json
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import report_study as study
+from pipeline import methods
+
+
+class Page(HTMLParser):
+    """Tags with attributes, text, and the tables (caption, rows of cell texts) of one HTML page."""
+
+    def __init__(self, html: str):
+        super().__init__(convert_charrefs=True)
+        self.tags: list[tuple[str, dict]] = []
+        self.text: list[str] = []
+        self.tables: list[dict] = []
+        self._stack: list[dict] = []
+        self._cell: list[str] | None = None
+        self._in_caption = False
+        self.feed(html)
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        self.tags.append((tag, attrs))
+        if tag == "table":
+            self._stack.append({"caption": "", "rows": [], "titles": []})
+        elif tag == "tr" and self._stack:
+            self._stack[-1]["rows"].append([])
+            self._stack[-1]["titles"].append([])
+        elif tag in ("td", "th") and self._stack:
+            self._cell = []
+            self._stack[-1]["titles"][-1].append(attrs.get("title"))
+        elif tag == "caption":
+            self._in_caption = True
+
+    def handle_endtag(self, tag):
+        if tag == "table" and self._stack:
+            self.tables.append(self._stack.pop())
+        elif tag in ("td", "th") and self._stack and self._cell is not None:
+            self._stack[-1]["rows"][-1].append("".join(self._cell).strip())
+            self._cell = None
+        elif tag == "caption":
+            self._in_caption = False
+
+    def handle_data(self, data):
+        self.text.append(data)
+        if self._cell is not None:
+            self._cell.append(data)
+        if self._in_caption and self._stack:
+            self._stack[-1]["caption"] += data
+
+    @property
+    def all_text(self) -> str:
+        return " ".join(" ".join(self.text).split())
+
+    def table(self, caption: str) -> dict:
+        found = [t for t in self.tables if t["caption"].strip() == caption]
+        assert len(found) == 1, f"expected one table captioned {caption!r}, found {[t['caption'] for t in self.tables]}"
+        return found[0]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("report")
+    raw, out = study.build(tmp)
+    assert study.report(raw, out) == 0
+    return raw, out
+
+
+def page(out: Path, name: str) -> Page:
+    return Page((out / "reports" / name).read_text(encoding="utf-8"))
+
+
+def test_index_and_one_page_per_subject(built):
+    raw, out = built
+    names = sorted(p.name for p in (out / "reports").iterdir())
+    assert names == ["index.html", "methods.md", "provenance.json", "sub-07.html", "sub-A.html"]
+
+
+def test_hostile_strings_are_text_not_markup(built):
+    raw, out = built
+    for name in ("index.html", "sub-A.html", "sub-07.html"):
+        parsed = page(out, name)
+        tags = [t for t, _ in parsed.tags]
+        assert "script" not in tags and "b" not in tags, name
+        for tag, attrs in parsed.tags:
+            assert not any(key.startswith("on") for key in attrs), (name, tag, attrs)
+            if tag == "img":
+                assert attrs["src"].startswith("data:image/"), (name, attrs["src"][:40])
+        assert study.HOSTILE_NAME in parsed.all_text
+    index = page(out, "index.html")
+    for text in (study.HOSTILE_DESCRIPTION, study.HOSTILE_MUSCLE, study.HOSTILE_FINGER):
+        assert text in index.all_text
+    # The study name also reaches the <title> — as text.
+    assert f"— {study.HOSTILE_NAME}" in index.all_text
+
+
+def test_table_3_2_grid_shows_each_subjects_marks(built):
+    raw, out = built
+    grid = page(out, "index.html").table("AbPB · rhythm condition")
+    header, *rows = grid["rows"]
+    assert header == ["masses (g)", "Sub. 07", "Sub. A"]
+    # Thesis order: adjacent pairs first, the widest last.
+    assert [r[0] for r in rows] == ["300–600", "600–900", "300–900"]
+    for row, titles in zip(rows, grid["titles"][1:]):
+        a, b = (int(m) for m in row[0].split("–"))
+        for subject, mark, title in zip(("07", "A"), row[1:], titles[1:]):
+            expected_mark, expected_p = study.SIGNIFICANCE[(subject, a, b)]
+            assert mark == expected_mark
+            assert float(title.removeprefix("p = ")) == pytest.approx(expected_p, rel=1e-3)
+    # A subject's page has only that subject's column.
+    own = page(out, "sub-A.html").table("AbPB · rhythm condition")
+    assert own["rows"][0] == ["masses (g)", "Sub. A"]
+
+
+def _rows_with(parsed: Page, header_start: list[str]) -> list[list[str]]:
+    for t in parsed.tables:
+        if t["rows"] and t["rows"][0][:len(header_start)] == header_start:
+            return t["rows"][1:]
+    raise AssertionError(f"no table with header {header_start}")
+
+
+def test_precontact_means_match_the_trials(built):
+    raw, out = built
+    rows = _rows_with(page(out, "index.html"), ["subject", "condition", "muscle", "object_mass_g", "trials"])
+    by_key = {(r[0], r[2], r[3]): r for r in rows}
+    # report_study writes precontact_mean = 0.01 * mass / 300 + 0.001 * trial; A's run-1 trial 2 is excluded.
+    for subject in study.SUBJECTS:
+        for mass in study.MASSES:
+            values = [0.01 * mass / 300 + 0.001 * t for t in (1, 2) if not (subject == "A" and mass == 300 and t == 2)]
+            row = by_key[(subject, "AbPB", str(mass))]
+            assert int(row[4]) == 2 and int(row[5]) == (1 if subject == "A" and mass == 300 else 0)
+            assert float(row[6]) == pytest.approx(np.mean(values), rel=1e-3)
+            assert row[7] == ("—" if len(values) == 1 else f"{np.std(values, ddof=1):.4g}")
+
+
+def test_quality_control_lists_every_defect_exclusion_rejection_and_note(built):
+    raw, out = built
+    index = page(out, "index.html").all_text
+    assert "missing reference channel 'thumb'" in index
+    exclusions = _rows_with(page(out, "index.html"), ["subject", "condition", "object_mass_g", "run", "trial", "muscle"])
+    assert sorted((r[0], r[5], r[-1]) for r in exclusions) == sorted(
+        [("A", m, "gap in the pre-contact window") for m in ("AbPB", study.HOSTILE_MUSCLE)])
+    rejected = _rows_with(page(out, "index.html"), ["subject", "condition", "run", "cycle", "start_s", "duration_s"])
+    assert [(r[0], r[3], r[-1]) for r in rejected] == [("A", "3", "duration 0.9 s outside 0.7–0.8 s")]
+    assert "QC-NOTE-A channel flat" in index
+    # Each subject's page has its own QC only.
+    own_a, own_07 = page(out, "sub-A.html").all_text, page(out, "sub-07.html").all_text
+    assert "missing reference channel" in own_07 and "missing reference channel" not in own_a
+    assert "QC-NOTE-A" in own_a and "QC-NOTE-A" not in own_07
+
+
+def test_methods_text_comes_from_the_settings_used(built):
+    raw, out = built
+    text = (out / "reports" / "methods.md").read_text(encoding="utf-8")
+    # grasp's methods.json (seniam chain, design order 2) and params defaults for the band and envelope.
+    assert "band-pass filtered with a Butterworth filter 20–450 Hz" in text
+    assert "design order 2, effective order 4" in text
+    assert "low-pass at 6 Hz" in text
+    assert "0.4 s before contact onset" in text
+    assert "Bonferroni-adjusted" in text
+    assert "recorded at 2000 Hz" in text  # the EMG rate from recordings.csv
+    # A stage's own paragraph replaces the generated one; the sentence about the recorded data stays.
+    assert "CONTACT-OWN-TEXT" in text and "at 50 Hz" in text
+    assert "Each typical pattern was fitted by a Matsuoka oscillator network" in text
+    assert "Methods" in page(out, "index.html").all_text
+
+
+def test_methods_follow_changed_parameters():
+    facts = {"muscles": ["AbPB"], "emg_rate_hz": [1000.0], "masses_g": [165.0, 330.0]}
+    thesis = methods.grasp_text({"emg_chain": "thesis", "filter_order": 3, "thesis_lowpass_hz": 25.0,
+                                 "remove_dc": False, "adjust": "holm", "precontact_window_s": 0.25}, facts)
+    text = " ".join(thesis)
+    assert "low-pass filtered with a Butterworth filter at 25 Hz" in text
+    assert "design order 3, effective order 6" in text
+    assert "Holm-adjusted" in text and "(165 and 330 g)" in text and "0.25 s before" in text
+    assert text.startswith("The raw EMG")  # no DC removal sentence when remove_dc is false
+    # Absent settings are left out, never invented.
+    assert methods.fingertip_text({}, {}) == [] and methods.disturbance_text({}, {}) == []
+    assert "3 N" in " ".join(methods.disturbance_text({"force_n": 3.0, "start_s": 25.0, "end_s": 26.5}, {}))
+
+
+def test_figures_are_embedded_downscaled_and_limited(built, tmp_path):
+    from PIL import Image
+
+    raw, out = built
+    images = [a for t, a in page(out, "index.html").tags if t == "img"]
+    widths = []
+    for attrs in images:
+        data = base64.b64decode(attrs["src"].split(",", 1)[1])
+        with Image.open(io.BytesIO(data)) as image:
+            widths.append(image.width)
+            assert (image.width, image.height) == (int(attrs["width"]), int(attrs["height"]))
+    # table_3_2.png is 1600 px wide: downscaled to the default 900; the 600 px figures are kept as they are.
+    assert max(widths) == 900 and 600 in widths
+    # A params file limits the figures per section; the rest are named.
+    params = tmp_path / "params.yaml"
+    params.write_text("report:\n  max_figures_per_section: 1\n  figure_max_width_px: 300\n", encoding="utf-8")
+    copy = tmp_path / "out"
+    shutil.copytree(out / "derived", copy / "derived")
+    assert study.report(raw, copy, params) == 0
+    limited = page(copy, "index.html")
+    assert all(int(a["width"]) <= 300 for t, a in limited.tags if t == "img")
+    # grasp has three figures: one embedded (its caption names the file), two listed by name.
+    assert limited.all_text.count("derived/grasp/figures/") == 1
+    assert "2 more figures not embedded here" in limited.all_text
+    assert (copy / "reports" / "index.html").stat().st_size < (out / "reports" / "index.html").stat().st_size
+
+
+def test_every_link_points_to_a_page_or_anchor_that_exists(built):
+    raw, out = built
+    for name in ("index.html", "sub-A.html", "sub-07.html"):
+        parsed = page(out, name)
+        ids = {a["id"] for _, a in parsed.tags if "id" in a}
+        hrefs = [a["href"] for t, a in parsed.tags if t == "a"]
+        assert hrefs
+        for href in hrefs:
+            if href.startswith("#"):
+                assert href[1:] in ids, (name, href)
+            else:
+                assert (out / "reports" / href).is_file(), (name, href)
+        assert not [a for t, a in parsed.tags if t in ("link", "script", "iframe", "object", "embed")]
+
+
+def test_stages_not_run_are_said_so(tmp_path):
+    raw = study.write_raw(tmp_path / "raw")
+    out = tmp_path / "out"
+    assert study.report(raw, out) == 0  # nothing under derived/ at all
+    text = page(out, "index.html").all_text
+    for stage in ("validate", "grasp", "contact", "cpg", "fingertip / disturbance / size_sweep"):
+        assert f"Stage {stage} not run" in text
+    assert sorted(p.name for p in (out / "reports").glob("*.html")) == ["index.html"]
+    # Only some stages: the others still say so, the present ones do not.
+    assert study.fingergait(["stage", "validate", "--raw", str(raw), "--out", str(out)]) == 0
+    study.write_cpg(out / "derived")
+    assert study.report(raw, out) == 0
+    text = page(out, "index.html").all_text
+    assert "Stage validate not run" not in text and "Stage cpg not run" not in text
+    assert "Stage grasp not run" in text and "Stage contact not run" in text
+    assert "pattern_error" in text and sorted(p.name for p in (out / "reports").glob("*.html")) == [
+        "index.html", "sub-07.html", "sub-A.html"]
+
+
+def test_unreadable_outputs_become_qc_notes(tmp_path):
+    raw, out = study.build(tmp_path, stages=("grasp", "cpg"))
+    (out / "derived" / "cpg" / "A_d65.json").write_text("{not json", encoding="utf-8")
+    (out / "derived" / "grasp" / "figures" / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")
+    (out / "derived" / "grasp" / "bonferroni.csv").write_text("subject,condition\nA,rhythm\n", encoding="utf-8")
+    assert study.report(raw, out) == 0
+    text = page(out, "index.html").all_text
+    assert "derived/cpg/A_d65.json (cpg): not readable JSON" in text
+    assert "grasp/figures/broken.png (report): figure not readable" in text
+    assert "derived/grasp/bonferroni.csv (grasp): missing columns" in text
+
+
+def test_rerun_is_byte_identical_and_drops_pages_of_vanished_subjects(built, tmp_path):
+    raw, out = built
+    before = {p.name: p.read_bytes() for p in (out / "reports").iterdir()}
+    assert study.report(raw, out) == 0
+    assert {p.name: p.read_bytes() for p in (out / "reports").iterdir()} == before
+    stale = out / "reports" / "sub-Z.html"
+    stale.write_text("old", encoding="utf-8")
+    assert study.report(raw, out) == 0
+    assert not stale.exists()
+
+
+def test_provenance_hashes_params_packages_and_commit(built, tmp_path):
+    raw, out = built
+    record = json.loads((out / "reports" / "provenance.json").read_text(encoding="utf-8"))
+    files = sorted(p for p in raw.rglob("*") if p.is_file())
+    # sha256sum (coreutils) is a second implementation of the hash.
+    listed = subprocess.run(["sha256sum", *map(str, files)], capture_output=True, text=True, check=True).stdout
+    expected = {Path(line.split(None, 1)[1].strip()).relative_to(raw).as_posix(): line.split()[0]
+                for line in listed.splitlines()}
+    assert record["inputs"]["raw"] == expected
+    assert record["derived"]["grasp/precontact.csv"] == hashlib.sha256(
+        (out / "derived" / "grasp" / "precontact.csv").read_bytes()).hexdigest()
+    head = subprocess.run(["git", "-C", str(Path(__file__).parents[1]), "rev-parse", "HEAD"], capture_output=True,
+                          text=True).stdout.strip()
+    assert record["git"]["commit"] == (head or "unknown")
+    assert record["packages"]["numpy"] == np.__version__
+    assert record["params"]["validate"] == {"reference_channel": "thumb", "strict": False}
+    assert record["params"]["report"]["max_figures_per_section"] == 8
+    assert record["inputs"]["params_file"] == {"name": "defaults", "sha256": None}
