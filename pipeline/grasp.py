@@ -30,6 +30,7 @@ from .emg import EmgChain, process
 from .errors import Defect, InputError
 from .force import ContactRule, detect_contacts, grasp_forces, grip_and_load, load_force
 from .layout import scan_study
+from .params import to_mapping
 from .rawio import Recording, Signal
 from .stats import mixed_model, pairwise_tests
 from .validate import Params as ValidateParams
@@ -348,6 +349,7 @@ def methods(params: Params, context_params_source: str) -> dict:
         "software": {"numpy": np.__version__, "scipy": scipy.__version__, "statsmodels": statsmodels.__version__,
                      "pandas": pd.__version__},
         "params_source": context_params_source,
+        "params": to_mapping(params),
     }
 
 

@@ -1,0 +1,210 @@
+"""Pooled-MSe pairwise t tests (thesis Appendix A), the stats command, and the mixed model.
+
+References: R's documented ``pairwise.t.test(Ozone, Month)`` output (printed in
+../shared/data/r-airquality/SOURCE.md), scikit-posthocs ``posthoc_ttest(pool_sd=True)``,
+statsmodels ``OLS.t_test_pairwise`` and ``multipletests``, scipy's Welch test, and the
+WAY-EEG-GAL per-lift table (Luciw et al. 2014).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import scikit_posthocs
+import statsmodels.formula.api as smf
+from scipy import stats as sps
+from statsmodels.stats.multitest import multipletests
+
+from fingergait.cli import main
+from pipeline.stats import adjust_p, mixed_model, pairwise_tests, significance
+
+DATA = Path(__file__).parents[2] / "shared" / "data"
+MONTHS = {5: "May", 6: "Jun", 7: "Jul", 8: "Aug", 9: "Sep"}
+
+# R's printed output (SOURCE.md): pairwise.t.test(Ozone, Month), Holm (default) and Bonferroni.
+R_HOLM = {("May", "Jun"): 1.0, ("May", "Jul"): 0.00026, ("Jun", "Jul"): 0.05113, ("May", "Aug"): 0.00019,
+          ("Jun", "Aug"): 0.04987, ("Jul", "Aug"): 1.0, ("May", "Sep"): 1.0, ("Jun", "Sep"): 1.0,
+          ("Jul", "Sep"): 0.00488, ("Aug", "Sep"): 0.00388}
+R_BONFERRONI = {pair: 1.0 for pair in R_HOLM}
+R_BONFERRONI.update({("May", "Jul"): 0.00029, ("Jun", "Jul"): 0.10225, ("May", "Aug"): 0.00019,
+                     ("Jun", "Aug"): 0.08312, ("Jul", "Sep"): 0.00697, ("Aug", "Sep"): 0.00485})
+
+
+@pytest.fixture(scope="module")
+def airquality() -> pd.DataFrame:
+    return pd.read_csv(DATA / "r-airquality" / "airquality.csv")
+
+
+@pytest.fixture(scope="module")
+def ozone(airquality) -> pd.DataFrame:
+    return pairwise_tests(airquality, "Ozone", "Month")
+
+
+def _by_pair(result: pd.DataFrame, column: str) -> dict:
+    return {(MONTHS[a], MONTHS[b]): p for a, b, p in zip(result["level_a"], result["level_b"], result[column])}
+
+
+def test_bonferroni_and_holm_equal_r_to_printed_decimals(ozone):
+    assert len(ozone) == 10
+    for column, reference in (("p_bonferroni", R_BONFERRONI), ("p_holm", R_HOLM)):
+        ours = _by_pair(ozone, column)
+        assert set(ours) == set(reference)
+        for pair, p in reference.items():
+            assert round(ours[pair], 5) == p, (column, pair, ours[pair])
+
+
+def test_anova_mse_f_and_df_equal_r(ozone):
+    assert ozone["mse"].iloc[0] == pytest.approx(862.2086835, abs=5e-8)
+    assert ozone["anova_f"].iloc[0] == pytest.approx(8.535606588613847, rel=1e-12)
+    assert (ozone["df"] == 111).all()  # N - k = 116 - 5, NAs dropped per group
+    assert ozone.set_index(["level_a", "level_b"]).loc[(5, 6), ["n_a", "n_b"]].tolist() == [26, 9]
+
+
+def test_aug_jun_uses_the_pooled_mse_not_a_welch_test(airquality, ozone):
+    pooled = _by_pair(ozone, "p_bonferroni")[("Jun", "Aug")]
+    data = airquality.dropna(subset=["Ozone"])
+    welch = sps.ttest_ind(data.Ozone[data.Month == 8], data.Ozone[data.Month == 6], equal_var=False).pvalue
+    assert round(pooled, 4) == 0.0831 and pooled > 0.05
+    assert round(min(1.0, 10 * welch), 4) == 0.0427 and 10 * welch < 0.05
+    row = ozone[(ozone.level_a == 6) & (ozone.level_b == 8)].iloc[0]
+    assert significance(row.p_bonferroni) == row.significance == "NS"
+
+
+def test_agrees_with_scikit_posthocs_and_statsmodels_pairwise(airquality, ozone):
+    data = airquality.dropna(subset=["Ozone"])
+    for method in ("bonferroni", "holm"):
+        matrix = scikit_posthocs.posthoc_ttest(data, val_col="Ozone", group_col="Month", pool_sd=True, p_adjust=method)
+        for a, b, p in zip(ozone.level_a, ozone.level_b, ozone[f"p_{method}"]):
+            assert p == pytest.approx(matrix.loc[a, b], rel=1e-9)
+    fit = smf.ols("Ozone ~ C(Month)", data=data).fit()
+    table = fit.t_test_pairwise("C(Month)", method="bonferroni").result_frame
+    for a, b, t, p in zip(ozone.level_a, ozone.level_b, ozone.t, ozone.p):
+        row = table.loc[f"{b}-{a}"]
+        assert -t == pytest.approx(row["t"], rel=1e-9)  # statsmodels tests b - a
+        assert p == pytest.approx(row["P>|t|"], rel=1e-9)
+
+
+def test_adjust_p_equals_statsmodels_multipletests():
+    rng = np.random.default_rng(3)
+    for size in (1, 3, 10):
+        p = rng.uniform(0, 0.2, size)
+        for method in ("bonferroni", "holm"):
+            np.testing.assert_allclose(adjust_p(p, method), multipletests(p, method=method)[1], rtol=1e-12)
+
+
+def test_families_by_grouping_columns_are_tested_separately(airquality):
+    doubled = pd.concat([airquality.assign(site="a"), airquality.assign(site="b", Ozone=airquality.Ozone * 2)])
+    result = pairwise_tests(doubled, "Ozone", "Month", by=["site"])
+    assert list(result.columns[:3]) == ["site", "level_a", "level_b"]
+    a, b = result[result.site == "a"], result[result.site == "b"]
+    np.testing.assert_allclose(a.p.to_numpy(), b.p.to_numpy(), rtol=1e-9)  # scale-free
+    np.testing.assert_allclose(b.mse.to_numpy(), 4 * a.mse.to_numpy(), rtol=1e-12)
+
+
+def test_significance_marks_follow_table_3_2():
+    assert [significance(p) for p in (0.001, 0.0099, 0.01, 0.049, 0.05, 1.0, float("nan"))] == \
+        ["**", "**", "*", "*", "NS", "NS", "NS"]
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def test_stats_command_holm_on_airquality(tmp_path, capsys):
+    out = tmp_path / "ozone.csv"
+    assert main(["stats", str(DATA / "r-airquality" / "airquality.csv"), "--value", "Ozone", "--factor", "Month",
+                 "--adjust", "holm", "--out", str(out)]) == 0
+    result = pd.read_csv(out)
+    assert _by_pair(result, "p_holm") == pytest.approx(R_HOLM, abs=5e-6)
+    assert (result["significance"] == result["p_holm"].map(significance)).all()
+
+
+def test_stats_command_refuses_a_missing_column_and_a_missing_file(tmp_path, capsys):
+    table = DATA / "r-airquality" / "airquality.csv"
+    assert main(["stats", str(table), "--value", "Ozon", "--factor", "Month"]) == 2
+    err = capsys.readouterr().err
+    assert str(table) in err and "'Ozon'" in err and "not in the table" in err
+    assert main(["stats", str(tmp_path / "none.csv"), "--value", "a", "--factor", "b"]) == 2
+    assert "file not found" in capsys.readouterr().err
+
+
+def test_stats_command_refuses_text_in_the_value_column(tmp_path, capsys):
+    table = tmp_path / "lifts.tsv"
+    table.write_text("weight\tgrip\n1\t2.0\n1\tabc\n2\t3.0\n")
+    assert main(["stats", str(table), "--value", "grip", "--factor", "weight"]) == 2
+    err = capsys.readouterr().err
+    assert "row 3" in err and "'abc'" in err
+
+
+# --------------------------------------------------------------------------- WAY-EEG-GAL
+
+
+@pytest.fixture(scope="module")
+def lifts() -> pd.DataFrame:
+    table = pd.read_csv(DATA / "way-eeg-gal" / "P1_AllLifts.derived.csv")
+    table["weight_g"] = table["CurW"].map({1: 165, 2: 330, 4: 660})
+    return table
+
+
+def test_way_eeg_gal_hold_load_force_is_close_to_m_g(lifts):
+    # LF is the sum over both digits, so it carries the whole weight m*g (Eq. 3.1 per digit: m g / 2).
+    mean_load = lifts.groupby("weight_g")["LF_Hold"].mean()
+    for weight, load in mean_load.items():
+        assert load == pytest.approx(weight / 1000 * 9.81, rel=0.1)
+    assert lifts.groupby("weight_g").size().to_dict() == {165: 84, 330: 153, 660: 57}
+
+
+def test_stats_command_on_way_eeg_gal_lifts(tmp_path, lifts, capsys):
+    table = tmp_path / "lifts.csv"
+    lifts.to_csv(table, index=False)
+    for value in ("LF_Hold", "GF_Max"):
+        assert main(["stats", str(table), "--value", value, "--factor", "weight_g"]) == 0
+        result = pd.read_csv(pd.io.common.StringIO(capsys.readouterr().out))
+        assert [(a, b) for a, b in zip(result.level_a, result.level_b)] == [(165, 330), (165, 660), (330, 660)]
+        assert result.set_index("level_a").loc[165, "n_a"].tolist() == [84, 84]
+        reference = scikit_posthocs.posthoc_ttest(lifts, val_col=value, group_col="weight_g", pool_sd=True,
+                                                  p_adjust="bonferroni")
+        for a, b, p in zip(result.level_a, result.level_b, result.p_bonferroni):
+            assert p == pytest.approx(reference.loc[a, b], rel=1e-6, abs=1e-300)
+        if value == "LF_Hold":  # load follows weight: every pair differs
+            assert (result.significance == "**").all()
+        else:  # peak grip: the lightest weight differs from the heavier ones
+            assert (result[result.level_a == 165].significance == "**").all()
+
+
+def test_stats_command_groups_way_eeg_gal_by_surface(tmp_path, lifts, capsys):
+    table = tmp_path / "lifts.csv"
+    lifts.to_csv(table, index=False)
+    assert main(["stats", str(table), "--value", "GF_Hold", "--factor", "weight_g", "--by", "CurS"]) == 0
+    result = pd.read_csv(pd.io.common.StringIO(capsys.readouterr().out))
+    for surface, family in result.groupby("CurS"):
+        data = lifts[lifts.CurS == surface]
+        assert family.mse.iloc[0] == pytest.approx(smf.ols("GF_Hold ~ C(weight_g)", data).fit().mse_resid, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- mixed model
+
+
+def test_mixed_model_slope_equals_within_subject_ols_on_balanced_data():
+    # For a balanced design a within-subject covariate's GLS estimate equals the fixed-effects
+    # (within) OLS estimate, whatever the variance components: an exact second implementation.
+    rng = np.random.default_rng(7)
+    rows = [{"subject": s, "mass": m, "value": 1.0 + 0.5 * s + 0.002 * m + rng.normal(0, 0.3)}
+            for s in range(6) for m in (300, 600, 900) for _ in range(10)]
+    data = pd.DataFrame(rows)
+    fit = mixed_model(data, "value", "mass", "subject").set_index("term")
+    within = smf.ols("value ~ mass + C(subject)", data).fit()
+    assert fit.loc["mass", "estimate"] == pytest.approx(within.params["mass"], rel=1e-6)
+    assert fit.loc["mass", "converged"]
+    assert fit.loc["mass", "p"] < 1e-6 and fit.loc["mass", "n_groups"] == 6
+
+
+def test_mixed_model_handles_tiny_emg_scales():
+    # EMG in mV is ~1e-2; the fit must not degenerate (intercept SE must stay finite and small).
+    rng = np.random.default_rng(1)
+    data = pd.DataFrame([{"subject": s, "mass": m, "value": 0.01 + 0.001 * s + rng.normal(0, 0.003)}
+                         for s in range(6) for m in (0.3, 0.6, 0.9) for _ in range(20)])
+    fit = mixed_model(data, "value", "mass", "subject").set_index("term")
+    assert fit.loc["Intercept", "estimate"] == pytest.approx(0.0125, abs=0.002)
+    assert fit.loc["Intercept", "se"] < 0.005 and fit.loc["mass", "p"] > 0.001
