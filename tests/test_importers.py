@@ -366,3 +366,35 @@ def test_cli_imports_gaitndd_and_refuses_bad_input_in_one_line(tmp_path):
     assert done.stderr == (f"fingergait: {source}: header: no time column 'missing': the file has "
                            "['t', 'f_thumb', 'f_index', 'f_middle', 'f_ring']\n")
     assert not (tmp_path / "study").exists()
+
+
+def test_fast_table_parse_equals_the_checked_parse(tmp_path):
+    source = tmp_path / "messy.tsv"
+    source.write_bytes(b'\xef\xbb\xbftime\t"a b"\tc\r\n0.0\t1e-3\t-0\r\n\r\n  \r\n0.5\tNaN\t7\r\n1.0\t2.5\t0.1\r\n')
+    fast, checked = read_table(source), read_table(source, fast=False)
+    assert fast.columns == checked.columns == ("time", "a b", "c")
+    assert fast.lines.tolist() == checked.lines.tolist() == [2, 5, 6]
+    np.testing.assert_array_equal(fast.values, checked.values)
+    np.testing.assert_array_equal(fast.values, [[0.0, 1e-3, 0.0], [0.5, np.nan, 7.0], [1.0, 2.5, 0.1]])
+    for name in ("GaCo01_01.txt", "GaPt03_01.csv"):
+        np.testing.assert_array_equal(read_table(GAITPDB / name).values, read_table(GAITPDB / name, fast=False).values)
+
+
+def test_existing_study_files_are_extended_not_rewritten(tmp_path):
+    description = tmp_path / "dataset_description.json"
+    description.write_text('{"Name": "My lab", "Authors": ["Me"]}')
+    (tmp_path / "participants.tsv").write_text("participant_id\tage\nsub-X\t31\n")
+    source = tmp_path / "log.csv"
+    write_fsr_csv(source, n=30)
+    write_runs(tmp_path, [csv_run([source], labels=RunLabels(subject="X", task="rotate", condition="c",
+                                                              metadata={"object_diameter_mm": "5"}))])
+    assert description.read_text() == '{"Name": "My lab", "Authors": ["Me"]}'
+    assert (tmp_path / "participants.tsv").read_text() == "participant_id\tage\nsub-X\t31\n"
+    write_runs(tmp_path, [gaitpdb_run(GAITPDB / "GaCo02_01.txt", ROTATE)])
+    assert json.loads(description.read_text()) == {"Name": "My lab", "Authors": ["Me"],
+                                                   "SourceDatasets": [{"Name": "PhysioNet Gait in Parkinson's Disease 1.0.0",
+                                                                       "URL": "https://physionet.org/content/gaitpdb/1.0.0/",
+                                                                       "License": "ODC-By-1.0"}]}
+    assert (tmp_path / "participants.tsv").read_text() == "participant_id\tage\tgroup\nsub-X\t31\tn/a\nsub-GaCo02\tn/a\tcontrol\n"
+    with pytest.raises(InputError, match="2 sidecars for 1 files: give one per file, in order"):
+        csv_run([source], [tmp_path / "a.json", tmp_path / "b.json"])
