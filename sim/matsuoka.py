@@ -114,28 +114,38 @@ def output(u):
 
 
 # ---------------------------------------------------------------- kernel
-def _derivatives(u, v, tau, tau_prime, beta, u0, weights, feedback):
-    """du/dt, dv/dt for states of shape (..., N); parameters broadcast as (...,) and (..., N, N)."""
+def _derivatives(u, v, u0, beta, inv_tau, inv_tau_prime, weights, feedback):
+    """du/dt, dv/dt for states of shape (..., N).
+
+    Scalars come shaped (..., 1) so they broadcast over neurons; weights (..., N, N).
+    """
     y = np.maximum(u, 0.0)
     inhibition = np.einsum("...ij,...j->...i", weights, y)
-    du = (u0[..., None] - u - beta[..., None] * v - inhibition + feedback) / tau[..., None]
-    dv = (y - v) / tau_prime[..., None]
+    du = (u0 - u - beta * v - inhibition + feedback) * inv_tau
+    dv = (y - v) * inv_tau_prime
     return du, dv
 
 
 def _rk4(u, v, dt, params, feedback):
     """One classical RK4 step of size dt; feedback held constant over the step."""
+    half = 0.5 * dt
     k1u, k1v = _derivatives(u, v, *params, feedback)
-    k2u, k2v = _derivatives(u + 0.5 * dt * k1u, v + 0.5 * dt * k1v, *params, feedback)
-    k3u, k3v = _derivatives(u + 0.5 * dt * k2u, v + 0.5 * dt * k2v, *params, feedback)
+    k2u, k2v = _derivatives(u + half * k1u, v + half * k1v, *params, feedback)
+    k3u, k3v = _derivatives(u + half * k2u, v + half * k2v, *params, feedback)
     k4u, k4v = _derivatives(u + dt * k3u, v + dt * k3v, *params, feedback)
-    return (u + dt / 6.0 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u),
-            v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v))
+    sixth = dt / 6.0
+    return (u + sixth * (k1u + 2.0 * (k2u + k3u) + k4u),
+            v + sixth * (k1v + 2.0 * (k2v + k3v) + k4v))
+
+
+def _kernel_params(tau, tau_prime, beta, u0, weights):
+    """Parameters in the kernel's layout: (u0, β, 1/τ, 1/τ′) each with a trailing axis, then weights."""
+    column = lambda a: np.asarray(a, dtype=float)[..., None]  # noqa: E731
+    return column(u0), column(beta), 1.0 / column(tau), 1.0 / column(tau_prime), weights
 
 
 def _network_params(network: MatsuokaNetwork):
-    return (np.asarray(network.tau), np.asarray(network.tau_prime), np.asarray(network.beta),
-            np.asarray(network.u0), network.weights)
+    return _kernel_params(network.tau, network.tau_prime, network.beta, network.u0, network.weights)
 
 
 def derivatives(network: MatsuokaNetwork, u, v, feedback=None):
@@ -250,7 +260,14 @@ class NetworkBatch:
                                float(self.u0[index]), self.weights[index], self.neuron_fingers)
 
     def params(self):
-        return self.tau, self.tau_prime, self.beta, self.u0, self.weights
+        """Kernel layout (see ``_kernel_params``)."""
+        return _kernel_params(self.tau, self.tau_prime, self.beta, self.u0, self.weights)
+
+    def repeated(self, times: int) -> "NetworkBatch":
+        """The batch stacked ``times`` over (network p of copy k at index k·P + p), e.g. for several starts."""
+        tile = lambda a: np.concatenate([a] * times)  # noqa: E731
+        return NetworkBatch(tile(self.tau), tile(self.tau_prime), tile(self.beta), tile(self.u0),
+                            tile(self.weights), self.neuron_fingers)
 
 
 @dataclass(frozen=True)
