@@ -1,0 +1,389 @@
+"""Stage ``contact`` (thesis Ch. 4): touch/release, cycles, typical patterns, switching patterns.
+
+Library API (no files needed; the simulation stage calls it on simulated fingertip logs):
+
+- ``analyse_recordings(recordings, params) -> ContactAnalysis``: any channels, any
+  reference channel; recordings are ``rawio.Recording`` objects (read from MCAP
+  or built in memory with ``recording_from_arrays``), consumed one at a time.
+- ``typical_pattern_of(recordings, params) -> ContactPattern``: the typical
+  pattern of all given recordings pooled (raises ``InputError`` with the QC
+  findings when no cycle is kept).
+
+The stage writes ``derived/contact/cycles.csv`` and ``typical_patterns.csv``
+(results contract), ``summary.json`` (per subject and condition: cycle counts,
+duty factors, onset-phase circular statistics, switching sequence, time in 2-
+and 3-finger grasps, the thesis' rules), ``methods.json`` and figures.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .atomic import write_csv, write_json
+from .binarize import BinarizeSettings, ChannelContact, binarize_channel
+from .cycles import (THESIS_RULES, Cycle, check_rules, circular_stats, cut_cycles, cycle_edges, resample_cycle,
+                     switching_pattern, typical_pattern)
+from .errors import Defect, InputError
+from .layout import scan_study
+from .pattern import RESOLUTION, ContactPattern
+from .rawio import Recording, Signal, read_run
+
+CYCLE_COLUMNS = ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept"]
+PATTERN_COLUMNS = ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"]
+
+
+@dataclass(frozen=True)
+class Params:
+    # Topic holding one contact channel per finger (or foot sensor, or simulated fingertip).
+    topic: str = "/fsr"
+    # Channel whose touch onsets cut the cycles (thesis: the thumb).
+    reference_channel: str = "thumb"
+    # Channels to analyse; empty = every channel of the topic.
+    channels: tuple[str, ...] = ()
+    # Accepted cycle durations, inclusive (thesis: 0.7-0.8 s).
+    min_cycle_s: float = 0.7
+    max_cycle_s: float = 0.8
+    # Kept cycles are resampled to this period before averaging (thesis: 0.8 s).
+    target_period_s: float = 0.8
+    # Two-level rule (see pipeline.binarize): threshold at this fraction of the touch-release span ...
+    level_fraction: float = 0.1
+    # ... with a hysteresis band of +/- this fraction of the span.
+    hysteresis: float = 0.05
+    # Sliding window for the release and touch levels (follows slow drift).
+    level_window_s: float = 6.0
+    # Shorter touches are dropped; shorter releases inside a touch are bridged (contact bounce).
+    min_touch_s: float = 0.08
+    min_release_s: float = 0.08
+    # A channel whose span is under this many noise SDs is reported unusable.
+    min_contrast: float = 5.0
+    # "a>b": when finger a touches, finger b releases (thesis Ch. 4.2.3).
+    rules: tuple[str, ...] = THESIS_RULES
+    # Largest |release - touch| phase difference for a rule to hold, as a fraction of the cycle.
+    rule_tolerance: float = 0.05
+    # Seconds of signal shown in each run's raster figure (thesis Fig. 4.3 shows 2 s).
+    raster_window_s: float = 4.0
+    figures: bool = True
+
+    def __post_init__(self):
+        if not 0 < self.min_cycle_s < self.max_cycle_s:
+            raise ValueError(f"need 0 < min_cycle_s < max_cycle_s (got {self.min_cycle_s}, {self.max_cycle_s})")
+        for name in ("target_period_s", "raster_window_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive (got {getattr(self, name)})")
+        if not 0 <= self.rule_tolerance < 0.5:
+            raise ValueError(f"rule_tolerance must be in [0, 0.5) of the cycle (got {self.rule_tolerance})")
+        for rule in self.rules:
+            parts = rule.split(">")
+            if len(parts) != 2 or not all(parts) or parts[0] == parts[1]:
+                raise ValueError(f"rule {rule!r}: expected 'touching_finger>releasing_finger', e.g. 'thumb>ring'")
+        if not self.reference_channel:
+            raise ValueError("reference_channel must name a channel")
+        self.binarize_settings  # validates the binarization knobs
+
+    @property
+    def binarize_settings(self) -> BinarizeSettings:
+        return BinarizeSettings(self.level_fraction, self.hysteresis, self.level_window_s,
+                                self.min_touch_s, self.min_release_s, self.min_contrast)
+
+
+@dataclass
+class RunContact:
+    """One run binarized and cut into cycles (kept small: booleans and a raw excerpt for the raster)."""
+
+    subject: str
+    condition: str
+    run: int
+    file: str
+    rate_hz: float
+    start_s: float
+    channels: tuple[str, ...]
+    touch: np.ndarray                      # samples x channels, bool
+    valid: np.ndarray                      # samples, bool (every channel finite)
+    cycles: list[Cycle]
+    binarization: list[ChannelContact]
+    excerpt_start_s: float = 0.0
+    excerpt: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    units: tuple[str, ...] = ()
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.start_s + np.arange(self.touch.shape[0]) / self.rate_hz
+
+
+@dataclass
+class GroupResult:
+    """One subject and condition: the typical pattern and the statistics beside it."""
+
+    subject: str
+    condition: str
+    runs: list[int]
+    channels: tuple[str, ...]
+    n_cycles: int
+    n_kept: int
+    pattern: ContactPattern | None
+    summary: dict
+
+
+@dataclass
+class ContactAnalysis:
+    cycles: pd.DataFrame                   # CYCLE_COLUMNS + exclusion_reason + duty_<channel>
+    groups: dict[tuple[str, str], GroupResult]
+    runs: list[RunContact]
+    qc: list[Defect]
+    params: Params
+
+    def pattern(self, subject: str, condition: str) -> ContactPattern | None:
+        group = self.groups.get((subject, condition))
+        return group.pattern if group else None
+
+    def typical_rows(self) -> pd.DataFrame:
+        rows = []
+        for (subject, condition), group in sorted(self.groups.items()):
+            if group.pattern is not None:
+                rows.extend(group.pattern.rows(subject=subject, condition=condition))
+        return pd.DataFrame(rows, columns=PATTERN_COLUMNS)
+
+
+# --------------------------------------------------------------------------- building recordings in memory
+
+
+def recording_from_arrays(data: np.ndarray, channels: Sequence[str], rate_hz: float, subject: str = "sim",
+                          condition: str = "sim", run: int = 1, units: Sequence[str] | None = None,
+                          topic: str = "/fsr", metadata: dict | None = None, path: str | Path = "<memory>") -> Recording:
+    """A rotate-like Recording from a (samples x channels) array, e.g. simulated fingertip forces."""
+    data = np.asarray(data, dtype=float)
+    if data.ndim != 2 or data.shape[1] != len(channels):
+        raise ValueError(f"data must be samples x {len(channels)} channels (got shape {data.shape})")
+    signal = Signal(topic, float(rate_hz), tuple(channels), tuple(units or ("a.u.",) * len(channels)), 0.0, data)
+    meta = {"subject": subject, "task": "rotate", "condition": condition, "run": str(run), **(metadata or {})}
+    return Recording(Path(path), subject, "rotate", condition, run, meta, {topic: signal})
+
+
+# --------------------------------------------------------------------------- analysis
+
+
+def _threshold(recording: Recording, qc: list[Defect]) -> float | None:
+    text = recording.metadata.get("fsr_threshold")
+    if text is None:
+        return None
+    try:
+        value = float(text)
+        if not np.isfinite(value):
+            raise ValueError
+        return value
+    except ValueError:
+        qc.append(Defect(str(recording.path), "metadata", f"fsr_threshold {text!r} is not a number; "
+                                                          "the data-driven rule is used instead", fatal=False))
+        return None
+
+
+def analyse_run(recording: Recording, params: Params = Params()) -> tuple[RunContact | None, list[Defect]]:
+    """Binarize one run and cut it into cycles; (None, QC) when it cannot be analysed."""
+    qc: list[Defect] = []
+    file = str(recording.path)
+    signal = recording.signals.get(params.topic)
+    if signal is None:
+        return None, [Defect(file, params.topic, f"no {params.topic} topic: run not analysed", fatal=False)]
+    channels = tuple(params.channels) or signal.channels
+    missing = [c for c in (*channels, params.reference_channel) if c not in signal.channels]
+    if params.reference_channel in missing:
+        return None, [Defect(file, params.topic, f"missing reference channel {params.reference_channel!r} "
+                                                 f"(channels: {', '.join(signal.channels)}): run not analysed", fatal=False)]
+    if missing:
+        qc.append(Defect(file, params.topic, f"channels {missing} not recorded: left out", fatal=False))
+    channels = tuple(c for c in dict.fromkeys((params.reference_channel, *channels)) if c in signal.channels)
+    threshold = _threshold(recording, qc)
+    settings = params.binarize_settings
+    binarized = [binarize_channel(signal.channel(c), signal.rate_hz, c, settings, threshold) for c in channels]
+    for contact in binarized:
+        if contact.problem:
+            qc.append(Defect(file, f"{params.topic} {contact.channel}", contact.problem, fatal=False))
+    touch = np.column_stack([c.touch for c in binarized])
+    valid = np.all([c.valid for c in binarized], axis=0)
+    if binarized[0].problem:
+        cycles = []
+    else:
+        cycles = cut_cycles(touch[:, 0], valid, signal.rate_hz, signal.start_s, params.min_cycle_s, params.max_cycle_s)
+    where = f"{params.topic} {params.reference_channel}"
+    if not binarized[0].problem and not cycles:
+        qc.append(Defect(file, where, "fewer than two touch onsets of the reference channel: no cycles", fatal=False))
+    elif cycles and not any(c.kept for c in cycles):
+        durations = np.array([c.duration_s for c in cycles])
+        qc.append(Defect(file, where, f"every cycle rejected: {len(cycles)} cycles, durations "
+                                      f"{durations.min():.3f}-{durations.max():.3f} s (median {np.median(durations):.3f} s) "
+                                      f"vs accepted [{params.min_cycle_s:g}, {params.max_cycle_s:g}] s", fatal=False))
+    kept = [c for c in cycles if c.kept]
+    excerpt_start = kept[0].start_s if kept else signal.start_s
+    first = max(0, int(round((excerpt_start - signal.start_s) * signal.rate_hz)))
+    excerpt = np.column_stack([signal.channel(c) for c in channels])[first:first + int(params.raster_window_s * signal.rate_hz)]
+    units = tuple(signal.unit(c) for c in channels)
+    return RunContact(recording.subject, recording.condition, recording.run, file, signal.rate_hz, signal.start_s,
+                      channels, touch, valid, cycles, binarized, signal.start_s + first / signal.rate_hz, excerpt,
+                      units), qc
+
+
+@dataclass
+class _Group:
+    runs: list[int] = field(default_factory=list)
+    channels: list[str] = field(default_factory=list)
+    sums: dict[str, np.ndarray] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
+    n_cycles: int = 0
+    n_kept: int = 0
+    duty: dict[str, list[float]] = field(default_factory=dict)
+    onsets: dict[str, list[float]] = field(default_factory=dict)
+    durations: list[float] = field(default_factory=list)
+
+    def add(self, run: RunContact) -> None:
+        self.runs.append(run.run)
+        for c in run.channels:
+            if c not in self.channels:
+                self.channels.append(c)
+        self.n_cycles += len(run.cycles)
+        for cycle in run.cycles:
+            if not cycle.kept:
+                continue
+            self.n_kept += 1
+            self.durations.append(cycle.duration_s)
+            for k, channel in enumerate(run.channels):
+                if run.binarization[k].problem:
+                    continue
+                column = run.touch[:, k]
+                self.sums[channel] = self.sums.get(channel, 0.0) + resample_cycle(column, cycle)
+                self.counts[channel] = self.counts.get(channel, 0) + 1
+                self.duty.setdefault(channel, []).append(float(column[cycle.first:cycle.end].mean()))
+                self.onsets.setdefault(channel, []).extend(cycle_edges(column, cycle)[0].tolist())
+
+
+def _summarise(subject: str, condition: str, group: _Group, params: Params) -> GroupResult:
+    reference = params.reference_channel
+    pattern = None
+    summary: dict = {"subject": subject, "condition": condition, "runs": sorted(group.runs),
+                     "reference_channel": reference, "channels": group.channels,
+                     "n_cycles": group.n_cycles, "n_kept": group.n_kept,
+                     "kept_duration_s": {"mean": round(float(np.mean(group.durations)), 6),
+                                         "sd": round(float(np.std(group.durations, ddof=1)), 6) if group.n_kept > 1 else None}
+                     if group.durations else None}
+    if group.n_kept:
+        # A channel unusable in every run never touches; in some runs, it is averaged over the others.
+        mean = {c: group.sums[c] / group.counts[c] if c in group.counts else np.zeros(RESOLUTION) for c in group.channels}
+        pattern = typical_pattern(mean, params.target_period_s, group.n_kept)
+        summary["pattern"] = pattern.to_json()
+        summary["duty_factor"] = {
+            c: {"typical": round(pattern.duty_factor(c), 6),
+                "cycles_mean": round(float(np.mean(group.duty[c])), 6) if c in group.duty else None,
+                "cycles_sd": round(float(np.std(group.duty[c], ddof=1)), 6) if len(group.duty.get(c, ())) > 1 else None}
+            for c in group.channels}
+        summary["onset_phase"] = {c: circular_stats(group.onsets.get(c, [])) for c in group.channels}
+        summary["switching"] = switching_pattern(pattern)
+        rules = check_rules(pattern, params.rules, params.rule_tolerance)
+        applicable = [r["holds"] for r in rules if r["holds"] is not None]
+        summary["rules"] = rules
+        summary["rules_hold"] = bool(all(applicable)) if applicable else None
+    else:
+        summary.update(pattern=None, duty_factor=None, onset_phase=None, switching=None, rules=None, rules_hold=None)
+    return GroupResult(subject, condition, sorted(group.runs), tuple(group.channels), group.n_cycles, group.n_kept,
+                       pattern, summary)
+
+
+def analyse_recordings(recordings: Iterable[Recording], params: Params = Params(), pool: bool = False,
+                       keep_runs: bool = True) -> ContactAnalysis:
+    """Binarize, cut, average: the whole Ch. 4 analysis of any set of recordings.
+
+    Groups are (subject, condition); ``pool=True`` puts every recording in one
+    group ("all", "all").  ``keep_runs=False`` drops per-run contact arrays
+    (only needed for figures).
+    """
+    qc: list[Defect] = []
+    rows: list[dict] = []
+    groups: dict[tuple[str, str], _Group] = {}
+    runs: list[RunContact] = []
+    for recording in recordings:
+        run_contact, found = analyse_run(recording, params)
+        qc.extend(found)
+        if run_contact is None:
+            continue
+        key = ("all", "all") if pool else (recording.subject, recording.condition)
+        groups.setdefault(key, _Group()).add(run_contact)
+        for cycle in run_contact.cycles:
+            row = {"subject": key[0] if pool else recording.subject, "condition": key[1] if pool else recording.condition,
+                   "run": recording.run, "cycle": cycle.number, "start_s": round(cycle.start_s, 9),
+                   "duration_s": round(cycle.duration_s, 9), "kept": cycle.kept, "exclusion_reason": cycle.reason}
+            for k, channel in enumerate(run_contact.channels):
+                row[f"duty_{channel}"] = float(run_contact.touch[cycle.first:cycle.end, k].mean())
+            rows.append(row)
+        if keep_runs:
+            runs.append(run_contact)
+    results = {key: _summarise(*key, group, params) for key, group in sorted(groups.items())}
+    cycles = pd.DataFrame(rows) if rows else pd.DataFrame(columns=[*CYCLE_COLUMNS, "exclusion_reason"])
+    return ContactAnalysis(cycles, results, runs, qc, params)
+
+
+def typical_pattern_of(recordings: Iterable[Recording], params: Params = Params()) -> ContactPattern:
+    """The typical contact pattern of these recordings pooled (thesis Ch. 4.2.3 steps 1-4)."""
+    analysis = analyse_recordings(recordings, params, pool=True, keep_runs=False)
+    group = analysis.groups.get(("all", "all"))
+    if group is None or group.pattern is None:
+        problems = analysis.qc or [Defect("", params.reference_channel, "no recordings given")]
+        raise InputError([Defect(d.file, d.where, d.problem) for d in problems]
+                         + [Defect("", "", "no kept cycle: no typical pattern")])
+    return group.pattern
+
+
+# --------------------------------------------------------------------------- stage
+
+
+def methods(params: Params) -> dict:
+    """Settings and a Methods paragraph for the report, generated from the parameters used."""
+    text = (
+        f"Fingertip contact was binarized per channel of {params.topic}: where the recording gives fsr_threshold, "
+        f"at that threshold; otherwise with a two-level rule, the release and touch levels being sliding medians "
+        f"({params.level_window_s:g} s window) of each provisional state, the threshold at "
+        f"{params.level_fraction:g} of the touch-release span above the release level with a hysteresis of "
+        f"±{params.hysteresis:g} of the span. Releases shorter than {params.min_release_s * 1000:g} ms inside a "
+        f"touch were bridged and touches shorter than {params.min_touch_s * 1000:g} ms dropped. The records were "
+        f"cut into cycles at the {params.reference_channel} touch onsets; cycles of "
+        f"{params.min_cycle_s:g}-{params.max_cycle_s:g} s not touching a data gap were kept, resampled linearly "
+        f"to {params.target_period_s:g} s, averaged, and binarized again at 0.5 (Kurita, Ch. 4.2.3). Touch-onset "
+        f"phases are summarised by their circular mean and mean resultant length; a rule 'a>b' (a touches when b "
+        f"releases) holds when the nearest release of b is within {params.rule_tolerance:g} of the cycle of a's onset.")
+    return {"settings": dataclasses.asdict(params) | {"rules": list(params.rules), "channels": list(params.channels)},
+            "text": text}
+
+
+def _qc_rows(qc: list[Defect], root: Path) -> list[dict]:
+    def name(file: str) -> str:
+        path = Path(file)
+        return path.relative_to(root).as_posix() if path.is_relative_to(root) else file
+    return [{"file": name(d.file), "where": d.where, "problem": d.problem} for d in qc]
+
+
+def write_outputs(analysis: ContactAnalysis, out: Path, raw_root: Path | None = None) -> None:
+    """cycles.csv, typical_patterns.csv, summary.json, methods.json and (if asked) figures under ``out``."""
+    cycles = analysis.cycles[CYCLE_COLUMNS] if len(analysis.cycles) else pd.DataFrame(columns=CYCLE_COLUMNS)
+    write_csv(out / "cycles.csv", cycles)
+    write_csv(out / "typical_patterns.csv", analysis.typical_rows())
+    write_json(out / "summary.json", {
+        "groups": [g.summary for _, g in sorted(analysis.groups.items())],
+        "qc": _qc_rows(analysis.qc, raw_root or Path("/nonexistent")),
+    })
+    write_json(out / "methods.json", methods(analysis.params))
+    if analysis.params.figures:
+        from .contact_figures import write_figures
+        write_figures(analysis, out / "figures")
+
+
+def run(context, only=None) -> None:
+    params = context.stage_params("contact", Params)
+    study = scan_study(context.raw)
+    wanted = set(only) if only else None
+    runs = [r for r in study.runs_of("rotate") if wanted is None or f"{r.subject}_{r.condition}" in wanted]
+    analysis = analyse_recordings((read_run(r.path, r) for r in runs), params)
+    if not runs:
+        analysis.qc.append(Defect(str(context.raw), "", "no rotate runs: nothing to analyse", fatal=False))
+    write_outputs(analysis, context.derived / "contact", study.root)
