@@ -1,0 +1,570 @@
+"""The thesis' Ch. 6 four-finger hand (3 DOF per finger) in MuJoCo, and its CPG controller.
+
+Model (``build_hand``, dm_control.mjcf): a palm fixed facing down above a
+cylinder with a vertical axis.  Finger i's base sits at angle (i − 1)·π/2 on a
+circle of radius ``base_radius_m`` around the hand axis; its joints are
+
+* joint 1, abduction about the vertical (Table 6.2: ±π/9); positive turns the
+  fingertip counter-clockwise (seen from above) around the object, so a
+  counter-clockwise rotation of the object raises it, as in Fig. 6.10(b);
+* joint 2, flexion of the proximal link, which hangs straight down at 0 and
+  swings the fingertip towards the hand axis for positive angles (−π/2 … 4π/9);
+* joint 3, flexion of the distal link relative to the proximal one (0 … π/2).
+
+Each fingertip is its own body (a sphere) carrying a touch sensor (contact
+detection) and force/torque sensors (the hardware's 6-axis sensors).  Every
+joint is driven by a position servo, as the hardware's 3 ms servo loop.
+
+Controller (``HandTask``): the two-neuron CPG of Table 6.2 (``sim.matsuoka``)
+drives two sets of fingers, facing pairs (1, 3) and (2, 4) for rotating and
+lifting, adjacent pairs (1, 2) and (3, 4) for sliding.  Each neuron's motion
+triggers start approach → manipulation (contact command) and release → back
+(return command).  The joint-margin feedback S (Eqs. 6.1–6.4) closes the loop;
+while a set manipulates, the object velocity is set from the neural output of
+the grasping set (ω_oz = k_w·y_g, Eq. 6.9; v_oz = k_v·y_g, Eq. 6.10;
+v_ox = k_v·y_g, Eq. 6.11), turned into fingertip velocities by Eq. 6.8 and
+into joint servo targets by inverse kinematics.  No object model is used:
+the approach stops where the fingertip touch sensor responds.
+"""
+from __future__ import annotations
+
+import collections
+import os
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+# Headless machines have no display: render (if ever) offscreen, and keep GLFW quiet on import.
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+
+from dm_control import mjcf  # noqa: E402
+from dm_control.rl import control  # noqa: E402
+from dm_env import specs  # noqa: E402
+import mujoco  # noqa: E402
+
+from sim.matsuoka import MatsuokaNetwork, motion_triggers, output, rk4_step, thesis_chapter6_network  # noqa: E402
+
+N_FINGERS = 4
+# Table 6.2: the preset movable range of joints 1, 2, 3 (rad), rows = joint.
+THESIS_JOINT_RANGES = ((-np.pi / 9, np.pi / 9), (-np.pi / 2, 4 * np.pi / 9), (0.0, np.pi / 2))
+# Which neuron drives which finger (index 0 → N1, 1 → N2), thesis Ch. 6.
+FACING_PAIRS = (0, 1, 0, 1)  # fingers 1, 3 ↔ N1; 2, 4 ↔ N2 (rotate, lift)
+ADJACENT_PAIRS = (0, 0, 1, 1)  # fingers 1, 2 ↔ N1; 3, 4 ↔ N2 (slide, Fig. 6.17)
+
+Motion = Literal["rotate", "lift", "slide"]
+
+
+# ---------------------------------------------------------------- geometry and kinematics
+@dataclass(frozen=True)
+class HandGeometry:
+    """Dimensions of the hand (m).  The thesis gives no link lengths; these are chosen so that
+    every object of 50–80 mm is reachable with all joints inside Table 6.2's ranges."""
+
+    base_radius_m: float = 0.09  # hand axis → finger base (joint 1, 2 axes)
+    finger_depth_m: float = 0.09  # finger base height above the grasp height
+    proximal_m: float = 0.06
+    distal_m: float = 0.06  # joint 3 → fingertip centre
+    fingertip_radius_m: float = 0.01
+    joint_ranges: tuple = THESIS_JOINT_RANGES
+
+    def __post_init__(self):
+        for name in ("base_radius_m", "finger_depth_m", "proximal_m", "distal_m", "fingertip_radius_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        ranges = np.asarray(self.joint_ranges, dtype=float)
+        if ranges.shape != (3, 2) or np.any(ranges[:, 0] >= ranges[:, 1]):
+            raise ValueError(f"joint_ranges must be three (min, max) pairs with min < max, got {self.joint_ranges!r}")
+
+    @property
+    def limits(self) -> np.ndarray:
+        return np.asarray(self.joint_ranges, dtype=float)
+
+    def base_angle(self, finger: int) -> float:
+        return finger * np.pi / 2
+
+    def base_position(self, finger: int, grasp_height_m: float) -> np.ndarray:
+        a = self.base_angle(finger)
+        return np.array([self.base_radius_m * np.cos(a), self.base_radius_m * np.sin(a),
+                         grasp_height_m + self.finger_depth_m])
+
+
+def forward_kinematics(geometry: HandGeometry, finger: int, q, grasp_height_m: float) -> np.ndarray:
+    """Fingertip centre (world, m) of ``finger`` (0-based) at joint angles q = (θ1, θ2, θ3)."""
+    q1, q2, q3 = q
+    reach = geometry.proximal_m * np.sin(q2) + geometry.distal_m * np.sin(q2 + q3)  # towards the hand axis
+    drop = geometry.proximal_m * np.cos(q2) + geometry.distal_m * np.cos(q2 + q3)  # below the base
+    heading = geometry.base_angle(finger) + np.pi - q1  # inward direction turned by joint 1 (axis −z)
+    base = geometry.base_position(finger, grasp_height_m)
+    return base + np.array([reach * np.cos(heading), reach * np.sin(heading), -drop])
+
+
+def inverse_kinematics(geometry: HandGeometry, finger: int, target, grasp_height_m: float) -> np.ndarray:
+    """Joint angles placing the fingertip centre at ``target`` (the flexed-inward branch, θ3 ≥ 0).
+
+    Unreachable targets are pulled onto the workspace boundary (θ3 = 0); the result is
+    not clipped to the joint ranges (the servos' joint limits do that in the physics).
+    """
+    base = geometry.base_position(finger, grasp_height_m)
+    offset = np.asarray(target, dtype=float) - base
+    heading = np.arctan2(offset[1], offset[0])
+    q1 = np.angle(np.exp(1j * (geometry.base_angle(finger) + np.pi - heading)))
+    reach, drop = np.hypot(offset[0], offset[1]), -offset[2]
+    l1, l2 = geometry.proximal_m, geometry.distal_m
+    cos_q3 = (reach**2 + drop**2 - l1**2 - l2**2) / (2 * l1 * l2)
+    q3 = np.arccos(np.clip(cos_q3, -1.0, 1.0))
+    q2 = np.arctan2(reach, drop) - np.arctan2(l2 * np.sin(q3), l1 + l2 * np.cos(q3))
+    return np.array([q1, q2, q3])
+
+
+# ---------------------------------------------------------------- the thesis' control laws
+def joint_margins(q, limits) -> np.ndarray:
+    """Eq. 6.1: m_ij = min(|C_ij,min − θ_ij|, |C_ij,max − θ_ij|); q (..., joints), limits (joints, 2)."""
+    q = np.asarray(q, dtype=float)
+    limits = np.asarray(limits, dtype=float)
+    return np.minimum(np.abs(limits[:, 0] - q), np.abs(limits[:, 1] - q))
+
+
+def finger_margins(q, limits) -> np.ndarray:
+    """Eq. 6.2: n_i = min_j m_ij, the joint of finger i closest to its limit; q (fingers, joints)."""
+    return joint_margins(q, limits).min(axis=-1)
+
+
+def margin_feedback(margins, assignment, gain: float, n_neurons: int = 2) -> np.ndarray:
+    """Eqs. 6.3–6.4: S_k = k_s · min over the fingers of neuron k of n_i (A_ki selects them)."""
+    margins = np.asarray(margins, dtype=float)
+    assignment = np.asarray(assignment)
+    return np.array([gain * margins[assignment == k].min() for k in range(n_neurons)])
+
+
+def finger_velocities(object_velocity, object_angular_velocity, contact_offsets) -> np.ndarray:
+    """Eq. 6.8: v_i = v_o − r_i × ω_o (= v_o + ω_o × r_i) for contact offsets r_i from the object centre."""
+    offsets = np.asarray(contact_offsets, dtype=float)
+    return np.asarray(object_velocity, dtype=float) - np.cross(offsets, np.asarray(object_angular_velocity, float))
+
+
+# ---------------------------------------------------------------- the MuJoCo model
+@dataclass(frozen=True)
+class ObjectSpec:
+    diameter_mm: float = 50.0
+    length_m: float = 0.08
+    mass_kg: float = 0.05
+    friction: float = 1.0  # fingertip–object sliding friction (the Ch. 5 value)
+    spin_friction_m: float = 0.005  # soft-finger torsional friction (condim 4)
+
+    def __post_init__(self):
+        if not (10.0 <= self.diameter_mm <= 150.0):
+            raise ValueError(f"diameter_mm must be within 10–150 mm, got {self.diameter_mm!r}")
+        for name in ("length_m", "mass_kg", "friction"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+
+    @property
+    def radius_m(self) -> float:
+        return self.diameter_mm / 2000.0
+
+
+@dataclass(frozen=True)
+class HandModel:
+    """The compiled hand and the named elements the controller reads and drives."""
+
+    root: mjcf.RootElement
+    geometry: HandGeometry
+    object: ObjectSpec
+    grasp_height_m: float
+    joints: list  # [finger][joint] mjcf joint elements
+    actuators: list  # [finger][joint]
+    fingertip_sites: list
+    touch_sensors: list
+    force_sensors: list
+    object_joint: object
+
+
+NOSLIP_ITERATIONS = 0
+GRASP_HEIGHT_M = 0.25  # object centre height at the start; the floor (z = 0) catches a dropped object
+SERVO_GAIN_NM_PER_RAD = 4.0
+SERVO_FORCE_LIMIT_NM = 3.0  # the actuator's 0.3 N m rating × harmonic gear, derated (Table 6.1)
+
+
+def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeometry(),
+               timestep_s: float = 0.001) -> HandModel:
+    root = mjcf.RootElement(model="kurita_hand")
+    root.option.timestep = timestep_s
+    root.option.gravity = (0, 0, -9.81)
+    # Elliptic cones with a high impratio stop the slow creep of held soft contacts (field notes).
+    root.option.cone = "elliptic"
+    root.option.impratio = 10
+    root.option.noslip_iterations = NOSLIP_ITERATIONS
+    root.compiler.angle = "radian"
+    root.default.geom.solref = (0.01, 1)
+    root.worldbody.add("light", pos=(0, 0, 1.0), dir=(0, 0, -1))
+    root.worldbody.add("geom", name="floor", type="plane", size=(0.5, 0.5, 0.01), rgba=(0.8, 0.8, 0.8, 1))
+    z_grasp = GRASP_HEIGHT_M
+    palm_z = z_grasp + geometry.finger_depth_m
+    root.worldbody.add("geom", name="palm", type="cylinder", contype=0, conaffinity=0,
+                       size=(geometry.base_radius_m + 0.015, 0.01), pos=(0, 0, palm_z + 0.025),
+                       rgba=(0.3, 0.3, 0.35, 1))
+    joints, actuators, sites, touches, forces = [], [], [], [], []
+    for finger in range(N_FINGERS):
+        name = f"f{finger + 1}"
+        base = geometry.base_position(finger, z_grasp)
+        inward = geometry.base_angle(finger) + np.pi
+        # Body frame: x towards the hand axis, z up; joint 1 turns about −z, joints 2, 3 about −y.
+        quat = (np.cos(inward / 2), 0, 0, np.sin(inward / 2))
+        b0 = root.worldbody.add("body", name=f"{name}_base", pos=base, quat=quat)
+        b0.add("inertial", pos=(0, 0, 0), mass=0.02, diaginertia=(1e-6, 1e-6, 1e-6))
+        finger_joints = [b0.add("joint", name=f"{name}_j1", type="hinge", axis=(0, 0, -1))]
+        b1 = b0.add("body", name=f"{name}_proximal")
+        finger_joints.append(b1.add("joint", name=f"{name}_j2", type="hinge", axis=(0, -1, 0)))
+        b1.add("geom", name=f"{name}_proximal", type="capsule", size=(0.008,),
+               fromto=(0, 0, 0, 0, 0, -geometry.proximal_m), contype=0, conaffinity=0, rgba=(0.5, 0.5, 0.6, 1))
+        b2 = b1.add("body", name=f"{name}_distal", pos=(0, 0, -geometry.proximal_m))
+        finger_joints.append(b2.add("joint", name=f"{name}_j3", type="hinge", axis=(0, -1, 0)))
+        # Links do not collide (the fingertips do the manipulating, as in the thesis' hand).
+        b2.add("geom", name=f"{name}_distal", type="capsule", size=(0.007,),
+               fromto=(0, 0, 0, 0, 0, -geometry.distal_m + geometry.fingertip_radius_m),
+               contype=0, conaffinity=0, rgba=(0.5, 0.5, 0.6, 1))
+        tip = b2.add("body", name=f"{name}_tip", pos=(0, 0, -geometry.distal_m))
+        tip.add("geom", name=f"{name}_tip", type="sphere", size=(geometry.fingertip_radius_m,), mass=0.01,
+                condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.9, 0.5, 0.2, 1))
+        site = tip.add("site", name=f"{name}_tip", type="sphere", size=(geometry.fingertip_radius_m * 1.3,),
+                       rgba=(0, 0, 0, 0))
+        for j, joint in enumerate(finger_joints):
+            joint.range = geometry.joint_ranges[j]
+            joint.limited = True
+            joint.damping = 0.05
+            joint.armature = 0.0001
+            actuators.append(root.actuator.add(
+                "position", name=f"{name}_servo{j + 1}", joint=joint, kp=SERVO_GAIN_NM_PER_RAD,
+                ctrlrange=geometry.joint_ranges[j], forcerange=(-SERVO_FORCE_LIMIT_NM, SERVO_FORCE_LIMIT_NM)))
+        touches.append(root.sensor.add("touch", name=f"{name}_touch", site=site))
+        forces.append(root.sensor.add("force", name=f"{name}_force", site=site))
+        root.sensor.add("torque", name=f"{name}_torque", site=site)
+        joints.append(finger_joints)
+        sites.append(site)
+    body = root.worldbody.add("body", name="object", pos=(0, 0, z_grasp))
+    object_joint = body.add("freejoint", name="object")
+    body.add("geom", name="object", type="cylinder", size=(obj.radius_m, obj.length_m / 2), mass=obj.mass_kg,
+             condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.2, 0.5, 0.8, 1))
+    body.add("site", name="object_mark", pos=(obj.radius_m * 0.8, 0, obj.length_m / 2), size=(0.004,))
+    actuator_grid = [actuators[3 * f:3 * f + 3] for f in range(N_FINGERS)]
+    return HandModel(root, geometry, obj, z_grasp, joints, actuator_grid, sites, touches, forces, object_joint)
+
+
+def physics_for(model: HandModel) -> mjcf.Physics:
+    return mjcf.Physics.from_mjcf_model(model.root)
+
+
+def fingertip_positions(physics: mjcf.Physics, model: HandModel) -> np.ndarray:
+    """(fingers, 3) fingertip centres read through ``physics.bind``."""
+    return np.array(physics.bind(model.fingertip_sites).xpos)
+
+
+def set_joint_angles(physics: mjcf.Physics, model: HandModel, q) -> None:
+    """Put every finger at q (fingers × 3) and its servo targets there too; recompute kinematics."""
+    q = np.asarray(q, dtype=float)
+    for finger in range(N_FINGERS):
+        physics.bind(model.joints[finger]).qpos = q[finger]
+        physics.bind(model.actuators[finger]).ctrl = q[finger]
+    physics.forward()
+
+
+# ---------------------------------------------------------------- the controller
+@dataclass(frozen=True)
+class ControllerParams:
+    """The CPG controller's knobs.  Gains the thesis gives are its values; the rest are ours.
+
+    ``feedback_gain`` (k_s) and ``velocity_gain`` (k_w) are not usable as printed: the thesis
+    gives no k_s, and k_w = 0.0004 converts neural output to velocity in the hardware's
+    own units (per control cycle).  Both are set here so that the 50 mm object turns about
+    π/3 per cycle with a cycle near 6.8 s, the thesis' 50 mm point; the other sizes are
+    then predictions of the model.
+    """
+
+    motion: Motion = "rotate"
+    feedback_gain: float = 10.0  # k_s (Eqs. 6.3–6.4), per rad of joint margin
+    velocity_gain: float = 0.05  # k_w (Eq. 6.9), rad/s per unit of neural output
+    lift_gain: float = 0.01  # k_v (Eqs. 6.10, 6.11), m/s per unit of neural output
+    feedback: bool = True
+    control_period_s: float = 0.003  # the hardware's finger servo cycle
+    approach_speed_m_s: float = 0.1
+    touch_threshold_n: float = 0.05
+    grip_force_n: float = 2.0  # inward fingertip force of a grasping finger, through Jᵀ (Eq. 5.7's f_g)
+    release_clearance_m: float = 0.008
+    release_speed_m_s: float = 0.03
+    back_duration_s: float = 0.8
+    home_radius_m: float = 0.058  # preset initial position, outside every object up to 80 mm
+
+    def __post_init__(self):
+        if self.motion not in ("rotate", "lift", "slide"):
+            raise ValueError(f"motion must be 'rotate', 'lift' or 'slide', got {self.motion!r}")
+        for name in ("control_period_s", "approach_speed_m_s", "touch_threshold_n", "grip_force_n",
+                     "release_clearance_m", "release_speed_m_s", "back_duration_s", "home_radius_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if self.feedback_gain < 0:
+            raise ValueError(f"feedback_gain must be >= 0, got {self.feedback_gain!r}")
+
+    @property
+    def assignment(self) -> tuple:
+        return ADJACENT_PAIRS if self.motion == "slide" else FACING_PAIRS
+
+
+PHASES = ("approach", "manipulate", "release", "back", "idle")
+
+
+@dataclass
+class FingerState:
+    phase: str
+    target: np.ndarray  # commanded fingertip centre (world)
+    phase_start: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    contact_radius: float = np.nan
+    phase_elapsed: float = 0.0
+
+
+class HandTask(control.Task):
+    """dm_control task: the CPG controller acting on the hand before every physics step."""
+
+    def __init__(self, model: HandModel, params: ControllerParams = ControllerParams(),
+                 network: MatsuokaNetwork | None = None):
+        self.model = model
+        self.params = params
+        self.network = network or thesis_chapter6_network()
+        self.assignment = np.asarray(params.assignment)
+        self._elapsed = 0.0
+        self.u = self.v = None
+        self.fingers: list[FingerState] = []
+        self.feedback = np.zeros(2)
+        self.object_velocity = np.zeros(3)
+        self.object_angular_velocity = np.zeros(3)
+        self.center = np.zeros(3)
+
+    # -- helpers
+    def home(self, finger: int) -> np.ndarray:
+        a = self.model.geometry.base_angle(finger)
+        r = self.params.home_radius_m
+        return np.array([r * np.cos(a), r * np.sin(a), self.model.grasp_height_m])
+
+    def _radial(self, finger: int, point) -> np.ndarray:
+        offset = np.asarray(point) - self.center
+        offset[2] = 0.0
+        norm = np.linalg.norm(offset)
+        if norm < 1e-9:
+            a = self.model.geometry.base_angle(finger)
+            return np.array([np.cos(a), np.sin(a), 0.0])
+        return offset / norm
+
+    def joint_angles(self, physics) -> np.ndarray:
+        return np.array([physics.bind(joints).qpos for joints in self.model.joints])
+
+    # -- dm_control Task interface
+    def initialize_episode(self, physics):
+        """Start in a four-finger grasp at the home direction; the inactive set then releases."""
+        geometry = self.model.geometry
+        self.center = np.array([0.0, 0.0, self.model.grasp_height_m])
+        contact = self.model.object.radius_m + geometry.fingertip_radius_m
+        self.fingers = []
+        q = []
+        for finger in range(N_FINGERS):
+            radial = self._radial(finger, self.home(finger))
+            touching = self.center + radial * contact
+            q.append(inverse_kinematics(geometry, finger, touching, self.model.grasp_height_m))
+            self.fingers.append(FingerState("manipulate", touching.copy(),
+                                            touching.copy(), contact))
+        set_joint_angles(physics, self.model, np.clip(q, geometry.limits[:, 0], geometry.limits[:, 1]))
+        self.u = np.array([0.5 * self.network.u0, 0.0])  # sim.matsuoka's default start: N1 leads
+        self.v = np.zeros(2)
+        y = output(self.u)
+        for finger in range(N_FINGERS):
+            if y[self.assignment[finger]] <= 0:
+                self._start(finger, "release")
+        self._elapsed = 0.0
+        self._control(physics)
+
+    def before_step(self, action, physics):
+        self._elapsed += physics.timestep()
+        if self._elapsed >= self.params.control_period_s - 1e-12:
+            self._elapsed = 0.0
+            self._control(physics)
+
+    def action_spec(self, physics):
+        # The CPG is the whole controller: the task takes no external action.
+        return specs.BoundedArray((0,), float, (), (), name="none")
+
+    def get_observation(self, physics):
+        return collections.OrderedDict(y=output(self.u), feedback=self.feedback.copy(),
+                                       joint_angles=self.joint_angles(physics))
+
+    def get_reward(self, physics):
+        return float(self.object_angular_velocity[2])
+
+    # -- the control law
+    def _start(self, finger: int, phase: str):
+        state = self.fingers[finger]
+        state.phase = phase
+        state.phase_start = state.target.copy()
+        state.phase_elapsed = 0.0
+
+    def _control(self, physics):
+        p = self.params
+        dt = p.control_period_s
+        q = self.joint_angles(physics)
+        margins = finger_margins(q, self.model.geometry.limits)
+        self.feedback = margin_feedback(margins, self.assignment, p.feedback_gain) if p.feedback else np.zeros(2)
+        y_before = output(self.u)
+        self.u, self.v = rk4_step(self.network, self.u, self.v, dt, self.feedback)
+        y = output(self.u)
+        contact_cmd, return_cmd = motion_triggers(y_before, y)
+        for finger in range(N_FINGERS):
+            k = self.assignment[finger]
+            if contact_cmd[k]:
+                self._start(finger, "approach")
+            elif return_cmd[k]:
+                self._start(finger, "release")
+        # y_g: the output of the grasping set; when both sets grasp, the one that grasped first
+        # (its neuron is the older active one, i.e. the one now decaying) leads until it lets go.
+        manipulating = sorted({self.assignment[f] for f in range(N_FINGERS) if self.fingers[f].phase == "manipulate"})
+        y_g = max((y[k] for k in manipulating), default=0.0)
+        self.object_velocity = np.zeros(3)
+        self.object_angular_velocity = np.zeros(3)
+        if p.motion == "rotate":
+            self.object_angular_velocity[2] = p.velocity_gain * y_g  # Eq. 6.9
+        elif p.motion == "lift":
+            self.object_velocity[2] = p.lift_gain * y_g  # Eq. 6.10
+        else:
+            self.object_velocity[0] = p.lift_gain * y_g  # Eq. 6.11
+        tips = fingertip_positions(physics, self.model)
+        touch = physics.bind(self.model.touch_sensors).sensordata
+        for finger in range(N_FINGERS):
+            self._advance(finger, tips[finger], float(touch[finger]), dt)
+        self.center = self.center + self.object_velocity * dt
+        limits = self.model.geometry.limits
+        for finger in range(N_FINGERS):
+            state = self.fingers[finger]
+            target = inverse_kinematics(self.model.geometry, finger, state.target, self.model.grasp_height_m)
+            if state.phase == "manipulate" or (state.phase == "approach" and not np.isnan(state.contact_radius)):
+                # Grip by force, not by a target inside the object: a joint-space squeeze would push
+                # along J⁻ᵀ K J⁻¹ Δx, which has a vertical part that works the object down the fingers.
+                inward = -self._radial(finger, state.target) * p.grip_force_n
+                target = target + self._jacobian(physics, finger).T @ inward / SERVO_GAIN_NM_PER_RAD
+            physics.bind(self.model.actuators[finger]).ctrl = np.clip(target, limits[:, 0], limits[:, 1])
+
+    def _jacobian(self, physics, finger: int) -> np.ndarray:
+        """3×3 translational Jacobian of the fingertip centre with respect to this finger's joints."""
+        site_id = physics.bind(self.model.fingertip_sites[finger]).element_id
+        jacp = np.zeros((3, physics.model.nv))
+        mujoco.mj_jacSite(physics.model.ptr, physics.data.ptr, jacp, None, site_id)
+        return jacp[:, physics.bind(self.model.joints[finger]).dofadr]
+
+    def _advance(self, finger: int, tip: np.ndarray, touch_n: float, dt: float):
+        p = self.params
+        state = self.fingers[finger]
+        radial = self._radial(finger, state.target)
+        touching = touch_n > p.touch_threshold_n
+        if touching and state.phase in ("approach", "manipulate", "release"):
+            # A fingertip on the object moves with it (Eq. 6.8), also while it closes or opens:
+            # a fingertip held still on a turning object would slip, and under the cone's budget
+            # the tangential slip leaves no friction to carry the weight.
+            offset = state.target - self.center
+            state.target = state.target + finger_velocities(self.object_velocity, self.object_angular_velocity,
+                                                            offset[None, :])[0] * dt
+            radial = self._radial(finger, state.target)
+        height = np.array([0.0, 0.0, state.target[2] - self.center[2]])
+        if state.phase == "approach":
+            # Inward until the fingertip sensor responds, then on by the grip depth (no object model).
+            if np.isnan(state.contact_radius) and touching:
+                state.contact_radius = float(np.linalg.norm((tip - self.center)[:2]))
+            radius = float(np.linalg.norm((state.target - self.center)[:2])) - p.approach_speed_m_s * dt
+            goal = state.contact_radius if not np.isnan(state.contact_radius) else 0.0
+            if radius <= goal:
+                radius = goal
+                state.phase = "manipulate"
+            state.target = self.center + radial * radius + height
+        elif state.phase == "release":
+            state.contact_radius = np.nan
+            radius = float(np.linalg.norm((state.target - self.center)[:2])) + p.release_speed_m_s * dt
+            start_radius = float(np.linalg.norm((state.phase_start - self.center)[:2]))
+            goal = start_radius + p.release_clearance_m
+            state.target = self.center + radial * min(radius, goal) + height
+            if radius >= goal:
+                self._start(finger, "back")
+        elif state.phase == "back":
+            # A smooth (cosine) move to the preset initial position in back_duration_s.
+            state.phase_elapsed += dt
+            s = min(state.phase_elapsed / p.back_duration_s, 1.0)
+            blend = 0.5 - 0.5 * np.cos(np.pi * s)
+            state.target = (1 - blend) * state.phase_start + blend * self.home(finger)
+            if s >= 1.0:
+                state.phase = "idle"
+
+
+# ---------------------------------------------------------------- one run
+@dataclass(frozen=True)
+class HandRun:
+    """Time series of one run, sampled every control period."""
+
+    t: np.ndarray  # (samples,) s
+    y: np.ndarray  # (samples, 2) neural outputs y1, y2
+    feedback: np.ndarray  # (samples, 2) S1, S2
+    angular_velocity_cmd: np.ndarray  # (samples,) ω_oz commanded (rad/s)
+    velocity_cmd: np.ndarray  # (samples, 3) v_o commanded (m/s)
+    joint_angles: np.ndarray  # (samples, fingers, 3) measured
+    joint_targets: np.ndarray  # (samples, fingers, 3) servo targets from inverse kinematics
+    object_yaw: np.ndarray  # (samples,) unwrapped rotation about the vertical (rad)
+    object_position: np.ndarray  # (samples, 3)
+    object_tilt: np.ndarray  # (samples,) angle between the object axis and the vertical (rad)
+    touch: np.ndarray  # (samples, fingers) touch sensor (N)
+    phase: np.ndarray  # (samples, fingers) index into PHASES
+    grasp_height_m: float
+    realtime_factor: float
+
+
+def _yaw_and_tilt(quat) -> tuple[float, float]:
+    w, x, y, z = quat
+    r00 = 1 - 2 * (y * y + z * z)
+    r10 = 2 * (x * y + w * z)
+    r22 = 1 - 2 * (x * x + y * y)
+    return float(np.arctan2(r10, r00)), float(np.arccos(np.clip(r22, -1.0, 1.0)))
+
+
+def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
+                  geometry: HandGeometry = HandGeometry(), timestep_s: float = 0.001) -> HandRun:
+    """Run the CPG-controlled hand on the cylinder ``obj`` for ``duration_s`` of simulated time."""
+    import time
+
+    model = build_hand(obj, geometry, timestep_s)
+    physics = physics_for(model)
+    task = HandTask(model, params)
+    task.initialize_episode(physics)
+    substeps = max(1, int(round(params.control_period_s / timestep_s)))
+    n = int(round(duration_s / (substeps * timestep_s)))
+    object_joint = physics.bind(model.object_joint)
+    log = collections.defaultdict(list)
+    phase_index = {name: i for i, name in enumerate(PHASES)}
+    yaw_total, yaw_last = 0.0, None
+    wall = time.perf_counter()
+    for _ in range(n):
+        for _ in range(substeps):
+            task.before_step(None, physics)
+            physics.step()
+        qpos = np.array(object_joint.qpos)
+        yaw, tilt = _yaw_and_tilt(qpos[3:7])
+        if yaw_last is not None:
+            yaw_total += float(np.angle(np.exp(1j * (yaw - yaw_last))))
+        yaw_last = yaw
+        log["t"].append(physics.data.time)
+        log["y"].append(output(task.u))
+        log["feedback"].append(task.feedback)
+        log["angular_velocity_cmd"].append(task.object_angular_velocity[2])
+        log["velocity_cmd"].append(task.object_velocity)
+        log["joint_angles"].append(task.joint_angles(physics))
+        log["joint_targets"].append([np.array(physics.bind(a).ctrl) for a in model.actuators])
+        log["object_yaw"].append(yaw_total)
+        log["object_position"].append(qpos[:3])
+        log["object_tilt"].append(tilt)
+        log["touch"].append(np.array(physics.bind(model.touch_sensors).sensordata))
+        log["phase"].append([phase_index[f.phase] for f in task.fingers])
+    wall = time.perf_counter() - wall
+    arrays = {k: np.asarray(v, dtype=int if k == "phase" else float) for k, v in log.items()}
+    return HandRun(**arrays, grasp_height_m=model.grasp_height_m,
+                   realtime_factor=float(n * substeps * timestep_s / wall) if wall > 0 else float("inf"))
