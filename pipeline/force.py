@@ -11,6 +11,7 @@ sensor offsets neither split one grasp nor invent one:
 
 - an episode starts where grip force first exceeds ``on_threshold_n`` above baseline,
 - it ends at the trailing edge, the last sample above ``off_threshold_n``,
+- stretches above threshold shorter than ``min_touch_s`` are glitches and ignored,
 - episodes separated by less than ``min_release_s`` are one grasp,
 - episodes shorter than ``min_contact_s`` are not grasps.
 """
@@ -29,12 +30,14 @@ class ContactRule:
     off_threshold_n: float = 0.1
     min_contact_s: float = 0.2
     min_release_s: float = 0.3
+    # Stretches above threshold shorter than this are glitches, not touches (a bounce is longer).
+    min_touch_s: float = 0.01
 
     def __post_init__(self):
         if not 0 < self.off_threshold_n <= self.on_threshold_n:
             raise ValueError(f"contact thresholds must satisfy 0 < off ({self.off_threshold_n}) <= on "
                              f"({self.on_threshold_n}) N")
-        if self.min_contact_s < 0 or self.min_release_s < 0:
+        if self.min_contact_s < 0 or self.min_release_s < 0 or self.min_touch_s < 0:
             raise ValueError("minimum contact and release durations must be non-negative")
 
 
@@ -123,9 +126,10 @@ def detect_contacts(grip: np.ndarray, rate_hz: float, rule: ContactRule = Contac
     # NaN samples count as "still in the same state" so a gap does not split a grasp.
     stretch_mask = np.nan_to_num(grip, nan=np.inf) > rule.off_threshold_n
     raw = []
+    min_touch = rule.min_touch_s * rate_hz
     for start, stop in _runs(stretch_mask):
         hits = np.flatnonzero(above_on[start:stop])
-        if hits.size:
+        if hits.size and stop - start >= min_touch:
             raw.append([start + int(hits[0]), stop])
     merged: list[list[int]] = []
     min_release = rule.min_release_s * rate_hz

@@ -70,6 +70,8 @@ class Params:
     release_threshold_n: float = 0.1
     min_contact_s: float = 0.2
     min_release_s: float = 0.3
+    # Stretches above the thresholds shorter than this are glitches (a touch bounce lasts longer).
+    min_touch_s: float = 0.01
     # Pre-contact window [onset - precontact_window_s, onset) (the thesis' 0.4 s pre-contact period).
     precontact_window_s: float = 0.4
     # Saturation: |raw EMG| at or above this level (EMG unit); null = detect clipping, i.e.
@@ -109,7 +111,7 @@ class Params:
 
     def contact_rule(self) -> ContactRule:
         return ContactRule(self.contact_threshold_n, self.release_threshold_n, self.min_contact_s,
-                           self.min_release_s)
+                           self.min_release_s, self.min_touch_s)
 
 
 # --------------------------------------------------------------------------- one run
@@ -329,6 +331,7 @@ def methods(params: Params, context_params_source: str) -> dict:
             "hysteresis_n": [rule.off_threshold_n, rule.on_threshold_n],
             "min_contact_s": rule.min_contact_s,
             "min_release_s": rule.min_release_s,
+            "min_touch_s": rule.min_touch_s,
             "hold_phase": f"load force at or above {params.hold_load_fraction:g} of its plateau (95th percentile)",
             "friction_coefficient": params.friction_coefficient,
             "safety_margin": "mu * f_g / f_l (thesis Eq. 3.2)",

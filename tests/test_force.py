@@ -1,0 +1,127 @@
+"""Grip/load force, contact episodes with hysteresis, per-grasp force measures.
+
+References: analytic force profiles (linear ramps whose threshold crossings are
+known in closed form), the thesis' Eq. 3.1 (f_l = m g / 2 per digit) and Eq. 3.2
+(safety margin mu f_g / f_l), and the WAY-EEG-GAL per-lift table.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.force import (ContactRule, Episode, detect_contacts, grasp_forces, grip_and_load, load_force,
+                            robust_noise_sd, unloaded_baseline)
+
+RATE = 500.0
+CHANNELS = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
+
+
+def ramp_lift(t: np.ndarray, onset: float, hold_grip: float = 6.0, hold_load: float = 2.0,
+              rise_s: float = 0.1, hold_s: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
+    """Trapezoids: grip rises linearly from `onset` over rise_s, holds, falls; load follows."""
+    up = np.clip((t - onset) / rise_s, 0, 1)
+    down = np.clip((t - onset - rise_s - hold_s) / rise_s, 0, 1)
+    return hold_grip * up * (1 - down), hold_load * np.clip((t - onset - rise_s) / rise_s, 0, 1) * (1 - down)
+
+
+def test_noise_sd_from_successive_differences():
+    rng = np.random.default_rng(0)
+    x = np.linspace(0, 50, 20000) + rng.normal(0, 0.05, 20000)  # a slow ramp does not count as noise
+    assert robust_noise_sd(x) == pytest.approx(0.05, rel=0.05)
+
+
+@pytest.mark.parametrize("sign", [1, -1])
+def test_baseline_is_the_unloaded_level_whichever_way_the_sensor_is_mounted(sign):
+    rng = np.random.default_rng(1)
+    t = np.arange(int(20 * RATE)) / RATE
+    grip = sum(ramp_lift(t, onset)[0] for onset in (1, 4, 7, 10, 13, 16))  # in contact ~55 % of the time
+    signed = 1.7 + sign * grip + rng.normal(0, 0.02, t.size)
+    assert unloaded_baseline(signed) == pytest.approx(1.7, abs=0.01)
+
+
+def test_grip_and_load_from_axes_and_signs():
+    rng = np.random.default_rng(2)
+    t = np.arange(int(6 * RATE)) / RATE
+    grip, load = ramp_lift(t, 1.0)
+    force = np.zeros((t.size, 6))
+    force[:, 2] = -0.8 - grip + rng.normal(0, 0.01, t.size)  # grip on z, mounted reversed, offset
+    force[:, 1] = 1.2 + load + rng.normal(0, 0.01, t.size)  # load on y
+    g, load_raw, baseline = grip_and_load(force, CHANNELS, "z", "y")
+    assert baseline == pytest.approx(-0.8, abs=0.01)
+    np.testing.assert_allclose(g, grip, atol=0.05)
+    episodes = detect_contacts(g, RATE)
+    np.testing.assert_allclose(load_force(load_raw, episodes, RATE), load, atol=0.05)
+
+
+def test_onset_is_the_first_threshold_crossing():
+    t = np.arange(int(5 * RATE)) / RATE
+    grip, _ = ramp_lift(t, 1.0, hold_grip=6.0, rise_s=0.1)
+    (episode,) = detect_contacts(grip, RATE)
+    # 0.2 N of a 6 N ramp over 0.1 s is crossed 3.33 ms after onset: the next sample is 1.004 s.
+    assert episode.start / RATE == pytest.approx(1.004, abs=1e-9)
+    # Trailing edge: the last sample above 0.1 N on the way down (1.0 + 0.1 + 1.5 + 0.1 * (1 - 0.1/6)).
+    assert (episode.stop - 1) / RATE == pytest.approx(2.7 - 0.1 * 0.1 / 6, abs=1 / RATE)
+
+
+def test_chatter_bounce_and_noise_never_split_or_invent_a_grasp():
+    rng = np.random.default_rng(3)
+    t = np.arange(int(16 * RATE)) / RATE
+    onsets = [1.0, 4.5, 8.0, 11.5]
+    grip = np.zeros_like(t)
+    for onset in onsets:
+        grip += ramp_lift(t, onset + 0.05)[0]
+        bounce = (t >= onset) & (t < onset + 0.02)  # touch, lift off, touch again
+        grip[bounce] += 0.35
+        release = onset + 0.05 + 0.1 + 1.5 + 0.1
+        chatter = (t >= release) & (t < release + 0.12)  # fingers open unevenly around both thresholds
+        grip[chatter] = 0.15 + 0.1 * np.sin(2 * np.pi * 40 * (t[chatter] - release))
+    grip += rng.normal(0, 0.03, t.size)
+    spikes = rng.choice(np.flatnonzero(grip < 0.1), 20)
+    grip[spikes] = 0.5  # single-sample glitches above the threshold
+    grip = np.abs(grip)
+    episodes = detect_contacts(grip, RATE)
+    assert [e.start / RATE for e in episodes] == pytest.approx(onsets, abs=2 / RATE)
+    assert len(episodes) == 4
+
+
+def test_offset_and_noise_alone_give_no_grasp():
+    rng = np.random.default_rng(4)
+    signed = 3.0 + rng.normal(0, 0.03, int(30 * RATE))
+    grip, _, _ = grip_and_load(np.column_stack([signed] + [np.zeros_like(signed)] * 5), CHANNELS, "x", "y")
+    assert detect_contacts(grip, RATE) == []
+
+
+def test_a_gap_inside_a_contact_does_not_split_it():
+    t = np.arange(int(5 * RATE)) / RATE
+    grip, _ = ramp_lift(t, 1.0)
+    grip[700:760] = np.nan
+    assert len(detect_contacts(grip, RATE)) == 1
+
+
+def test_hold_measures_ratio_and_safety_margin_eq_3_2():
+    t = np.arange(int(5 * RATE)) / RATE
+    mass_kg, mu = 0.6, 0.7
+    hold_load = mass_kg * 9.81 / 2  # Eq. 3.1
+    hold_grip = 1.4 * hold_load / mu  # Johansson's ~1.4-fold of the minimum mu f_g = f_l
+    grip, load = ramp_lift(t, 1.0, hold_grip=hold_grip, hold_load=hold_load)
+    grip[600] = hold_grip + 1.0  # a peak at lift-off
+    (episode,) = detect_contacts(grip, RATE)
+    measures = grasp_forces(grip, load, episode, RATE, friction_coefficient=mu)
+    assert measures.peak_grip_n == pytest.approx(hold_grip + 1.0)
+    assert measures.hold_load_n == pytest.approx(hold_load, rel=0.02)
+    assert measures.hold_grip_n == pytest.approx(hold_grip, rel=0.02)
+    assert measures.safety_margin == pytest.approx(1.4, rel=0.02)
+    assert np.isnan(grasp_forces(grip, load, episode, RATE).safety_margin)  # no mu, no margin
+
+
+def test_grasp_forces_of_an_episode_without_load_are_nan():
+    grip = np.r_[np.zeros(100), np.full(300, 2.0), np.zeros(100)]
+    measures = grasp_forces(grip, np.zeros_like(grip), Episode(100, 400), RATE)
+    assert measures.peak_grip_n == 2.0 and np.isnan(measures.grip_load_ratio)
+
+
+@pytest.mark.parametrize("bad", [dict(on_threshold_n=0.1, off_threshold_n=0.2), dict(off_threshold_n=0.0),
+                                 dict(min_contact_s=-1.0)])
+def test_contact_rule_is_validated(bad):
+    with pytest.raises(ValueError):
+        ContactRule(**bad)
