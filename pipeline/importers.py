@@ -171,6 +171,10 @@ def _refuse(file, where: str, problem: str) -> InputError:
     return InputError(Defect(str(file), where, problem))
 
 
+def _refuse_option(option: str, problem: str) -> InputError:
+    return InputError(Defect("command line", option, problem))
+
+
 def _limited(defects: list[Defect]) -> list[Defect]:
     if len(defects) <= MAX_LISTED_DEFECTS:
         return defects
@@ -184,7 +188,10 @@ def _limited(defects: list[Defect]) -> list[Defect]:
 def _delimiter(path: Path, first_line: str, delimiter: str | None) -> str | None:
     """The cell separator; None means runs of whitespace."""
     if delimiter is not None:
-        return {"tab": "\t", "\\t": "\t", "whitespace": None, "comma": ","}.get(delimiter, delimiter)
+        separator = {"tab": "\t", "\\t": "\t", "whitespace": None, "comma": ","}.get(delimiter, delimiter)
+        if separator is not None and len(separator) != 1:
+            raise _refuse(path, "delimiter", f"{delimiter!r}: expected one character, tab or whitespace")
+        return separator
     suffix = path.suffix.lower()
     if suffix == ".csv":
         return ","
@@ -336,17 +343,27 @@ def sample_grid(times_s: np.ndarray, lines: np.ndarray, file, column: str,
                           "expected consecutive samples (pass --allow-gaps to write it as a gap)") for i in gaps]
         raise InputError(_limited(defects))
     slots = np.concatenate([[0], np.cumsum(slots_per_step)])
+    # Every stamp must lie within half a period of one regular grid (fitted, so that a
+    # declared rate a little off the file's clock is not mistaken for irregular sampling).
+    fitted_period, intercept = np.polyfit(slots, times_s - times_s[0], 1)
+    off_grid = times_s - times_s[0] - (intercept + fitted_period * slots)
+    worst = int(np.argmax(np.abs(off_grid)))
+    if abs(off_grid[worst]) > fitted_period / 2:
+        raise _refuse(file, where(worst), f"time {times_s[worst]:.9g} s is {abs(off_grid[worst]):.6g} s off the regular "
+                                          f"{1 / fitted_period:.6g} Hz grid fitted to the file: expected regularly "
+                                          "sampled rows (jitter under half a period)")
     if not rate_hz:
-        fitted_period = float(np.polyfit(slots, times_s - times_s[0], 1)[0]) if slots[-1] > 0 else period
-        rate_hz = _shortest_rate(1.0 / fitted_period, int(slots[-1]))
+        rate_hz = _shortest_rate(1.0 / float(fitted_period), int(slots[-1]))
     return Grid(float(rate_hz), slots)
 
 
-def _missing_samples(data: np.ndarray, lines: np.ndarray, columns: list[str], file, allow_gaps: bool) -> None:
+def _missing_samples(data: np.ndarray, lines: np.ndarray, columns: list[str], file, allow_gaps: bool,
+                     row: str = "line") -> None:
+    """Refuse NaN/inf samples unless gaps are allowed; ``row`` says what ``lines`` number."""
     if allow_gaps:
         return
     rows, cols = np.nonzero(~np.isfinite(data))
-    defects = [Defect(str(file), f"line {lines[r]}, column {columns[c]!r}",
+    defects = [Defect(str(file), f"{row} {lines[r]}, column {columns[c]!r}",
                       f"{data[r, c]} sample: expected a finite number (pass --allow-gaps to write it as missing)")
                for r, c in zip(rows, cols)]
     if defects:
@@ -380,7 +397,7 @@ def _parse_assignments(items: list[str] | None, option: str) -> dict[str, str]:
     for item in items or []:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
-            raise _refuse("", option, f"{item!r}: expected KEY=VALUE")
+            raise _refuse_option(option, f"{item!r}: expected KEY=VALUE")
         result[key.strip()] = value.strip()
     return result
 
@@ -580,10 +597,13 @@ def csv_run(paths: list[str | Path], sidecars: list[str | Path] | None = None,
     paths = [Path(p) for p in paths]
     if not paths:
         raise InputError("no input file given")
+    missing = [Defect(str(p), "", "no such file: expected a CSV/TSV export") for p in paths if not p.is_file()]
+    if missing:
+        raise InputError(missing)
     if sidecars and len(sidecars) != len(paths):
-        raise _refuse("", "--sidecar", f"{len(sidecars)} sidecars for {len(paths)} files: give one per file, in order")
+        raise _refuse_option("--sidecar", f"{len(sidecars)} sidecars for {len(paths)} files: give one per file, in order")
     if len(paths) > 1 and (options.topic or options.channels or options.units):
-        raise _refuse("", "--topic/--channel/--unit", "these describe one file: with several files, give a sidecar per file")
+        raise _refuse_option("--topic/--channel/--unit", "these describe one file: with several files, give a sidecar per file")
     given: dict[str, str] = {}
     loaded = []
     for i, path in enumerate(paths):
@@ -676,8 +696,7 @@ def wfdb_run(path: str | Path, labels: RunLabels = RunLabels(), allow_gaps: bool
         names = list(record.sig_name)
     units = list(record.units) if _header_has_units(header) else ["a.u."] * len(names)
     data = np.asarray(record.p_signal, dtype=float)
-    lines = np.arange(1, data.shape[0] + 1)  # "line" = sample number in a binary record
-    _missing_samples(data, lines, names, header, allow_gaps)
+    _missing_samples(data, np.arange(data.shape[0]), names, header, allow_gaps, row="sample")
     grid = Grid(float(record.fs), np.arange(data.shape[0]))
     group = re.match(r"[A-Za-z]*", record.record_name).group(0)
     signal_files = {Path(f).suffix for f in record.file_name}

@@ -398,3 +398,11 @@ def test_existing_study_files_are_extended_not_rewritten(tmp_path):
     assert (tmp_path / "participants.tsv").read_text() == "participant_id\tage\tgroup\nsub-X\t31\tn/a\nsub-GaCo02\tn/a\tcontrol\n"
     with pytest.raises(InputError, match="2 sidecars for 1 files: give one per file, in order"):
         csv_run([source], [tmp_path / "a.json", tmp_path / "b.json"])
+
+
+def test_irregular_times_are_refused():
+    """gaitndd's stride table (control1.ts) has one row per stride: times are not a sampling grid."""
+    stride_table = np.loadtxt(GAITNDD / "control1.ts")
+    with pytest.raises(InputError, match=r"control1.ts: line \d+, column '1': time .* s off the regular .* Hz grid "
+                                         r"fitted to the file: expected regularly sampled rows"):
+        sample_grid(stride_table[:, 0], np.arange(1, len(stride_table) + 1), GAITNDD / "control1.ts", "1")
