@@ -97,8 +97,8 @@ def _read_description(root: Path, defects: list[Defect]) -> dict:
         return {}
     try:
         description = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        defects.append(Defect(str(path), "", f"not valid JSON ({exc})"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+        defects.append(Defect(str(path), "", f"not a readable JSON object ({type(exc).__name__}: {str(exc)[:100]})"))
         return {}
     if not isinstance(description, dict) or not isinstance(description.get("Name"), str):
         defects.append(Defect(str(path), "Name", "expected a JSON object with a string \"Name\""))
@@ -113,15 +113,15 @@ def _read_participants(root: Path, defects: list[Defect]) -> list[dict]:
         return []
     try:
         text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        defects.append(Defect(str(path), "", f"not UTF-8 text ({exc})"))
+        rows = list(csv.DictReader(text.splitlines(), delimiter="\t"))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        defects.append(Defect(str(path), "", f"not a readable tab-separated UTF-8 table ({str(exc)[:100]})"))
         return []
-    rows = list(csv.DictReader(text.splitlines(), delimiter="\t"))
     header = text.splitlines()[0].split("\t") if text.strip() else []
     if not header or header[0] != "participant_id":
         defects.append(Defect(str(path), "header", "expected the first column to be participant_id"))
         return []
-    participants = []
+    participants, seen = [], set()
     for line, row in enumerate(rows, start=2):
         pid = row.get("participant_id") or ""
         label = pid[4:] if pid.startswith("sub-") else None
@@ -129,8 +129,20 @@ def _read_participants(root: Path, defects: list[Defect]) -> list[dict]:
             defects.append(Defect(str(path), f"line {line}",
                                   f"participant_id {pid!r} is not sub-<letters and digits>"))
             continue
+        if label in seen:
+            defects.append(Defect(str(path), f"line {line}", f"participant_id {pid!r} is listed twice"))
+            continue
+        seen.add(label)
         participants.append({**row, "participant_id": pid, "label": label})
     return participants
+
+
+def _listing(folder: Path, defects: list[Defect]) -> list[Path]:
+    try:
+        return sorted(folder.iterdir())
+    except OSError as exc:
+        defects.append(Defect(str(folder), "", f"cannot list the folder ({exc.strerror or exc})"))
+        return []
 
 
 def scan_study(root: str | Path) -> Study:
@@ -144,7 +156,7 @@ def scan_study(root: str | Path) -> Study:
     listed = {p["label"] for p in participants}
     runs: list[RunFile] = []
     found_subjects = set()
-    for entry in sorted(root.iterdir()):
+    for entry in _listing(root, defects):
         if not entry.name.startswith("sub-"):
             continue
         label = entry.name[4:]
@@ -157,7 +169,7 @@ def scan_study(root: str | Path) -> Study:
         found_subjects.add(label)
         if label not in listed and participants is not None:
             defects.append(Defect(str(entry), "", f"subject sub-{label} is not listed in participants.tsv"))
-        for file in sorted(entry.iterdir()):
+        for file in _listing(entry, defects):
             if file.suffix != ".mcap":
                 continue
             run, problems = parse_run_filename(file)

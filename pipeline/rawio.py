@@ -310,20 +310,26 @@ def _decompress(compression: str, data: memoryview, size: int) -> bytes:
     if compression == "zstd":
         import zstandard
 
-        # stream_reader ignores the frame's own content-size field, which may be corrupt too.
-        reader = zstandard.ZstdDecompressor().stream_reader(bytes(data), read_across_frames=True)
-        pieces, total = [], 0
-        while total <= size:
-            piece = reader.read(min(size + 1 - total, 1 << 22))
-            if not piece:
-                break
-            pieces.append(piece)
-            total += len(piece)
+        try:
+            # stream_reader ignores the frame's own content-size field, which may be corrupt too.
+            reader = zstandard.ZstdDecompressor().stream_reader(bytes(data), read_across_frames=True)
+            pieces, total = [], 0
+            while total <= size:
+                piece = reader.read(min(size + 1 - total, 1 << 22))
+                if not piece:
+                    break
+                pieces.append(piece)
+                total += len(piece)
+        except zstandard.ZstdError as exc:
+            raise _CorruptRecord(f"does not decompress as zstd: {str(exc)[:80]}") from None
         return b"".join(pieces)
     if compression == "lz4":
         import lz4.frame
 
-        return lz4.frame.LZ4FrameDecompressor().decompress(bytes(data), max_length=size + 1)
+        try:
+            return lz4.frame.LZ4FrameDecompressor().decompress(bytes(data), max_length=size + 1)
+        except RuntimeError as exc:  # lz4 reports every frame error as RuntimeError
+            raise _CorruptRecord(f"does not decompress as lz4: {str(exc)[:80]}") from None
     raise _CorruptRecord(f"unknown chunk compression {compression!r}: expected zstd, lz4 or none")
 
 
@@ -515,11 +521,7 @@ class _Reader:
         compressed = fields.blob(8)
         if size > MAX_CHUNK_BYTES:
             raise _CorruptRecord(f"declares {size} uncompressed bytes; at most {MAX_CHUNK_BYTES} expected")
-        try:
-            records = _decompress(compression, compressed, size)
-        except (_CorruptRecord, ValueError, RuntimeError, MemoryError) as exc:
-            # zstandard raises ZstdError (a ValueError), lz4 RuntimeError
-            raise _CorruptRecord(f"does not decompress as {compression}: {str(exc)[:80]}") from None
+        records = _decompress(compression, compressed, size)
         if len(records) != size:
             raise _CorruptRecord(f"decompresses to {len(records)}{'+' if len(records) > size else ''} bytes, "
                                  f"its header says {size}")
