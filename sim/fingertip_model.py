@@ -47,7 +47,7 @@ class ModelSpec:
     gravity_m_s2: float = 0.1
     friction: float = 1.0
     # Torsional (spin) and rolling friction lengths [m] of the soft fingertip contact.
-    torsional_friction_m: float = 0.005
+    torsional_friction_m: float = 0.02
     rolling_friction_m: float = 0.0001
     tip_radius_mm: float = 8.0
     tip_mass_kg: float = 0.05
@@ -275,16 +275,20 @@ class ControlGains:
 
     kp_rotate: float = 60.0  # k_p1 [N/m], Eq. 5.6
     kv_rotate: float = 2.0  # k_v1 [N s/m]
+    # Vertical part of Eq. 5.6: stiffer, since the contact heights also hold the object level.
+    kp_vertical: float = 600.0
+    kv_vertical: float = 10.0
     kp_back: float = 30.0  # k_p2 [N/m], Eq. 5.8
     kv_back: float = 2.0  # k_v2 [N s/m]
     approach_force_n: float = 0.4  # |f_appr|, inward
     release_force_n: float = 0.4  # |f_rele|, outward
     # Eq. 5.7: f_c is the least grip that carries the load through friction, times this margin.
-    grip_safety: float = 2.0
+    grip_safety: float = 1.3
     grip_min_n: float = 0.3
+    grip_max_n: float = 8.0
     # PD compensation of the object position, shared among the rotating fingers.
-    kp_object: float = 300.0
-    kv_object: float = 10.0
+    kp_object: float = 1000.0
+    kv_object: float = 30.0
     # The finger that touches longest sweeps this far per contact; all fingers move
     # the object at the same angular rate, so the others sweep in proportion.
     finger_sweep_rad: float = math.pi / 3
@@ -297,8 +301,8 @@ class ControlGains:
     touch_threshold_n: float = 0.01
 
     def __post_init__(self):
-        for name in ("kp_rotate", "kv_rotate", "kp_back", "kv_back", "approach_force_n", "release_force_n",
-                     "grip_safety", "finger_sweep_rad", "release_fraction_of_period", "touch_threshold_n"):
+        for name in ("kp_rotate", "kv_rotate", "kp_vertical", "kv_vertical", "kp_back", "kv_back", "approach_force_n", "release_force_n",
+                     "grip_safety", "grip_max_n", "finger_sweep_rad", "release_fraction_of_period", "touch_threshold_n"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
@@ -311,25 +315,33 @@ class ControlGains:
 
 @dataclass(frozen=True)
 class FeedbackLaw:
-    """Eq. 5.4: S_i = −k_s · max(0, s_zi + s_min), s_zi the fingertip's vertical sensor value.
+    """Eq. 5.4: S_i = −k_s · max(0, s_zi + s_min), s_zi the fingertip sensor value along gravity.
 
-    ``s_min_n`` is the thesis' s_min: the feedback starts once the object pushes
-    a fingertip upward by more than −s_min newtons (the fingertips normally carry
-    the 0.1 N weight, s_z ≈ −0.05 N each, so a negative s_min below that keeps the
-    feedback silent without a disturbance).
+    s_zi is the force the object exerts on fingertip i in the gravitational
+    direction: about +0.03 N while the fingertips carry the 0.1 N weight, 0 off
+    the object, and strongly negative while a disturbance pushes the object
+    (and with it the fingertips) upward.  With the threshold s_min > 0 every
+    neuron receives the constant input −k_s·s_min in undisturbed rotation —
+    the same for all, which leaves the CPG's period and pattern unchanged
+    (Matsuoka's scaling law) — and a contact finger's neuron loses that
+    inhibition once the upward force exceeds s_min: the disturbance raises the
+    drive of exactly the contact fingers' neurons, so they keep their contact
+    command while the push lasts (thesis Fig. 5.9).
     """
 
-    gain: float = 3.0  # k_s [1/N]
-    s_min_n: float = -0.2
+    gain: float = 5.0  # k_s [1/N]
+    s_min_n: float = 1.0
 
     def __post_init__(self):
         if not (math.isfinite(self.gain) and self.gain > 0):
             raise ValueError(f"feedback gain k_s must be positive, got {self.gain!r}")
-        if not math.isfinite(self.s_min_n):
-            raise ValueError("s_min_n must be finite")
+        if not (math.isfinite(self.s_min_n) and self.s_min_n >= 0):
+            raise ValueError(f"s_min_n must be a non-negative force threshold, got {self.s_min_n!r}")
 
-    def __call__(self, s_z: np.ndarray) -> np.ndarray:
-        return -self.gain * np.maximum(0.0, np.asarray(s_z) + self.s_min_n)
+    def __call__(self, s_z_up: np.ndarray) -> np.ndarray:
+        """S_i from the fingertip sensors' vertical values (+z up, as the force sensor reads them)."""
+        along_gravity = -np.asarray(s_z_up, dtype=float)
+        return -self.gain * np.maximum(0.0, along_gravity + self.s_min_n)
 
 
 class FingertipTask:
@@ -423,7 +435,7 @@ class FingertipTask:
             share = [(g.kp_object * (0.0 - cx) - g.kv_object * cvx) / n,
                      (g.kp_object * (0.0 - cy) - g.kv_object * cvy) / n,
                      (g.kp_object * (o_z - cz) - g.kv_object * cvz) / n]
-            carried, load = {}, 0.0
+            carried = {}
             for i in rotating:
                 erx, ery, rho, angle, v_r, v_t, pz, vz = geometry[i]
                 # Progress along the sweep from home, in the direction of rotation.
@@ -436,27 +448,35 @@ class FingertipTask:
                 # Eq. 5.6 in cylindrical coordinates about the object axis: tangential and
                 # vertical PD to the target p_d on the contact circle (radial is the grip's).
                 f_t = g.kp_rotate * r_contact * (theta_d - angle) - g.kv_rotate * v_t
-                f_z = g.kp_rotate * (o_z - pz) - g.kv_rotate * vz
-                fx, fy, fz = -f_t * ery + share[0], f_t * erx + share[1], f_z + share[2]
-                carried[i] = (fx, fy, fz)
-                # Eq. 5.7: the load this finger must pass through friction (what it pushes
-                # along the surface plus its share of the weight).
-                along = -fx * ery + fy * erx
-                load = max(load, math.hypot(along, fz) + spec.object_weight_n / n)
-            grip = max(g.grip_min_n, g.grip_safety * load / spec.friction)
-            # Grip directions: squeeze towards the other rotating fingers (inward normals
-            # minus their mean) so the grip forces cancel on the object; alone, push inward.
+                f_z = g.kp_vertical * (o_z - pz) - g.kv_vertical * vz
+                carried[i] = (-f_t * ery + share[0], f_t * erx + share[1], f_z + share[2])
+            # Grip directions: squeeze towards the other rotating fingers (inward normals minus
+            # their mean), so the grip forces cancel on the object — for two fingers along the
+            # line between them, the only direction two contacts can hold an object in; alone,
+            # push inward.
             mean_x = sum(-geometry[i][0] for i in rotating) / n
             mean_y = sum(-geometry[i][1] for i in rotating) / n
+            cone = spec.friction / g.grip_safety
+            squeeze, grip = {}, g.grip_min_n
             for i in rotating:
-                inx, iny = -geometry[i][0], -geometry[i][1]
+                erx, ery = geometry[i][0], geometry[i][1]
+                inx, iny = -erx, -ery
                 sx, sy = (inx - mean_x, iny - mean_y) if n > 1 else (inx, iny)
                 norm = math.hypot(sx, sy)
-                if norm > 0.3:
-                    sx, sy = sx / norm, sy / norm
-                else:
-                    sx, sy = inx, iny
+                sx, sy = (sx / norm, sy / norm) if norm > 0.3 else (inx, iny)
+                squeeze[i] = (sx, sy)
+                # Eq. 5.7: the least grip f_c that keeps this finger's total force inside the
+                # friction cone shrunk by the safety margin, counting what it pushes along
+                # the surface and its share of the weight.
                 fx, fy, fz = carried[i]
+                c_n, c_t = sx * inx + sy * iny, -sx * ery + sy * erx
+                along = math.hypot(-fx * ery + fy * erx, abs(fz) + spec.object_weight_n / n)
+                margin = max(cone * c_n - abs(c_t), 0.05)
+                grip = max(grip, (along - cone * (fx * inx + fy * iny)) / margin)
+            grip = min(grip, g.grip_max_n)
+            for i in rotating:
+                fx, fy, fz = carried[i]
+                sx, sy = squeeze[i]
                 forces[3 * i:3 * i + 3] = (fx + grip * sx, fy + grip * sy, fz)
         for i in range(4):
             if mode[i] == ROTATE:
