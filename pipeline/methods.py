@@ -240,38 +240,48 @@ def cpg_text(s: dict, facts: dict) -> list[str]:
     out = ["Each typical pattern was fitted by a Matsuoka oscillator network with one neuron per finger "
            "(τ u̇_i = −u_i − Σ_j a_ij y_j − β v_i + u0, τ′ v̇_i = −v_i + y_i, y_i = max(0, u_i); weights a_ij ≥ 0, "
            "mutual inhibition), a finger touching while its neuron's output is positive (Kurita, Ch. 5)."]
-    if not s:
-        return out
-    optimizer = find(s, "optimizer", "method")
-    dt = find(s, "dt_s", "step_s", "dt")
-    text = []
-    if optimizer is not None:
-        text.append(f"Parameters were found with {'CMA-ES (cma)' if str(optimizer).lower() in ('cma', 'cma-es', 'cmaes') else optimizer}")
-    else:
-        text.append("Parameters were found by global optimization")
-    population, iterations = find(s, "popsize", "population", "population_size"), find(s, "max_iter", "iterations", "maxiter", "generations")
-    if population is not None:
-        text.append(f"population {_num(population)}")
-    if iterations is not None:
-        text.append(f"at most {_num(iterations)} iterations")
-    seed = find(s, "seed")
-    if seed is not None:
-        text.append(f"seed {_num(seed)}")
-    sentence = text[0] + (f" ({', '.join(text[1:])})" if len(text) > 1 else "")
-    sentence += (", minimizing the pattern mismatch (fraction of the cycle, summed over fingers, where network and "
-                 "human patterns differ) plus the relative period error")
-    weight = find(s, "period_weight")
-    if weight is not None:
-        sentence += f" weighted by {_num(weight)}"
-    out.append(sentence + ".")
-    if dt is not None:
-        duration = find(s, "duration_s", "sim_duration_s", "integration_s")
-        out.append(f"Networks were integrated with fixed-step fourth-order Runge–Kutta at {_num(dt, 's')}"
-                   + (f" for {_num(duration, 's')}" if duration is not None else "")
-                   + ", and period and pattern were measured on the steady oscillation.")
-    starts = find(s, "n_starts", "initial_states", "n_initial_states")
-    if starts is not None:
-        out.append(f"A fit was accepted only if the pattern was reached from {_num(starts)} generic initial states.")
+    optimizers = facts.get("cpg_optimizers") or ([find(s, "optimizer")] if find(s, "optimizer") else [])
+    names = {"cma-es": "CMA-ES (the cma package)", "cma": "CMA-ES (the cma package)",
+             "differential_evolution": "differential evolution (scipy)"}
+    search = []
+    ratio, beta, weight_max = find(s, "tau_prime_ratio_range"), find(s, "beta_range"), find(s, "weight_max")
+    if isinstance(ratio, (list, tuple)) and len(ratio) == 2:
+        search.append(f"τ′/τ in {_num(ratio[0])}–{_num(ratio[1])} (log-uniform)")
+    if isinstance(beta, (list, tuple)) and len(beta) == 2:
+        search.append(f"β in {_num(beta[0])}–{_num(beta[1])}")
+    if weight_max is not None:
+        search.append(f"0 ≤ a_ij ≤ {_num(weight_max)}" + ("" if find(s, "self_inhibition", default=True) else ", a_ii = 0"))
+    if optimizers or search:
+        text = ("The parameters were found with " + _list(names.get(str(o).lower(), str(o)) for o in optimizers)
+                if optimizers else "The parameters were found by global optimization")
+        details = []
+        if find(s, "population") is not None:
+            details.append(f"population {_num(find(s, 'population'))}")
+        if find(s, "generations") is not None:
+            details.append(f"at most {_num(find(s, 'generations'))} generations")
+        if find(s, "seed") is not None:
+            details.append(f"seed {_num(find(s, 'seed'))}")
+        if details:
+            text += " (" + ", ".join(details) + ")"
+        if search:
+            text += " over " + "; ".join(search)
+        text += (", minimizing the pattern error (the fraction of the cycle, summed over fingers, where network and "
+                 "human patterns differ)")
+        if find(s, "period_weight") is not None:
+            text += f" plus {_num(find(s, 'period_weight'))} × the log period mismatch between initial states"
+        out.append(text + ".")
+    steps, horizon, record = find(s, "steps_per_tau"), find(s, "horizon_tau"), find(s, "record_tau")
+    if steps is not None:
+        out.append(f"Networks were integrated with fixed-step fourth-order Runge–Kutta, {_num(steps)} steps per τ"
+                   + (f", for {_num(horizon)} τ" if horizon is not None else "")
+                   + (f" of which the last {_num(record)} τ were analysed" if record is not None else "")
+                   + "; period and pattern were measured on the steady oscillation, and the network was time-scaled "
+                     "to the human period (scaling τ and τ′ together scales the period).")
+    fit_starts, check_starts, tolerance = find(s, "fit_starts"), find(s, "check_starts"), find(s, "start_tolerance")
+    if check_starts is not None:
+        out.append((f"Each candidate was scored from {_num(fit_starts)} initial states (the worst counted); " if fit_starts is not None else "")
+                   + f"the result had to reach its pattern from {_num(check_starts)} generic initial states"
+                   + (f" within a pattern error of {_num(tolerance)}" if tolerance is not None else "") + ".")
     return out
 
 

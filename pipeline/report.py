@@ -194,9 +194,10 @@ def _load_cpg(read: Reader):
             read.note("cpg", path, f"missing keys {', '.join(missing)}")
         fits.append({"subject": names[0], "condition": names[1], "fit": fit, "file": read.rel(path)})
     figures = _figures(base / "figures")
-    if not fits and not figures:
+    summary = read.json("cpg", base / "summary.json")
+    if not fits and not figures and summary is None:
         return None
-    return {"fits": fits, "figures": figures}
+    return {"fits": fits, "figures": figures, "summary": summary if isinstance(summary, dict) else None}
 
 
 def _load_sim(read: Reader):
@@ -266,8 +267,14 @@ def _load_stage_qc(read: Reader) -> list[dict]:
                         items.extend(value[key])
             elif isinstance(value, list):
                 items.extend(value)
+        failed = summary.get("failed_in_last_run") if isinstance(summary, dict) else None
+        for key, reason in sorted(failed.items()) if isinstance(failed, dict) else []:
+            names = _run_name(str(key))
+            items.append({"subject": names[0] if names else "", "text": f"{key}: fit failed: {reason}"})
         for item in items:
-            if isinstance(item, dict):
+            if isinstance(item, dict) and set(item) == {"subject", "text"}:
+                notes.append({"stage": folder.name, "subject": item["subject"], "text": item["text"]})
+            elif isinstance(item, dict):
                 subject = str(item.get("subject", ""))
                 match = _SUBJECT_FILE.match(str(item.get("file", "")))
                 if not subject and match:
@@ -578,13 +585,20 @@ class Pages:
             if typical is not None:
                 human = _intervals(typical[(typical["subject"] == entry["subject"])
                                            & (typical["condition"] == entry["condition"])])
+            if not human:
+                human = _json_intervals(fit.get("human_pattern"))
             fitted = _json_intervals(fit.get("pattern"))
             weights = fit.get("weights") if isinstance(fit.get("weights"), list) else None
             fingers = [str(f) for f in fit.get("neuron_fingers", [])] if isinstance(fit.get("neuron_fingers"), list) else []
-            scalars = {k: v for k, v in sorted(fit.items()) if k not in ("weights", "pattern", "neuron_fingers")}
+            scalars = {k: v for k, v in sorted(fit.items()) if k not in ("weights", "pattern", "human_pattern", "neuron_fingers")}
             fits.append({**entry, "scalars": scalars, "weights": weights, "neurons": fingers,
                          "chart": pattern_chart(human, fitted) if human or fitted else None})
-        return {"fits": fits, "figures": self.figure_block(cpg["figures"], subject)}
+        summary = cpg["summary"]
+        if summary is not None and subject is not None:
+            summary = {k: v for k, v in summary.items() if k != "fits"} | {
+                "fits": [f for f in summary.get("fits", []) if isinstance(f, dict)
+                         and str(f.get("key", "")).split("_")[0] == subject]}
+        return {"fits": fits, "summary": summary, "figures": self.figure_block(cpg["figures"], subject)}
 
     def sim(self, subject):
         sim = self.data["sim"]
@@ -818,6 +832,10 @@ def data_facts(data: dict) -> dict:
         facts["grasps"] = int(len(pre.drop_duplicates([c for c in ("subject", "condition", "run", "trial") if c in pre.columns])))
         facts["excluded_rows"] = int(pre["excluded"].sum())
         facts["precontact_rows"] = len(pre)
+    optimizers = {str(f["fit"]["fit"].get("optimizer")) for f in (data["cpg"] or {}).get("fits", [])
+                  if isinstance(f["fit"].get("fit"), dict) and f["fit"]["fit"].get("optimizer")}
+    if optimizers:
+        facts["cpg_optimizers"] = sorted(optimizers)
     contact = data["contact"]
     if contact and contact["typical"] is not None:
         facts["fingers"] = list(dict.fromkeys(contact["typical"]["finger"]))

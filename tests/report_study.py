@@ -158,8 +158,14 @@ def write_cpg(derived: Path) -> None:
         "tau": 0.1, "tau_prime": 0.6, "beta": 2.5, "u0": 1.0,
         "weights": [[0, 2.1, 0, 0.3], [0.3, 0, 2.1, 0], [0, 0.3, 0, 2.1], [2.1, 0, 0.3, 0]],
         "neuron_fingers": ["thumb", "index", "middle", "ring"], "period_s": 0.81,
-        "pattern": {"thumb": [[0.0, 0.45]], "index": [[0.25, 0.75]], "middle": [[0.5, 1.0]], "ring": [[0.0, 0.25], [0.75, 1.0]]},
-        "pattern_error": 0.05, "seed": 0})
+        "pattern": [{"finger": f, "onset_phase": a, "offset_phase": b} for f, a, b in
+                    (("thumb", 0.0, 0.45), ("index", 0.25, 0.75), ("middle", 0.5, 1.0), ("ring", 0.0, 0.25),
+                     ("ring", 0.75, 1.0))],
+        "pattern_error": 0.05, "start_pattern_errors": [0.05, 0.06], "reached_from_all_starts": True,
+        "fit": {"optimizer": "cma-es", "seed": 0, "generations": 12, "evaluations": 480}})
+    # The layout of sim/cpg.py's summary.json: a failed fit is a QC note.
+    _json(derived / "cpg" / "summary.json", {"fits": [{"key": "A_d65", "pattern_error": 0.05, "period_s": 0.81}],
+                                             "n_fits": 1, "failed_in_last_run": {"07_d65": "CPG-FAILED no oscillation"}})
 
 
 def write_sim(derived: Path) -> None:

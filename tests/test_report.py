@@ -162,6 +162,7 @@ def test_quality_control_lists_every_defect_exclusion_rejection_and_note(built):
     rejected = _rows_with(page(out, "index.html"), ["subject", "condition", "run", "cycle", "start_s", "duration_s"])
     assert [(r[0], r[3], r[-1]) for r in rejected] == [("A", "3", "duration 0.9 s outside 0.7–0.8 s")]
     assert "QC-NOTE-A channel flat" in index
+    assert "07_d65: fit failed: CPG-FAILED no oscillation" in index
     # Each subject's page has its own QC only.
     own_a, own_07 = page(out, "sub-A.html").all_text, page(out, "sub-07.html").all_text
     assert "missing reference channel" in own_07 and "missing reference channel" not in own_a
@@ -181,6 +182,7 @@ def test_methods_text_comes_from_the_settings_used(built):
     # A stage's own paragraph replaces the generated one; the sentence about the recorded data stays.
     assert "CONTACT-OWN-TEXT" in text and "at 50 Hz" in text
     assert "Each typical pattern was fitted by a Matsuoka oscillator network" in text
+    assert "found with CMA-ES (the cma package)" in text  # the optimizer the fit files name
     assert "Methods" in page(out, "index.html").all_text
 
 
@@ -271,8 +273,14 @@ def test_unreadable_outputs_become_qc_notes(tmp_path):
     assert "derived/grasp/bonferroni.csv (grasp): missing columns" in text
 
 
-def test_rerun_is_byte_identical_and_drops_pages_of_vanished_subjects(built, tmp_path):
+def test_rerun_is_byte_identical_and_drops_pages_of_vanished_subjects(built, tmp_path, monkeypatch):
     raw, out = built
+    # Provenance names the checkout's commit, which other work may move between two runs here:
+    # point it at a folder outside any git checkout so both runs see the same ("unknown").
+    monkeypatch.setattr("pipeline.report.REPO_ROOT", tmp_path)
+    shutil.copytree(out / "derived", tmp_path / "out" / "derived")
+    out = tmp_path / "out"
+    assert study.report(raw, out) == 0
     before = {p.name: p.read_bytes() for p in (out / "reports").iterdir()}
     assert study.report(raw, out) == 0
     assert {p.name: p.read_bytes() for p in (out / "reports").iterdir()} == before
@@ -293,9 +301,15 @@ def test_provenance_hashes_params_packages_and_commit(built, tmp_path):
     assert record["inputs"]["raw"] == expected
     assert record["derived"]["grasp/precontact.csv"] == hashlib.sha256(
         (out / "derived" / "grasp" / "precontact.csv").read_bytes()).hexdigest()
-    head = subprocess.run(["git", "-C", str(Path(__file__).parents[1]), "rev-parse", "HEAD"], capture_output=True,
-                          text=True).stdout.strip()
-    assert record["git"]["commit"] == (head or "unknown")
+    # The checkout's commit (other work may have moved HEAD since, so: a commit of this repository).
+    repo = Path(__file__).parents[1]
+    if (repo / ".git").exists():
+        assert len(record["git"]["commit"]) == 40 and record["git"]["dirty"] in (True, False)
+        kind = subprocess.run(["git", "-C", str(repo), "cat-file", "-t", record["git"]["commit"]],
+                              capture_output=True, text=True).stdout.strip()
+        assert kind == "commit"
+    else:
+        assert record["git"] == {"commit": "unknown", "dirty": None}
     assert record["packages"]["numpy"] == np.__version__
     assert record["params"]["validate"] == {"reference_channel": "thumb", "strict": False}
     assert record["params"]["report"]["max_figures_per_section"] == 8
