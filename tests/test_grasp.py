@@ -1,0 +1,296 @@
+"""Stage ``grasp`` on a study written by someone else to the raw data contract.
+
+The study here is written with its own simple generator (not the demo's): other
+subjects, condition and masses, ROS 2 WrenchStamped /force at a jittered 1 kHz for
+one subject and SampleBlock /force at 250 Hz for the other, EMG at 2 kHz in uV with
+other channel names, grip and load on other axes and signs, lz4 and zstd.
+
+References: the designed onsets (the 0.2 N crossing of a linear ramp is known in
+closed form), an independent recomputation of one pre-contact mean with scipy's
+``butter``/``filtfilt`` (transfer-function form, not our second-order sections), and
+scikit-posthocs' pooled-SD t test for the Bonferroni table.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import scikit_posthocs
+from scipy import signal as sps
+
+from fingergait.cli import main
+from pipeline import grasp
+from pipeline.errors import InputError
+from pipeline.layout import run_path
+from pipeline.params import from_mapping
+from pipeline.rawio import FORCE_CHANNELS, RunWriter
+from pipeline.stage import StageContext
+
+T0_NS = 1_650_000_000_000_000_000
+RAMP_S, RAMP_N = 0.1, 8.0
+CROSSING_S = 0.2 / RAMP_N * RAMP_S  # when the ramp passes the 0.2 N threshold
+MASSES_G = (200, 400, 800)
+
+
+@dataclass
+class Lab:
+    """How one subject's runs were recorded."""
+
+    subject: str
+    force: str  # "ros2" or "json"
+    force_rate_hz: float
+    grip_axis: str
+    grip_sign: int
+    load_axis: str
+    load_sign: int
+    emg_rate_hz: float
+    emg_unit: str
+    emg_channels: tuple[str, ...]
+    compression: str
+    onsets: dict = field(default_factory=dict)  # run -> onsets (s)
+
+
+LABS = (
+    Lab("P1", "ros2", 1000.0, "z", -1, "x", 1, 2000.0, "uV", ("FDI", "AbPB"), "lz4"),
+    Lab("P2", "json", 250.0, "y", 1, "z", -1, 1000.0, "mV", ("AbPB", "AdP"), "zstd"),
+)
+# Designed exclusions: (subject, run, trial) -> reason, for every muscle.
+EXCLUDED = {("P1", 1, 1): "window before recording start", ("P2", 2, 3): "gap"}
+
+
+def _write_run(root: Path, lab: Lab, run: int, mass_g: int, rng) -> list[float]:
+    first = 0.2 if (lab.subject, run) == ("P1", 1) else 1.5
+    onsets = first + 3.0 * np.arange(6) + rng.uniform(-0.2, 0.2, 6) * (np.arange(6) > 0)
+    duration = onsets[-1] + 2.5
+    t = np.arange(int(duration * lab.force_rate_hz)) / lab.force_rate_hz
+    grip = np.zeros_like(t)
+    load = np.zeros_like(t)
+    hold_load = mass_g / 1000 * 9.81 / 2
+    for onset in onsets:
+        up = np.clip((t - onset) / RAMP_S, 0, 1)
+        down = np.clip((t - onset - 1.5) / RAMP_S, 0, 1)
+        grip += RAMP_N * up * (1 - down)  # the same contact ramp for every mass
+        grip += 2.0 * mass_g / 400 * np.clip((t - onset - RAMP_S) / 0.2, 0, 1) * (1 - down)
+        load += hold_load * np.clip((t - onset - RAMP_S) / 0.2, 0, 1) * (1 - down)
+    force = rng.normal(0, 0.02, (t.size, 6))
+    axes = "xyz"
+    force[:, axes.index(lab.grip_axis)] += lab.grip_sign * grip - 1.1
+    force[:, axes.index(lab.load_axis)] += lab.load_sign * load + 0.6
+
+    scale = 1000.0 if lab.emg_unit == "uV" else 1.0
+    t_emg = np.arange(int(duration * lab.emg_rate_hz)) / lab.emg_rate_hz
+    envelope = np.full((t_emg.size, 2), 0.01)
+    for onset in onsets:
+        burst = np.exp(-0.5 * ((t_emg - onset + 0.2) / 0.08) ** 2)
+        envelope[:, lab.emg_channels.index("AbPB")] += 0.1 * mass_g / 200 * burst * rng.lognormal(0, 0.15)
+    emg = scale * (envelope * rng.normal(0, 1, envelope.shape) + 0.02)
+
+    path = run_path(root, lab.subject, "grasp", "slow", run)
+    with RunWriter(path, compression=lab.compression) as writer:
+        writer.metadata({"subject": lab.subject, "task": "grasp", "condition": "slow", "run": str(run),
+                         "object_mass_g": str(mass_g), "grip_axis": lab.grip_axis, "load_axis": lab.load_axis,
+                         "operator": "someone else"})
+        if lab.force == "ros2":
+            jitter = rng.uniform(-0.15, 0.15, t.size) * 1e9 / lab.force_rate_hz
+            jitter[0] = 0
+            writer.wrench("/force", (T0_NS + t * 1e9 + jitter).astype(np.int64), force)
+        else:
+            writer.samples("/force", T0_NS, lab.force_rate_hz, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, force,
+                           block_s=0.2)
+        per_block = int(0.05 * lab.emg_rate_hz)
+        for start in range(0, t_emg.size, per_block):
+            block_t = t_emg[start]
+            if (lab.subject, run) == ("P2", 2) and onsets[2] - 0.3 <= block_t < onsets[2] - 0.25:
+                continue  # a lost packet inside trial 3's pre-contact window
+            writer.sample_block("/emg", T0_NS + int(round(block_t * 1e9)), lab.emg_rate_hz, lab.emg_channels,
+                                (lab.emg_unit,) * 2, emg[start:start + per_block])
+    return [float(o) for o in onsets]
+
+
+def write_study(root: Path) -> dict:
+    rng = np.random.default_rng(11)
+    (root / "dataset_description.json").parent.mkdir(parents=True, exist_ok=True)
+    (root / "dataset_description.json").write_text(json.dumps({"Name": "another lab's grip study"}))
+    (root / "participants.tsv").write_text("participant_id\n" + "".join(f"sub-{lab.subject}\n" for lab in LABS))
+    onsets = {}
+    for lab in LABS:
+        for run, mass in enumerate((800, 200, 400), start=1):
+            onsets[(lab.subject, run)] = (mass, _write_run(root, lab, run, mass, rng))
+    return onsets
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("other_lab")
+    raw = root / "raw"
+    onsets = write_study(raw)
+    grasp.run(StageContext(raw=raw, out=root / "out"))
+    out = root / "out" / "derived" / "grasp"
+    return {"raw": raw, "out": out, "onsets": onsets,
+            "precontact": pd.read_csv(out / "precontact.csv", keep_default_na=False, na_values=[""]),
+            "bonferroni": pd.read_csv(out / "bonferroni.csv"), "grasps": pd.read_csv(out / "grasps.csv")}
+
+
+def test_onsets_are_right_for_every_rate_axis_and_encoding(study):
+    grasps = study["grasps"]
+    assert len(grasps) == 2 * 3 * 6
+    for (subject, run), (mass, onsets) in study["onsets"].items():
+        found = grasps[(grasps.subject == subject) & (grasps.run == run)].sort_values("trial")
+        assert found.object_mass_g.unique().tolist() == [mass]
+        rate = next(lab.force_rate_hz for lab in LABS if lab.subject == subject)
+        # The first sample after the 0.2 N crossing; ROS 2 stamps jitter by up to 0.15 periods.
+        np.testing.assert_allclose(found.contact_onset_s, np.array(onsets) + CROSSING_S, atol=1.2 / rate + 1e-4)
+
+
+def test_hold_load_is_half_the_weight(study):
+    grasps = study["grasps"]
+    for mass, load in grasps.groupby("object_mass_g")["hold_load_n"].mean().items():
+        assert load == pytest.approx(mass / 1000 * 9.81 / 2, rel=0.03)  # Eq. 3.1
+
+
+def test_precontact_table_follows_the_contract(study):
+    table = study["precontact"]
+    assert list(table.columns[:10]) == ["subject", "condition", "object_mass_g", "run", "trial", "muscle",
+                                        "contact_onset_s", "precontact_mean", "excluded", "exclusion_reason"]
+    assert len(table) == 2 * 3 * 6 * 2
+    assert set(table[table.subject == "P1"].muscle) == {"FDI", "AbPB"}
+    assert set(table[table.subject == "P1"].emg_unit) == {"uV"}
+    assert table.condition.unique().tolist() == ["slow"]
+
+
+def test_exclusions_are_the_designed_ones(study):
+    table = study["precontact"]
+    excluded = table[table.excluded]
+    found = {(r.subject, r.run, r.trial, r.muscle): r.exclusion_reason for r in excluded.itertuples()}
+    lab_channels = {lab.subject: lab.emg_channels for lab in LABS}
+    expected = {(s, run, trial, m): reason for (s, run, trial), reason in EXCLUDED.items() for m in lab_channels[s]}
+    assert found == expected
+    assert excluded.precontact_mean.isna().all() and table[~table.excluded].precontact_mean.notna().all()
+
+
+def test_precontact_mean_equals_an_independent_recomputation(study):
+    from pipeline.rawio import read_run
+
+    table = study["precontact"]
+    row = table[(table.subject == "P1") & (table.run == 2) & (table.trial == 4) & (table.muscle == "AbPB")].iloc[0]
+    emg = read_run(run_path(study["raw"], "P1", "grasp", "slow", 2)).signals["/emg"]
+    x = emg.channel("AbPB")
+    b, a = sps.butter(4, 30.0, "lowpass", fs=emg.rate_hz)
+    processed = np.abs(sps.filtfilt(b, a, x - x.mean()))
+    t = emg.start_s + np.arange(x.size) / emg.rate_hz
+    window = (t >= row.contact_onset_s - 0.4 - 1e-9) & (t < row.contact_onset_s - 1e-9)
+    assert window.sum() == 800  # 0.4 s at 2 kHz
+    assert row.precontact_mean == pytest.approx(processed[window].mean(), rel=1e-6)
+
+
+def test_bonferroni_table_equals_scikit_posthocs(study):
+    table, result = study["precontact"], study["bonferroni"]
+    kept = table[~table.excluded]
+    assert len(result) == 2 * 2 * 3  # subjects x muscles x pairs
+    assert (result.mass_a_g < result.mass_b_g).all()
+    for (subject, muscle), family in result.groupby(["subject", "muscle"]):
+        data = kept[(kept.subject == subject) & (kept.muscle == muscle)]
+        reference = scikit_posthocs.posthoc_ttest(data, val_col="precontact_mean", group_col="object_mass_g",
+                                                  pool_sd=True, p_adjust="bonferroni")
+        for row in family.itertuples():
+            assert row.p_bonferroni == pytest.approx(reference.loc[row.mass_a_g, row.mass_b_g], rel=1e-6, abs=1e-12)
+            assert row.df == len(data) - 3
+    abpb = result[result.muscle == "AbPB"].set_index(["subject", "mass_a_g", "mass_b_g"])
+    assert abpb.loc[("P1", 200, 800), "significance"] == "**" and abpb.loc[("P2", 200, 800), "significance"] == "**"
+
+
+def test_summary_methods_and_figures_are_written(study):
+    out = study["out"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["runs"] == 6 and summary["grasps"] == 36
+    assert summary["exclusions_by_reason"] == {"gap": 2, "window before recording start": 2}
+    methods = json.loads((out / "methods.json").read_text())
+    assert methods["emg"]["chain"] == "thesis" and methods["emg"]["cutoffs_hz"] == [30.0]
+    assert methods["precontact_window_s"] == 0.4
+    names = sorted(p.name for p in (out / "figures").iterdir())
+    assert names == ["precontact_slow.png", "significance_slow.png", "timelocked_slow.png"]
+    assert all((out / "figures" / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
+    mixed = pd.read_csv(out / "mixed_model.csv")
+    # Only AbPB was recorded in both subjects; uV (P1) and mV (P2) are pooled in mV.
+    assert set(mixed.data) == {"condition=slow"} and set(mixed.muscle) == {"AbPB"} and set(mixed.unit) == {"mV"}
+    slope = mixed.set_index("term").loc["mass_kg"]
+    assert slope.estimate > 0 and slope.p < 1e-6
+
+
+def test_rerun_is_byte_identical(study, tmp_path):
+    grasp.run(StageContext(raw=study["raw"], out=tmp_path))
+    for path in sorted(study["out"].rglob("*")):
+        if path.is_file():
+            assert (tmp_path / "derived" / "grasp" / path.relative_to(study["out"])).read_bytes() == path.read_bytes(), path
+
+
+def test_seniam_chain_and_holm_through_params(study, tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text("grasp:\n  emg_chain: seniam\n  adjust: holm\n  precontact_window_s: 0.3\n")
+    assert main(["stage", "grasp", "--raw", str(study["raw"]), "--out", str(tmp_path), "--params", str(params)]) == 0
+    table = pd.read_csv(tmp_path / "derived" / "grasp" / "bonferroni.csv")
+    assert (table.significance == table.p_holm.map(lambda p: "**" if p < 0.01 else "*" if p < 0.05 else "NS")).all()
+    methods = json.loads((tmp_path / "derived" / "grasp" / "methods.json").read_text())
+    assert methods["emg"]["cutoffs_hz"] == [20.0, 450.0, 6.0] and methods["precontact_window_s"] == 0.3
+
+
+def test_only_restricts_to_subject_condition(study, tmp_path):
+    grasp.run(StageContext(raw=study["raw"], out=tmp_path), only=["P2_slow"])
+    table = pd.read_csv(tmp_path / "derived" / "grasp" / "precontact.csv")
+    assert table.subject.unique().tolist() == ["P2"]
+
+
+# --------------------------------------------------------------------------- errors
+
+
+def _tiny_run(root: Path, emg_rate_hz: float, emg_samples: int, with_emg: bool = True) -> Path:
+    rng = np.random.default_rng(0)
+    path = run_path(root, "Q", "grasp", "free", 1)
+    t = np.arange(2500) / 500.0
+    force = rng.normal(0, 0.02, (t.size, 6))
+    force[:, 0] += 5 * ((t > 2) & (t < 3.5))
+    with RunWriter(path) as writer:
+        writer.metadata({"subject": "Q", "task": "grasp", "condition": "free", "run": "1", "object_mass_g": "300",
+                         "grip_axis": "x", "load_axis": "z"})
+        writer.samples("/force", T0_NS, 500.0, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, force)
+        if with_emg:
+            writer.samples("/emg", T0_NS, emg_rate_hz, ("AbPB",), ("mV",), rng.normal(0, 0.1, (emg_samples, 1)))
+    return path
+
+
+@pytest.mark.parametrize("case, expected", [
+    ((50.0, 250), "Nyquist"),  # 30 Hz low-pass on 50 Hz EMG
+    ((1000.0, 8), "too short"),
+])
+def test_bad_emg_is_an_input_error_naming_the_file(tmp_path, case, expected):
+    path = _tiny_run(tmp_path / "raw", *case)
+    with pytest.raises(InputError) as caught:
+        grasp.run(StageContext(raw=tmp_path / "raw", out=tmp_path / "out"))
+    assert str(path) in str(caught.value) and expected in str(caught.value)
+    assert not (tmp_path / "out" / "derived" / "grasp").exists()  # nothing half-written
+
+
+def test_missing_emg_topic_is_reported_through_the_cli(tmp_path, capsys):
+    path = _tiny_run(tmp_path / "raw", 1000.0, 5000, with_emg=False)
+    assert main(["stage", "grasp", "--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "/emg" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("bad", [{"precontact_window_s": 0}, {"emg_chain": "rms"}, {"contact_threshold_n": 0.05},
+                                 {"window": 0.4}, {"seniam_band_hz": [450, 20]}])
+def test_bad_params_are_refused_with_the_key_named(bad):
+    with pytest.raises(InputError) as caught:
+        from_mapping(grasp.Params, bad, "params.yaml", "grasp")
+    assert "params.yaml" in str(caught.value)
+
+
+def test_a_study_without_grasp_runs_writes_empty_tables(tmp_path):
+    (tmp_path / "raw").mkdir()
+    grasp.run(StageContext(raw=tmp_path / "raw", out=tmp_path))
+    table = pd.read_csv(tmp_path / "derived" / "grasp" / "precontact.csv")
+    assert table.empty and "precontact_mean" in table.columns
