@@ -451,25 +451,30 @@ class FingertipTask:
                 f_z = g.kp_vertical * (o_z - pz) - g.kv_vertical * vz
                 carried[i] = (-f_t * ery + share[0], f_t * erx + share[1], f_z + share[2])
             # Grip directions: squeeze towards the other rotating fingers (inward normals minus
-            # their mean), so the grip forces cancel on the object — for two fingers along the
-            # line between them, the only direction two contacts can hold an object in; alone,
-            # push inward.
+            # their mean, which sum to zero, so the grip forces cancel on the object) — for two
+            # fingers along the line between them, the only direction two contacts can hold an
+            # object in.  Scaled so the strongest squeeze is 1; alone, a finger pushes inward.
             mean_x = sum(-geometry[i][0] for i in rotating) / n
             mean_y = sum(-geometry[i][1] for i in rotating) / n
+            raw = {i: (-geometry[i][0] - mean_x, -geometry[i][1] - mean_y) for i in rotating}
+            largest = max(math.hypot(*raw[i]) for i in rotating)
+            if largest > 0.3:
+                squeeze = {i: (raw[i][0] / largest, raw[i][1] / largest) for i in rotating}
+            else:
+                squeeze = {i: (-geometry[i][0], -geometry[i][1]) for i in rotating}
             cone = spec.friction / g.grip_safety
-            squeeze, grip = {}, g.grip_min_n
+            grip = g.grip_min_n
             for i in rotating:
                 erx, ery = geometry[i][0], geometry[i][1]
                 inx, iny = -erx, -ery
-                sx, sy = (inx - mean_x, iny - mean_y) if n > 1 else (inx, iny)
-                norm = math.hypot(sx, sy)
-                sx, sy = (sx / norm, sy / norm) if norm > 0.3 else (inx, iny)
-                squeeze[i] = (sx, sy)
+                sx, sy = squeeze[i]
+                c_n, c_t = sx * inx + sy * iny, -sx * ery + sy * erx
+                if c_n < 0.5:
+                    continue  # a finger squeezed only lightly supports; it does not set the grip
                 # Eq. 5.7: the least grip f_c that keeps this finger's total force inside the
                 # friction cone shrunk by the safety margin, counting what it pushes along
                 # the surface and its share of the weight.
                 fx, fy, fz = carried[i]
-                c_n, c_t = sx * inx + sy * iny, -sx * ery + sy * erx
                 along = math.hypot(-fx * ery + fy * erx, abs(fz) + spec.object_weight_n / n)
                 margin = max(cone * c_n - abs(c_t), 0.05)
                 grip = max(grip, (along - cone * (fx * inx + fy * iny)) / margin)
