@@ -29,6 +29,7 @@ the approach stops where the fingertip touch sensor responds.
 from __future__ import annotations
 
 import collections
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Literal
@@ -104,16 +105,22 @@ def inverse_kinematics(geometry: HandGeometry, finger: int, target, grasp_height
 
     Unreachable targets are pulled onto the workspace boundary (θ3 = 0); the result is
     not clipped to the joint ranges (the servos' joint limits do that in the physics).
+    Scalar ``math`` throughout: it runs four times every control period.
     """
-    base = geometry.base_position(finger, grasp_height_m)
-    offset = np.asarray(target, dtype=float) - base
-    heading = np.arctan2(offset[1], offset[0])
-    q1 = np.angle(np.exp(1j * (geometry.base_angle(finger) + np.pi - heading)))
-    reach, drop = np.hypot(offset[0], offset[1]), -offset[2]
+    a = geometry.base_angle(finger)
+    dx = float(target[0]) - geometry.base_radius_m * math.cos(a)
+    dy = float(target[1]) - geometry.base_radius_m * math.sin(a)
+    drop = grasp_height_m + geometry.finger_depth_m - float(target[2])
+    q1 = math.remainder(a + math.pi - math.atan2(dy, dx), 2 * math.pi)
+    reach = math.hypot(dx, dy)
+    if abs(q1) > math.pi / 2:
+        # The tip is beyond the base, on the outer side: keep joint 1 near 0 and reach backwards.
+        q1 = math.remainder(q1 + math.pi, 2 * math.pi)
+        reach = -reach
     l1, l2 = geometry.proximal_m, geometry.distal_m
-    cos_q3 = (reach**2 + drop**2 - l1**2 - l2**2) / (2 * l1 * l2)
-    q3 = np.arccos(np.clip(cos_q3, -1.0, 1.0))
-    q2 = np.arctan2(reach, drop) - np.arctan2(l2 * np.sin(q3), l1 + l2 * np.cos(q3))
+    cos_q3 = (reach * reach + drop * drop - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    q3 = math.acos(min(1.0, max(-1.0, cos_q3)))
+    q2 = math.atan2(reach, drop) - math.atan2(l2 * math.sin(q3), l1 + l2 * math.cos(q3))
     return np.array([q1, q2, q3])
 
 
@@ -139,8 +146,12 @@ def margin_feedback(margins, assignment, gain: float, n_neurons: int = 2) -> np.
 
 def finger_velocities(object_velocity, object_angular_velocity, contact_offsets) -> np.ndarray:
     """Eq. 6.8: v_i = v_o − r_i × ω_o (= v_o + ω_o × r_i) for contact offsets r_i from the object centre."""
-    offsets = np.asarray(contact_offsets, dtype=float)
-    return np.asarray(object_velocity, dtype=float) - np.cross(offsets, np.asarray(object_angular_velocity, float))
+    r = np.asarray(contact_offsets, dtype=float)
+    w = np.asarray(object_angular_velocity, dtype=float)
+    # ω × r written out: np.cross costs more than the rest of a control step.
+    w_cross_r = np.stack([w[1] * r[..., 2] - w[2] * r[..., 1], w[2] * r[..., 0] - w[0] * r[..., 2],
+                          w[0] * r[..., 1] - w[1] * r[..., 0]], axis=-1)
+    return np.asarray(object_velocity, dtype=float) + w_cross_r
 
 
 # ---------------------------------------------------------------- the MuJoCo model
@@ -282,8 +293,8 @@ class ControllerParams:
     """
 
     motion: Motion = "rotate"
-    feedback_gain: float = 10.0  # k_s (Eqs. 6.3–6.4), per rad of joint margin
-    velocity_gain: float = 0.05  # k_w (Eq. 6.9), rad/s per unit of neural output
+    feedback_gain: float = 20.0  # k_s (Eqs. 6.3–6.4), per rad of joint margin
+    velocity_gain: float = 0.026  # k_w (Eq. 6.9), rad/s per unit of neural output
     lift_gain: float = 0.01  # k_v (Eqs. 6.10, 6.11), m/s per unit of neural output
     feedback: bool = True
     control_period_s: float = 0.003  # the hardware's finger servo cycle
@@ -346,21 +357,39 @@ class HandTask(control.Task):
         return np.array([r * np.cos(a), r * np.sin(a), self.model.grasp_height_m])
 
     def _radial(self, finger: int, point) -> np.ndarray:
-        offset = np.asarray(point) - self.center
-        offset[2] = 0.0
-        norm = np.linalg.norm(offset)
+        """Horizontal unit vector from the object centre (estimate) towards ``point``."""
+        dx, dy = point[0] - self.center[0], point[1] - self.center[1]
+        norm = math.hypot(dx, dy)
         if norm < 1e-9:
             a = self.model.geometry.base_angle(finger)
-            return np.array([np.cos(a), np.sin(a), 0.0])
-        return offset / norm
+            return np.array([math.cos(a), math.sin(a), 0.0])
+        return np.array([dx / norm, dy / norm, 0.0])
+
+    def _bind_addresses(self, physics):
+        """Addresses of the named elements, looked up once through ``physics.bind``.
+
+        The control loop then indexes MuJoCo's arrays directly: a bind per element and
+        step costs several times the physics step itself.
+        """
+        joints = [j for finger in self.model.joints for j in finger]
+        self._qpos = np.array(physics.bind(joints).qposadr)
+        self._dof = np.array(physics.bind(joints).dofadr).reshape(N_FINGERS, 3)
+        self._ctrl = np.array(physics.bind([a for finger in self.model.actuators for a in finger]).element_id)
+        self._touch = np.array(physics.bind(self.model.touch_sensors).adr)
+        self._sites = np.array(physics.bind(self.model.fingertip_sites).element_id)
 
     def joint_angles(self, physics) -> np.ndarray:
-        return np.array([physics.bind(joints).qpos for joints in self.model.joints])
+        """(fingers, 3) measured joint angles."""
+        return physics.data.qpos[self._qpos].reshape(N_FINGERS, 3)
+
+    def touch_forces(self, physics) -> np.ndarray:
+        return physics.data.sensordata[self._touch].copy()
 
     # -- dm_control Task interface
     def initialize_episode(self, physics):
         """Start in a four-finger grasp at the home direction; the inactive set then releases."""
         geometry = self.model.geometry
+        self._bind_addresses(physics)
         self.center = np.array([0.0, 0.0, self.model.grasp_height_m])
         contact = self.model.object.radius_m + geometry.fingertip_radius_m
         self.fingers = []
@@ -433,12 +462,13 @@ class HandTask(control.Task):
             self.object_velocity[2] = p.lift_gain * y_g  # Eq. 6.10
         else:
             self.object_velocity[0] = p.lift_gain * y_g  # Eq. 6.11
-        tips = fingertip_positions(physics, self.model)
-        touch = physics.bind(self.model.touch_sensors).sensordata
+        tips = physics.data.site_xpos[self._sites]
+        touch = physics.data.sensordata[self._touch]
         for finger in range(N_FINGERS):
             self._advance(finger, tips[finger], float(touch[finger]), dt)
         self.center = self.center + self.object_velocity * dt
         limits = self.model.geometry.limits
+        ctrl = np.empty((N_FINGERS, 3))
         for finger in range(N_FINGERS):
             state = self.fingers[finger]
             target = inverse_kinematics(self.model.geometry, finger, state.target, self.model.grasp_height_m)
@@ -447,14 +477,14 @@ class HandTask(control.Task):
                 # along J⁻ᵀ K J⁻¹ Δx, which has a vertical part that works the object down the fingers.
                 inward = -self._radial(finger, state.target) * p.grip_force_n
                 target = target + self._jacobian(physics, finger).T @ inward / SERVO_GAIN_NM_PER_RAD
-            physics.bind(self.model.actuators[finger]).ctrl = np.clip(target, limits[:, 0], limits[:, 1])
+            ctrl[finger] = target
+        physics.data.ctrl[self._ctrl] = np.clip(ctrl, limits[:, 0], limits[:, 1]).ravel()
 
     def _jacobian(self, physics, finger: int) -> np.ndarray:
         """3×3 translational Jacobian of the fingertip centre with respect to this finger's joints."""
-        site_id = physics.bind(self.model.fingertip_sites[finger]).element_id
         jacp = np.zeros((3, physics.model.nv))
-        mujoco.mj_jacSite(physics.model.ptr, physics.data.ptr, jacp, None, site_id)
-        return jacp[:, physics.bind(self.model.joints[finger]).dofadr]
+        mujoco.mj_jacSite(physics.model.ptr, physics.data.ptr, jacp, None, int(self._sites[finger]))
+        return jacp[:, self._dof[finger]]
 
     def _advance(self, finger: int, tip: np.ndarray, touch_n: float, dt: float):
         p = self.params
@@ -558,11 +588,11 @@ def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
         log["angular_velocity_cmd"].append(task.object_angular_velocity[2])
         log["velocity_cmd"].append(task.object_velocity)
         log["joint_angles"].append(task.joint_angles(physics))
-        log["joint_targets"].append([np.array(physics.bind(a).ctrl) for a in model.actuators])
+        log["joint_targets"].append(physics.data.ctrl[task._ctrl].reshape(N_FINGERS, 3))
         log["object_yaw"].append(yaw_total)
         log["object_position"].append(qpos[:3])
         log["object_tilt"].append(tilt)
-        log["touch"].append(np.array(physics.bind(model.touch_sensors).sensordata))
+        log["touch"].append(task.touch_forces(physics))
         log["phase"].append([phase_index[f.phase] for f in task.fingers])
     wall = time.perf_counter() - wall
     arrays = {k: np.asarray(v, dtype=int if k == "phase" else float) for k, v in log.items()}

@@ -1,0 +1,220 @@
+"""Stage ``size_sweep``: the thesis' Ch. 6 object-size experiment on the four-finger 3-DOF hand.
+
+For every object diameter and motion the CPG-controlled hand (``sim.hand_model``)
+runs in MuJoCo with joint-margin feedback; the cycles of neuron N1 (contact
+command to contact command, Fig. 6.10's A → C) give the cycle, contact (A → B)
+and non-contact (B → C) periods and the object rotation (or lift) per cycle.
+
+Outputs (results.md): ``derived/sim/size_sweep.csv`` (one row per motion and
+diameter) and ``derived/sim/size_sweep.json`` (the thesis' Fig. 6.13 numbers
+beside ours, the size ratios and the trend checks); figures under
+``derived/size_sweep/figures/``.
+
+Rows: rotation at 50, 60, 75 mm (Fig. 6.13); lifting at 50, 60, 75 and 80 mm —
+results.md asks for every default diameter and both motions, the thesis lifted
+50 and 80 mm (Figs. 6.15, 6.16), so the lift sweep covers the union.
+"""
+from __future__ import annotations
+
+import concurrent.futures
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from pipeline.atomic import write_csv, write_json
+from pipeline.errors import Defect, InputError
+from pipeline.progress import progress
+from sim.hand_model import ControllerParams, HandRun, ObjectSpec, simulate_hand
+
+# Fig. 6.13 and its text (rotation, Sec. 6.3.3): per diameter in mm.
+THESIS_FIG_6_13 = {
+    "cycle_period_s": {50: 6.8, 60: 6.6, 75: 6.3},
+    "contact_period_s": {50: 4.0, 60: 3.7, 75: 3.4},
+    "noncontact_period_s": {50: 2.8, 60: 2.9, 75: 2.9},
+    "rotation_rad_per_cycle": {50: np.pi / 3, 60: 11 * np.pi / 36, 75: np.pi / 4},
+}
+COLUMNS = ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncontact_period_s",
+           "rotation_rad_per_cycle", "lift_m_per_cycle", "n_cycles", "dropped"]
+
+
+@dataclass(frozen=True)
+class Params:
+    rotate_diameters_mm: tuple[float, ...] = (50.0, 60.0, 75.0)
+    lift_diameters_mm: tuple[float, ...] = (50.0, 60.0, 75.0, 80.0)
+    # Simulated time per case; the first cycles after the start are a transient (settle_cycles).
+    duration_s: float = 48.0
+    settle_cycles: int = 1
+    timestep_s: float = 0.001
+    feedback_gain: float = ControllerParams.feedback_gain
+    velocity_gain: float = ControllerParams.velocity_gain
+    lift_gain: float = ControllerParams.lift_gain
+    object_mass_kg: float = ObjectSpec.mass_kg
+    # Rotation holds the object near its middle; lifting regrasps lower on it every stroke, so
+    # the lifted cylinder is long enough for the whole run.
+    rotate_object_length_m: float = 0.08
+    lift_object_length_m: float = 0.24
+    # Dropped: the object fell this far below its highest point so far, or tilted past max_tilt_rad.
+    drop_distance_m: float = 0.03
+    max_tilt_rad: float = 0.5
+
+    def __post_init__(self):
+        for name in ("rotate_diameters_mm", "lift_diameters_mm"):
+            for d in getattr(self, name):
+                if not 10.0 <= d <= 150.0:
+                    raise ValueError(f"{name}: {d!r} mm is outside 10–150 mm")
+        if not self.duration_s > 0:
+            raise ValueError(f"duration_s must be positive, got {self.duration_s!r}")
+        if self.settle_cycles < 0:
+            raise ValueError(f"settle_cycles must be >= 0, got {self.settle_cycles!r}")
+        if not 0 < self.timestep_s <= 0.003:
+            raise ValueError(f"timestep_s must be in (0, 0.003] s (the control period), got {self.timestep_s!r}")
+        for name in ("object_mass_kg", "rotate_object_length_m", "lift_object_length_m", "drop_distance_m",
+                     "max_tilt_rad"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+
+    def cases(self) -> list[tuple[str, float]]:
+        return [("rotate", d) for d in self.rotate_diameters_mm] + [("lift", d) for d in self.lift_diameters_mm]
+
+
+def case_label(motion: str, diameter_mm: float) -> str:
+    return f"{motion}_{diameter_mm:g}"
+
+
+@dataclass(frozen=True)
+class CycleStats:
+    cycle_period_s: float
+    contact_period_s: float
+    noncontact_period_s: float
+    rotation_rad_per_cycle: float
+    lift_m_per_cycle: float
+    n_cycles: int
+
+
+def neuron_cycles(run: HandRun, neuron: int = 0) -> list[tuple[int, int, int]]:
+    """(onset, offset, next onset) sample indices of every complete cycle of one neuron."""
+    active = run.y[:, neuron] > 0
+    onsets = np.flatnonzero(active[1:] & ~active[:-1]) + 1
+    offsets = np.flatnonzero(~active[1:] & active[:-1]) + 1
+    cycles = []
+    for start, end in zip(onsets[:-1], onsets[1:]):
+        inside = offsets[(offsets > start) & (offsets < end)]
+        if inside.size == 1:
+            cycles.append((int(start), int(inside[0]), int(end)))
+    return cycles
+
+
+def cycle_stats(run: HandRun, settle_cycles: int = 1) -> CycleStats:
+    """Means over the steady cycles of N1 (the first ``settle_cycles`` complete cycles dropped)."""
+    cycles = neuron_cycles(run)[settle_cycles:]
+    if not cycles:
+        nan = float("nan")
+        return CycleStats(nan, nan, nan, nan, nan, 0)
+    t, yaw, z = run.t, run.object_yaw, run.object_position[:, 2]
+    a, b, c = (np.array(i) for i in zip(*cycles))
+    return CycleStats(float(np.mean(t[c] - t[a])), float(np.mean(t[b] - t[a])), float(np.mean(t[c] - t[b])),
+                      float(np.mean(yaw[c] - yaw[a])), float(np.mean(z[c] - z[a])), len(cycles))
+
+
+def dropped(run: HandRun, drop_distance_m: float, max_tilt_rad: float) -> bool:
+    z = run.object_position[:, 2]
+    fall = np.maximum.accumulate(z) - z
+    return bool(fall.max() > drop_distance_m or run.object_tilt.max() > max_tilt_rad)
+
+
+def simulate_case(params: Params, motion: str, diameter_mm: float) -> HandRun:
+    length = params.rotate_object_length_m if motion == "rotate" else params.lift_object_length_m
+    obj = ObjectSpec(diameter_mm=diameter_mm, length_m=length, mass_kg=params.object_mass_kg)
+    controller = ControllerParams(motion=motion, feedback_gain=params.feedback_gain,
+                                  velocity_gain=params.velocity_gain, lift_gain=params.lift_gain)
+    return simulate_hand(obj, controller, params.duration_s, timestep_s=params.timestep_s)
+
+
+def case_row(params: Params, motion: str, diameter_mm: float, run: HandRun) -> dict:
+    stats = cycle_stats(run, params.settle_cycles)
+    return {"motion": motion, "diameter_mm": float(diameter_mm),
+            "cycle_period_s": stats.cycle_period_s, "contact_period_s": stats.contact_period_s,
+            "noncontact_period_s": stats.noncontact_period_s,
+            "rotation_rad_per_cycle": stats.rotation_rad_per_cycle if motion == "rotate" else np.nan,
+            "lift_m_per_cycle": stats.lift_m_per_cycle if motion == "lift" else np.nan,
+            "n_cycles": stats.n_cycles, "dropped": dropped(run, params.drop_distance_m, params.max_tilt_rad)}
+
+
+def _finite(value):
+    return None if value is None or not np.isfinite(value) else float(value)
+
+
+def summary(table: pd.DataFrame) -> dict:
+    """Fig. 6.13 beside ours: the values, the ratios to the smallest size, and the trend checks."""
+    rotate = table[table["motion"] == "rotate"].set_index("diameter_mm").sort_index()
+    out: dict = {"thesis_fig_6_13": {k: {f"{d:g}": float(v) for d, v in per.items()}
+                                     for k, per in THESIS_FIG_6_13.items()},
+                 "ours_rotate": {}, "ratios_to_smallest": {}, "trend": {}}
+    for key in THESIS_FIG_6_13:
+        ours = rotate[key] if key in rotate else pd.Series(dtype=float)
+        out["ours_rotate"][key] = {f"{d:g}": _finite(v) for d, v in ours.items()}
+        if len(ours) < 2:
+            continue
+        smallest = ours.index[0]
+        ratios = {}
+        for d, value in ours.items():
+            if d == smallest:
+                continue
+            thesis = THESIS_FIG_6_13[key]
+            ratios[f"{d:g}/{smallest:g}"] = {
+                "ours": _finite(value / ours[smallest]),
+                "thesis": float(thesis[int(d)] / thesis[int(smallest)]) if int(d) in thesis and int(smallest) in thesis
+                and float(d).is_integer() and float(smallest).is_integer() else None}
+        out["ratios_to_smallest"][key] = ratios
+    if len(rotate) >= 2:
+        diffs = {key: np.diff(rotate[key].to_numpy()) for key in THESIS_FIG_6_13}
+        noncontact = rotate["noncontact_period_s"].to_numpy()
+        cycle = rotate["cycle_period_s"].to_numpy()
+        out["trend"] = {
+            "cycle_period_falls_with_size": bool(np.all(diffs["cycle_period_s"] < 0)),
+            "contact_period_falls_with_size": bool(np.all(diffs["contact_period_s"] < 0)),
+            "rotation_per_cycle_falls_with_size": bool(np.all(diffs["rotation_rad_per_cycle"] < 0)),
+            # "about constant": its spread across sizes relative to the spread of the cycle period.
+            "noncontact_spread_s": _finite(np.ptp(noncontact)),
+            "cycle_spread_s": _finite(np.ptp(cycle)),
+        }
+    lift = table[table["motion"] == "lift"].set_index("diameter_mm").sort_index()
+    out["ours_lift"] = {f"{d:g}": {"cycle_period_s": _finite(r["cycle_period_s"]),
+                                   "lift_m_per_cycle": _finite(r["lift_m_per_cycle"]),
+                                   "dropped": bool(r["dropped"])} for d, r in lift.iterrows()}
+    out["dropped_any"] = bool(table["dropped"].any())
+    return out
+
+
+def _selected_cases(params: Params, only) -> list[tuple[str, float]]:
+    cases = params.cases()
+    if not only:
+        return cases
+    labels = {case_label(m, d): (m, d) for m, d in cases}
+    unknown = [o for o in only if o not in labels]
+    if unknown:
+        raise InputError([Defect("--only", o, f"not a size_sweep case (cases: {', '.join(labels)})") for o in unknown])
+    return [labels[o] for o in only]
+
+
+def run_cases(params: Params, cases, jobs: int = 1) -> dict:
+    """{(motion, diameter): HandRun}; cases run in parallel processes when jobs > 1."""
+    if jobs <= 1 or len(cases) == 1:
+        return {case: simulate_case(params, *case) for case in progress(cases, "size_sweep")}
+    with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
+        futures = [pool.submit(simulate_case, params, *case) for case in cases]
+        return {case: future.result() for case, future in zip(cases, progress(futures, "size_sweep"))}
+
+
+def run(context, only=None) -> None:
+    from sim.hand_figures import write_figures
+
+    params = context.stage_params("size_sweep", Params)
+    cases = _selected_cases(params, only)
+    runs = run_cases(params, cases, context.jobs)
+    table = pd.DataFrame([case_row(params, m, d, runs[(m, d)]) for m, d in cases], columns=COLUMNS)
+    write_csv(context.derived / "sim" / "size_sweep.csv", table)
+    write_json(context.derived / "sim" / "size_sweep.json", summary(table) | {"params": {
+        k: list(v) if isinstance(v, tuple) else v for k, v in vars(params).items()}})
+    write_figures(context.derived / "size_sweep" / "figures", runs, table)

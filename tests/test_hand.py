@@ -1,0 +1,168 @@
+"""The Ch. 6 hand: kinematics, the thesis' control laws, and short real dm_control runs."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim import hand_model as hm
+
+GEOMETRY = hm.HandGeometry()
+Z = hm.GRASP_HEIGHT_M
+
+
+def _rotation(axis, angle):
+    """Rodrigues' formula: an independent way to compose the finger chain."""
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def chain_fingertip(finger, q):
+    """Fingertip centre by composing frames: base yaw, joint 1 about −z, joints 2, 3 about −y, links along −z."""
+    g = GEOMETRY
+    a = finger * np.pi / 2
+    base = np.array([g.base_radius_m * np.cos(a), g.base_radius_m * np.sin(a), Z + g.finger_depth_m])
+    frame = _rotation((0, 0, 1), a + np.pi) @ _rotation((0, 0, -1), q[0]) @ _rotation((0, -1, 0), q[1])
+    knee = base + frame @ np.array([0, 0, -g.proximal_m])
+    frame = frame @ _rotation((0, -1, 0), q[2])
+    return knee + frame @ np.array([0, 0, -g.distal_m])
+
+
+def random_joint_angles(rng, n, margin=0.05):
+    lo, hi = GEOMETRY.limits[:, 0] + margin, GEOMETRY.limits[:, 1] - margin
+    return rng.uniform(lo, hi, size=(n, 3))
+
+
+@pytest.fixture(scope="module")
+def hand():
+    model = hm.build_hand(hm.ObjectSpec(diameter_mm=60.0))
+    return model, hm.physics_for(model)
+
+
+def test_joint_ranges_are_table_6_2(hand):
+    model, physics = hand
+    expected = [(-np.pi / 9, np.pi / 9), (-np.pi / 2, 4 * np.pi / 9), (0.0, np.pi / 2)]
+    for finger in range(4):
+        ranges = physics.bind(model.joints[finger]).range
+        np.testing.assert_allclose(ranges, expected, atol=1e-12)
+        assert np.all(physics.bind(model.joints[finger]).limited)
+
+
+def test_forward_kinematics_matches_mujoco_and_an_independent_chain(hand):
+    model, physics = hand
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = random_joint_angles(rng, 4, margin=0.0)
+        hm.set_joint_angles(physics, model, q)
+        tips = hm.fingertip_positions(physics, model)
+        for finger in range(4):
+            independent = chain_fingertip(finger, q[finger])
+            np.testing.assert_allclose(tips[finger], independent, atol=1e-9)
+            np.testing.assert_allclose(hm.forward_kinematics(GEOMETRY, finger, q[finger], Z), independent, atol=1e-12)
+
+
+def test_zero_pose_hangs_straight_down_below_the_base():
+    # Analytic: at q = 0 both links hang vertically, so the tip is (l1 + l2) below the base.
+    for finger in range(4):
+        tip = hm.forward_kinematics(GEOMETRY, finger, (0, 0, 0), Z)
+        base = GEOMETRY.base_position(finger, Z)
+        np.testing.assert_allclose(tip, base - [0, 0, GEOMETRY.proximal_m + GEOMETRY.distal_m], atol=1e-12)
+
+
+def test_inverse_kinematics_round_trip_and_in_physics(hand):
+    model, physics = hand
+    rng = np.random.default_rng(7)
+    q = random_joint_angles(rng, 40)
+    for k, angles in enumerate(q):
+        finger = k % 4
+        target = chain_fingertip(finger, angles)
+        solved = hm.inverse_kinematics(GEOMETRY, finger, target, Z)
+        np.testing.assert_allclose(solved, angles, atol=1e-9)
+    # The solved angles put MuJoCo's fingertip sites on the targets.
+    targets = [hm.forward_kinematics(GEOMETRY, f, q[f], Z) for f in range(4)]
+    hm.set_joint_angles(physics, model, [hm.inverse_kinematics(GEOMETRY, f, targets[f], Z) for f in range(4)])
+    np.testing.assert_allclose(hm.fingertip_positions(physics, model), targets, atol=1e-9)
+
+
+def test_joint_margins_eqs_6_1_to_6_4():
+    limits = GEOMETRY.limits
+    q = np.array([[0.0, 0.0, 0.5], [0.3, 1.0, 1.5], [-0.1, -1.4, 0.2], [0.2, 0.0, 0.05]])
+    # Hand-computed Eq. 6.1 for finger 1: |±π/9 − 0| = π/9; |−π/2|, |4π/9| → 4π/9; 0.5 → 0.5.
+    np.testing.assert_allclose(hm.joint_margins(q[0], limits), [np.pi / 9, 4 * np.pi / 9, 0.5])
+    margins = hm.finger_margins(q, limits)  # Eq. 6.2
+    np.testing.assert_allclose(margins, [np.pi / 9 - 0.0, np.pi / 9 - 0.3, np.pi / 2 - 1.4, 0.05])
+    s = hm.margin_feedback(margins, hm.FACING_PAIRS, gain=10.0)  # Eqs. 6.3–6.4
+    np.testing.assert_allclose(s, [10 * min(margins[0], margins[2]), 10 * min(margins[1], margins[3])])
+    s = hm.margin_feedback(margins, hm.ADJACENT_PAIRS, gain=2.0)
+    np.testing.assert_allclose(s, [2 * min(margins[0], margins[1]), 2 * min(margins[2], margins[3])])
+
+
+def test_finger_velocities_eq_6_8_is_rigid_body_motion():
+    # Reference: the finite-difference velocity of points carried by a rigid motion.
+    rng = np.random.default_rng(1)
+    r = rng.normal(size=(4, 3)) * 0.03
+    v_o, w_o = rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.2
+    dt = 1e-6
+    moved = (_rotation(w_o, np.linalg.norm(w_o) * dt) @ r.T).T + v_o * dt
+    np.testing.assert_allclose(hm.finger_velocities(v_o, w_o, r), (moved - r) / dt, rtol=1e-4, atol=1e-9)
+
+
+def test_bad_geometry_and_controller_values_are_refused():
+    with pytest.raises(ValueError, match="proximal_m"):
+        hm.HandGeometry(proximal_m=0.0)
+    with pytest.raises(ValueError, match="motion"):
+        hm.ControllerParams(motion="spin")
+    with pytest.raises(ValueError, match="diameter_mm"):
+        hm.ObjectSpec(diameter_mm=1.0)
+
+
+@pytest.fixture(scope="module")
+def rotation_run():
+    return hm.simulate_hand(hm.ObjectSpec(diameter_mm=60.0), hm.ControllerParams(), 12.0)
+
+
+def test_object_stays_grasped_and_rotates(rotation_run):
+    run = rotation_run
+    z = run.object_position[:, 2]
+    assert z.min() > z[0] - 0.01, "the object slid more than 10 mm down the fingers"
+    assert run.object_tilt.max() < 0.1
+    assert np.all(np.linalg.norm(run.object_position[:, :2], axis=1) < 0.01)
+    # At least one facing pair touches at every sample after the first grip builds up.
+    touching = run.touch > 0.05
+    pairs = np.stack([touching[:, 0] & touching[:, 2], touching[:, 1] & touching[:, 3]], axis=1)
+    assert pairs[run.t > 0.1].any(axis=1).mean() > 0.98
+    # Counter-clockwise rotation, as commanded by ω_oz = k_w y_g > 0 (Eq. 6.9).
+    assert run.object_yaw[-1] > 1.0
+    assert np.all(run.angular_velocity_cmd >= 0)
+
+
+def test_servo_targets_and_joints_respect_table_6_2(rotation_run):
+    run = rotation_run
+    lo, hi = GEOMETRY.limits[:, 0], GEOMETRY.limits[:, 1]
+    assert np.all(run.joint_targets >= lo - 1e-12) and np.all(run.joint_targets <= hi + 1e-12)
+    # Soft joint limits let the angle overshoot a little under load, never far.
+    assert np.all(run.joint_angles >= lo - 0.03) and np.all(run.joint_angles <= hi + 0.03)
+    # Joint 1 of finger 1 rises during rotation and is driven to (near) its limit π/9 (Fig. 6.10(b)).
+    assert run.joint_angles[:, 0, 0].max() > np.pi / 9 - 0.05
+
+
+def test_feedback_follows_the_margins_during_the_run(rotation_run):
+    run = rotation_run
+    margins = hm.finger_margins(run.joint_angles, GEOMETRY.limits)
+    expected = np.stack([hm.margin_feedback(m, hm.FACING_PAIRS, hm.ControllerParams.feedback_gain) for m in margins])
+    # S is computed once per control period from the angles read then: compare to the next sample.
+    np.testing.assert_allclose(run.feedback[1:], expected[:-1], atol=0.05 * hm.ControllerParams.feedback_gain)
+
+
+def test_cpg_without_feedback_has_the_field_notes_period_and_duty():
+    # Field notes: the Ch. 6 network without feedback has a period ≈ 9.8 s and y > 0 for ≈ 61 %.
+    run = hm.simulate_hand(hm.ObjectSpec(diameter_mm=60.0), hm.ControllerParams(feedback=False), 20.5)
+    assert np.all(run.feedback == 0)
+    active = run.y[:, 0] > 0
+    onsets = run.t[1:][active[1:] & ~active[:-1]]
+    offsets = run.t[1:][~active[1:] & active[:-1]]
+    assert onsets.size == 2
+    period = onsets[1] - onsets[0]
+    assert period == pytest.approx(9.8, abs=0.1)
+    on_time = offsets[(offsets > onsets[0]) & (offsets < onsets[1])][0] - onsets[0]
+    assert on_time / period == pytest.approx(0.61, abs=0.02)
