@@ -1,0 +1,227 @@
+"""The Matsuoka network library against analytic results, a second solver and published values.
+
+References: Matsuoka K. (2011) Analysis of a neural oscillator, Biol. Cybern. 104:297–304
+(notation τ, T=τ′, b=β, a=inhibition, c=u0); the thesis' Ch. 6 network (Fig. 6.1, Table 6.2);
+scipy's DOP853 at rtol 1e-11 as the independent integrator.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from pipeline.pattern import pattern_error
+from sim.matsuoka import (MatsuokaNetwork, NetworkBatch, derivatives, half_center, integrate_batch,
+                          motion_triggers, output, rk4_step, simulate, thesis_chapter6_network)
+
+# (τ, T, b) combinations with T/τ ≤ 3, as in Matsuoka (2011) Fig. 3.
+CASES = [(1.0, 1.0, 2.5), (1.0, 2.0, 2.5), (1.0, 3.0, 2.5), (1.0, 2.0, 4.0), (0.1, 0.3, 3.0), (1.0, 3.0, 6.0)]
+# The 3 % frequency band holds for moderate adaptation b ≤ 4; the formula degrades with b (see below).
+FREQUENCY_CASES = [(1.0, 0.5, 2.5), (1.0, 1.0, 2.5), (1.0, 2.0, 2.5), (1.0, 3.0, 2.5), (1.0, 2.0, 4.0),
+                   (0.1, 0.3, 3.0), (1.0, 2.0, 1.0), (1.0, 3.0, 1.5)]
+
+
+def _formula_period(net: MatsuokaNetwork) -> float:
+    tau, t_prime, b, a = net.tau, net.tau_prime, net.beta, net.weights[0, 1]
+    return 2 * np.pi * t_prime / np.sqrt(((tau + t_prime) * b - tau * a) / (tau * a))
+
+
+def _half_centers(cases, where):
+    """One half-centre per case, a at fraction ``where`` of the window (1 + τ/T, 1 + b)."""
+    nets = []
+    for tau, t_prime, b in cases:
+        low, high = 1 + tau / t_prime, 1 + b
+        nets.append(half_center(tau, t_prime, b, 1.0, low + where * (high - low)))
+    return nets
+
+
+def _batch(nets):
+    return NetworkBatch.of(nets)
+
+
+def _periodic(result) -> np.ndarray:
+    return np.isfinite(result.period_s) & result.steady
+
+
+def test_oscillation_window_inside_and_outside():
+    """Oscillation exactly for 1 + τ/T < a < 1 + b (Matsuoka 2011, Sec. 3); fixed points outside it."""
+    inside = [n for where in (0.05, 0.5, 0.95) for n in _half_centers(CASES, where)]
+    below = _half_centers(CASES, -0.05)
+    above = _half_centers(CASES, 1.05)
+    duration = 600.0  # slow transients next to the window's edges; long enough for T = 3
+    result = integrate_batch(_batch(inside + below + above), duration, 0.02, record_s=200.0)
+    n_in, n_below = len(inside), len(below)
+    assert _periodic(result)[:n_in].all()
+    assert not np.isfinite(result.period_s[n_in:]).any()
+    # Below: the symmetric equilibrium x* = c / (1 + a + b).
+    for k, net in enumerate(below):
+        a = net.weights[0, 1]
+        expected = net.u0 / (1 + a + net.beta)
+        np.testing.assert_allclose(result.final_u[n_in + k], [expected, expected], rtol=1e-4)
+    # Above 1 + b: one neuron wins for good, x_win = c / (1 + b), and the loser is silenced.
+    for k, net in enumerate(above):
+        u = result.final_u[n_in + n_below + k]
+        assert np.isclose(u.max(), net.u0 / (1 + net.beta), rtol=1e-6)
+        assert u.min() < 0
+
+
+@pytest.mark.parametrize("where", [0.1, 0.2])
+def test_frequency_matches_matsuoka_2011_in_lower_fifth_of_window(where):
+    """ω = (1/T)·√(((τ+T)b − τa)/(τa)) within 3 % for T/τ ≤ 3, a in the lower fifth of the window."""
+    nets = _half_centers(FREQUENCY_CASES, where)
+    result = integrate_batch(_batch(nets), 400.0, 0.01, record_s=150.0)
+    for net, period in zip(nets, result.period_s):
+        assert period == pytest.approx(_formula_period(net), rel=0.03)
+
+
+def test_frequency_formula_degrades_with_strong_adaptation():
+    """Same window fraction, b = 6 and 8: the approximation is off by more than 3 % (measured 6 %, 8 %)."""
+    nets = _half_centers([(1.0, 3.0, 6.0), (1.0, 1.5, 8.0)], 0.2)
+    result = integrate_batch(_batch(nets), 400.0, 0.01, record_s=150.0)
+    errors = [abs(p / _formula_period(n) - 1) for n, p in zip(nets, result.period_s)]
+    assert min(errors) > 0.03 and max(errors) < 0.15
+
+
+def test_frequency_formula_is_exact_at_the_onset():
+    """At a → 1 + τ/T the formula is exact (the Hopf frequency); 2 % of the window in, within 0.1 %."""
+    nets = _half_centers([(1.0, 2.0, 2.5), (1.0, 3.0, 4.0)], 0.02)
+    result = integrate_batch(_batch(nets), 1000.0, 0.05, record_s=300.0)
+    for net, period in zip(nets, result.period_s):
+        assert period == pytest.approx(_formula_period(net), rel=1e-3)
+
+
+def _asymmetric_four() -> MatsuokaNetwork:
+    weights = np.array([[0.0, 0.4, 0.1, 2.3],
+                        [2.0, 0.0, 0.3, 1.2],
+                        [0.2, 1.9, 0.0, 0.6],
+                        [0.5, 0.3, 2.1, 0.0]])
+    return MatsuokaNetwork(0.1, 0.6, 2.5, 7.0, weights, ("thumb", "index", "middle", "ring"))
+
+
+@pytest.mark.parametrize("factor", [0.25, 3.0])
+def test_u0_scaling_scales_the_state_and_keeps_the_period(factor):
+    """Exact law: (u, v, y) → k·(u, v, y) when u0 → k·u0 and the start is scaled (max(0, ku) = k·max(0, u))."""
+    net = _asymmetric_four()
+    scaled = MatsuokaNetwork(net.tau, net.tau_prime, net.beta, factor * net.u0, net.weights, net.neuron_fingers)
+    start = np.array([0.3, 0.1, 0.2, 0.0]) * net.u0
+    base = simulate(net, 6.0, 0.002, initial_u=start)
+    other = simulate(scaled, 6.0, 0.002, initial_u=factor * start)
+    np.testing.assert_allclose(other.u, factor * base.u, rtol=1e-10, atol=1e-12 * net.u0)
+    np.testing.assert_allclose(other.v, factor * base.v, rtol=1e-10, atol=1e-12 * net.u0)
+    periods = integrate_batch(_batch([net, scaled]), 30.0, 0.002,
+                              initial_u=np.array([start, factor * start])).period_s
+    assert periods[1] == pytest.approx(periods[0], rel=1e-9)
+
+
+def test_time_scaling_scales_the_period():
+    """Exact law: τ, τ′ → k·τ, k·τ′ scales the period by k (same dt: RK4 error stays far below 1e-6)."""
+    net = _asymmetric_four()
+    slow = net.time_scaled(2.5)
+    result = integrate_batch(_batch([net, slow]), 60.0, 0.002, record_s=20.0)
+    assert result.period_s[1] == pytest.approx(2.5 * result.period_s[0], rel=1e-6)
+    assert pattern_error(result.patterns[0], result.patterns[1]) < 2e-3
+
+
+def _solve_ivp_period(net: MatsuokaNetwork, duration: float, start) -> float:
+    n = net.n_neurons
+
+    def rhs(t, state):
+        du, dv = derivatives(net, state[:n], state[n:])
+        return np.concatenate([du, dv])
+
+    def onset(t, state):
+        return state[0]
+    onset.direction = 1.0
+    solution = solve_ivp(rhs, (0.0, duration), np.concatenate([start, np.zeros(n)]), method="DOP853",
+                         rtol=1e-11, atol=1e-12, events=onset)
+    times = solution.t_events[0]
+    return float((times[-1] - times[-5]) / 4)
+
+
+@pytest.mark.parametrize("net, duration, dt", [(thesis_chapter6_network(), 200.0, 0.01),
+                                               (_asymmetric_four(), 30.0, 0.002)])
+def test_rk4_period_matches_solve_ivp(net, duration, dt):
+    """Batch RK4 period vs scipy DOP853 (rtol 1e-11) with event location: 1e-6 relative."""
+    start = np.linspace(0.5, 0.0, net.n_neurons, endpoint=False) * net.u0
+    ours = integrate_batch(_batch([net]), duration, dt, initial_u=start).period_s[0]
+    assert ours == pytest.approx(_solve_ivp_period(net, duration, start), rel=1e-6)
+
+
+def test_rk4_step_agrees_with_simulate_and_holds_feedback():
+    net = _asymmetric_four()
+    trajectory = simulate(net, 0.05, 0.001)
+    u, v = trajectory.u[0], trajectory.v[0]
+    for _ in range(50):
+        u, v = rk4_step(net, u, v, 0.001)
+    np.testing.assert_array_equal(u, trajectory.u[-1])
+    # A constant feedback S is the same as shifting u0 by S (Eq. 5.1).
+    s = 1.5
+    shifted = MatsuokaNetwork(net.tau, net.tau_prime, net.beta, net.u0 + s, net.weights, net.neuron_fingers)
+    start = trajectory.u[0]
+    with_feedback = simulate(net, 0.5, 0.001, initial_u=start, feedback=np.full((500, 4), s))
+    by_callable = simulate(net, 0.5, 0.001, initial_u=start, feedback=lambda t, y: np.full(4, s))
+    reference = simulate(shifted, 0.5, 0.001, initial_u=start)
+    np.testing.assert_allclose(with_feedback.u, reference.u, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(by_callable.u, reference.u, rtol=1e-12, atol=1e-12)
+
+
+def test_feedback_callable_sees_outputs_and_inhibits():
+    """Eq. 5.4-style negative S on neuron 1 keeps its output from reaching the other's (it is inhibited)."""
+    net = thesis_chapter6_network()
+    seen = []
+
+    def feedback(t, y):
+        seen.append(y.copy())
+        return np.array([-20.0, 0.0])
+    trajectory = simulate(net, 20.0, 0.01, feedback=feedback)
+    assert len(seen) == 2000
+    np.testing.assert_array_equal(seen[0], output(trajectory.u[0]))
+    assert trajectory.y[-500:, 0].max() == 0.0 and trajectory.y[-500:, 1].min() > 0.0
+
+
+def test_thesis_chapter6_network_is_anti_phase():
+    """τ=1, τ′=9, u0=10, β=6, a=1.8 (Table 6.2): N1, N2 half a cycle apart; period ≈ 9.8 s, duty ≈ 61 %.
+
+    Anti-phase is exact by symmetry (u2(t) = u1(t + P/2)); 9.78 s and 0.617 are the DOP853 reference
+    (the rk4-vs-solve_ivp test pins the period), the field notes' 9.8 s and 61 %.
+    """
+    result = integrate_batch(_batch([thesis_chapter6_network()]), 200.0, 0.01)
+    pattern = result.patterns[0]
+    assert result.steady[0]
+    assert result.period_s[0] == pytest.approx(9.78, abs=0.01)
+    np.testing.assert_allclose(result.duty[0], [0.617, 0.617], atol=0.002)
+    n2_onset = [on for on, off in pattern.intervals["N2"] if on > 0][0]
+    assert n2_onset == pytest.approx(0.5, abs=1e-4)
+    both_active = np.mean(pattern.mask("N1") & pattern.mask("N2"))
+    assert both_active == pytest.approx(2 * 0.617 - 1, abs=0.003)
+
+
+def test_motion_triggers_on_rising_and_falling_output():
+    y_prev = np.array([0.0, 0.3, 0.0, 0.2])
+    y_now = np.array([0.1, 0.4, 0.0, 0.0])
+    contact, back = motion_triggers(y_prev, y_now)
+    np.testing.assert_array_equal(contact, [True, False, False, False])
+    np.testing.assert_array_equal(back, [False, False, False, True])
+    # Along a trajectory: one contact and one return command per neuron per cycle.
+    net = thesis_chapter6_network()
+    trajectory = simulate(net, 98.0, 0.01)
+    contact, back = motion_triggers(trajectory.y[:-1], trajectory.y[1:])
+    late = trajectory.t[1:] > 49.0
+    assert contact[late].sum(axis=0).tolist() == [5, 5] and back[late].sum(axis=0).tolist() == [5, 5]
+
+
+def test_json_round_trip_and_validation():
+    net = _asymmetric_four()
+    data = net.to_json()
+    assert set(data) == {"tau", "tau_prime", "beta", "u0", "weights", "neuron_fingers"}
+    assert MatsuokaNetwork.from_json({**data, "period_s": 1.0}) == net
+    with pytest.raises(ValueError, match="non-negative"):
+        MatsuokaNetwork(1, 2, 3, 4, -np.eye(2))
+    with pytest.raises(ValueError, match="square"):
+        MatsuokaNetwork(1, 2, 3, 4, np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="tau"):
+        MatsuokaNetwork(0, 2, 3, 4, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="neuron_fingers"):
+        MatsuokaNetwork(1, 2, 3, 4, np.zeros((2, 2)), ("a",))
+    with pytest.raises(ValueError, match="missing"):
+        MatsuokaNetwork.from_json({"tau": 1})
