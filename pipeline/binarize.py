@@ -78,6 +78,12 @@ def _rolling(values: np.ndarray, window: int, how: str, q: float = 0.5) -> np.nd
     return result.interpolate(limit_direction="both").to_numpy()
 
 
+def _level(values: np.ndarray) -> float:
+    """Median over the record of a sliding level (NaN where the state never occurs)."""
+    finite = values[np.isfinite(values)]
+    return float(np.median(finite)) if finite.size else float("nan")
+
+
 def sample_noise(values: np.ndarray) -> float:
     """Robust noise SD from successive differences (MAD / 0.6745 / sqrt 2); steps barely move it."""
     diffs = np.diff(values[np.isfinite(values)])
@@ -137,11 +143,10 @@ def binarize_channel(values: np.ndarray, rate_hz: float, channel: str,
     release_level = _rolling(np.where(provisional, np.nan, filled), window, "median")
     touch_level = _rolling(np.where(provisional, filled, np.nan), window, "median")
     span = touch_level - release_level
-    median_span = float(np.nanmedian(span)) if np.isfinite(span).any() else 0.0
+    median_span = _level(span)
 
     if not median_span > settings.min_contrast * noise:
-        return ChannelContact(channel, empty, valid, "none", np.nan, np.nan, float(np.nanmedian(release_level)),
-                              float(np.nanmedian(touch_level)), noise,
+        return ChannelContact(channel, empty, valid, "none", np.nan, np.nan, _level(release_level), _level(touch_level), noise,
                               f"no touch/release contrast (span {median_span:.4g} vs noise {noise:.4g}): "
                               "constant or noise-only channel, treated as never touching")
     if threshold is not None:
@@ -156,4 +161,4 @@ def binarize_channel(values: np.ndarray, rate_hz: float, channel: str,
     touch = hysteresis_state(filled, on, off) & valid
     touch = debounce(touch, int(round(settings.min_touch_s * rate_hz)), int(round(settings.min_release_s * rate_hz)))
     return ChannelContact(channel, touch, valid, rule, float(np.median(on)), float(np.median(off)),
-                          float(np.nanmedian(release_level)), float(np.nanmedian(touch_level)), noise)
+                          _level(release_level), _level(touch_level), noise)

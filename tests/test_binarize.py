@@ -1,0 +1,133 @@
+"""Touch/release per channel: Schmitt trigger, debounce, the two-level rule, QC of unusable channels."""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pipeline.binarize import BinarizeSettings, binarize_channel, debounce, hysteresis_state, sample_noise
+
+
+def schmitt_loop(values, on, off):
+    """Reference: the textbook sample-by-sample Schmitt trigger."""
+    state, out = False, []
+    for v in values:
+        if v > on:
+            state = True
+        elif v < off:
+            state = False
+        out.append(state)
+    return np.array(out)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-2, 2, allow_nan=False), min_size=2, max_size=200), st.floats(0, 1), st.floats(0, 1))
+def test_vectorised_hysteresis_equals_the_sample_loop(values, a, b):
+    on, off = max(a, b), min(a, b)
+    values = np.array(values)
+    assert np.array_equal(hysteresis_state(values, on, off), schmitt_loop(values, on, off))
+
+
+def test_debounce_bridges_bounce_and_drops_blips_but_not_the_record_ends():
+    touch = np.array([1, 1, 0, 0, 0, 0, 0, 1, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1], dtype=bool)
+    out = debounce(touch, min_touch=3, min_release=3)
+    # Samples 7-13: a touch with a 1-sample bounce -> one touch from 7; the 1-sample touch at 18 is dropped;
+    # the runs at both ends are incomplete and are kept as they are.
+    expected = np.array([1, 1, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1], dtype=bool)
+    assert np.array_equal(out, expected)
+
+
+def square_contact(rate, n_cycles=40, period=0.75, duty=0.4, seed=0):
+    """Rectangular force (1 in touch) with known onset/offset sample indices."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(n_cycles * period * rate)) / rate
+    phase = (t / period) % 1.0
+    force = (phase < duty).astype(float) * rng.uniform(0.8, 1.2)
+    return t, force, rng
+
+
+def edges(mask):
+    d = np.diff(mask.astype(int))
+    return np.flatnonzero(d == 1) + 1, np.flatnonzero(d == -1) + 1
+
+
+def test_two_level_rule_is_invariant_to_offset_and_gain():
+    # Reference property: the rule is defined on levels and spans, so a*x + b (a > 0) binarizes identically.
+    t, force, rng = square_contact(100.0)
+    x = force + rng.normal(0, 0.02, t.size)
+    base = binarize_channel(x, 100.0, "thumb")
+    for gain, offset in ((0.003, -5.0), (40.0, 1200.0)):
+        other = binarize_channel(gain * x + offset, 100.0, "thumb")
+        assert np.array_equal(base.touch, other.touch)
+    assert base.rule == "two-level" and base.problem == ""
+
+
+def test_two_level_rule_follows_drift_and_ignores_noise():
+    rate = 100.0
+    t, force, rng = square_contact(rate, n_cycles=80)
+    truth_on, truth_off = edges(force > 0.5)
+    drift = 0.6 * t / t[-1] + 0.2 * np.sin(2 * np.pi * t / 30.0)   # drift larger than a third of the span
+    x = 2.0 + drift + 1.5 * force + rng.normal(0, 0.04, t.size)
+    contact = binarize_channel(x, rate, "ring")
+    on, off = edges(contact.touch)
+    assert len(on) == len(truth_on) and len(off) == len(truth_off)   # no extra or missing touch
+    assert np.abs(on - truth_on).max() <= 1 and np.abs(off - truth_off).max() <= 1
+    # A fixed global threshold at the midpoint fails on the same signal: the drift matters.
+    fixed = x > np.percentile(x, 50)
+    assert len(edges(fixed)[0]) != len(truth_on) or np.abs(edges(fixed)[0] - truth_on).max() > 1
+
+
+def test_contact_bounce_never_creates_extra_touches():
+    rate = 200.0
+    t, force, rng = square_contact(rate, n_cycles=30)
+    truth_on, _ = edges(force > 0.5)
+    bounced = force.copy()
+    for on in truth_on:                       # 25 ms of lost contact 10 ms after each landing
+        bounced[on + 2:on + 7] = 0.0
+    contact = binarize_channel(bounced + rng.normal(0, 0.02, t.size), rate, "index")
+    on, _ = edges(contact.touch)
+    assert len(on) == len(truth_on)
+    assert np.abs(on - truth_on).max() <= 1
+
+
+def test_fsr_threshold_is_used_when_given():
+    rate = 50.0
+    t = np.arange(500) / rate
+    x = 10 + 90 * np.clip(np.sin(2 * np.pi * t / 0.8), 0, None)     # kPa, half-sine touches
+    contact = binarize_channel(x, rate, "thumb", threshold=55.0)
+    assert contact.rule == "fsr_threshold"
+    half_band = BinarizeSettings().hysteresis * (contact.touch_level - contact.release_level)
+    assert contact.on_threshold == pytest.approx(55.0 + half_band)
+    # Reference: the sample-loop Schmitt trigger at the same thresholds (nothing here is short enough to debounce).
+    assert np.array_equal(contact.touch, schmitt_loop(x, 55.0 + half_band, 55.0 - half_band))
+
+
+@pytest.mark.parametrize("values, expected", [
+    (np.full(1000, 3.3), "no touch/release contrast"),
+    (np.random.default_rng(1).normal(1.0, 0.1, 1000), "no touch/release contrast"),
+    (np.full(1000, np.nan), "no finite samples"),
+])
+def test_unusable_channels_are_reported_not_binarized(values, expected):
+    contact = binarize_channel(values, 50.0, "middle")
+    assert expected in contact.problem
+    assert not contact.touch.any()
+
+
+def test_nan_samples_are_invalid_release():
+    t, force, _ = square_contact(100.0, n_cycles=10)
+    x = force.copy()
+    x[100:130] = np.nan
+    contact = binarize_channel(x, 100.0, "thumb")
+    assert not contact.valid[100:130].any() and contact.valid[:100].all()
+    assert not contact.touch[100:130].any()
+
+
+def test_sample_noise_matches_the_white_noise_sd():
+    rng = np.random.default_rng(3)
+    assert sample_noise(rng.normal(0, 0.5, 20000)) == pytest.approx(0.5, rel=0.05)
+
+
+@pytest.mark.parametrize("kwargs", [dict(level_fraction=0.02, hysteresis=0.05), dict(level_window_s=0),
+                                    dict(min_touch_s=-1), dict(level_fraction=0.99)])
+def test_bad_settings_are_refused(kwargs):
+    with pytest.raises(ValueError):
+        BinarizeSettings(**kwargs)

@@ -1,0 +1,125 @@
+"""Cycles, resampling, typical pattern, circular statistics, rules and switching pattern."""
+import numpy as np
+import pytest
+from scipy import stats
+
+from pipeline.cycles import (check_rules, circular_stats, cut_cycles, cycle_edges, pattern_edges, resample_cycle,
+                             switching_pattern, typical_pattern)
+from pipeline.pattern import ContactPattern, pattern_error
+
+
+def touch_from_runs(n, spans):
+    touch = np.zeros(n, dtype=bool)
+    for a, b in spans:
+        touch[a:b] = True
+    return touch
+
+
+def test_cycles_run_between_onsets_and_incomplete_ends_are_not_cycles():
+    rate = 50.0
+    # Touch onsets at samples 10, 48, 84, 124; the record starts and ends mid-cycle.
+    touch = touch_from_runs(140, [(0, 4), (10, 30), (48, 60), (84, 100), (124, 140)])
+    cycles = cut_cycles(touch, np.ones(140, bool), rate, start_s=0.0, min_cycle_s=0.7, max_cycle_s=0.76)
+    assert [c.number for c in cycles] == [1, 2, 3]
+    assert [c.duration_s for c in cycles] == pytest.approx([38 / 50, 36 / 50, 40 / 50])
+    assert [c.kept for c in cycles] == [True, True, False]
+    assert "outside" in cycles[2].reason
+    # A cycle starts halfway between the last release sample and the first touch sample.
+    assert cycles[0].start_s == pytest.approx(9.5 / 50)
+
+
+def test_cycles_touching_a_gap_are_excluded():
+    touch = touch_from_runs(240, [(10, 30), (50, 70), (90, 110), (130, 150), (170, 190), (210, 230)])
+    valid = np.ones(240, bool)
+    valid[75:80] = False        # inside the cycle 50-90
+    valid[129] = False          # last sample of cycle 90-130, and just before the onset of cycle 130-170,
+    #                             which may be a gap's edge rather than a landing
+    cycles = cut_cycles(touch, valid, 50.0, 0.0, 0.1, 2.0)
+    assert [(c.first, c.kept) for c in cycles] == [(10, True), (50, False), (90, False), (130, False), (170, True)]
+    assert all("gap" in c.reason for c in cycles[1:4])
+
+
+def test_resampling_places_edges_at_half_samples():
+    # Reference onsets at samples 20, 60, 100 (40-sample cycles); the index touches samples 18-29 and 40-64,
+    # so in the first cycle it releases at phase 10/40 and lands at 20/40, and stays on to the cycle's end.
+    thumb = touch_from_runs(120, [(20, 22), (60, 62), (100, 102)])
+    index = touch_from_runs(120, [(5, 6), (18, 30), (40, 65)])
+    cycle = cut_cycles(thumb, np.ones(120, bool), 40.0, 0.0, 0.5, 2.0)[0]
+    assert (cycle.first, cycle.end) == (20, 60)
+    pattern = typical_pattern({"index": resample_cycle(index, cycle)}, 0.8, 1)
+    assert pattern.intervals["index"] == ((0.0, 0.25), (0.5, 1.0))
+    onsets, offsets = cycle_edges(index, cycle)
+    assert onsets.tolist() == [0.5] and offsets.tolist() == [0.25]
+
+
+def test_averaging_recovers_the_median_edge_of_jittered_cycles():
+    rng = np.random.default_rng(0)
+    rate, n = 200.0, 160
+    spans, onset_times = [], []
+    start = 5
+    for k in range(25):
+        onset = start + int(round(rng.normal(0.3, 0.02) * n))
+        spans.append((onset, onset + n // 2))
+        onset_times.append(start)
+        start += n
+    ring = touch_from_runs(start + 10, spans)
+    thumb = touch_from_runs(start + 10, [(s, s + 10) for s in onset_times] + [(start, start + 5)])
+    cycles = cut_cycles(thumb, np.ones(start + 10, bool), rate, 0.0, 0.5, 1.0)
+    mean = sum(resample_cycle(ring, c) for c in cycles) / len(cycles)
+    pattern = typical_pattern({"ring": mean}, 0.8, len(cycles))
+    reference = ContactPattern({"ring": ((0.3, 0.8),)})
+    assert pattern_error(pattern, reference) < 0.02
+
+
+def test_circular_statistics_match_scipy():
+    rng = np.random.default_rng(2)
+    phases = (rng.vonmises(1.0, 4.0, 300) / (2 * np.pi)) % 1.0
+    result = circular_stats(phases)
+    angles = 2 * np.pi * phases
+    assert result["mean_phase"] == pytest.approx(stats.circmean(angles) / (2 * np.pi), abs=1e-6)
+    assert result["circular_sd_phase"] == pytest.approx(stats.circstd(angles) / (2 * np.pi), abs=1e-6)
+    # Phases straddling the cycle's end average to the end, not to the middle.
+    assert circular_stats([0.98, 0.02])["mean_phase"] in (pytest.approx(0.0, abs=1e-6), pytest.approx(1.0, abs=1e-6))
+    assert circular_stats([])["n"] == 0
+
+
+# The thesis' pattern (Ch. 4.2.3): thumb touch -> ring release, ring touch -> index release, index touch -> thumb release.
+THESIS_LIKE = ContactPattern({
+    "thumb": ((0.0, 0.62),),
+    "index": ((0.0, 0.32), (0.60, 1.0)),
+    "middle": ((0.0, 0.25), (0.85, 1.0)),
+    "ring": ((0.0, 0.02), (0.30, 1.0)),
+}, period_s=0.8, n_cycles=10)
+
+
+def test_wrapping_intervals_are_one_touch():
+    assert pattern_edges(THESIS_LIKE, "index") == ([0.60], [0.32])
+    assert pattern_edges(THESIS_LIKE, "thumb") == ([0.0], [0.62])
+    assert pattern_edges(ContactPattern({"x": ((0.0, 1.0),)}), "x") == ([], [])
+
+
+def test_thesis_rules_hold_on_the_thesis_pattern_and_fail_when_reversed():
+    rules = check_rules(THESIS_LIKE, ("thumb>ring", "ring>index", "index>thumb"), tolerance=0.05)
+    assert [r["holds"] for r in rules] == [True, True, True]
+    assert [r["release_lag_phase"] for r in rules] == pytest.approx([0.02, 0.02, 0.02])
+    reversed_rules = check_rules(THESIS_LIKE, ("ring>thumb", "index>ring", "thumb>index"), tolerance=0.05)
+    assert not any(r["holds"] for r in reversed_rules)
+    missing = check_rules(THESIS_LIKE, ("pinky>thumb",), tolerance=0.05)
+    assert missing[0]["holds"] is None and "not recorded" in missing[0]["note"]
+
+
+def test_switching_sequence_and_time_in_grasps():
+    result = switching_pattern(THESIS_LIKE)
+    sets = [tuple(s["fingers"]) for s in result["sequence"]]
+    # Hand-derived from the intervals above.
+    assert sets == [("thumb", "index", "middle", "ring"), ("thumb", "index", "middle"), ("thumb", "index"),
+                    ("thumb", "index", "ring"), ("thumb", "ring"), ("thumb", "index", "ring"), ("index", "ring"),
+                    ("index", "middle", "ring")]
+    boundaries = [s["onset_phase"] for s in result["sequence"]]
+    assert boundaries == pytest.approx([0.0, 0.02, 0.25, 0.30, 0.32, 0.60, 0.62, 0.85])
+    time_in = result["time_in_grasp"]
+    assert time_in["2"]["fraction"] == pytest.approx(0.05 + 0.28 + 0.23)
+    assert time_in["3"]["fraction"] == pytest.approx(0.23 + 0.02 + 0.02 + 0.15)
+    assert time_in["4"]["fraction"] == pytest.approx(0.02)
+    assert sum(v["fraction"] for v in time_in.values()) == pytest.approx(1.0)
+    assert time_in["2"]["seconds"] == pytest.approx(0.56 * 0.8)
