@@ -108,6 +108,29 @@ def thesis_chapter6_network() -> MatsuokaNetwork:
     return half_center(1.0, 9.0, 6.0, 10.0, 1.8, ("N1", "N2"))
 
 
+# Fig. 5.1's wiring is not in the thesis text, only its parameters and the pattern it makes (Fig. 5.2).
+# This one was reconstructed by scanning all 4096 off-diagonal 0/1 structures with the uniform weight:
+# it reproduces the Ch. 4 rules best for both Ch. 5 parameter sets, from several starts alike.
+# Row = inhibited neuron, column = inhibitor: a directed ring thumb → index → ring → thumb over the
+# principal fingers, the middle finger inhibited by thumb and ring and itself inhibiting the ring.
+CHAPTER5_STRUCTURE = np.array([[0, 0, 0, 1],   # thumb  ← ring
+                               [1, 0, 0, 0],   # index  ← thumb
+                               [1, 0, 0, 1],   # middle ← thumb, ring
+                               [0, 1, 1, 0]],  # ring   ← index, middle
+                              dtype=float)
+FINGERS = ("thumb", "index", "middle", "ring")
+
+
+def thesis_chapter5_network(tau: float = 0.3, tau_prime: float = 1.5, u0: float = 7.0, beta: float = 3.0,
+                            weight: float = 2.2) -> MatsuokaNetwork:
+    """Ch. 5's four-neuron CPG (Fig. 5.1/5.2 defaults; Table 5.1 is 0.9, 12.0, 7.0, 3.0, 2.3).
+
+    Neurons N1–N4 are thumb, index, middle, ring; the wiring is reconstructed (see
+    ``CHAPTER5_STRUCTURE``), every present connection with the thesis' single w_ij.
+    """
+    return MatsuokaNetwork(tau, tau_prime, beta, u0, weight * CHAPTER5_STRUCTURE, FINGERS)
+
+
 def output(u):
     """Neuron output y = max(0, u) (Eq. 5.3)."""
     return np.maximum(u, 0.0)

@@ -12,7 +12,8 @@ from scipy.integrate import solve_ivp
 
 from pipeline.pattern import pattern_error
 from sim.matsuoka import (MatsuokaNetwork, NetworkBatch, derivatives, half_center, integrate_batch,
-                          motion_triggers, output, rk4_step, simulate, thesis_chapter6_network)
+                          motion_triggers, output, rk4_step, simulate, thesis_chapter5_network,
+                          thesis_chapter6_network)
 
 # (τ, T, b) combinations with T/τ ≤ 3, as in Matsuoka (2011) Fig. 3.
 CASES = [(1.0, 1.0, 2.5), (1.0, 2.0, 2.5), (1.0, 3.0, 2.5), (1.0, 2.0, 4.0), (0.1, 0.3, 3.0), (1.0, 3.0, 6.0)]
@@ -225,3 +226,36 @@ def test_json_round_trip_and_validation():
         MatsuokaNetwork(1, 2, 3, 4, np.zeros((2, 2)), ("a",))
     with pytest.raises(ValueError, match="missing"):
         MatsuokaNetwork.from_json({"tau": 1})
+
+
+@pytest.mark.parametrize("parameters", [(0.3, 1.5, 7.0, 3.0, 2.2), (0.9, 12.0, 7.0, 3.0, 2.3)],
+                         ids=["fig5.2", "table5.1"])
+def test_thesis_chapter5_networks_make_the_chapter4_pattern(parameters):
+    """Ch. 5's sets (τ, τ′, u0, β, w): a start-independent sequence obeying the Ch. 4 observations.
+
+    Thumb touch ⇒ ring release; index touch ⇒ thumb release (both within 0.03 of the cycle);
+    ring touch follows the index release (within 0.12: the reconstructed wiring leaves a short
+    thumb-only gap); the middle finger touches while the ring is released (Ch. 5.2.1).
+    """
+    net = thesis_chapter5_network(*parameters)
+    starts = np.array([[0.5, 0.375, 0.25, 0.125], [0.1, 0.9, 0.4, 0.6], [0.8, 0.2, 0.7, 0.3], [0.3, 0.3, 0.9, 0.1]])
+    result = integrate_batch(_batch([net] * len(starts)), 200 * net.tau, net.tau / 10,
+                             initial_u=starts * net.u0)
+    assert result.steady.all()
+    first = result.patterns[0]
+    assert max(pattern_error(first, p) for p in result.patterns[1:]) < 0.01
+    np.testing.assert_allclose(result.period_s, result.period_s[0], rtol=1e-3)
+
+    def onset(finger):
+        return [on for on, off in first.intervals[finger] if on > 0 or finger == "thumb"][0]
+
+    def offset(finger):
+        return [off for on, off in first.intervals[finger] if off < 1][0]
+
+    def gap(a, b):
+        return min(abs(a - b), 1 - abs(a - b))
+    assert gap(onset("thumb"), offset("ring")) < 0.03
+    assert gap(onset("index"), offset("thumb")) < 0.03
+    assert gap(onset("ring"), offset("index")) < 0.12
+    ring_released = ~first.mask("ring")
+    assert np.mean(first.mask("middle")[ring_released]) > 0.8
