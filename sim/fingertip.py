@@ -150,6 +150,7 @@ class Episode:
 
     t: np.ndarray
     object_position: np.ndarray  # (T, 3)
+    object_quaternion: np.ndarray  # (T, 4) MuJoCo (w, x, y, z)
     yaw: np.ndarray  # unwrapped rotation about the vertical [rad]
     tilt: np.ndarray
     touch: np.ndarray  # (T, 4) normal force on each fingertip [N]
@@ -162,6 +163,7 @@ class Episode:
     settle_s: float
     desired_center: np.ndarray
     wall_s: float
+    rotation_direction: int = 1
     disturbance: Disturbance | None = None
     frames: list = field(default_factory=list)  # (t, RGB array) when a renderer was given
 
@@ -205,8 +207,8 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     if substeps < 1 or abs(substeps * spec.timestep_s - control_dt) > 1e-9:
         raise ValueError(f"control_dt={control_dt} must be a whole multiple of the physics timestep {spec.timestep_s}")
     sim = FingertipPhysics(spec)
-    task = FingertipTask(sim, gains, driver.period_s, driver.contact_durations_s,
-                         rotation_direction(driver.contact_durations_s, driver.onset_phases))
+    direction = rotation_direction(driver.contact_durations_s, driver.onset_phases)
+    task = FingertipTask(sim, gains, driver.period_s, driver.contact_durations_s, direction)
     task.hold_until_s = settle_s
     n = int(round(duration_s / control_dt))
     n_neurons = len(driver.neuron_fingers)
@@ -256,8 +258,10 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
         sim.step(substeps)
     wall = time.perf_counter() - wall
     yaw, tilt = physics_util.yaw_and_tilt(quaternion)
-    return Episode(t, position, yaw - yaw[0], tilt, touch, s_z, y_log, s_log, mode, tuple(driver.neuron_fingers),
-                   driver.period_s, settle_s, task.o_d.copy(), wall, disturbance, frames)
+    if renderer is not None and hasattr(renderer, "close"):
+        renderer.close()
+    return Episode(t, position, quaternion, yaw - yaw[0], tilt, touch, s_z, y_log, s_log, mode, tuple(driver.neuron_fingers),
+                   driver.period_s, settle_s, task.o_d.copy(), wall, direction, disturbance, frames)
 
 
 def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
@@ -272,3 +276,215 @@ def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
         "max_tilt_rad": float(episode.tilt.max()),
         "realtime_factor": episode.duration_s / episode.wall_s if episode.wall_s > 0 else float("inf"),
     }
+
+
+# --------------------------------------------------------------------------- stage
+
+
+@dataclass(frozen=True)
+class Params:
+    # Simulated seconds per subject (the thesis shows 40 s; Fig. 5.7 the window 20–40 s).
+    duration_s: float = 60.0
+    # Sensors, CPG and force laws run at this step; the physics at 1 ms.
+    control_dt_s: float = 0.005
+    # The four fingertips first grasp the object together for this long.
+    settle_s: float = 0.5
+    object_diameter_mm: float = 65.0
+    object_mass_kg: float = 1.0
+    gravity_m_s2: float = 0.1
+    friction: float = 1.0
+    # Torsional friction length of the soft fingertip contact [m] (MuJoCo condim 6).
+    torsional_friction_m: float = 0.02
+    # The finger that touches longest sweeps this far per contact (rad).
+    finger_sweep_rad: float = math.pi / 3
+    # The object counts as dropped once its centre strays this far from o_d.
+    drop_distance_m: float = 0.02
+    # Touch threshold written into the simulated log (its fsr_threshold) [N].
+    fsr_threshold_n: float = 0.02
+    # The contact analysis keeps simulated cycles within this fraction of the CPG's period
+    # (the human range, 0.7–0.8 s, fits the human rhythm, not every fitted network's).
+    cycle_tolerance: float = 0.15
+    figure_window_s: tuple[float, float] = (20.0, 40.0)
+    filmstrip_frames: int = 6
+    figures: bool = True
+
+    def __post_init__(self):
+        for name in ("duration_s", "control_dt_s", "object_diameter_mm", "object_mass_kg", "gravity_m_s2",
+                     "friction", "finger_sweep_rad", "drop_distance_m", "fsr_threshold_n"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number (got {value!r})")
+        if not 0 <= self.settle_s < self.duration_s:
+            raise ValueError(f"settle_s must be in [0, duration_s) (got {self.settle_s})")
+        if not 0 < self.cycle_tolerance < 1:
+            raise ValueError(f"cycle_tolerance must be in (0, 1) (got {self.cycle_tolerance})")
+        if len(self.figure_window_s) != 2 or not 0 <= self.figure_window_s[0] < self.figure_window_s[1]:
+            raise ValueError(f"figure_window_s must be (start, end) with 0 <= start < end (got {self.figure_window_s})")
+        if self.filmstrip_frames < 0:
+            raise ValueError("filmstrip_frames must be >= 0")
+        if self.torsional_friction_m < 0:
+            raise ValueError("torsional_friction_m must be >= 0")
+        self.model_spec()  # validates the physical constants together
+
+    def model_spec(self) -> ModelSpec:
+        return ModelSpec(object_diameter_mm=self.object_diameter_mm, object_mass_kg=self.object_mass_kg,
+                         gravity_m_s2=self.gravity_m_s2, friction=self.friction,
+                         torsional_friction_m=self.torsional_friction_m)
+
+    def gains(self) -> ControlGains:
+        return ControlGains(finger_sweep_rad=self.finger_sweep_rad)
+
+
+def read_network(path: Path) -> MatsuokaNetwork:
+    """The network of a ``cpg/<subject>_<condition>.json`` file; InputError naming the file otherwise."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(data, dict):
+            raise ValueError("expected a JSON object")
+        return MatsuokaNetwork.from_json(data)
+    except FileNotFoundError:
+        raise InputError(Defect(str(path), "", "CPG network file not found (run the cpg stage first)")) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(Defect(str(path), "", f"not valid JSON ({exc})")) from None
+    except (ValueError, TypeError, KeyError) as exc:
+        raise InputError(Defect(str(path), "network", f"{exc}; expected the keys of results.md "
+                                                      "(tau, tau_prime, beta, u0, weights, neuron_fingers)")) from None
+
+
+def read_human_patterns(path: Path) -> dict[str, ContactPattern]:
+    """``contact/typical_patterns.csv`` as {"<subject>_<condition>": pattern}."""
+    import pandas as pd
+
+    from pipeline.pattern import pattern_from_rows
+
+    if not path.exists():
+        raise InputError(Defect(str(path), "", "typical patterns not found (run the contact stage first)"))
+    try:
+        table = pd.read_csv(path, dtype={"subject": str, "condition": str, "finger": str})
+        missing = {"subject", "condition", "finger", "onset_phase", "offset_phase"} - set(table.columns)
+        if missing:
+            raise ValueError(f"missing columns {sorted(missing)}")
+        return {f"{s}_{c}": pattern_from_rows(group.to_dict("records"))
+                for (s, c), group in table.groupby(["subject", "condition"], sort=True)}
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise InputError(Defect(str(path), "", f"unreadable typical patterns ({exc})")) from None
+
+
+def analyse_simulated_log(run_file, period_s: float, contact_params, tolerance: float):
+    """The simulated log's typical pattern by the contact stage's own analysis, or (None, reason)."""
+    import dataclasses
+
+    from pipeline.contact import typical_pattern_of
+    from pipeline.rawio import read_run
+
+    recording = read_run(run_file.path, run_file)
+    if recording.fatal_defects:
+        return None, "; ".join(str(d) for d in recording.fatal_defects)
+    params = dataclasses.replace(contact_params, min_cycle_s=period_s * (1 - tolerance),
+                                 max_cycle_s=period_s * (1 + tolerance), target_period_s=period_s, figures=False)
+    try:
+        return typical_pattern_of([recording], params), ""
+    except InputError as exc:
+        return None, "; ".join(d.problem for d in exc.defects)
+
+
+def _filmstrip_times(params: Params, period_s: float) -> list[float]:
+    """Frames over one cycle in the middle of the run: the finger gait, not arbitrary headings."""
+    if params.filmstrip_frames == 0:
+        return []
+    start = max(params.settle_s, 0.5 * params.duration_s - 0.5 * period_s)
+    span = min(period_s, params.duration_s - start)
+    return [start + span * k / params.filmstrip_frames for k in range(params.filmstrip_frames)]
+
+
+def validate_subject(key: str, network_path: Path, human: ContactPattern | None, params: Params,
+                     contact_params, out: Path) -> dict:
+    """Simulate one fitted network and write everything under ``out``; return metrics.json's content."""
+    from pipeline.atomic import write_bytes, write_json
+    from pipeline.pattern import pattern_error
+
+    from .render import FrameGrabber, filmstrip_png
+
+    subject, condition = key.split("_", 1)
+    network = read_network(network_path)
+    try:
+        driver = CpgDriver(network, None, params.control_dt_s)
+    except ValueError as exc:
+        raise InputError(Defect(str(network_path), "network", str(exc))) from None
+    grabber = FrameGrabber() if params.filmstrip_frames else None
+    episode = simulate_rotation(driver, params.duration_s, params.model_spec(), params.gains(), params.control_dt_s,
+                                params.settle_s, renderer=grabber,
+                                frame_times_s=_filmstrip_times(params, driver.period_s))
+    metrics = rotation_metrics(episode, params.drop_distance_m)
+    run_file = physics_util.write_contact_log(out / "fsr.mcap", subject, condition, episode.touch,
+                                              1.0 / params.control_dt_s, FINGERS, params.object_diameter_mm,
+                                              params.fsr_threshold_n, {"source": "fingergait fingertip simulation"})
+    simulated, reason = analyse_simulated_log(run_file, driver.period_s, contact_params, params.cycle_tolerance)
+    error = pattern_error(simulated, human) if simulated is not None and human is not None else None
+    if human is None:
+        reason = reason or "no human typical pattern for this subject and condition"
+    metrics = {**metrics, "pattern_error_vs_human": error}
+    metrics = {k: (round(v, 9) if isinstance(v, float) else v) for k, v in metrics.items()}
+    metrics["realtime_factor"] = round(metrics["realtime_factor"], 2)
+    frames = [(t, f) for t, f in episode.frames if f is not None]
+    if frames:
+        write_bytes(out / "figures" / "filmstrip.png", filmstrip_png(frames, f"{key}: one CPG cycle"))
+        filmstrip = "figures/filmstrip.png"
+    elif grabber is None:
+        filmstrip = "not rendered: filmstrip_frames is 0"
+    else:
+        filmstrip = f"not rendered: {grabber.error or 'no frame was grabbed'}"
+    write_json(out / "metrics.json", metrics)
+    write_json(out / "details.json", {
+        "period_s": round(driver.period_s, 9),
+        "rotation_direction": "counter-clockwise" if episode.rotation_direction > 0 else "clockwise",
+        "max_displacement_m": round(float(episode.displacement.max()), 9),
+        "simulated_pattern": simulated.to_json() if simulated is not None else None,
+        "simulated_pattern_n_cycles": simulated.n_cycles if simulated is not None else 0,
+        "human_pattern": human.to_json() if human is not None else None,
+        "pattern_error_note": reason,
+        "contact_log": "fsr.mcap",
+        "filmstrip": filmstrip,
+    })
+    if params.figures:
+        from .fingertip_figures import neural_sensor_figure, rotation_figure
+
+        rotation_figure(out / "figures" / "rotation.png", {key: episode}, f"{key}, fitted CPG")
+        neural_sensor_figure(out / "figures" / "neural_sensor.png", episode, params.figure_window_s,
+                             f"{key}: neural output and fingertip sensor (z)")
+    print(f"fingertip {key}: rotation {metrics['rotation_rad']:.2f} rad, dropped {metrics['dropped']}, "
+          f"pattern error vs human {error if error is None else round(error, 3)}; filmstrip: {filmstrip}")
+    return metrics
+
+
+def _validate_job(args):
+    return validate_subject(*args)
+
+
+def run(context, only=None) -> None:
+    from concurrent.futures import ProcessPoolExecutor
+
+    from pipeline.contact import Params as ContactParams
+
+    params = context.stage_params("fingertip", Params)
+    contact_params = context.stage_params("contact", ContactParams)
+    source = context.derived / "cpg"
+    networks = {p.stem: p for p in sorted(source.glob("*_*.json"))}
+    if only:
+        unknown = sorted(set(only) - set(networks))
+        if unknown:
+            raise InputError([Defect(str(source), key, f"no fitted network {key}.json (have: "
+                                                       f"{', '.join(networks) or 'none'})") for key in unknown])
+        networks = {k: v for k, v in networks.items() if k in set(only)}
+    if not networks:
+        raise InputError(Defect(str(source), "", "no fitted networks <subject>_<condition>.json (run the cpg stage first)"))
+    humans = read_human_patterns(context.derived / "contact" / "typical_patterns.csv")
+    jobs = [(key, path, humans.get(key), params, contact_params, context.derived / "sim" / key)
+            for key, path in networks.items()]
+    workers = max(1, min(int(getattr(context, "jobs", 1) or 1), len(jobs)))
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            list(pool.map(_validate_job, jobs))
+    else:
+        for job in jobs:
+            _validate_job(job)

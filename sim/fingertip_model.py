@@ -315,33 +315,28 @@ class ControlGains:
 
 @dataclass(frozen=True)
 class FeedbackLaw:
-    """Eq. 5.4: S_i = −k_s · max(0, s_zi + s_min), s_zi the fingertip sensor value along gravity.
+    """Eq. 5.4: S_i = −k_s · max(0, s_zi + s_min), s_zi the fingertip sensor's vertical value.
 
-    s_zi is the force the object exerts on fingertip i in the gravitational
-    direction: about +0.03 N while the fingertips carry the 0.1 N weight, 0 off
-    the object, and strongly negative while a disturbance pushes the object
-    (and with it the fingertips) upward.  With the threshold s_min > 0 every
-    neuron receives the constant input −k_s·s_min in undisturbed rotation —
-    the same for all, which leaves the CPG's period and pattern unchanged
-    (Matsuoka's scaling law) — and a contact finger's neuron loses that
-    inhibition once the upward force exceeds s_min: the disturbance raises the
-    drive of exactly the contact fingers' neurons, so they keep their contact
-    command while the push lasts (thesis Fig. 5.9).
+    s_zi is the vertical (+z, against gravity) force the object exerts on
+    fingertip i, as the force sensor reads it: about −0.03 N while the
+    fingertips carry the object's 0.1 N weight, 0 off the object, and strongly
+    positive while a disturbance pushes the object — and the fingertips holding
+    it — upward (thesis Fig. 5.9).  s_min is the detection threshold, negative:
+    the feedback inhibits a contact finger's neuron once the upward force
+    exceeds −s_min.
     """
 
-    gain: float = 5.0  # k_s [1/N]
-    s_min_n: float = 1.0
+    gain: float = 3.0  # k_s [1/N]
+    s_min_n: float = -0.3
 
     def __post_init__(self):
         if not (math.isfinite(self.gain) and self.gain > 0):
             raise ValueError(f"feedback gain k_s must be positive, got {self.gain!r}")
-        if not (math.isfinite(self.s_min_n) and self.s_min_n >= 0):
-            raise ValueError(f"s_min_n must be a non-negative force threshold, got {self.s_min_n!r}")
+        if not (math.isfinite(self.s_min_n) and self.s_min_n <= 0):
+            raise ValueError(f"s_min_n is minus the detection threshold and must be <= 0, got {self.s_min_n!r}")
 
-    def __call__(self, s_z_up: np.ndarray) -> np.ndarray:
-        """S_i from the fingertip sensors' vertical values (+z up, as the force sensor reads them)."""
-        along_gravity = -np.asarray(s_z_up, dtype=float)
-        return -self.gain * np.maximum(0.0, along_gravity + self.s_min_n)
+    def __call__(self, s_z: np.ndarray) -> np.ndarray:
+        return -self.gain * np.maximum(0.0, np.asarray(s_z, dtype=float) + self.s_min_n)
 
 
 class FingertipTask:

@@ -44,9 +44,52 @@ def yaw_and_tilt(quaternions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return yaw, tilt
 
 
+def euler_zyx(quaternions: np.ndarray) -> np.ndarray:
+    """(T, 3) rotation angles about x, y and z (Z-Y-X Euler angles; z unwrapped over time)."""
+    q = np.atleast_2d(np.asarray(quaternions, dtype=float))
+    w, x, y, z = q.T
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.unwrap(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    return np.column_stack([roll, pitch, yaw])
+
+
 def mean_rate(t: np.ndarray, values: np.ndarray, start_s: float, end_s: float) -> float:
     """Least-squares slope of ``values`` over t in [start_s, end_s) (NaN if fewer than 2 samples)."""
     inside = (t >= start_s) & (t < end_s)
     if inside.sum() < 2:
         return float("nan")
     return float(np.polyfit(t[inside], values[inside], 1)[0])
+
+
+def write_contact_log(path, subject: str, condition: str, touch_n: np.ndarray, rate_hz: float,
+                      fingers=("thumb", "index", "middle", "ring"), object_diameter_mm: float = 65.0,
+                      fsr_threshold_n: float | None = None, extra_metadata: dict | None = None,
+                      compression: str = "zstd"):
+    """Write simulated fingertip contact forces as a rotate run (``/fsr``) in the raw data contract.
+
+    Written to a temporary name and renamed, so a killed run leaves no half file.
+    Returns the ``RunFile`` to read it back with ``pipeline.rawio.read_run``.
+    """
+    from pathlib import Path
+
+    from pipeline.layout import RunFile
+    from pipeline.rawio import RunWriter
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.name}.tmp")
+    metadata = {"subject": subject, "task": "rotate", "condition": condition, "run": "1",
+                "object_diameter_mm": f"{object_diameter_mm:g}", **(extra_metadata or {})}
+    if fsr_threshold_n is not None:
+        metadata["fsr_threshold"] = f"{fsr_threshold_n:g}"
+    try:
+        with RunWriter(temporary, compression=compression) as writer:
+            writer.metadata(metadata)
+            writer.samples("/fsr", 0, rate_hz, list(fingers), ["N"] * len(fingers), np.asarray(touch_n, dtype=float))
+        os.replace(temporary, path)
+    except BaseException:
+        if temporary.exists():
+            temporary.unlink()
+        raise
+    return RunFile(path, subject, "rotate", condition, 1)

@@ -1,0 +1,156 @@
+"""Stage ``disturbance``: the thesis' Ch. 5 disturbance test on the fingertip simulator (Figs. 5.8, 5.9).
+
+An external force along the vertical (default 3.0 N, 30 times the object's
+weight) pushes the rotating object from 25.0 s to 26.5 s; the same run is made
+with and without the force feedback S_i of Eq. 5.4.  Writes
+``derived/sim/disturbance.json`` (results.md: per run ``dropped``, the object's
+rotation rate before, during and after the push, ``max_displacement_m``, plus
+how many fingers held the object and which contact fingers kept their contact
+command through the push) and figures as Figs. 5.8 and 5.9.
+
+The physical model and controller settings are the ``fingertip`` stage's, so
+both stages simulate the same hand.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.errors import Defect, InputError
+
+from .fingertip import (CpgDriver, Disturbance, Episode, Params as FingertipParams, read_network, rotation_metrics,
+                        simulate_rotation, thesis_chapter5_network)
+from .fingertip_model import FINGERS, FeedbackLaw
+from .physics_util import mean_rate
+
+RUNS = ("with_feedback", "without_feedback")
+
+
+@dataclass(frozen=True)
+class Params:
+    force_n: float = 3.0
+    start_s: float = 25.0
+    end_s: float = 26.5
+    duration_s: float = 40.0
+    # "thesis_table5.1" (the network of the thesis' Ch. 5.3 simulation), "thesis_fig5.2",
+    # or SUBJECT_CONDITION for a network fitted by the cpg stage.
+    network: str = "thesis_table5.1"
+    # Eq. 5.4: k_s and s_min (minus the upward fingertip force that counts as a disturbance).
+    feedback_gain: float = 3.0
+    s_min_n: float = -0.3
+    # The rotation rate before the push is measured over this many seconds before it.
+    before_window_s: float = 5.0
+    figure_window_s: tuple[float, float] = (20.0, 40.0)
+    figures: bool = True
+
+    def __post_init__(self):
+        if not (math.isfinite(self.force_n) and self.force_n >= 0):
+            raise ValueError(f"force_n must be >= 0 N (got {self.force_n!r})")
+        if not 0 < self.start_s < self.end_s < self.duration_s:
+            raise ValueError(f"need 0 < start_s < end_s < duration_s (got {self.start_s}, {self.end_s}, {self.duration_s})")
+        if not 0 < self.before_window_s <= self.start_s:
+            raise ValueError(f"before_window_s must be in (0, start_s] (got {self.before_window_s})")
+        if len(self.figure_window_s) != 2 or not 0 <= self.figure_window_s[0] < self.figure_window_s[1]:
+            raise ValueError(f"figure_window_s must be (start, end) with 0 <= start < end (got {self.figure_window_s})")
+        self.feedback()  # validates k_s and s_min
+
+    def feedback(self) -> FeedbackLaw:
+        return FeedbackLaw(self.feedback_gain, self.s_min_n)
+
+    def disturbance(self) -> Disturbance:
+        return Disturbance((0.0, 0.0, self.force_n), self.start_s, self.end_s)
+
+
+def disturbance_summary(episode: Episode, params: Params, drop_distance_m: float, touch_threshold_n: float) -> dict:
+    """The per-run keys of disturbance.json."""
+    t, yaw = episode.t, episode.yaw
+    during = (t >= params.start_s) & (t < params.end_s)
+    before = (t >= params.start_s - params.before_window_s) & (t < params.start_s)
+    touching = episode.touch > touch_threshold_n
+    onset = int(np.searchsorted(t, params.start_s))
+    kept = []
+    for k, finger in enumerate(episode.neuron_fingers):
+        column = FINGERS.index(finger)
+        if touching[onset, column] and np.all(episode.y[during, k] > 0):
+            kept.append(finger)
+    metrics = rotation_metrics(episode, drop_distance_m)
+    return {
+        "dropped": metrics["dropped"],
+        "rotation_rate_before_rad_s": round(mean_rate(t, yaw, params.start_s - params.before_window_s, params.start_s), 9),
+        "rotation_rate_during_rad_s": round(mean_rate(t, yaw, params.start_s, params.end_s), 9),
+        "rotation_rate_after_rad_s": round(mean_rate(t, yaw, params.end_s, params.duration_s + 1e-9), 9),
+        "max_displacement_m": round(float(episode.displacement.max()), 9),
+        "max_tilt_rad": round(metrics["max_tilt_rad"], 9),
+        "fingers_in_contact_before": round(float(touching[before].sum(axis=1).mean()), 6),
+        "fingers_in_contact_during": round(float(touching[during].sum(axis=1).mean()), 6),
+        "contact_fingers_at_onset": [f for f in FINGERS if touching[onset, FINGERS.index(f)]],
+        "contact_command_kept_through_push": kept,
+    }
+
+
+def _network(name: str, derived: Path):
+    if name == "thesis_table5.1":
+        return thesis_chapter5_network("5.1")
+    if name == "thesis_fig5.2":
+        return thesis_chapter5_network("5.2")
+    path = derived / "cpg" / f"{name}.json"
+    if not path.exists():
+        raise InputError(Defect("params", "disturbance.network", f"{name!r}: expected thesis_table5.1, thesis_fig5.2 "
+                                                                 f"or a fitted network ({path} not found)"))
+    return read_network(path)
+
+
+def simulate_pair(network, params: Params, fingertip: FingertipParams, jobs: int = 1) -> dict[str, Episode]:
+    """Both runs (with and without the feedback), in parallel when ``jobs`` > 1."""
+    arguments = [(network, params.feedback() if name == "with_feedback" else None, params, fingertip) for name in RUNS]
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(2) as pool:
+            episodes = list(pool.map(_simulate, arguments))
+    else:
+        episodes = [_simulate(a) for a in arguments]
+    return dict(zip(RUNS, episodes))
+
+
+def _simulate(arguments) -> Episode:
+    network, feedback, params, fingertip = arguments
+    driver = CpgDriver(network, feedback, fingertip.control_dt_s)
+    return simulate_rotation(driver, params.duration_s, fingertip.model_spec(), fingertip.gains(),
+                             fingertip.control_dt_s, fingertip.settle_s, params.disturbance())
+
+
+def run(context, only=None) -> None:
+    from pipeline.atomic import write_json
+
+    params = context.stage_params("disturbance", Params)
+    fingertip = context.stage_params("fingertip", FingertipParams)
+    network = _network(params.network, context.derived)
+    episodes = simulate_pair(network, params, fingertip, int(getattr(context, "jobs", 1) or 1))
+    touch_threshold = fingertip.gains().touch_threshold_n
+    result = {name: disturbance_summary(episode, params, fingertip.drop_distance_m, touch_threshold)
+              for name, episode in episodes.items()}
+    result["settings"] = {"network": params.network, "force_n": params.force_n, "start_s": params.start_s,
+                          "end_s": params.end_s, "duration_s": params.duration_s,
+                          "feedback_gain": params.feedback_gain, "s_min_n": params.s_min_n,
+                          "period_s": round(episodes["with_feedback"].period_s, 9)}
+    out = context.derived / "sim"
+    write_json(out / "disturbance.json", result)
+    if params.figures:
+        from .fingertip_figures import neural_sensor_figure, rotation_figure
+
+        label = f"{params.force_n:g} N push {params.start_s:g}–{params.end_s:g} s"
+        rotation_figure(out / "figures" / "disturbance_rotation.png",
+                        {"with feedback": episodes["with_feedback"], "without feedback": episodes["without_feedback"]},
+                        label)
+        for name, episode in episodes.items():
+            neural_sensor_figure(out / "figures" / f"disturbance_neural_{name}.png", episode, params.figure_window_s,
+                                 f"{label}, {name.replace('_', ' ')}")
+    for name in RUNS:
+        r = result[name]
+        print(f"disturbance {name}: rotation rate {r['rotation_rate_before_rad_s']:.3f} / "
+              f"{r['rotation_rate_during_rad_s']:.3f} / {r['rotation_rate_after_rad_s']:.3f} rad/s "
+              f"(before / during / after), dropped {r['dropped']}")

@@ -1,0 +1,83 @@
+"""Figures of the fingertip simulations, as thesis Figs. 5.6–5.9.
+
+- ``rotation_figure``: the object's rotation about x, y, z and its displacement
+  from the desired centre over time (Figs. 5.6, 5.8), one or more runs overlaid;
+- ``neural_sensor_figure``: per finger, the neural output y_i with the fingertip
+  sensor's vertical value s_z over a time window (Figs. 5.7, 5.9).
+"""
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from pipeline.atomic import write_bytes  # noqa: E402
+
+from .fingertip_model import FINGERS  # noqa: E402
+from .physics_util import euler_zyx  # noqa: E402
+
+
+def _save(figure, path: Path) -> None:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110)
+    plt.close(figure)
+    write_bytes(path, buffer.getvalue())
+
+
+def _shade(axis, episode) -> None:
+    if episode.disturbance is not None:
+        axis.axvspan(episode.disturbance.start_s, episode.disturbance.end_s, color="0.85", zorder=0)
+
+
+def rotation_figure(path: Path, runs: dict, title: str) -> None:
+    """``runs``: label -> Episode.  (a) rotation about x, y, z [rad]; (b) displacement from o_d [mm]."""
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
+    styles = ["-", "--", ":"]
+    for (label, episode), style in zip(runs.items(), styles):
+        angles = euler_zyx(episode.object_quaternion)
+        angles[:, 2] -= angles[0, 2]
+        offset = (episode.object_position - episode.desired_center) * 1000.0
+        prefix = f"{label}: " if len(runs) > 1 else ""
+        for k, (axis_name, colour) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"))):
+            top.plot(episode.t, angles[:, k], style, color=colour, lw=1.0, label=f"{prefix}about {axis_name}")
+            bottom.plot(episode.t, offset[:, k], style, color=colour, lw=1.0, label=f"{prefix}{axis_name}")
+    first = next(iter(runs.values()))
+    _shade(top, first)
+    _shade(bottom, first)
+    top.set_ylabel("rotation [rad]")
+    top.set_title(f"(a) rotation of the object — {title}", fontsize=10)
+    top.legend(fontsize=7, ncol=2)
+    bottom.set_ylabel("displacement from o_d [mm]")
+    bottom.set_xlabel("time [s]")
+    bottom.set_title("(b) relative position of the object", fontsize=10)
+    bottom.legend(fontsize=7, ncol=2)
+    figure.tight_layout()
+    _save(figure, path)
+
+
+def neural_sensor_figure(path: Path, episode, window_s: tuple[float, float], title: str) -> None:
+    """Per finger: neural output y (left) and fingertip sensor s_z (right) over ``window_s``."""
+    start, end = window_s
+    end = min(end, episode.duration_s)
+    start = max(0.0, min(start, end - 1.0))
+    inside = (episode.t >= start) & (episode.t <= end)
+    t = episode.t[inside]
+    figure, axes = plt.subplots(len(FINGERS), 1, figsize=(7.5, 7.5), sharex=True)
+    for k, (axis, finger) in enumerate(zip(axes, FINGERS)):
+        if finger in episode.neuron_fingers:
+            axis.plot(t, episode.y[inside, episode.neuron_fingers.index(finger)], color="tab:purple", lw=1.0)
+        axis.set_ylabel(f"{finger}\ny", fontsize=8)
+        right = axis.twinx()
+        right.plot(t, episode.s_z[inside, k], color="tab:orange", lw=0.8)
+        right.set_ylabel("s_z [N]", fontsize=8, color="tab:orange")
+        _shade(axis, episode)
+        axis.set_title(f"({'abcd'[k]}) neuron and sensor outputs of the {finger}", fontsize=9)
+    axes[-1].set_xlabel("time [s]")
+    figure.suptitle(title, fontsize=10)
+    figure.tight_layout()
+    _save(figure, path)
