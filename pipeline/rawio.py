@@ -337,11 +337,36 @@ def _decompress(compression: str, data: memoryview, size: int) -> bytes:
 class _Blocks:
     """Sample blocks of one topic as they arrive, before they are put on a grid."""
 
-    rate_hz: float | None = None
-    channels: tuple[str, ...] | None = None
-    units: tuple[str, ...] | None = None
+    rate_hz: float
+    channels: tuple[str, ...]
+    units: tuple[str, ...]
+    channel_list: list[str]  # as JSON gives them, for a cheap comparison with each block's
+    unit_list: list[str]
     starts: list[int] = field(default_factory=list)
     arrays: list[np.ndarray] = field(default_factory=list)
+
+
+def _same_header(body, blocks: _Blocks) -> bool:
+    """Whether a block repeats the (already checked) header of its topic's first block."""
+    return (type(body) is dict and type(body.get("t0")) is int and body["t0"] >= 0
+            and type(body.get("rate_hz")) in (int, float) and body["rate_hz"] == blocks.rate_hz
+            and body.get("channels") == blocks.channel_list and body.get("units") == blocks.unit_list)
+
+
+def _header_problem(body) -> str | None:
+    """What is wrong with a SampleBlock's fields other than ``data``, if anything."""
+    if type(body) is not dict:
+        return ("message is not valid JSON (expected a SampleBlock object)" if body is None
+                else f"message is a JSON {type(body).__name__}: expected a SampleBlock object")
+    t0, rate, channels, units = (body.get(k) for k in ("t0", "rate_hz", "channels", "units"))
+    if type(t0) is not int or t0 < 0:
+        return f"t0 is {printable(repr(t0), 40)}: expected a non-negative integer of nanoseconds"
+    if type(rate) not in (int, float) or not 0 < rate <= 1e7:
+        return f"rate_hz is {printable(repr(rate), 40)}: expected a positive number of Hz (at most 1e7)"
+    if (type(channels) is not list or not channels or not all(type(c) is str for c in channels)
+            or type(units) is not list or len(units) != len(channels) or not all(type(u) is str for u in units)):
+        return "channels and units must be non-empty lists of strings of the same length"
+    return None
 
 
 @dataclass
@@ -577,46 +602,39 @@ class _Reader:
                                            + (f" or {WRENCH} in cdr" if topic == "/force" else ""))
 
     def sample_block(self, topic: str, payload: memoryview, log_time: int) -> None:
-        where = f"{topic} {_seconds(log_time)}"
         payload = bytes(payload)  # for the fast bytes.find in _spells_boolean
         try:
             body = orjson.loads(payload)
         except orjson.JSONDecodeError:
-            self.bad_message(topic, where, "message is not valid JSON (expected a SampleBlock object)")
+            body = None
+        blocks = self.blocks.get(topic)
+        if blocks is None or not _same_header(body, blocks):
+            problem = _header_problem(body)
+            if problem:
+                self.bad_message(topic, f"{topic} {_seconds(log_time)}", problem)
+                return
+        data = body.get("data")
+        if type(data) is not list or len(data) != len(body["channels"]) or not all(type(c) is list for c in data):
+            problem = f"data must hold one list of samples per channel ({len(body['channels'])})"
+        elif len({len(column) for column in data}) != 1:
+            problem = "all channels of a block must have the same number of samples"
+        else:
+            array = _block_array(data, payload)
+            problem = "samples must be numbers or null" if array is None else None
+        if problem:
+            self.bad_message(topic, f"{topic} {_seconds(log_time)}", problem)
             return
-        if not isinstance(body, dict):
-            self.bad_message(topic, where, f"message is a JSON {type(body).__name__}: expected a SampleBlock object")
+        t0, rate, channels, units = body["t0"], body["rate_hz"], body["channels"], body["units"]
+        if blocks is None:
+            blocks = self.blocks[topic] = _Blocks(float(rate), tuple(channels), tuple(units), list(channels), list(units))
+        elif rate != blocks.rate_hz:
+            self.defect(f"{topic} {_seconds(log_time)}",
+                        f"rate_hz changes within the topic ({blocks.rate_hz:g} Hz, then {rate:g} Hz)")
             return
-        t0, rate, channels, units, data = (body.get(k) for k in ("t0", "rate_hz", "channels", "units", "data"))
-        if type(t0) is not int or t0 < 0:
-            self.bad_message(topic, where, f"t0 is {printable(repr(t0), 40)}: expected a non-negative integer of nanoseconds")
-            return
-        if type(rate) not in (int, float) or not 0 < rate <= 1e7:
-            self.bad_message(topic, where, f"rate_hz is {printable(repr(rate), 40)}: expected a positive number of Hz (at most 1e7)")
-            return
-        if (type(channels) is not list or not channels or not all(type(c) is str for c in channels)
-                or type(units) is not list or len(units) != len(channels) or not all(type(u) is str for u in units)):
-            self.bad_message(topic, where, "channels and units must be non-empty lists of strings of the same length")
-            return
-        if type(data) is not list or len(data) != len(channels) or not all(type(c) is list for c in data):
-            self.bad_message(topic, where, f"data must hold one list of samples per channel ({len(channels)})")
-            return
-        if len({len(column) for column in data}) != 1:
-            self.bad_message(topic, where, "all channels of a block must have the same number of samples")
-            return
-        array = _block_array(data, payload)
-        if array is None:
-            self.bad_message(topic, where, "samples must be numbers or null")
-            return
-        blocks = self.blocks.setdefault(topic, _Blocks())
-        if blocks.rate_hz is None:
-            blocks.rate_hz, blocks.channels, blocks.units = float(rate), tuple(channels), tuple(units)
-        elif float(rate) != blocks.rate_hz:
-            self.defect(where, f"rate_hz changes within the topic ({blocks.rate_hz:g} Hz, then {rate:g} Hz)")
-            return
-        elif tuple(channels) != blocks.channels or tuple(units) != blocks.units:
-            self.defect(where, f"channels or units change within the topic (expected {list(blocks.channels)} "
-                               f"in {list(blocks.units)}, found {channels} in {units})")
+        elif channels != blocks.channel_list or units != blocks.unit_list:
+            self.defect(f"{topic} {_seconds(log_time)}",
+                        f"channels or units change within the topic (expected {blocks.channel_list} "
+                        f"in {blocks.unit_list}, found {channels} in {units})")
             return
         blocks.starts.append(t0)
         blocks.arrays.append(array)
@@ -651,7 +669,8 @@ class _Reader:
             return None
         stamps, rows, bad = _decode_wrenches(wrenches.by_length)
         if bad:
-            self.defect(topic, f"{bad} WrenchStamped payloads do not decode as CDR {WRENCH}")
+            self.defect(topic, f"{bad} WrenchStamped payloads do not decode as CDR {WRENCH} "
+                               "(expected the layout of the topic's first message, with nanosec < 1e9)")
         return _grid_wrenches(self, topic, stamps, rows)
 
 
@@ -689,7 +708,8 @@ def _grid_blocks(reader: _Reader, topic: str, blocks: _Blocks) -> _Gridded | Non
             missing = offset - expected
             gaps.append((expected / rate, missing / rate))
             reader.defect(f"{topic} {_seconds(t_first + int(expected * 1e9 / rate))}",
-                          f"gap of {missing} samples ({missing / rate:.4f} s) before the block at {_seconds(t0)}")
+                          f"gap of {missing} samples ({missing / rate:.4f} s) before the block at {_seconds(t0)}: "
+                          "expected blocks to follow each other within half a sample period")
         elif offset < expected:
             reader.defect(f"{topic} {_seconds(t0)}",
                           f"block overlaps the previous one by {expected - offset} samples "
@@ -736,7 +756,8 @@ def _grid_wrenches(reader: _Reader, topic: str, stamps: np.ndarray, values: np.n
         missing = int(step_slots[j] - 1)
         gaps.append(((slots[j] + 1) * period / 1e9, missing * period / 1e9))
         reader.defect(f"{topic} {_seconds(int(stamps[j]))}",
-                      f"gap of {missing} samples ({missing * period / 1e9:.4f} s) before the sample at {_seconds(int(stamps[j + 1]))}")
+                      f"gap of {missing} samples ({missing * period / 1e9:.4f} s) before the sample at "
+                      f"{_seconds(int(stamps[j + 1]))}: expected one sample every {period / 1e6:.4g} ms")
     signal = Signal(topic, 1e9 / period, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, 0.0, data, tuple(gaps))
     return int(stamps[0]), signal, received
 
@@ -744,11 +765,11 @@ def _grid_wrenches(reader: _Reader, topic: str, stamps: np.ndarray, values: np.n
 def _check_metadata(reader: _Reader, run: RunFile | None) -> dict[str, str]:
     metadata = reader.metadata
     if metadata is None:
-        reader.defect("metadata", "no 'recording' metadata record")
+        reader.defect("metadata", "no 'recording' metadata record: expected one, with subject, task, condition and run")
         return {}
     for key in REQUIRED_METADATA["all"]:
         if key not in metadata:
-            reader.defect("metadata", f"missing required key {key!r}")
+            reader.defect("metadata", f"missing required key {key!r} in the 'recording' metadata record")
     task = metadata.get("task", run.task if run else "")
     for key in REQUIRED_METADATA.get(task, ()):
         if key not in metadata:
@@ -788,14 +809,15 @@ def _read_run(path: Path, run: RunFile | None) -> Recording:
         gridded[topic] = _grid_blocks(reader, topic, blocks)
     for topic, wrenches in reader.wrenches.items():
         if topic in gridded:
-            reader.defect(topic, "recorded both as SampleBlock and as WrenchStamped")
+            reader.defect(topic, "recorded both as SampleBlock and as WrenchStamped: expected one encoding per topic")
         else:
             gridded[topic] = reader.wrench_signal(topic, wrenches)
     starts = {topic: g[0] for topic, g in gridded.items() if g is not None}
     signals = {topic: g[1] for topic, g in gridded.items() if g is not None}
     for topic in REQUIRED_TOPICS.get(task, ()):
         if topic not in signals and topic not in reader.bad_messages and topic not in gridded:
-            reader.defect(topic, f"missing required topic {topic} for task {task!r}")
+            reader.defect(topic, f"missing required topic {topic} for task {task!r} "
+                                 f"(expected {' and '.join(REQUIRED_TOPICS[task])})")
     if "/force" in signals:
         missing = [c for c in FORCE_CHANNELS[:3] if c not in signals["/force"].channels]
         if missing:
@@ -810,10 +832,10 @@ def _read_run(path: Path, run: RunFile | None) -> Recording:
         bad = int(nonfinite.sum())
         if bad:
             first = int(np.argmax(nonfinite.any(axis=1)))
-            reader.defect(f"{topic} t={shift + first / signal.rate_hz:.6f} s",
+            reader.defect(f"{topic} {_seconds(starts[topic] + int(first * 1e9 / signal.rate_hz))}",
                           f"{bad} non-finite sample values (null, NaN or inf), the first here: expected finite numbers")
     for topic in sorted(reader.ignored):
-        reader.defect(topic, "unknown topic, ignored", fatal=False)
+        reader.defect(topic, f"unknown topic, ignored (the contract's topics are {', '.join(KNOWN_TOPICS)})", fatal=False)
     events = sorted((Event((t - origin) / 1e9, kind, label) for t, kind, label in reader.events), key=lambda e: e.t_s)
     metadata_run = metadata.get("run", "")
     return Recording(

@@ -91,7 +91,7 @@ def test_wrench_from_the_mcap_ros2_writer_with_frame_ids_of_several_lengths(tmp_
     assert np.array_equal(recording.signals["/force"].data, rows)
     assert recording.signals["/force"].rate_hz == pytest.approx(500.0, rel=1e-9)
     # only /emg is missing: the force topic decoded completely
-    assert fatal(recording) == [f"{path}: /emg: missing required topic /emg for task 'grasp'"]
+    assert fatal(recording) == [f"{path}: /emg: missing required topic /emg for task 'grasp' (expected /force and /emg)"]
 
 
 def test_json_null_is_nan_and_counted(tmp_path):
@@ -108,7 +108,7 @@ def test_json_null_is_nan_and_counted(tmp_path):
     assert np.isnan(fsr[2, 1]) and np.isnan(fsr[7, 0]) and np.isnan(fsr[7, 3])
     finite = np.isfinite(data)
     assert np.array_equal(fsr[finite], data[finite])
-    assert fatal(recording) == [f"{path}: /fsr t=0.040000 s: 3 non-finite sample values (null, NaN or inf), "
+    assert fatal(recording) == [f"{path}: /fsr t=1700000000.040000 s: 3 non-finite sample values (null, NaN or inf), "
                                 "the first here: expected finite numbers"]
 
 
@@ -127,7 +127,7 @@ def test_gap_is_filled_with_nan_and_located(tmp_path):
     assert fsr.gaps == ((0.2, 0.1),)
     # gaps are reported as gaps, not also as non-finite samples
     assert fatal(recording) == [f"{path}: /fsr t=1700000000.200000 s: gap of 5 samples (0.1000 s) before the block "
-                                "at t=1700000000.300000 s"]
+                                "at t=1700000000.300000 s: expected blocks to follow each other within half a sample period"]
 
 
 def test_block_half_a_period_off_the_grid_is_no_gap(tmp_path):

@@ -187,7 +187,7 @@ CASES = {
     "overlap": Case(overlap, "/fsr t=1700000000.100000 s: block overlaps the previous one by 5 samples (0.1000 s)"),
     "rate change": Case(rate_change, "/fsr t=1700000000.200000 s: rate_hz changes within the topic (50 Hz, then 100 Hz)"),
     "channel change": Case(channel_change, "/fsr t=1700000000.200000 s: channels or units change within the topic"),
-    "non-finite": Case(non_finite, "/fsr t=0.060000 s: 3 non-finite sample values (null, NaN or inf)"),
+    "non-finite": Case(non_finite, "/fsr t=1700000000.060000 s: 3 non-finite sample values (null, NaN or inf)"),
     "wrench gap": Case(wrench_gap, "/force t=1700000000.198000 s: gap of 10 samples (0.0200 s) before the sample at t=1700000000.220000 s"),
     "label in file name": Case(bad_label_in_file_name, "file name: condition label 'd.65' is not letters and digits only"),
     "label in participants": Case(bad_label_in_participants, "participant_id 'sub-../../etc' is not sub-<letters and digits>",
@@ -315,7 +315,8 @@ def test_a_study_written_by_someone_else_validates_clean(tmp_path, fingergait_cl
     result = fingergait_cli("validate", root)
     assert result.returncode == 0, result.stderr
     path = root / "sub-P02" / "sub-P02_task-grasp_acq-rhythm_run-03.mcap"
-    assert result.stderr.splitlines() == [f"note: {path}: /diagnostics: unknown topic, ignored"]
+    assert result.stderr.splitlines() == [f"note: {path}: /diagnostics: unknown topic, ignored "
+                                          "(the contract's topics are /force, /emg, /fsr, /events)"]
     assert result.stdout.strip() == f"{root}: 2 runs, 0 defects, 1 notes"
 
 
@@ -371,7 +372,8 @@ def test_hostile_text_cannot_forge_lines(hostile):
     assert "\x1b" not in checked.stderr and "\r" not in checked.stderr
     assert f"{root / 'sub-A' / 'sub-A_task-rotate_acq-d65_run-01.mcap'}: metadata: subject is " \
            "'A\\n\\x1b[31mOK: all clean' but the file name says 'A'" in lines
-    assert f"note: {root / 'sub-B' / 'sub-B_task-rotate_acq-d65_run-01.mcap'}: /x\\n/fake: line\\r: unknown topic, ignored" in lines
+    assert f"note: {root / 'sub-B' / 'sub-B_task-rotate_acq-d65_run-01.mcap'}: /x\\n/fake: line\\r: unknown topic, " \
+           "ignored (the contract's topics are /force, /emg, /fsr, /events)" in lines
 
 
 def test_qc_json_keeps_hostile_text_as_data(hostile):
