@@ -261,7 +261,8 @@ def read_table(path: str | Path, delimiter: str | None = None, fast: bool = True
 
     Blank lines are skipped; every other line must have as many cells as the first.  A cell
     that is not a number is refused with its line and column; ``NaN`` is a number (missing).
-    ``fast`` tries pandas' parser first (20 times faster) and falls back to the checked path.
+    ``fast`` tries pandas' C parser first (4-5 times faster, bench/bench_import_table.py) and
+    falls back to the checked path.
     """
     path = Path(path)
     try:
@@ -526,7 +527,7 @@ def _channel_units(topic: str, channels: list[str], spec, source) -> list[str]:
     for channel in channels:
         unit = spec.get(channel, defaults.get(channel, "a.u." if topic == "/fsr" else None))
         if unit is None or (topic == "/emg" and unit not in EMG_UNITS):
-            raise _refuse(source, f"{topic} {channel}", f"unit is {unit!r}: EMG channels need one of {', '.join(EMG_UNITS)}"
+            raise _refuse(source, f"{topic} {channel}", f"unit {unit or 'missing'}: EMG channels need one of {', '.join(EMG_UNITS)}"
                           if topic == "/emg" else f"no unit for channel {channel!r}: give --unit {channel}=UNIT")
         units.append(unit)
     return units
@@ -587,6 +588,8 @@ def _parse_channel_options(items: tuple[str, ...]) -> dict[str, str]:
     mapping = {}
     for item in items:
         column, _, name = item.partition("=")
+        if column.strip() in mapping:
+            raise _refuse_option("--channel", f"column {column.strip()!r} is given twice")
         mapping[column.strip()] = (name or column).strip()
     return mapping
 
@@ -848,6 +851,8 @@ def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str =
         raise InputError(defects)
     written: dict[Path, Path] = {}
     try:
+        if out_root.exists() and not out_root.is_dir():
+            raise _refuse(out_root, "", "is not a folder: expected a study folder to create or extend")
         for target, imported in targets.items():
             written[target] = _write_temporary(target, imported, compression)
             defects.extend(_check_written(written[target], target, imported, allow_gaps))
@@ -855,12 +860,14 @@ def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str =
             raise InputError(defects)
         for target, temporary in written.items():
             os.replace(temporary, target)
+        _update_participants(out_root, runs)
+        _update_description(out_root, runs, name)
+    except OSError as exc:  # a folder we may not write, a full disk: the user's to fix
+        raise _refuse(exc.filename or out_root, "", f"cannot write ({exc.strerror or exc})") from None
     finally:
         for temporary in written.values():
             with contextlib.suppress(FileNotFoundError):
                 temporary.unlink()
-    _update_participants(out_root, runs)
-    _update_description(out_root, runs, name)
     return list(targets)
 
 

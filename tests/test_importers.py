@@ -406,3 +406,10 @@ def test_irregular_times_are_refused():
     with pytest.raises(InputError, match=r"control1.ts: line \d+, column '1': time .* s off the regular .* Hz grid "
                                          r"fitted to the file: expected regularly sampled rows"):
         sample_grid(stride_table[:, 0], np.arange(1, len(stride_table) + 1), GAITNDD / "control1.ts", "1")
+
+
+def test_output_that_is_not_a_folder_is_refused(tmp_path):
+    (tmp_path / "study").write_text("not a folder")
+    with pytest.raises(InputError, match="study: is not a folder: expected a study folder to create or extend"):
+        write_runs(tmp_path / "study", [gaitpdb_run(GAITPDB / "GaCo02_01.txt", ROTATE)])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["study"]
