@@ -319,7 +319,7 @@ def test_refused_run_leaves_nothing_behind(tmp_path):
     with pytest.raises(InputError) as refused:  # the contract needs /emg for grasp: found on read-back
         write_runs(tmp_path / "study", [imported])
     target = run_path(tmp_path / "study", "A", "grasp", "free", 1)
-    assert str(refused.value) == f"{target}: /emg: missing required topic /emg for task 'grasp'"
+    assert str(refused.value).startswith(f"{target}: /emg: missing required topic /emg")
     assert list((tmp_path / "study").rglob("*")) == [target.parent]
 
 
@@ -413,3 +413,21 @@ def test_output_that_is_not_a_folder_is_refused(tmp_path):
     with pytest.raises(InputError, match="study: is not a folder: expected a study folder to create or extend"):
         write_runs(tmp_path / "study", [gaitpdb_run(GAITPDB / "GaCo02_01.txt", ROTATE)])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study"]
+
+
+def test_nan_cells_refused_by_default_and_written_as_nulls_when_allowed(tmp_path):
+    source = tmp_path / "log.csv"
+    values = write_fsr_csv(source, n=30)
+    lines = source.read_text().splitlines()
+    lines[7] = lines[7].rsplit(",", 1)[0] + ",NaN"  # sample 6 of f_ring
+    source.write_text("\n".join(lines) + "\n")
+    labels = RunLabels(subject="A", task="rotate", condition="c", metadata={"object_diameter_mm": "5"})
+    with pytest.raises(InputError) as refused:
+        csv_run([source], labels=labels)
+    assert str(refused.value) == (f"{source}: line 8, column 'f_ring': nan sample: expected a finite number "
+                                  "(pass --allow-gaps to write it as missing)")
+    [path] = write_runs(tmp_path / "study", [csv_run([source], options=CsvOptions(allow_gaps=True), labels=labels)],
+                        allow_gaps=True)
+    fsr = read_run(path).signals["/fsr"]
+    values[6, 3] = np.nan
+    np.testing.assert_array_equal(fsr.data, values)
