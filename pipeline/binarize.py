@@ -146,7 +146,8 @@ def binarize_channel(values: np.ndarray, rate_hz: float, channel: str,
     median_span = _level(span)
 
     if not median_span > settings.min_contrast * noise:
-        return ChannelContact(channel, empty, valid, "none", np.nan, np.nan, _level(release_level), _level(touch_level), noise,
+        return ChannelContact(channel, empty, valid, "none", np.nan, np.nan,
+                              _level(release_level), _level(touch_level), noise,
                               f"no touch/release contrast (span {median_span:.4g} vs noise {noise:.4g}): "
                               "constant or noise-only channel, treated as never touching")
     if threshold is not None:

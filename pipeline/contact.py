@@ -217,6 +217,10 @@ def analyse_run(recording: Recording, params: Params = Params()) -> tuple[RunCon
         qc.append(Defect(file, where, f"every cycle rejected: {len(cycles)} cycles, durations "
                                       f"{durations.min():.3f}-{durations.max():.3f} s (median {np.median(durations):.3f} s) "
                                       f"vs accepted [{params.min_cycle_s:g}, {params.max_cycle_s:g}] s", fatal=False))
+    gapped = sum("gap" in c.reason for c in cycles)
+    if gapped:
+        qc.append(Defect(file, params.topic, f"{gapped} of {len(cycles)} cycles excluded: they touch a gap or "
+                                             "non-finite samples", fatal=False))
     kept = [c for c in cycles if c.kept]
     excerpt_start = kept[0].start_s if kept else signal.start_s
     first = max(0, int(round((excerpt_start - signal.start_s) * signal.rate_hz)))
@@ -238,6 +242,7 @@ class _Group:
     duty: dict[str, list[float]] = field(default_factory=dict)
     onsets: dict[str, list[float]] = field(default_factory=dict)
     durations: list[float] = field(default_factory=list)
+    excluded: dict[str, int] = field(default_factory=lambda: {"duration": 0, "gap": 0})
 
     def add(self, run: RunContact) -> None:
         self.runs.append(run.run)
@@ -247,6 +252,7 @@ class _Group:
         self.n_cycles += len(run.cycles)
         for cycle in run.cycles:
             if not cycle.kept:
+                self.excluded["gap" if "gap" in cycle.reason else "duration"] += 1
                 continue
             self.n_kept += 1
             self.durations.append(cycle.duration_s)
@@ -265,7 +271,7 @@ def _summarise(subject: str, condition: str, group: _Group, params: Params) -> G
     pattern = None
     summary: dict = {"subject": subject, "condition": condition, "runs": sorted(group.runs),
                      "reference_channel": reference, "channels": group.channels,
-                     "n_cycles": group.n_cycles, "n_kept": group.n_kept,
+                     "n_cycles": group.n_cycles, "n_kept": group.n_kept, "n_excluded": dict(group.excluded),
                      "kept_duration_s": {"mean": round(float(np.mean(group.durations)), 6),
                                          "sd": round(float(np.std(group.durations, ddof=1)), 6) if group.n_kept > 1 else None}
                      if group.durations else None}
