@@ -191,8 +191,8 @@ def contact_facts(facts: dict) -> list[str]:
     fingers, rate = facts.get("fingers"), facts.get("fsr_rate_hz")
     if not fingers and not rate:
         return []
-    return ["Fingertip contact was recorded with force-sensing resistors"
-            + (f" on the {_list(fingers)}" if fingers else "") + (f" at {_range(rate, 'Hz')}" if rate else "") + "."]
+    return ["Force-sensing resistors" + (f" on the {_list(fingers)} fingertips" if fingers else " on the fingertips")
+            + (f" were sampled at {_range(rate, 'Hz')}." if rate else " recorded contact.")]
 
 
 def contact_text(s: dict, facts: dict) -> list[str]:

@@ -397,6 +397,39 @@ def precontact_summary(precontact: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=keys + ["trials", "excluded", "mean", "sd"])
 
 
+def precontact_grid(summary: pd.DataFrame) -> pd.DataFrame:
+    """The summary with one column per mass, "mean ± SD (kept/trials)", as Figs. 3.17/3.19 plot it."""
+    masses = sorted(summary["object_mass_g"].astype(float).unique())
+    rows = []
+    for (subject, condition, muscle), group in summary.groupby(["subject", "condition", "muscle"], sort=True):
+        row = {"subject": subject, "condition": condition, "muscle": muscle}
+        for mass in masses:
+            hit = group[group["object_mass_g"].astype(float) == mass]
+            if not len(hit):
+                row[f"{mass:g} g"] = None
+                continue
+            r = hit.iloc[0]
+            row[f"{mass:g} g"] = (f"{format_value(r['mean'])} ± {format_value(r['sd'])} "
+                                  f"({r['trials'] - r['excluded']}/{r['trials']})")
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["subject", "condition", "muscle", *[f"{m:g} g" for m in masses]])
+
+
+def recordings_overview(recordings: pd.DataFrame) -> pd.DataFrame:
+    """Runs per subject, task and condition (the full index stays one click away)."""
+    rows = []
+    for (subject, task, condition), group in recordings.groupby(["subject", "task", "condition"], sort=True):
+        row = {"subject": subject, "task": task, "condition": condition, "runs": len(group)}
+        if "fatal_defects" in group.columns:
+            row["runs with defects"] = int((group["fatal_defects"].fillna(0).astype(float) > 0).sum())
+        for column in ("object_mass_g", "object_diameter_mm"):
+            if column in group.columns and group[column].notna().any():
+                values = sorted(group[column].dropna().astype(float).unique())
+                row[column] = ", ".join(f"{v:g}" for v in values)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def cycle_summary(cycles: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for (subject, condition), group in cycles.groupby(["subject", "condition"], sort=True):
@@ -450,6 +483,13 @@ def typical_patterns(typical: pd.DataFrame) -> list[dict]:
     return patterns
 
 
+RULE_COLUMNS = ("rule", "touch", "release", "release_lag_phase", "holds", "note")
+
+
+def _ordered(frame: pd.DataFrame, first) -> pd.DataFrame:
+    return frame[[c for c in first if c in frame.columns] + [c for c in frame.columns if c not in first]]
+
+
 def contact_groups(summary, subject: str | None) -> list[dict] | None:
     """The contact stage's summary.json ({"groups": [...]}) as per-group tables, or None for another layout."""
     if not isinstance(summary, dict) or not isinstance(summary.get("groups"), list):
@@ -460,7 +500,9 @@ def contact_groups(summary, subject: str | None) -> list[dict] | None:
             continue
         duty = group.get("duty_factor") if isinstance(group.get("duty_factor"), dict) else {}
         onset = group.get("onset_phase") if isinstance(group.get("onset_phase"), dict) else {}
-        fingers = list(dict.fromkeys([*duty, *onset]))
+        # The recorded channel order (thumb first), not the JSON's alphabetical one.
+        order = [str(c) for c in group.get("channels", [])] if isinstance(group.get("channels"), list) else []
+        fingers = [f for f in dict.fromkeys([*order, *duty, *onset]) if f in duty or f in onset]
         rows = []
         for finger in fingers:
             d = duty.get(finger) if isinstance(duty.get(finger), dict) else {"typical": duty.get(finger)}
@@ -482,7 +524,8 @@ def contact_groups(summary, subject: str | None) -> list[dict] | None:
             "sequence": sequence,
             "time_in": sorted((int(k), v.get("fraction"), v.get("seconds")) for k, v in time_in.items()
                               if str(k).isdigit() and isinstance(v, dict)),
-            "rules": table(pd.DataFrame([r for r in rules if isinstance(r, dict)]), 100) if rules else None,
+            "rules": table(_ordered(pd.DataFrame([r for r in rules if isinstance(r, dict)]), RULE_COLUMNS), 100)
+            if rules else None,
             "rules_hold": group.get("rules_hold"),
             "rest": {k: v for k, v in sorted(group.items()) if k not in shown},
         })
@@ -539,7 +582,7 @@ class Pages:
         bonferroni = _subset(grasp["bonferroni"], subject)
         return {
             "grids": significance_grid(bonferroni) if bonferroni is not None and len(bonferroni) else [],
-            "summary": self.tab(precontact_summary(precontact)) if precontact is not None else None,
+            "summary": self.tab(precontact_grid(precontact_summary(precontact))) if precontact is not None else None,
             "trials": self.tab(precontact) if precontact is not None and subject is not None else None,
             "bonferroni": self.tab(bonferroni),
             "mixed": [{"name": name, "table": self.tab(value) if isinstance(value, pd.DataFrame) else None,
@@ -694,7 +737,9 @@ class Pages:
         validate = self.data["validate"]
         if validate is None or validate["recordings"] is None:
             return None
-        return self.tab(_subset(validate["recordings"], subject))
+        recordings = _subset(validate["recordings"], subject)
+        return {"overview": self.tab(recordings_overview(recordings)) if len(recordings) else None,
+                "all": self.tab(recordings)}
 
     def context(self, subject: str | None) -> dict:
         return {"recordings": self.recordings(subject), "grasp": self.grasp(subject), "contact": self.contact(subject),

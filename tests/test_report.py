@@ -140,16 +140,15 @@ def _rows_with(parsed: Page, header_start: list[str]) -> list[list[str]]:
 
 def test_precontact_means_match_the_trials(built):
     raw, out = built
-    rows = _rows_with(page(out, "index.html"), ["subject", "condition", "muscle", "object_mass_g", "trials"])
-    by_key = {(r[0], r[2], r[3]): r for r in rows}
+    rows = _rows_with(page(out, "index.html"), ["subject", "condition", "muscle", "300 g", "600 g", "900 g"])
+    by_key = {(r[0], r[2]): r for r in rows}
+    assert len(rows) == 4
     # report_study writes precontact_mean = 0.01 * mass / 300 + 0.001 * trial; A's run-1 trial 2 is excluded.
     for subject in study.SUBJECTS:
-        for mass in study.MASSES:
+        for column, mass in enumerate(study.MASSES, start=3):
             values = [0.01 * mass / 300 + 0.001 * t for t in (1, 2) if not (subject == "A" and mass == 300 and t == 2)]
-            row = by_key[(subject, "AbPB", str(mass))]
-            assert int(row[4]) == 2 and int(row[5]) == (1 if subject == "A" and mass == 300 else 0)
-            assert float(row[6]) == pytest.approx(np.mean(values), rel=1e-3)
-            assert row[7] == ("—" if len(values) == 1 else f"{np.std(values, ddof=1):.4g}")
+            sd = "—" if len(values) == 1 else f"{np.std(values, ddof=1):.4g}"
+            assert by_key[(subject, "AbPB")][column] == f"{np.mean(values):.4g} ± {sd} ({len(values)}/2)"
 
 
 def test_quality_control_lists_every_defect_exclusion_rejection_and_note(built):
