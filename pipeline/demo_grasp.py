@@ -9,7 +9,8 @@ mass in ``rhythm`` only (the thesis' Table 3.2 finding); in ``free`` it does not
 Made hard on purpose: sensor offsets and slow drift, quantisation at the
 sensor's resolution (Table 3.1), grip/load axes and signs that differ between
 subjects, touch bounce and chatter around the threshold at contact and release,
-and designed QC exclusions (``EXCLUSIONS``) that the grasp stage must find.
+and designed QC exclusions (``QC_EXCLUSIONS``, plus ``DATA_DEFECT_EXCLUSIONS`` on request)
+that the grasp stage must find.
 
 Deterministic: every random draw comes from ``numpy.random.default_rng`` seeded
 by (seed, subject, condition, run); times start at a fixed base, no wall clock.
@@ -70,11 +71,16 @@ class Exclusion:
     reason: str
 
 
-EXCLUSIONS = (
+# QC exclusions that are not defects of the raw data contract: the default demo validates clean.
+QC_EXCLUSIONS = (
     Exclusion("B", "rhythm", 1, 1, "early_start", MUSCLES, "window before recording start"),
+    Exclusion("E", "rhythm", 4, 3, "emg_clip", ("AdP",), "saturation"),
+)
+# Contract defects (lost blocks, null samples) that `fingergait run` tolerates by excluding the
+# trials they touch; written only with data_defects=True, since `validate` rightly refuses them.
+DATA_DEFECT_EXCLUSIONS = (
     Exclusion("C", "rhythm", 2, 5, "emg_gap", MUSCLES, "gap"),
     Exclusion("D", "free", 3, 7, "emg_null", ("AbPB",), "non-finite"),
-    Exclusion("E", "rhythm", 4, 3, "emg_clip", ("AdP",), "saturation"),
     Exclusion("F", "rhythm", 5, 8, "force_gap", MUSCLES, "gap"),
 )
 
@@ -137,10 +143,11 @@ def _onsets(condition: str, first_onset_s: float, rng) -> np.ndarray:
     return first_onset_s + np.concatenate([[0.0], np.cumsum(steps)])
 
 
-def _write_run(root: Path, subject: str, condition: str, run: int, mass_g: int, seed: int) -> dict:
+def _write_run(root: Path, subject: str, condition: str, run: int, mass_g: int, seed: int,
+               exclusions: tuple[Exclusion, ...] = QC_EXCLUSIONS) -> dict:
     s_index, c_index = SUBJECTS.index(subject), CONDITIONS.index(condition)
     rng = np.random.default_rng([seed, s_index, c_index, run])
-    designed = [e for e in EXCLUSIONS if (e.subject, e.condition, e.run) == (subject, condition, run)]
+    designed = [e for e in exclusions if (e.subject, e.condition, e.run) == (subject, condition, run)]
     kinds = {e.kind: e for e in designed}
     first_onset = 0.3 if "early_start" in kinds else float(rng.uniform(1.0, 1.4))
     onsets = _onsets(condition, first_onset, rng)
@@ -241,14 +248,19 @@ def _run_masses(subject: str, condition: str, seed: int) -> list[int]:
     return [int(m) for m in rng.permutation(np.repeat(MASSES_G, RUNS_PER_MASS))]
 
 
-def write(root: Path, seed: int) -> dict:
-    """Write every grasp run under ``root``; return the ground truth (JSON-serialisable)."""
+def write(root: Path, seed: int, data_defects: bool = False) -> dict:
+    """Write every grasp run under ``root``; return the ground truth (JSON-serialisable).
+
+    ``data_defects`` adds a lost EMG block, a null stretch and a lost force block,
+    each inside one pre-contact window (contract defects the grasp stage must exclude).
+    """
     root = Path(root)
+    exclusions = QC_EXCLUSIONS + (DATA_DEFECT_EXCLUSIONS if data_defects else ())
     runs = []
     for subject in SUBJECTS:
         for condition in CONDITIONS:
             for run, mass in enumerate(_run_masses(subject, condition, seed), start=1):
-                runs.append(_write_run(root, subject, condition, run, mass, seed))
+                runs.append(_write_run(root, subject, condition, run, mass, seed, exclusions))
     return {
         "subjects": list(SUBJECTS),
         "conditions": list(CONDITIONS),
@@ -263,6 +275,6 @@ def write(root: Path, seed: int) -> dict:
                        "free": {s: [1.0, 1.0, 1.0] for s in SUBJECTS}},
         "exclusions": [{"subject": e.subject, "condition": e.condition, "run": e.run, "trial": e.trial,
                         "muscle": m, "reason": e.reason, "kind": e.kind}
-                       for e in EXCLUSIONS for m in e.muscles],
+                       for e in exclusions for m in e.muscles],
         "runs": runs,
     }
