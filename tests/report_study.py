@@ -27,11 +27,18 @@ MASSES = (300, 600, 900)
 T0 = 1_700_000_000_000_000_000
 
 
-def write_raw(root: Path) -> Path:
+def write_raw(root: Path, hostile: bool = True) -> Path:
+    """Two subjects: three grasp runs (300/600/900 g, two grasps each) and one rotate run each.
+
+    ``hostile``: markup in the study name, description and channel names, and
+    subject 07's FSR without the reference channel (a validate defect);
+    otherwise a clean study every stage can analyse.
+    """
     rng = np.random.default_rng(0)
     root.mkdir(parents=True, exist_ok=True)
-    (root / "dataset_description.json").write_text(json.dumps(
-        {"Name": HOSTILE_NAME, "Description": HOSTILE_DESCRIPTION, "License": "CC0-1.0"}), encoding="utf-8")
+    description = ({"Name": HOSTILE_NAME, "Description": HOSTILE_DESCRIPTION} if hostile else
+                   {"Name": "report test study", "Description": "two subjects, written by tests/report_study.py"})
+    (root / "dataset_description.json").write_text(json.dumps({**description, "License": "CC0-1.0"}), encoding="utf-8")
     (root / "participants.tsv").write_text(
         "participant_id\n" + "".join(f"sub-{s}\n" for s in SUBJECTS), encoding="utf-8")
     for subject in SUBJECTS:
@@ -40,19 +47,23 @@ def write_raw(root: Path) -> Path:
             with RunWriter(path) as writer:
                 writer.metadata({"subject": subject, "task": "grasp", "condition": "rhythm", "run": run,
                                  "object_mass_g": mass, "grip_axis": "x", "load_axis": "z"})
-                force = np.zeros((2000, 6))
-                force[800:1600, 0] = 5.0
+                # Two grasps: grip (x) and load (z) force plateaus from 0.8-1.6 s and 2.4-3.2 s.
+                force = rng.normal(0, 0.01, (4000, 6))
+                for start in (800, 2400):
+                    force[start:start + 800, 0] += 5.0
+                    force[start:start + 800, 2] += mass * 9.81e-3
                 writer.samples("/force", T0, 1000.0, ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"],
                                ["N", "N", "N", "N*m", "N*m", "N*m"], force)
-                emg = rng.normal(0, 0.01, (4000, 2))
-                writer.samples("/emg", T0, 2000.0, ["AbPB", HOSTILE_MUSCLE], ["mV", "mV"], emg)
+                emg = rng.normal(0, 0.01, (8000, 2))
+                writer.samples("/emg", T0, 2000.0, ["AbPB", HOSTILE_MUSCLE if hostile else "AdP"], ["mV", "mV"], emg)
         path = root / f"sub-{subject}" / f"sub-{subject}_task-rotate_acq-d65_run-01.mcap"
         # Subject 07's FSR lacks the reference channel: validate reports it, naming the hostile channels.
-        fingers = ["thumb", "index", "middle", "ring"] if subject == "A" else [HOSTILE_FINGER, "index"]
+        fingers = ["thumb", "index", "middle", "ring"] if subject == "A" or not hostile else [HOSTILE_FINGER, "index"]
         with RunWriter(path) as writer:
             writer.metadata({"subject": subject, "task": "rotate", "condition": "d65", "run": 1,
                              "object_diameter_mm": 65})
-            phase = np.arange(500) / 50.0 / 0.8
+            # A 0.75 s cycle, inside the contact stage's default accepted 0.7-0.8 s; fingers in sequence.
+            phase = np.arange(600) / 50.0 / 0.75
             fsr = np.stack([(np.sin(2 * np.pi * (phase - k / 4)) > 0).astype(float) for k in range(len(fingers))], 1)
             writer.samples("/fsr", T0, 50.0, fingers, ["V"] * len(fingers), fsr)
     return root
