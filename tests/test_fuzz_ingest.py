@@ -230,7 +230,9 @@ hostile_labels = st.one_of(hostile_text.filter(lambda s: "/" not in s and s not 
 
 @settings(max_examples=150, derandomize=True, deadline=None, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(participants=hostile_text, description=st.one_of(hostile_text, st.binary(max_size=40)),
+@given(participants=hostile_text,
+       description=st.one_of(hostile_text, st.binary(max_size=40),
+                             st.sampled_from(["[" * 100_000, '{"Name": ' + "1" * 5000 + "}", '{"Name": null}'])),
        folder=hostile_labels, condition=hostile_labels, run=hostile_labels)
 def test_broken_study_folders_give_only_defects(tmp_path_factory, participants, description, folder, condition, run):
     root = tmp_path_factory.mktemp("study")
