@@ -22,9 +22,9 @@ from .pattern import ContactPattern  # noqa: E402
 _COLOURS = plt.get_cmap("tab10")
 
 
-def _png(figure) -> bytes:
+def _png(figure, hspace: float = 0.35) -> bytes:
     # Fixed margins: tight_layout costs more than drawing these small figures.
-    figure.subplots_adjust(left=0.12, right=0.97, bottom=0.12, top=0.92, hspace=0.35)
+    figure.subplots_adjust(left=0.12, right=0.97, bottom=0.12, top=0.92, hspace=hspace)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=100, metadata={"Software": None})
     plt.close(figure)
@@ -71,7 +71,7 @@ def typical_patterns_figure(patterns: dict[tuple[str, str], ContactPattern]) -> 
     for ax, key in zip(axes[:, 0], keys):
         _pattern_axes(ax, patterns[key], f"sub-{key[0]} {key[1]}")
     axes[-1, 0].set_xlabel("time in the cycle [s]")
-    return _png(figure)
+    return _png(figure, hspace=0.7)
 
 
 def switching_figure(pattern: ContactPattern, switching: dict, title: str) -> bytes:
