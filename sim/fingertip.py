@@ -299,8 +299,11 @@ class Params:
     finger_sweep_rad: float = math.pi / 3
     # The object counts as dropped once its centre strays this far from o_d.
     drop_distance_m: float = 0.02
-    # Touch threshold written into the simulated log (its fsr_threshold) [N].
-    fsr_threshold_n: float = 0.02
+    # Touch threshold written into the simulated log as its fsr_threshold [N] (None: the
+    # contact stage's data-driven two-level rule, which assumes one touch level; simulated
+    # contact forces have several, as the grip changes with the number of holding fingers).
+    # It must clear the contact stage's hysteresis band (± hysteresis × span) above 0 N.
+    fsr_threshold_n: float | None = 0.1
     # The contact analysis keeps simulated cycles within this fraction of the CPG's period
     # (the human range, 0.7–0.8 s, fits the human rhythm, not every fitted network's).
     cycle_tolerance: float = 0.15
@@ -310,7 +313,7 @@ class Params:
 
     def __post_init__(self):
         for name in ("duration_s", "control_dt_s", "object_diameter_mm", "object_mass_kg", "gravity_m_s2",
-                     "friction", "finger_sweep_rad", "drop_distance_m", "fsr_threshold_n"):
+                     "friction", "finger_sweep_rad", "drop_distance_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number (got {value!r})")
@@ -322,6 +325,8 @@ class Params:
             raise ValueError(f"figure_window_s must be (start, end) with 0 <= start < end (got {self.figure_window_s})")
         if self.filmstrip_frames < 0:
             raise ValueError("filmstrip_frames must be >= 0")
+        if self.fsr_threshold_n is not None and not (math.isfinite(self.fsr_threshold_n) and self.fsr_threshold_n > 0):
+            raise ValueError(f"fsr_threshold_n must be positive or null (got {self.fsr_threshold_n!r})")
         if self.torsional_friction_m < 0:
             raise ValueError("torsional_friction_m must be >= 0")
         self.model_spec()  # validates the physical constants together

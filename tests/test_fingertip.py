@@ -1,0 +1,217 @@
+"""The Ch. 5.3 fingertip simulator on real dm_control physics, and the stage ``fingertip``.
+
+References: Newton (a held object's fingertip forces sum to its weight), free fall
+z(t) = z0 − g t²/2, MuJoCo's own mj_contactForce against the force sensors, the CPG's
+own steady pattern (sim.matsuoka.integrate_batch) against the contact stage's analysis
+of the simulated log, and the thesis' qualitative result (Fig. 5.6: the object keeps
+rotating about the vertical in the air).
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from pipeline.contact import Params as ContactParams
+from pipeline.demo_rotate import PATTERNS, pattern_of
+from pipeline.errors import InputError
+from pipeline.pattern import pattern_error
+from pipeline.rawio import read_run
+from pipeline.stage import StageContext
+from sim import fingertip
+from sim.fingertip import (CpgDriver, PatternDriver, analyse_simulated_log, rotation_metrics, simulate_rotation,
+                           thesis_chapter5_network)
+from sim.fingertip_model import FINGERS, FingertipPhysics, FingertipTask, ControlGains, ModelSpec
+from sim.matsuoka import NetworkBatch, integrate_batch
+from sim.physics_util import write_contact_log
+
+CONTROL_DT = 0.005
+
+
+@pytest.fixture(scope="module")
+def thesis_fig52_run():
+    """The thesis' Fig. 5.2 network (period ≈ 0.92 s) driving the fingertips for 12 s."""
+    driver = CpgDriver(thesis_chapter5_network("5.2"), None, CONTROL_DT)
+    return driver, simulate_rotation(driver, 12.0, control_dt=CONTROL_DT)
+
+
+def test_static_grasp_holds_the_object_at_rest_and_carries_its_weight():
+    # All four fingers hold for the whole run (settle_s = duration): a static grasp.
+    driver = PatternDriver(pattern_of(PATTERNS["A"]), 0.8)
+    episode = simulate_rotation(driver, 3.0, control_dt=CONTROL_DT, settle_s=3.0)
+    # The CPG takes over only at the very end (settle_s = duration): look before that.
+    last_second = (episode.t > 1.9) & (episode.t < 2.9)
+    assert episode.displacement[last_second].max() < 1e-3
+    speed = np.abs(np.diff(episode.object_position[last_second], axis=0)).max() / CONTROL_DT
+    assert speed < 1e-3  # m/s: at rest
+    assert abs(episode.yaw[-1]) < 1e-3
+    # Newton: the fingertips' vertical sensor forces (object on fingertips) sum to −m g.
+    weight = ModelSpec().object_weight_n
+    assert episode.s_z[last_second].sum(axis=1).mean() == pytest.approx(-weight, rel=0.02)
+    assert (episode.touch[last_second] > 0.05).all()
+
+
+def test_force_sensors_agree_with_mujoco_contact_forces():
+    sim = FingertipPhysics()
+    task = FingertipTask(sim, ControlGains(), 1.0, np.full(4, 0.5))
+    task.hold_until_s = 10.0
+    task.command(0.0, np.ones(4, dtype=bool), np.zeros(4, dtype=bool))
+    for k in range(400):
+        sim.set_tip_forces(task.control(k * CONTROL_DT))
+        sim.step(5)
+    sensor, contact = sim.tip_sensor_forces(), sim.tip_contact_forces()
+    assert np.abs(contact).max() > 0.1
+    # The pads weigh 1 g and are at rest: the sensor reads the contact force to well under a millinewton.
+    np.testing.assert_allclose(sensor, contact, atol=1e-3)
+
+
+def test_released_object_falls_freely():
+    spec = ModelSpec()
+    sim = FingertipPhysics(spec)
+    z0 = sim.object_position()[2]
+    duration = 1.0
+    sim.set_tip_forces(np.zeros(12))
+    sim.step(int(round(duration / spec.timestep_s)))
+    drop = z0 - sim.object_position()[2]
+    # z(t) = z0 − g t²/2; the semi-implicit integrator is off by g·dt·t/2 = 5e-5 m here.
+    assert drop == pytest.approx(spec.gravity_m_s2 * duration ** 2 / 2, abs=1e-4)
+    assert (sim.touch() == 0).all()
+
+
+def test_thesis_network_keeps_the_object_rotating_in_the_air(thesis_fig52_run):
+    driver, episode = thesis_fig52_run
+    metrics = rotation_metrics(episode)
+    assert not metrics["dropped"]
+    assert metrics["max_tilt_rad"] < 0.1
+    assert episode.displacement.max() < 5e-3
+    # Rotation about the vertical in one direction only, about a radian per cycle or more.
+    assert 0.8 < abs(metrics["rotation_rad_per_cycle"]) < 2.5
+    per_cycle = np.diff(episode.yaw[:: int(round(driver.period_s / CONTROL_DT))][1:])
+    assert np.all(np.sign(per_cycle) == np.sign(metrics["rotation_rad"]))
+
+
+def test_demo_subject_pattern_replayed_by_rule_rotates_at_the_human_rhythm():
+    driver = PatternDriver(pattern_of(PATTERNS["B"]), 0.8)
+    episode = simulate_rotation(driver, 6.0, control_dt=CONTROL_DT)
+    metrics = rotation_metrics(episode)
+    assert not metrics["dropped"]
+    assert abs(metrics["rotation_rad_per_cycle"]) > 0.8
+    assert metrics["max_tilt_rad"] < 0.1
+
+
+def test_contact_log_analysed_by_the_contact_stage_gives_back_the_cpg_pattern(thesis_fig52_run, tmp_path):
+    driver, episode = thesis_fig52_run
+    run_file = write_contact_log(tmp_path / "fsr.mcap", "S1", "sim", episode.touch, 1 / CONTROL_DT,
+                                 fsr_threshold_n=fingertip.Params().fsr_threshold_n)
+    recording = read_run(run_file.path, run_file)
+    assert not recording.defects
+    np.testing.assert_allclose(recording.signals["/fsr"].data, episode.touch, rtol=1e-12)
+    simulated, reason = analyse_simulated_log(run_file, driver.period_s, ContactParams(), 0.15)
+    assert simulated is not None, reason
+    own = integrate_batch(NetworkBatch.of([driver.network]), 45.0, 0.005).patterns[0]
+    # The fingertips touch an approach time after the contact command and let go a release
+    # time after the return command: the simulated pattern is the CPG's, shifted by a few
+    # hundredths of a cycle per edge (8 edges).
+    assert pattern_error(simulated, own) < 0.3
+    # ... and much closer to its own CPG's pattern than to another subject's.
+    assert pattern_error(simulated, own) < 0.5 * pattern_error(simulated, pattern_of(PATTERNS["A"]))
+
+
+def test_controller_scales_with_the_rhythm():
+    # The same network slowed down three times: the object turns the same angle per cycle.
+    fast = thesis_chapter5_network("5.2")
+    slow = fast.time_scaled(3.0)
+    rotations = []
+    for network, duration in ((fast, 6.0), (slow, 18.0)):
+        episode = simulate_rotation(CpgDriver(network, None, 0.01), duration, control_dt=0.01)
+        metrics = rotation_metrics(episode)
+        assert not metrics["dropped"]
+        rotations.append(metrics["rotation_rad_per_cycle"])
+    assert rotations[1] == pytest.approx(rotations[0], rel=0.15)
+
+
+def test_network_with_unknown_fingers_is_refused():
+    network = thesis_chapter5_network("5.2")
+    bad = type(network)(network.tau, network.tau_prime, network.beta, network.u0, network.weights,
+                        ("thumb", "index", "middle", "pinky"))
+    with pytest.raises(ValueError, match="neuron_fingers"):
+        CpgDriver(bad)
+
+
+# ----------------------------------------------------------------------------- the stage
+
+
+def _study(tmp_path, subjects=("B",)):
+    """derived/cpg/<s>_d65.json and contact/typical_patterns.csv as the cpg and contact stages write them."""
+    derived = tmp_path / "derived"
+    network = thesis_chapter5_network("5.2")
+    (derived / "cpg").mkdir(parents=True)
+    rows = []
+    for subject in subjects:
+        human = pattern_of(PATTERNS[subject])
+        (derived / "cpg" / f"{subject}_d65.json").write_text(json.dumps(
+            {**network.to_json(), "period_s": 0.92, "pattern": {}, "pattern_error": 0.0}))
+        rows.extend(human.rows(subject=subject, condition="d65"))
+    (derived / "cpg" / "summary.json").write_text("{}")
+    import pandas as pd
+
+    (derived / "contact").mkdir()
+    pd.DataFrame(rows).to_csv(derived / "contact" / "typical_patterns.csv", index=False)
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"fingertip": {"duration_s": 8.0, "control_dt_s": 0.01, "filmstrip_frames": 3,
+                                                    "figure_window_s": [2.0, 8.0]}}))
+    return StageContext.create(tmp_path / "raw", tmp_path, params)
+
+
+def test_stage_writes_metrics_log_figures_and_filmstrip(tmp_path, capsys):
+    context = _study(tmp_path)
+    fingertip.run(context, only=["B_d65"])
+    out = tmp_path / "derived" / "sim" / "B_d65"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics) == {"sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
+                            "pattern_error_vs_human", "realtime_factor"}
+    assert metrics["sim_duration_s"] == pytest.approx(8.0)
+    assert metrics["dropped"] is False
+    assert abs(metrics["rotation_rad"]) > 3.0
+    # The fitted network here is the thesis' own, not B's: its error against B's pattern is
+    # what pattern_error says of the simulated pattern and B's, recomputed from details.json.
+    details = json.loads((out / "details.json").read_text())
+    from pipeline.pattern import ContactPattern
+
+    simulated = ContactPattern({f: tuple(map(tuple, s)) for f, s in details["simulated_pattern"].items()})
+    assert metrics["pattern_error_vs_human"] == pytest.approx(pattern_error(simulated, pattern_of(PATTERNS["B"])))
+    from pipeline.layout import RunFile
+
+    recording = read_run(out / "fsr.mcap", RunFile(out / "fsr.mcap", "B", "rotate", "d65", 1))
+    assert not recording.defects
+    assert recording.signals["/fsr"].channels == FINGERS
+    assert recording.metadata["fsr_threshold"] == "0.1"
+    for name in ("rotation.png", "neural_sensor.png"):
+        assert (out / "figures" / name).read_bytes()[:4] == b"\x89PNG"
+    if details["filmstrip"] == "figures/filmstrip.png":
+        assert (out / "figures" / "filmstrip.png").read_bytes()[:4] == b"\x89PNG"
+    else:
+        assert details["filmstrip"].startswith("not rendered: ")
+    assert "B_d65" in capsys.readouterr().out
+
+
+def test_stage_refuses_unknown_subject_and_broken_network(tmp_path):
+    context = _study(tmp_path)
+    with pytest.raises(InputError, match="no fitted network X_d65"):
+        fingertip.run(context, only=["X_d65"])
+    (tmp_path / "derived" / "cpg" / "B_d65.json").write_text('{"tau": 1}')
+    with pytest.raises(InputError) as caught:
+        fingertip.run(context, only=["B_d65"])
+    assert "B_d65.json" in caught.value.defects[0].file
+    assert not (tmp_path / "derived" / "sim" / "B_d65" / "metrics.json").exists()
+
+
+def test_params_are_validated():
+    with pytest.raises(ValueError, match="cycle_tolerance"):
+        fingertip.Params(cycle_tolerance=1.5)
+    with pytest.raises(ValueError, match="settle_s"):
+        fingertip.Params(duration_s=1.0, settle_s=2.0)
+    assert math.isclose(fingertip.Params().model_spec().object_radius, 0.0325)
