@@ -66,9 +66,10 @@ Examples::
         --run 1 --time-column t --unit V --meta object_diameter_mm=65
     fingergait import csv force.csv emg.csv --sidecar force.json --sidecar emg.json --out study
     fingergait import wfdb ../shared/data/physionet-gaitndd/control1.hea \\
-        ../shared/data/physionet-gaitndd/park1.hea --out gait --meta object_diameter_mm=1
-    fingergait import gaitpdb ../shared/data/physionet-gaitpdb/GaCo01_01.txt --out gait \\
-        --meta object_diameter_mm=1
+        ../shared/data/physionet-gaitndd/park1.hea --out gaitndd --meta object_diameter_mm=1
+    fingergait import gaitpdb ../shared/data/physionet-gaitpdb/GaCo01_01.txt \\
+        ../shared/data/physionet-gaitpdb/GaPt03_01.csv --out gaitpdb --meta object_diameter_mm=1
+    fingergait validate gaitpdb --params gaitpdb.yaml   # gaitpdb.yaml: "validate: {reference_channel: R1}"
 """
 from __future__ import annotations
 

@@ -431,3 +431,35 @@ def test_nan_cells_refused_by_default_and_written_as_nulls_when_allowed(tmp_path
     fsr = read_run(path).signals["/fsr"]
     values[6, 3] = np.nan
     np.testing.assert_array_equal(fsr.data, values)
+
+
+def test_docstring_examples_run(tmp_path, monkeypatch):
+    """The usage examples the README quotes, run as written (in-process: same parser, no startup cost)."""
+    import shlex
+
+    import pipeline.importers
+    from fingergait.cli import main
+
+    examples = pipeline.importers.__doc__.split("Examples::")[1].replace("\\\n", " ")
+    commands = [shlex.split(line.replace("../shared/data", str(DATA)), comments=True) for line in examples.splitlines() if line.strip()]
+    assert [c[:3] for c in commands] == [["fingergait", "import", "csv"]] * 2 + [
+        ["fingergait", "import", "wfdb"], ["fingergait", "import", "gaitpdb"], ["fingergait", "validate", "gaitpdb"]]
+    monkeypatch.chdir(tmp_path)
+    Path("gaitpdb.yaml").write_text("validate: {reference_channel: R1}\n")
+    fsr = write_fsr_csv(tmp_path / "fsr_log.csv")
+    (tmp_path / "fsr_log.csv").write_text((tmp_path / "fsr_log.csv").read_text().replace("f_", ""))
+    t = np.arange(500) / 500
+    pd.DataFrame({"t": t, "Fx": 0.1, "Fy": t, "Fz": 2 * t, "Tx": 0.0, "Ty": 0.0, "Tz": 0.0}).to_csv("force.csv", index=False)
+    pd.DataFrame({"t": np.arange(1000) / 1000, "AbPB": 0.01, "AdP": -0.01}).to_csv("emg.csv", index=False)
+    Path("force.json").write_text(json.dumps({"topic": "/force", "metadata": {
+        "subject": "A", "task": "grasp", "condition": "rhythm", "run": 1,
+        "object_mass_g": 300, "grip_axis": "y", "load_axis": "z"}}))
+    Path("emg.json").write_text(json.dumps({"topic": "/emg", "units": "mV"}))
+    for command in commands:
+        assert main(command[1:]) == 0, command
+    study, defects, index = validate_study(tmp_path / "study", Params(reference_channel="thumb"))
+    assert [d for d in defects if d.fatal] == [] and len(index) == 2
+    np.testing.assert_array_equal(read_run(run_path(tmp_path / "study", "A", "rotate", "d65", 1)).signals["/fsr"].data, fsr)
+    for folder, channel, runs in (("gaitndd", "left", 2), ("gaitpdb", "R1", 2)):
+        study, defects, index = validate_study(tmp_path / folder, Params(reference_channel=channel))
+        assert [d for d in defects if d.fatal] == [] and len(index) == runs
