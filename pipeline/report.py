@@ -217,7 +217,9 @@ def _load_sim(read: Reader):
             missing = [k for k in SIM_KEYS if k not in metrics]
             if missing:
                 read.note("fingertip", folder / "metrics.json", f"missing keys {', '.join(missing)}")
-        runs.append({"subject": names[0], "condition": names[1], "metrics": metrics, "figures": _figures(folder)})
+        details = read.json("fingertip", folder / "details.json")
+        runs.append({"subject": names[0], "condition": names[1], "metrics": metrics, "figures": _figures(folder),
+                     "details": details if isinstance(details, dict) else None})
     disturbance = read.json("disturbance", base / "disturbance.json")
     size_sweep = read.csv("size_sweep", base / "size_sweep.csv", ("motion", "diameter_mm"))
     size_summary = read.json("size_sweep", base / "size_sweep.json")
@@ -654,9 +656,20 @@ class Pages:
                                columns=["subject", "condition", *metric_keys]) if runs else None
         films = []
         for run in runs:
-            if run["figures"]:
-                shown = [f for f in (self.figures.get(p) for p in run["figures"][:self.params.max_figures_per_section]) if f]
-                films.append({"subject": run["subject"], "condition": run["condition"], "shown": shown})
+            paths = run["figures"]
+            if subject is None:
+                # The index shows each run's filmstrip (or its first figure); the subject page shows them all.
+                paths = [p for p in paths if "filmstrip" in p.name] or paths[:1]
+            shown = [f for f in (self.figures.get(p) for p in paths[:self.params.max_figures_per_section]) if f]
+            details = {k: v for k, v in sorted((run["details"] or {}).items())
+                       if k not in ("simulated_pattern", "human_pattern")}
+            simulated = _json_intervals((run["details"] or {}).get("simulated_pattern"))
+            human = _json_intervals((run["details"] or {}).get("human_pattern"))
+            if shown or details:
+                films.append({"subject": run["subject"], "condition": run["condition"], "shown": shown,
+                              "details": details if subject is not None else None,
+                              "chart": pattern_chart(human, simulated) if subject is not None and human and simulated
+                              else None})
         disturbance = None
         if sim["disturbance"] is not None and subject is None:
             rows = []
@@ -718,9 +731,18 @@ class Pages:
             rejected = self.tab(rejected, ["subject", "condition", "run", "cycle", "start_s", "duration_s",
                                            "exclusion_reason"])
         stage_notes = [n for n in self.data["stage_qc"] if subject is None or n["subject"] in ("", subject)]
-        sims_dropped = [f"{r['subject']}_{r['condition']}" for r in (self.data["sim"] or {}).get("runs", [])
-                        if isinstance(r["metrics"], dict) and r["metrics"].get("dropped") is True
-                        and (subject is None or r["subject"] == subject)]
+        sim_runs = [r for r in (self.data["sim"] or {}).get("runs", []) if subject is None or r["subject"] == subject]
+        sims_dropped = [f"{r['subject']}_{r['condition']}" for r in sim_runs
+                        if isinstance(r["metrics"], dict) and r["metrics"].get("dropped") is True]
+        for r in sim_runs:
+            details = r["details"] or {}
+            key = f"{r['subject']}_{r['condition']}"
+            if details.get("pattern_error_note"):
+                stage_notes.append({"stage": "fingertip", "subject": r["subject"],
+                                    "text": f"{key}: pattern_error_vs_human: {details['pattern_error_note']}"})
+            if str(details.get("filmstrip", "")).startswith("not rendered"):
+                stage_notes.append({"stage": "fingertip", "subject": r["subject"],
+                                    "text": f"{key}: filmstrip {details['filmstrip']}"})
         return {"defects": defects, "exclusions": exclusions, "rejected": rejected, "stage_notes": stage_notes,
                 "report_notes": self.notes if subject is None else [], "sims_dropped": sims_dropped}
 

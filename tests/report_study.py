@@ -184,7 +184,14 @@ def write_sim(derived: Path) -> None:
     _json(base / "A_d65" / "metrics.json", {"sim_duration_s": 30.0, "rotation_rad": 4.2, "rotation_rad_per_cycle": 0.11,
                                             "dropped": False, "max_tilt_rad": 0.05, "pattern_error_vs_human": 0.12,
                                             "realtime_factor": 9.5})
-    (base / "A_d65" / "filmstrip.png").write_bytes(_png(5, 1200, 240))
+    # The layout of sim/fingertip.py: figures/ and details.json beside metrics.json.
+    (base / "A_d65" / "figures").mkdir(parents=True, exist_ok=True)
+    (base / "A_d65" / "figures" / "filmstrip.png").write_bytes(_png(5, 1200, 240))
+    (base / "A_d65" / "figures" / "rotation.png").write_bytes(_png(6, 600, 300))
+    _json(base / "A_d65" / "details.json", {
+        "period_s": 0.81, "filmstrip": "figures/filmstrip.png", "pattern_error_note": "SIM-NOTE two cycles only",
+        "simulated_pattern": {"thumb": [[0.0, 0.5]], "index": [[0.3, 0.7]]},
+        "human_pattern": {"thumb": [[0.0, 0.5]], "index": [[0.25, 0.75]]}})
     _json(base / "disturbance.json", {
         "with_feedback": {"dropped": False, "rotation_rate_before_rad_s": 0.2, "rotation_rate_during_rad_s": 0.01,
                           "rotation_rate_after_rad_s": 0.19, "max_displacement_m": 0.004},

@@ -160,8 +160,10 @@ def test_quality_control_lists_every_defect_exclusion_rejection_and_note(built):
         [("A", m, "gap in the pre-contact window") for m in ("AbPB", study.HOSTILE_MUSCLE)])
     rejected = _rows_with(page(out, "index.html"), ["subject", "condition", "run", "cycle", "start_s", "duration_s"])
     assert [(r[0], r[3], r[-1]) for r in rejected] == [("A", "3", "duration 0.9 s outside 0.7–0.8 s")]
+    own_a = page(out, "sub-A.html").all_text
     assert "QC-NOTE-A channel flat" in index
     assert "07_d65: fit failed: CPG-FAILED no oscillation" in index
+    assert "A_d65: pattern_error_vs_human: SIM-NOTE two cycles only" in index and "SIM-NOTE" in own_a
     # Each subject's page has its own QC only.
     own_a, own_07 = page(out, "sub-A.html").all_text, page(out, "sub-07.html").all_text
     assert "missing reference channel" in own_07 and "missing reference channel" not in own_a
@@ -224,6 +226,20 @@ def test_figures_are_embedded_downscaled_and_limited(built, tmp_path):
     assert limited.all_text.count("derived/grasp/figures/") == 1
     assert "2 more figures not embedded here" in limited.all_text
     assert (copy / "reports" / "index.html").stat().st_size < (out / "reports" / "index.html").stat().st_size
+
+
+def test_simulation_runs_show_filmstrip_on_the_index_and_everything_on_the_subject_page(built):
+    raw, out = built
+    index, own = page(out, "index.html").all_text, page(out, "sub-A.html").all_text
+    assert "derived/sim/A_d65/figures/filmstrip.png" in index and "derived/sim/A_d65/figures/rotation.png" not in index
+    assert "derived/sim/A_d65/figures/filmstrip.png" in own and "derived/sim/A_d65/figures/rotation.png" in own
+    assert "human and simulated pattern of A d65" in (out / "reports" / "sub-A.html").read_text(encoding="utf-8")
+    metrics = _rows_with(page(out, "index.html"), ["subject", "condition", "sim_duration_s", "rotation_rad"])
+    assert metrics == [["A", "d65", "30", "4.2", "0.11", "no", "0.05", "0.12", "9.5"]]
+    disturbance = _rows_with(page(out, "index.html"), ["run", "dropped", "rotation_rate_before_rad_s"])
+    assert [r[:4] for r in disturbance] == [["with feedback", "no", "0.2", "0.01"], ["without feedback", "yes", "0.2", "0.15"]]
+    sweep = _rows_with(page(out, "index.html"), ["motion", "diameter_mm", "cycle_period_s"])
+    assert [r[:3] for r in sweep] == [["rotate", "50", "6.8"], ["rotate", "75", "6.3"], ["lift", "50", "6.5"]]
 
 
 def test_every_link_points_to_a_page_or_anchor_that_exists(built):
