@@ -199,15 +199,18 @@ def _rule_guesses(target: ContactPattern, fingers, settings: FitSettings) -> np.
     n = len(fingers)
     onsets = {f: _cyclic_edges(target, f, 0) for f in fingers}
     offsets = {f: _cyclic_edges(target, f, 1) for f in fingers}
-    strong = np.zeros((n, n), dtype=bool)
+    gap = np.full((n, n), np.inf)  # gap[i, j]: phase between an onset of i and an offset of j
     for i, fi in enumerate(fingers):
         for j, fj in enumerate(fingers):
             gaps = [min(abs(a - b), 1 - abs(a - b)) for a in onsets[fi] for b in offsets[fj]]
-            strong[i, j] = i != j and bool(gaps) and min(gaps) < 0.05
+            if i != j and gaps:
+                gap[i, j] = min(gaps)
     mask = _weight_mask(n, settings)
     guesses = []
-    for ratio, beta, high, low in itertools.product((0.2, 0.5, 0.8), (0.3, 0.5, 0.7, 0.9), (0.45, 0.6, 0.8), (0.0, 0.1)):
-        weights = np.where(strong, high, low)
+    # Two readings of "coincide": tight (0.05 of the cycle) and loose (0.12).
+    for window, ratio, beta, high, low in itertools.product((0.05, 0.12), (0.2, 0.5, 0.8), (0.3, 0.6, 0.9),
+                                                             (0.45, 0.65), (0.0, 0.1)):
+        weights = np.where(gap < window, high, low)
         np.fill_diagonal(weights, 0.0)
         guesses.append(np.concatenate([[ratio, beta], weights[mask]]))
     return np.array(guesses)
