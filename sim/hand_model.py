@@ -295,7 +295,7 @@ class ControllerParams:
     motion: Motion = "rotate"
     feedback_gain: float = 20.0  # k_s (Eqs. 6.3–6.4), per rad of joint margin
     velocity_gain: float = 0.026  # k_w (Eq. 6.9), rad/s per unit of neural output
-    lift_gain: float = 0.01  # k_v (Eqs. 6.10, 6.11), m/s per unit of neural output
+    lift_gain: float = 0.0006  # k_v (Eqs. 6.10, 6.11), m/s per unit of neural output
     feedback: bool = True
     control_period_s: float = 0.003  # the hardware's finger servo cycle
     approach_speed_m_s: float = 0.1
@@ -450,9 +450,9 @@ class HandTask(control.Task):
                 self._start(finger, "approach")
             elif return_cmd[k]:
                 self._start(finger, "release")
-        # y_g: the output of the grasping set; when both sets grasp, the one that grasped first
-        # (its neuron is the older active one, i.e. the one now decaying) leads until it lets go.
-        manipulating = sorted({self.assignment[f] for f in range(N_FINGERS) if self.fingers[f].phase == "manipulate"})
+        # y_g: the output of the grasping set.  The object has one velocity, so while both sets
+        # grasp (the hand-over) the larger output sets it and both sets follow it through Eq. 6.8.
+        manipulating = {self.assignment[f] for f in range(N_FINGERS) if self.fingers[f].phase == "manipulate"}
         y_g = max((y[k] for k in manipulating), default=0.0)
         self.object_velocity = np.zeros(3)
         self.object_angular_velocity = np.zeros(3)
@@ -501,7 +501,8 @@ class HandTask(control.Task):
             radial = self._radial(finger, state.target)
         height = np.array([0.0, 0.0, state.target[2] - self.center[2]])
         if state.phase == "approach":
-            # Inward until the fingertip sensor responds, then on by the grip depth (no object model).
+            # Inward until the fingertip sensor responds (no object model); the grip force then
+            # presses the fingertip on (see _control).
             if np.isnan(state.contact_radius) and touching:
                 state.contact_radius = float(np.linalg.norm((tip - self.center)[:2]))
             radius = float(np.linalg.norm((state.target - self.center)[:2])) - p.approach_speed_m_s * dt

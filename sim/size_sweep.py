@@ -24,6 +24,7 @@ import pandas as pd
 
 from pipeline.atomic import write_csv, write_json
 from pipeline.errors import Defect, InputError
+from pipeline.params import to_mapping
 from pipeline.progress import progress
 from sim.hand_model import ControllerParams, HandRun, ObjectSpec, simulate_hand
 
@@ -53,7 +54,7 @@ class Params:
     # Rotation holds the object near its middle; lifting regrasps lower on it every stroke, so
     # the lifted cylinder is long enough for the whole run.
     rotate_object_length_m: float = 0.08
-    lift_object_length_m: float = 0.24
+    lift_object_length_m: float = 0.36
     # Dropped: the object fell this far below its highest point so far, or tilted past max_tilt_rad.
     drop_distance_m: float = 0.03
     max_tilt_rad: float = 0.5
@@ -204,7 +205,7 @@ def run_cases(params: Params, cases, jobs: int = 1) -> dict:
         return {case: simulate_case(params, *case) for case in progress(cases, "size_sweep")}
     with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
         futures = [pool.submit(simulate_case, params, *case) for case in cases]
-        return {case: future.result() for case, future in zip(cases, progress(futures, "size_sweep"))}
+        return {case: future.result() for future, case in zip(progress(futures, "size_sweep"), cases)}
 
 
 def run(context, only=None) -> None:
@@ -215,6 +216,5 @@ def run(context, only=None) -> None:
     runs = run_cases(params, cases, context.jobs)
     table = pd.DataFrame([case_row(params, m, d, runs[(m, d)]) for m, d in cases], columns=COLUMNS)
     write_csv(context.derived / "sim" / "size_sweep.csv", table)
-    write_json(context.derived / "sim" / "size_sweep.json", summary(table) | {"params": {
-        k: list(v) if isinstance(v, tuple) else v for k, v in vars(params).items()}})
+    write_json(context.derived / "sim" / "size_sweep.json", summary(table) | {"params": to_mapping(params)})
     write_figures(context.derived / "size_sweep" / "figures", runs, table)

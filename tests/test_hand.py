@@ -156,13 +156,14 @@ def test_feedback_follows_the_margins_during_the_run(rotation_run):
 
 def test_cpg_without_feedback_has_the_field_notes_period_and_duty():
     # Field notes: the Ch. 6 network without feedback has a period ≈ 9.8 s and y > 0 for ≈ 61 %.
-    run = hm.simulate_hand(hm.ObjectSpec(diameter_mm=60.0), hm.ControllerParams(feedback=False), 20.5)
+    # The first cycle after the start is a transient (9.7 s): measure the second.
+    run = hm.simulate_hand(hm.ObjectSpec(diameter_mm=60.0), hm.ControllerParams(feedback=False), 29.6)
     assert np.all(run.feedback == 0)
     active = run.y[:, 0] > 0
     onsets = run.t[1:][active[1:] & ~active[:-1]]
     offsets = run.t[1:][~active[1:] & active[:-1]]
-    assert onsets.size == 2
-    period = onsets[1] - onsets[0]
-    assert period == pytest.approx(9.8, abs=0.1)
-    on_time = offsets[(offsets > onsets[0]) & (offsets < onsets[1])][0] - onsets[0]
-    assert on_time / period == pytest.approx(0.61, abs=0.02)
+    assert onsets.size == 3
+    period = onsets[2] - onsets[1]
+    assert period == pytest.approx(9.8, abs=0.05)
+    on_time = offsets[(offsets > onsets[1]) & (offsets < onsets[2])][0] - onsets[1]
+    assert on_time / period == pytest.approx(0.61, abs=0.01)
