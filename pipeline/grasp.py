@@ -40,7 +40,7 @@ PRECONTACT_COLUMNS = ["subject", "condition", "object_mass_g", "run", "trial", "
                       "precontact_mean", "excluded", "exclusion_reason", "emg_unit"]
 BONFERRONI_COLUMNS = ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a", "mean_b",
                       "sd_a", "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance", "p_holm",
-                      "anova_f", "anova_p"]
+                      "anova_f", "anova_p", "emg_unit"]
 GRASP_COLUMNS = ["subject", "condition", "object_mass_g", "run", "trial", "contact_onset_s", "release_s",
                  "contact_duration_s", "peak_grip_n", "hold_grip_n", "hold_load_n", "grip_load_ratio",
                  "safety_margin", "excluded", "exclusion_reason"]
@@ -274,12 +274,20 @@ def common_unit_values(table: pd.DataFrame) -> tuple[pd.Series, str]:
 
 
 def bonferroni_table(precontact: pd.DataFrame, adjust: str) -> pd.DataFrame:
-    kept = precontact[~precontact["excluded"]].copy()
+    """Per subject x condition x muscle; means in the family's EMG unit (mV if a family mixes units)."""
+    kept = precontact[~precontact["excluded"]]
+    family = ["subject", "condition", "muscle"]
     if kept.empty:
         return pd.DataFrame(columns=BONFERRONI_COLUMNS)
-    kept["value"], _ = common_unit_values(kept)
-    result = pairwise_tests(kept, "value", "object_mass_g", ["subject", "condition", "muscle"], adjust)
+    parts = []
+    for _, data in kept.groupby(family, sort=True):
+        values, unit = common_unit_values(data)
+        parts.append(data.assign(value=values, emg_unit=unit))
+    kept = pd.concat(parts)
+    result = pairwise_tests(kept, "value", "object_mass_g", family, adjust)
     result = result.rename(columns={"level_a": "mass_a_g", "level_b": "mass_b_g"})
+    units = kept.groupby(family)["emg_unit"].first()
+    result["emg_unit"] = [units[key] for key in zip(result.subject, result.condition, result.muscle)]
     return result[BONFERRONI_COLUMNS]
 
 

@@ -294,3 +294,18 @@ def test_a_study_without_grasp_runs_writes_empty_tables(tmp_path):
     grasp.run(StageContext(raw=tmp_path / "raw", out=tmp_path))
     table = pd.read_csv(tmp_path / "derived" / "grasp" / "precontact.csv")
     assert table.empty and "precontact_mean" in table.columns
+
+
+def test_stats_command_on_precontact_csv_reproduces_bonferroni_csv(study, tmp_path):
+    # Excluded rows carry no value, so a user's own run of the command leaves them out too.
+    out = tmp_path / "again.csv"
+    assert main(["stats", str(study["out"] / "precontact.csv"), "--value", "precontact_mean",
+                 "--factor", "object_mass_g", "--by", "subject", "--by", "condition", "--by", "muscle",
+                 "--out", str(out)]) == 0
+    again, table = pd.read_csv(out), study["bonferroni"]
+    assert len(again) == len(table)
+    np.testing.assert_allclose(again.p_bonferroni, table.p_bonferroni, rtol=1e-7)  # CSV keeps 10 digits
+    assert (again.significance == table.significance).all()
+    # Means stay in each subject's recorded unit (P1 in uV, P2 in mV).
+    np.testing.assert_allclose(again.mean_a, table.mean_a, rtol=1e-7)
+    assert table.groupby("subject").emg_unit.first().to_dict() == {"P1": "uV", "P2": "mV"}
