@@ -489,6 +489,9 @@ def read_sidecar(path: str | Path) -> dict:
     unknown = sorted(set(sidecar) - _SIDECAR_KEYS)
     if unknown:
         raise _refuse(path, ", ".join(unknown), f"unknown sidecar keys: expected some of {', '.join(sorted(_SIDECAR_KEYS))}")
+    for key in ("topic", "time_column", "time_unit", "delimiter"):
+        if key in sidecar and not isinstance(sidecar[key], str):
+            raise _refuse(path, key, f"{sidecar[key]!r}: expected a string")
     if "topics" in sidecar and {"topic", "channels", "units"} & set(sidecar):
         raise _refuse(path, "topics", "give either \"topics\" or \"topic\"/\"channels\"/\"units\", not both")
     return sidecar
@@ -595,19 +598,8 @@ def _parse_channel_options(items: tuple[str, ...]) -> dict[str, str]:
     return mapping
 
 
-def csv_run(paths: list[str | Path], sidecars: list[str | Path] | None = None,
-            options: CsvOptions = CsvOptions(), labels: RunLabels = RunLabels()) -> ImportedRun:
-    """One run from one or more CSV/TSV files sharing a clock (one topic group per file or column group)."""
-    paths = [Path(p) for p in paths]
-    if not paths:
-        raise InputError("no input file given")
-    missing = [Defect(str(p), "", "no such file: expected a CSV/TSV export") for p in paths if not p.is_file()]
-    if missing:
-        raise InputError(missing)
-    if sidecars and len(sidecars) != len(paths):
-        raise _refuse_option("--sidecar", f"{len(sidecars)} sidecars for {len(paths)} files: give one per file, in order")
-    if len(paths) > 1 and (options.topic or options.channels or options.units):
-        raise _refuse_option("--topic/--channel/--unit", "these describe one file: with several files, give a sidecar per file")
+def _load_sidecars(paths: list[Path], sidecars) -> tuple[list[tuple[Path, dict, Path]], dict[str, str]]:
+    """[(file, sidecar, where its description came from)] and the sidecars' merged metadata."""
     given: dict[str, str] = {}
     loaded = []
     for i, path in enumerate(paths):
@@ -626,27 +618,51 @@ def csv_run(paths: list[str | Path], sidecars: list[str | Path] | None = None,
                 raise _refuse(source, f"metadata.{key}", f"{text!r} disagrees with {given[key]!r} from another sidecar")
             given[key] = text
         loaded.append((path, sidecar, source))
+    return loaded, given
+
+
+def _file_topics(path: Path, sidecar: dict, source: Path, options: CsvOptions, task: str) -> list[tuple]:
+    """[(topic, channels, units, grid, data, first time in s)] of one file."""
+    table = read_table(path, options.delimiter or sidecar.get("delimiter"))
+    time_column, groups = _csv_topics(table, sidecar, options, source, task)
+    unit = options.time_unit or sidecar.get("time_unit", "s")
+    if unit not in TIME_UNITS_S:
+        raise _refuse(source, "time_unit", f"{unit!r}: expected one of {', '.join(TIME_UNITS_S)}")
+    rate = options.rate_hz or sidecar.get("rate_hz")
+    if rate is not None and (isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < 1e7):
+        raise _refuse(source, "rate_hz", f"{rate!r}: expected a positive number of Hz")
+    times_s = table.column(time_column) * TIME_UNITS_S[unit]
+    grid = sample_grid(times_s, table.lines, path, time_column, rate, options.allow_gaps)
+    parts = []
+    for topic, mapping, units in groups:
+        columns = list(mapping)
+        data = table.values[:, [table.columns.index(c) for c in columns]]
+        _missing_samples(data, table.lines, columns, path, options.allow_gaps)
+        parts.append((topic, tuple(mapping.values()), tuple(units), grid, data, float(times_s[0])))
+    return parts
+
+
+def csv_run(paths: list[str | Path], sidecars: list[str | Path] | None = None,
+            options: CsvOptions = CsvOptions(), labels: RunLabels = RunLabels()) -> ImportedRun:
+    """One run from one or more CSV/TSV files sharing a clock (one topic group per file or column group)."""
+    paths = [Path(p) for p in paths]
+    if not paths:
+        raise InputError("no input file given")
+    missing = [Defect(str(p), "", "no such file: expected a CSV/TSV export") for p in paths if not p.is_file()]
+    if missing:
+        raise InputError(missing)
+    if sidecars and len(sidecars) != len(paths):
+        raise _refuse_option("--sidecar", f"{len(sidecars)} sidecars for {len(paths)} files: give one per file, in order")
+    if len(paths) > 1 and (options.topic or options.channels or options.units):
+        raise _refuse_option("--topic/--channel/--unit", "these describe one file: with several files, give a sidecar per file")
+    loaded, given = _load_sidecars(paths, sidecars)
     metadata, key = _finish_run(paths[0], given, _name_labels(paths[0]), labels)
-    task = metadata["task"]
-    pending = []  # (topic, channels, units, grid, data, first time in s)
-    for path, sidecar, source in loaded:
-        table = read_table(path, options.delimiter or sidecar.get("delimiter"))
-        time_column, groups = _csv_topics(table, sidecar, options, source, task)
-        unit = options.time_unit or sidecar.get("time_unit", "s")
-        if unit not in TIME_UNITS_S:
-            raise _refuse(source, "time_unit", f"{unit!r}: expected one of {', '.join(TIME_UNITS_S)}")
-        rate = options.rate_hz or sidecar.get("rate_hz")
-        if rate is not None and (isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < 1e7):
-            raise _refuse(source, "rate_hz", f"{rate!r}: expected a positive number of Hz")
-        times_s = table.column(time_column) * TIME_UNITS_S[unit]
-        grid = sample_grid(times_s, table.lines, path, time_column, rate, options.allow_gaps)
-        for topic, mapping, units in groups:
-            if any(p[0] == topic for p in pending):
-                raise _refuse(path, topic, f"topic {topic} comes from more than one file or column group")
-            columns = list(mapping)
-            data = table.values[:, [table.columns.index(c) for c in columns]]
-            _missing_samples(data, table.lines, columns, path, options.allow_gaps)
-            pending.append((topic, tuple(mapping.values()), tuple(units), grid, data, float(times_s[0])))
+    pending = [part for path, sidecar, source in loaded
+               for part in _file_topics(path, sidecar, source, options, metadata["task"])]
+    topics_seen = [part[0] for part in pending]
+    repeated = sorted({t for t in topics_seen if topics_seen.count(t) > 1})
+    if repeated:
+        raise _refuse(paths[0], ", ".join(repeated), "topic comes from more than one file or column group")
     # Keep the files' common clock; shift it only if it starts before 0 (t0 must be >= 0).
     origin = min(0.0, *(p[5] for p in pending))
     topics = [TopicData(topic, channels, units, int(round((start - origin) * 1e9)), grid, data)

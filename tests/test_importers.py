@@ -353,11 +353,8 @@ def fingergait(*args, cwd=REPO):
                           capture_output=True, text=True, cwd=cwd)
 
 
-def test_cli_imports_gaitndd_and_refuses_bad_input_in_one_line(tmp_path):
-    done = fingergait("wfdb", "../shared/data/physionet-gaitndd/control1.hea", "--out", tmp_path / "gait",
-                      "--meta", "object_diameter_mm=1")
-    assert done.returncode == 0, done.stderr
-    assert done.stdout == f"{run_path(tmp_path / 'gait', 'control1', 'rotate', 'walk', 1)}\n"
+def test_cli_refuses_bad_input_in_one_line_without_traceback(tmp_path):
+    """The installed console script (imports succeed through the same parser: test_docstring_examples_run)."""
     source = tmp_path / "log.csv"
     write_fsr_csv(source, n=20)
     done = fingergait("csv", source, "--out", tmp_path / "study", "--task", "rotate", "--subject", "A",
