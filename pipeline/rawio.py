@@ -386,6 +386,10 @@ class _Channel:
     schema: object
 
 
+def _where(offset: int, inner_offset: int | None) -> str:
+    return f"byte {offset}" if inner_offset is None else f"byte {offset} (chunk) + {inner_offset}"
+
+
 def _seconds(ns: int) -> str:
     return f"t={ns / 1e9:.6f} s"
 
@@ -553,17 +557,17 @@ class _Reader:
         if crc and zlib.crc32(records) != crc:
             raise _CorruptRecord("CRC of its records does not match: the data is corrupt")
         for inner_offset, opcode, inner in _records(memoryview(records), 0):
-            self.record(offset, opcode, inner, f"byte {offset} (chunk) + {inner_offset}")
+            self.record(offset, opcode, inner, inner_offset)
 
-    def record(self, offset: int, opcode: int, body: memoryview, where: str | None = None) -> None:
-        """A schema, channel or message record (at top level or inside a chunk); others are skipped."""
+    def record(self, offset: int, opcode: int, body: memoryview, inner_offset: int | None = None) -> None:
+        """A schema, channel or message record (at top level, or at ``inner_offset`` in the chunk at ``offset``)."""
         if opcode == _OP_MESSAGE:
             if len(body) < _MESSAGE.size:
                 raise _CorruptRecord("message record shorter than its fixed fields")
             channel_id, _, log_time, _ = _MESSAGE.unpack_from(body)
             channel = self.channels.get(channel_id)
             if channel is None:
-                self.bad_message("", where or f"byte {offset}",
+                self.bad_message("", _where(offset, inner_offset),
                                  f"message on channel id {channel_id}, which no channel record defines")
             else:
                 self.message(channel, body[_MESSAGE.size:], log_time)
@@ -576,7 +580,7 @@ class _Reader:
             channel_id, schema_id, topic, encoding = fields.uint(2), fields.uint(2), fields.string(), fields.string()
             name, _, _ = schema = self.schemas.get(schema_id, ("", "", b""))
             if schema_id and schema_id not in self.schemas:
-                self.defect(where or f"byte {offset}", f"channel {topic} refers to schema id {schema_id}, which no schema record defines")
+                self.defect(_where(offset, inner_offset), f"channel {topic} refers to schema id {schema_id}, which no schema record defines")
             self.channels.setdefault(channel_id, _Channel(topic, encoding, name, schema))
 
     # -- messages
@@ -593,10 +597,13 @@ class _Reader:
         elif name == SAMPLE_BLOCK and encoding == "json":
             self.sample_block(topic, payload, log_time)
         elif topic == "/force" and name == WRENCH and encoding == "cdr":
-            wrenches = self.wrenches.setdefault(topic, _Wrenches(channel.schema))
-            if wrenches.first is None:
-                wrenches.first = bytes(payload)
-            wrenches.by_length.setdefault(len(payload), bytearray()).extend(payload)
+            wrenches = self.wrenches.get(topic)
+            if wrenches is None:
+                wrenches = self.wrenches[topic] = _Wrenches(channel.schema, first=bytes(payload))
+            packed = wrenches.by_length.get(len(payload))
+            if packed is None:
+                packed = wrenches.by_length[len(payload)] = bytearray()
+            packed += payload
         else:
             self.bad_message(topic, topic, f"schema {name!r} in {encoding!r}: expected {SAMPLE_BLOCK} in json"
                                            + (f" or {WRENCH} in cdr" if topic == "/force" else ""))
