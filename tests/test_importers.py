@@ -66,7 +66,7 @@ def test_gaitndd_record_matches_source_and_independent_decoding(tmp_path, record
     for column, (suffix, fields) in enumerate(zip(("let", "rit"), header_fields(record))):
         adu = unpack_212(GAITNDD / f"{record}.{suffix}")
         first_value, checksum = int(fields[5]), int(fields[6])
-        assert adu[0] == first_value and np.int16(adu.sum() & 0xFFFF) == checksum  # header's own checks
+        assert adu[0] == first_value and (adu.sum() + 32768) % 65536 - 32768 == checksum  # header's own checks
         np.testing.assert_array_equal(fsr.data[:, column], adu / gain)
     assert fsr.data[0, 0] == int(header_fields(record)[0][5]) / gain
     np.testing.assert_array_equal(fsr.data, wfdb.rdrecord(str(GAITNDD / record)).p_signal)
