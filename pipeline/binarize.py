@@ -18,7 +18,8 @@ finger in offset, gain, noise and slow drift:
    footswitch convention (it reproduces PhysioNet gaitndd's stance times).
 4. Debounce: releases shorter than ``min_release_s`` inside a touch are bridged
    (contact bounce), then touches shorter than ``min_touch_s`` are dropped, so
-   neither bounce nor noise creates extra touches.
+   neither bounce nor noise creates extra touches.  Touches and releases cut
+   by the record's ends or by a gap are incomplete and kept as they are.
 
 A window holding only one state (a finger resting for seconds) would see its
 noise as two levels; the span is therefore floored at half the channel's
@@ -160,6 +161,10 @@ def binarize_channel(values: np.ndarray, rate_hz: float, channel: str,
         on = release_level + (settings.level_fraction + settings.hysteresis) * span
         off = release_level + (settings.level_fraction - settings.hysteresis) * span
     touch = hysteresis_state(filled, on, off) & valid
-    touch = debounce(touch, int(round(settings.min_touch_s * rate_hz)), int(round(settings.min_release_s * rate_hz)))
+    # Debounce each stretch of finite samples on its own: a touch cut by a gap is incomplete, not short.
+    min_touch, min_release = int(round(settings.min_touch_s * rate_hz)), int(round(settings.min_release_s * rate_hz))
+    starts, lengths, finite = _runs(valid)
+    for start, length in zip(starts[finite], lengths[finite]):
+        touch[start:start + length] = debounce(touch[start:start + length], min_touch, min_release)
     return ChannelContact(channel, touch, valid, rule, float(np.median(on)), float(np.median(off)),
                           _level(release_level), _level(touch_level), noise)

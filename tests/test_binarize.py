@@ -131,3 +131,14 @@ def test_sample_noise_matches_the_white_noise_sd():
 def test_bad_settings_are_refused(kwargs):
     with pytest.raises(ValueError):
         BinarizeSettings(**kwargs)
+
+
+def test_a_touch_cut_by_a_gap_is_incomplete_not_short():
+    # 100 Hz, touches of 0.4 s; a gap starts 50 ms after a landing: the 5 samples before it stay a touch.
+    t, force, _ = square_contact(100.0, n_cycles=20, period=1.0, duty=0.4)
+    on = edges(force > 0.5)[0][5]
+    x = force.copy()
+    x[on + 5:on + 60] = np.nan
+    contact = binarize_channel(x, 100.0, "index", BinarizeSettings(min_touch_s=0.08))
+    assert contact.touch[on:on + 5].all()
+    assert np.array_equal(edges(contact.touch)[0], edges(force > 0.5)[0])

@@ -58,7 +58,9 @@ def write_held_out(root, seed=11):
             durations = np.select([band == 0, band == 1, band == 2],
                                   [rng.uniform(0.78, 0.86, 81), rng.uniform(0.93, 1.07, 81), rng.uniform(1.14, 1.3, 81)])
             starts = np.concatenate([[0.0], np.cumsum(durations)]) + rng.uniform(0.3, 0.6)
-            time = np.arange(int(duration_s * rate)) / rate
+            # End the record mid-cycle, so that no reference onset is ambiguously close to its end.
+            last = np.flatnonzero(starts[:-1] + durations < duration_s)[-1]
+            time = np.arange(int((starts[last] + 0.5 * durations[last]) * rate)) / rate
             gap = (20.0, 20.5) if (subject, run) == ("P2", 2) else None
             columns = {}
             for finger, (on, off) in spec["pattern"].items():
@@ -74,7 +76,7 @@ def write_held_out(root, seed=11):
                 force = lag_force(time, onsets, releases, rng.uniform(0.85, 1.15, 80))
                 columns[finger] = offset + drift + gain * force + rng.normal(0, 0.03 * gain, time.size)
             data = np.column_stack([columns[f] for f in ORDER])
-            complete = (starts[:-1] > 1 / rate) & (starts[1:] < time[-1] - 0.1)
+            complete = (starts[:-1] > 1 / rate) & (starts[1:] < time[-1])
             in_range = (durations >= 0.9) & (durations <= 1.1)
             clear = np.ones(81, bool) if gap is None else (starts[1:] + 1 / rate < gap[0]) | (starts[:-1] - 1 / rate > gap[1])
             kept_total += int(np.sum(complete & in_range & clear))
