@@ -133,11 +133,24 @@ def mutate(data: bytes, rng: random.Random) -> bytes:
     return data[:a0 + 1] + struct.pack("<Q", max(0, length)) + data[a0 + 9:]
 
 
+def check_study(root: Path) -> list[dict]:
+    """validate_study on ``root``: only well-formed defects; returns the index of readable runs."""
+    with bounded():
+        _, defects, index = validate_study(root)
+    for defect in defects:
+        line = str(defect)
+        assert isinstance(defect, Defect) and line.isprintable() and "internal error" not in line, line
+    return index
+
+
 def run_mutations(tmp_path: Path, cases: int, seed: int) -> None:
+    """``cases`` mutated files through read_run; every tenth also through validate_study."""
     rng = random.Random(seed)
     bases = _base_files(tmp_path / "bases")
-    path = run_path(tmp_path, "A", "grasp", "rhythm", 1)  # the name matches the grasp bases' metadata
+    study = tmp_path / "study"
+    path = run_path(study, "A", "grasp", "rhythm", 1)  # the name matches the grasp bases' metadata
     path.parent.mkdir(parents=True)
+    _write_study_files(study, ["A"])
     outcomes = {"clean": 0, "defective": 0}
     for case in range(cases):
         data = rng.choice(bases)
@@ -146,6 +159,8 @@ def run_mutations(tmp_path: Path, cases: int, seed: int) -> None:
         path.write_bytes(data)
         try:
             recording = check_recording(path)
+            if case % 10 == 0:
+                check_study(study)
         except BaseException as exc:
             raise AssertionError(f"case {case} (seed {seed}): {type(exc).__name__}: {exc}") from exc
         outcomes["defective" if recording.fatal_defects else "clean"] += 1
@@ -242,10 +257,6 @@ def test_broken_study_folders_give_only_defects(tmp_path_factory, participants, 
     with contextlib.suppress(OSError):  # some names are not valid on this file system: nothing to test then
         run_file = root / f"sub-{folder}" / f"sub-{folder}_task-rotate_acq-{condition}_run-{run}.mcap"
         _write_rotate_run(root / "tmp", duration_s=0.2).path.rename(run_file.parent.mkdir() or run_file)
-    with bounded():
-        study, defects, index = validate_study(root)
-    for defect in defects:
-        line = str(defect)
-        assert isinstance(defect, Defect) and line.isprintable() and "internal error" not in line, line
+    index = check_study(root)
     # whatever the labels, no run outside the study folder is ever read
     assert all(Path(row["file"]).parts[0].startswith("sub-") and ".." not in Path(row["file"]).parts for row in index)
