@@ -46,13 +46,14 @@ contract requires it; gait records have no object, so give the value your analys
 
 Time and rate: the rate is inferred from the time column -- the median step, refined by a least
 squares fit over the whole file and written as the shortest decimal that stays within a tenth of a
-sample of that fit over the run -- unless declared (``--rate``/``rate_hz``; gaitpdb: 100 Hz).
-Steps are counted in whole sample periods, one at a time: a step may miss a whole number of
-periods by up to half a period (time stamps jittering by up to a quarter period), and drift
-between the clock and a declared rate never accumulates.  Time
-going backwards or repeating, or a step under half a period, is refused.  A gap (a step of two or
-more periods) and a NaN cell are refused with their line, unless ``--allow-gaps``: then they are
-written as the contract's real gaps and nulls (which ``validate`` reports and ``run`` excludes).
+sample of that fit over the run -- unless declared (``--rate``/``rate_hz``; gaitpdb: 100 Hz, although
+its time column runs at 100.007 Hz).  Steps are counted in whole sample periods, one at a time, and
+every time stamp must lie within half a period of the grid fitted to the file: jitter up to a
+quarter period is tolerated, and a declared rate slightly off the file's clock is not a defect.
+Refused, with the line: time going backwards or repeating, a step under half a period, stamps off
+the grid (irregular rows such as a stride table).  A gap (a step of two or more periods) and a NaN
+cell are refused too, unless ``--allow-gaps``: then they are written as the contract's real gaps
+and nulls (which ``validate`` reports and ``run`` excludes).
 
 Output: ``STUDY/sub-<subject>/sub-<subject>_task-<task>_acq-<condition>_run-<NN>.mcap``; the
 study's participants.tsv and dataset_description.json are created or extended.  Input files are
