@@ -8,6 +8,7 @@ can list them all.
 """
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import struct
@@ -703,9 +704,14 @@ def _grid_blocks(reader: _Reader, topic: str, blocks: _Blocks) -> _Gridded | Non
     t_first = starts[0]
     # Blocks may start up to half a sample period off the grid: rounding absorbs that.
     offsets = [int(round((t - t_first) * rate / 1e9)) for t in starts]
-    total = max(o + a.shape[0] for o, a in zip(offsets, arrays))
-    if _grid_too_large(reader, topic, total, sum(a.shape[0] for a in arrays), len(blocks.channels), rate):
+    lengths = [a.shape[0] for a in arrays]
+    total = max(o + n for o, n in zip(offsets, lengths))
+    if _grid_too_large(reader, topic, total, sum(lengths), len(blocks.channels), rate):
         return None
+    if offsets == list(itertools.accumulate(lengths[:-1], initial=0)):
+        # the usual case: each block starts where the previous one ended
+        signal = Signal(topic, rate, blocks.channels, blocks.units, 0.0, np.concatenate(arrays))
+        return t_first, signal, np.ones(total, dtype=bool)
     data = np.full((total, len(blocks.channels)), np.nan)
     filled = np.zeros(total, dtype=bool)
     expected = 0

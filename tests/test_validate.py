@@ -379,6 +379,7 @@ def test_hostile_text_cannot_forge_lines(hostile):
 def test_qc_json_keeps_hostile_text_as_data(hostile):
     root, _, staged, out, *_ = hostile
     assert staged.returncode == 0, staged.stderr  # defects are listed in QC, not fatal outside strict mode
+    assert "Traceback" not in staged.stderr
     qc = json.loads((out / "derived" / "validate" / "qc.json").read_text(encoding="utf-8"))
     assert qc["study"] == "<img src=x onerror=alert(1)>"  # escaped where shown (HTML), kept as data here
     problems = [d["problem"] for d in qc["defects"]]
