@@ -78,7 +78,7 @@ def _onset_phases(pattern: ContactPattern | None, fingers) -> np.ndarray:
 class CpgDriver:
     """A Matsuoka network started on its steady oscillation; feedback S_i from the fingertip sensors."""
 
-    def __init__(self, network: MatsuokaNetwork, feedback: FeedbackLaw | None = None, dt: float = 0.005,
+    def __init__(self, network: MatsuokaNetwork, feedback: FeedbackLaw | None = None, dt: float = 0.01,
                  warmup_periods: float = 30.0):
         unknown = [f for f in network.neuron_fingers if f not in FINGERS]
         if unknown or len(set(network.neuron_fingers)) != network.n_neurons:
@@ -163,6 +163,7 @@ class Episode:
     settle_s: float
     desired_center: np.ndarray
     wall_s: float
+    cpu_s: float = float("nan")  # CPU time of the loop (unaffected by other processes on the machine)
     rotation_direction: int = 1
     disturbance: Disturbance | None = None
     frames: list = field(default_factory=list)  # (t, RGB array) when a renderer was given
@@ -194,7 +195,7 @@ def rotation_direction(contact_durations_s: np.ndarray, onset_phases: np.ndarray
 
 
 def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), gains: ControlGains = ControlGains(),
-                      control_dt: float = 0.005, settle_s: float = 0.5, disturbance: Disturbance | None = None,
+                      control_dt: float = 0.01, settle_s: float = 0.5, disturbance: Disturbance | None = None,
                       renderer=None, frame_times_s=()) -> Episode:
     """Run the fingertip simulator closed-loop for ``duration_s`` simulated seconds.
 
@@ -226,7 +227,8 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     frames = []
     started = False
     push = np.asarray(disturbance.force_n, dtype=float) if disturbance is not None else None
-    wall = time.perf_counter()
+    push_on = False
+    wall, cpu = time.perf_counter(), time.process_time()
     for k in range(n + 1):
         now = t[k]
         sensor_z = sim.tip_sensor_forces()[:, 2]
@@ -249,19 +251,23 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
                 started = True
             else:
                 contact, release = motion_triggers(finger_y, new_finger_y)
-                task.command(now, contact & driven, release & driven)
+                if contact.any() or release.any():
+                    task.command(now, contact & driven, release & driven)
         finger_y = new_finger_y
         sim.set_tip_forces(task.control(now))
         if push is not None:
-            active = disturbance.start_s <= now < disturbance.end_s
-            sim.set_object_force(push if active else np.zeros(3))
+            pushing = disturbance.start_s <= now < disturbance.end_s
+            if pushing != push_on:
+                sim.set_object_force(push if pushing else np.zeros(3))
+                push_on = pushing
         sim.step(substeps)
-    wall = time.perf_counter() - wall
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     yaw, tilt = physics_util.yaw_and_tilt(quaternion)
     if renderer is not None and hasattr(renderer, "close"):
         renderer.close()
     return Episode(t, position, quaternion, yaw - yaw[0], tilt, touch, s_z, y_log, s_log, mode, tuple(driver.neuron_fingers),
-                   driver.period_s, settle_s, task.o_d.copy(), wall, direction, disturbance, frames)
+                   driver.period_s, settle_s, task.o_d.copy(), wall, cpu, direction, disturbance,
+                   frames)
 
 
 def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
@@ -285,8 +291,8 @@ def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
 class Params:
     # Simulated seconds per subject (the thesis shows 40 s; Fig. 5.7 the window 20–40 s).
     duration_s: float = 60.0
-    # Sensors, CPG and force laws run at this step; the physics at 1 ms.
-    control_dt_s: float = 0.005
+    # Sensors, CPG and force laws run at this step (100 Hz); the physics at 1 ms.
+    control_dt_s: float = 0.01
     # The four fingertips first grasp the object together for this long.
     settle_s: float = 0.5
     object_diameter_mm: float = 65.0

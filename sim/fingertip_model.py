@@ -172,6 +172,9 @@ class FingertipPhysics:
         self.tip_qvel = np.asarray(self.physics.bind(joints).dofadr, dtype=int).reshape(4, 3)
         actuators = [find("actuator", f"{f}_{a}") for f in FINGERS for a in "xyz"]
         self.tip_ctrl = np.asarray([self.physics.model.name2id(a.full_identifier, "actuator") for a in actuators])
+        if not np.array_equal(self.tip_ctrl, np.arange(self.tip_ctrl[0], self.tip_ctrl[0] + 12)):
+            raise RuntimeError("fingertip actuators are expected to be consecutive")
+        self._ctrl_slice = slice(int(self.tip_ctrl[0]), int(self.tip_ctrl[0]) + 12)
         touch = [find("sensor", f"{f}_touch") for f in FINGERS]
         self.touch_adr = np.asarray(self.physics.bind(touch).adr, dtype=int)
         force = [find("sensor", f"{f}_force") for f in FINGERS]
@@ -242,8 +245,9 @@ class FingertipPhysics:
             forces[tip[0]] += world if g2 != self.object_geom else -world
         return forces
 
-    def set_tip_forces(self, forces: np.ndarray) -> None:
-        self._data.ctrl[self.tip_ctrl] = np.asarray(forces).reshape(-1)
+    def set_tip_forces(self, forces) -> None:
+        """Set the 12 fingertip motor forces (x, y, z per finger, in FINGERS order)."""
+        self._data.ctrl[self._ctrl_slice] = forces
 
     def set_object_force(self, force) -> None:
         self._data.xfrc_applied[self.object_body, :3] = force

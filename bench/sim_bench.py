@@ -1,0 +1,104 @@
+"""Cost of the fingertip simulation against raw MuJoCo physics on the same model.
+
+    .venv/bin/python bench/sim_bench.py [--seconds 60] [--repeats 3]
+
+Measured in one run, on one core:
+- raw: ``mujoco.mj_step`` on the fingertip model, from a grasping state
+  recorded in the closed loop (four contacts, condim 6), controls held;
+- ours: ``simulate_rotation`` — sensors, Eq. 5.4 feedback, CPG (RK4), motion
+  triggers, force laws, recording — over ``--seconds`` simulated at 1 ms physics;
+- overhead ratio (ours − raw) / raw per physics step (goal ≤ 0.5) and the wall
+  time of 60 s simulated (goal ≤ 5 s), for each control step tried.
+Times are CPU times of this process (time.process_time), the best of
+``--repeats``: the machine may be shared, and wall time would then measure the
+other processes too.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from sim.fingertip import CpgDriver, simulate_rotation, thesis_chapter5_network  # noqa: E402
+from sim.fingertip_model import ControlGains, FeedbackLaw, FingertipPhysics, FingertipTask  # noqa: E402
+from sim.matsuoka import rk4_step  # noqa: E402
+
+
+def grasping_state(seconds: float = 2.0):
+    """A FingertipPhysics holding the object with all four fingers, and its state vector."""
+    sim = FingertipPhysics()
+    task = FingertipTask(sim, ControlGains(), 1.0, np.full(4, 0.6))
+    task.hold_until_s = 1e9
+    task.command(0.0, np.ones(4, dtype=bool), np.zeros(4, dtype=bool))
+    for k in range(int(seconds / 0.005)):
+        sim.set_tip_forces(task.control(k * 0.005))
+        sim.step(5)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(sim._model, spec))
+    mujoco.mj_getState(sim._model, sim._data, state, spec)
+    return sim, task, state, spec
+
+
+def best(function, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.process_time()
+        function()
+        times.append(time.process_time() - start)
+    return min(times)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+
+    sim, task, state, spec = grasping_state()
+    steps = int(round(args.seconds / sim.spec.timestep_s))
+    print(f"model: {sim._model.nbody} bodies, {sim._model.nv} dofs; contacts in the grasping state: {sim._data.ncon}")
+
+    def raw():
+        mujoco.mj_setState(sim._model, sim._data, state, spec)
+        mujoco.mj_step(sim._model, sim._data, steps)
+
+    raw_s = best(raw, args.repeats)
+    raw_step = raw_s / steps
+    print(f"raw mujoco.mj_step: {raw_step * 1e6:.1f} us/step, {args.seconds:g} s simulated in {raw_s:.2f} s")
+
+    # Component costs, per control step.
+    network = thesis_chapter5_network("5.2")
+    u, v = np.full(4, 1.0), np.zeros(4)
+    law = FeedbackLaw()
+    calls = 20000
+    cpg_s = best(lambda: [rk4_step(network, u, v, 0.005, law(np.zeros(4))) for _ in range(calls)], 1) / calls
+    mujoco.mj_setState(sim._model, sim._data, state, spec)
+    mujoco.mj_forward(sim._model, sim._data)
+    control_s = best(lambda: [task.control(1.0) for _ in range(calls)], 1) / calls
+    print(f"per control step: CPG rk4_step + feedback {cpg_s * 1e6:.1f} us, force laws {control_s * 1e6:.1f} us")
+
+    for control_dt in (0.005, 0.01):
+        substeps = int(round(control_dt / sim.spec.timestep_s))
+        walls = []
+        for _ in range(args.repeats):
+            driver = CpgDriver(network, law, control_dt)
+            walls.append(simulate_rotation(driver, args.seconds, control_dt=control_dt).cpu_s)
+        ours = min(walls)
+        ratio = (ours - raw_s) / raw_s
+        per_60 = ours * 60.0 / args.seconds
+        print(f"control every {control_dt * 1e3:g} ms ({substeps} physics steps): {ours / steps * 1e6:.1f} us/step, "
+              f"overhead (ours - raw)/raw = {ratio:.2f} (goal <= 0.5), 60 s simulated in {per_60:.2f} s "
+              f"(goal <= 5 s), realtime factor {args.seconds / ours:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
