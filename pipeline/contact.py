@@ -203,6 +203,10 @@ def analyse_run(recording: Recording, params: Params = Params()) -> tuple[RunCon
     for contact in binarized:
         if contact.problem:
             qc.append(Defect(file, f"{params.topic} {contact.channel}", contact.problem, fatal=False))
+        elif threshold is not None and not contact.release_level < threshold < contact.touch_level:
+            qc.append(Defect(file, f"{params.topic} {contact.channel}",
+                             f"fsr_threshold {threshold:g} is not between the channel's release level "
+                             f"{contact.release_level:.4g} and touch level {contact.touch_level:.4g}", fatal=False))
     touch = np.column_stack([c.touch for c in binarized])
     valid = np.all([c.valid for c in binarized], axis=0)
     if binarized[0].problem:

@@ -245,3 +245,21 @@ def test_bad_parameters_are_refused_with_the_key_named(tmp_path):
     params_file.write_text(yaml.safe_dump({"contact": {"rules": ["thumb-ring"]}}))
     with pytest.raises(InputError, match="thumb-ring"):
         contact.run(StageContext.create(raw=tmp_path, out=tmp_path, params_file=params_file))
+
+
+def test_a_lab_threshold_outside_the_signal_levels_is_reported():
+    t, data = rhythmic()
+    recording = recording_from_arrays(2.0 * data + 1.0, ["thumb", "index"], 50.0, metadata={"fsr_threshold": "5"})
+    analysis = analyse_recordings([recording], Params(rules=()))
+    assert [d.where for d in analysis.qc] == ["/fsr thumb", "/fsr index", "/fsr thumb"]
+    assert "fsr_threshold 5 is not between" in analysis.qc[0].problem
+    assert "no cycles" in analysis.qc[2].problem
+
+
+def test_only_restricts_the_stage_to_the_named_subject_and_condition(held_out, tmp_path):
+    context, truth = held_out
+    subset = StageContext(raw=context.raw, out=tmp_path, params={**context.params, "contact": {
+        **HELD_OUT_PARAMS, "figures": False}}, params_source="subset")
+    contact.run(subset, only=["P1_big"])
+    cycles = pd.read_csv(tmp_path / "derived" / "contact" / "cycles.csv")
+    assert set(cycles.subject) == {"P1"} and int(cycles.kept.sum()) == truth[("P1", "big")]["n_kept"]
