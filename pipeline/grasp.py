@@ -324,7 +324,7 @@ def significance_grid(bonferroni: pd.DataFrame) -> pd.DataFrame:
     return grid[["condition", "muscle", "pair", "subject", "significance"]]
 
 
-def methods(params: Params, context_params_source: str) -> dict:
+def methods(params: Params, params_source: str) -> dict:
     import scipy
     import statsmodels
 
@@ -359,7 +359,7 @@ def methods(params: Params, context_params_source: str) -> dict:
         },
         "software": {"numpy": np.__version__, "scipy": scipy.__version__, "statsmodels": statsmodels.__version__,
                      "pandas": pd.__version__},
-        "params_source": context_params_source,
+        "params_source": params_source,
         "params": to_mapping(params),
     }
 
@@ -385,7 +385,20 @@ def _summary(precontact: pd.DataFrame, grasps: pd.DataFrame, bonferroni: pd.Data
         "tests": int(len(bonferroni)),
         "significant_pairs": int(len(significant)),
         "significant": {k: sorted(v) for k, v in sorted(pairs.items())},
+        "force": _force_summary(grasps),
     }
+
+
+def _force_summary(grasps: pd.DataFrame) -> dict:
+    """Medians per mass of the hold measures (JSON numbers; null where not computed)."""
+    kept = grasps[~grasps["excluded"]] if len(grasps) else grasps
+    out = {}
+    for mass, rows in kept.groupby("object_mass_g", sort=True):
+        out[f"{mass:g}"] = {column: (None if pd.isna(value) else round(float(value), 6))
+                            for column in ("peak_grip_n", "hold_grip_n", "hold_load_n", "grip_load_ratio",
+                                           "safety_margin")
+                            for value in [rows[column].median()]}
+    return {"median_per_mass_g": out, "johansson_safety_margin": grasp_figures.JOHANSSON_MARGIN}
 
 
 def _frame(rows: list[dict], columns: list[str], order: list[str]) -> pd.DataFrame:
@@ -427,7 +440,7 @@ def run(context, only=None) -> None:
     mixed = mixed_models(precontact_table)
     grid_table = significance_grid(bonferroni)
     figures = grasp_figures.all_figures(precontact_table, grid_table, locked, grid, params.figure_muscle,
-                                         params.precontact_window_s, params.adjust)
+                                         params.precontact_window_s, params.adjust, grasp_table)
 
     out = context.derived / "grasp"
     write_csv(out / "precontact.csv", precontact_table)

@@ -100,10 +100,45 @@ def significance_table(grid: pd.DataFrame, condition: str, muscle: str, adjust: 
     return _png(figure)
 
 
+JOHANSSON_MARGIN = 1.4  # grip about 1.4-fold the slip minimum (Johansson & Westling 1984; thesis Ch. 3.3.1)
+
+
+def forces(grasps: pd.DataFrame, gravity_m_s2: float = 9.81) -> bytes:
+    """Hold load force per mass against m g / 2 (Eq. 3.1), and the grip/load ratio or safety margin per mass."""
+    data = grasps[~grasps["excluded"]]
+    masses = sorted(data["object_mass_g"].unique())
+    figure = Figure(figsize=(9, 3.4), layout="constrained")
+    load_ax, ratio_ax = figure.subplots(1, 2)
+    by_mass = [data.loc[data["object_mass_g"] == m] for m in masses]
+    load_ax.boxplot([d["hold_load_n"].dropna() for d in by_mass], positions=range(len(masses)), widths=0.5)
+    load_ax.plot(range(len(masses)), [m / 1000 * gravity_m_s2 / 2 for m in masses], "r_", ms=30, mew=2,
+                 label="m g / 2 (Eq. 3.1)")
+    load_ax.set_xticks(range(len(masses)), [f"{m:g} g" for m in masses])
+    load_ax.set_ylabel("hold load force (N)")
+    load_ax.legend(fontsize=7, frameon=False, loc="lower right")
+    margin = data["safety_margin"].notna().any()
+    column = "safety_margin" if margin else "grip_load_ratio"
+    for condition, marker in zip(sorted(data["condition"].unique()), "os^vD"):
+        rows = data[data["condition"] == condition]
+        medians = [rows.loc[rows["object_mass_g"] == m, column].median() for m in masses]
+        ratio_ax.plot(range(len(masses)), medians, marker=marker, label=condition)
+    if margin:
+        ratio_ax.axhline(1.0, color="r", lw=0.8, label="slip limit")
+        ratio_ax.axhline(JOHANSSON_MARGIN, color="0.4", ls="--", lw=0.8, label="Johansson 1.4x")
+    ratio_ax.set_xticks(range(len(masses)), [f"{m:g} g" for m in masses])
+    ratio_ax.set_ylabel("safety margin mu f_g / f_l (median)" if margin else "hold grip / load (median)")
+    ratio_ax.legend(fontsize=7, frameon=False)
+    figure.suptitle("Hold-phase forces per grasp")
+    return _png(figure)
+
+
 def all_figures(precontact: pd.DataFrame, grid: pd.DataFrame, locked: dict, timelock_grid: np.ndarray,
-                muscle: str, window_s: float, adjust: str = "bonferroni") -> dict[str, bytes]:
+                muscle: str, window_s: float, adjust: str = "bonferroni",
+                grasps: pd.DataFrame | None = None) -> dict[str, bytes]:
     """Every figure by file name; nothing when there is nothing to draw."""
     figures = {}
+    if grasps is not None and (~grasps["excluded"]).any() and grasps["hold_load_n"].notna().any():
+        figures["forces.png"] = forces(grasps)
     conditions = sorted(precontact["condition"].unique()) if len(precontact) else []
     for condition in conditions:
         if any(k[1] == condition for k in locked):

@@ -212,7 +212,10 @@ def test_summary_methods_and_figures_are_written(study):
     assert methods["emg"]["chain"] == "thesis" and methods["emg"]["cutoffs_hz"] == [30.0]
     assert methods["precontact_window_s"] == 0.4
     names = sorted(p.name for p in (out / "figures").iterdir())
-    assert names == ["precontact_slow.png", "significance_slow.png", "timelocked_slow.png"]
+    assert names == ["forces.png", "precontact_slow.png", "significance_slow.png", "timelocked_slow.png"]
+    medians = summary["force"]["median_per_mass_g"]
+    assert sorted(medians) == ["200", "400", "800"] and medians["800"]["safety_margin"] is None  # no mu given
+    assert medians["800"]["hold_load_n"] == pytest.approx(0.8 * 9.81 / 2, rel=0.03)
     assert all((out / "figures" / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
     mixed = pd.read_csv(out / "mixed_model.csv")
     # Only AbPB was recorded in both subjects; uV (P1) and mV (P2) are pooled in mV.
