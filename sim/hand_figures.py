@@ -45,6 +45,7 @@ def run_figure(run: HandRun, motion: str, diameter_mm: float, window_s: float = 
     ax2 = top.twinx()
     ax2.plot(t, velocity, color="tab:green", label=label)
     ax2.set_ylabel(label)
+    ax2.set_ylim(bottom=0)
     lines = top.get_lines() + ax2.get_lines()
     top.legend(lines, [line.get_label() for line in lines], loc="upper right", fontsize=8)
     top.set_ylabel("$y_1$, $S_1$")
@@ -71,7 +72,7 @@ def size_figure(table: pd.DataFrame) -> bytes:
     sizes = rotate["diameter_mm"].to_numpy()
     x = np.arange(len(sizes))
     thesis = {k: np.array([v.get(int(d), np.nan) for d in sizes]) for k, v in THESIS_FIG_6_13.items()}
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    fig, ax = plt.subplots(figsize=(7.5, 5.4))
     width = 0.35
     ax.bar(x - width / 2, thesis["rotation_rad_per_cycle"], width, color="0.75", label="rotation, thesis")
     ax.bar(x + width / 2, rotate["rotation_rad_per_cycle"], width, color="tab:blue", label="rotation, simulation")
@@ -87,7 +88,8 @@ def size_figure(table: pd.DataFrame) -> bytes:
     periods.set_ylim(0, None)
     handles = ax.get_legend_handles_labels()
     more = periods.get_legend_handles_labels()
-    ax.legend(handles[0] + more[0], handles[1] + more[1], fontsize=7, loc="lower left", ncol=2)
+    ax.legend(handles[0] + more[0], handles[1] + more[1], fontsize=7, loc="upper center",
+              bbox_to_anchor=(0.5, -0.08), ncol=4, frameon=False)
     ax.set_title("Rotation angle and time period per object size (cf. Fig. 6.13)")
     fig.tight_layout()
     return _png(fig)

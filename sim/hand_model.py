@@ -162,10 +162,16 @@ class ObjectSpec:
     mass_kg: float = 0.05
     friction: float = 1.0  # fingertip–object sliding friction (the Ch. 5 value)
     spin_friction_m: float = 0.005  # soft-finger torsional friction (condim 4)
+    # Height of the first grasp above the object's centre.  Lifting regrasps ever lower on
+    # the object; starting above the centre keeps the centre of mass below the contacts,
+    # where a two-finger grasp about one contact axis is stable.
+    grasp_offset_m: float = 0.0
 
     def __post_init__(self):
         if not (10.0 <= self.diameter_mm <= 150.0):
             raise ValueError(f"diameter_mm must be within 10–150 mm, got {self.diameter_mm!r}")
+        if abs(self.grasp_offset_m) > self.length_m / 2:
+            raise ValueError(f"grasp_offset_m {self.grasp_offset_m!r} is off the object (length {self.length_m!r} m)")
         for name in ("length_m", "mass_kg", "friction"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
@@ -253,7 +259,7 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
         root.sensor.add("torque", name=f"{name}_torque", site=site)
         joints.append(finger_joints)
         sites.append(site)
-    body = root.worldbody.add("body", name="object", pos=(0, 0, z_grasp))
+    body = root.worldbody.add("body", name="object", pos=(0, 0, z_grasp - obj.grasp_offset_m))
     object_joint = body.add("freejoint", name="object")
     body.add("geom", name="object", type="cylinder", size=(obj.radius_m, obj.length_m / 2), mass=obj.mass_kg,
              condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.2, 0.5, 0.8, 1))

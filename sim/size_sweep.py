@@ -51,10 +51,11 @@ class Params:
     velocity_gain: float = ControllerParams.velocity_gain
     lift_gain: float = ControllerParams.lift_gain
     object_mass_kg: float = ObjectSpec.mass_kg
-    # Rotation holds the object near its middle; lifting regrasps lower on it every stroke, so
-    # the lifted cylinder is long enough for the whole run.
+    # Rotation holds the object at its middle; lifting regrasps lower on it every stroke, so
+    # the lifted cylinder is long and first grasped near its top (see ObjectSpec.grasp_offset_m).
     rotate_object_length_m: float = 0.08
     lift_object_length_m: float = 0.36
+    lift_grasp_offset_m: float = 0.12
     # Dropped: the object fell this far below its highest point so far, or tilted past max_tilt_rad.
     drop_distance_m: float = 0.03
     max_tilt_rad: float = 0.5
@@ -125,8 +126,11 @@ def dropped(run: HandRun, drop_distance_m: float, max_tilt_rad: float) -> bool:
 
 
 def simulate_case(params: Params, motion: str, diameter_mm: float) -> HandRun:
-    length = params.rotate_object_length_m if motion == "rotate" else params.lift_object_length_m
-    obj = ObjectSpec(diameter_mm=diameter_mm, length_m=length, mass_kg=params.object_mass_kg)
+    if motion == "rotate":
+        length, offset = params.rotate_object_length_m, 0.0
+    else:
+        length, offset = params.lift_object_length_m, params.lift_grasp_offset_m
+    obj = ObjectSpec(diameter_mm=diameter_mm, length_m=length, mass_kg=params.object_mass_kg, grasp_offset_m=offset)
     controller = ControllerParams(motion=motion, feedback_gain=params.feedback_gain,
                                   velocity_gain=params.velocity_gain, lift_gain=params.lift_gain)
     return simulate_hand(obj, controller, params.duration_s, timestep_s=params.timestep_s)
