@@ -285,61 +285,84 @@ def cpg_text(s: dict, facts: dict) -> list[str]:
     return out
 
 
+def _setting_list(pairs) -> list[str]:
+    return [fmt.format(_num(value)) for value, fmt in pairs if value is not None]
+
+
 def fingertip_text(s: dict, facts: dict) -> list[str]:
     if not s:
         return []
-    parts = []
-    diameter = find(s, "object_diameter_mm", "diameter_mm")
-    mass = find(s, "object_mass_kg", "mass_kg")
-    gravity = find(s, "gravity_m_s2", "gravity")
-    friction = find(s, "friction")
-    timestep = find(s, "timestep_s", "dt_s", "timestep")
-    text = "Each fitted network drove four force-controlled fingertips holding a cylinder in MuJoCo (dm_control)"
-    for value, fmt in ((diameter, "diameter {} mm"), (mass, "mass {} kg"), (gravity, "gravity {} m/s²"),
-                       (friction, "fingertip friction {}"), (timestep, "time step {} s")):
-        if value is not None:
-            parts.append(fmt.format(_num(value)))
-    if parts:
-        text += " (" + ", ".join(parts) + ")"
-    out = [text + ", with the approach, rotation, release and return motions of Kurita's Eqs. 5.5–5.8 triggered by the "
-                  "neurons' outputs."]
-    k_s, s_min = find(s, "k_s", "feedback_gain"), find(s, "s_min")
-    if k_s is not None:
-        out.append(f"Force feedback entered as S_i = −k_s·max(0, s_zi + s_min) with k_s = {_num(k_s)}"
-                   + (f" and s_min = {_num(s_min)}" if s_min is not None else "") + " (Eq. 5.4).")
-    duration = find(s, "sim_duration_s", "duration_s")
-    if duration is not None:
-        out.append(f"Each validation run lasted {_num(duration, 's')} of simulated time; the simulated fingertip contacts "
-                   "were analysed by the same contact stage as the human recordings.")
+    parts = _setting_list([
+        (find(s, "object_diameter_mm"), "diameter {} mm"), (find(s, "object_mass_kg"), "mass {} kg"),
+        (find(s, "gravity_m_s2"), "gravity {} m/s²"), (find(s, "friction"), "fingertip friction coefficient {}"),
+        (find(s, "torsional_friction_m"), "torsional friction length {} m (soft contact, condim 6)")])
+    text = ("Each fitted network drove four force-controlled fingertips holding a cylinder in MuJoCo "
+            f"{facts.get('mujoco_version', '')} through dm_control".replace("  ", " ")
+            + (" (" + ", ".join(parts) + ")" if parts else ""))
+    out = [text + ", with the approach, rotation, release and return motions of Kurita's Eqs. 5.5–5.8 started by "
+                  "the neurons' outputs (contact command where y_i rises above 0, return where it falls back to 0)."]
+    timing = _setting_list([(find(s, "control_dt_s"), "sensors, CPG and force laws were updated every {} s"),
+                            (find(s, "settle_s"), "the fingertips first grasped the object together for {} s"),
+                            (find(s, "duration_s", "sim_duration_s"), "each run lasted {} s of simulated time")])
+    if timing:
+        out.append("Physics ran at a 1 ms step; " + "; ".join(timing) + ".")
+    sweep, drop = find(s, "finger_sweep_rad"), find(s, "drop_distance_m")
+    if sweep is not None:
+        out.append(f"The finger touching longest swept {_num(sweep)} rad per contact"
+                   + (f", and the object counted as dropped once its centre strayed {_num(drop, 'm')} from its "
+                      "target" if drop is not None else "") + ".")
+    threshold, tolerance = find(s, "fsr_threshold_n"), find(s, "cycle_tolerance")
+    out.append("The simulated fingertip contacts were written as a contact log"
+               + (f" (touch threshold {_num(threshold, 'N')})" if threshold is not None else "")
+               + " and analysed by the same contact stage as the human recordings"
+               + (f", keeping cycles within ±{_num(100 * tolerance)} % of the network's period" if tolerance is not None else "")
+               + "; pattern_error_vs_human is the fraction of the cycle, summed over fingers, where simulated and "
+                 "human typical patterns differ.")
     return out
 
 
 def disturbance_text(s: dict, facts: dict) -> list[str]:
     if not s:
         return []
-    force, start, end = find(s, "force_n", "disturbance_n"), find(s, "start_s"), find(s, "end_s", "stop_s")
-    text = "A vertical external force"
-    if force is not None:
-        text += f" of {_num(force, 'N')}"
-    if start is not None and end is not None:
-        text += f" was applied to the object from {_num(start)} to {_num(end, 's')}"
-    else:
-        text += " was applied to the object"
-    return [text + ", with and without the force feedback S_i (Kurita, Fig. 5.8)."]
+    force, start, end = find(s, "force_n"), find(s, "start_s"), find(s, "end_s")
+    text = "A vertical external force" + (f" of {_num(force, 'N')}" if force is not None else "")
+    text += (f" was applied to the object from {_num(start)} to {_num(end, 's')}" if start is not None and end is not None
+             else " was applied to the object")
+    network = find(s, "network")
+    if network is not None:
+        text += f" during rotation driven by the network {network}"
+    text += ", once with and once without the force feedback S_i = −k_s·max(0, s_zi + s_min) of Eq. 5.4"
+    gain, s_min = find(s, "feedback_gain", "k_s"), find(s, "s_min_n", "s_min")
+    if gain is not None:
+        text += f" (k_s = {_num(gain)}" + (f", s_min = {_num(s_min, 'N')}" if s_min is not None else "") + ")"
+    before = find(s, "before_window_s")
+    return [text + " (Kurita, Fig. 5.8); rotation rates were measured "
+            + (f"over the {_num(before, 's')} before the push, " if before is not None else "before, ")
+            + "during and after it."]
 
 
 def size_sweep_text(s: dict, facts: dict) -> list[str]:
     if not s:
         return []
-    diameters = find(s, "diameters_mm", "rotate_diameters_mm")
-    lift = find(s, "lift_diameters_mm")
-    text = ("A four-finger hand with three joints per finger (Kurita, Table 6.2 ranges) was driven by the two-neuron "
-            "CPG with joint-margin feedback (Eqs. 6.1–6.4)")
-    if diameters is not None:
-        text += f"; cylinders of {_list(_num(d) for d in diameters)} mm were rotated"
+    rotate, lift = find(s, "rotate_diameters_mm", "diameters_mm"), find(s, "lift_diameters_mm")
+    text = ("A four-finger hand with three joints per finger (joint ranges of Kurita's Table 6.2), facing down, was "
+            "driven by the two-neuron CPG of Table 6.2 on the facing finger pairs with joint-margin feedback "
+            "(Eqs. 6.1–6.4)")
+    gains = _setting_list([(find(s, "feedback_gain"), "k_s = {}"), (find(s, "velocity_gain"), "k_w = {} rad/s"),
+                           (find(s, "lift_gain"), "k_v = {} m/s")])
+    if gains:
+        text += " (" + ", ".join(gains) + ")"
+    if rotate is not None:
+        text += f"; cylinders of {_list(_num(d) for d in rotate)} mm were rotated"
     if lift is not None:
-        text += f" and {_list(_num(d) for d in lift)} mm lifted"
-    return [text + ", and cycle, contact and non-contact periods and rotation per cycle were measured over the steady cycles."]
+        text += f" and of {_list(_num(d) for d in lift)} mm lifted"
+    out = [text + "."]
+    timing = _setting_list([(find(s, "timestep_s"), "time step {} s"), (find(s, "duration_s"), "{} s per case"),
+                            (find(s, "settle_cycles"), "transient cycles discarded at the start: {}")])
+    if timing:
+        out.append("Simulation: " + ", ".join(timing) + "; cycle, contact and non-contact periods and the rotation "
+                   "(or lift) per cycle were averaged over the remaining cycles of neuron N1.")
+    return out
 
 
 WRITERS = {"validate": validate_text, "grasp": grasp_text, "contact": contact_text, "cpg": cpg_text,
@@ -348,14 +371,13 @@ WRITERS = {"validate": validate_text, "grasp": grasp_text, "contact": contact_te
 FACTS = {"grasp": grasp_facts, "contact": contact_facts}
 
 
-def methods_sections(derived: Path, params_used: dict, facts: dict) -> list[dict]:
-    """One section per stage that ran: title, paragraph, and the full settings it was written from."""
+def methods_sections(derived: Path, params_used: dict, facts: dict, ran: set[str]) -> list[dict]:
+    """One section per stage in ``ran``: title, paragraph, and the full settings it was written from."""
     sections = []
     for stage, writer in WRITERS.items():
-        recorded = read_stage_settings(Path(derived), stage)
-        ran = (Path(derived) / STAGE_DIRS[stage]).is_dir()
-        if not ran and not recorded:
+        if stage not in ran:
             continue
+        recorded = read_stage_settings(Path(derived), stage)
         settings = {**params_used.get(stage, {}), **recorded}
         own = settings.pop("text", None)
         if isinstance(own, list):

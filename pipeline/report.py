@@ -201,11 +201,10 @@ def _load_cpg(read: Reader):
 
 
 def _load_sim(read: Reader):
+    """The three simulation stages: fingertip runs, disturbance and size sweep (all under derived/sim/)."""
     base = read.derived / "sim"
-    if not base.is_dir():
-        return None
     runs = []
-    for folder in sorted(p for p in base.iterdir() if p.is_dir() and p.name != "figures"):
+    for folder in sorted(p for p in base.iterdir() if p.is_dir() and p.name != "figures") if base.is_dir() else []:
         names = _run_name(folder.name)
         if names is None:
             continue
@@ -223,11 +222,19 @@ def _load_sim(read: Reader):
     disturbance = read.json("disturbance", base / "disturbance.json")
     size_sweep = read.csv("size_sweep", base / "size_sweep.csv", ("motion", "diameter_mm"))
     size_summary = read.json("size_sweep", base / "size_sweep.json")
-    figures = _figures(base / "figures")
-    if not runs and disturbance is None and size_sweep is None and size_summary is None and not figures:
+    shared = _figures(base / "figures")
+    # A stage may put its figures in derived/sim/figures/ or in derived/<stage>/figures/.
+    disturbance_figures = [p for p in shared if p.name.startswith("disturbance")] + _figures(
+        read.derived / "disturbance" / "figures")
+    sweep_figures = [p for p in shared if p.name.startswith("size")] + _figures(read.derived / "size_sweep" / "figures")
+    figures = [p for p in shared if p not in disturbance_figures and p not in sweep_figures] + _figures(
+        read.derived / "fingertip" / "figures")
+    if (not runs and disturbance is None and size_sweep is None and size_summary is None and not figures
+            and not disturbance_figures and not sweep_figures):
         return None
     return {"runs": runs, "disturbance": disturbance if isinstance(disturbance, dict) else None,
             "size_sweep": size_sweep, "size_summary": size_summary, "figures": figures,
+            "disturbance_figures": disturbance_figures, "size_sweep_figures": sweep_figures,
             "other": _other_files(read, base, {"disturbance.json", "size_sweep.csv", "size_sweep.json"})}
 
 
@@ -465,9 +472,14 @@ def _json_intervals(pattern) -> dict[str, list[tuple[float, float]]]:
     return out
 
 
+CANONICAL_FINGERS = ("thumb", "index", "middle", "ring", "little")
+
+
 def pattern_chart(human: dict, fitted: dict | None = None) -> dict:
     """Rows of a gait diagram: per finger, the human's touch intervals and (optionally) a fitted network's."""
-    fingers = list(dict.fromkeys([*human, *(fitted or {})]))
+    found = list(dict.fromkeys([*human, *(fitted or {})]))
+    # Thumb to ring first whatever order a JSON file (sorted keys) gave; other channels keep theirs.
+    fingers = [f for f in CANONICAL_FINGERS if f in found] + [f for f in found if f not in CANONICAL_FINGERS]
     rows = []
     for finger in fingers:
         spans = human.get(finger, [])
@@ -680,11 +692,10 @@ class Pages:
                     rows.append({"run": arm.replace("_", " "), **{k: values.get(k) for k in keys}})
             extra = {k: v for k, v in sorted(sim["disturbance"].items()) if k not in ("with_feedback", "without_feedback")}
             disturbance = {"table": self.tab(pd.DataFrame(rows)) if rows else None, "extra": extra}
-        if subject is not None:
-            figure_block = self.figure_block(sim["figures"], subject)
-        else:
-            figure_block = self.figure_block(sim["figures"], None)
+        figure_block = self.figure_block(sim["figures"], subject)
         return {
+            "disturbance_figures": self.figure_block(sim["disturbance_figures"], None) if subject is None else None,
+            "size_sweep_figures": self.figure_block(sim["size_sweep_figures"], None) if subject is None else None,
             "metrics": self.tab(metrics) if metrics is not None else None,
             "films": films if subject is not None else films[:self.params.max_figures_per_section],
             "films_more": max(0, len(films) - self.params.max_figures_per_section) if subject is None else 0,
@@ -832,9 +843,17 @@ def subjects_of(data: dict) -> list[str]:
 
 
 def stage_status(data: dict) -> list[dict]:
-    return [{"stage": name, "ran": data[key] is not None, "outputs": f"derived/{key}/"}
-            for name, key in (("validate", "validate"), ("grasp", "grasp"), ("contact", "contact"),
-                              ("cpg", "cpg"), ("simulation", "sim"))]
+    sim = data["sim"] or {}
+    status = [{"stage": name, "ran": data[key] is not None, "outputs": f"derived/{key}/"}
+              for name, key in (("validate", "validate"), ("grasp", "grasp"), ("contact", "contact"), ("cpg", "cpg"))]
+    status += [
+        {"stage": "fingertip", "ran": any(r["metrics"] is not None for r in sim.get("runs", [])),
+         "outputs": "derived/sim/<subject>_<condition>/"},
+        {"stage": "disturbance", "ran": sim.get("disturbance") is not None, "outputs": "derived/sim/disturbance.json"},
+        {"stage": "size_sweep", "ran": sim.get("size_sweep") is not None or sim.get("size_summary") is not None,
+         "outputs": "derived/sim/size_sweep.csv"},
+    ]
+    return status
 
 
 def summary_counts(data: dict, subjects: list[str]) -> dict:
@@ -855,13 +874,16 @@ def render(context, params: Params) -> dict[str, str]:
     data, notes = load(context.derived)
     subjects = subjects_of(data)
     prov = provenance.collect(context, REPO_ROOT)
-    methods_text = methods.methods_sections(context.derived, prov["params"], data_facts(data))
+    status = stage_status(data)
+    facts = data_facts(data) | {"mujoco_version": prov["packages"].get("mujoco", "")}
+    methods_text = methods.methods_sections(context.derived, prov["params"], facts,
+                                            {s["stage"] for s in status if s["ran"]})
     figures = Figures(notes, context.derived, params.figure_max_width_px)
     contact_settings = {**prov["params"].get("contact", {}), **methods.read_stage_settings(context.derived, "contact")}
     pages = Pages(data, notes, figures, params, subjects, contact_settings)
     env = environment()
     common = {"title": params.title, "study": study_facts(context, data["validate"]), "subjects": subjects,
-              "status": stage_status(data)}
+              "status": status}
     out = {}
     for subject in subjects:
         out[f"sub-{subject}.html"] = env.get_template("subject.html").render(

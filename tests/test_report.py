@@ -184,6 +184,9 @@ def test_methods_text_comes_from_the_settings_used(built):
     assert "CONTACT-OWN-TEXT" in text and "at 50 Hz" in text
     assert "Each typical pattern was fitted by a Matsuoka oscillator network" in text
     assert "found with CMA-ES (the cma package)" in text  # the optimizer the fit files name
+    # The simulation stages' parameters (the results contract's defaults: 3.0 N from 25.0 to 26.5 s).
+    assert "A vertical external force of 3 N was applied to the object from 25 to 26.5 s" in text
+    assert "cylinders of 50, 60 and 75 mm were rotated" in text
     assert "Methods" in page(out, "index.html").all_text
 
 
