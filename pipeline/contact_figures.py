@@ -22,9 +22,9 @@ from .pattern import ContactPattern  # noqa: E402
 _COLOURS = plt.get_cmap("tab10")
 
 
-def _png(figure, hspace: float = 0.35) -> bytes:
+def _png(figure, hspace: float = 0.35, bottom: float = 0.12) -> bytes:
     # Fixed margins: tight_layout costs more than drawing these small figures.
-    figure.subplots_adjust(left=0.12, right=0.97, bottom=0.12, top=0.92, hspace=hspace)
+    figure.subplots_adjust(left=0.12, right=0.97, bottom=bottom, top=0.92, hspace=hspace)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=100, metadata={"Software": None})
     plt.close(figure)
@@ -95,19 +95,27 @@ def switching_figure(pattern: ContactPattern, switching: dict, title: str) -> by
     return _png(figure)
 
 
-def durations_figure(durations: np.ndarray, kept_range: tuple[float, float]) -> bytes:
+def _duration_bins(durations: np.ndarray, kept_range: tuple[float, float]) -> np.ndarray:
+    """Bins one sampling step wide when durations sit on a sample grid (they do: onsets are samples)."""
+    low, high = min(durations.min(), kept_range[0]), max(durations.max(), kept_range[1])
+    steps = np.diff(np.unique(np.round(durations, 6)))
+    step = float(steps.min()) if steps.size else 0.0
+    if step <= 0 or (high - low) / step > 200:
+        return np.linspace(low - 0.02, high + 0.02, 41)
+    return np.arange(low - 1.5 * step, high + 2 * step, step)
+
+
+def durations_figure(durations: np.ndarray, kept: np.ndarray, kept_range: tuple[float, float]) -> bytes:
     figure, ax = plt.subplots(figsize=(6, 3.2))
     durations = np.asarray(durations, dtype=float)
     if durations.size:
-        low, high = min(durations.min(), kept_range[0]), max(durations.max(), kept_range[1])
-        ax.hist(durations, bins=np.linspace(low - 0.02, high + 0.02, 40), color="#888888")
+        ax.hist(durations, bins=_duration_bins(durations, kept_range), color="#888888")
     ax.axvspan(*kept_range, color="#6aa84f", alpha=0.3, label=f"accepted {kept_range[0]:g}-{kept_range[1]:g} s")
-    inside = np.mean((durations >= kept_range[0]) & (durations <= kept_range[1])) if durations.size else 0.0
-    ax.set_title(f"{durations.size} cycles, {inside:.0%} kept", fontsize=9)
+    ax.set_title(f"{durations.size} cycles, {int(np.sum(kept))} kept", fontsize=9)
     ax.set_xlabel("cycle duration [s]")
     ax.set_ylabel("cycles")
     ax.legend(fontsize=8)
-    return _png(figure)
+    return _png(figure, bottom=0.16)
 
 
 def write_figures(analysis, folder: Path) -> None:
@@ -123,4 +131,6 @@ def write_figures(analysis, folder: Path) -> None:
             write_bytes(folder / f"switching_{subject}_{condition}.png",
                         switching_figure(group.pattern, group.summary["switching"], f"sub-{subject} {condition}"))
     durations = analysis.cycles["duration_s"].to_numpy(dtype=float) if len(analysis.cycles) else np.zeros(0)
-    write_bytes(folder / "cycle_durations.png", durations_figure(durations, (params.min_cycle_s, params.max_cycle_s)))
+    kept = analysis.cycles["kept"].to_numpy(dtype=bool) if len(analysis.cycles) else np.zeros(0, bool)
+    write_bytes(folder / "cycle_durations.png",
+                durations_figure(durations, kept, (params.min_cycle_s, params.max_cycle_s)))
