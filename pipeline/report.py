@@ -843,17 +843,65 @@ def subjects_of(data: dict) -> list[str]:
 
 
 def stage_status(data: dict) -> list[dict]:
+    """Per stage: whether its outputs are there, and its headline numbers."""
     sim = data["sim"] or {}
-    status = [{"stage": name, "ran": data[key] is not None, "outputs": f"derived/{key}/"}
+    status = [{"stage": name, "ran": data[key] is not None, "outputs": f"derived/{key}/", "headline": headline(name, data)}
               for name, key in (("validate", "validate"), ("grasp", "grasp"), ("contact", "contact"), ("cpg", "cpg"))]
     status += [
         {"stage": "fingertip", "ran": any(r["metrics"] is not None for r in sim.get("runs", [])),
-         "outputs": "derived/sim/<subject>_<condition>/"},
-        {"stage": "disturbance", "ran": sim.get("disturbance") is not None, "outputs": "derived/sim/disturbance.json"},
+         "outputs": "derived/sim/<subject>_<condition>/", "headline": headline("fingertip", data)},
+        {"stage": "disturbance", "ran": sim.get("disturbance") is not None, "outputs": "derived/sim/disturbance.json",
+         "headline": headline("disturbance", data)},
         {"stage": "size_sweep", "ran": sim.get("size_sweep") is not None or sim.get("size_summary") is not None,
-         "outputs": "derived/sim/size_sweep.csv"},
+         "outputs": "derived/sim/size_sweep.csv", "headline": headline("size_sweep", data)},
     ]
     return status
+
+
+def headline(stage: str, data: dict) -> str:
+    """One line of a stage's results for the study summary ("" when it has not run)."""
+    if stage == "validate" and data["validate"]:
+        v = data["validate"]
+        runs = len(v["recordings"]) if v["recordings"] is not None else 0
+        return f"{runs} runs; {sum(d['fatal'] for d in v['defects'])} defects, {sum(not d['fatal'] for d in v['defects'])} notes"
+    if stage == "grasp" and data["grasp"]:
+        g, parts = data["grasp"], []
+        if g["precontact"] is not None:
+            parts.append(f"{len(g['precontact'])} grasp × muscle values, {int(g['precontact']['excluded'].sum())} excluded")
+        if g["bonferroni"] is not None:
+            significant = int((g["bonferroni"]["significance"] != "NS").sum())
+            parts.append(f"{significant} of {len(g['bonferroni'])} pairwise tests significant")
+        return "; ".join(parts)
+    if stage == "contact" and data["contact"]:
+        c, parts = data["contact"], []
+        if c["cycles"] is not None:
+            parts.append(f"{len(c['cycles'])} cycles, {int(c['cycles']['kept'].sum())} kept")
+        if c["typical"] is not None:
+            parts.append(f"{len(c['typical'].groupby(['subject', 'condition']))} typical patterns")
+        return "; ".join(parts)
+    if stage == "cpg" and data["cpg"]:
+        errors = [f["fit"].get("pattern_error") for f in data["cpg"]["fits"]]
+        errors = [e for e in errors if isinstance(e, (int, float))]
+        return f"{len(data['cpg']['fits'])} fitted networks" + (f", pattern_error ≤ {max(errors):.3g}" if errors else "")
+    sim = data["sim"] or {}
+    if stage == "fingertip":
+        metrics = [r["metrics"] for r in sim.get("runs", []) if isinstance(r["metrics"], dict)]
+        if not metrics:
+            return ""
+        errors = [m.get("pattern_error_vs_human") for m in metrics]
+        errors = [e for e in errors if isinstance(e, (int, float))]
+        return (f"{len(metrics)} runs, {sum(m.get('dropped') is True for m in metrics)} dropped the object"
+                + (f", pattern_error_vs_human ≤ {max(errors):.3g}" if errors else ""))
+    if stage == "disturbance" and sim.get("disturbance"):
+        parts = []
+        for arm in ("with_feedback", "without_feedback"):
+            run = sim["disturbance"].get(arm)
+            if isinstance(run, dict):
+                parts.append(f"{arm.replace('_', ' ')}: {'dropped' if run.get('dropped') else 'held'}")
+        return "; ".join(parts)
+    if stage == "size_sweep" and sim.get("size_sweep") is not None:
+        return f"{len(sim['size_sweep'])} motion × diameter cases"
+    return ""
 
 
 def summary_counts(data: dict, subjects: list[str]) -> dict:

@@ -253,11 +253,25 @@ def test_every_link_points_to_a_page_or_anchor_that_exists(built):
         hrefs = [a["href"] for t, a in parsed.tags if t == "a"]
         assert hrefs
         for href in hrefs:
-            if href.startswith("#"):
-                assert href[1:] in ids, (name, href)
-            else:
-                assert (out / "reports" / href).is_file(), (name, href)
+            target, _, anchor = href.partition("#")
+            assert (out / "reports" / (target or name)).is_file(), (name, href)
+            if anchor:
+                target_ids = ids if not target else {a["id"] for _, a in page(out, target).tags if "id" in a}
+                assert anchor in target_ids, (name, href)
         assert not [a for t, a in parsed.tags if t in ("link", "script", "iframe", "object", "embed")]
+
+
+def test_study_summary_gives_each_stages_headline(built):
+    raw, out = built
+    rows = {r[0]: r for r in _rows_with(page(out, "index.html"), ["stage", "outputs", "status", "results"])}
+    assert rows["validate"][2:] == ["present", "8 runs; 1 defects, 0 notes"]
+    # 24 grasp × muscle rows of which A's run-1 trial 2 (both muscles); 8 of the 12 tests are * or **.
+    assert rows["grasp"][3] == "24 grasp × muscle values, 2 excluded; 8 of 12 pairwise tests significant"
+    assert rows["contact"][3] == "5 cycles, 4 kept; 1 typical patterns"
+    assert rows["cpg"][3] == "1 fitted networks, pattern_error ≤ 0.05"
+    assert rows["fingertip"][3] == "1 runs, 0 dropped the object, pattern_error_vs_human ≤ 0.12"
+    assert rows["disturbance"][3] == "with feedback: held; without feedback: dropped"
+    assert rows["size_sweep"][3] == "3 motion × diameter cases"
 
 
 def test_stages_not_run_are_said_so(tmp_path):
