@@ -1,0 +1,132 @@
+"""Batch Matsuoka integrator vs a per-candidate scipy solve_ivp loop, and one demo fit's wall time.
+
+    .venv/bin/python bench/cpg_bench.py [--quick]
+
+Measured side by side in one run:
+- candidates: networks from the fit's own search box (4 neurons, τ = 1, random weights,
+  τ′/τ and β) that oscillate steadily — what one CMA-ES generation asks for;
+- reference periods: DOP853 at rtol 1e-11 with event location (not timed);
+- ours: ``integrate_batch`` over all candidates at once, RK4 at the fit's step (τ/10) and
+  horizon, periods from Hermite-located crossings;
+- baseline: ``solve_ivp`` (RK45, event location) one candidate at a time, over the same
+  horizon, at the loosest rtol whose period error is no larger than ours (equal accuracy:
+  compared on the 90th percentile of the relative period error over the candidates);
+- ``cpg_batch_vs_solve_ivp`` = baseline time per candidate / ours per candidate;
+- ``cpg_fit_wall_s``: one fit of demo subject A's pattern with the stage's default Params
+  (CPU time and load average printed beside it: the 2 cores are shared).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
+
+from pipeline.demo_rotate import PATTERNS, pattern_of  # noqa: E402
+from sim import cpg  # noqa: E402
+from sim.matsuoka import NetworkBatch, derivatives, integrate_batch  # noqa: E402
+
+FINGERS = ("thumb", "index", "middle", "ring")
+
+
+def candidates(count: int, seed: int = 0) -> NetworkBatch:
+    """Steadily oscillating candidates drawn from the fit's search box."""
+    settings = cpg.Params()
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(0.0, 1.0, (count * 4, 2 + 16))
+    batch = cpg._decode(points, FINGERS, settings)
+    run = integrate_batch(batch, settings.horizon_tau, 1.0 / settings.steps_per_tau, record_s=settings.record_tau)
+    keep = np.flatnonzero(run.steady & np.isfinite(run.period_s))[:count]
+    return NetworkBatch(batch.tau[keep], batch.tau_prime[keep], batch.beta[keep], batch.u0[keep],
+                        batch.weights[keep], FINGERS)
+
+
+def ivp_period(network, horizon: float, record: float, start, method: str, rtol: float) -> float:
+    """Period as the batch integrator defines it: mean of the last 4 reference-neuron cycles."""
+    n = network.n_neurons
+
+    def rhs(t, state):
+        du, dv = derivatives(network, state[:n], state[n:])
+        return np.concatenate([du, dv])
+
+    def onset(t, state):
+        return state[0]
+    onset.direction = 1.0
+    solution = solve_ivp(rhs, (0.0, horizon), np.concatenate([start, np.zeros(n)]), method=method,
+                         rtol=rtol, atol=rtol * 1e-2, events=onset)
+    times = solution.t_events[0]
+    times = times[times >= horizon - record]
+    return float((times[-1] - times[-5]) / 4) if times.size >= 5 else float("nan")
+
+
+def p90_error(periods, reference) -> float:
+    return float(np.nanpercentile(np.abs(np.asarray(periods) / reference - 1), 90))
+
+
+def measure(quick: bool = False) -> list[dict]:
+    settings = cpg.Params()
+    horizon, record, dt = settings.horizon_tau, settings.record_tau, 1.0 / settings.steps_per_tau
+    batch = candidates(32 if quick else 256)
+    n = batch.size
+    start = np.linspace(0.5, 0.0, 4, endpoint=False)
+    networks = [batch.network(i) for i in range(n)]
+    reference = np.array([ivp_period(net, horizon, record, start, "DOP853", 1e-11) for net in networks])
+
+    began = time.perf_counter()
+    ours = integrate_batch(batch, horizon, dt, record_s=record, initial_u=start).period_s
+    ours_s = time.perf_counter() - began
+    our_error = p90_error(ours, reference)
+
+    # The loosest RK45 tolerance at least as accurate as ours, chosen on a subset, timed on all.
+    subset = networks[:16]
+    chosen = None
+    for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
+        trial = [ivp_period(net, horizon, record, start, "RK45", rtol) for net in subset]
+        if p90_error(trial, reference[:16]) <= our_error:
+            chosen = rtol
+            break
+    chosen = chosen or 1e-10
+    timed = networks if not quick else networks[:32]
+    began = time.perf_counter()
+    baseline = [ivp_period(net, horizon, record, start, "RK45", chosen) for net in timed]
+    baseline_s = time.perf_counter() - began
+    baseline_error = p90_error(baseline, reference[:len(timed)])
+    ratio = (baseline_s / len(timed)) / (ours_s / n)
+    print(f"candidates {n}: batch RK4 dt=τ/{settings.steps_per_tau} {ours_s:.2f} s "
+          f"(p90 period error {our_error:.1e}); solve_ivp RK45 rtol={chosen:g} loop over {len(timed)}: "
+          f"{baseline_s:.2f} s (p90 error {baseline_error:.1e}); per-candidate speed ratio {ratio:.0f}x")
+
+    human = pattern_of(PATTERNS["A"])
+    load = os.getloadavg()[0]
+    wall, cpu = time.perf_counter(), time.process_time()
+    fit = cpg.fit_network(human, 0.8, FINGERS, settings)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    print(f"demo fit (subject A): wall {wall:.1f} s, CPU {cpu:.1f} s, pattern_error {fit.pattern_error:.3f}, "
+          f"{fit.generations} generations, {fit.evaluations} evaluations; load average before {load:.1f} on "
+          f"{os.cpu_count()} cores")
+    return [
+        {"name": "cpg_batch_vs_solve_ivp", "value": ours_s / n, "unit": "s per candidate",
+         "baseline": f"scipy solve_ivp RK45 rtol={chosen:g} per candidate", "baseline_value": baseline_s / len(timed),
+         "ratio": ratio},
+        {"name": "cpg_fit_wall_s", "value": wall, "unit": "s", "baseline": "goal 60 s on 2 cores",
+         "baseline_value": 60.0, "ratio": wall / 60.0},
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    for entry in measure(args.quick):
+        print(entry)
+
+
+if __name__ == "__main__":
+    main()
