@@ -10,6 +10,7 @@ Two entries (the ``bench/results.json`` record format of issue 8):
 
 A "sample" is one value of one channel at one time.  Each side is timed several
 times, alternating, and the best time kept: these machines are shared and noisy.
+The CPU-time ratio (printed on stderr) is the steadier number when other jobs compete for the cores.
 
     .venv/bin/python bench/ingest_bench.py [--quick]
 """
@@ -71,14 +72,14 @@ def mcap_ros2_baseline(path: Path) -> None:
             pass
 
 
-def best_of(functions, repeats: int) -> list[float]:
-    """Best wall time of each function, running them in turn ``repeats`` times."""
-    best = [float("inf")] * len(functions)
+def best_of(functions, repeats: int) -> list[tuple[float, float]]:
+    """Best (wall, CPU) time of each function, running them in turn ``repeats`` times."""
+    best = [(float("inf"), float("inf"))] * len(functions)
     for _ in range(repeats):
         for i, function in enumerate(functions):
-            start = time.perf_counter()
+            wall, cpu = time.perf_counter(), time.process_time()
             function()
-            best[i] = min(best[i], time.perf_counter() - start)
+            best[i] = (min(best[i][0], time.perf_counter() - wall), min(best[i][1], time.process_time() - cpu))
     return best
 
 
@@ -89,19 +90,23 @@ def entry(name: str, samples: int, ours_s: float, baseline: str, baseline_s: flo
 
 
 def measure(quick: bool = False) -> list[dict]:
+    """The results.json entries (wall time); each also printed with the CPU-time ratio, steadier on a busy machine."""
     duration_s, repeats = (60.0, 3) if quick else (300.0, 5)
+    cases = [("read_run_json_msamples_per_s", write_json_run, duration_s,
+              "mcap iter_messages + json.loads", mcap_json_baseline),
+             ("read_run_wrench_msamples_per_s", write_wrench_run, duration_s / 5,
+              "mcap iter_decoded_messages (mcap_ros2)", mcap_ros2_baseline)]
+    entries = []
     with tempfile.TemporaryDirectory() as tmp:
-        json_path, json_samples = write_json_run(Path(tmp), duration_s)
-        wrench_path, wrench_samples = write_wrench_run(Path(tmp), duration_s / 5)
-        assert not read_run(json_path).defects
-        # the wrench run holds /force only: its sole defect is the missing /emg
-        assert [d.where for d in read_run(wrench_path).defects] == ["/emg"]
-        ours, theirs = best_of([lambda: read_run(json_path), lambda: mcap_json_baseline(json_path)], repeats)
-        entries = [entry("read_run_json_msamples_per_s", json_samples, ours,
-                         "mcap iter_messages + json.loads", theirs)]
-        ours, theirs = best_of([lambda: read_run(wrench_path), lambda: mcap_ros2_baseline(wrench_path)], repeats)
-        entries.append(entry("read_run_wrench_msamples_per_s", wrench_samples, ours,
-                             "mcap iter_decoded_messages (mcap_ros2)", theirs))
+        for name, write, seconds, baseline, read_baseline in cases:
+            path, samples = write(Path(tmp), seconds)
+            # the runs are clean, but the wrench run holds /force only (so /emg is missing)
+            assert [d.where for d in read_run(path).defects] == ([] if name.startswith("read_run_json") else ["/emg"])
+            (ours, ours_cpu), (theirs, theirs_cpu) = best_of([lambda: read_run(path), lambda: read_baseline(path)],
+                                                             repeats)
+            entries.append(entry(name, samples, ours, baseline, theirs))
+            print(f"{name}: CPU time {samples / ours_cpu / 1e6:.2f} vs {samples / theirs_cpu / 1e6:.2f} M samples/s, "
+                  f"ratio {theirs_cpu / ours_cpu:.2f}", file=sys.stderr)
     return entries
 
 
