@@ -335,11 +335,12 @@ class Figures:
                         return None
                     return {"uri": "data:image/gif;base64," + base64.b64encode(raw).decode(), "name": name,
                             "caption": caption, "width": image.width, "height": image.height}
+                if image.mode not in ("RGB", "RGBA", "L"):
+                    # Palette, 16-bit and other modes: resampling filters need plain channels.
+                    image = image.convert("RGBA")
                 if image.width > self.max_width:
                     height = max(1, round(image.height * self.max_width / image.width))
                     image = image.resize((self.max_width, height), Image.Resampling.LANCZOS)
-                if image.mode not in ("RGB", "RGBA", "L", "LA", "P"):
-                    image = image.convert("RGBA")
                 buffer = io.BytesIO()
                 image.save(buffer, format="PNG", optimize=True)
                 width, height = image.width, image.height

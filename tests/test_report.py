@@ -293,6 +293,46 @@ def test_stages_not_run_are_said_so(tmp_path):
         "index.html", "sub-07.html", "sub-A.html"]
 
 
+def test_degenerate_outputs_render_with_their_qc(tmp_path):
+    """Zero grasps, every cycle rejected, no kept cycle, no fit: headers-only tables and empty summaries."""
+    from PIL import Image
+
+    raw, out = study.build(tmp_path, stages=())
+    derived = out / "derived"
+    (derived / "grasp").mkdir(parents=True)
+    (derived / "grasp" / "precontact.csv").write_text(
+        "subject,condition,object_mass_g,run,trial,muscle,contact_onset_s,precontact_mean,excluded,exclusion_reason\n",
+        encoding="utf-8")
+    (derived / "grasp" / "bonferroni.csv").write_text(
+        "subject,condition,muscle,mass_a_g,mass_b_g,p_bonferroni,significance\n", encoding="utf-8")
+    (derived / "contact").mkdir()
+    (derived / "contact" / "cycles.csv").write_text(
+        "subject,condition,run,cycle,start_s,duration_s,kept\nA,d65,1,1,0.5,1.5,False\nA,d65,1,2,2.0,0.3,False\n",
+        encoding="utf-8")
+    (derived / "contact" / "typical_patterns.csv").write_text(
+        "subject,condition,finger,onset_phase,offset_phase,n_cycles\n", encoding="utf-8")
+    (derived / "contact" / "summary.json").write_text(json.dumps({"groups": [
+        {"subject": "A", "condition": "d65", "n_cycles": 2, "n_kept": 0, "pattern": None, "duty_factor": None,
+         "onset_phase": None, "switching": None, "rules": None, "rules_hold": None}],
+        "qc": [{"file": "sub-A/x.mcap", "where": "/fsr", "problem": "every cycle rejected: 2 cycles"}]}),
+        encoding="utf-8")
+    (derived / "cpg").mkdir()
+    (derived / "cpg" / "summary.json").write_text(json.dumps(
+        {"fits": [], "n_fits": 0, "failed_in_last_run": {"A_d65": "no typical pattern"}}), encoding="utf-8")
+    # A palette PNG wider than the limit (the resize must convert it first).
+    (derived / "contact" / "figures").mkdir()
+    Image.new("P", (2000, 100), 3).save(derived / "contact" / "figures" / "palette.png")
+    assert study.report(raw, out) == 0
+    index = page(out, "index.html")
+    text = index.all_text
+    assert "Stage grasp not run" not in text and "Stage contact not run" not in text
+    assert "No Bonferroni tests" in text and "No trial was excluded" in text
+    assert "Rejected cycles (2)" in text and "every cycle rejected: 2 cycles" in text
+    assert "duration 1.5 s outside 0.7–0.8 s" in text and "duration 0.3 s outside 0.7–0.8 s" in text
+    assert "No fitted networks" in text and "A_d65: fit failed: no typical pattern" in text
+    assert [a["width"] for t, a in index.tags if t == "img"] == ["900"]
+
+
 def test_unreadable_outputs_become_qc_notes(tmp_path):
     raw, out = study.build(tmp_path, stages=("grasp", "cpg"))
     (out / "derived" / "cpg" / "A_d65.json").write_text("{not json", encoding="utf-8")
