@@ -16,12 +16,16 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import pandas as pd
 import pytest
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.writer import Writer as Ros2Writer
 
+from pipeline import validate as validate_stage
+from pipeline.errors import InputError
 from pipeline.layout import run_path
 from pipeline.rawio import FORCE_CHANNELS, WRENCH, RunWriter, _WRENCH_MSGDEF
+from pipeline.stage import StageContext
 from pipeline.validate import validate_study
 
 from conftest import (EMG_CHANNELS, FSR_CHANNELS, T0_NS, _write_grasp_run, _write_rotate_run, _write_study_files,
@@ -392,3 +396,35 @@ def test_raw_data_is_never_written(hostile):
     *_, before, after = hostile
     assert before == after
     assert len(before) == 6  # the two folders, two runs, and the two study files: nothing added
+
+
+# --------------------------------------------------------------------------- the validate stage
+
+
+def _study_with_a_gap(root: Path, make_study) -> Path:
+    make_study(root, subjects=("A", "B"), tasks=("rotate",))
+    return _rotate_blocks(root, "B", "d65", [(T0_NS, 50.0, FSR_CHANNELS, np.ones((10, 4))),
+                                             (T0_NS + 300_000_000, 50.0, FSR_CHANNELS, np.ones((10, 4)))])
+
+
+def test_validate_stage_writes_the_run_index_and_qc(tmp_path, make_study):
+    root = tmp_path / "raw"
+    gap_file = _study_with_a_gap(root, make_study)
+    validate_stage.run(StageContext(raw=root, out=tmp_path / "out"))
+    index = pd.read_csv(tmp_path / "out" / "derived" / "validate" / "recordings.csv")
+    assert index[["subject", "fatal_defects", "fsr_rate_hz", "fsr_samples"]].values.tolist() == [
+        ["A", 0, 50.0, 100], ["B", 1, 50.0, 25]]  # 2 s at 50 Hz; B: 10 + 5 missing + 10
+    qc = json.loads((tmp_path / "out" / "derived" / "validate" / "qc.json").read_text())
+    assert qc == {"study": "test study", "defects": [{
+        "file": gap_file.relative_to(root).as_posix(), "where": "/fsr t=1700000000.200000 s", "fatal": True,
+        "problem": "gap of 5 samples (0.1000 s) before the block at t=1700000000.300000 s: "
+                   "expected blocks to follow each other within half a sample period"}]}
+
+
+def test_strict_validation_refuses_the_study(tmp_path, make_study):
+    root = tmp_path / "raw"
+    gap_file = _study_with_a_gap(root, make_study)
+    with pytest.raises(InputError) as refused:
+        validate_stage.run(StageContext(raw=root, out=tmp_path / "out", params={"validate": {"strict": True}}))
+    assert [d.file for d in refused.value.defects] == [str(gap_file)]
+    assert not (tmp_path / "out" / "derived" / "validate").exists()  # nothing half-written
