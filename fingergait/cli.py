@@ -10,7 +10,7 @@ import importlib
 import sys
 from pathlib import Path
 
-from pipeline.errors import InputError
+from pipeline.errors import Defect, InputError
 from pipeline.stage import DEMO_RAW, StageContext
 
 from .stages import STAGES
@@ -79,10 +79,21 @@ def _demo(args) -> int:
     return 0
 
 
+def _context(args) -> StageContext:
+    """The stage context of a run or stage command; a misspelt params section is refused."""
+    context = StageContext.create(args.raw, args.out, args.params, args.jobs)
+    known = set(STAGES) | {"study"}
+    unknown = sorted(set(context.params) - known)
+    if unknown:
+        raise InputError([Defect(str(args.params), section, f"unknown section (known: {', '.join(sorted(known))})")
+                          for section in unknown])
+    return context
+
+
 def _stage(args) -> int:
     from .stages import stage_module
 
-    context = StageContext.create(args.raw, args.out, args.params, args.jobs)
+    context = _context(args)
     stage_module(args.name).run(context, only=args.only)
     return 0
 
@@ -90,7 +101,7 @@ def _stage(args) -> int:
 def _run(args) -> int:
     from .run import run_all
 
-    context = StageContext.create(args.raw, args.out, args.params, args.jobs)
+    context = _context(args)
     if args.raw is None and not (DEMO_RAW / "dataset_description.json").exists():
         from pipeline.demo import write_demo_study
 
