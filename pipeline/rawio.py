@@ -371,7 +371,6 @@ class _Wrenches:
 
     schema: object
     by_length: dict[int, bytearray] = field(default_factory=dict)
-    first: bytes | None = None
 
 
 @dataclass(frozen=True)
@@ -595,7 +594,7 @@ class _Reader:
         elif topic == "/force" and name == WRENCH and encoding == "cdr":
             wrenches = self.wrenches.get(topic)
             if wrenches is None:
-                wrenches = self.wrenches[topic] = _Wrenches(channel.schema, first=bytes(payload))
+                wrenches = self.wrenches[topic] = _Wrenches(channel.schema)
             packed = wrenches.by_length.get(len(payload))
             if packed is None:
                 packed = wrenches.by_length[len(payload)] = bytearray()
@@ -655,13 +654,16 @@ class _Reader:
         self.events.append((t, kind, label))
 
     def wrench_signal(self, topic: str, wrenches: _Wrenches) -> _Gridded | None:
-        """Decode a topic's WrenchStamped payloads; the first is cross-checked against mcap_ros2's decoder."""
+        """Decode a topic's WrenchStamped payloads, checking our decoder against mcap_ros2's on one of them."""
         from mcap_ros2._dynamic import generate_dynamic
 
         name, _, schema = wrenches.schema
-        _, first, _ = _decode_wrenches({len(wrenches.first): bytearray(wrenches.first)})
+        # the first payload of the most common length: one corrupt message cannot condemn the topic
+        length, packed = max(wrenches.by_length.items(), key=lambda item: len(item[1]) // item[0])
+        sample = bytes(packed[:length])
+        _, first, _ = _decode_wrenches({length: bytearray(sample)})
         try:
-            reference = generate_dynamic(name, schema.decode())[name](wrenches.first)
+            reference = generate_dynamic(name, schema.decode())[name](sample)
             force, torque = reference.wrench.force, reference.wrench.torque
             expected = np.array([force.x, force.y, force.z, torque.x, torque.y, torque.z], dtype=float)
         except Exception:  # noqa: BLE001 - mcap_ros2 raises anything on a bad schema text or payload
@@ -673,7 +675,7 @@ class _Reader:
         stamps, rows, bad = _decode_wrenches(wrenches.by_length)
         if bad:
             self.defect(topic, f"{bad} WrenchStamped payloads do not decode as CDR {WRENCH} "
-                               "(expected the layout of the topic's first message, with nanosec < 1e9)")
+                               "(expected the layout of the topic's other messages, with nanosec < 1e9)")
         return _grid_wrenches(self, topic, stamps, rows)
 
 

@@ -16,6 +16,8 @@ import weakref
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.writer import Writer
+from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
@@ -220,3 +222,26 @@ def test_json_block_defects_name_topic_time_and_expectation(tmp_path):
     assert [str(d) for d in recording.defects] == [
         f"{path}: /fsr t=1700000000.040000 s: samples must be numbers or null"]
     assert recording.signals["/fsr"].n_samples == 2
+
+
+def test_one_corrupt_wrench_payload_is_counted_and_the_rest_decoded(tmp_path):
+    path = run_path(tmp_path, "A", "grasp", "free", 1)
+    path.parent.mkdir(parents=True)
+    encode = serialize_dynamic(WRENCH, _WRENCH_MSGDEF)[WRENCH]
+    rows = np.random.default_rng(5).normal(size=(20, 6))
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start()
+        channel = writer.register_channel("/force", "cdr", writer.register_schema(WRENCH, "ros2msg", _WRENCH_MSGDEF.encode()))
+        writer.add_metadata("recording", grasp_metadata("A", "free", 1))
+        writer.add_message(channel, log_time=T0_NS, publish_time=T0_NS, data=b"\x00\x01\x00\x00garbage")
+        for i, row in enumerate(rows, start=1):
+            stamp = T0_NS + i * 2_000_000
+            payload = encode({"header": {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9}, "frame_id": "ft"},
+                              "wrench": {"force": dict(zip("xyz", row[:3])), "torque": dict(zip("xyz", row[3:]))}})
+            writer.add_message(channel, log_time=stamp, publish_time=stamp, data=payload)
+        writer.finish()
+    recording = read_run(path)
+    assert np.array_equal(recording.signals["/force"].data, rows)
+    assert fatal(recording)[0] == (f"{path}: /force: 1 WrenchStamped payloads do not decode as CDR {WRENCH} "
+                                   "(expected the layout of the topic's other messages, with nanosec < 1e9)")
