@@ -5,10 +5,13 @@ condition, ``derived/cpg/<subject>_<condition>.json`` (results.md), plus
 ``derived/cpg/summary.json`` and figures as thesis Fig. 5.2.
 
 The fit (the thesis set its networks by hand and names their determination
-as open work, Ch. 7.2):
-
-One neuron per finger; the fit searches the adaptation ratio τ′/τ, β and the
-N(N−1) off-diagonal inhibition weights with CMA-ES over the batch integrator.
+as open work, Ch. 7.2): one neuron per finger, the reference finger (thumb)
+first.  CMA-ES searches τ′/τ, β and the N×N non-negative inhibition weights
+(self-inhibition a_ii included by default: a per-neuron gain that lets the
+fingers' duty factors differ) over the batch integrator.  It starts from the
+best of a broad first look: random points plus a family of networks read off
+the pattern (where finger i touches as finger j releases, j inhibits i — the
+Matsuoka reading of the thesis' "thumb touch ⇒ ring release" rules).
 
 Two exact laws of the model shrink the search (tests check both):
 - u0 only scales the state, so the fit runs at u0 = 1 and the result is scaled
@@ -22,7 +25,11 @@ Objective of a candidate = worst over the fit's initial states of
 pattern_error(candidate, target) + period_weight · |ln(period / period of the
 first start)| + unsteady_penalty where the oscillation is not periodic; a
 candidate that does not oscillate (or whose first finger never touches) scores
-the maximum pattern error, N.
+the maximum pattern error, N.  Uniform rings settle into two anti-phase pairs
+and uniform all-to-all inhibition gives start-dependent orders (tests show
+both), so the worst-over-starts objective and the winner's final check from
+``check_starts`` generic states are what make the pattern a property of the
+network rather than of one lucky start.
 """
 from __future__ import annotations
 
