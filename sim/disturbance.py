@@ -39,7 +39,7 @@ class Params:
     # or SUBJECT_CONDITION for a network fitted by the cpg stage.
     network: str = "thesis_table5.1"
     # Eq. 5.4: k_s and s_min (minus the upward fingertip force that counts as a disturbance).
-    feedback_gain: float = 3.0
+    feedback_gain: float = 2.0
     s_min_n: float = -0.3
     # The rotation rate before the push is measured over this many seconds before it.
     before_window_s: float = 5.0
@@ -123,13 +123,10 @@ def _simulate(arguments) -> Episode:
                              fingertip.control_dt_s, fingertip.settle_s, params.disturbance())
 
 
-def run(context, only=None) -> None:
+def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: FingertipParams, out: Path) -> dict:
+    """disturbance.json and the figures under ``out`` (derived/sim); returns the JSON content."""
     from pipeline.atomic import write_json
 
-    params = context.stage_params("disturbance", Params)
-    fingertip = context.stage_params("fingertip", FingertipParams)
-    network = _network(params.network, context.derived)
-    episodes = simulate_pair(network, params, fingertip, int(getattr(context, "jobs", 1) or 1))
     touch_threshold = fingertip.gains().touch_threshold_n
     result = {name: disturbance_summary(episode, params, fingertip.drop_distance_m, touch_threshold)
               for name, episode in episodes.items()}
@@ -137,7 +134,6 @@ def run(context, only=None) -> None:
                           "end_s": params.end_s, "duration_s": params.duration_s,
                           "feedback_gain": params.feedback_gain, "s_min_n": params.s_min_n,
                           "period_s": round(episodes["with_feedback"].period_s, 9)}
-    out = context.derived / "sim"
     write_json(out / "disturbance.json", result)
     if params.figures:
         from .fingertip_figures import neural_sensor_figure, rotation_figure
@@ -149,8 +145,18 @@ def run(context, only=None) -> None:
         for name, episode in episodes.items():
             neural_sensor_figure(out / "figures" / f"disturbance_neural_{name}.png", episode, params.figure_window_s,
                                  f"{label}, {name.replace('_', ' ')}")
+    return result
+
+
+def run(context, only=None) -> None:
+    params = context.stage_params("disturbance", Params)
+    fingertip = context.stage_params("fingertip", FingertipParams)
+    network = _network(params.network, context.derived)
+    episodes = simulate_pair(network, params, fingertip, int(getattr(context, "jobs", 1) or 1))
+    result = write_outputs(episodes, params, fingertip, context.derived / "sim")
     for name in RUNS:
         r = result[name]
         print(f"disturbance {name}: rotation rate {r['rotation_rate_before_rad_s']:.3f} / "
               f"{r['rotation_rate_during_rad_s']:.3f} / {r['rotation_rate_after_rad_s']:.3f} rad/s "
-              f"(before / during / after), dropped {r['dropped']}")
+              f"(before / during / after), dropped {r['dropped']}, fingers in contact "
+              f"{r['fingers_in_contact_before']:.2f} before, {r['fingers_in_contact_during']:.2f} during the push")

@@ -114,7 +114,7 @@ def build_model(spec: ModelSpec = ModelSpec()) -> mjcf.RootElement:
                    rgb2=(0.72, 0.74, 0.77), width=256, height=256)
     root.asset.add("material", name="grid", texture="grid", texrepeat=(8, 8))
     root.worldbody.add("light", pos=(0.0, -0.3, 0.6), dir=(0.0, 0.5, -1.0), diffuse=(0.8, 0.8, 0.8))
-    root.worldbody.add("camera", name="oblique", pos=(0.0, -0.32, 0.32), xyaxes=(1, 0, 0, 0, 0.7, 0.71))
+    root.worldbody.add("camera", name="oblique", pos=(0.0, -0.085, 0.245), xyaxes=(1, 0, 0, 0, 0.87, 0.5))
     root.worldbody.add("geom", name="floor", type="plane", size=(0.3, 0.3, 0.01), material="grid",
                        contype=_FLOOR_TYPE, conaffinity=_OBJECT_TYPE)
 
@@ -330,7 +330,7 @@ class FeedbackLaw:
     exceeds −s_min.
     """
 
-    gain: float = 3.0  # k_s [1/N]
+    gain: float = 2.0  # k_s [1/N]
     s_min_n: float = -0.3
 
     def __post_init__(self):

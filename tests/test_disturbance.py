@@ -1,0 +1,126 @@
+"""The thesis' Ch. 5 disturbance test (Figs. 5.8, 5.9) on real dm_control physics, and the stage.
+
+References: Eq. 5.4 evaluated by hand; the same closed loop without feedback (the
+feedback must be silent, so both runs coincide, until something pushes the
+object); the thesis' Sec. 5.2.3 (the feedback adds grasping fingers while the object
+is pushed) and Fig. 5.8 (rotation is held back during the push and resumes after it).
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from pipeline.stage import StageContext
+from sim import disturbance
+from sim.fingertip import CpgDriver, Disturbance, Params as FingertipParams, simulate_rotation, thesis_chapter5_network
+from sim.fingertip_model import FeedbackLaw
+
+# A short version of the thesis' test on the faster Fig. 5.2 network (period 0.92 s).
+SHORT = {"network": "thesis_fig5.2", "start_s": 8.0, "end_s": 9.5, "duration_s": 15.0,
+         "before_window_s": 4.0, "figure_window_s": [5.0, 15.0]}
+
+
+def test_feedback_law_is_eq_5_4():
+    law = FeedbackLaw(gain=2.0, s_min_n=-0.3)
+    s_z = np.array([-0.05, 0.0, 0.3, 0.5, 1.3])
+    # S = −k_s max(0, s_z + s_min): silent up to 0.3 N of upward force, then linear.
+    np.testing.assert_allclose(law(s_z), [0.0, 0.0, 0.0, -0.4, -2.0], atol=1e-12)
+    with pytest.raises(ValueError):
+        FeedbackLaw(gain=-1.0)
+    with pytest.raises(ValueError):
+        FeedbackLaw(s_min_n=0.2)
+
+
+def test_feedback_is_silent_while_nothing_pushes_the_object():
+    network = thesis_chapter5_network("5.2")
+    runs = [simulate_rotation(CpgDriver(network, law), 5.0) for law in (FeedbackLaw(), None)]
+    assert np.abs(runs[0].feedback).max() == 0.0
+    np.testing.assert_array_equal(runs[0].yaw, runs[1].yaw)
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    """Both runs of the short test, and the stage's outputs written from them."""
+    root = tmp_path_factory.mktemp("disturbance")
+    params_file = root / "params.yaml"
+    params_file.write_text(yaml.safe_dump({"disturbance": SHORT}))
+    context = StageContext.create(root / "raw", root, params_file, jobs=2)
+    params = context.stage_params("disturbance", disturbance.Params)
+    fingertip = context.stage_params("fingertip", FingertipParams)
+    episodes = disturbance.simulate_pair(thesis_chapter5_network("5.2"), params, fingertip, jobs=2)
+    result = disturbance.write_outputs(episodes, params, fingertip, root / "derived" / "sim")
+    return root, episodes, result
+
+
+def test_stage_writes_the_contract_keys_and_figures(pair):
+    root, _, result = pair
+    on_disk = json.loads((root / "derived" / "sim" / "disturbance.json").read_text())
+    assert on_disk == json.loads(json.dumps(result))
+    for run in ("with_feedback", "without_feedback"):
+        assert {"dropped", "rotation_rate_before_rad_s", "rotation_rate_during_rad_s", "rotation_rate_after_rad_s",
+                "max_displacement_m"} <= set(on_disk[run])
+    assert on_disk["settings"]["force_n"] == 3.0
+    figures = root / "derived" / "sim" / "figures"
+    for name in ("disturbance_rotation.png", "disturbance_neural_with_feedback.png",
+                 "disturbance_neural_without_feedback.png"):
+        assert (figures / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_without_feedback_the_grasp_holds_and_rotation_goes_on_through_the_push(pair):
+    _, episodes, result = pair
+    run = result["without_feedback"]
+    assert not run["dropped"]
+    assert run["max_displacement_m"] < 0.01
+    assert run["rotation_rate_during_rad_s"] == pytest.approx(run["rotation_rate_before_rad_s"], rel=0.15)
+    # The push reaches the fingertip sensors: the holding fingers are pressed upward (Fig. 5.9).
+    t, episode = episodes["without_feedback"].t, episodes["without_feedback"]
+    during = (t >= SHORT["start_s"]) & (t < SHORT["end_s"])
+    assert episode.s_z[during].sum(axis=1).mean() == pytest.approx(3.0 - 0.1, rel=0.2)
+
+
+def test_with_feedback_the_contact_fingers_neurons_are_inhibited_by_the_push(pair):
+    _, episodes, _ = pair
+    with_fb, without = episodes["with_feedback"], episodes["without_feedback"]
+    t = with_fb.t
+    onset = int(np.searchsorted(t, SHORT["start_s"]))
+    first = (t >= SHORT["start_s"] + 0.02) & (t < SHORT["start_s"] + 0.2)
+    # The first 50 ms, before the inhibited fingers have let go and the runs diverge.
+    early = slice(onset + 1, onset + 6)
+    np.testing.assert_array_equal(with_fb.yaw[:onset], without.yaw[:onset])  # identical until the push
+    holding = [k for k, f in enumerate(with_fb.neuron_fingers) if with_fb.touch[onset, k] > 0.1]
+    assert holding
+    for k in holding:
+        assert with_fb.feedback[first, k].min() < 0  # S_i < 0: the sensor has seen the push
+        assert np.all(with_fb.y[early, k] <= without.y[early, k] + 1e-12)
+    assert any(with_fb.y[early, k].sum() < without.y[early, k].sum() for k in holding)
+
+
+@pytest.mark.xfail(strict=True, reason="not reproduced: with Eq. 5.4 as written the loaded fingers' neurons are "
+                                       "inhibited and let go, so contact is not kept (see the stage's report)")
+def test_thesis_claim_with_feedback_contact_is_kept_rotation_halts_and_resumes(pair):
+    _, _, result = pair
+    run = result["with_feedback"]
+    assert not run["dropped"]
+    assert set(run["contact_fingers_at_onset"]) <= set(run["contact_command_kept_through_push"])
+    assert abs(run["rotation_rate_during_rad_s"]) < 0.25 * abs(run["rotation_rate_before_rad_s"])
+    assert run["rotation_rate_after_rad_s"] == pytest.approx(run["rotation_rate_before_rad_s"], rel=0.3)
+
+
+def test_the_push_is_applied_for_its_window_only():
+    # An object held still (static grasp) rises while pushed and returns after.
+    network = thesis_chapter5_network("5.2")
+    episode = simulate_rotation(CpgDriver(network), 4.0, settle_s=4.0, disturbance=Disturbance((0, 0, 3.0), 1.5, 2.5))
+    z = episode.object_position[:, 2] - episode.desired_center[2]
+    t = episode.t
+    assert z[(t > 2.0) & (t < 2.5)].mean() > z[(t > 1.0) & (t < 1.5)].mean() + 1e-3
+    assert abs(z[(t > 3.5) & (t < 3.9)].mean() - z[(t > 1.0) & (t < 1.5)].mean()) < 1e-3
+
+
+def test_params_are_validated():
+    with pytest.raises(ValueError, match="start_s"):
+        disturbance.Params(start_s=30.0, end_s=26.0)
+    with pytest.raises(ValueError, match="s_min"):
+        disturbance.Params(s_min_n=0.5)
