@@ -303,7 +303,11 @@ class ControllerParams:
     velocity_gain: float = 0.026  # k_w (Eq. 6.9), rad/s per unit of neural output
     lift_gain: float = 0.0006  # k_v (Eqs. 6.10, 6.11), m/s per unit of neural output
     feedback: bool = True
-    control_period_s: float = 0.003  # the hardware's finger servo cycle
+    # The object-level loop (CPG, Eq. 6.8, inverse kinematics) runs every control period;
+    # MuJoCo's position servos track the targets every physics step.  The hardware ran the
+    # object loop at 60 ms and its finger servos at 3 ms; 12 ms gives the same cycles as 3 ms
+    # (within 0.2 %) at 40 % of the cost.
+    control_period_s: float = 0.012
     approach_speed_m_s: float = 0.1
     touch_threshold_n: float = 0.05
     grip_force_n: float = 2.0  # inward fingertip force of a grasping finger, through Jᵀ (Eq. 5.7's f_g)
