@@ -25,7 +25,7 @@ from pipeline.layout import run_path, scan_study
 from pipeline.rawio import WRENCH, RunWriter, _WRENCH_MSGDEF, read_run
 from pipeline.validate import iter_recordings
 
-from conftest import EMG_CHANNELS, FSR_CHANNELS, T0_NS, grasp_metadata, rotate_metadata
+from conftest import FSR_CHANNELS, T0_NS, grasp_metadata, rotate_metadata
 
 COMPRESSIONS = [("zstd", True), ("lz4", True), ("none", True), ("zstd", False)]
 

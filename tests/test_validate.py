@@ -28,8 +28,8 @@ from pipeline.rawio import FORCE_CHANNELS, WRENCH, RunWriter, _WRENCH_MSGDEF
 from pipeline.stage import StageContext
 from pipeline.validate import validate_study
 
-from conftest import (EMG_CHANNELS, FSR_CHANNELS, T0_NS, _write_grasp_run, _write_rotate_run, _write_study_files,
-                      grasp_metadata, rotate_metadata)
+from conftest import (EMG_CHANNELS, FSR_CHANNELS, T0_NS, _write_rotate_run, _write_study_files, grasp_metadata,
+                      rotate_metadata)
 
 
 # --------------------------------------------------------------------------- the defect classes
