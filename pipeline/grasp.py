@@ -421,7 +421,11 @@ def run(context, only=None) -> None:
         if found:
             problems.extend(found)
             continue
-        result = analyse_run(recording, params, grid)
+        try:
+            result = analyse_run(recording, params, grid)
+        except InputError as error:  # e.g. a cut-off above this run's Nyquist: report every such run
+            problems.extend(error.defects)
+            continue
         precontact.extend(result.precontact)
         grasps.extend(result.grasps)
         key = (recording.subject, recording.condition, recording.number("object_mass_g"))

@@ -250,14 +250,14 @@ def test_only_restricts_to_subject_condition(study, tmp_path):
 # --------------------------------------------------------------------------- errors
 
 
-def _tiny_run(root: Path, emg_rate_hz: float, emg_samples: int, with_emg: bool = True) -> Path:
+def _tiny_run(root: Path, emg_rate_hz: float, emg_samples: int, with_emg: bool = True, run: int = 1) -> Path:
     rng = np.random.default_rng(0)
-    path = run_path(root, "Q", "grasp", "free", 1)
+    path = run_path(root, "Q", "grasp", "free", run)
     t = np.arange(2500) / 500.0
     force = rng.normal(0, 0.02, (t.size, 6))
     force[:, 0] += 5 * ((t > 2) & (t < 3.5))
     with RunWriter(path) as writer:
-        writer.metadata({"subject": "Q", "task": "grasp", "condition": "free", "run": "1", "object_mass_g": "300",
+        writer.metadata({"subject": "Q", "task": "grasp", "condition": "free", "run": str(run), "object_mass_g": "300",
                          "grip_axis": "x", "load_axis": "z"})
         writer.samples("/force", T0_NS, 500.0, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, force)
         if with_emg:
@@ -275,6 +275,14 @@ def test_bad_emg_is_an_input_error_naming_the_file(tmp_path, case, expected):
         grasp.run(StageContext(raw=tmp_path / "raw", out=tmp_path / "out"))
     assert str(path) in str(caught.value) and expected in str(caught.value)
     assert not (tmp_path / "out" / "derived" / "grasp").exists()  # nothing half-written
+
+
+def test_every_bad_run_is_reported_not_only_the_first(tmp_path):
+    low_rate = _tiny_run(tmp_path / "raw", 50.0, 250, run=1)
+    short = _tiny_run(tmp_path / "raw", 1000.0, 8, run=2)
+    with pytest.raises(InputError) as caught:
+        grasp.run(StageContext(raw=tmp_path / "raw", out=tmp_path / "out"))
+    assert [d.file.split(": ")[0] for d in caught.value.defects] == [str(low_rate), str(short)]
 
 
 def test_missing_emg_topic_is_reported_through_the_cli(tmp_path, capsys):
