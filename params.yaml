@@ -119,4 +119,4 @@ size_sweep:
   drop_distance_m: 0.03
   max_tilt_rad: 0.5
 
-report: {title: fingergait report, figure_max_width_px: 900, max_figures_per_section: 8, max_table_rows: 400}
+report: {title: fingergait report, figure_max_width_px: 1200, max_figures_per_section: 8, max_table_rows: 400}

@@ -49,7 +49,7 @@ _RUN_NAME = re.compile(r"(?P<subject>[A-Za-z0-9]+)_(?P<condition>[A-Za-z0-9]+)")
 class Params:
     title: str = "fingergait report"
     # Figures wider than this are downscaled before embedding (keeps pages a few MB at most).
-    figure_max_width_px: int = 900
+    figure_max_width_px: int = 1200
     # Per section and page; the rest are listed by name (subject pages show each subject's own).
     max_figures_per_section: int = 8
     # Longer tables are cut, saying how many rows were left out (the CSV under derived/ has them all).
@@ -335,6 +335,10 @@ class Figures:
                         return None
                     return {"uri": "data:image/gif;base64," + base64.b64encode(raw).decode(), "name": name,
                             "caption": caption, "width": image.width, "height": image.height}
+                if image.width <= self.max_width and image.format == "PNG":
+                    # Small enough already: embed the stage's own bytes (re-encoding costs time, gains little).
+                    return {"uri": "data:image/png;base64," + base64.b64encode(raw).decode(), "name": name,
+                            "caption": caption, "width": image.width, "height": image.height}
                 if image.mode not in ("RGB", "RGBA", "L"):
                     # Palette, 16-bit and other modes: resampling filters need plain channels.
                     image = image.convert("RGBA")
@@ -342,7 +346,7 @@ class Figures:
                     height = max(1, round(image.height * self.max_width / image.width))
                     image = image.resize((self.max_width, height), Image.Resampling.LANCZOS)
                 buffer = io.BytesIO()
-                image.save(buffer, format="PNG", optimize=True)
+                image.save(buffer, format="PNG")
                 width, height = image.width, image.height
         except (UnidentifiedImageError, OSError, ValueError) as exc:
             self.notes.append({"stage": "report", "file": name, "problem": f"figure not readable ({exc})"})

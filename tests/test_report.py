@@ -215,8 +215,8 @@ def test_figures_are_embedded_downscaled_and_limited(built, tmp_path):
         with Image.open(io.BytesIO(data)) as image:
             widths.append(image.width)
             assert (image.width, image.height) == (int(attrs["width"]), int(attrs["height"]))
-    # table_3_2.png is 1600 px wide: downscaled to the default 900; the 600 px figures are kept as they are.
-    assert max(widths) == 900 and 600 in widths
+    # table_3_2.png is 1600 px wide: downscaled to the default 1200; the 600 px figures are kept as they are.
+    assert max(widths) == 1200 and 600 in widths
     # A params file limits the figures per section; the rest are named.
     params = tmp_path / "params.yaml"
     params.write_text("report:\n  max_figures_per_section: 1\n  figure_max_width_px: 300\n", encoding="utf-8")
@@ -330,7 +330,7 @@ def test_degenerate_outputs_render_with_their_qc(tmp_path):
     assert "Rejected cycles (2)" in text and "every cycle rejected: 2 cycles" in text
     assert "duration 1.5 s outside 0.7–0.8 s" in text and "duration 0.3 s outside 0.7–0.8 s" in text
     assert "No fitted networks" in text and "A_d65: fit failed: no typical pattern" in text
-    assert [a["width"] for t, a in index.tags if t == "img"] == ["900"]
+    assert [a["width"] for t, a in index.tags if t == "img"] == ["1200"]
 
 
 def test_unreadable_outputs_become_qc_notes(tmp_path):
