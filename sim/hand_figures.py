@@ -52,10 +52,12 @@ def run_figure(run: HandRun, motion: str, diameter_mm: float, window_s: float = 
     top.set_title(f"(a) neural output, feedback and object velocity ({motion}, {diameter_mm:g} mm)")
     for j, name in enumerate(("joint 1", "joint 2", "joint 3")):
         bottom.plot(t, run.joint_angles[keep, 0, j], label=f"finger 1 {name}")
+    # The joint that dominates the feedback: joint 1 when rotating (Fig. 6.10(b)), joint 3 when lifting.
     dominant = 0 if motion == "rotate" else 2
-    limit = THESIS_JOINT_RANGES[dominant][1 if motion == "rotate" else 0]
-    bottom.axhline(limit, color="k", linestyle="--", linewidth=0.8,
-                   label=f"joint {dominant + 1} limit ({limit:.3f} rad)")
+    low, high = THESIS_JOINT_RANGES[dominant]
+    for limit, style in ((high, "--"), (low, ":")):
+        bottom.axhline(limit, color="k", linestyle=style, linewidth=0.8,
+                       label=f"joint {dominant + 1} limit ({limit:.3f} rad)")
     bottom.set_xlabel("time [s]")
     bottom.set_ylabel("joint angle [rad]")
     bottom.set_title("(b) joint angles")
