@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from concurrent.futures import ProcessPoolExecutor
+from itertools import repeat
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -28,9 +30,9 @@ from .atomic import write_bytes, write_csv, write_json
 from .emg import EmgChain, process
 from .errors import Defect, InputError
 from .force import ContactRule, detect_contacts, grasp_forces, grip_and_load, load_force
-from .layout import scan_study
+from .layout import RunFile, scan_study
 from .params import to_mapping
-from .rawio import Recording, Signal
+from .rawio import Recording, Signal, read_run
 from .stats import mixed_model, pairwise_tests
 from .validate import Params as ValidateParams
 from .validate import iter_recordings
@@ -407,6 +409,33 @@ def _frame(rows: list[dict], columns: list[str], order: list[str]) -> pd.DataFra
     return frame.sort_values(order, kind="stable").reset_index(drop=True)
 
 
+def _analysed(recording: Recording, params: Params, grid: np.ndarray, strict: bool):
+    """(subject, condition, mass), the run's problems, and its RunResult (None if it has problems)."""
+    found = _check_recording(recording, strict)
+    if found:
+        return None, found, None
+    key = (recording.subject, recording.condition, recording.number("object_mass_g"))
+    try:
+        return key, [], analyse_run(recording, params, grid)
+    except InputError as error:  # e.g. a cut-off above this run's Nyquist: report every such run
+        return key, error.defects, None
+
+
+def _analyse_file(run_file: RunFile, params: Params, grid: np.ndarray, strict: bool):
+    return _analysed(read_run(run_file.path, run_file), params, grid, strict)
+
+
+def _analysed_runs(study, params: Params, grid: np.ndarray, strict: bool, jobs: int):
+    """Every run's analysis in study order; with jobs > 1 in worker processes, each reading its own run
+    (memory stays bounded by one run per worker, and the order, so the sums, do not change)."""
+    if jobs <= 1 or len(study.runs) < 2:
+        for recording in iter_recordings(study, "grasp"):
+            yield _analysed(recording, params, grid, strict)
+        return
+    with ProcessPoolExecutor(max_workers=min(jobs, len(study.runs))) as pool:
+        yield from pool.map(_analyse_file, study.runs, repeat(params), repeat(grid), repeat(strict))
+
+
 def run(context, only=None) -> None:
     params = context.stage_params("grasp", Params)
     strict = context.stage_params("validate", ValidateParams).strict
@@ -416,19 +445,12 @@ def run(context, only=None) -> None:
     grid = np.round(np.arange(params.timelock_s[0], params.timelock_s[1] + 1e-9, 0.01), 6)
     precontact, grasps, problems = [], [], [d for d in study.defects if d.fatal and strict]
     locked: dict[tuple[str, str, float], TimeLocked] = {}
-    for recording in iter_recordings(study, "grasp"):
-        found = _check_recording(recording, strict)
-        if found:
-            problems.extend(found)
-            continue
-        try:
-            result = analyse_run(recording, params, grid)
-        except InputError as error:  # e.g. a cut-off above this run's Nyquist: report every such run
-            problems.extend(error.defects)
+    for key, found, result in _analysed_runs(study, params, grid, strict, context.jobs):
+        problems.extend(found)
+        if result is None:
             continue
         precontact.extend(result.precontact)
         grasps.extend(result.grasps)
-        key = (recording.subject, recording.condition, recording.number("object_mass_g"))
         for grip_trace, emg_trace, unit in result.traces:
             entry = locked.setdefault(key, TimeLocked(np.zeros(grid.size), np.zeros(grid.size),
                                                       np.zeros(grid.size), np.zeros(grid.size), unit))

@@ -231,6 +231,12 @@ def test_rerun_is_byte_identical(study, tmp_path):
             assert (tmp_path / "derived" / "grasp" / path.relative_to(study["out"])).read_bytes() == path.read_bytes(), path
 
 
+def test_parallel_workers_give_the_same_bytes(study, tmp_path):
+    grasp.run(StageContext(raw=study["raw"], out=tmp_path, jobs=2))
+    for name in ("precontact.csv", "bonferroni.csv", "grasps.csv", "mixed_model.csv", "figures/timelocked_slow.png"):
+        assert (tmp_path / "derived" / "grasp" / name).read_bytes() == (study["out"] / name).read_bytes(), name
+
+
 def test_seniam_chain_and_holm_through_params(study, tmp_path):
     params = tmp_path / "params.yaml"
     params.write_text("grasp:\n  emg_chain: seniam\n  adjust: holm\n  precontact_window_s: 0.3\n")
