@@ -8,6 +8,7 @@ can list them all.
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import math
@@ -372,6 +373,12 @@ class _Wrenches:
     schema: object
     by_length: dict[int, bytearray] = field(default_factory=dict)
 
+    def add(self, payload: memoryview, log_time: int) -> None:
+        packed = self.by_length.get(len(payload))
+        if packed is None:
+            packed = self.by_length[len(payload)] = bytearray()
+        packed += payload
+
 
 @dataclass(frozen=True)
 class _Channel:
@@ -476,7 +483,7 @@ class _Reader:
         self.defects: list[Defect] = []
         self.metadata: dict[str, str] | None = None
         self.schemas: dict[int, tuple[str, str, bytes]] = {}
-        self.channels: dict[int, _Channel] = {}
+        self.handlers: dict = {}  # channel id -> function(payload, log_time)
         self.blocks: dict[str, _Blocks] = {}
         self.wrenches: dict[str, _Wrenches] = {}
         self.events: list[tuple[int, str, str]] = []
@@ -560,12 +567,12 @@ class _Reader:
             if len(body) < _MESSAGE.size:
                 raise _CorruptRecord("message record shorter than its fixed fields")
             channel_id, _, log_time, _ = _MESSAGE.unpack_from(body)
-            channel = self.channels.get(channel_id)
-            if channel is None:
+            handler = self.handlers.get(channel_id)
+            if handler is None:
                 self.bad_message("", _where(offset, inner_offset),
                                  f"message on channel id {channel_id}, which no channel record defines")
             else:
-                self.message(channel, body[_MESSAGE.size:], log_time)
+                handler(body[_MESSAGE.size:], log_time)
         elif opcode == _OP_SCHEMA:
             fields = _Fields(body)
             schema_id, name, encoding = fields.uint(2), fields.string(), fields.string()
@@ -576,32 +583,28 @@ class _Reader:
             name, _, _ = schema = self.schemas.get(schema_id, ("", "", b""))
             if schema_id and schema_id not in self.schemas:
                 self.defect(_where(offset, inner_offset), f"channel {topic} refers to schema id {schema_id}, which no schema record defines")
-            self.channels.setdefault(channel_id, _Channel(topic, encoding, name, schema))
+            if channel_id not in self.handlers:
+                self.handlers[channel_id] = self.handler(_Channel(topic, encoding, name, schema))
 
     # -- messages
 
-    def message(self, channel: _Channel, payload: memoryview, log_time: int) -> None:
+    def handler(self, channel: _Channel):
+        """What to do with each message of a channel, decided once when the channel is defined."""
         topic, name, encoding = channel.topic, channel.schema_name, channel.message_encoding
         if topic not in KNOWN_TOPICS:
-            self.ignored.add(topic)
-        elif topic == "/events":
-            if name != EVENT or encoding != "json":
-                self.bad_message(topic, topic, f"schema {name!r} in {encoding!r}: expected {EVENT} in json")
-            else:
-                self.event(payload, log_time)
+            return lambda payload, log_time: self.ignored.add(topic)
+        if topic == "/events":
+            if name == EVENT and encoding == "json":
+                return self.event
+            expected = f"{EVENT} in json"
         elif name == SAMPLE_BLOCK and encoding == "json":
-            self.sample_block(topic, payload, log_time)
+            return functools.partial(self.sample_block, topic)
         elif topic == "/force" and name == WRENCH and encoding == "cdr":
-            wrenches = self.wrenches.get(topic)
-            if wrenches is None:
-                wrenches = self.wrenches[topic] = _Wrenches(channel.schema)
-            packed = wrenches.by_length.get(len(payload))
-            if packed is None:
-                packed = wrenches.by_length[len(payload)] = bytearray()
-            packed += payload
+            return self.wrenches.setdefault(topic, _Wrenches(channel.schema)).add
         else:
-            self.bad_message(topic, topic, f"schema {name!r} in {encoding!r}: expected {SAMPLE_BLOCK} in json"
-                                           + (f" or {WRENCH} in cdr" if topic == "/force" else ""))
+            expected = f"{SAMPLE_BLOCK} in json" + (f" or {WRENCH} in cdr" if topic == "/force" else "")
+        problem = f"schema {name!r} in {encoding!r}: expected {expected}"
+        return lambda payload, log_time: self.bad_message(topic, topic, problem)
 
     def sample_block(self, topic: str, payload: memoryview, log_time: int) -> None:
         payload = bytes(payload)  # for the fast bytes.find in _spells_boolean
@@ -818,6 +821,8 @@ def _read_run(path: Path, run: RunFile | None) -> Recording:
     for topic, blocks in reader.blocks.items():
         gridded[topic] = _grid_blocks(reader, topic, blocks)
     for topic, wrenches in reader.wrenches.items():
+        if not wrenches.by_length:
+            continue  # a channel without messages
         if topic in gridded:
             reader.defect(topic, "recorded both as SampleBlock and as WrenchStamped: expected one encoding per topic")
         else:
