@@ -35,6 +35,9 @@ FIGURE_SUFFIXES = (".png", ".svg", ".jpg", ".jpeg", ".gif")
 # Columns that hold labels: read as text so a subject "07" never becomes the number 7.
 TEXT_COLUMNS = ("subject", "condition", "muscle", "finger", "motion", "task", "file", "exclusion_reason",
                 "significance", "reason")
+# Columns the report computes with: a value that is not a number becomes missing (and a QC note).
+NUMBER_COLUMNS = ("object_mass_g", "precontact_mean", "mass_a_g", "mass_b_g", "p_bonferroni", "duration_s",
+                  "start_s", "onset_phase", "offset_phase", "n_cycles", "diameter_mm", "run", "trial", "cycle")
 CPG_KEYS = ("tau", "tau_prime", "beta", "u0", "weights", "neuron_fingers", "period_s", "pattern", "pattern_error")
 SIM_KEYS = ("sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
             "pattern_error_vs_human", "realtime_factor")
@@ -101,6 +104,13 @@ class Reader:
         for column in TEXT_COLUMNS:
             if column in frame.columns:
                 frame[column] = frame[column].fillna("")
+        for column in NUMBER_COLUMNS:
+            if column in frame.columns and not pd.api.types.is_numeric_dtype(frame[column]):
+                numbers = pd.to_numeric(frame[column], errors="coerce")
+                bad = int((numbers.isna() & frame[column].notna() & (frame[column].astype(str) != "")).sum())
+                if bad:
+                    self.note(stage, path, f"column {column}: {bad} values are not numbers (shown as missing)")
+                frame[column] = numbers
         return frame
 
 
@@ -458,7 +468,9 @@ def cycle_summary(cycles: pd.DataFrame) -> pd.DataFrame:
 def _intervals(rows: pd.DataFrame) -> dict[str, list[tuple[float, float]]]:
     out: dict[str, list[tuple[float, float]]] = {}
     for row in rows.itertuples():
-        out.setdefault(row.finger, []).append((float(row.onset_phase), float(row.offset_phase)))
+        onset, offset = float(row.onset_phase), float(row.offset_phase)
+        if math.isfinite(onset) and math.isfinite(offset):
+            out.setdefault(row.finger, []).append((onset, offset))
     return out
 
 
@@ -496,7 +508,8 @@ def pattern_chart(human: dict, fitted: dict | None = None) -> dict:
 def typical_patterns(typical: pd.DataFrame) -> list[dict]:
     patterns = []
     for (subject, condition), group in typical.groupby(["subject", "condition"], sort=True):
-        n_cycles = int(group["n_cycles"].max()) if "n_cycles" in group.columns and len(group) else None
+        most = group["n_cycles"].max() if "n_cycles" in group.columns and len(group) else None
+        n_cycles = int(most) if most is not None and np.isfinite(most) else None
         patterns.append({"subject": subject, "condition": condition, "n_cycles": n_cycles,
                          "chart": pattern_chart(_intervals(group))})
     return patterns
@@ -957,7 +970,7 @@ def data_facts(data: dict) -> dict:
         recordings = validate["recordings"]
         for column in recordings.columns:
             if column.endswith("_rate_hz"):
-                rates = sorted(float(r) for r in recordings[column].dropna().unique())
+                rates = sorted(float(r) for r in pd.to_numeric(recordings[column], errors="coerce").dropna().unique())
                 if rates:
                     facts[column] = rates
         for task in ("grasp", "rotate"):

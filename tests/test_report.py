@@ -338,11 +338,20 @@ def test_unreadable_outputs_become_qc_notes(tmp_path):
     (out / "derived" / "cpg" / "A_d65.json").write_text("{not json", encoding="utf-8")
     (out / "derived" / "grasp" / "figures" / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")
     (out / "derived" / "grasp" / "bonferroni.csv").write_text("subject,condition\nA,rhythm\n", encoding="utf-8")
+    precontact = out / "derived" / "grasp" / "precontact.csv"
+    precontact.write_text(precontact.read_text(encoding="utf-8").replace(",300,", ",heavy,", 1), encoding="utf-8")
+    (out / "derived" / "contact").mkdir()
+    (out / "derived" / "contact" / "typical_patterns.csv").write_text(
+        "subject,condition,finger,onset_phase,offset_phase,n_cycles\nA,d65,thumb,x,0.5,many\nA,d65,index,0.2,0.6,\n",
+        encoding="utf-8")
     assert study.report(raw, out) == 0
     text = page(out, "index.html").all_text
     assert "derived/cpg/A_d65.json (cpg): not readable JSON" in text
     assert "grasp/figures/broken.png (report): figure not readable" in text
     assert "derived/grasp/bonferroni.csv (grasp): missing columns" in text
+    assert "derived/grasp/precontact.csv (grasp): column object_mass_g: 1 values are not numbers" in text
+    assert "typical_patterns.csv (contact): column onset_phase: 1 values are not numbers" in text
+    assert "typical pattern of A d65" in (out / "reports" / "index.html").read_text(encoding="utf-8")
 
 
 def test_rerun_is_byte_identical_and_drops_pages_of_vanished_subjects(built, tmp_path, monkeypatch):
