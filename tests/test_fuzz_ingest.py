@@ -219,11 +219,7 @@ def _payload(block, style: str) -> bytes:
     return text.encode()
 
 
-@settings(max_examples=500, derandomize=True, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(blocks=st.lists(sample_blocks(), min_size=1, max_size=3),
-       style=st.sampled_from(["plain", "plain", "plain", "cut", "deep"]))
-def test_hostile_sample_blocks_give_only_defects(tmp_path, blocks, style):
+def check_sample_blocks(tmp_path: Path, blocks: list[dict], style: str) -> None:
     path = run_path(tmp_path, "A", "rotate", "d65", 1)
     with RunWriter(path, compression="none") as writer:
         writer.metadata(rotate_metadata("A", "d65", 1))
@@ -236,6 +232,25 @@ def test_hostile_sample_blocks_give_only_defects(tmp_path, blocks, style):
         assert fsr.data.shape[1] == len(fsr.channels) and fsr.rate_hz > 0
 
 
+_BLOCK_CASES = dict(blocks=st.lists(sample_blocks(), min_size=1, max_size=3),
+                    style=st.sampled_from(["plain", "plain", "plain", "cut", "deep"]))
+_FUZZ_SETTINGS = dict(derandomize=True, deadline=None, database=None,
+                      suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+
+
+@settings(max_examples=500, **_FUZZ_SETTINGS)
+@given(**_BLOCK_CASES)
+def test_hostile_sample_blocks_give_only_defects(tmp_path, blocks, style):
+    check_sample_blocks(tmp_path, blocks, style)
+
+
+@pytest.mark.slow
+@settings(max_examples=5000, **_FUZZ_SETTINGS)
+@given(**_BLOCK_CASES)
+def test_hostile_sample_blocks_give_only_defects_long(tmp_path, blocks, style):
+    check_sample_blocks(tmp_path, blocks, style)
+
+
 # --------------------------------------------------------------------------- broken study folders
 
 hostile_text = st.text(alphabet=st.characters(codec="utf-8", exclude_categories=["Cs"]), max_size=40)
@@ -243,8 +258,7 @@ hostile_labels = st.one_of(hostile_text.filter(lambda s: "/" not in s and s not 
                            st.sampled_from(["..", "A.B", "<b>", "A%2F", "A B", "\u00c5", "٣", "A\nB"]))
 
 
-@settings(max_examples=150, derandomize=True, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(max_examples=150, **_FUZZ_SETTINGS)
 @given(participants=hostile_text,
        description=st.one_of(hostile_text, st.binary(max_size=40),
                              st.sampled_from(["[" * 100_000, '{"Name": ' + "1" * 5000 + "}", '{"Name": null}'])),
