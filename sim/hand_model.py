@@ -47,7 +47,8 @@ import mujoco  # noqa: E402
 from sim.matsuoka import MatsuokaNetwork, motion_triggers, output, rk4_step, thesis_chapter6_network  # noqa: E402
 
 N_FINGERS = 4
-# Table 6.2: the preset movable range of joints 1, 2, 3 (rad), rows = joint.
+# Table 6.2: the preset movable range of joints 1, 2, 3 (rad), rows = joint.  The abduction range
+# ±π/9 = ±0.35 rad is a little narrower than MuJoCo Menagerie's Allegro hand (±0.47 rad).
 THESIS_JOINT_RANGES = ((-np.pi / 9, np.pi / 9), (-np.pi / 2, 4 * np.pi / 9), (0.0, np.pi / 2))
 # Which neuron drives which finger (index 0 → N1, 1 → N2), thesis Ch. 6.
 FACING_PAIRS = (0, 1, 0, 1)  # fingers 1, 3 ↔ N1; 2, 4 ↔ N2 (rotate, lift)
