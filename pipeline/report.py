@@ -760,6 +760,17 @@ class Pages:
             rejected = self.tab(rejected, ["subject", "condition", "run", "cycle", "start_s", "duration_s",
                                            "exclusion_reason"])
         stage_notes = [n for n in self.data["stage_qc"] if subject is None or n["subject"] in ("", subject)]
+        # Exclusions in a stage's further tables (e.g. grasp/grasps.csv: grasps whose force measures were excluded).
+        other_exclusions = []
+        for stage in ("grasp", "contact", "sim"):
+            for item in (self.data[stage] or {}).get("other", []):
+                frame = item.get("table")
+                if frame is None or "excluded" not in frame.columns:
+                    continue
+                frame = _subset(frame, subject)
+                excluded = frame[_as_bool(frame["excluded"])]
+                if len(excluded):
+                    other_exclusions.append({"name": item["name"], "table": self.tab(excluded)})
         sim_runs = [r for r in (self.data["sim"] or {}).get("runs", []) if subject is None or r["subject"] == subject]
         sims_dropped = [f"{r['subject']}_{r['condition']}" for r in sim_runs
                         if isinstance(r["metrics"], dict) and r["metrics"].get("dropped") is True]
@@ -773,6 +784,7 @@ class Pages:
                 stage_notes.append({"stage": "fingertip", "subject": r["subject"],
                                     "text": f"{key}: filmstrip {details['filmstrip']}"})
         return {"defects": defects, "exclusions": exclusions, "rejected": rejected, "stage_notes": stage_notes,
+                "other_exclusions": other_exclusions,
                 "report_notes": self.notes if subject is None else [], "sims_dropped": sims_dropped}
 
     def cycle_reason(self, duration_s) -> str:

@@ -121,6 +121,10 @@ def write_grasp(derived: Path) -> None:
             rows.append([subject, "rhythm", muscle, a, b, 2, 2, 0.01, 0.02, 0.001, 0.001, 1e-6, 3, 2.5, p / 3, p, mark])
     _csv(base / "bonferroni.csv", ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a",
                                    "mean_b", "sd_a", "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance"], rows)
+    # grasp/grasps.csv (force measures per grasp, beyond the contract): one excluded grasp.
+    _csv(base / "grasps.csv", ["subject", "condition", "object_mass_g", "run", "trial", "peak_grip_n", "excluded",
+                               "exclusion_reason"],
+         [["A", "rhythm", 300, 1, 1, 5.0, False, ""], ["07", "rhythm", 600, 2, 2, 5.1, True, "GRASP-EXCLUDED gap"]])
     _csv(base / "mixed_model.csv", ["muscle", "model", "data", "unit", "term", "estimate", "se", "z", "p", "ci_low",
                                     "ci_high", "converged", "n_obs", "n_groups"],
          [["AbPB", "value ~ mass_kg * C(condition) + (1 | subject)", "all", "mV", "mass_kg", 0.0331, 0.005, 6.6,

@@ -160,8 +160,10 @@ def test_quality_control_lists_every_defect_exclusion_rejection_and_note(built):
         [("A", m, "gap in the pre-contact window") for m in ("AbPB", study.HOSTILE_MUSCLE)])
     rejected = _rows_with(page(out, "index.html"), ["subject", "condition", "run", "cycle", "start_s", "duration_s"])
     assert [(r[0], r[3], r[-1]) for r in rejected] == [("A", "3", "duration 0.9 s outside 0.7–0.8 s")]
-    own_a = page(out, "sub-A.html").all_text
+    own_a, own_07 = page(out, "sub-A.html").all_text, page(out, "sub-07.html").all_text
     assert "QC-NOTE-A channel flat" in index
+    assert "Excluded rows of derived/grasp/grasps.csv (1)" in index and "GRASP-EXCLUDED" in own_07
+    assert "GRASP-EXCLUDED" not in own_a.split("Quality control")[-1]
     assert "07_d65: fit failed: CPG-FAILED no oscillation" in index
     assert "A_d65: pattern_error_vs_human: SIM-NOTE two cycles only" in index and "SIM-NOTE" in own_a
     # Each subject's page has its own QC only.
