@@ -96,7 +96,7 @@ def _read_description(root: Path, defects: list[Defect]) -> dict:
         defects.append(Defect(str(path), "", "missing: expected a JSON object with at least \"Name\""))
         return {}
     try:
-        description = json.loads(path.read_text(encoding="utf-8"))
+        description = json.loads(path.read_text(encoding="utf-8-sig"))  # a BOM (Excel, Notepad) is not data
     except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
         defects.append(Defect(str(path), "", f"not a readable JSON object ({type(exc).__name__}: {str(exc)[:100]})"))
         return {}
@@ -112,7 +112,7 @@ def _read_participants(root: Path, defects: list[Defect]) -> list[dict]:
         defects.append(Defect(str(path), "", "missing: expected a tab-separated table with a participant_id column"))
         return []
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a BOM (Excel, Notepad) is not data
         rows = list(csv.DictReader(text.splitlines(), delimiter="\t"))
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         defects.append(Defect(str(path), "", f"not a readable tab-separated UTF-8 table ({str(exc)[:100]})"))

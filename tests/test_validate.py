@@ -314,7 +314,9 @@ def test_a_study_written_by_someone_else_validates_clean(tmp_path, fingergait_cl
     _their_grasp_run(root / "sub-P01" / "sub-P01_task-grasp_acq-free_run-01.mcap", "P01", rng)
     _their_ros2_grasp_run(root / "sub-P02" / "sub-P02_task-grasp_acq-rhythm_run-03.mcap", "P02", rng)
     (root / "dataset_description.json").write_text('{"Name": "Their lab, grasp 2024", "BIDSVersion": "1.9.0"}')
-    (root / "participants.tsv").write_text("participant_id\tsex\tage\nsub-P01\tF\t31\nsub-P02\tM\t27\n")
+    # exported from a spreadsheet on Windows: a byte-order mark and CRLF line ends
+    (root / "participants.tsv").write_bytes("participant_id\tsex\tage\r\nsub-P01\tF\t31\r\nsub-P02\tM\t27\r\n"
+                                            .encode("utf-8-sig"))
     (root / "README").write_text("their notes")
     result = fingergait_cli("validate", root)
     assert result.returncode == 0, result.stderr
