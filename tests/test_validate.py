@@ -348,7 +348,11 @@ def _snapshot(root: Path) -> dict:
 
 @pytest.fixture(scope="module")
 def hostile(tmp_path_factory, fingergait_cli):
-    """The hostile study, made read-only, through ``validate`` and the ``validate`` stage."""
+    """The hostile study, made read-only, through ``validate`` and the ``validate`` stage.
+
+    Permissions do not stop root (CI containers often run as root), so the check
+    is the snapshot: every byte, mtime and ctime of the raw folder, before and after.
+    """
     root = tmp_path_factory.mktemp("hostile") / "raw"
     _hostile_study(root)
     for path in [root, *root.rglob("*")]:
