@@ -77,9 +77,10 @@ def disturbance_summary(episode: Episode, params: Params, drop_distance_m: float
         if touching[onset, column] and np.all(episode.y[during, k] > 0):
             kept.append(finger)
     metrics = rotation_metrics(episode, drop_distance_m)
+    rate_before = mean_rate(t, yaw, params.start_s - params.before_window_s, params.start_s)
     return {
         "dropped": metrics["dropped"],
-        "rotation_rate_before_rad_s": round(mean_rate(t, yaw, params.start_s - params.before_window_s, params.start_s), 9),
+        "rotation_rate_before_rad_s": round(rate_before, 9),
         "rotation_rate_during_rad_s": round(mean_rate(t, yaw, params.start_s, params.end_s), 9),
         "rotation_rate_after_rad_s": round(mean_rate(t, yaw, params.end_s, params.duration_s + 1e-9), 9),
         "max_displacement_m": round(float(episode.displacement.max()), 9),
@@ -88,7 +89,23 @@ def disturbance_summary(episode: Episode, params: Params, drop_distance_m: float
         "fingers_in_contact_during": round(float(touching[during].sum(axis=1).mean()), 6),
         "contact_fingers_at_onset": [f for f in FINGERS if touching[onset, FINGERS.index(f)]],
         "contact_command_kept_through_push": kept,
+        "rotation_resumed_s_after_push": _resumed_after(episode, params.end_s, rate_before),
     }
+
+
+def _resumed_after(episode: Episode, end_s: float, rate_before: float) -> float | None:
+    """Seconds after the push until the rotation rate over one CPG period is back to half its rate before.
+
+    0 if it never fell below that; None if it never came back within the run.
+    """
+    t, yaw, period = episode.t, episode.yaw, episode.period_s
+    lag = max(1, int(round(period / (t[1] - t[0]))))
+    rate = (yaw[lag:] - yaw[:-lag]) / (t[lag:] - t[:-lag])
+    starts = t[:-lag]
+    recovered = (starts >= end_s) & (rate * np.sign(rate_before) >= 0.5 * abs(rate_before))
+    if not recovered.any():
+        return None
+    return round(float(starts[np.argmax(recovered)] - end_s), 6)
 
 
 def _network(name: str, derived: Path):

@@ -18,9 +18,11 @@ from sim import disturbance
 from sim.fingertip import CpgDriver, Disturbance, Params as FingertipParams, simulate_rotation, thesis_chapter5_network
 from sim.fingertip_model import FeedbackLaw
 
-# A short version of the thesis' test on the faster Fig. 5.2 network (period 0.92 s).
-SHORT = {"network": "thesis_fig5.2", "start_s": 8.0, "end_s": 9.5, "duration_s": 15.0,
-         "before_window_s": 4.0, "figure_window_s": [5.0, 15.0]}
+# The thesis' test (Table 5.1 network, period 3.07 s; 3 N for 1.5 s) moved earlier so the
+# run is short; what follows the push depends on the phase of the cycle it meets (see
+# test_outcome_depends_on_the_phase_the_push_meets), and 8.0 s is a phase the grasp survives.
+SHORT = {"network": "thesis_table5.1", "start_s": 8.0, "end_s": 9.5, "duration_s": 30.0,
+         "before_window_s": 5.0, "figure_window_s": [5.0, 25.0]}
 
 
 def test_feedback_law_is_eq_5_4():
@@ -50,7 +52,7 @@ def pair(tmp_path_factory):
     context = StageContext.create(root / "raw", root, params_file, jobs=2)
     params = context.stage_params("disturbance", disturbance.Params)
     fingertip = context.stage_params("fingertip", FingertipParams)
-    episodes = disturbance.simulate_pair(thesis_chapter5_network("5.2"), params, fingertip, jobs=2)
+    episodes = disturbance.simulate_pair(thesis_chapter5_network("5.1"), params, fingertip, jobs=2)
     result = disturbance.write_outputs(episodes, params, fingertip, root / "derived" / "sim")
     return root, episodes, result
 
@@ -75,6 +77,8 @@ def test_without_feedback_the_grasp_holds_and_rotation_goes_on_through_the_push(
     assert not run["dropped"]
     assert run["max_displacement_m"] < 0.01
     assert run["rotation_rate_during_rad_s"] == pytest.approx(run["rotation_rate_before_rad_s"], rel=0.15)
+    assert run["rotation_rate_after_rad_s"] == pytest.approx(run["rotation_rate_before_rad_s"], rel=0.15)
+    assert run["rotation_resumed_s_after_push"] == 0.0
     # The push reaches the fingertip sensors: the holding fingers are pressed upward (Fig. 5.9).
     t, episode = episodes["without_feedback"].t, episodes["without_feedback"]
     during = (t >= SHORT["start_s"]) & (t < SHORT["end_s"])
@@ -98,15 +102,33 @@ def test_with_feedback_the_contact_fingers_neurons_are_inhibited_by_the_push(pai
     assert any(with_fb.y[early, k].sum() < without.y[early, k].sum() for k in holding)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: with Eq. 5.4 as written the loaded fingers' neurons are "
-                                       "inhibited and let go, so contact is not kept (see the stage's report)")
-def test_thesis_claim_with_feedback_contact_is_kept_rotation_halts_and_resumes(pair):
-    _, _, result = pair
+def test_with_feedback_rotation_is_held_back_after_the_push_then_resumes(pair):
+    _, episodes, result = pair
     run = result["with_feedback"]
     assert not run["dropped"]
+    # Sec. 5.2.3: more fingers grasp while the object is pushed than before it.
+    assert run["fingers_in_contact_during"] > run["fingers_in_contact_before"] + 0.3
+    # The rotation is held back after the push (the CPG oscillates low and positive, so no
+    # finger lets go) and resumes within the run.
+    episode = episodes["with_feedback"]
+    from sim.physics_util import mean_rate
+
+    before = run["rotation_rate_before_rad_s"]
+    held = mean_rate(episode.t, episode.yaw, SHORT["end_s"], SHORT["end_s"] + 5.0)
+    assert abs(held) < 0.6 * abs(before)
+    assert run["rotation_resumed_s_after_push"] is not None
+    assert run["rotation_resumed_s_after_push"] > 0.0  # it did fall below half the rate before
+    late = mean_rate(episode.t, episode.yaw, SHORT["duration_s"] - 5.0, SHORT["duration_s"])
+    assert late == pytest.approx(before, rel=0.15)
+
+
+@pytest.mark.xfail(strict=True, reason="not reproduced: Eq. 5.4 inhibits the loaded fingers' neurons, which then "
+                                       "let go; the fingers it adds keep turning the object until the push ends")
+def test_thesis_claim_contact_fingers_keep_contact_and_rotation_halts_during_the_push(pair):
+    _, _, result = pair
+    run = result["with_feedback"]
     assert set(run["contact_fingers_at_onset"]) <= set(run["contact_command_kept_through_push"])
     assert abs(run["rotation_rate_during_rad_s"]) < 0.25 * abs(run["rotation_rate_before_rad_s"])
-    assert run["rotation_rate_after_rad_s"] == pytest.approx(run["rotation_rate_before_rad_s"], rel=0.3)
 
 
 def test_the_push_is_applied_for_its_window_only():
