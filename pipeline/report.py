@@ -636,8 +636,17 @@ class Pages:
             summary = {k: v for k, v in summary.items() if k not in ("groups", "qc")} or None
         if subject is not None and summary is not None:
             summary = _for_subject(summary, subject)
+        overview = None
+        if groups and subject is None:
+            # The index gets one line per group; the per-finger tables and rules are on the subject pages.
+            overview = self.tab(pd.DataFrame([{
+                "subject": g["subject"], "condition": g["condition"],
+                "duty (typical)": ", ".join(f"{r[0]} {format_value(r[1])}" for r in (g["fingers"] or {}).get("rows", [])),
+                "switching pattern": " → ".join("{" + step["fingers"] + "}" for step in g["sequence"]),
+                "rules hold": g["rules_hold"]} for g in groups]))
+            groups = None
         return {
-            "groups": groups,
+            "groups": groups, "overview": overview,
             "cycles": self.tab(cycle_summary(cycles)) if cycles is not None else None,
             "patterns": typical_patterns(typical) if typical is not None else None,
             "typical": self.tab(typical) if typical is not None else None,
@@ -851,8 +860,14 @@ def study_facts(context, validate) -> dict:
     name = description.get("Name") if isinstance(description.get("Name"), str) else None
     if name is None:
         name = (validate or {}).get("study") or Path(context.raw).name
-    fields = [(str(k), v if isinstance(v, str) else json.dumps(v, sort_keys=True, ensure_ascii=False))
-              for k, v in sorted(description.items()) if k != "Name"]
+    def text(value) -> str:
+        if isinstance(value, str):
+            return value
+        if isinstance(value, list) and all(isinstance(v, str) for v in value):
+            return ", ".join(value)
+        return json.dumps(value, sort_keys=True, ensure_ascii=False)
+
+    fields = [(str(k), text(v)) for k, v in sorted(description.items()) if k != "Name"]
     return {"name": name, "fields": fields}
 
 

@@ -247,6 +247,21 @@ def test_simulation_runs_show_filmstrip_on_the_index_and_everything_on_the_subje
     assert [r[:3] for r in sweep] == [["rotate", "50", "6.8"], ["rotate", "75", "6.3"], ["lift", "50", "6.5"]]
 
 
+def test_contact_and_cpg_results_compact_on_the_index_full_on_the_subject_page(built):
+    raw, out = built
+    overview = _rows_with(page(out, "index.html"), ["subject", "condition", "duty (typical)", "switching pattern"])
+    assert overview == [["A", "d65", "thumb 0.5", "{thumb, ring} → {thumb, index}", "no"]]
+    own = page(out, "sub-A.html")
+    fingers = _rows_with(own, ["finger", "duty (typical)", "duty (cycles mean)"])
+    assert fingers == [["thumb", "0.5", "0.49", "0.02", "4", "0", "0.98", "0.03"]]
+    assert _rows_with(own, ["rule", "touch", "release", "release_lag_phase", "holds"]) == [
+        ["thumb>ring", "thumb", "ring", "0.25", "no"]]
+    assert "period 0.81 s · pattern_error 0.05 · reached from every start: yes" in page(out, "index.html").all_text
+    weights = own.table("Inhibitory weights aij (row i receives from column j)")
+    assert weights["rows"][0] == ["", "thumb", "index", "middle", "ring"]
+    assert weights["rows"][1] == ["thumb", "0", "2.1", "0", "0.3"]
+
+
 def test_every_link_points_to_a_page_or_anchor_that_exists(built):
     raw, out = built
     for name in ("index.html", "sub-A.html", "sub-07.html"):
