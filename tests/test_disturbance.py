@@ -146,3 +146,27 @@ def test_params_are_validated():
         disturbance.Params(start_s=30.0, end_s=26.0)
     with pytest.raises(ValueError, match="s_min"):
         disturbance.Params(s_min_n=0.5)
+
+
+@pytest.mark.slow
+def test_without_feedback_the_grasp_survives_the_push_at_every_phase_of_the_cycle():
+    network = thesis_chapter5_network("5.1")  # period 3.07 s: five onsets spread over one cycle
+    fingertip = FingertipParams()
+    for start in (8.0, 8.6, 9.2, 9.8, 10.4):
+        push = Disturbance((0.0, 0.0, 3.0), start, start + 1.5)
+        episode = simulate_rotation(CpgDriver(network, None), 20.0, fingertip.model_spec(), fingertip.gains(),
+                                    disturbance=push)
+        assert episode.displacement.max() < 0.01, start
+        assert episode.tilt.max() < 0.1, start
+
+
+@pytest.mark.slow
+def test_thesis_setting_end_to_end(tmp_path):
+    # The defaults are the thesis' experiment: Table 5.1 network, 3.0 N from 25.0 s to 26.5 s.
+    disturbance.run(StageContext.create(tmp_path / "raw", tmp_path, None, jobs=2))
+    result = json.loads((tmp_path / "derived" / "sim" / "disturbance.json").read_text())
+    assert result["settings"]["network"] == "thesis_table5.1"
+    without, with_fb = result["without_feedback"], result["with_feedback"]
+    assert not without["dropped"] and not with_fb["dropped"]
+    assert without["rotation_rate_after_rad_s"] == pytest.approx(without["rotation_rate_before_rad_s"], rel=0.1)
+    assert abs(with_fb["rotation_rate_after_rad_s"]) < 0.5 * abs(with_fb["rotation_rate_before_rad_s"])
