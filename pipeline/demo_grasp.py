@@ -131,8 +131,10 @@ def _carrier(n: int, rng) -> np.ndarray:
     return x / x.std()
 
 
-def _gaussian(t: np.ndarray, centre: float, width: float) -> np.ndarray:
-    return np.exp(-0.5 * ((t - centre) / width) ** 2)
+def _add_gaussian(envelope: np.ndarray, t: np.ndarray, amplitude: float, centre: float, width: float) -> None:
+    """Add a Gaussian bump to ``envelope`` where it is not negligible (within 6 widths)."""
+    lo, hi = np.searchsorted(t, [centre - 6 * width, centre + 6 * width])
+    envelope[lo:hi] += amplitude * np.exp(-0.5 * ((t[lo:hi] - centre) / width) ** 2)
 
 
 def _onsets(condition: str, first_onset_s: float, rng) -> np.ndarray:
@@ -190,8 +192,8 @@ def _write_run(root: Path, subject: str, condition: str, run: int, mass_g: int, 
     for onset, release in zip(onsets, releases):
         amplitude = base_burst_mv * gains[MASSES_G.index(mass_g)] * float(rng.lognormal(0, 0.2))
         bursts.append(amplitude)
-        abpb_env += amplitude * _gaussian(t_emg, onset - 0.18, 0.09)
-        abpb_env += 0.5 * base_burst_mv * _gaussian(t_emg, release + 0.1, 0.08)  # re-opening (C in Fig. 3.8)
+        _add_gaussian(abpb_env, t_emg, amplitude, onset - 0.18, 0.09)
+        _add_gaussian(abpb_env, t_emg, 0.5 * base_burst_mv, release + 0.1, 0.08)  # re-opening (C in Fig. 3.8)
     # AdP presses: its activity follows grip force (B in Fig. 3.8).
     adp_env = 0.008 + 0.02 * np.interp(t_emg, t_force, grip)
     emg = np.column_stack([abpb_env * _carrier(t_emg.size, rng), adp_env * _carrier(t_emg.size, rng)])
