@@ -43,8 +43,6 @@ SIM_KEYS = ("sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped
             "pattern_error_vs_human", "realtime_factor")
 DISTURBANCE_KEYS = ("dropped", "rotation_rate_before_rad_s", "rotation_rate_during_rad_s",
                     "rotation_rate_after_rad_s", "max_displacement_m")
-STAGE_DIRS = {"validate": "validate", "grasp": "grasp", "contact": "contact", "cpg": "cpg",
-              "fingertip": "sim", "disturbance": "sim", "size_sweep": "sim"}
 _RUN_NAME = re.compile(r"(?P<subject>[A-Za-z0-9]+)_(?P<condition>[A-Za-z0-9]+)")
 
 
