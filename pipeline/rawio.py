@@ -691,7 +691,6 @@ def _grid_too_large(reader: _Reader, topic: str, slots: int, received: int, chan
         return False
     reader.defect(topic, f"timestamps span {slots} samples ({slots / rate:.6g} s at {rate:g} Hz) but only {received} "
                          "were recorded: a timestamp is corrupt (topic not read)")
-    reader.bad_messages[topic] = reader.bad_messages.get(topic, 0) + 1
     return True
 
 
@@ -830,7 +829,7 @@ def _read_run(path: Path, run: RunFile | None) -> Recording:
     starts = {topic: g[0] for topic, g in gridded.items() if g is not None}
     signals = {topic: g[1] for topic, g in gridded.items() if g is not None}
     for topic in REQUIRED_TOPICS.get(task, ()):
-        if topic not in signals and topic not in reader.bad_messages and topic not in gridded:
+        if topic not in gridded and topic not in reader.bad_messages:  # else its defects are already listed
             reader.defect(topic, f"missing required topic {topic} for task {task!r} "
                                  f"(expected {' and '.join(REQUIRED_TOPICS[task])})")
     if "/force" in signals:
@@ -849,6 +848,9 @@ def _read_run(path: Path, run: RunFile | None) -> Recording:
             first = int(np.argmax(nonfinite.any(axis=1)))
             reader.defect(f"{topic} {_seconds(starts[topic] + int(first * 1e9 / signal.rate_hz))}",
                           f"{bad} non-finite sample values (null, NaN or inf), the first here: expected finite numbers")
+    for topic, count in sorted(reader.bad_messages.items()):
+        if count > 1:
+            reader.defect(topic or "messages", f"{count} messages refused in all (the first is listed above)")
     for topic in sorted(reader.ignored):
         reader.defect(topic, f"unknown topic, ignored (the contract's topics are {', '.join(KNOWN_TOPICS)})", fatal=False)
     events = sorted((Event((t - origin) / 1e9, kind, label) for t, kind, label in reader.events), key=lambda e: e.t_s)

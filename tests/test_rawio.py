@@ -218,9 +218,11 @@ def test_json_block_defects_name_topic_time_and_expectation(tmp_path):
         writer.raw_message("/fsr", json.dumps(good).encode(), T0_NS)
         writer.raw_message("/fsr", json.dumps({**good, "t0": T0_NS + 40_000_000, "data": [[0.1, True]] * 4}).encode(),
                            T0_NS + 40_000_000)
+        writer.raw_message("/fsr", b'{"t0": 1.5}', T0_NS + 80_000_000)
     recording = read_run(path)
     assert [str(d) for d in recording.defects] == [
-        f"{path}: /fsr t=1700000000.040000 s: samples must be numbers or null"]
+        f"{path}: /fsr t=1700000000.040000 s: samples must be numbers or null",
+        f"{path}: /fsr: 2 messages refused in all (the first is listed above)"]
     assert recording.signals["/fsr"].n_samples == 2
 
 
