@@ -119,10 +119,14 @@ def validate_text(s: dict, facts: dict) -> list[str]:
 
 
 def grasp_facts(facts: dict) -> list[str]:
-    muscles, rate = facts.get("muscles"), facts.get("emg_rate_hz")
+    muscles, rate, units = facts.get("muscles"), facts.get("emg_rate_hz"), facts.get("emg_units")
     if not muscles:
         return []
-    return [f"Surface EMG of {_list(muscles)} was recorded" + (f" at {_range(rate, 'Hz')}." if rate else ".")]
+    out = [f"Surface EMG of {_list(muscles)} was recorded" + (f" at {_range(rate, 'Hz')}." if rate else ".")]
+    if units:
+        # ISEK asks whether and how amplitudes were normalized: here they are not.
+        out.append(f"Processed EMG amplitudes are reported in {_list(units)}, without normalization.")
+    return out
 
 
 def grasp_text(s: dict, facts: dict) -> list[str]:
@@ -150,7 +154,7 @@ def grasp_text(s: dict, facts: dict) -> list[str]:
                    + (f" at {_num(envelope, 'Hz')}" if envelope is not None else "") + " of the same order and direction.")
     if find(s, "filter_segments", default=True):
         if chain in ("thesis", "seniam"):
-            out.append("Each run of finite samples was filtered separately so that missing samples could not spread "
+            out.append("Each stretch of finite samples was filtered separately so that missing samples could not spread "
                        "into neighbouring trials.")
     on = find(s, "on_threshold_n", "contact_threshold_n", "onset_threshold_n")
     off = find(s, "off_threshold_n", "release_threshold_n")
@@ -170,8 +174,11 @@ def grasp_text(s: dict, facts: dict) -> list[str]:
         if facts.get("precontact_rows"):
             text += (f" ({facts['grasps']} grasps; {facts['excluded_rows']} of {facts['precontact_rows']} "
                      "grasp × muscle values excluded)")
+        level, run = find(s, "saturation_level"), find(s, "saturation_min_samples")
+        saturation = (f" (|EMG| ≥ {_num(level)})" if level is not None else
+                      f" (at least {_num(run)} consecutive samples at the channel's extreme value)" if run is not None else "")
         out.append(text + "; trials whose window began before the recording, contained missing samples or reached "
-                          "saturation were excluded.")
+                          f"saturation{saturation} were excluded.")
     adjust = find(s, "adjust", "adjustment", "p_adjust", "correction")
     masses = facts.get("masses_g")
     if adjust is not None or masses:

@@ -1008,6 +1008,8 @@ def data_facts(data: dict) -> dict:
     if grasp and grasp["precontact"] is not None:
         pre = grasp["precontact"]
         facts["muscles"] = sorted(pre["muscle"].unique())
+        if "emg_unit" in pre.columns:
+            facts["emg_units"] = sorted(u for u in pre["emg_unit"].astype(str).unique() if u and u != "nan")
         facts["masses_g"] = sorted(float(m) for m in pre["object_mass_g"].unique())
         facts["grasps"] = int(len(pre.drop_duplicates([c for c in ("subject", "condition", "run", "trial") if c in pre.columns])))
         facts["excluded_rows"] = int(pre["excluded"].sum())
