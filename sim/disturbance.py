@@ -10,6 +10,20 @@ command through the push) and figures as Figs. 5.8 and 5.9.
 
 The physical model and controller settings are the ``fingertip`` stage's, so
 both stages simulate the same hand.
+
+What Eq. 5.4 does here (tests/test_disturbance.py): S_i ≤ 0 inhibits exactly
+the neurons of the fingers the push presses upward.  Their outputs fall, which
+disinhibits the others, so fingers are added during the push (Sec. 5.2.3), and
+after it the network oscillates low and positive for a while, so no finger lets
+go and the rotation is held back until the rhythm returns (on the order of the
+adaptation time constant τ′).  The thesis' own claims — the contact fingers keep
+their contact command and the rotation halts *during* the push — are not
+reproduced: inhibited neurons fall silent and let go, and the added fingers keep
+turning the object; at some phases of the cycle the object is lost, which never
+happens without the feedback.  A Matsuoka network cannot be frozen by an input
+that only lowers the drive of its active neurons: with all of them active the
+linear dynamics, and so the instability that makes it oscillate, do not depend
+on the inputs.
 """
 from __future__ import annotations
 
@@ -108,14 +122,14 @@ def _resumed_after(episode: Episode, end_s: float, rate_before: float) -> float 
     return round(float(starts[np.argmax(recovered)] - end_s), 6)
 
 
-def _network(name: str, derived: Path):
+def _network(name: str, derived: Path, source: str = "params"):
     if name == "thesis_table5.1":
         return thesis_chapter5_network("5.1")
     if name == "thesis_fig5.2":
         return thesis_chapter5_network("5.2")
     path = derived / "cpg" / f"{name}.json"
     if not path.exists():
-        raise InputError(Defect("params", "disturbance.network", f"{name!r}: expected thesis_table5.1, thesis_fig5.2 "
+        raise InputError(Defect(source, "disturbance.network", f"{name!r}: expected thesis_table5.1, thesis_fig5.2 "
                                                                  f"or a fitted network ({path} not found)"))
     return read_network(path)
 
@@ -168,7 +182,7 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
 def run(context, only=None) -> None:
     params = context.stage_params("disturbance", Params)
     fingertip = context.stage_params("fingertip", FingertipParams)
-    network = _network(params.network, context.derived)
+    network = _network(params.network, context.derived, context.params_source)
     episodes = simulate_pair(network, params, fingertip, int(getattr(context, "jobs", 1) or 1))
     result = write_outputs(episodes, params, fingertip, context.derived / "sim")
     for name in RUNS:
