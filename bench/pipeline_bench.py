@@ -1,0 +1,328 @@
+"""Whole-pipeline benchmarks: study ingest, memory growth, DVC incremental reruns, ``--jobs 2``.
+
+    .venv/bin/python bench/pipeline_bench.py [--quick] [--only NAME ...]
+
+Entries (the ``bench/results.json`` record of issue 8):
+
+- ``ingest_msamples_per_s``: the grasp stage (reads every run of the study, one
+  at a time, and analyses it; statistics and figures included) on a large
+  synthetic study: the demo's grasp runs with EMG at 2 kHz, relabelled into 24
+  subjects (288 runs).  Samples = values of all channels of /force and /emg.
+  Baseline: the mcap library's ``iter_messages`` + ``json.loads`` of every message
+  of the same files (``ingest_bench.mcap_json_baseline``), the least any reader does.
+  CPU time of this process, best of alternating repeats (the machine is shared).
+- ``peak_rss_growth_1x_to_4x``: peak RSS of ``fingergait stage grasp`` in a fresh
+  process on the study and on one 4x its size (``os.wait4``'s ``ru_maxrss``).
+- ``dvc_incremental_fraction``: in a temporary copy of the repository's tracked
+  files (plus the dvc.yaml and params.yaml of the working tree) made a git repo:
+  ``dvc repro`` from nothing, then one EMG sample of one subject's raw file
+  changed and ``dvc repro`` again; fraction = incremental wall time / full.
+- ``jobs2_speedup``: ``fingergait run DEMO --out TMP --jobs 2`` against
+  ``--jobs 1`` on the demo study (wall time; the jobs are separate processes).
+
+``--quick`` runs the pipeline entries with small simulation settings
+(``QUICK_PARAMS``, written to a params file) and a 6 -> 24 subject memory pair
+instead of 24 -> 96.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+from mcap.reader import make_reader
+from scipy import signal as sps
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "bench"))
+
+from ingest_bench import mcap_json_baseline  # noqa: E402
+from timing import best_of, load_note  # noqa: E402
+
+from pipeline import grasp  # noqa: E402
+from pipeline.demo import write_demo_study  # noqa: E402
+from pipeline.layout import run_path, scan_study  # noqa: E402
+from pipeline.rawio import RunWriter, read_run  # noqa: E402
+from pipeline.stage import StageContext  # noqa: E402
+
+ENTRIES = ("ingest_msamples_per_s", "peak_rss_growth_1x_to_4x", "dvc_incremental_fraction", "jobs2_speedup")
+EMG_RATE_HZ = 2000.0
+T0_NS = 1_700_000_000_000_000_000
+# Small simulation settings for --quick (the human-data stages keep their defaults).
+QUICK_PARAMS = {
+    "cpg": {"population": 16, "generations": 12, "initial_samples": 32, "fit_starts": 1, "check_starts": 4},
+    "fingertip": {"duration_s": 12.0, "figure_window_s": [2.0, 10.0], "filmstrip_frames": 2},
+    "disturbance": {"duration_s": 12.0, "start_s": 6.0, "end_s": 7.5, "before_window_s": 3.0,
+                    "figure_window_s": [2.0, 12.0]},
+    "size_sweep": {"rotate_diameters_mm": [60.0], "lift_diameters_mm": [60.0], "duration_s": 8.0},
+}
+
+
+# --------------------------------------------------------------------------- studies
+
+
+def _study_files(root: Path, labels: list[str]) -> None:
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "dataset_description.json").write_text(json.dumps({"Name": "fingergait benchmark study"}), encoding="utf-8")
+    (root / "participants.tsv").write_text("participant_id\n" + "".join(f"sub-{s}\n" for s in labels), encoding="utf-8")
+
+
+def write_unit_study(demo: Path, root: Path) -> int:
+    """The demo's grasp runs with EMG resampled to 2 kHz (polyphase, plus a little white noise
+    above the old Nyquist); returns the study's sample count (values of all channels)."""
+    rng = np.random.default_rng(0)
+    runs = scan_study(demo).runs_of("grasp")
+    _study_files(root, sorted({r.subject for r in runs}))
+    samples = 0
+    for index, run in enumerate(runs):
+        recording = read_run(run.path)
+        force, emg = recording.signals["/force"], recording.signals["/emg"]
+        factor = int(EMG_RATE_HZ / emg.rate_hz)
+        emg_data = sps.resample_poly(emg.data, factor, 1, axis=0)
+        emg_data += rng.normal(0, 0.003, emg_data.shape)
+        t0 = T0_NS + index * 600_000_000_000
+        with RunWriter(run_path(root, run.subject, "grasp", run.condition, run.run)) as writer:
+            writer.metadata(recording.metadata)
+            writer.samples("/force", t0, force.rate_hz, force.channels, force.units, force.data)
+            writer.samples("/emg", t0 + int(round(emg.start_s * 1e9)), EMG_RATE_HZ, emg.channels, emg.units, emg_data)
+        samples += force.data.size + emg_data.size
+    return samples
+
+
+def replicate(unit: Path, root: Path, copies: int) -> None:
+    """``copies`` relabelled copies of every subject of ``unit`` (subject A -> A0, A1, ...),
+    message by message (no re-encoding)."""
+    runs = scan_study(unit).runs_of("grasp")
+    subjects = sorted({r.subject for r in runs})
+    _study_files(root, [f"{s}{k}" for k in range(copies) for s in subjects])
+    for k in range(copies):
+        for run in runs:
+            label = f"{run.subject}{k}"
+            with open(run.path, "rb") as stream, \
+                    RunWriter(run_path(root, label, "grasp", run.condition, run.run)) as writer:
+                reader = make_reader(stream)
+                for record in reader.iter_metadata():
+                    writer.metadata({**record.metadata, "subject": label}, record.name)
+                for schema, channel, message in reader.iter_messages(log_time_order=False):
+                    writer.raw_message(channel.topic, message.data, message.log_time, schema.name)
+
+
+class Studies:
+    """The benchmark's studies, each written once into one temporary folder and shared by the entries."""
+
+    def __init__(self, folder: Path, quick: bool):
+        self.folder, self.quick = folder, quick
+        self._demo: Path | None = None
+        self._studies: dict[int, tuple[Path, int]] = {}
+
+    @property
+    def demo(self) -> Path:
+        """The demo study (grasp and rotate), as ``fingergait demo-data`` writes it."""
+        if self._demo is None:
+            write_demo_study(self.folder / "demo", seed=0)
+            self._demo = self.folder / "demo"
+        return self._demo
+
+    def study(self, copies: int) -> tuple[Path, int]:
+        """A 2 kHz grasp study of ``copies`` x the demo's 6 subjects, and its sample count."""
+        if copies not in self._studies:
+            if copies == 1:
+                root = self.folder / "x1"
+                self._studies[1] = (root, write_unit_study(self.demo, root))
+            else:
+                unit, samples = self.study(1)
+                root = self.folder / f"x{copies}"
+                replicate(unit, root, copies)
+                self._studies[copies] = (root, copies * samples)
+        return self._studies[copies]
+
+
+# --------------------------------------------------------------------------- entries
+
+
+def measure_ingest(studies: Studies, repeats: int) -> dict:
+    study, samples = studies.study(4)
+    paths = [r.path for r in scan_study(study).runs_of("grasp")]
+    out = studies.folder / "ingest_out"
+    context = StageContext(raw=study, out=out)
+    ours, baseline, read = best_of([lambda: grasp.run(context),
+                                    lambda: [mcap_json_baseline(p) for p in paths],
+                                    lambda: [read_run(p) for p in paths]], repeats)
+    value, baseline_value = samples / ours.cpu_s / 1e6, samples / baseline.cpu_s / 1e6
+    print(f"  ingest: {len(paths)} runs, {samples / 1e6:.1f} M samples; grasp stage {ours.cpu_s:.1f} s CPU "
+          f"({ours.wall_s:.1f} s wall), of which read_run alone {read.cpu_s:.1f} s; "
+          f"mcap+json.loads {baseline.cpu_s:.1f} s CPU; {load_note()}")
+    return {"name": "ingest_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
+            "baseline": f"mcap iter_messages + json.loads of the same {len(paths)} files",
+            "baseline_value": baseline_value, "ratio": value / baseline_value}
+
+
+def peak_rss_mb(command: list[str]) -> float:
+    """Peak resident set size of one fresh process running ``command``, in MB."""
+    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(process.pid, 0)
+    process.returncode = os.waitstatus_to_exitcode(status)
+    if process.returncode:
+        raise RuntimeError(f"{' '.join(command)} exited {process.returncode}: {process.stderr.read().decode()[-500:]}")
+    process.stderr.close()
+    return usage.ru_maxrss / 1024  # ru_maxrss is in KiB on Linux
+
+
+def measure_memory(studies: Studies) -> dict:
+    small, large = (1, 4) if studies.quick else (4, 16)
+    peaks = {}
+    for copies in (small, large):
+        study, samples = studies.study(copies)
+        out = studies.folder / f"memory_out_{copies}"
+        peaks[copies] = peak_rss_mb([sys.executable, "-m", "fingergait.cli", "stage", "grasp",
+                                     "--raw", str(study), "--out", str(out)])
+        print(f"  memory: grasp stage on {copies * 6} subjects ({samples / 1e6:.0f} M samples): "
+              f"peak RSS {peaks[copies]:.0f} MB")
+    interpreter = peak_rss_mb([sys.executable, "-c", "import pipeline.grasp"])
+    print(f"  memory: python + imports alone {interpreter:.0f} MB")
+    return {"name": "peak_rss_growth_1x_to_4x", "value": peaks[large], "unit": "MB peak RSS (4x study)",
+            "baseline": f"peak RSS of the grasp stage on the 1x study ({small * 6} subjects)",
+            "baseline_value": peaks[small], "ratio": peaks[large] / peaks[small]}
+
+
+def quick_params_file(folder: Path) -> Path:
+    path = folder / "quick_params.yaml"
+    path.write_text(yaml.safe_dump(QUICK_PARAMS, sort_keys=True), encoding="utf-8")
+    return path
+
+
+def _environment() -> dict:
+    """Subprocess environment: the venv's commands first on PATH."""
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    return env
+
+
+def timed_command(command: list[str], cwd: Path, env: dict) -> tuple[float, str]:
+    start = time.perf_counter()
+    done = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    if done.returncode:
+        raise RuntimeError(f"{' '.join(command)} exited {done.returncode}: {(done.stderr or done.stdout)[-800:]}")
+    return wall, done.stdout
+
+
+def measure_jobs(studies: Studies) -> dict:
+    command = [str(Path(sys.executable).parent / "fingergait"), "run", str(studies.demo)]
+    if studies.quick:
+        command += ["--params", str(quick_params_file(studies.folder))]
+    walls = {}
+    for jobs in (1, 2):
+        out = studies.folder / f"jobs{jobs}_out"
+        walls[jobs], _ = timed_command(command + ["--out", str(out), "--jobs", str(jobs)], REPO, _environment())
+        print(f"  jobs: fingergait run --jobs {jobs}: {walls[jobs]:.1f} s wall; {load_note()}")
+    return {"name": "jobs2_speedup", "value": walls[2], "unit": "s wall (--jobs 2)",
+            "baseline": "fingergait run --jobs 1" + (" (quick params)" if studies.quick else ""),
+            "baseline_value": walls[1], "ratio": walls[1] / walls[2]}
+
+
+def _skipped(name: str, unit: str, baseline: str, note: str) -> dict:
+    return {"name": name, "value": None, "unit": unit, "baseline": baseline, "baseline_value": None,
+            "ratio": None, "note": note}
+
+
+def repository_copy(folder: Path, quick: bool) -> Path:
+    """The repository's tracked files, the working tree's dvc.yaml/params.yaml, as a fresh git repo."""
+    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True).stdout
+    copy = folder / "repo"
+    for name in [n for n in tracked.decode().split("\0") if n] + ["dvc.yaml", "params.yaml"]:
+        source = REPO / name
+        if source.is_file():
+            (copy / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, copy / name)
+    if quick:
+        params = yaml.safe_load((copy / "params.yaml").read_text(encoding="utf-8"))
+        for section, values in QUICK_PARAMS.items():
+            params.setdefault(section, {}).update(values)
+        (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False), encoding="utf-8")
+    git = ["git", "-c", "user.name=bench", "-c", "user.email=bench@localhost"]
+    for command in (["init", "-q"], ["add", "-A"], ["commit", "-q", "-m", "benchmark copy"]):
+        subprocess.run(git + command, cwd=copy, check=True, capture_output=True)
+    return copy
+
+
+def change_one_sample(path: Path) -> None:
+    """Rewrite a run with one EMG value changed (everything else byte for byte the same content)."""
+    changed = path.with_suffix(".tmp")
+    with open(path, "rb") as stream, RunWriter(changed) as writer:
+        reader = make_reader(stream)
+        for record in reader.iter_metadata():
+            writer.metadata(record.metadata, record.name)
+        done = False
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            data = message.data
+            if channel.topic == "/emg" and not done:
+                block = json.loads(data)
+                block["data"][0][0] = (block["data"][0][0] or 0.0) + 0.001
+                data, done = json.dumps(block, separators=(",", ":")).encode(), True
+            writer.raw_message(channel.topic, data, message.log_time, schema.name)
+    changed.replace(path)
+
+
+def _stages_run(output: str) -> list[str]:
+    return [line.split("'")[1] for line in output.splitlines() if line.startswith("Running stage '")]
+
+
+def measure_dvc(studies: Studies) -> dict:
+    name, unit = "dvc_incremental_fraction", "s wall (dvc repro after one subject's file changed)"
+    if not (REPO / "dvc.yaml").exists():
+        return _skipped(name, unit, "full dvc repro", "skipped: no dvc.yaml")
+    copy = repository_copy(studies.folder, studies.quick)
+    env = {**_environment(), "PYTHONPATH": str(copy)}
+    dvc = [str(Path(sys.executable).parent / "dvc"), "repro"]
+    full, output = timed_command(dvc, copy, env)
+    print(f"  dvc: full repro {full:.1f} s wall, stages {', '.join(_stages_run(output))}")
+    raw = copy / str(yaml.safe_load((copy / "params.yaml").read_text(encoding="utf-8"))["study"]["raw"])
+    study = scan_study(raw)
+    subjects = sorted({r.subject for r in study.runs})
+    changed = sorted(study.runs_of("grasp"), key=lambda r: (r.subject, r.condition, r.run))[0]
+    change_one_sample(changed.path)
+    incremental, output = timed_command(dvc, copy, env)
+    print(f"  dvc: after changing {changed.path.name}: {incremental:.1f} s wall, "
+          f"stages {', '.join(_stages_run(output))}; goal <= 1.5/{len(subjects)} = {1.5 / len(subjects):.2f}")
+    return {"name": name, "value": incremental, "unit": unit,
+            "baseline": f"full dvc repro ({len(subjects)} subjects; changed one EMG sample of {changed.path.name})",
+            "baseline_value": full, "ratio": incremental / full}
+
+
+def measure(quick: bool = False, only: tuple[str, ...] = ENTRIES) -> list[dict]:
+    entries = []
+    with tempfile.TemporaryDirectory(prefix="fingergait-bench-") as folder:
+        studies = Studies(Path(folder), quick)
+        steps = {
+            "ingest_msamples_per_s": lambda: measure_ingest(studies, 2 if quick else 3),
+            "peak_rss_growth_1x_to_4x": lambda: measure_memory(studies),
+            "dvc_incremental_fraction": lambda: measure_dvc(studies),
+            "jobs2_speedup": lambda: measure_jobs(studies),
+        }
+        for name in ENTRIES:
+            if name in only:
+                entries.append(steps[name]())
+    return entries
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--only", action="append", choices=ENTRIES, default=None)
+    args = parser.parse_args()
+    for e in measure(args.quick, tuple(args.only or ENTRIES)):
+        print(e)
+
+
+if __name__ == "__main__":
+    main()
