@@ -201,7 +201,7 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
 
     The fingertips first grasp the object together (all four approach and
     hold for ``settle_s``); from then on the driver's motion triggers alone
-    move them.  Control (sensors, CPG, force laws) runs every ``control_dt``;
+    move them.  Drivers carry state (the CPG's u and v): use a fresh one per run.  Control (sensors, CPG, force laws) runs every ``control_dt``;
     the physics every ``spec.timestep_s`` with the forces held in between.
     """
     substeps = int(round(control_dt / spec.timestep_s))

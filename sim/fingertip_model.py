@@ -22,9 +22,11 @@ their targets or gains):
 - Eq. 5.6's target p_d moves along the contact circle at one angular rate for
   all touching fingers, set from the CPG's own timing (the longest contact
   sweeps ``finger_sweep_rad``), and stops at the end of the finger's planned
-  sweep — the thesis' fixed targets (π, π/12 for the middle finger) would make
-  the rotation speed a matter of the PD gains instead of the rhythm, and fingers
-  with different targets brake each other;
+  sweep — the thesis' fixed targets would make the rotation speed a matter of
+  the PD gains instead of the rhythm.  Its sweep limits (π, and π/12 for the
+  middle finger) are ``ControlGains.max_sweep_rad``; the default leaves the
+  middle finger at π too (π/12 makes it brake the others: 3–5 % less rotation
+  per cycle on the demo patterns and the Fig. 5.2 network, none dropped);
 - Eq. 5.7's f_c is recomputed every control step as the least grip that keeps
   each squeezing finger's force inside its friction cone (shrunk by
   ``grip_safety``), counting the weight and what the finger pushes along the
@@ -317,7 +319,7 @@ class ControlGains:
     # the object at the same angular rate, so the others sweep in proportion.
     finger_sweep_rad: float = math.pi / 3
     # Upper bound of each finger's sweep from its home angle (thesis: π for thumb,
-    # index and ring, π/12 for the middle finger).
+    # index and ring, π/12 for the middle finger; see the module notes).
     max_sweep_rad: tuple[float, float, float, float] = (math.pi, math.pi, math.pi, math.pi)
     # Release ends when the fingertip is this fraction of the home clearance off the
     # surface, or after this fraction of the period at the latest.
