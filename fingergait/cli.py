@@ -28,7 +28,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; a module-owned command's options are added only when it is the one
+    asked for, so every other command starts without importing that module."""
     parser = argparse.ArgumentParser(prog="fingergait", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -43,6 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo-data", help="write the synthetic demo study with its ground truth")
     demo.add_argument("dir", type=Path)
     demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--if-missing", action="store_true",
+                      help="do nothing when DIR already holds a study (its dataset_description.json)")
 
     stage = sub.add_parser("stage", help="run one stage, as dvc.yaml calls it")
     stage.add_argument("name", choices=list(STAGES))
@@ -52,9 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     _common(stage)
 
     for name, (module, help_text) in MODULE_COMMANDS.items():
-        command = sub.add_parser(name, help=help_text)
-        if importlib.util.find_spec(module) is not None:
-            importlib.import_module(module).add_arguments(command)
+        module_parser = sub.add_parser(name, help=help_text)
+        if name == command:
+            importlib.import_module(module).add_arguments(module_parser)
     return parser
 
 
@@ -74,6 +78,9 @@ def _validate(args) -> int:
 def _demo(args) -> int:
     from pipeline.demo import write_demo_study
 
+    if args.if_missing and (args.dir / "dataset_description.json").exists():
+        print(f"{args.dir}: a study is already there; left as it is")
+        return 0
     write_demo_study(args.dir, seed=args.seed)
     print(args.dir)
     return 0
@@ -112,7 +119,9 @@ def _run(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    asked = next((a for a in argv if not a.startswith("-")), None)
+    args = build_parser(asked).parse_args(argv)
     handlers = {"run": _run, "validate": _validate, "demo-data": _demo, "stage": _stage}
     try:
         if args.command in handlers:
