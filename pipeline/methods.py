@@ -73,25 +73,38 @@ def _list(items) -> str:
     return ", ".join(items[:-1]) + " and " + items[-1]
 
 
+# Stages that record the settings they used inside their result file instead of a methods.json.
+EMBEDDED_SETTINGS = {"disturbance": ("sim/disturbance.json", "settings"), "size_sweep": ("sim/size_sweep.json", "params")}
+
+
+def _read_object(path: Path) -> dict | None:
+    try:
+        value = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return value if isinstance(value, dict) else None
+
+
 def read_stage_settings(derived: Path, stage: str) -> dict:
-    """What the stage recorded in its methods.json ({} when absent or unreadable)."""
+    """What the stage recorded in its methods.json, or inside its result file ({} when absent or unreadable)."""
+    embedded = {}
+    if stage in EMBEDDED_SETTINGS:
+        name, key = EMBEDDED_SETTINGS[stage]
+        value = _read_object(derived / name) if (derived / name).is_file() else None
+        if value is not None and isinstance(value.get(key), dict):
+            embedded = value[key]
     candidates = [derived / stage / "methods.json"]
     if STAGE_DIRS[stage] != stage:
         candidates += [derived / STAGE_DIRS[stage] / f"{stage}_methods.json", derived / STAGE_DIRS[stage] / "methods.json"]
     for path in candidates:
-        if not path.is_file():
-            continue
-        try:
-            value = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-            continue
-        if not isinstance(value, dict):
+        value = _read_object(path) if path.is_file() else None
+        if value is None:
             continue
         # A methods.json shared by the simulation stages may hold one section per stage.
         if path.name == "methods.json" and path.parent.name != stage and isinstance(value.get(stage), dict):
-            return value[stage]
-        return value
-    return {}
+            return {**embedded, **value[stage]}
+        return {**embedded, **value}
+    return embedded
 
 
 # --------------------------------------------------------------------------- sentences per stage

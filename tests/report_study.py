@@ -197,6 +197,9 @@ def write_sim(derived: Path) -> None:
         "simulated_pattern": {"thumb": [[0.0, 0.5]], "index": [[0.3, 0.7]]},
         "human_pattern": {"thumb": [[0.0, 0.5]], "index": [[0.25, 0.75]]}})
     _json(base / "disturbance.json", {
+        # sim/disturbance.py records the settings it used here.
+        "settings": {"force_n": 3.0, "start_s": 25.0, "end_s": 26.5, "feedback_gain": 2.0, "s_min_n": -0.3,
+                     "network": "thesis_table5.1"},
         "with_feedback": {"dropped": False, "rotation_rate_before_rad_s": 0.2, "rotation_rate_during_rad_s": 0.01,
                           "rotation_rate_after_rad_s": 0.19, "max_displacement_m": 0.004},
         "without_feedback": {"dropped": True, "rotation_rate_before_rad_s": 0.2, "rotation_rate_during_rad_s": 0.15,

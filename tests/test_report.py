@@ -188,6 +188,7 @@ def test_methods_text_comes_from_the_settings_used(built):
     assert "found with CMA-ES (the cma package)" in text  # the optimizer the fit files name
     # The simulation stages' parameters (the results contract's defaults: 3.0 N from 25.0 to 26.5 s).
     assert "A vertical external force of 3 N was applied to the object from 25 to 26.5 s" in text
+    assert "(k_s = 2, s_min = -0.3 N)" in text  # from the settings disturbance.json records, over the defaults
     assert "cylinders of 50, 60 and 75 mm were rotated" in text
     assert "Methods" in page(out, "index.html").all_text
 
