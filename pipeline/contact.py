@@ -141,10 +141,11 @@ class ContactAnalysis:
         group = self.groups.get((subject, condition))
         return group.pattern if group else None
 
-    def typical_rows(self) -> pd.DataFrame:
+    def typical_rows(self, key: tuple[str, str] | None = None) -> pd.DataFrame:
+        """typical_patterns.csv rows: every group's, or one (subject, condition) group's."""
         rows = []
         for (subject, condition), group in sorted(self.groups.items()):
-            if group.pattern is not None:
+            if group.pattern is not None and key in (None, (subject, condition)):
                 rows.extend(group.pattern.rows(subject=subject, condition=condition))
         return pd.DataFrame(rows, columns=PATTERN_COLUMNS)
 
@@ -378,6 +379,10 @@ def write_outputs(analysis: ContactAnalysis, out: Path, raw_root: Path | None = 
     cycles = analysis.cycles[CYCLE_COLUMNS] if len(analysis.cycles) else pd.DataFrame(columns=CYCLE_COLUMNS)
     write_csv(out / "cycles.csv", cycles)
     write_csv(out / "typical_patterns.csv", analysis.typical_rows())
+    # One file per subject and condition as well: the per-subject cpg and fingertip stages
+    # depend on their own pattern only, so DVC reruns just the subject whose data changed.
+    for subject, condition in sorted(analysis.groups):
+        write_csv(out / "patterns" / f"{subject}_{condition}.csv", analysis.typical_rows((subject, condition)))
     write_json(out / "summary.json", {
         "groups": [g.summary for _, g in sorted(analysis.groups.items())],
         "qc": _qc_rows(analysis.qc, raw_root or Path("/nonexistent")),
