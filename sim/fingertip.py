@@ -214,14 +214,18 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     n = int(round(duration_s / control_dt))
     n_neurons = len(driver.neuron_fingers)
     t = np.arange(n + 1) * control_dt
-    position, quaternion = np.zeros((n + 1, 3)), np.zeros((n + 1, 4))
+    pose = np.zeros((n + 1, 7))  # object position and quaternion, as MuJoCo's free joint stores them
     touch, s_z = np.zeros((n + 1, 4)), np.zeros((n + 1, 4))
     y_log, s_log = np.zeros((n + 1, n_neurons)), np.zeros((n + 1, n_neurons))
     mode = np.zeros((n + 1, 4), dtype=np.int8)
     driven = np.zeros(4, dtype=bool)
     driven[driver.finger_of_neuron] = True
     finger_of_neuron = driver.finger_of_neuron
+    all_fingers_in_order = np.array_equal(finger_of_neuron, np.arange(4))
     finger_y = np.zeros(4)
+    # Addresses into MuJoCo's flat arrays, read every control step.
+    data, pose_adr = sim.physics.data.ptr, slice(sim.object_qpos, sim.object_qpos + 7)
+    touch_adr, force_z_adr = sim.touch_adr, sim.force_adr[:, 2]
     task.command(0.0, driven, np.zeros(4, dtype=bool))
     frame_times = sorted(frame_times_s)
     frames = []
@@ -231,9 +235,9 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     wall, cpu = time.perf_counter(), time.process_time()
     for k in range(n + 1):
         now = t[k]
-        sensor_z = sim.tip_sensor_forces()[:, 2]
-        position[k], quaternion[k] = sim.object_position(), sim.object_quaternion()
-        touch[k], s_z[k], mode[k] = sim.touch(), sensor_z, task.mode
+        sensordata = data.sensordata
+        sensor_z = -sensordata[force_z_adr]  # as tip_sensor_forces: the force on the fingertip, +z up
+        pose[k], touch[k], s_z[k], mode[k] = data.qpos[pose_adr], sensordata[touch_adr], sensor_z, task.mode
         if frame_times and now >= frame_times[0] - 1e-9 and renderer is not None:
             frames.append((float(now), renderer(sim.physics)))
             frame_times.pop(0)
@@ -242,8 +246,11 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
             break
         y = driver.step(control_dt, sensor_z)
         y_log[k], s_log[k] = y, driver.s
-        new_finger_y = finger_y.copy()
-        new_finger_y[finger_of_neuron] = y
+        if all_fingers_in_order:
+            new_finger_y = y
+        else:
+            new_finger_y = finger_y.copy()
+            new_finger_y[finger_of_neuron] = y
         if now + control_dt >= settle_s:
             if not started:
                 # Hand over to the CPG: fingers whose neuron is silent let go.
@@ -262,6 +269,7 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
                 push_on = pushing
         sim.step(substeps)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    position, quaternion = pose[:, :3].copy(), pose[:, 3:].copy()
     yaw, tilt = physics_util.yaw_and_tilt(quaternion)
     if renderer is not None and hasattr(renderer, "close"):
         renderer.close()
