@@ -8,7 +8,7 @@ export UV_PYTHON_DOWNLOADS=never
 if ! command -v uv >/dev/null 2>&1; then
   python3 -m pip install --quiet --disable-pip-version-check "uv==0.13.8"
 fi
-uv sync --frozen --quiet --python "$(command -v python3)"
+uv sync --frozen --quiet --compile-bytecode --python "$(command -v python3)"
 if [ "${1:-}" = "--test" ]; then
   missing=()
   command -v chromium >/dev/null 2>&1 || missing+=(chromium)
