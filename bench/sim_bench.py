@@ -3,8 +3,10 @@
     .venv/bin/python bench/sim_bench.py [--seconds 60] [--repeats 3]
 
 Measured in one run, on one core:
-- raw: ``mujoco.mj_step`` on the fingertip model, from a grasping state
-  recorded in the closed loop (four contacts, condim 6), controls held;
+- raw: ``mujoco.mj_step`` on the fingertip model replaying the motor forces
+  the closed loop computed, from the same initial state — the same trajectory,
+  contacts and all, without sensors, CPG or controller (and, for reference,
+  from a four-finger grasp with the controls held);
 - ours: ``simulate_rotation`` — sensors, Eq. 5.4 feedback, CPG (RK4), motion
   triggers, force laws, recording — over ``--seconds`` simulated at 1 ms physics;
 - overhead ratio (ours − raw) / raw per physics step (goal ≤ 0.5) and the wall
@@ -66,13 +68,12 @@ def main(argv=None) -> int:
     steps = int(round(args.seconds / sim.spec.timestep_s))
     print(f"model: {sim._model.nbody} bodies, {sim._model.nv} dofs; contacts in the grasping state: {sim._data.ncon}")
 
-    def raw():
+    def held():
         mujoco.mj_setState(sim._model, sim._data, state, spec)
         mujoco.mj_step(sim._model, sim._data, steps)
 
-    raw_s = best(raw, args.repeats)
-    raw_step = raw_s / steps
-    print(f"raw mujoco.mj_step: {raw_step * 1e6:.1f} us/step, {args.seconds:g} s simulated in {raw_s:.2f} s")
+    held_s = best(held, args.repeats)
+    print(f"raw mujoco.mj_step, four-finger grasp, controls held: {held_s / steps * 1e6:.1f} us/step")
 
     # Component costs, per control step.
     network = thesis_chapter5_network("5.2")
@@ -87,12 +88,39 @@ def main(argv=None) -> int:
 
     for control_dt in (0.005, 0.01):
         substeps = int(round(control_dt / sim.spec.timestep_s))
-        walls = []
-        for _ in range(args.repeats):
+        walls, commands = [], []
+        original = FingertipPhysics.set_tip_forces
+        for repeat in range(args.repeats):
+            log = []
+            if repeat == 0:
+                FingertipPhysics.set_tip_forces = lambda self, forces: (log.append(list(forces)),
+                                                                       original(self, forces))
             driver = CpgDriver(network, law, control_dt)
-            walls.append(simulate_rotation(driver, args.seconds, control_dt=control_dt).cpu_s)
-        ours = min(walls)
-        ratio = (ours - raw_s) / raw_s
+            episode = simulate_rotation(driver, args.seconds, control_dt=control_dt)
+            cpu = episode.cpu_s
+            FingertipPhysics.set_tip_forces = original
+            if repeat == 0:
+                commands = log
+            else:
+                walls.append(cpu)  # the first run carried the logging hook
+        ours = min(walls) if walls else cpu
+        replay_sim = FingertipPhysics()
+        replay_state = np.empty(mujoco.mj_stateSize(replay_sim._model, spec))
+        mujoco.mj_getState(replay_sim._model, replay_sim._data, replay_state, spec)
+
+        def replay():
+            mujoco.mj_setState(replay_sim._model, replay_sim._data, replay_state, spec)
+            ctrl, model, data = replay_sim._data.ctrl, replay_sim._model, replay_sim._data
+            for forces in commands:
+                ctrl[:12] = forces
+                mujoco.mj_step(model, data, substeps)
+
+        replay_s = best(replay, args.repeats)
+        # The replay is the closed loop's trajectory: the object ends where it ended there.
+        mismatch = np.abs(replay_sim.object_position() - episode.object_position[-1]).max()
+        ratio = (ours - replay_s) / replay_s
+        print(f"raw replay of the same trajectory at {control_dt * 1e3:g} ms: {replay_s / steps * 1e6:.1f} us/step "
+              f"(final object position within {mismatch:.1e} m of the closed loop's)")
         per_60 = ours * 60.0 / args.seconds
         print(f"control every {control_dt * 1e3:g} ms ({substeps} physics steps): {ours / steps * 1e6:.1f} us/step, "
               f"overhead (ours - raw)/raw = {ratio:.2f} (goal <= 0.5), 60 s simulated in {per_60:.2f} s "
