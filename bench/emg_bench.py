@@ -28,7 +28,6 @@ import sys
 import warnings
 from pathlib import Path
 
-import neurokit2 as nk
 import numpy as np
 from pyemgpipeline.processors import BandpassFilter, DCOffsetRemover, FullWaveRectifier, LinearEnvelope
 
@@ -65,6 +64,8 @@ def pyemgpipeline_chain(emg: np.ndarray) -> np.ndarray:
 
 
 def neurokit2_per_channel(emg: np.ndarray) -> None:
+    import neurokit2 as nk  # imported here: it takes seconds, and only this entry needs it
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # nk warns about short activations on noise
         for c in range(emg.shape[1]):
@@ -78,8 +79,10 @@ def entry(name: str, samples: int, ours, baseline: str, theirs) -> dict:
 
 
 def measure_pyemgpipeline(seconds: float, channels: int = 4, repeats: int = 5) -> dict:
+    if seconds < 6:
+        raise ValueError(f"the pyemgpipeline comparison needs at least 6 s of signal, got {seconds:g}")
     emg = synthetic_emg(seconds, channels)
-    inner = slice(2000, -2000)  # away from the two padding conventions at the ends
+    inner = slice(4000, -4000)  # 2 s away from the two padding conventions at the ends
     difference = np.max(np.abs(ours(emg)[inner] - pyemgpipeline_chain(emg)[inner])) / np.max(np.abs(ours(emg)))
     if difference > 1e-3:
         raise AssertionError(f"our SENIAM envelope differs from pyemgpipeline's by {difference:.2e} of its peak")
@@ -90,6 +93,7 @@ def measure_pyemgpipeline(seconds: float, channels: int = 4, repeats: int = 5) -
 
 def measure_neurokit2(seconds: float, channels: int = 4, repeats: int = 3) -> dict:
     emg = synthetic_emg(seconds, channels)
+    neurokit2_per_channel(emg[:4000])  # the import and first-call set-up, not timed
     mine, theirs = best_of([lambda: ours(emg), lambda: neurokit2_per_channel(emg)], repeats)
     return entry("emg_vs_neurokit2", emg.size, mine,
                  f"neurokit2 emg_process per channel ({channels} ch x {seconds:g} s at 2 kHz)", theirs)

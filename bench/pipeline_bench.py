@@ -59,11 +59,11 @@ EMG_RATE_HZ = 2000.0
 T0_NS = 1_700_000_000_000_000_000
 # Small simulation settings for --quick (the human-data stages keep their defaults).
 QUICK_PARAMS = {
-    "cpg": {"population": 16, "generations": 12, "initial_samples": 32, "fit_starts": 1, "check_starts": 4},
-    "fingertip": {"duration_s": 12.0, "figure_window_s": [2.0, 10.0], "filmstrip_frames": 2},
-    "disturbance": {"duration_s": 12.0, "start_s": 6.0, "end_s": 7.5, "before_window_s": 3.0,
-                    "figure_window_s": [2.0, 12.0]},
-    "size_sweep": {"rotate_diameters_mm": [60.0], "lift_diameters_mm": [60.0], "duration_s": 8.0},
+    "cpg": {"population": 8, "generations": 6, "initial_samples": 16, "fit_starts": 1, "check_starts": 2},
+    "fingertip": {"duration_s": 6.0, "figure_window_s": [1.0, 5.0], "filmstrip_frames": 2},
+    "disturbance": {"duration_s": 8.0, "start_s": 4.0, "end_s": 5.0, "before_window_s": 2.0,
+                    "figure_window_s": [1.0, 8.0]},
+    "size_sweep": {"rotate_diameters_mm": [60.0], "lift_diameters_mm": [60.0], "duration_s": 5.0},
 }
 
 
@@ -149,46 +149,89 @@ class Studies:
 # --------------------------------------------------------------------------- entries
 
 
-def measure_ingest(studies: Studies, repeats: int) -> dict:
-    study, samples = studies.study(4)
+# Runs the grasp stage in a fresh interpreter and prints its CPU time, wall time and peak RSS.
+# VmHWM (the high-water mark of this process's own memory map) and not ru_maxrss: Linux carries
+# the parent's RSS at fork into the child's ru_maxrss across exec.
+_FRESH_STAGE = """
+import json, sys, time
+from fingergait.cli import main
+import pipeline.grasp
+wall, cpu = time.perf_counter(), time.process_time()
+code = main(["stage", "grasp", "--raw", sys.argv[1], "--out", sys.argv[2]])
+wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+peak_kb = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+print(json.dumps({"code": code, "wall_s": wall, "cpu_s": cpu, "peak_mb": peak_kb / 1024}))
+"""
+
+
+def grasp_stage_in_fresh_process(study: Path, out: Path) -> dict:
+    """``fingergait stage grasp`` in a new interpreter: {"cpu_s", "wall_s", "peak_mb"} (imports excluded)."""
+    done = subprocess.run([sys.executable, "-c", _FRESH_STAGE, str(study), str(out)], cwd=REPO,
+                          capture_output=True, text=True)
+    if done.returncode or not done.stdout.strip():
+        raise RuntimeError(f"grasp stage on {study} failed: {done.stderr[-800:]}")
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    if result["code"]:
+        raise RuntimeError(f"grasp stage on {study} exited {result['code']}: {done.stderr[-800:]}")
+    return result
+
+
+def _read_every_run(paths: list[Path]) -> None:
+    for path in paths:  # one at a time, as the stage does: no list of recordings kept
+        read_run(path)
+
+
+def _mcap_every_run(paths: list[Path]) -> None:
+    for path in paths:
+        mcap_json_baseline(path)
+
+
+class StageRuns:
+    """Grasp-stage runs in fresh processes, kept so that the ingest and memory entries share them."""
+
+    def __init__(self, studies: Studies):
+        self.studies = studies
+        self.results: dict[int, list[dict]] = {}
+
+    def run(self, copies: int) -> dict:
+        study, _ = self.studies.study(copies)
+        result = grasp_stage_in_fresh_process(study, self.studies.folder / f"grasp_out_x{copies}")
+        self.results.setdefault(copies, []).append(result)
+        return result
+
+    def best(self, copies: int) -> dict:
+        runs = self.results.get(copies) or [self.run(copies)]
+        return {key: min(r[key] for r in runs) for key in ("cpu_s", "wall_s", "peak_mb")}
+
+
+def measure_ingest(runs: StageRuns, repeats: int) -> dict:
+    copies = 4
+    study, samples = runs.studies.study(copies)
     paths = [r.path for r in scan_study(study).runs_of("grasp")]
-    out = studies.folder / "ingest_out"
-    context = StageContext(raw=study, out=out)
-    ours, baseline, read = best_of([lambda: grasp.run(context),
-                                    lambda: [mcap_json_baseline(p) for p in paths],
-                                    lambda: [read_run(p) for p in paths]], repeats)
-    value, baseline_value = samples / ours.cpu_s / 1e6, samples / baseline.cpu_s / 1e6
-    print(f"  ingest: {len(paths)} runs, {samples / 1e6:.1f} M samples; grasp stage {ours.cpu_s:.1f} s CPU "
-          f"({ours.wall_s:.1f} s wall), of which read_run alone {read.cpu_s:.1f} s; "
-          f"mcap+json.loads {baseline.cpu_s:.1f} s CPU; {load_note()}")
+    baselines, reads = [], []
+    for _ in range(repeats):  # alternating: ours in a fresh process, then the baselines here
+        runs.run(copies)
+        baseline, read = best_of([lambda: _mcap_every_run(paths), lambda: _read_every_run(paths)], 1)
+        baselines.append(baseline.cpu_s)
+        reads.append(read.cpu_s)
+    ours, baseline_cpu, read_cpu = runs.best(copies), min(baselines), min(reads)
+    value, baseline_value = samples / ours["cpu_s"] / 1e6, samples / baseline_cpu / 1e6
+    print(f"  ingest: {len(paths)} runs ({copies * 6} subjects), {samples / 1e6:.1f} M samples; grasp stage "
+          f"{ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall); read_run of every run alone {read_cpu:.1f} s CPU "
+          f"({samples / read_cpu / 1e6:.1f} M samples/s); mcap+json.loads {baseline_cpu:.1f} s CPU; {load_note()}")
     return {"name": "ingest_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
             "baseline": f"mcap iter_messages + json.loads of the same {len(paths)} files",
             "baseline_value": baseline_value, "ratio": value / baseline_value}
 
 
-def peak_rss_mb(command: list[str]) -> float:
-    """Peak resident set size of one fresh process running ``command``, in MB."""
-    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(process.pid, 0)
-    process.returncode = os.waitstatus_to_exitcode(status)
-    if process.returncode:
-        raise RuntimeError(f"{' '.join(command)} exited {process.returncode}: {process.stderr.read().decode()[-500:]}")
-    process.stderr.close()
-    return usage.ru_maxrss / 1024  # ru_maxrss is in KiB on Linux
-
-
-def measure_memory(studies: Studies) -> dict:
-    small, large = (1, 4) if studies.quick else (4, 16)
+def measure_memory(runs: StageRuns) -> dict:
+    small, large = (1, 4) if runs.studies.quick else (4, 16)
     peaks = {}
     for copies in (small, large):
-        study, samples = studies.study(copies)
-        out = studies.folder / f"memory_out_{copies}"
-        peaks[copies] = peak_rss_mb([sys.executable, "-m", "fingergait.cli", "stage", "grasp",
-                                     "--raw", str(study), "--out", str(out)])
+        _, samples = runs.studies.study(copies)
+        peaks[copies] = runs.best(copies)["peak_mb"]
         print(f"  memory: grasp stage on {copies * 6} subjects ({samples / 1e6:.0f} M samples): "
               f"peak RSS {peaks[copies]:.0f} MB")
-    interpreter = peak_rss_mb([sys.executable, "-c", "import pipeline.grasp"])
-    print(f"  memory: python + imports alone {interpreter:.0f} MB")
     return {"name": "peak_rss_growth_1x_to_4x", "value": peaks[large], "unit": "MB peak RSS (4x study)",
             "baseline": f"peak RSS of the grasp stage on the 1x study ({small * 6} subjects)",
             "baseline_value": peaks[small], "ratio": peaks[large] / peaks[small]}
@@ -303,9 +346,10 @@ def measure(quick: bool = False, only: tuple[str, ...] = ENTRIES) -> list[dict]:
     entries = []
     with tempfile.TemporaryDirectory(prefix="fingergait-bench-") as folder:
         studies = Studies(Path(folder), quick)
+        runs = StageRuns(studies)
         steps = {
-            "ingest_msamples_per_s": lambda: measure_ingest(studies, 2 if quick else 3),
-            "peak_rss_growth_1x_to_4x": lambda: measure_memory(studies),
+            "ingest_msamples_per_s": lambda: measure_ingest(runs, 1 if quick else 3),
+            "peak_rss_growth_1x_to_4x": lambda: measure_memory(runs),
             "dvc_incremental_fraction": lambda: measure_dvc(studies),
             "jobs2_speedup": lambda: measure_jobs(studies),
         }

@@ -1,0 +1,53 @@
+"""The benchmark runner cannot silently rot: its smallest entry runs and writes the results schema.
+
+Not a timed test: it checks that ``bench/run.py`` still runs end to end, that
+every entry of issue 8 is registered under its exact name, and that
+``results.json`` holds the record format, with the ratio consistent with the
+two throughputs it was computed from.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+RUNNER = REPO / "bench" / "run.py"
+# The entry names of issue 8, exactly.
+ISSUE_ENTRIES = {"ingest_msamples_per_s", "peak_rss_growth_1x_to_4x", "emg_vs_neurokit2", "emg_vs_pyemgpipeline",
+                 "cpg_batch_vs_solve_ivp", "cpg_fit_wall_s", "sim_overhead_vs_mj_step", "sim_60s_at_1ms_wall_s",
+                 "dvc_incremental_fraction", "jobs2_speedup"}
+FIELDS = {"name", "value", "unit", "baseline", "baseline_value", "ratio"}
+
+
+def _runner(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(RUNNER), *args], cwd=REPO, capture_output=True, text=True, timeout=120)
+
+
+def test_every_issue_entry_is_registered():
+    listed = _runner("--list")
+    assert listed.returncode == 0, listed.stderr
+    assert ISSUE_ENTRIES <= set(listed.stdout.split())
+
+
+def test_smallest_entry_writes_the_results_schema(tmp_path):
+    output = tmp_path / "results.json"
+    done = _runner("--only", "emg_vs_pyemgpipeline", "--emg-seconds", "8", "--output", str(output))
+    assert done.returncode == 0, done.stderr
+    entries = json.loads(output.read_text(encoding="utf-8"))
+    assert isinstance(entries, list) and [e["name"] for e in entries] == ["emg_vs_pyemgpipeline"]
+    entry = entries[0]
+    assert FIELDS <= set(entry)
+    assert isinstance(entry["unit"], str) and entry["unit"] and isinstance(entry["baseline"], str) and entry["baseline"]
+    for field in ("value", "baseline_value", "ratio"):
+        assert isinstance(entry[field], float) and entry[field] > 0, (field, entry[field])
+    # The ratio is ours over the baseline measured in the same run.
+    assert abs(entry["ratio"] - entry["value"] / entry["baseline_value"]) <= 1e-9 * entry["ratio"]
+    assert "emg_vs_pyemgpipeline" in done.stdout  # the printed table
+
+
+def test_unknown_entry_is_refused(tmp_path):
+    done = _runner("--only", "no_such_entry", "--output", str(tmp_path / "results.json"))
+    assert done.returncode == 2 and "no_such_entry" in done.stderr
+    assert not (tmp_path / "results.json").exists()
