@@ -393,6 +393,22 @@ def write_outputs(analysis: ContactAnalysis, out: Path, raw_root: Path | None = 
         write_figures(analysis, out / "figures")
 
 
+def read_typical_pattern(path: Path) -> ContactPattern:
+    """One subject's typical pattern from ``contact/patterns/<subject>_<condition>.csv``."""
+    from .pattern import pattern_from_rows
+
+    try:
+        table = pd.read_csv(path, dtype={"subject": str, "condition": str, "finger": str})
+    except FileNotFoundError:
+        raise InputError(Defect(str(path), "", "typical pattern not found (run the contact stage first)")) from None
+    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise InputError(Defect(str(path), "", f"unreadable typical pattern ({exc})")) from None
+    missing = set(PATTERN_COLUMNS) - set(table.columns)
+    if missing:
+        raise InputError(Defect(str(path), "header", f"missing columns {sorted(missing)}"))
+    return pattern_from_rows(table.to_dict("records"))
+
+
 def run(context, only=None) -> None:
     params = context.stage_params("contact", Params)
     study = scan_study(context.raw)

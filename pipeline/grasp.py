@@ -16,9 +16,8 @@ report's Methods paragraph) and ``figures/``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-from concurrent.futures import ProcessPoolExecutor
-from itertools import repeat
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -425,17 +424,6 @@ def _analyse_file(run_file: RunFile, params: Params, grid: np.ndarray, strict: b
     return _analysed(read_run(run_file.path, run_file), params, grid, strict)
 
 
-def _analysed_runs(study, params: Params, grid: np.ndarray, strict: bool, jobs: int):
-    """Every run's analysis in study order; with jobs > 1 in worker processes, each reading its own run
-    (memory stays bounded by one run per worker, and the order, so the sums, do not change)."""
-    if jobs <= 1 or len(study.runs) < 2:
-        for recording in iter_recordings(study, "grasp"):
-            yield _analysed(recording, params, grid, strict)
-        return
-    with ProcessPoolExecutor(max_workers=min(jobs, len(study.runs))) as pool:
-        yield from pool.map(_analyse_file, study.runs, repeat(params), repeat(grid), repeat(strict))
-
-
 def run(context, only=None) -> None:
     params = context.stage_params("grasp", Params)
     strict = context.stage_params("validate", ValidateParams).strict
@@ -445,7 +433,10 @@ def run(context, only=None) -> None:
     grid = np.round(np.arange(params.timelock_s[0], params.timelock_s[1] + 1e-9, 0.01), 6)
     precontact, grasps, problems = [], [], [d for d in study.defects if d.fatal and strict]
     locked: dict[tuple[str, str, float], TimeLocked] = {}
-    for key, found, result in _analysed_runs(study, params, grid, strict, context.jobs):
+    # Each worker reads its own run, so memory stays bounded by one run per worker; results
+    # come back in study order, so the sums (and the bytes written) do not depend on jobs.
+    analysed = context.map(functools.partial(_analyse_file, params=params, grid=grid, strict=strict), study.runs, desc="grasp runs")
+    for key, found, result in analysed:
         problems.extend(found)
         if result is None:
             continue

@@ -11,7 +11,7 @@ def progress(items: Iterable[T], desc: str, total: int | None = None, stream=Non
     """Yield ``items``; report progress on ``stream`` (default stderr).
 
     A terminal gets a tqdm bar; anything else (a log file, CI, DVC's captured
-    output) gets one plain line per item, so logs stay readable.
+    output) gets plain lines.
     """
     stream = stream or sys.stderr
     items = list(items) if total is None else items
@@ -21,6 +21,9 @@ def progress(items: Iterable[T], desc: str, total: int | None = None, stream=Non
 
         yield from tqdm(items, desc=desc, total=total, file=stream, leave=False)
         return
+    # About ten lines per loop, whatever its length, so logs stay short.
+    step = max(1, total // 10)
     for done, item in enumerate(items, start=1):
         yield item
-        print(f"fingergait: {desc}: {done}/{total}", file=stream, flush=True)
+        if done % step == 0 or done == total:
+            print(f"fingergait: {desc}: {done}/{total}", file=stream, flush=True)

@@ -8,8 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable, Iterable, TypeVar
 
 from .params import from_mapping, read_params_file
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEMO_RAW = REPO_ROOT / "raw"
@@ -22,16 +26,47 @@ class StageContext:
     params: dict = field(default_factory=dict)
     params_source: str = "params.yaml"
     jobs: int = 1
+    # Address of a Dask distributed scheduler; when set, map() runs there instead of locally.
+    scheduler: str | None = None
 
     @classmethod
-    def create(cls, raw=None, out=None, params_file=None, jobs: int = 1) -> "StageContext":
+    def create(cls, raw=None, out=None, params_file=None, jobs: int = 1, scheduler: str | None = None) -> "StageContext":
         return cls(
             raw=Path(raw) if raw is not None else DEMO_RAW,
             out=Path(out) if out is not None else REPO_ROOT,
             params=read_params_file(params_file),
             params_source=str(params_file) if params_file else "defaults",
             jobs=jobs,
+            scheduler=scheduler,
         )
+
+    def map(self, function: Callable[[T], R], items: Iterable[T], desc: str | None = None) -> list[R]:
+        """``[function(item) for item in items]``, in parallel where the context allows.
+
+        The one place stages fan out: local processes for ``jobs`` > 1, a Dask
+        cluster when ``scheduler`` is set.  Results come back in the items' order,
+        so outputs are the same bytes whatever the number of workers.
+        ``function`` must be a module-level function (it is pickled).  With
+        ``desc``, progress is reported as results arrive.
+        """
+        from .progress import progress
+
+        items = list(items)
+
+        def collect(results):
+            return list(progress(results, desc, total=len(items)) if desc else results)
+
+        if self.scheduler:
+            from distributed import Client
+
+            with Client(self.scheduler, set_as_default=False) as client:
+                return collect(future.result() for future in client.map(function, items, pure=False))
+        if self.jobs <= 1 or len(items) <= 1:
+            return collect(function(item) for item in items)
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(self.jobs, len(items))) as pool:
+            return collect(pool.map(function, items))
 
     @property
     def derived(self) -> Path:

@@ -134,17 +134,10 @@ def _network(name: str, derived: Path, source: str = "params"):
     return read_network(path)
 
 
-def simulate_pair(network, params: Params, fingertip: FingertipParams, jobs: int = 1) -> dict[str, Episode]:
-    """Both runs (with and without the feedback), in parallel when ``jobs`` > 1."""
+def simulate_pair(network, params: Params, fingertip: FingertipParams, map_runs=map) -> dict[str, Episode]:
+    """Both runs (with and without the feedback); ``map_runs`` may be a context's parallel map."""
     arguments = [(network, params.feedback() if name == "with_feedback" else None, params, fingertip) for name in RUNS]
-    if jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(2) as pool:
-            episodes = list(pool.map(_simulate, arguments))
-    else:
-        episodes = [_simulate(a) for a in arguments]
-    return dict(zip(RUNS, episodes))
+    return dict(zip(RUNS, map_runs(_simulate, arguments)))
 
 
 def _simulate(arguments) -> Episode:
@@ -154,8 +147,10 @@ def _simulate(arguments) -> Episode:
                              fingertip.control_dt_s, fingertip.settle_s, params.disturbance())
 
 
-def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: FingertipParams, out: Path) -> dict:
-    """disturbance.json and the figures under ``out`` (derived/sim); returns the JSON content."""
+def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: FingertipParams, derived: Path) -> dict:
+    """derived/sim/disturbance.json (results.md) and the figures under derived/disturbance/figures
+    (apart from derived/sim/<subject>_<condition>/, which the fingertip stage owns); returns the JSON content."""
+    out, figures = derived / "sim", derived / "disturbance" / "figures"
     from pipeline.atomic import write_json
 
     touch_threshold = fingertip.gains().touch_threshold_n
@@ -170,11 +165,11 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
         from .fingertip_figures import neural_sensor_figure, rotation_figure
 
         label = f"{params.force_n:g} N push {params.start_s:g}–{params.end_s:g} s"
-        rotation_figure(out / "figures" / "disturbance_rotation.png",
+        rotation_figure(figures / "disturbance_rotation.png",
                         {"with feedback": episodes["with_feedback"], "without feedback": episodes["without_feedback"]},
                         label)
         for name, episode in episodes.items():
-            neural_sensor_figure(out / "figures" / f"disturbance_neural_{name}.png", episode, params.figure_window_s,
+            neural_sensor_figure(figures / f"disturbance_neural_{name}.png", episode, params.figure_window_s,
                                  f"{label}, {name.replace('_', ' ')}")
     return result
 
@@ -183,8 +178,8 @@ def run(context, only=None) -> None:
     params = context.stage_params("disturbance", Params)
     fingertip = context.stage_params("fingertip", FingertipParams)
     network = _network(params.network, context.derived, context.params_source)
-    episodes = simulate_pair(network, params, fingertip, int(getattr(context, "jobs", 1) or 1))
-    result = write_outputs(episodes, params, fingertip, context.derived / "sim")
+    episodes = simulate_pair(network, params, fingertip, context.map)
+    result = write_outputs(episodes, params, fingertip, context.derived)
     for name in RUNS:
         r = result[name]
         print(f"disturbance {name}: rotation rate {r['rotation_rate_before_rad_s']:.3f} / "

@@ -370,25 +370,6 @@ def read_network(path: Path) -> MatsuokaNetwork:
                                                       "(tau, tau_prime, beta, u0, weights, neuron_fingers)")) from None
 
 
-def read_human_patterns(path: Path) -> dict[str, ContactPattern]:
-    """``contact/typical_patterns.csv`` as {"<subject>_<condition>": pattern}."""
-    import pandas as pd
-
-    from pipeline.pattern import pattern_from_rows
-
-    if not path.exists():
-        raise InputError(Defect(str(path), "", "typical patterns not found (run the contact stage first)"))
-    try:
-        table = pd.read_csv(path, dtype={"subject": str, "condition": str, "finger": str})
-        missing = {"subject", "condition", "finger", "onset_phase", "offset_phase"} - set(table.columns)
-        if missing:
-            raise ValueError(f"missing columns {sorted(missing)}")
-        return {f"{s}_{c}": pattern_from_rows(group.to_dict("records"))
-                for (s, c), group in table.groupby(["subject", "condition"], sort=True)}
-    except (ValueError, pd.errors.ParserError) as exc:
-        raise InputError(Defect(str(path), "", f"unreadable typical patterns ({exc})")) from None
-
-
 def analyse_simulated_log(run_file, period_s: float, contact_params, tolerance: float):
     """The simulated log's typical pattern by the contact stage's own analysis, or (None, reason)."""
     import dataclasses
@@ -481,9 +462,8 @@ def _validate_job(args):
 
 
 def run(context, only=None) -> None:
-    from concurrent.futures import ProcessPoolExecutor
-
     from pipeline.contact import Params as ContactParams
+    from pipeline.contact import read_typical_pattern
 
     params = context.stage_params("fingertip", Params)
     contact_params = context.stage_params("contact", ContactParams)
@@ -497,13 +477,7 @@ def run(context, only=None) -> None:
         networks = {k: v for k, v in networks.items() if k in set(only)}
     if not networks:
         raise InputError(Defect(str(source), "", "no fitted networks <subject>_<condition>.json (run the cpg stage first)"))
-    humans = read_human_patterns(context.derived / "contact" / "typical_patterns.csv")
-    jobs = [(key, path, humans.get(key), params, contact_params, context.derived / "sim" / key)
-            for key, path in networks.items()]
-    workers = max(1, min(int(getattr(context, "jobs", 1) or 1), len(jobs)))
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
-            list(pool.map(_validate_job, jobs))
-    else:
-        for job in jobs:
-            _validate_job(job)
+    patterns = context.derived / "contact" / "patterns"
+    jobs = [(key, path, read_typical_pattern(patterns / f"{key}.csv"), params, contact_params,
+             context.derived / "sim" / key) for key, path in networks.items()]
+    context.map(_validate_job, jobs, desc="fingertip")

@@ -16,7 +16,7 @@ results.md asks for every default diameter and both motions, the thesis lifted
 """
 from __future__ import annotations
 
-import concurrent.futures
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +25,6 @@ import pandas as pd
 from pipeline.atomic import write_csv, write_json
 from pipeline.errors import Defect, InputError
 from pipeline.params import to_mapping
-from pipeline.progress import progress
 from sim.hand_model import ControllerParams, HandRun, ObjectSpec, simulate_hand
 
 # Fig. 6.13 and its text (rotation, Sec. 6.3.3): per diameter in mm.
@@ -203,13 +202,8 @@ def _selected_cases(params: Params, only) -> list[tuple[str, float]]:
     return [labels[o] for o in only]
 
 
-def run_cases(params: Params, cases, jobs: int = 1) -> dict:
-    """{(motion, diameter): HandRun}; cases run in parallel processes when jobs > 1."""
-    if jobs <= 1 or len(cases) == 1:
-        return {case: simulate_case(params, *case) for case in progress(cases, "size_sweep")}
-    with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
-        futures = [pool.submit(simulate_case, params, *case) for case in cases]
-        return {case: future.result() for future, case in zip(progress(futures, "size_sweep"), cases)}
+def _simulate(params: Params, case: tuple[str, float]) -> HandRun:
+    return simulate_case(params, *case)
 
 
 def run(context, only=None) -> None:
@@ -217,7 +211,7 @@ def run(context, only=None) -> None:
 
     params = context.stage_params("size_sweep", Params)
     cases = _selected_cases(params, only)
-    runs = run_cases(params, cases, context.jobs)
+    runs = dict(zip(cases, context.map(functools.partial(_simulate, params), cases, desc="size_sweep")))
     table = pd.DataFrame([case_row(params, m, d, runs[(m, d)]) for m, d in cases], columns=COLUMNS)
     write_csv(context.derived / "sim" / "size_sweep.csv", table)
     write_json(context.derived / "sim" / "size_sweep.json", summary(table) | {"params": to_mapping(params)})

@@ -52,8 +52,8 @@ def pair(tmp_path_factory):
     context = StageContext.create(root / "raw", root, params_file, jobs=2)
     params = context.stage_params("disturbance", disturbance.Params)
     fingertip = context.stage_params("fingertip", FingertipParams)
-    episodes = disturbance.simulate_pair(thesis_chapter5_network("5.1"), params, fingertip, jobs=2)
-    result = disturbance.write_outputs(episodes, params, fingertip, root / "derived" / "sim")
+    episodes = disturbance.simulate_pair(thesis_chapter5_network("5.1"), params, fingertip, context.map)
+    result = disturbance.write_outputs(episodes, params, fingertip, root / "derived")
     return root, episodes, result
 
 
@@ -65,7 +65,7 @@ def test_stage_writes_the_contract_keys_and_figures(pair):
         assert {"dropped", "rotation_rate_before_rad_s", "rotation_rate_during_rad_s", "rotation_rate_after_rad_s",
                 "max_displacement_m"} <= set(on_disk[run])
     assert on_disk["settings"]["force_n"] == 3.0
-    figures = root / "derived" / "sim" / "figures"
+    figures = root / "derived" / "disturbance" / "figures"
     for name in ("disturbance_rotation.png", "disturbance_neural_with_feedback.png",
                  "disturbance_neural_without_feedback.png"):
         assert (figures / name).read_bytes()[:4] == b"\x89PNG"

@@ -145,21 +145,20 @@ def test_network_with_unknown_fingers_is_refused():
 
 
 def _study(tmp_path, subjects=("B",)):
-    """derived/cpg/<s>_d65.json and contact/typical_patterns.csv as the cpg and contact stages write them."""
+    """derived/cpg/<s>_d65.json and contact/patterns/<s>_d65.csv as the cpg and contact stages write them."""
     derived = tmp_path / "derived"
     network = thesis_chapter5_network("5.2")
     (derived / "cpg").mkdir(parents=True)
-    rows = []
+    import pandas as pd
+
+    (derived / "contact" / "patterns").mkdir(parents=True)
     for subject in subjects:
         human = pattern_of(PATTERNS[subject])
         (derived / "cpg" / f"{subject}_d65.json").write_text(json.dumps(
             {**network.to_json(), "period_s": 0.92, "pattern": {}, "pattern_error": 0.0}))
-        rows.extend(human.rows(subject=subject, condition="d65"))
+        pd.DataFrame(human.rows(subject=subject, condition="d65")).to_csv(
+            derived / "contact" / "patterns" / f"{subject}_d65.csv", index=False)
     (derived / "cpg" / "summary.json").write_text("{}")
-    import pandas as pd
-
-    (derived / "contact").mkdir()
-    pd.DataFrame(rows).to_csv(derived / "contact" / "typical_patterns.csv", index=False)
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"fingertip": {"duration_s": 8.0, "control_dt_s": 0.01, "filmstrip_frames": 3,
                                                     "figure_window_s": [2.0, 8.0]}}))
