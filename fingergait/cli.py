@@ -26,6 +26,8 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: the repository root)")
     parser.add_argument("--params", type=Path, default=None, help="params YAML file (default: built-in defaults)")
     parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run the per-run and per-subject work on a Dask distributed scheduler (tcp://host:port)")
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -88,7 +90,9 @@ def _demo(args) -> int:
 
 def _context(args) -> StageContext:
     """The stage context of a run or stage command; a misspelt params section is refused."""
-    context = StageContext.create(args.raw, args.out, args.params, args.jobs)
+    if args.jobs < 1:
+        raise InputError(Defect("command line", "--jobs", f"{args.jobs}: expected a whole number of at least 1"))
+    context = StageContext.create(args.raw, args.out, args.params, args.jobs, args.scheduler)
     known = set(STAGES) | {"study"}
     unknown = sorted(set(context.params) - known)
     if unknown:
@@ -97,10 +101,21 @@ def _context(args) -> StageContext:
     return context
 
 
+def _resolve_all(context: StageContext) -> StageContext:
+    """Validate every stage's section up front (a bad value is refused before any stage runs)
+    and keep the result for the report's provenance."""
+    from .stages import resolved_params
+
+    context.resolved_params = resolved_params(context)
+    return context
+
+
 def _stage(args) -> int:
     from .stages import stage_module
 
     context = _context(args)
+    if args.name == "report":
+        _resolve_all(context)
     stage_module(args.name).run(context, only=args.only)
     return 0
 
@@ -108,7 +123,7 @@ def _stage(args) -> int:
 def _run(args) -> int:
     from .run import run_all
 
-    context = _context(args)
+    context = _resolve_all(_context(args))
     if args.raw is None and not (DEMO_RAW / "dataset_description.json").exists():
         from pipeline.demo import write_demo_study
 

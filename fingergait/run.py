@@ -1,15 +1,21 @@
 """``fingergait run``: every stage in pipeline order on one study."""
 from __future__ import annotations
 
+import sys
+import time
 from pathlib import Path
 
 from pipeline.stage import StageContext
 
-from .stages import available_stages, stage_module
+from .stages import STAGES, stage_module
 
 
-def run_all(context: StageContext) -> Path:
+def run_all(context: StageContext, stream=None) -> Path:
     """Run every stage; return the path of the report's index page."""
-    for name in available_stages():
+    stream = stream or sys.stderr
+    for number, name in enumerate(STAGES, start=1):
+        print(f"fingergait: stage {number}/{len(STAGES)} {name} ...", file=stream, flush=True)
+        start = time.perf_counter()
         stage_module(name).run(context)
+        print(f"fingergait: stage {name} done in {time.perf_counter() - start:.1f} s", file=stream, flush=True)
     return context.reports / "index.html"

@@ -23,10 +23,8 @@ def stage_module(name: str):
     return importlib.import_module(STAGES[name])
 
 
-def available_stages() -> list[str]:
-    """Stages whose module exists (later issues add the rest)."""
-    names = []
-    for name, module in STAGES.items():
-        if importlib.util.find_spec(module) is not None:
-            names.append(name)
-    return names
+def resolved_params(context) -> dict:
+    """Every stage's validated parameters: the params file over the stage's defaults."""
+    from pipeline.params import to_mapping
+
+    return {name: to_mapping(context.stage_params(name, stage_module(name).Params)) for name in STAGES}

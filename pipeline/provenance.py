@@ -13,7 +13,6 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-from .params import to_mapping
 
 # The distributions whose versions can change a number in derived/ (plus the report's renderer).
 PACKAGES = ("fingergait", "numpy", "scipy", "pandas", "pyarrow", "statsmodels", "mcap", "mcap-ros2-support",
@@ -70,17 +69,13 @@ def git_commit(repo: str | Path) -> dict:
 
 
 def stage_params_used(context) -> dict:
-    """Every available stage's parameters as the stage sees them: the params file over the defaults."""
-    from fingergait.stages import available_stages, stage_module
+    """Every stage's parameters as the stages see them (the params file over the defaults).
 
-    used = {}
-    for name in available_stages():
-        try:
-            params_class = stage_module(name).Params
-        except (ImportError, OSError, AttributeError):
-            # A stage whose module cannot load (e.g. no OpenGL for the simulation) did not run either.
-            continue
-        used[name] = to_mapping(context.stage_params(name, params_class))
+    The command line fills ``context.resolved_params`` from every stage's Params
+    (pipeline/ cannot import the simulation stages itself); a context built by hand
+    records the params file's sections only.
+    """
+    used = dict(context.resolved_params or {})
     for name, section in sorted(context.params.items()):
         used.setdefault(name, dict(section))
     return dict(sorted(used.items()))

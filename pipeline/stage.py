@@ -28,6 +28,8 @@ class StageContext:
     jobs: int = 1
     # Address of a Dask distributed scheduler; when set, map() runs there instead of locally.
     scheduler: str | None = None
+    # Every stage's parameters after defaults, for the report's provenance (set by the CLI).
+    resolved_params: dict | None = None
 
     @classmethod
     def create(cls, raw=None, out=None, params_file=None, jobs: int = 1, scheduler: str | None = None) -> "StageContext":

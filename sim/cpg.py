@@ -1,6 +1,7 @@
 """Stage ``cpg``: Matsuoka networks fitted to the human typical contact patterns (thesis Ch. 5, 7.2).
 
-Reads ``derived/contact/typical_patterns.csv`` and writes, per subject and
+Reads the typical patterns (``derived/contact/patterns/<subject>_<condition>.csv``, the
+per-subject files beside ``typical_patterns.csv``) and writes, per subject and
 condition, ``derived/cpg/<subject>_<condition>.json`` (results.md), plus
 ``derived/cpg/summary.json`` and figures as thesis Fig. 5.2.
 
@@ -36,7 +37,7 @@ from __future__ import annotations
 import itertools
 import json
 import time
-from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -354,23 +355,36 @@ def _fit_one(key: str, fingers, human: ContactPattern, params: Params):
         return key, None, str(exc)
 
 
+def read_pattern_files(folder: Path, reference_finger: str, period_s: float,
+                       only=None) -> dict[str, tuple[tuple[str, ...], ContactPattern]]:
+    """The typical patterns the contact stage wrote, one file per subject and condition
+    (``contact/patterns/<subject>_<condition>.csv``), all of them or the keys in ``only``."""
+    if not folder.is_dir():
+        raise InputError(Defect(str(folder), "", "not found: run the contact stage first (fingergait stage contact)"))
+    files = {p.stem: p for p in sorted(folder.glob("*.csv"))}
+    if only:
+        unknown = sorted(set(only) - set(files))
+        if unknown:
+            raise InputError([Defect(str(folder), key, f"no typical pattern for {key} (have: {', '.join(files) or 'none'})")
+                              for key in unknown])
+        files = {key: files[key] for key in sorted(set(only))}
+    groups = {}
+    for path in files.values():
+        groups.update(read_typical_patterns(path, reference_finger, period_s))
+    return groups
+
+
+def _fit_group(params: Params, group) -> tuple:
+    key, (fingers, human) = group
+    return _fit_one(key, fingers, human, params)
+
+
 def run(context, only=None) -> None:
     params = context.stage_params("cpg", Params)
-    source = context.derived / "contact" / "typical_patterns.csv"
-    groups = read_typical_patterns(source, params.reference_finger, params.target_period_s)
-    if only:
-        unknown = sorted(set(only) - set(groups))
-        if unknown:
-            raise InputError([Defect(str(source), key, f"no typical pattern for {key} (have: {', '.join(groups) or 'none'})")
-                              for key in unknown])
-        groups = {k: v for k, v in groups.items() if k in set(only)}
+    groups = read_pattern_files(context.derived / "contact" / "patterns", params.reference_finger,
+                                params.target_period_s, only)
     out = context.derived / "cpg"
-    jobs = max(1, min(int(getattr(context, "jobs", 1) or 1), len(groups)))
-    if jobs > 1:
-        with ProcessPoolExecutor(jobs) as pool:
-            fits = list(pool.map(_fit_one, groups, *zip(*groups.values()), [params] * len(groups)))
-    else:
-        fits = [_fit_one(key, fingers, human, params) for key, (fingers, human) in groups.items()]
+    fits = context.map(partial(_fit_group, params), groups.items(), desc="cpg fits")
     failed = {}
     for key, result, reason in fits:
         fingers, human = groups[key]

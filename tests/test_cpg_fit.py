@@ -100,9 +100,10 @@ def test_fit_is_deterministic_given_the_seed():
 
 
 def _write_patterns(root: Path, patterns: dict[str, ContactPattern], condition="d65") -> Path:
-    rows = [r for subject, p in patterns.items() for r in p.rows(subject=subject, condition=condition)]
-    path = root / "derived" / "contact" / "typical_patterns.csv"
-    write_csv(path, pd.DataFrame(rows, columns=list(cpg.PATTERN_COLUMNS)))
+    """The per-subject pattern files as the contact stage writes them; returns the last one."""
+    for subject, pattern in patterns.items():
+        path = root / "derived" / "contact" / "patterns" / f"{subject}_{condition}.csv"
+        write_csv(path, pd.DataFrame(pattern.rows(subject=subject, condition=condition), columns=list(cpg.PATTERN_COLUMNS)))
     return path
 
 
@@ -138,7 +139,7 @@ def test_stage_writes_the_results_contract(tmp_path):
 
 def test_stage_refuses_bad_input_naming_file_and_record(tmp_path):
     context = StageContext(out=tmp_path, params={"cpg": TINY_STAGE})
-    with pytest.raises(InputError, match="typical_patterns.csv.*contact stage"):
+    with pytest.raises(InputError, match="patterns.*contact stage"):
         cpg.run(context)
     path = _write_patterns(tmp_path, {"A": RULE_PATTERN})
     with pytest.raises(InputError, match="no typical pattern for Z_d65"):

@@ -416,25 +416,20 @@ def test_provenance_hashes_params_packages_and_commit(built, tmp_path):
 
 
 def test_report_on_the_outputs_of_the_real_stages(tmp_path):
-    """The grasp and contact stages that exist run on a clean study; the report shows what they wrote."""
-    from fingergait.stages import available_stages
-
+    """The validate, grasp and contact stages run on a clean study; the report shows what they wrote."""
     raw = study.write_raw(tmp_path / "raw", hostile=False)
     out = tmp_path / "out"
-    ran = [s for s in ("validate", "grasp", "contact") if s in available_stages()]
-    for stage in ran:
+    for stage in ("validate", "grasp", "contact"):
         assert study.fingergait(["stage", stage, "--raw", str(raw), "--out", str(out)]) == 0, stage
     assert study.report(raw, out) == 0
     index = page(out, "index.html")
     text = index.all_text
     assert "Stage cpg not run" in text
-    if "grasp" in ran:
-        assert "Stage grasp not run" not in text
-        grid = index.table("AbPB · rhythm condition")
-        assert grid["rows"][0] == ["masses (g)", "Sub. 07", "Sub. A"]
-        assert all(cell in ("**", "*", "NS", "—") for row in grid["rows"][1:] for cell in row[1:])
-        assert "Surface EMG of AbPB and AdP was recorded at 2000 Hz" in text
-    if "contact" in ran:
-        assert "Stage contact not run" not in text
-        assert [t for t, a in index.tags if t == "svg" and "typical pattern of A d65" in a.get("aria-label", "")]
-        assert "Force-sensing resistors on the thumb, index, middle and ring fingertips were sampled at 50 Hz" in text
+    assert "Stage grasp not run" not in text
+    grid = index.table("AbPB · rhythm condition")
+    assert grid["rows"][0] == ["masses (g)", "Sub. 07", "Sub. A"]
+    assert all(cell in ("**", "*", "NS", "—") for row in grid["rows"][1:] for cell in row[1:])
+    assert "Surface EMG of AbPB and AdP was recorded at 2000 Hz" in text
+    assert "Stage contact not run" not in text
+    assert [t for t, a in index.tags if t == "svg" and "typical pattern of A d65" in a.get("aria-label", "")]
+    assert "Force-sensing resistors on the thumb, index, middle and ring fingertips were sampled at 50 Hz" in text

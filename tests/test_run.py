@@ -1,0 +1,123 @@
+"""`fingergait run` end to end through the real CLI on a small study cut from the demo:
+every contract table exists with its columns, the report is written, and a second run with
+--jobs 2 gives the same bytes (results.md; issue 9's determinism, issue 7's workers)."""
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from pipeline.demo import write_demo_study
+
+TINY = {
+    "cpg": {"population": 8, "generations": 4, "initial_samples": 40, "check_starts": 3, "figure_cycles": 2},
+    "fingertip": {"duration_s": 8.0, "filmstrip_frames": 2, "figure_window_s": [2.0, 8.0]},
+    "disturbance": {"start_s": 3.0, "end_s": 4.0, "duration_s": 8.0, "before_window_s": 2.0,
+                    "figure_window_s": [1.0, 8.0]},
+    "size_sweep": {"rotate_diameters_mm": [50.0], "lift_diameters_mm": [50.0], "duration_s": 23.0,
+                   "settle_cycles": 0},
+}
+PRECONTACT = ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
+              "precontact_mean", "excluded", "exclusion_reason"]
+BONFERRONI = ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a", "mean_b", "sd_a",
+              "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance"]
+CYCLES = ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept"]
+PATTERNS = ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"]
+CPG_KEYS = {"tau", "tau_prime", "beta", "u0", "weights", "neuron_fingers", "period_s", "pattern", "pattern_error"}
+METRICS = {"sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
+           "pattern_error_vs_human", "realtime_factor"}
+DISTURBANCE = {"dropped", "rotation_rate_before_rad_s", "rotation_rate_during_rad_s", "rotation_rate_after_rad_s",
+               "max_displacement_m"}
+SWEEP = ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncontact_period_s", "n_cycles", "dropped"]
+
+
+@pytest.fixture(scope="module")
+def small_study(tmp_path_factory):
+    """Subject A (all grasp runs and its rotate run) and subject B (rotate only) of the demo."""
+    demo = tmp_path_factory.mktemp("demo")
+    write_demo_study(demo, seed=3)
+    study = tmp_path_factory.mktemp("study")
+    shutil.copy(demo / "dataset_description.json", study)
+    (study / "participants.tsv").write_text("participant_id\nsub-A\nsub-B\n")
+    shutil.copytree(demo / "sub-A", study / "sub-A")
+    (study / "sub-B").mkdir()
+    for rotate in (demo / "sub-B").glob("*_task-rotate_*.mcap"):
+        shutil.copy(rotate, study / "sub-B")
+    params = tmp_path_factory.mktemp("params") / "tiny.yaml"
+    params.write_text(yaml.safe_dump(TINY))
+    return study, params
+
+
+def _run(study, params, out, jobs):
+    result = subprocess.run([sys.executable, "-m", "fingergait.cli", "run", str(study), "--out", str(out),
+                             "--params", str(params), "--jobs", str(jobs)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result
+
+
+def _derived_files(out: Path) -> dict[str, bytes]:
+    return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted((out / "derived").rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def two_runs(small_study, tmp_path_factory):
+    study, params = small_study
+    first, second = tmp_path_factory.mktemp("run1"), tmp_path_factory.mktemp("run2")
+    result = _run(study, params, first, jobs=1)
+    _run(study, params, second, jobs=2)
+    return first, second, result
+
+
+def test_run_prints_the_report_path_last(two_runs):
+    first, _, result = two_runs
+    assert result.stdout.strip().splitlines()[-1] == str(first / "reports" / "index.html")
+    html = (first / "reports" / "index.html").read_text()
+    assert "<html" in html and "sub-A" in html
+
+
+def test_contract_tables_have_their_columns(two_runs):
+    derived = two_runs[0] / "derived"
+    precontact = pd.read_csv(derived / "grasp" / "precontact.csv")
+    assert list(precontact.columns[:len(PRECONTACT)]) == PRECONTACT
+    assert set(precontact["muscle"]) == {"AbPB", "AdP"} and set(precontact["subject"].astype(str)) == {"A"}
+    bonferroni = pd.read_csv(derived / "grasp" / "bonferroni.csv")
+    assert set(BONFERRONI) <= set(bonferroni.columns)
+    # 2 conditions x 2 muscles x 3 pairs of masses for subject A
+    assert len(bonferroni) == 12 and (bonferroni["mass_a_g"] < bonferroni["mass_b_g"]).all()
+    assert set(bonferroni["significance"]) <= {"**", "*", "NS"}
+    assert list(pd.read_csv(derived / "contact" / "cycles.csv").columns) == CYCLES
+    patterns = pd.read_csv(derived / "contact" / "typical_patterns.csv")
+    assert list(patterns.columns) == PATTERNS and set(patterns["subject"]) == {"A", "B"}
+    for key in ("A_d65", "B_d65"):
+        fit = json.loads((derived / "cpg" / f"{key}.json").read_text())
+        assert CPG_KEYS <= set(fit)
+        metrics = json.loads((derived / "sim" / key / "metrics.json").read_text())
+        assert METRICS <= set(metrics)
+    disturbance = json.loads((derived / "sim" / "disturbance.json").read_text())
+    for run in ("with_feedback", "without_feedback"):
+        assert DISTURBANCE <= set(disturbance[run])
+    sweep = pd.read_csv(derived / "sim" / "size_sweep.csv")
+    assert set(SWEEP) <= set(sweep.columns)
+    assert {("rotate", 50.0), ("lift", 50.0)} == set(zip(sweep["motion"], sweep["diameter_mm"]))
+
+
+def test_second_run_with_two_workers_gives_the_same_bytes(two_runs):
+    first, second, _ = two_runs
+    a, b = _derived_files(first), _derived_files(second)
+    assert a.keys() == b.keys()
+    differing = []
+    for name in a:
+        if a[name] == b[name]:
+            continue
+        if name.endswith("/metrics.json"):
+            # realtime_factor is wall-clock by its definition (results.md); every other value must agree.
+            ja, jb = json.loads(a[name]), json.loads(b[name])
+            ja.pop("realtime_factor"), jb.pop("realtime_factor")
+            if ja == jb:
+                continue
+        differing.append(name)
+    assert differing == []
