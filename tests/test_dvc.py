@@ -1,0 +1,144 @@
+"""dvc.yaml: each stage lists exactly the code it imports, and real `dvc repro` in a temporary
+copy of the repository runs everything once, nothing the second time, and after one subject's
+raw file changes only the stages that depend on it."""
+import ast
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from fingergait.stages import STAGES
+from pipeline.demo import write_demo_study
+from pipeline.demo_rotate import write as write_rotate
+
+REPO = Path(__file__).resolve().parents[1]
+DVC = Path(sys.executable).with_name("dvc")
+
+
+def _module_file(name: str) -> Path | None:
+    path = REPO / (name.replace(".", "/") + ".py")
+    return path if path.exists() else None
+
+
+def _imports(path: Path, package: str) -> set[str]:
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            base = package if node.level else ""
+            module = ".".join(p for p in (base, node.module or "") if p)
+            if node.level or module.split(".")[0] in ("pipeline", "sim"):
+                found.add(module)
+                found.update(f"{module}.{alias.name}" for alias in node.names)
+        elif isinstance(node, ast.Import):
+            found.update(a.name for a in node.names if a.name.split(".")[0] in ("pipeline", "sim"))
+    return {m for m in found if _module_file(m)}
+
+
+def code_closure(module: str) -> set[str]:
+    """Every project source file ``module`` imports, directly or not (the stage's code)."""
+    seen, todo = set(), [module]
+    while todo:
+        name = todo.pop()
+        if name not in seen:
+            seen.add(name)
+            todo.extend(_imports(_module_file(name), name.rsplit(".", 1)[0]))
+    return {_module_file(m).relative_to(REPO).as_posix() for m in seen}
+
+
+def _stages() -> dict:
+    return yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+
+
+@pytest.mark.parametrize("name", list(STAGES))
+def test_stage_code_deps_are_exactly_what_it_imports(name):
+    stage = _stages()[name]
+    body = stage.get("do", stage)
+    assert f"fingergait stage {name} " in body["cmd"]
+    code = {d for d in body["deps"] if re.fullmatch(r"(pipeline|sim)/[a-z_0-9]+\.py", d)}
+    # Every stage also runs inside the stage framework (its context, params and fan-out).
+    assert code == code_closure(STAGES[name]) | code_closure("pipeline.stage")
+    sections = {p.split(".")[0] for p in body["params"]}
+    assert name in sections
+
+
+def test_demo_stage_code_deps():
+    body = _stages()["demo-data"]
+    code = {d for d in body["deps"] if d.endswith(".py")}
+    assert code == code_closure("pipeline.demo")
+
+
+# ----------------------------------------------------------------------------- real dvc repro
+
+TINY = {
+    "cpg": {"population": 8, "generations": 4, "initial_samples": 40, "check_starts": 3, "figure_cycles": 2},
+    "fingertip": {"duration_s": 6.0, "filmstrip_frames": 2, "figure_window_s": [2.0, 6.0]},
+    "disturbance": {"start_s": 3.0, "end_s": 4.0, "duration_s": 6.0, "before_window_s": 2.0,
+                    "figure_window_s": [1.0, 6.0]},
+    "size_sweep": {"rotate_diameters_mm": [50.0], "lift_diameters_mm": [50.0], "duration_s": 23.0,
+                   "settle_cycles": 0},
+}
+
+
+def _ran(output: str) -> set[str]:
+    return set(re.findall(r"Running stage '([^']+)'", output))
+
+
+def _repro(copy: Path) -> str:
+    env = {**os.environ, "PATH": f"{DVC.parent}{os.pathsep}{os.environ['PATH']}"}
+    result = subprocess.run([str(DVC), "repro"], cwd=copy, capture_output=True, text=True, env=env)
+    assert result.returncode == 0, (result.stdout + result.stderr)[-4000:]
+    return result.stdout + result.stderr
+
+
+@pytest.fixture(scope="module")
+def repo_copy(tmp_path_factory):
+    """The tracked files in a fresh git repository, with a two-subject study and tiny settings."""
+    copy = tmp_path_factory.mktemp("repo")
+    tracked = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
+    for name in tracked:
+        if (REPO / name).is_file():
+            (copy / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / name, copy / name)
+    demo = tmp_path_factory.mktemp("demo")
+    write_demo_study(demo, seed=5)
+    raw = copy / "raw"
+    raw.mkdir()
+    shutil.copy(demo / "dataset_description.json", raw)
+    (raw / "participants.tsv").write_text("participant_id\nsub-A\nsub-B\n")
+    for subject in ("A", "B"):
+        (raw / f"sub-{subject}").mkdir()
+        for run in sorted((demo / f"sub-{subject}").glob("*.mcap")):
+            if "_task-rotate_" in run.name or (subject == "A" and "run-01" in run.name):
+                shutil.copy(run, raw / f"sub-{subject}")
+    params = yaml.safe_load((copy / "params.yaml").read_text())
+    params["study"]["items"] = ["A_d65", "B_d65"]
+    for section, values in TINY.items():
+        params[section].update(values)
+    (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run(["git", "init", "-q"], cwd=copy, check=True)
+    subprocess.run(git + ["add", "-A"], cwd=copy, check=True)
+    subprocess.run(git + ["commit", "-qm", "copy"], cwd=copy, check=True)
+    return copy
+
+
+@pytest.mark.slow
+def test_repro_runs_all_then_nothing_then_only_the_changed_subject(repo_copy, tmp_path):
+    first = _ran(_repro(repo_copy))
+    assert {"validate", "grasp", "contact", "cpg@A_d65", "cpg@B_d65", "fingertip@A_d65", "fingertip@B_d65",
+            "disturbance", "size_sweep", "report"} <= first
+    assert (repo_copy / "reports" / "index.html").is_file()
+    assert _ran(_repro(repo_copy)) == set()
+    # A new recording of subject B's rotation (another seed of the demo generator).
+    other = tmp_path / "other"
+    write_rotate(other, seed=11)
+    target = next((repo_copy / "raw" / "sub-B").glob("*_task-rotate_*.mcap"))
+    shutil.copy(next((other / "sub-B").glob("*_task-rotate_*.mcap")), target)
+    third = _ran(_repro(repo_copy))
+    assert {"cpg@B_d65", "fingertip@B_d65", "report"} <= third
+    assert not third & {"cpg@A_d65", "fingertip@A_d65", "disturbance", "size_sweep"}
