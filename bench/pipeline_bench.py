@@ -15,8 +15,8 @@ Entries (the ``bench/results.json`` record of issue 8):
   process on the study and on one 4x its size (``os.wait4``'s ``ru_maxrss``).
 - ``dvc_incremental_fraction``: in a temporary copy of the repository's tracked
   files (plus the dvc.yaml and params.yaml of the working tree) made a git repo:
-  ``dvc repro`` from nothing, then one EMG sample of one subject's raw file
-  changed and ``dvc repro`` again; fraction = incremental wall time / full.
+  ``dvc repro`` from nothing, then one subject's rotate run trimmed by its last
+  5 s and ``dvc repro`` again; fraction = incremental wall time / full.
 - ``jobs2_speedup``: ``fingergait run DEMO --out TMP --jobs 2`` against
   ``--jobs 1`` on the demo study (wall time; the jobs are separate processes).
 
@@ -34,6 +34,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -211,14 +212,16 @@ def measure_ingest(runs: StageRuns, repeats: int) -> dict:
     baselines, reads = [], []
     for _ in range(repeats):  # alternating: ours in a fresh process, then the baselines here
         runs.run(copies)
-        baseline, read = best_of([lambda: _mcap_every_run(paths), lambda: _read_every_run(paths)], 1)
-        baselines.append(baseline.cpu_s)
-        reads.append(read.cpu_s)
-    ours, baseline_cpu, read_cpu = runs.best(copies), min(baselines), min(reads)
+        timings = best_of([lambda: _mcap_every_run(paths)] + ([] if runs.studies.quick else
+                                                               [lambda: _read_every_run(paths)]), 1)
+        baselines.append(timings[0].cpu_s)
+        reads.extend(t.cpu_s for t in timings[1:])
+    ours, baseline_cpu = runs.best(copies), min(baselines)
+    read_note = (f"; read_run of every run alone {min(reads):.1f} s CPU ({samples / min(reads) / 1e6:.1f} M samples/s)"
+                 if reads else "")
     value, baseline_value = samples / ours["cpu_s"] / 1e6, samples / baseline_cpu / 1e6
     print(f"  ingest: {len(paths)} runs ({copies * 6} subjects), {samples / 1e6:.1f} M samples; grasp stage "
-          f"{ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall); read_run of every run alone {read_cpu:.1f} s CPU "
-          f"({samples / read_cpu / 1e6:.1f} M samples/s); mcap+json.loads {baseline_cpu:.1f} s CPU; {load_note()}")
+          f"{ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall){read_note}; mcap+json.loads {baseline_cpu:.1f} s CPU; {load_note()}")
     return {"name": "ingest_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
             "baseline": f"mcap iter_messages + json.loads of the same {len(paths)} files",
             "baseline_value": baseline_value, "ratio": value / baseline_value}
@@ -243,10 +246,11 @@ def quick_params_file(folder: Path) -> Path:
     return path
 
 
-def _environment() -> dict:
-    """Subprocess environment: the venv's commands first on PATH."""
+def _environment(code: Path = REPO) -> dict:
+    """Subprocess environment: the venv's commands first on PATH, ``code``'s packages imported."""
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    env["PYTHONPATH"] = str(code)
     return env
 
 
@@ -260,7 +264,7 @@ def timed_command(command: list[str], cwd: Path, env: dict) -> tuple[float, str]
 
 
 def measure_jobs(studies: Studies) -> dict:
-    command = [str(Path(sys.executable).parent / "fingergait"), "run", str(studies.demo)]
+    command = [sys.executable, "-m", "fingergait.cli", "run", str(studies.demo)]
     if studies.quick:
         command += ["--params", str(quick_params_file(studies.folder))]
     walls = {}
@@ -298,22 +302,19 @@ def repository_copy(folder: Path, quick: bool) -> Path:
     return copy
 
 
-def change_one_sample(path: Path) -> None:
-    """Rewrite a run with one EMG value changed (everything else byte for byte the same content)."""
-    changed = path.with_suffix(".tmp")
-    with open(path, "rb") as stream, RunWriter(changed) as writer:
+def trim_run(path: Path, seconds: float = 5.0) -> None:
+    """Rewrite a run without its last ``seconds`` (a re-exported, trimmed recording): a change
+    that reaches the subject's results, unlike one sample a debounce or an average would absorb."""
+    trimmed = path.with_suffix(".tmp")
+    with open(path, "rb") as stream:
+        last_ns = make_reader(stream).get_summary().statistics.message_end_time
+    with open(path, "rb") as stream, RunWriter(trimmed) as writer:
         reader = make_reader(stream)
         for record in reader.iter_metadata():
             writer.metadata(record.metadata, record.name)
-        done = False
-        for schema, channel, message in reader.iter_messages(log_time_order=False):
-            data = message.data
-            if channel.topic == "/emg" and not done:
-                block = json.loads(data)
-                block["data"][0][0] = (block["data"][0][0] or 0.0) + 0.001
-                data, done = json.dumps(block, separators=(",", ":")).encode(), True
-            writer.raw_message(channel.topic, data, message.log_time, schema.name)
-    changed.replace(path)
+        for schema, channel, message in reader.iter_messages(end_time=last_ns - int(seconds * 1e9)):
+            writer.raw_message(channel.topic, message.data, message.log_time, schema.name)
+    trimmed.replace(path)
 
 
 def _stages_run(output: str) -> list[str]:
@@ -325,20 +326,21 @@ def measure_dvc(studies: Studies) -> dict:
     if not (REPO / "dvc.yaml").exists():
         return _skipped(name, unit, "full dvc repro", "skipped: no dvc.yaml")
     copy = repository_copy(studies.folder, studies.quick)
-    env = {**_environment(), "PYTHONPATH": str(copy)}
+    env = _environment(copy)
     dvc = [str(Path(sys.executable).parent / "dvc"), "repro"]
     full, output = timed_command(dvc, copy, env)
     print(f"  dvc: full repro {full:.1f} s wall, stages {', '.join(_stages_run(output))}")
     raw = copy / str(yaml.safe_load((copy / "params.yaml").read_text(encoding="utf-8"))["study"]["raw"])
     study = scan_study(raw)
     subjects = sorted({r.subject for r in study.runs})
-    changed = sorted(study.runs_of("grasp"), key=lambda r: (r.subject, r.condition, r.run))[0]
-    change_one_sample(changed.path)
+    # One subject's rotate run if there is one (it feeds that subject's CPG fit and simulation).
+    changed = sorted(study.runs, key=lambda r: (r.task != "rotate", r.subject, r.condition, r.run))[0]
+    trim_run(changed.path)
     incremental, output = timed_command(dvc, copy, env)
     print(f"  dvc: after changing {changed.path.name}: {incremental:.1f} s wall, "
           f"stages {', '.join(_stages_run(output))}; goal <= 1.5/{len(subjects)} = {1.5 / len(subjects):.2f}")
     return {"name": name, "value": incremental, "unit": unit,
-            "baseline": f"full dvc repro ({len(subjects)} subjects; changed one EMG sample of {changed.path.name})",
+            "baseline": f"full dvc repro ({len(subjects)} subjects; {changed.path.name} trimmed by 5 s)",
             "baseline_value": full, "ratio": incremental / full}
 
 
@@ -354,8 +356,13 @@ def measure(quick: bool = False, only: tuple[str, ...] = ENTRIES) -> list[dict]:
             "jobs2_speedup": lambda: measure_jobs(studies),
         }
         for name in ENTRIES:
-            if name in only:
+            if name not in only:
+                continue
+            try:
                 entries.append(steps[name]())
+            except Exception as exc:  # one failing entry (a broken dvc.yaml, say) must not lose the others
+                traceback.print_exc()
+                entries.append(_skipped(name, "", "", f"error: {type(exc).__name__}: {exc}"[:400]))
     return entries
 
 

@@ -95,6 +95,8 @@ PROVIDERS = [
     (("sim_overhead_vs_mj_step", "sim_60s_at_1ms_wall_s"), _other("sim_bench")),
 ]
 ENTRIES = [name for names, _ in PROVIDERS for name in names]
+# Context entries, not goals of the issue: left out of --quick unless asked for with --only.
+CONTEXT_ENTRIES = ("read_run_json_msamples_per_s", "read_run_wrench_msamples_per_s")
 
 
 def _unmeasured(name: str, note: str) -> dict:
@@ -142,7 +144,7 @@ def table(entries: list[dict]) -> str:
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() for row in rows]
     for e in entries:
-        lines.append(f"  {e['name']}: baseline = {e['baseline']}" + (f"; {e['note']}" if e.get("note") else ""))
+        lines.append(f"  {e['name']}: baseline = {e['baseline'] or '-'}" + (f"; {e['note']}" if e.get("note") else ""))
     return "\n".join(lines)
 
 
@@ -166,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.list:
         print("\n".join(ENTRIES))
         return 0
-    wanted = args.only or ENTRIES
+    wanted = args.only or [n for n in ENTRIES if not (args.quick and n in CONTEXT_ENTRIES)]
     print(f"machine: {machine()}", flush=True)
     entries, failed = [], False
     started = time.perf_counter()
@@ -181,6 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as exc:  # one broken benchmark must not lose the others' numbers
             traceback.print_exc()
             measured, failed = [_unmeasured(n, f"error: {type(exc).__name__}: {exc}"[:300]) for n in names], True
+        failed = failed or any(str(e.get("note", "")).startswith("error") for e in measured)
         found = {e["name"]: e for e in measured}
         for name in names:
             entries.append(with_goal(found.get(name) or _unmeasured(name, "missing: its benchmark returned no entry")))
