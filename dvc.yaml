@@ -62,8 +62,21 @@ stages:
     params:
       - grasp
       - validate
+    # Listed one by one: DVC metrics may not sit inside a tracked output folder.
     outs:
-      - derived/grasp:
+      - derived/grasp/precontact.csv:
+          cache: false
+      - derived/grasp/bonferroni.csv:
+          cache: false
+      - derived/grasp/grasps.csv:
+          cache: false
+      - derived/grasp/mixed_model.csv:
+          cache: false
+      - derived/grasp/significance_grid.csv:
+          cache: false
+      - derived/grasp/methods.json:
+          cache: false
+      - derived/grasp/figures:
           cache: false
     metrics:
       - derived/grasp/summary.json:
@@ -145,7 +158,11 @@ stages:
         - fingertip
         - contact
       outs:
-        - derived/sim/${item}:
+        - derived/sim/${item}/fsr.mcap:
+            cache: false
+        - derived/sim/${item}/details.json:
+            cache: false
+        - derived/sim/${item}/figures:
             cache: false
       metrics:
         - derived/sim/${item}/metrics.json:

@@ -127,7 +127,6 @@ def repo_copy(tmp_path_factory):
     return copy
 
 
-@pytest.mark.slow
 def test_repro_runs_all_then_nothing_then_only_the_changed_subject(repo_copy, tmp_path):
     first = _ran(_repro(repo_copy))
     assert {"validate", "grasp", "contact", "cpg@A_d65", "cpg@B_d65", "fingertip@A_d65", "fingertip@B_d65",
