@@ -5,6 +5,7 @@ import sys
 import time
 from pathlib import Path
 
+from pipeline.atomic import remove_stale_temporaries
 from pipeline.stage import StageContext
 
 from .stages import STAGES, stage_module
@@ -13,6 +14,9 @@ from .stages import STAGES, stage_module
 def run_all(context: StageContext, stream=None) -> Path:
     """Run every stage; return the path of the report's index page."""
     stream = stream or sys.stderr
+    # A run killed earlier may have left temporary files (never a half-written output).
+    for folder in (context.derived, context.reports):
+        remove_stale_temporaries(folder)
     for number, name in enumerate(STAGES, start=1):
         print(f"fingergait: stage {number}/{len(STAGES)} {name} ...", file=stream, flush=True)
         start = time.perf_counter()

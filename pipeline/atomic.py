@@ -43,6 +43,15 @@ def atomic_open(path: str | Path, mode: str = "w", **kwargs) -> Iterator[IO]:
         raise
 
 
+def remove_stale_temporaries(folder: str | Path) -> list[Path]:
+    """Delete the temporary files a killed run left behind under ``folder`` (``.<name>.*tmp``)."""
+    folder = Path(folder)
+    stale = sorted(p for p in folder.rglob(".*tmp") if p.is_file()) if folder.is_dir() else []
+    for path in stale:
+        path.unlink()
+    return stale
+
+
 def write_text(path: str | Path, text: str) -> None:
     with atomic_open(path, "w", encoding="utf-8", newline="") as handle:
         handle.write(text)

@@ -1,0 +1,105 @@
+"""A `fingergait run` killed with SIGKILL at random moments leaves only complete files, and the
+next run completes with the same bytes as a clean run (issue 9: atomic outputs)."""
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from pipeline.demo import write_demo_study
+from pipeline.rawio import read_run
+
+TINY = {
+    "cpg": {"population": 8, "generations": 2, "initial_samples": 24, "check_starts": 2, "figure_cycles": 1},
+    "fingertip": {"duration_s": 4.0, "filmstrip_frames": 1, "figure_window_s": [1.0, 4.0]},
+    "disturbance": {"start_s": 2.0, "end_s": 2.5, "duration_s": 4.0, "before_window_s": 1.0,
+                    "figure_window_s": [0.5, 4.0]},
+    "size_sweep": {"rotate_diameters_mm": [50.0], "lift_diameters_mm": [50.0], "duration_s": 12.0,
+                   "settle_cycles": 0},
+}
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    demo = tmp_path_factory.mktemp("demo")
+    write_demo_study(demo, seed=1)
+    raw = tmp_path_factory.mktemp("raw")
+    shutil.copy(demo / "dataset_description.json", raw)
+    (raw / "participants.tsv").write_text("participant_id\nsub-A\n")
+    (raw / "sub-A").mkdir()
+    for run in sorted((demo / "sub-A").glob("*.mcap")):
+        if "_task-rotate_" in run.name or "_run-01" in run.name:
+            shutil.copy(run, raw / "sub-A")
+    params = tmp_path_factory.mktemp("params") / "tiny.yaml"
+    params.write_text(yaml.safe_dump(TINY))
+    return raw, params
+
+
+def _command(raw, params, out):
+    return [sys.executable, "-m", "fingergait.cli", "run", str(raw), "--out", str(out), "--params", str(params)]
+
+
+def _check_complete(out: Path) -> None:
+    """Every output file that is not a temporary parses as what its name says."""
+    for path in sorted(p for p in out.rglob("*") if p.is_file() and not p.name.startswith(".")):
+        data = path.read_bytes()
+        if path.suffix == ".json":
+            json.loads(data)
+        elif path.suffix == ".csv":
+            pd.read_csv(path)
+        elif path.suffix == ".png":
+            assert data.startswith(b"\x89PNG") and data.endswith(b"IEND\xaeB`\x82"), path
+        elif path.suffix == ".html":
+            assert data.rstrip().endswith(b"</html>"), path
+        elif path.suffix == ".mcap":
+            assert not read_run(path).fatal_defects, path
+
+
+def _tables(out: Path) -> dict[str, object]:
+    tables = {}
+    for path in sorted((out / "derived").rglob("*")):
+        if path.is_file():
+            content = path.read_bytes()
+            if path.name == "metrics.json":  # realtime_factor is wall-clock by definition
+                content = {k: v for k, v in json.loads(content).items() if k != "realtime_factor"}
+            tables[path.relative_to(out).as_posix()] = content
+    return tables
+
+
+def _kill_and_resume(small, tmp_path, kills: int, seed: int):
+    raw, params = small
+    clean = tmp_path / "clean"
+    started = time.perf_counter()
+    subprocess.run(_command(raw, params, clean), check=True, capture_output=True)
+    full_s = time.perf_counter() - started
+    out = tmp_path / "killed"
+    # Moments spread over a whole run, so kills land in every stage.
+    for delay in np.random.default_rng(seed).uniform(0.3, full_s, kills):
+        process = subprocess.Popen(_command(raw, params, out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                   start_new_session=True)
+        try:
+            process.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)  # the run and its worker processes, mid-write
+            process.wait()
+        _check_complete(out)
+    subprocess.run(_command(raw, params, out), check=True, capture_output=True)
+    assert not [p for p in out.rglob(".*tmp")], "temporary files left after a completed run"
+    assert _tables(out) == _tables(clean)
+
+
+def test_killed_runs_leave_complete_files_and_resume_identically(small, tmp_path):
+    _kill_and_resume(small, tmp_path, kills=3, seed=0)
+
+
+@pytest.mark.slow
+def test_twenty_random_kills(small, tmp_path):
+    _kill_and_resume(small, tmp_path, kills=20, seed=1)
