@@ -49,7 +49,16 @@ def small_study(tmp_path_factory):
         shutil.copy(rotate, study / "sub-B")
     params = tmp_path_factory.mktemp("params") / "tiny.yaml"
     params.write_text(yaml.safe_dump(TINY))
+    for path in study.rglob("*"):  # read-only, as a lab's archive would be
+        path.chmod(path.stat().st_mode & ~0o222)
     return study, params
+
+
+def _snapshot(folder: Path) -> dict:
+    """Bytes, modification and status-change times of every file: root ignores write bits,
+    so the raw folder's safety is checked by comparing snapshots."""
+    return {p.relative_to(folder).as_posix(): (p.read_bytes(), p.stat().st_mtime_ns, p.stat().st_ctime_ns)
+            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def _run(study, params, out, jobs):
@@ -67,8 +76,10 @@ def _derived_files(out: Path) -> dict[str, bytes]:
 def two_runs(small_study, tmp_path_factory):
     study, params = small_study
     first, second = tmp_path_factory.mktemp("run1"), tmp_path_factory.mktemp("run2")
+    before = _snapshot(study)
     result = _run(study, params, first, jobs=1)
     _run(study, params, second, jobs=2)
+    assert _snapshot(study) == before, "the pipeline touched the raw data"
     return first, second, result
 
 
