@@ -4,15 +4,17 @@
 
 Entries (the ``bench/results.json`` record of issue 8):
 
-- ``ingest_msamples_per_s``: the grasp stage (reads every run of the study, one
-  at a time, and analyses it; statistics and figures included) on a large
-  synthetic study: the demo's grasp runs with EMG at 2 kHz, relabelled into 24
-  subjects (288 runs).  Samples = values of all channels of /force and /emg.
-  Baseline: the mcap library's ``iter_messages`` + ``json.loads`` of every message
-  of the same files (``ingest_bench.mcap_json_baseline``), the least any reader does.
-  CPU time of this process, best of alternating repeats (the machine is shared).
-- ``peak_rss_growth_1x_to_4x``: peak RSS of ``fingergait stage grasp`` in a fresh
-  process on the study and on one 4x its size (``os.wait4``'s ``ru_maxrss``).
+- ``ingest_msamples_per_s``: ``fingergait stage grasp`` (reads every run of the
+  study, one at a time, and analyses it; statistics and figures included) in a
+  fresh process on a large synthetic study: the demo's grasp runs with EMG
+  resampled to 2 kHz, relabelled into 24 subjects (288 runs, 66 M samples).
+  Samples = values of all channels of /force and /emg.  Baseline: the mcap
+  library's ``iter_messages`` + ``json.loads`` of every message of the same files
+  (``ingest_bench.mcap_json_baseline``), the least any reader does.  CPU time
+  (imports excluded), best of alternating repeats: the machine is shared.
+- ``peak_rss_growth_1x_to_4x``: peak RSS (VmHWM) of the same fresh-process grasp
+  stage on the study and on one 4x its size (6 -> 24 subjects with --quick,
+  24 -> 96 without); goal about 1: memory bounded by the largest run.
 - ``dvc_incremental_fraction``: in a temporary copy of the repository's tracked
   files (plus the dvc.yaml and params.yaml of the working tree) made a git repo:
   ``dvc repro`` from nothing, then one subject's rotate run trimmed by its last
@@ -20,9 +22,9 @@ Entries (the ``bench/results.json`` record of issue 8):
 - ``jobs2_speedup``: ``fingergait run DEMO --out TMP --jobs 2`` against
   ``--jobs 1`` on the demo study (wall time; the jobs are separate processes).
 
-``--quick`` runs the pipeline entries with small simulation settings
-(``QUICK_PARAMS``, written to a params file) and a 6 -> 24 subject memory pair
-instead of 24 -> 96.
+``--quick`` runs ``fingergait run`` and ``dvc repro`` with small simulation
+settings (``QUICK_PARAMS``, through a params file), one ingest repeat instead of
+three, and the 6 -> 24 subject memory pair.
 """
 from __future__ import annotations
 
