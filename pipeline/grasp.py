@@ -19,6 +19,7 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -144,6 +145,8 @@ class RunResult:
     precontact: list[dict] = field(default_factory=list)
     grasps: list[dict] = field(default_factory=list)
     traces: list[tuple[np.ndarray, np.ndarray | None, str]] = field(default_factory=list)
+    # One-line notes for the report's quality control: runs without grasps, muscles lost entirely.
+    qc: list[Defect] = field(default_factory=list)
 
 
 def saturation_mask(raw: np.ndarray, params: Params) -> np.ndarray:
@@ -197,6 +200,10 @@ def analyse_run(recording: Recording, params: Params, timelock_grid: np.ndarray)
     key = {"subject": recording.subject, "condition": recording.condition,
            "object_mass_g": recording.number("object_mass_g"), "run": recording.run}
     result = RunResult()
+    if not episodes:
+        result.qc.append(Defect(source, "/force", f"no grasp detected: grip force never stayed {params.contact_threshold_n:g} N "
+                                                  f"over baseline for {params.min_contact_s:g} s; run left out",
+                                fatal=False))
     for trial, episode in enumerate(episodes, start=1):
         measures = grasp_forces(grip, load, episode, force.rate_hz, force.start_s, params.hold_load_fraction,
                                 params.friction_coefficient)
@@ -242,7 +249,41 @@ def analyse_run(recording: Recording, params: Params, timelock_grid: np.ndarray)
             emg_trace = np.interp(onset + timelock_grid, emg.time, envelope[:, emg.channels.index(params.figure_muscle)],
                                   left=np.nan, right=np.nan)
         result.traces.append((grip_trace, emg_trace, emg.unit(params.figure_muscle) if emg_trace is not None else ""))
+    result.qc.extend(_lost_muscles(result.precontact, source))
     return result
+
+
+def _lost_muscles(precontact: list[dict], source: str) -> list[Defect]:
+    """A note per muscle whose every pre-contact window in this run was excluded (single
+    exclusions are listed row by row in the report; a whole muscle lost deserves a line)."""
+    notes = []
+    for muscle in dict.fromkeys(row["muscle"] for row in precontact):
+        rows = [row for row in precontact if row["muscle"] == muscle]
+        if all(row["excluded"] for row in rows):
+            counts: dict[str, int] = {}
+            for row in rows:
+                for reason in row["exclusion_reason"].split("; "):
+                    counts[reason] = counts.get(reason, 0) + 1
+            why = ", ".join(f"{reason} ({counts[reason]})" for reason in REASONS if reason in counts)
+            notes.append(Defect(source, f"/emg {muscle}", f"every pre-contact window of {len(rows)} excluded: {why}",
+                                fatal=False))
+    return notes
+
+
+def untestable_families(precontact: pd.DataFrame) -> list[Defect]:
+    """Subject x condition x muscle families with fewer than two masses among kept trials: no ANOVA."""
+    notes = []
+    family = ["subject", "condition", "muscle"]
+    if precontact.empty:
+        return notes
+    masses = precontact.groupby(family, sort=True).apply(
+        lambda rows: sorted(set(rows.loc[~rows["excluded"], "object_mass_g"])), include_groups=False)
+    for (subject, condition, muscle), kept in masses.items():
+        if len(kept) < 2:
+            which = f"one mass only ({kept[0]:g} g)" if kept else "no trial kept"
+            notes.append(Defect(f"sub-{subject}/", f"{condition} {muscle}",
+                                f"{which}: no ANOVA or pairwise tests for this subject", fatal=False))
+    return notes
 
 
 # --------------------------------------------------------------------------- the stage
@@ -431,7 +472,7 @@ def run(context, only=None) -> None:
     runs = [r for r in study.runs_of("grasp") if only is None or f"{r.subject}_{r.condition}" in only]
     study = dataclasses.replace(study, runs=runs)
     grid = np.round(np.arange(params.timelock_s[0], params.timelock_s[1] + 1e-9, 0.01), 6)
-    precontact, grasps, problems = [], [], [d for d in study.defects if d.fatal and strict]
+    precontact, grasps, problems, qc = [], [], [d for d in study.defects if d.fatal and strict], []
     locked: dict[tuple[str, str, float], TimeLocked] = {}
     # Each worker reads its own run, so memory stays bounded by one run per worker; results
     # come back in study order, so the sums (and the bytes written) do not depend on jobs.
@@ -440,6 +481,7 @@ def run(context, only=None) -> None:
         problems.extend(found)
         if result is None:
             continue
+        qc.extend(result.qc)
         precontact.extend(result.precontact)
         grasps.extend(result.grasps)
         for grip_trace, emg_trace, unit in result.traces:
@@ -453,6 +495,9 @@ def run(context, only=None) -> None:
     precontact_table = _frame(precontact, PRECONTACT_COLUMNS, order + ["muscle"])
     grasp_table = _frame(grasps, GRASP_COLUMNS, order)
     bonferroni = bonferroni_table(precontact_table, params.adjust)
+    if not runs:
+        qc.append(Defect(str(context.raw), "", "no grasp runs: nothing to analyse", fatal=False))
+    qc.extend(untestable_families(precontact_table))
     mixed = mixed_models(precontact_table)
     grid_table = significance_grid(bonferroni)
     figures = grasp_figures.all_figures(precontact_table, grid_table, locked, grid, params.figure_muscle,
@@ -467,4 +512,12 @@ def run(context, only=None) -> None:
     for name, png in figures.items():
         write_bytes(out / "figures" / name, png)
     write_json(out / "methods.json", methods(params, context.params_source))
-    write_json(out / "summary.json", _summary(precontact_table, grasp_table, bonferroni, len(runs), params))
+    write_json(out / "summary.json", {**_summary(precontact_table, grasp_table, bonferroni, len(runs), params),
+                                      "qc": _qc_rows(qc, study.root)})
+
+
+def _qc_rows(qc: list[Defect], root) -> list[dict]:
+    """QC notes as the report reads them, files relative to the study folder."""
+    def name(file: str) -> str:
+        return Path(file).relative_to(root).as_posix() if Path(file).is_relative_to(root) else file
+    return [{"file": name(d.file), "where": d.where, "problem": d.problem} for d in qc]

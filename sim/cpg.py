@@ -358,8 +358,14 @@ def _fit_one(key: str, fingers, human: ContactPattern, params: Params):
 def read_pattern_files(folder: Path, reference_finger: str, period_s: float,
                        only=None) -> dict[str, tuple[tuple[str, ...], ContactPattern]]:
     """The typical patterns the contact stage wrote, one file per subject and condition
-    (``contact/patterns/<subject>_<condition>.csv``), all of them or the keys in ``only``."""
+    (``contact/patterns/<subject>_<condition>.csv``), all of them or the keys in ``only``.
+
+    A file without rows (the contact stage kept no cycle of that subject) gives no entry.
+    The folder may be missing only where the contact stage ran (its summary.json is there)
+    and found no rotate run to analyse."""
     if not folder.is_dir():
+        if (folder.parent / "summary.json").is_file() and not only:
+            return {}
         raise InputError(Defect(str(folder), "", "not found: run the contact stage first (fingergait stage contact)"))
     files = {p.stem: p for p in sorted(folder.glob("*.csv"))}
     if only:
@@ -384,6 +390,7 @@ def run(context, only=None) -> None:
     groups = read_pattern_files(context.derived / "contact" / "patterns", params.reference_finger,
                                 params.target_period_s, only)
     out = context.derived / "cpg"
+    qc = _skipped(context.derived / "contact" / "patterns", groups, only)
     fits = context.map(partial(_fit_group, params), groups.items(), desc="cpg fits")
     failed = {}
     for key, result, reason in fits:
@@ -396,7 +403,22 @@ def run(context, only=None) -> None:
             from .cpg_figures import write_fit_figure
             write_fit_figure(out / "figures" / f"{key}.png", result.network, result.pattern, human,
                              params.figure_cycles, key)
-    write_json(out / "summary.json", {**summary(out), "failed_in_last_run": failed})
+    write_json(out / "summary.json", {**summary(out), "failed_in_last_run": failed, "qc": qc})
+
+
+def _skipped(folder: Path, groups: dict, only) -> list[dict]:
+    """A QC note per subject and condition the contact stage gave no typical pattern (so no fit)."""
+    keys = sorted(p.stem for p in folder.glob("*.csv") if not only or p.stem in only) if folder.is_dir() else []
+    notes = []
+    for key in keys:
+        if key not in groups:
+            subject = key.split("_", 1)[0]
+            notes.append({"subject": subject, "text": f"{key}: no typical pattern (the contact stage kept no cycle): "
+                                                      "no network fitted"})
+    if not folder.is_dir():
+        notes.append({"subject": "", "text": "no typical patterns (the contact stage analysed no rotate run): "
+                                             "no network fitted"})
+    return notes
 
 
 def summary(folder: Path) -> dict:
