@@ -13,8 +13,8 @@ import pytest
 import yaml
 
 from fingergait.stages import STAGES
-from pipeline.demo import write_demo_study
 from pipeline.demo_rotate import write as write_rotate
+from small_study import TINY_PARAMS, cut_study
 
 REPO = Path(__file__).resolve().parents[1]
 DVC = Path(sys.executable).with_name("dvc")
@@ -74,16 +74,6 @@ def test_demo_stage_code_deps():
 
 # ----------------------------------------------------------------------------- real dvc repro
 
-TINY = {
-    "cpg": {"population": 8, "generations": 4, "initial_samples": 40, "check_starts": 3, "figure_cycles": 2},
-    "fingertip": {"duration_s": 6.0, "filmstrip_frames": 2, "figure_window_s": [2.0, 6.0]},
-    "disturbance": {"start_s": 3.0, "end_s": 4.0, "duration_s": 6.0, "before_window_s": 2.0,
-                    "figure_window_s": [1.0, 6.0]},
-    "size_sweep": {"rotate_diameters_mm": [50.0], "lift_diameters_mm": [50.0], "duration_s": 23.0,
-                   "settle_cycles": 0},
-}
-
-
 def _ran(output: str) -> set[str]:
     return set(re.findall(r"Running stage '([^']+)'", output))
 
@@ -104,20 +94,10 @@ def repo_copy(tmp_path_factory):
         if (REPO / name).is_file():
             (copy / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(REPO / name, copy / name)
-    demo = tmp_path_factory.mktemp("demo")
-    write_demo_study(demo, seed=5)
-    raw = copy / "raw"
-    raw.mkdir()
-    shutil.copy(demo / "dataset_description.json", raw)
-    (raw / "participants.tsv").write_text("participant_id\nsub-A\nsub-B\n")
-    for subject in ("A", "B"):
-        (raw / f"sub-{subject}").mkdir()
-        for run in sorted((demo / f"sub-{subject}").glob("*.mcap")):
-            if "_task-rotate_" in run.name or (subject == "A" and "run-01" in run.name):
-                shutil.copy(run, raw / f"sub-{subject}")
+    cut_study(copy / "raw", seed=5, grasp_runs="*run-01")
     params = yaml.safe_load((copy / "params.yaml").read_text())
     params["study"]["items"] = ["A_d65", "B_d65"]
-    for section, values in TINY.items():
+    for section, values in TINY_PARAMS.items():
         params[section].update(values)
     (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     git = ["git", "-c", "user.name=t", "-c", "user.email=t@t"]

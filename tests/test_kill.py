@@ -2,7 +2,6 @@
 next run completes with the same bytes as a clean run (issue 9: atomic outputs)."""
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -14,32 +13,14 @@ import pandas as pd
 import pytest
 import yaml
 
-from pipeline.demo import write_demo_study
 from pipeline.rawio import read_run
-
-TINY = {
-    "cpg": {"population": 8, "generations": 2, "initial_samples": 24, "check_starts": 2, "figure_cycles": 1},
-    "fingertip": {"duration_s": 4.0, "filmstrip_frames": 1, "figure_window_s": [1.0, 4.0]},
-    "disturbance": {"start_s": 2.0, "end_s": 2.5, "duration_s": 4.0, "before_window_s": 1.0,
-                    "figure_window_s": [0.5, 4.0]},
-    "size_sweep": {"rotate_diameters_mm": [50.0], "lift_diameters_mm": [50.0], "duration_s": 12.0,
-                   "settle_cycles": 0},
-}
-
+from small_study import TINY_PARAMS, cut_study
 
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
-    demo = tmp_path_factory.mktemp("demo")
-    write_demo_study(demo, seed=1)
-    raw = tmp_path_factory.mktemp("raw")
-    shutil.copy(demo / "dataset_description.json", raw)
-    (raw / "participants.tsv").write_text("participant_id\nsub-A\n")
-    (raw / "sub-A").mkdir()
-    for run in sorted((demo / "sub-A").glob("*.mcap")):
-        if "_task-rotate_" in run.name or "_run-01" in run.name:
-            shutil.copy(run, raw / "sub-A")
+    raw = cut_study(tmp_path_factory.mktemp("cut") / "raw", seed=1, rotate_subjects=("A",), grasp_runs="*run-01")
     params = tmp_path_factory.mktemp("params") / "tiny.yaml"
-    params.write_text(yaml.safe_dump(TINY))
+    params.write_text(yaml.safe_dump(TINY_PARAMS))
     return raw, params
 
 

@@ -2,7 +2,6 @@
 every contract table exists with its columns, the report is written, and a second run with
 --jobs 2 gives the same bytes (results.md; issue 9's determinism, issue 7's workers)."""
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -11,16 +10,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from pipeline.demo import write_demo_study
+from small_study import TINY_PARAMS, cut_study
 
-TINY = {
-    "cpg": {"population": 8, "generations": 4, "initial_samples": 40, "check_starts": 3, "figure_cycles": 2},
-    "fingertip": {"duration_s": 8.0, "filmstrip_frames": 2, "figure_window_s": [2.0, 8.0]},
-    "disturbance": {"start_s": 3.0, "end_s": 4.0, "duration_s": 8.0, "before_window_s": 2.0,
-                    "figure_window_s": [1.0, 8.0]},
-    "size_sweep": {"rotate_diameters_mm": [50.0], "lift_diameters_mm": [50.0], "duration_s": 23.0,
-                   "settle_cycles": 0},
-}
 PRECONTACT = ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
               "precontact_mean", "excluded", "exclusion_reason"]
 BONFERRONI = ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a", "mean_b", "sd_a",
@@ -38,17 +29,9 @@ SWEEP = ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncont
 @pytest.fixture(scope="module")
 def small_study(tmp_path_factory):
     """Subject A (all grasp runs and its rotate run) and subject B (rotate only) of the demo."""
-    demo = tmp_path_factory.mktemp("demo")
-    write_demo_study(demo, seed=3)
-    study = tmp_path_factory.mktemp("study")
-    shutil.copy(demo / "dataset_description.json", study)
-    (study / "participants.tsv").write_text("participant_id\nsub-A\nsub-B\n")
-    shutil.copytree(demo / "sub-A", study / "sub-A")
-    (study / "sub-B").mkdir()
-    for rotate in (demo / "sub-B").glob("*_task-rotate_*.mcap"):
-        shutil.copy(rotate, study / "sub-B")
+    study = cut_study(tmp_path_factory.mktemp("cut") / "study", seed=3)
     params = tmp_path_factory.mktemp("params") / "tiny.yaml"
-    params.write_text(yaml.safe_dump(TINY))
+    params.write_text(yaml.safe_dump(TINY_PARAMS))
     for path in study.rglob("*"):  # read-only, as a lab's archive would be
         path.chmod(path.stat().st_mode & ~0o222)
     return study, params

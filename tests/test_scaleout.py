@@ -1,27 +1,18 @@
 """Scale-out: the same stage on one process, on local worker processes and on a local Dask
 cluster writes the same bytes (issue 7; StageContext.map is the one fan-out)."""
-import shutil
-
 import pytest
 
 from pipeline import contact, grasp
-from pipeline.demo import write_demo_study
 from pipeline.stage import StageContext
 from sim import cpg
+from small_study import cut_study
 
 TINY_CPG = {"population": 8, "generations": 3, "initial_samples": 32, "check_starts": 2, "figures": False}
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
-    demo = tmp_path_factory.mktemp("demo")
-    write_demo_study(demo, seed=2)
-    raw = tmp_path_factory.mktemp("raw")
-    shutil.copy(demo / "dataset_description.json", raw)
-    (raw / "participants.tsv").write_text("participant_id\nsub-A\nsub-B\n")
-    for subject in ("A", "B"):
-        shutil.copytree(demo / f"sub-{subject}", raw / f"sub-{subject}")
-    return raw
+    return cut_study(tmp_path_factory.mktemp("cut") / "raw", seed=2, grasp_subjects=("A", "B"))
 
 
 def _outputs(raw, out, **kwargs) -> dict[str, bytes]:
