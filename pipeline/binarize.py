@@ -134,6 +134,11 @@ def binarize_channel(values: np.ndarray, rate_hz: float, channel: str,
     if valid.sum() < 2:
         return ChannelContact(channel, empty, valid, "none", np.nan, np.nan, np.nan, np.nan, np.nan,
                               "no finite samples")
+    if np.nanmin(values) == np.nanmax(values):
+        # Said plainly: the level rule below would report a span of NaN (no sample above the release level).
+        return ChannelContact(channel, empty, valid, "none", np.nan, np.nan, float(np.nanmin(values)), np.nan, 0.0,
+                              f"no touch/release contrast: constant at {np.nanmin(values):.4g} over the whole run (a stuck or "
+                              "disconnected sensor?), treated as never touching")
     filled = pd.Series(values).interpolate(limit_direction="both").to_numpy()
     noise = sample_noise(values)
     window = max(3, int(round(settings.level_window_s * rate_hz)) | 1)

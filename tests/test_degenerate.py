@@ -105,19 +105,22 @@ def _params_file(tmp: Path, **sections) -> Path:
     return path
 
 
-def _page_text(out: Path) -> str:
-    """reports/index.html as plain text (tags dropped, entities decoded, whitespace collapsed)."""
+def _text(fragment: str) -> str:
+    """HTML as plain text: tags dropped, entities decoded, whitespace collapsed."""
+    return re.sub(r"\s+", " ", html.unescape(re.sub(r"<[^>]+>", " ", fragment))).strip()
+
+
+def _qc_lines(out: Path) -> list[str]:
+    """The items of the quality-control section of reports/index.html, one line each."""
     page = (out / "reports" / "index.html").read_text(encoding="utf-8")
-    page = re.sub(r"<(script|style)\b.*?</\1>", " ", page, flags=re.S)
-    return re.sub(r"\s+", " ", html.unescape(re.sub(r"<[^>]+>", " ", page)))
+    start = page.index('<h2 id="qc">')
+    end = page.find("<h2", start + 1)
+    section = page[start:end if end >= 0 else None]
+    return [_text(item) for item in re.findall(r"<li\b.*?</li>", section, flags=re.S)]
 
 
-def _qc_section(out: Path) -> str:
-    """The text of the index page's quality-control section."""
-    text = _page_text(out)
-    start = text.lower().find("quality control")
-    assert start >= 0, "no quality-control section on the index page"
-    return text[start:]
+def _in_qc(out: Path, note: str) -> bool:
+    return any(note in line for line in _qc_lines(out))
 
 
 @pytest.fixture(scope="module")
@@ -179,7 +182,7 @@ def test_one_mass_subject_is_reported_and_others_are_tested(study):
     notes = [n for n in _grasp_qc(study) if "sub-B/" in n]
     assert len(notes) == 2, notes  # one per muscle
     assert all("one mass only (300 g)" in n and "no ANOVA" in n for n in notes), notes
-    assert notes[0] in _qc_section(study["out"])
+    assert all(_in_qc(study["out"], n) for n in notes), _qc_lines(study["out"])
 
 
 def test_run_without_grasps_is_reported_and_its_subject_keeps_its_other_runs(study):
@@ -187,7 +190,7 @@ def test_run_without_grasps_is_reported_and_its_subject_keeps_its_other_runs(stu
     notes = [n for n in _grasp_qc(study) if "sub-C/" in n and "run-01" in n]
     assert len(notes) == 1, _grasp_qc(study)
     assert "no grasp detected" in notes[0], notes
-    assert notes[0] in _qc_section(study["out"])
+    assert all(_in_qc(study["out"], n) for n in notes), _qc_lines(study["out"])
     precontact = pd.read_csv(study["out"] / "derived" / "grasp" / "precontact.csv", dtype={"subject": str})
     c_runs = set(precontact.loc[precontact.subject == "C", "run"])
     assert c_runs == {2, 3}
@@ -205,7 +208,7 @@ def test_saturated_emg_is_excluded_with_reason_saturation(study):
     assert not abpb.excluded.any()  # the other muscle of the same run is untouched
     notes = [n for n in _grasp_qc(study) if "sub-D/" in n and "AdP" in n and "saturation" in n]
     assert len(notes) == 1, _grasp_qc(study)
-    assert notes[0] in _qc_section(study["out"])
+    assert all(_in_qc(study["out"], n) for n in notes), _qc_lines(study["out"])
     # D's AdP is still tested on its two clean masses.
     table = _bonferroni(study)
     d_adp = table[(table.subject == "D") & (table.muscle == "AdP")]
@@ -241,8 +244,7 @@ def test_every_cycle_rejected_is_reported_and_cpg_skips_the_subject(study):
     assert len(skipped) == 1 and "no typical pattern" in skipped[0], cpg
     assert not (derived / "cpg" / "D_d65.json").exists()
     assert (derived / "cpg" / "A_d65.json").is_file() and (derived / "cpg" / "B_d65.json").is_file()
-    section = _qc_section(study["out"])
-    assert notes[0] in section and skipped[0] in section
+    assert _in_qc(study["out"], notes[0]) and _in_qc(study["out"], skipped[0]), _qc_lines(study["out"])
 
 
 def test_constant_fsr_channel_is_reported_and_the_other_fingers_analysed(study):
@@ -250,8 +252,8 @@ def test_constant_fsr_channel_is_reported_and_the_other_fingers_analysed(study):
     derived = study["out"] / "derived"
     contact = json.loads((derived / "contact" / "summary.json").read_text())
     notes = [f"{n['file']} · {n['where']}: {n['problem']}" for n in contact["qc"] if n["file"].startswith("sub-E/")]
-    assert len(notes) == 1 and "ring" in notes[0] and "constant" in notes[0], notes
-    assert notes[0] in _qc_section(study["out"])
+    assert len(notes) == 1 and "ring" in notes[0] and "constant at 0.42 over the whole run" in notes[0], notes
+    assert all(_in_qc(study["out"], n) for n in notes), _qc_lines(study["out"])
     pattern = pd.read_csv(derived / "contact" / "patterns" / "E_d65.csv")
     assert set(pattern.finger) == {"thumb", "index", "middle"}
     fit = json.loads((derived / "cpg" / "E_d65.json").read_text())
@@ -281,15 +283,14 @@ def test_single_run_study(tmp_path, task):
     out = tmp_path / "out"
     _run_in_process(raw, out, _params_file(tmp_path))
     derived = out / "derived"
-    section = _qc_section(out)
     if task == "grasp":
         notes = _grasp_qc({"out": out})
         assert len(notes) == 2 and all("one mass only" in n for n in notes), notes
         assert len(pd.read_csv(derived / "grasp" / "precontact.csv")) == 2 * demo_grasp.LIFTS_PER_RUN
-        assert notes[0] in section
-        assert "no rotate runs" in section
+        assert _in_qc(out, notes[0]) and _in_qc(out, "no rotate runs: nothing to analyse"), _qc_lines(out)
+        assert _in_qc(out, "no typical patterns"), _qc_lines(out)
     else:
         assert (derived / "cpg" / "A_d65.json").is_file()
         cpg = json.loads((derived / "cpg" / "summary.json").read_text())
         assert cpg["n_fits"] == 1
-        assert "no grasp runs" in section
+        assert _in_qc(out, "no grasp runs: nothing to analyse"), _qc_lines(out)
