@@ -499,6 +499,11 @@ def run(context, only=None) -> None:
         qc.append(Defect(str(context.raw), "", "no grasp runs: nothing to analyse", fatal=False))
     qc.extend(untestable_families(precontact_table))
     mixed = mixed_models(precontact_table)
+    kept_subjects = precontact_table.loc[~precontact_table["excluded"].astype(bool), "subject"].nunique()
+    if mixed.empty and kept_subjects:
+        why = (f"{kept_subjects} subject(s) with kept trials (a random intercept per subject needs at least two)"
+               if kept_subjects < 2 else "too few kept trials per subject")
+        qc.append(Defect("derived/grasp/mixed_model.csv", "", f"mixed model not fitted: {why}", fatal=False))
     grid_table = significance_grid(bonferroni)
     figures = grasp_figures.all_figures(precontact_table, grid_table, locked, grid, params.figure_muscle,
                                          params.precontact_window_s, params.adjust, grasp_table)

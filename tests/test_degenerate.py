@@ -284,11 +284,12 @@ def test_single_run_study(tmp_path, task):
     _run_in_process(raw, out, _params_file(tmp_path))
     derived = out / "derived"
     if task == "grasp":
-        notes = _grasp_qc({"out": out})
+        notes = [n for n in _grasp_qc({"out": out}) if n.startswith("sub-A/")]
         assert len(notes) == 2 and all("one mass only" in n for n in notes), notes
         assert len(pd.read_csv(derived / "grasp" / "precontact.csv")) == 2 * demo_grasp.LIFTS_PER_RUN
         assert _in_qc(out, notes[0]) and _in_qc(out, "no rotate runs: nothing to analyse"), _qc_lines(out)
         assert _in_qc(out, "no typical patterns"), _qc_lines(out)
+        assert _in_qc(out, "mixed model not fitted: 1 subject(s) with kept trials"), _qc_lines(out)
     else:
         assert (derived / "cpg" / "A_d65.json").is_file()
         cpg = json.loads((derived / "cpg" / "summary.json").read_text())
