@@ -206,6 +206,14 @@ def test_saturated_emg_is_excluded_with_reason_saturation(study):
     assert len(adp) == demo_grasp.LIFTS_PER_RUN
     assert adp.excluded.all() and (adp.exclusion_reason == "saturation").all()
     assert not abpb.excluded.any()  # the other muscle of the same run is untouched
+    # Independent of the stage's rule: every window [onset - 0.4 s, onset) of the raw AdP has a
+    # stretch of >= 3 samples stuck at the rail (read straight from the file, counted with numpy).
+    emg = read_run(study["clipped"]).signals["/emg"]
+    at_rail = np.abs(emg.channel("AdP")) == CLIP_MV
+    for onset in adp.contact_onset_s:
+        window = at_rail[(emg.time >= onset - 0.4) & (emg.time < onset)].astype(np.int8)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], window, [0]])))
+        assert np.diff(edges)[::2].max() >= 3
     notes = [n for n in _grasp_qc(study) if "sub-D/" in n and "AdP" in n and "saturation" in n]
     assert len(notes) == 1, _grasp_qc(study)
     assert all(_in_qc(study["out"], n) for n in notes), _qc_lines(study["out"])
