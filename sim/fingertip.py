@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -476,7 +477,10 @@ def run(context, only=None) -> None:
                                                        f"{', '.join(networks) or 'none'})") for key in unknown])
         networks = {k: v for k, v in networks.items() if k in set(only)}
     if not networks:
-        raise InputError(Defect(str(source), "", "no fitted networks <subject>_<condition>.json (run the cpg stage first)"))
+        # A study without rotate runs, or whose every subject the cpg stage skipped (its QC says
+        # why): nothing to validate, and the rest of the study's results still stand.
+        print(f"fingertip: no fitted networks in {source}: nothing to simulate", file=sys.stderr)
+        return
     patterns = context.derived / "contact" / "patterns"
     jobs = [(key, path, read_typical_pattern(patterns / f"{key}.csv"), params, contact_params,
              context.derived / "sim" / key) for key, path in networks.items()]

@@ -214,3 +214,11 @@ def test_params_are_validated():
     with pytest.raises(ValueError, match="settle_s"):
         fingertip.Params(duration_s=1.0, settle_s=2.0)
     assert math.isclose(fingertip.Params().model_spec().object_radius, 0.0325)
+
+
+def test_stage_without_fitted_networks_is_a_note_not_a_failure(tmp_path, capsys):
+    """A grasp-only study (or one whose every subject the cpg stage skipped) still runs end to end."""
+    (tmp_path / "derived" / "cpg").mkdir(parents=True)
+    fingertip.run(StageContext.create(tmp_path / "raw", tmp_path, None))
+    assert "no fitted networks" in capsys.readouterr().err
+    assert not (tmp_path / "derived" / "sim").exists()
