@@ -8,7 +8,6 @@ record (PhysioNet gaitndd: 2 channels x 90,000 samples).
 from __future__ import annotations
 
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -16,12 +15,7 @@ import numpy as np
 from pipeline import demo_rotate
 from pipeline.contact import Params, analyse_recordings, recording_from_arrays
 from pipeline.rawio import read_run
-
-
-def timed(function):
-    start = time.perf_counter()
-    result = function()
-    return time.perf_counter() - start, result
+from timing import timed
 
 
 def main() -> None:

@@ -9,7 +9,6 @@ against a single ``sosfiltfilt`` over the whole signal (the cost of filtering fi
 from __future__ import annotations
 
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -18,13 +17,8 @@ from scipy import signal as sps
 from pipeline import demo_grasp, grasp
 from pipeline.emg import EmgChain, process
 from pipeline.rawio import read_run
+from timing import timed
 from pipeline.stage import StageContext
-
-
-def timed(function):
-    start = time.perf_counter()
-    result = function()
-    return time.perf_counter() - start, result
 
 
 def main() -> None:

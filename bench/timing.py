@@ -34,3 +34,10 @@ def best_of(functions, repeats: int) -> list[Timing]:
 def load_note() -> str:
     """The 1-minute load average against the core count, for the printed table."""
     return f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+
+
+def timed(function):
+    """(wall seconds, result) of one call."""
+    start = time.perf_counter()
+    result = function()
+    return time.perf_counter() - start, result
