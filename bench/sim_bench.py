@@ -58,6 +58,57 @@ def best(function, repeats: int) -> float:
     return min(times)
 
 
+def closed_loop_cost(seconds: float, repeats: int, control_dt: float) -> dict:
+    """CPU time of ``simulate_rotation`` and of raw ``mj_step`` replaying its motor forces."""
+    network, law = thesis_chapter5_network("5.2"), FeedbackLaw()
+    replay_sim = FingertipPhysics()
+    steps = int(round(seconds / replay_sim.spec.timestep_s))
+    substeps = int(round(control_dt / replay_sim.spec.timestep_s))
+    cpu_times, commands = [], []
+    original = FingertipPhysics.set_tip_forces
+    for repeat in range(repeats + 1):
+        log = []
+        if repeat == 0:
+            FingertipPhysics.set_tip_forces = lambda self, forces: (log.append(list(forces)), original(self, forces))
+        try:
+            episode = simulate_rotation(CpgDriver(network, law, control_dt), seconds, control_dt=control_dt)
+        finally:
+            FingertipPhysics.set_tip_forces = original
+        if repeat == 0:
+            commands = log  # the first run carried the logging hook: not timed
+        else:
+            cpu_times.append(episode.cpu_s)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    replay_state = np.empty(mujoco.mj_stateSize(replay_sim._model, spec))
+    mujoco.mj_getState(replay_sim._model, replay_sim._data, replay_state, spec)
+
+    def replay():
+        mujoco.mj_setState(replay_sim._model, replay_sim._data, replay_state, spec)
+        ctrl, model, data = replay_sim._data.ctrl, replay_sim._model, replay_sim._data
+        for forces in commands:
+            ctrl[:12] = forces
+            mujoco.mj_step(model, data, substeps)
+
+    replay_s = best(replay, repeats)
+    # The replay is the closed loop's trajectory: the object ends where it ended there.
+    mismatch = float(np.abs(replay_sim.object_position() - episode.object_position[-1]).max())
+    return {"ours_s": min(cpu_times), "raw_s": replay_s, "steps": steps, "substeps": substeps, "mismatch_m": mismatch}
+
+
+def measure(quick: bool = False) -> list[dict]:
+    """bench/run.py's entries, at the fingertip stage's default control step (10 ms)."""
+    seconds = 20.0 if quick else 60.0
+    cost = closed_loop_cost(seconds, 2 if quick else 3, 0.01)
+    overhead = (cost["ours_s"] - cost["raw_s"]) / cost["raw_s"]
+    return [
+        {"name": "sim_overhead_vs_mj_step", "value": overhead, "unit": "(ours - raw) / raw per physics step",
+         "baseline": "raw mujoco.mj_step replaying the closed loop's motor forces",
+         "baseline_value": cost["raw_s"] / cost["steps"], "ratio": cost["ours_s"] / cost["raw_s"]},
+        {"name": "sim_60s_at_1ms_wall_s", "value": cost["ours_s"] * 60.0 / seconds, "unit": "s (CPU)",
+         "baseline": "goal 5 s on one core", "baseline_value": 5.0, "ratio": cost["ours_s"] * 60.0 / seconds / 5.0},
+    ]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0)
@@ -87,44 +138,14 @@ def main(argv=None) -> int:
     print(f"per control step: CPG rk4_step + feedback {cpg_s * 1e6:.1f} us, force laws {control_s * 1e6:.1f} us")
 
     for control_dt in (0.005, 0.01):
-        substeps = int(round(control_dt / sim.spec.timestep_s))
-        walls, commands = [], []
-        original = FingertipPhysics.set_tip_forces
-        for repeat in range(args.repeats):
-            log = []
-            if repeat == 0:
-                FingertipPhysics.set_tip_forces = lambda self, forces: (log.append(list(forces)),
-                                                                       original(self, forces))
-            driver = CpgDriver(network, law, control_dt)
-            episode = simulate_rotation(driver, args.seconds, control_dt=control_dt)
-            cpu = episode.cpu_s
-            FingertipPhysics.set_tip_forces = original
-            if repeat == 0:
-                commands = log
-            else:
-                walls.append(cpu)  # the first run carried the logging hook
-        ours = min(walls) if walls else cpu
-        replay_sim = FingertipPhysics()
-        replay_state = np.empty(mujoco.mj_stateSize(replay_sim._model, spec))
-        mujoco.mj_getState(replay_sim._model, replay_sim._data, replay_state, spec)
-
-        def replay():
-            mujoco.mj_setState(replay_sim._model, replay_sim._data, replay_state, spec)
-            ctrl, model, data = replay_sim._data.ctrl, replay_sim._model, replay_sim._data
-            for forces in commands:
-                ctrl[:12] = forces
-                mujoco.mj_step(model, data, substeps)
-
-        replay_s = best(replay, args.repeats)
-        # The replay is the closed loop's trajectory: the object ends where it ended there.
-        mismatch = np.abs(replay_sim.object_position() - episode.object_position[-1]).max()
+        cost = closed_loop_cost(args.seconds, args.repeats, control_dt)
+        ours, replay_s = cost["ours_s"], cost["raw_s"]
         ratio = (ours - replay_s) / replay_s
         print(f"raw replay of the same trajectory at {control_dt * 1e3:g} ms: {replay_s / steps * 1e6:.1f} us/step "
-              f"(final object position within {mismatch:.1e} m of the closed loop's)")
-        per_60 = ours * 60.0 / args.seconds
-        print(f"control every {control_dt * 1e3:g} ms ({substeps} physics steps): {ours / steps * 1e6:.1f} us/step, "
-              f"overhead (ours - raw)/raw = {ratio:.2f} (goal <= 0.5), 60 s simulated in {per_60:.2f} s "
-              f"(goal <= 5 s), realtime factor {args.seconds / ours:.1f}")
+              f"(final object position within {cost['mismatch_m']:.1e} m of the closed loop's)")
+        print(f"control every {control_dt * 1e3:g} ms ({cost['substeps']} physics steps): {ours / steps * 1e6:.1f} "
+              f"us/step, overhead (ours - raw)/raw = {ratio:.2f} (goal <= 0.5), 60 s simulated in "
+              f"{ours * 60.0 / args.seconds:.2f} s (goal <= 5 s), realtime factor {args.seconds / ours:.1f}")
     return 0
 
 
