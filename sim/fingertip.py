@@ -31,7 +31,7 @@ from pipeline.pattern import ContactPattern
 
 from . import physics_util
 from .fingertip_model import (FINGERS, ControlGains, FeedbackLaw, FingertipPhysics, FingertipTask, ModelSpec)
-from .matsuoka import MatsuokaNetwork, NetworkBatch, integrate_batch, motion_triggers, output, rk4_step
+from .matsuoka import MatsuokaNetwork, NetworkBatch, NetworkStepper, integrate_batch, motion_triggers
 
 # The topology of the thesis' Fig. 5.1 network (row i: the neurons inhibiting neuron i,
 # order thumb, index, middle, ring).  The thesis draws but does not tabulate it; this is
@@ -98,17 +98,23 @@ class CpgDriver:
         self.contact_durations_s = np.full(len(FINGERS), np.nan)
         self.contact_durations_s[self.finger_of_neuron] = steady.duty[0] * period
         self.onset_phases = _onset_phases(steady.patterns[0], self.neuron_fingers)
-        self.u, self.v = steady.final_u[0].copy(), steady.final_v[0].copy()
+        self.stepper = NetworkStepper(network, steady.final_u[0], steady.final_v[0])
         self.s = np.zeros(network.n_neurons)
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.stepper.u
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.stepper.v
 
     def step(self, dt: float, s_z: np.ndarray) -> np.ndarray:
         """Advance by dt with the fingertips' vertical sensor values; return the outputs y (per neuron)."""
-        if self.feedback is not None:
-            self.s = self.feedback(s_z[self.finger_of_neuron])
-            self.u, self.v = rk4_step(self.network, self.u, self.v, dt, self.s)
-        else:
-            self.u, self.v = rk4_step(self.network, self.u, self.v, dt)
-        return output(self.u)
+        if self.feedback is None:
+            return self.stepper.step(dt)
+        self.s = self.feedback(s_z[self.finger_of_neuron])
+        return self.stepper.step(dt, self.s)
 
 
 class PatternDriver:

@@ -13,9 +13,12 @@ our −a_ij with a_ij = the quoted number; results.md stores a_ij the same way.
 Row i, column j: how strongly neuron j inhibits neuron i.
 
 Time constants are in seconds.  Everything here is a pure function of numpy
-arrays; the one integration kernel (``_derivatives`` + ``_rk4``) broadcasts over
-any leading batch axes, so a single network, a physics loop calling
-``rk4_step`` and the batch integrator (``integrate_batch``) share it.
+arrays.  ``_derivatives`` states the right-hand side; ``_rk4`` is classical RK4
+over it, broadcasting over any leading batch axes (a single network, a physics
+loop calling ``rk4_step``).  The batch integrator (``integrate_batch``, the CPG
+fit's inner loop) runs the same RK4 compiled (``sim/matsuoka_kernel.py``), because
+a numpy step over P tiny networks costs the same ~25 array operations whatever P
+is; tests/test_matsuoka.py holds the two to 1e-12 of each other.
 """
 from __future__ import annotations
 
@@ -25,6 +28,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from pipeline.pattern import ContactPattern
+
+from . import matsuoka_kernel
 
 Feedback = "np.ndarray | Callable[[float, np.ndarray], np.ndarray] | None"
 
@@ -189,6 +194,99 @@ def rk4_step(network: MatsuokaNetwork, u, v, dt: float, feedback=None):
     return _rk4(u, np.asarray(v, dtype=float), float(dt), _network_params(network), s)
 
 
+class NetworkStepper:
+    """One network's state (u, v) advanced by RK4 steps, fast enough for a physics control loop.
+
+    Built once per network (``NetworkStepper(network, u, v)``); ``step(dt, feedback) -> y``
+    advances by one classical RK4 step with S held over it, exactly as ``rk4_step``, and
+    returns the outputs y = max(0, u).  ``u`` and ``v`` are the current state (read-only views).
+
+    Why it is fast: while no u_i changes sign, Eq. 5.1–5.3 are linear, z′ = A_p z + E (u0 + S)
+    with z = (u, v) and p the set of active neurons, so one RK4 step — its three inner stage
+    points and its result — is one affine map of (z, u0 + S), precomputed per (dt, p) on
+    first use.  A step is taken through that map (one small matmul) when the inner stage
+    points have the sign pattern p of the start, i.e. when RK4 evaluates the same linear
+    right-hand side at all four stages; otherwise (a neuron crossing 0 within the step,
+    a few steps per cycle) through the stagewise kernel ``_rk4``.  Both give the RK4
+    step; they differ only by floating-point rounding (≈ 1e-15).
+    """
+
+    def __init__(self, network: MatsuokaNetwork, u=None, v=None):
+        n = network.n_neurons
+        self.network = network
+        self._n = n
+        self._params = _network_params(network)
+        z = np.zeros(2 * n)
+        z[:n] = default_initial_u(network) if u is None else np.asarray(u, dtype=float)
+        if v is not None:
+            z[n:] = np.asarray(v, dtype=float)
+        self._z = z
+        self._pattern = (z[:n] > 0).tobytes()
+        self._maps: dict = {}  # (dt, pattern) -> (M_z, M_s, c): stacked stage points and result
+
+    @property
+    def u(self) -> np.ndarray:
+        view = self._z[:self._n]
+        view.flags.writeable = False
+        return view
+
+    @property
+    def v(self) -> np.ndarray:
+        view = self._z[self._n:]
+        view.flags.writeable = False
+        return view
+
+    def step(self, dt: float, feedback=None) -> np.ndarray:
+        """Advance by one RK4 step of size dt with the feedback S (None: 0) held over it; return y."""
+        n, z = self._n, self._z
+        key = (dt, self._pattern)
+        affine = self._maps.get(key)
+        if affine is None:
+            affine = self._maps[key] = self._affine_step(dt, np.frombuffer(self._pattern, dtype=bool))
+        m_z, m_s, constant = affine
+        increments = m_z @ z + constant
+        if feedback is not None:
+            increments += m_s @ feedback
+        # z plus its increments, as RK4 itself adds them (keeps the rounding of ``_rk4``).
+        stages = z + increments.reshape(4, 2 * n)
+        signs = stages[:, :n] > 0
+        if signs[:3].tobytes() == self._pattern * 3:
+            self._z = stages[3]
+            self._pattern = signs[3].tobytes()
+        else:
+            s = np.zeros(n) if feedback is None else np.asarray(feedback, dtype=float)
+            u, v = _rk4(z[:n], z[n:], float(dt), self._params, s)
+            self._z = np.concatenate([u, v])
+            self._pattern = (u > 0).tobytes()
+        return np.maximum(self._z[:n], 0.0)
+
+    def _affine_step(self, dt: float, active: np.ndarray):
+        """RK4's inner stage points z2, z3, z4 and result as z + M_z z + M_s (u0 + S), for active set ``active``."""
+        net, n = self.network, self._n
+        identity = np.eye(n)
+        a = np.zeros((2 * n, 2 * n))
+        a[:n, :n] = -identity / net.tau - net.weights * active[None, :] / net.tau
+        a[:n, n:] = -net.beta * identity / net.tau
+        a[n:, :n] = np.diag(active.astype(float)) / net.tau_prime
+        a[n:, n:] = -identity / net.tau_prime
+        e = np.zeros((2 * n, n))
+        e[:n] = identity / net.tau
+        # Each stage point's increment over z, as a pair (coefficient on z, coefficient on u0 + S).
+        step_z, step_s = np.zeros((2 * n, 2 * n)), np.zeros((2 * n, n))
+        sum_z, sum_s = np.zeros((2 * n, 2 * n)), np.zeros((2 * n, n))
+        points = []
+        for weight, advance in ((1.0, 0.5 * dt), (2.0, 0.5 * dt), (2.0, dt), (1.0, None)):
+            k_z, k_s = a + a @ step_z, a @ step_s + e  # k = A (z + step) + E (u0 + S)
+            sum_z, sum_s = sum_z + weight * k_z, sum_s + weight * k_s
+            if advance is not None:
+                step_z, step_s = advance * k_z, advance * k_s
+                points.append((step_z, step_s))
+        points.append((dt / 6.0 * sum_z, dt / 6.0 * sum_s))
+        m_z = np.vstack([p for p, _ in points])
+        m_s = np.vstack([q for _, q in points])
+        return m_z, m_s, m_s @ np.full(n, net.u0)
+
+
 def default_initial_u(network: MatsuokaNetwork) -> np.ndarray:
     """A generic, deterministic start: neuron 1 most excited, the rest graded down to 0.
 
@@ -330,31 +428,32 @@ def integrate_batch(batch: NetworkBatch, duration_s: float, dt: float, record_s:
         initial_u = np.abs(batch.u0)[:, None] * np.linspace(0.5, 0.0, n, endpoint=False)[None, :]
     u = np.array(np.broadcast_to(np.asarray(initial_u, dtype=float), (p, n)))
     v = np.zeros((p, n)) if initial_v is None else np.array(np.broadcast_to(np.asarray(initial_v, float), (p, n)))
-    params = batch.params()
-    zero = np.zeros((p, n))
-    first_recorded = n_steps - record_steps
-    events = []  # (step index of the left end, rows, u_left, v_left, u_right, v_right)
-    for k in range(n_steps):
-        u_new, v_new = _rk4(u, v, dt, params, zero)
-        if k >= first_recorded:
-            crossed = (u > 0) != (u_new > 0)
-            if crossed.any():
-                rows = np.flatnonzero(crossed.any(axis=1))
-                events.append((k, rows, u[rows], v[rows], u_new[rows], v_new[rows]))
-        u, v = u_new, v_new
+    # The compiled kernel steps every network in place and keeps the steps (of the recorded
+    # stretch) in which some u_i changes sign, with the states at both ends.
+    events = matsuoka_kernel.rk4_steps_recording(
+        u, v, float(dt), n_steps, n_steps - record_steps, *_compiled_params(batch))
     crossings = _crossing_times(events, batch, dt, n)
     return _steady_oscillation(crossings, u, v, p, n, batch.neuron_fingers, reference, cycles_averaged,
                                steady_tolerance)
 
 
+def _compiled_params(batch: NetworkBatch):
+    """The batch's parameters as the compiled kernel takes them: (P,) u0, β, 1/τ, 1/τ′ and (P, N, N) weights."""
+    as_float = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    return (as_float(batch.u0), as_float(batch.beta), 1.0 / as_float(batch.tau), 1.0 / as_float(batch.tau_prime),
+            as_float(batch.weights))
+
+
 def _crossing_times(events, batch, dt, n):
-    """Per (network, neuron): sorted arrays of (time, +1 onset / −1 offset)."""
+    """Per (network, neuron): sorted arrays of (time, +1 onset / −1 offset).
+
+    ``events``: (step, row, u_left, v_left, u_right, v_right) arrays, one entry per step and
+    network in which some u_i changed sign, as ``matsuoka_kernel.rk4_steps_recording`` returns them.
+    """
     per = {}
-    if not events:
+    steps, rows, u0_, v0_, u1_, v1_ = events
+    if not len(steps):
         return per
-    steps = np.concatenate([np.full(len(e[1]), e[0]) for e in events])
-    rows = np.concatenate([e[1] for e in events])
-    u0_, v0_, u1_, v1_ = (np.concatenate([e[i] for e in events]) for i in range(2, 6))
     params = tuple(a[rows] for a in batch.params())
     zero = np.zeros_like(u0_)
     du0, _ = _derivatives(u0_, v0_, *params, zero)

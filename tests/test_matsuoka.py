@@ -11,8 +11,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from pipeline.pattern import pattern_error
-from sim.matsuoka import (MatsuokaNetwork, NetworkBatch, derivatives, half_center, integrate_batch,
-                          motion_triggers, output, rk4_step, simulate, thesis_chapter5_network,
+from sim.matsuoka import (MatsuokaNetwork, NetworkBatch, NetworkStepper, derivatives, half_center,
+                          integrate_batch, motion_triggers, output, rk4_step, simulate, thesis_chapter5_network,
                           thesis_chapter6_network)
 
 # (τ, T, b) combinations with T/τ ≤ 3, as in Matsuoka (2011) Fig. 3.
@@ -164,6 +164,61 @@ def test_rk4_step_agrees_with_simulate_and_holds_feedback():
     reference = simulate(shifted, 0.5, 0.001, initial_u=start)
     np.testing.assert_allclose(with_feedback.u, reference.u, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(by_callable.u, reference.u, rtol=1e-12, atol=1e-12)
+
+
+def _switching_feedback(k: int, n: int):
+    """A feedback that is off, then on at changing levels (constant over each step), as in a physics loop."""
+    if k % 400 < 250:
+        return None
+    return np.linspace(-1.5, 0.5, n) * ((k // 400) % 3)
+
+
+@pytest.mark.parametrize("net, steps, dt", [(_asymmetric_four(), 30000, 0.002),
+                                            (thesis_chapter5_network(0.9, 12.0, 7.0, 3.0, 2.3), 30000, 0.01),
+                                            (thesis_chapter6_network(), 20000, 0.01)])
+def test_stepper_equals_rk4_step_over_a_long_run(net, steps, dt):
+    """The fast stepper is the same RK4 step as ``rk4_step`` (second implementation): 1e-12 after 20–30 k steps."""
+    u, v = default_start(net), np.zeros(net.n_neurons)
+    stepper = NetworkStepper(net, u, v)
+    onsets = 0
+    for k in range(steps):
+        feedback = _switching_feedback(k, net.n_neurons)
+        y_before = output(u)
+        u, v = rk4_step(net, u, v, dt, feedback)
+        y = stepper.step(dt, feedback)
+        onsets += int(motion_triggers(y_before, y)[0].sum())
+    np.testing.assert_allclose(stepper.u, u, rtol=0, atol=1e-12 * net.u0)
+    np.testing.assert_allclose(stepper.v, v, rtol=0, atol=1e-12 * net.u0)
+    np.testing.assert_array_equal(y > 0, u > 0)
+    np.testing.assert_allclose(y, output(u), rtol=0, atol=1e-12 * net.u0)
+    assert onsets > 20  # the run crossed many sign changes (the stepper's non-linear path)
+
+
+def test_stepper_converges_to_solve_ivp_with_feedback():
+    """Against scipy DOP853 (rtol 1e-12) with S switched on half-way: RK4 converges (≥ 2nd order through the
+    kinks of max(0, u), measured ≈ 3rd) to the independent solution; 1.4e-5 at dt = 1 ms."""
+    net = _asymmetric_four()
+    n, duration = net.n_neurons, 6.0
+    feedback = np.array([-2.0, 0.0, 1.0, 0.0])
+
+    def rhs(s):
+        return lambda t, state: np.concatenate(derivatives(net, state[:n], state[n:], s))
+    start = np.concatenate([default_start(net), np.zeros(n)])
+    first = solve_ivp(rhs(np.zeros(n)), (0.0, duration / 2), start, method="DOP853", rtol=1e-12, atol=1e-12)
+    reference = solve_ivp(rhs(feedback), (duration / 2, duration), first.y[:, -1], method="DOP853",
+                          rtol=1e-12, atol=1e-12).y[:, -1]
+    errors = []
+    for dt in (0.002, 0.001):
+        stepper, steps = NetworkStepper(net, start[:n]), int(round(duration / dt))
+        for k in range(steps):
+            stepper.step(dt, feedback if k >= steps // 2 else None)
+        errors.append(np.abs(np.concatenate([stepper.u, stepper.v]) - reference).max())
+    assert errors[1] < errors[0] / 5
+    assert errors[1] < 5e-5
+
+
+def default_start(net: MatsuokaNetwork) -> np.ndarray:
+    return np.linspace(0.5, 0.0, net.n_neurons, endpoint=False) * net.u0
 
 
 def test_feedback_callable_sees_outputs_and_inhibits():
