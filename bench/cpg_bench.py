@@ -4,7 +4,8 @@
 
 Measured side by side in one run:
 - candidates: networks from the fit's own search box (4 neurons, τ = 1, random weights,
-  τ′/τ and β) that oscillate steadily — what one CMA-ES generation asks for;
+  τ′/τ and β) that oscillate steadily: with ``--quick`` as many as one CMA-ES generation
+  integrates at once (population × fit_starts = 64 with the stage's defaults), else 256;
 - reference periods: DOP853 at rtol 1e-11 with event location (not timed);
 - ours: ``integrate_batch`` over all candidates at once, RK4 at the fit's step (τ/10) and
   horizon, periods from Hermite-located crossings;
@@ -73,7 +74,7 @@ def p90_error(periods, reference) -> float:
 def measure(quick: bool = False) -> list[dict]:
     settings = cpg.Params()
     horizon, record, dt = settings.horizon_tau, settings.record_tau, 1.0 / settings.steps_per_tau
-    batch = candidates(32 if quick else 256)
+    batch = candidates(settings.population * settings.fit_starts if quick else 256)
     n = batch.size
     start = np.linspace(0.5, 0.0, 4, endpoint=False)
     networks = [batch.network(i) for i in range(n)]
