@@ -7,7 +7,7 @@ Measured in one run, on one core:
   the closed loop computed, from the same initial state — the same trajectory,
   contacts and all, without sensors, CPG or controller (and, for reference,
   from a four-finger grasp with the controls held);
-- ours: ``simulate_rotation`` — sensors, Eq. 5.4 feedback, CPG (RK4), motion
+- ours: ``simulate_rotation`` — sensors, Eq. 5.4 feedback, CPG (RK4, ``NetworkStepper``), motion
   triggers, force laws, recording — over ``--seconds`` simulated at 1 ms physics;
 - overhead ratio (ours − raw) / raw per physics step (goal ≤ 0.5) and the wall
   time of 60 s simulated (goal ≤ 5 s), for each control step tried.
@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 
 from sim.fingertip import CpgDriver, simulate_rotation, thesis_chapter5_network  # noqa: E402
 from sim.fingertip_model import ControlGains, FeedbackLaw, FingertipPhysics, FingertipTask  # noqa: E402
-from sim.matsuoka import rk4_step  # noqa: E402
+from sim.matsuoka import NetworkStepper, rk4_step  # noqa: E402
 
 
 def grasping_state(seconds: float = 2.0):
@@ -131,11 +131,14 @@ def main(argv=None) -> int:
     u, v = np.full(4, 1.0), np.zeros(4)
     law = FeedbackLaw()
     calls = 20000
-    cpg_s = best(lambda: [rk4_step(network, u, v, 0.005, law(np.zeros(4))) for _ in range(calls)], 1) / calls
+    rk4_s = best(lambda: [rk4_step(network, u, v, 0.005, law(np.zeros(4))) for _ in range(calls)], 1) / calls
+    stepper = NetworkStepper(network, u, v)
+    cpg_s = best(lambda: [stepper.step(0.005, law(np.zeros(4))) for _ in range(calls)], 1) / calls
     mujoco.mj_setState(sim._model, sim._data, state, spec)
     mujoco.mj_forward(sim._model, sim._data)
     control_s = best(lambda: [task.control(1.0) for _ in range(calls)], 1) / calls
-    print(f"per control step: CPG rk4_step + feedback {cpg_s * 1e6:.1f} us, force laws {control_s * 1e6:.1f} us")
+    print(f"per control step: CPG NetworkStepper.step + feedback {cpg_s * 1e6:.1f} us (rk4_step: "
+          f"{rk4_s * 1e6:.1f} us), force laws {control_s * 1e6:.1f} us")
 
     for control_dt in (0.005, 0.01):
         cost = closed_loop_cost(args.seconds, args.repeats, control_dt)

@@ -263,10 +263,9 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
                 # Hand over to the CPG: fingers whose neuron is silent let go.
                 task.command(now, np.zeros(4, dtype=bool), driven & (new_finger_y <= 0))
                 started = True
-            else:
+            elif (new_finger_y > 0).tobytes() != (finger_y > 0).tobytes():  # some output crossed 0
                 contact, release = motion_triggers(finger_y, new_finger_y)
-                if contact.any() or release.any():
-                    task.command(now, contact & driven, release & driven)
+                task.command(now, contact & driven, release & driven)
         finger_y = new_finger_y
         sim.set_tip_forces(task.control(now))
         if push is not None:

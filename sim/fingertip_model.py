@@ -396,8 +396,13 @@ class FingertipTask:
         self.mode_start = [0.0] * 4
         self.touch_angle = list(HOME_ANGLES)
         self.hold_angle = list(HOME_ANGLES)
-        self.target = np.zeros((4, 3))
         self.o_d = np.array([0.0, 0.0, self.spec.center_height_m])
+        # Addresses into MuJoCo's flat state and constants, as Python numbers for ``control``.
+        self._tip_qpos, self._tip_qvel = physics.tip_qpos.tolist(), physics.tip_qvel.tolist()
+        self._touch_adr, self._home_xyz = physics.touch_adr.tolist(), physics.home.tolist()
+        self._object_qpos, self._object_qvel = physics.object_qpos, physics.object_qvel
+        self._o_z, self._contact_radius = float(self.o_d[2]), self.spec.contact_radius
+        self._home_radius, self._clearance = self.spec.home_radius, self.spec.home_clearance_mm / 1000.0
         # Before this time rotating fingers only hold (the initial grasp).
         self.hold_until_s = 0.0
 
@@ -415,21 +420,24 @@ class FingertipTask:
         """Fingertip forces (12 floats: x, y, z per finger); also advances approach→rotate, release→back.
 
         Plain Python floats on purpose: with four fingers, numpy's per-call cost
-        would make the controller dearer than the physics it drives.
+        would make the controller dearer than the physics it drives.  MuJoCo's
+        state is read as three lists (one conversion each) and indexed with the
+        addresses resolved in ``__init__``.
         """
-        g, spec, phys = self.gains, self.spec, self.physics
-        tips = phys.tip_positions().tolist()
-        vel = phys.tip_velocities().tolist()
-        touch = phys.touch().tolist()
-        cx, cy, cz = phys.object_position().tolist()
-        cvx, cvy, cvz = phys.object_velocity().tolist()
-        o_z = float(self.o_d[2])
-        r_contact, home_r = spec.contact_radius, spec.home_radius
-        clearance = spec.home_clearance_mm / 1000.0
+        g = self.gains
+        data = self.physics._data
+        qpos, qvel, sensors = data.qpos.tolist(), data.qvel.tolist(), data.sensordata.tolist()
+        oq, ov = self._object_qpos, self._object_qvel
+        cx, cy, cz = qpos[oq], qpos[oq + 1], qpos[oq + 2]
+        cvx, cvy, cvz = qvel[ov], qvel[ov + 1], qvel[ov + 2]
+        o_z, r_contact, home_r, clearance = self._o_z, self._contact_radius, self._home_radius, self._clearance
         mode, start, home = self.mode, self.mode_start, self.home_angle
         geometry = []
         for i in range(4):
-            (px, py, pz), (vx, vy, vz) = tips[i], vel[i]
+            (ax, ay, az), (hx, hy, hz) = self._tip_qpos[i], self._home_xyz[i]
+            px, py, pz = hx + qpos[ax], hy + qpos[ay], hz + qpos[az]
+            ax, ay, az = self._tip_qvel[i]
+            vx, vy, vz = qvel[ax], qvel[ay], qvel[az]
             rx, ry = px - cx, py - cy
             rho = math.hypot(rx, ry)
             erx, ery = rx / rho, ry / rho
@@ -437,73 +445,20 @@ class FingertipTask:
             angle = home[i] + math.remainder(math.atan2(ry, rx) - home[i], 2.0 * math.pi)
             v_r, v_t = vx * erx + vy * ery, -vx * ery + vy * erx
             geometry.append((erx, ery, rho, angle, v_r, v_t, pz, vz))
-            touching = touch[i] > g.touch_threshold_n
             if mode[i] == APPROACH:
                 if math.isnan(self.hold_angle[i]):
                     self.hold_angle[i] = angle
-                if touching:
+                if sensors[self._touch_adr[i]] > g.touch_threshold_n:
                     mode[i], start[i], self.touch_angle[i] = ROTATE, t, angle
             elif mode[i] == RELEASE:
-                if (rho - r_contact > 0.5 * clearance and not touching) or \
+                if (rho - r_contact > 0.5 * clearance and not sensors[self._touch_adr[i]] > g.touch_threshold_n) or \
                         t - start[i] > g.release_fraction_of_period * self.period_s:
                     mode[i], start[i] = BACK, t
 
         forces = [0.0] * 12
         rotating = [i for i in range(4) if mode[i] == ROTATE]
         if rotating:
-            n = len(rotating)
-            # Object-position PD compensation, shared by the rotating fingers.
-            share = [(g.kp_object * (0.0 - cx) - g.kv_object * cvx) / n,
-                     (g.kp_object * (0.0 - cy) - g.kv_object * cvy) / n,
-                     (g.kp_object * (o_z - cz) - g.kv_object * cvz) / n]
-            carried = {}
-            for i in rotating:
-                erx, ery, rho, angle, v_r, v_t, pz, vz = geometry[i]
-                # Progress along the sweep from home, in the direction of rotation.
-                swept = self.rotation_rate * max(t - max(start[i], self.hold_until_s), 0.0)
-                touched = self.direction * (self.touch_angle[i] - home[i])
-                limit = self.sweep_limit[i]
-                progress = max(min(touched + swept, limit), min(touched, limit))
-                theta_d = home[i] + self.direction * progress
-                self.target[i] = (cx + r_contact * math.cos(theta_d), cy + r_contact * math.sin(theta_d), o_z)
-                # Eq. 5.6 in cylindrical coordinates about the object axis: tangential and
-                # vertical PD to the target p_d on the contact circle (radial is the grip's).
-                f_t = g.kp_rotate * r_contact * (theta_d - angle) - g.kv_rotate * v_t
-                f_z = g.kp_vertical * (o_z - pz) - g.kv_vertical * vz
-                carried[i] = (-f_t * ery + share[0], f_t * erx + share[1], f_z + share[2])
-            # Grip directions: squeeze towards the other rotating fingers (inward normals minus
-            # their mean, which sum to zero, so the grip forces cancel on the object) — for two
-            # fingers along the line between them, the only direction two contacts can hold an
-            # object in.  Scaled so the strongest squeeze is 1; alone, a finger pushes inward.
-            mean_x = sum(-geometry[i][0] for i in rotating) / n
-            mean_y = sum(-geometry[i][1] for i in rotating) / n
-            raw = {i: (-geometry[i][0] - mean_x, -geometry[i][1] - mean_y) for i in rotating}
-            largest = max(math.hypot(*raw[i]) for i in rotating)
-            if largest > 0.3:
-                squeeze = {i: (raw[i][0] / largest, raw[i][1] / largest) for i in rotating}
-            else:
-                squeeze = {i: (-geometry[i][0], -geometry[i][1]) for i in rotating}
-            cone = spec.friction / g.grip_safety
-            grip = g.grip_min_n
-            for i in rotating:
-                erx, ery = geometry[i][0], geometry[i][1]
-                inx, iny = -erx, -ery
-                sx, sy = squeeze[i]
-                c_n, c_t = sx * inx + sy * iny, -sx * ery + sy * erx
-                if c_n < 0.5:
-                    continue  # a finger squeezed only lightly supports; it does not set the grip
-                # Eq. 5.7: the least grip f_c that keeps this finger's total force inside the
-                # friction cone shrunk by the safety margin, counting what it pushes along
-                # the surface and its share of the weight.
-                fx, fy, fz = carried[i]
-                along = math.hypot(-fx * ery + fy * erx, abs(fz) + spec.object_weight_n / n)
-                margin = max(cone * c_n - abs(c_t), 0.05)
-                grip = max(grip, (along - cone * (fx * inx + fy * iny)) / margin)
-            grip = min(grip, g.grip_max_n)
-            for i in rotating:
-                fx, fy, fz = carried[i]
-                sx, sy = squeeze[i]
-                forces[3 * i:3 * i + 3] = (fx + grip * sx, fy + grip * sy, fz)
+            self._rotating_forces(t, rotating, geometry, forces, cx, cy, cz, cvx, cvy, cvz)
         for i in range(4):
             if mode[i] == ROTATE:
                 continue
@@ -524,3 +479,60 @@ class FingertipTask:
                 f_t = g.kp_back * rho * (home[i] - angle) - g.kv_back * v_t
             forces[3 * i:3 * i + 3] = (f_r * erx - f_t * ery, f_r * ery + f_t * erx, f_z)
         return forces
+
+    def _rotating_forces(self, t, rotating, geometry, forces, cx, cy, cz, cvx, cvy, cvz) -> None:
+        """Eqs. 5.5–5.7 for the rotating fingers (written into ``forces``)."""
+        g, spec, home = self.gains, self.spec, self.home_angle
+        o_z, r_contact, start = self._o_z, self._contact_radius, self.mode_start
+        n = len(rotating)
+        # Object-position PD compensation, shared by the rotating fingers.
+        share_x = (g.kp_object * (0.0 - cx) - g.kv_object * cvx) / n
+        share_y = (g.kp_object * (0.0 - cy) - g.kv_object * cvy) / n
+        share_z = (g.kp_object * (o_z - cz) - g.kv_object * cvz) / n
+        carried = [None] * 4
+        for i in rotating:
+            erx, ery, rho, angle, v_r, v_t, pz, vz = geometry[i]
+            # Progress along the sweep from home, in the direction of rotation.
+            swept = self.rotation_rate * max(t - max(start[i], self.hold_until_s), 0.0)
+            touched = self.direction * (self.touch_angle[i] - home[i])
+            limit = self.sweep_limit[i]
+            progress = max(min(touched + swept, limit), min(touched, limit))
+            theta_d = home[i] + self.direction * progress
+            # Eq. 5.6 in cylindrical coordinates about the object axis: tangential and
+            # vertical PD to the target p_d on the contact circle (radial is the grip's).
+            f_t = g.kp_rotate * r_contact * (theta_d - angle) - g.kv_rotate * v_t
+            f_z = g.kp_vertical * (o_z - pz) - g.kv_vertical * vz
+            carried[i] = (-f_t * ery + share_x, f_t * erx + share_y, f_z + share_z)
+        # Grip directions: squeeze towards the other rotating fingers (inward normals minus
+        # their mean, which sum to zero, so the grip forces cancel on the object) — for two
+        # fingers along the line between them, the only direction two contacts can hold an
+        # object in.  Scaled so the strongest squeeze is 1; alone, a finger pushes inward.
+        mean_x = sum(-geometry[i][0] for i in rotating) / n
+        mean_y = sum(-geometry[i][1] for i in rotating) / n
+        raw = {i: (-geometry[i][0] - mean_x, -geometry[i][1] - mean_y) for i in rotating}
+        largest = max(math.hypot(*raw[i]) for i in rotating)
+        if largest > 0.3:
+            squeeze = {i: (raw[i][0] / largest, raw[i][1] / largest) for i in rotating}
+        else:
+            squeeze = {i: (-geometry[i][0], -geometry[i][1]) for i in rotating}
+        cone = spec.friction / g.grip_safety
+        grip = g.grip_min_n
+        for i in rotating:
+            erx, ery = geometry[i][0], geometry[i][1]
+            inx, iny = -erx, -ery
+            sx, sy = squeeze[i]
+            c_n, c_t = sx * inx + sy * iny, -sx * ery + sy * erx
+            if c_n < 0.5:
+                continue  # a finger squeezed only lightly supports; it does not set the grip
+            # Eq. 5.7: the least grip f_c that keeps this finger's total force inside the
+            # friction cone shrunk by the safety margin, counting what it pushes along
+            # the surface and its share of the weight.
+            fx, fy, fz = carried[i]
+            along = math.hypot(-fx * ery + fy * erx, abs(fz) + spec.object_weight_n / n)
+            margin = max(cone * c_n - abs(c_t), 0.05)
+            grip = max(grip, (along - cone * (fx * inx + fy * iny)) / margin)
+        grip = min(grip, g.grip_max_n)
+        for i in rotating:
+            fx, fy, fz = carried[i]
+            sx, sy = squeeze[i]
+            forces[3 * i:3 * i + 3] = (fx + grip * sx, fy + grip * sy, fz)
