@@ -12,7 +12,8 @@ Measured side by side in one run:
 - baseline: ``solve_ivp`` (RK45, event location) one candidate at a time, over the same
   horizon, at the loosest rtol whose period error is no larger than ours (equal accuracy:
   compared on the 90th percentile of the relative period error over the candidates);
-- ``cpg_batch_vs_solve_ivp`` = baseline time per candidate / ours per candidate;
+- ``cpg_batch_vs_solve_ivp`` = baseline CPU time per candidate / ours per candidate (CPU
+  time: the machine may be shared; both run on one core);
 - ``cpg_fit_wall_s``: one fit of demo subject A's pattern with the stage's default Params
   (CPU time and load average printed beside it: the 2 cores are shared).
 """
@@ -80,9 +81,10 @@ def measure(quick: bool = False) -> list[dict]:
     networks = [batch.network(i) for i in range(n)]
     reference = np.array([ivp_period(net, horizon, record, start, "DOP853", 1e-11) for net in networks])
 
-    began = time.perf_counter()
+    integrate_batch(batch, 4 * dt, dt)  # load the compiled kernel (numba's disk cache) before timing
+    began = time.process_time()
     ours = integrate_batch(batch, horizon, dt, record_s=record, initial_u=start).period_s
-    ours_s = time.perf_counter() - began
+    ours_s = time.process_time() - began
     our_error = p90_error(ours, reference)
 
     # The loosest RK45 tolerance at least as accurate as ours, chosen on a subset, timed on all.
@@ -95,9 +97,9 @@ def measure(quick: bool = False) -> list[dict]:
             break
     chosen = chosen or 1e-10
     timed = networks if not quick else networks[:32]
-    began = time.perf_counter()
+    began = time.process_time()
     baseline = [ivp_period(net, horizon, record, start, "RK45", chosen) for net in timed]
-    baseline_s = time.perf_counter() - began
+    baseline_s = time.process_time() - began
     baseline_error = p90_error(baseline, reference[:len(timed)])
     ratio = (baseline_s / len(timed)) / (ours_s / n)
     print(f"candidates {n}: batch RK4 dt=τ/{settings.steps_per_tau} {ours_s:.2f} s "
