@@ -40,7 +40,7 @@ def run_figure(run: HandRun, motion: str, diameter_mm: float, window_s: float = 
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.6), sharex=True)
     top.plot(t, run.y[keep, 0], label="neural output $y_1$")
     top.plot(t, run.feedback[keep, 0], label="feedback $S_1$")
-    velocity = run.angular_velocity_cmd[keep] if motion == "rotate" else run.velocity_cmd[keep, 2]
+    velocity = run.angular_velocity_cmd[keep] if motion == "rotate" else run.up * run.velocity_cmd[keep, 2]
     label = r"$\omega_{oz}$ [rad/s]" if motion == "rotate" else r"$v_{oz}$ [m/s]"
     ax2 = top.twinx()
     ax2.plot(t, velocity, color="tab:green", label=label)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import collections
 import math
 import os
+import time
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -44,7 +45,7 @@ from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402
 import mujoco  # noqa: E402
 
-from sim.matsuoka import MatsuokaNetwork, motion_triggers, output, rk4_step, thesis_chapter6_network  # noqa: E402
+from sim.matsuoka import MatsuokaNetwork, NetworkStepper, motion_triggers, output, thesis_chapter6_network  # noqa: E402
 
 N_FINGERS = 4
 # Table 6.2: the preset movable range of joints 1, 2, 3 (rad), rows = joint.  The abduction range
@@ -108,10 +109,11 @@ def inverse_kinematics(geometry: HandGeometry, finger: int, target, grasp_height
     not clipped to the joint ranges (the servos' joint limits do that in the physics).
     Scalar ``math`` throughout: it runs four times every control period.
     """
-    a = geometry.base_angle(finger)
-    dx = float(target[0]) - geometry.base_radius_m * math.cos(a)
-    dy = float(target[1]) - geometry.base_radius_m * math.sin(a)
-    drop = grasp_height_m + geometry.finger_depth_m - float(target[2])
+    a = finger * math.pi / 2  # geometry.base_angle, inlined: this runs four times every control period
+    x, y, z = target
+    dx = x - geometry.base_radius_m * math.cos(a)
+    dy = y - geometry.base_radius_m * math.sin(a)
+    drop = grasp_height_m + geometry.finger_depth_m - z
     q1 = math.remainder(a + math.pi - math.atan2(dy, dx), 2 * math.pi)
     reach = math.hypot(dx, dy)
     if abs(q1) > math.pi / 2:
@@ -140,19 +142,16 @@ def finger_margins(q, limits) -> np.ndarray:
 
 def margin_feedback(margins, assignment, gain: float, n_neurons: int = 2) -> np.ndarray:
     """Eqs. 6.3–6.4: S_k = k_s · min over the fingers of neuron k of n_i (A_ki selects them)."""
-    margins = np.asarray(margins, dtype=float)
-    assignment = np.asarray(assignment)
-    return np.array([gain * margins[assignment == k].min() for k in range(n_neurons)])
+    selected = np.asarray(assignment)[None, :] == np.arange(n_neurons)[:, None]  # A_ki
+    return gain * np.where(selected, np.asarray(margins, dtype=float), np.inf).min(axis=1)
 
 
 def finger_velocities(object_velocity, object_angular_velocity, contact_offsets) -> np.ndarray:
     """Eq. 6.8: v_i = v_o − r_i × ω_o (= v_o + ω_o × r_i) for contact offsets r_i from the object centre."""
-    r = np.asarray(contact_offsets, dtype=float)
-    w = np.asarray(object_angular_velocity, dtype=float)
-    # ω × r written out: np.cross costs more than the rest of a control step.
-    w_cross_r = np.stack([w[1] * r[..., 2] - w[2] * r[..., 1], w[2] * r[..., 0] - w[0] * r[..., 2],
-                          w[0] * r[..., 1] - w[1] * r[..., 0]], axis=-1)
-    return np.asarray(object_velocity, dtype=float) + w_cross_r
+    wx, wy, wz = (float(w) for w in object_angular_velocity)
+    # ω × r as one product with ω's cross-product matrix (np.cross costs more than a control step).
+    cross = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+    return np.asarray(object_velocity, dtype=float) + np.asarray(contact_offsets, dtype=float) @ cross.T
 
 
 # ---------------------------------------------------------------- the MuJoCo model
@@ -163,9 +162,9 @@ class ObjectSpec:
     mass_kg: float = 0.05
     friction: float = 1.0  # fingertip–object sliding friction (the Ch. 5 value)
     spin_friction_m: float = 0.005  # soft-finger torsional friction (condim 4)
-    # Height of the first grasp above the object's centre.  Lifting regrasps ever lower on
-    # the object; starting above the centre keeps the centre of mass below the contacts,
-    # where a two-finger grasp about one contact axis is stable.
+    # Height of the first grasp above the object's centre (against gravity).  Lifting
+    # regrasps ever lower on the object; starting above the centre keeps the centre of mass
+    # below the contacts, where a two-finger grasp about one contact axis is stable.
     grasp_offset_m: float = 0.0
 
     def __post_init__(self):
@@ -196,6 +195,15 @@ class HandModel:
     touch_sensors: list
     force_sensors: list
     object_joint: object
+    up: float = 1.0  # world up along z: +1 with the hand facing down, −1 facing up
+
+
+# Which way the palm faces for each motion.  Lifting (Eq. 6.10) moves the object away from the
+# palm: the thesis' lift drives joint 3 to its limit 0 (extension), reached first by the smaller
+# object (Sec. 6.3.3), and a fingertip only extends its distal joint when it moves away from the
+# finger base.  With the palm facing down that would push the object down, so the hand lifts
+# facing up (modelled as gravity along +z: the same physics as the hand turned over).
+HAND_FACING = {"rotate": "down", "lift": "up", "slide": "down"}
 
 
 NOSLIP_ITERATIONS = 0
@@ -205,10 +213,13 @@ SERVO_FORCE_LIMIT_NM = 3.0  # the actuator's 0.3 N m rating × harmonic gear, de
 
 
 def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeometry(),
-               timestep_s: float = 0.001) -> HandModel:
+               timestep_s: float = 0.001, facing: str = "down") -> HandModel:
+    if facing not in ("down", "up"):
+        raise ValueError(f"facing must be 'down' or 'up', got {facing!r}")
+    up = 1.0 if facing == "down" else -1.0
     root = mjcf.RootElement(model="kurita_hand")
     root.option.timestep = timestep_s
-    root.option.gravity = (0, 0, -9.81)
+    root.option.gravity = (0, 0, -9.81 * up)
     # Elliptic cones with a high impratio stop the slow creep of held soft contacts (field notes).
     root.option.cone = "elliptic"
     root.option.impratio = 10
@@ -260,13 +271,13 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
         root.sensor.add("torque", name=f"{name}_torque", site=site)
         joints.append(finger_joints)
         sites.append(site)
-    body = root.worldbody.add("body", name="object", pos=(0, 0, z_grasp - obj.grasp_offset_m))
+    body = root.worldbody.add("body", name="object", pos=(0, 0, z_grasp - up * obj.grasp_offset_m))
     object_joint = body.add("freejoint", name="object")
     body.add("geom", name="object", type="cylinder", size=(obj.radius_m, obj.length_m / 2), mass=obj.mass_kg,
              condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.2, 0.5, 0.8, 1))
     body.add("site", name="object_mark", pos=(obj.radius_m * 0.8, 0, obj.length_m / 2), size=(0.004,))
     actuator_grid = [actuators[3 * f:3 * f + 3] for f in range(N_FINGERS)]
-    return HandModel(root, geometry, obj, z_grasp, joints, actuator_grid, sites, touches, forces, object_joint)
+    return HandModel(root, geometry, obj, z_grasp, joints, actuator_grid, sites, touches, forces, object_joint, up)
 
 
 def physics_for(model: HandModel) -> mjcf.Physics:
@@ -306,9 +317,10 @@ class ControllerParams:
     feedback: bool = True
     # The object-level loop (CPG, Eq. 6.8, inverse kinematics) runs every control period;
     # MuJoCo's position servos track the targets every physics step.  The hardware ran the
-    # object loop at 60 ms and its finger servos at 3 ms; 12 ms gives the same cycles as 3 ms
-    # (within 0.2 %) at 40 % of the cost.
-    control_period_s: float = 0.012
+    # object loop at 60 ms and its finger servos at 3 ms.  24 ms (24 physics steps, one
+    # mj_step call) gives the cycle, contact and non-contact periods of a 12 ms loop within
+    # 0.3 % and the rotation per cycle within 0.7 % (50 and 75 mm), at half the controller's cost.
+    control_period_s: float = 0.024
     approach_speed_m_s: float = 0.1
     touch_threshold_n: float = 0.05
     grip_force_n: float = 2.0  # inward fingertip force of a grasping finger, through Jᵀ (Eq. 5.7's f_g)
@@ -333,19 +345,29 @@ class ControllerParams:
 
 
 PHASES = ("approach", "manipulate", "release", "back", "idle")
+# Phases in which a fingertip on the object moves with it (Eq. 6.8).
+_FOLLOWING = ("approach", "manipulate", "release")
 
 
 @dataclass
 class FingerState:
+    """One finger's motion.  Points are (x, y, z) lists of floats: the controller's arithmetic on
+    them is scalar, since numpy's per-call cost on 3-vectors would exceed the physics step."""
+
     phase: str
-    target: np.ndarray  # commanded fingertip centre (world)
-    phase_start: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    contact_radius: float = np.nan
+    target: list  # commanded fingertip centre (world)
+    phase_start: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    contact_radius: float = math.nan
     phase_elapsed: float = 0.0
 
 
 class HandTask(control.Task):
-    """dm_control task: the CPG controller acting on the hand before every physics step."""
+    """dm_control task: the CPG controller acting on the hand every control period.
+
+    ``before_step`` (dm_control's hook, once per physics step) runs ``control_step`` every
+    ``control_period_s``; ``simulate_hand`` calls ``control_step`` directly and then advances
+    MuJoCo by the whole control period in one ``mujoco.mj_step(..., nstep)``.
+    """
 
     def __init__(self, model: HandModel, params: ControllerParams = ControllerParams(),
                  network: MatsuokaNetwork | None = None):
@@ -353,86 +375,100 @@ class HandTask(control.Task):
         self.params = params
         self.network = network or thesis_chapter6_network()
         self.assignment = np.asarray(params.assignment)
-        self._elapsed = 0.0
-        self.u = self.v = None
+        self.cpg: NetworkStepper | None = None
+        self._steps_since_control = 0
         self.fingers: list[FingerState] = []
         self.feedback = np.zeros(2)
+        self.y = np.zeros(2)
         self.object_velocity = np.zeros(3)
         self.object_angular_velocity = np.zeros(3)
-        self.center = np.zeros(3)
+        self.center = [0.0, 0.0, 0.0]
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.cpg.u
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.cpg.v
 
     # -- helpers
-    def home(self, finger: int) -> np.ndarray:
+    def home(self, finger: int) -> list:
         a = self.model.geometry.base_angle(finger)
         r = self.params.home_radius_m
-        return np.array([r * np.cos(a), r * np.sin(a), self.model.grasp_height_m])
+        return [r * math.cos(a), r * math.sin(a), self.model.grasp_height_m]
 
-    def _radial(self, finger: int, point) -> np.ndarray:
-        """Horizontal unit vector from the object centre (estimate) towards ``point``."""
+    def _radial(self, finger: int, point) -> tuple[float, float, float]:
+        """Horizontal distance from the object centre (estimate) to ``point`` and its unit direction."""
         dx, dy = point[0] - self.center[0], point[1] - self.center[1]
         norm = math.hypot(dx, dy)
         if norm < 1e-9:
             a = self.model.geometry.base_angle(finger)
-            return np.array([math.cos(a), math.sin(a), 0.0])
-        return np.array([dx / norm, dy / norm, 0.0])
+            return 0.0, math.cos(a), math.sin(a)
+        return norm, dx / norm, dy / norm
 
     def _bind_addresses(self, physics):
-        """Addresses of the named elements, looked up once through ``physics.bind``.
-
-        The control loop then indexes MuJoCo's arrays directly: a bind per element and
-        step costs several times the physics step itself.
-        """
+        """Addresses of the named elements, looked up once through ``physics.bind``, and views of
+        MuJoCo's arrays: the control loop indexes them directly (a bind per element and step
+        costs several times the physics step itself)."""
         joints = [j for finger in self.model.joints for j in finger]
         self._qpos = np.array(physics.bind(joints).qposadr)
         self._dof = np.array(physics.bind(joints).dofadr).reshape(N_FINGERS, 3)
         self._ctrl = np.array(physics.bind([a for finger in self.model.actuators for a in finger]).element_id)
         self._touch = np.array(physics.bind(self.model.touch_sensors).adr)
         self._sites = np.array(physics.bind(self.model.fingertip_sites).element_id)
+        self._model, self._data = physics.model.ptr, physics.data.ptr
+        self._jacp = np.zeros((3, self._model.nv))
+        limits = self.model.geometry.limits
+        self._ctrl_low, self._ctrl_high = np.tile(limits[:, 0], N_FINGERS), np.tile(limits[:, 1], N_FINGERS)
 
-    def joint_angles(self, physics) -> np.ndarray:
+    def joint_angles(self, physics=None) -> np.ndarray:
         """(fingers, 3) measured joint angles."""
-        return physics.data.qpos[self._qpos].reshape(N_FINGERS, 3)
+        return self._data.qpos[self._qpos].reshape(N_FINGERS, 3)
 
-    def touch_forces(self, physics) -> np.ndarray:
-        return physics.data.sensordata[self._touch].copy()
+    def touch_forces(self, physics=None) -> np.ndarray:
+        return self._data.sensordata[self._touch]
 
     # -- dm_control Task interface
     def initialize_episode(self, physics):
         """Start in a four-finger grasp at the home direction; the inactive set then releases."""
         geometry = self.model.geometry
         self._bind_addresses(physics)
-        self.center = np.array([0.0, 0.0, self.model.grasp_height_m])
+        self.center = [0.0, 0.0, self.model.grasp_height_m]
         contact = self.model.object.radius_m + geometry.fingertip_radius_m
         self.fingers = []
-        q = []
         for finger in range(N_FINGERS):
-            radial = self._radial(finger, self.home(finger))
-            touching = self.center + radial * contact
-            q.append(inverse_kinematics(geometry, finger, touching, self.model.grasp_height_m))
-            self.fingers.append(FingerState("manipulate", touching.copy(),
-                                            touching.copy(), contact))
+            _, ux, uy = self._radial(finger, self.home(finger))
+            touching = [self.center[0] + ux * contact, self.center[1] + uy * contact, self.center[2]]
+            self.fingers.append(FingerState("manipulate", list(touching), list(touching), contact))
+        q = [inverse_kinematics(geometry, f, state.target, self.model.grasp_height_m)
+             for f, state in enumerate(self.fingers)]
         set_joint_angles(physics, self.model, np.clip(q, geometry.limits[:, 0], geometry.limits[:, 1]))
-        self.u = np.array([0.5 * self.network.u0, 0.0])  # sim.matsuoka's default start: N1 leads
-        self.v = np.zeros(2)
-        y = output(self.u)
+        # sim.matsuoka's default start: N1 leads.
+        self.cpg = NetworkStepper(self.network, np.array([0.5 * self.network.u0, 0.0]), np.zeros(2))
+        self.y = output(self.cpg.u)
         for finger in range(N_FINGERS):
-            if y[self.assignment[finger]] <= 0:
+            if self.y[self.assignment[finger]] <= 0:
                 self._start(finger, "release")
-        self._elapsed = 0.0
-        self._control(physics)
+        self._steps_since_control = 0
+        self.control_step()
 
     def before_step(self, action, physics):
-        self._elapsed += physics.timestep()
-        if self._elapsed >= self.params.control_period_s - 1e-12:
-            self._elapsed = 0.0
-            self._control(physics)
+        self._steps_since_control += 1
+        if self._steps_since_control >= self.substeps(physics.timestep()):
+            self._steps_since_control = 0
+            self.control_step()
+
+    def substeps(self, timestep_s: float) -> int:
+        """Physics steps per control period (the control period is a whole number of them)."""
+        return max(1, int(round(self.params.control_period_s / timestep_s)))
 
     def action_spec(self, physics):
         # The CPG is the whole controller: the task takes no external action.
         return specs.BoundedArray((0,), float, (), (), name="none")
 
     def get_observation(self, physics):
-        return collections.OrderedDict(y=output(self.u), feedback=self.feedback.copy(),
+        return collections.OrderedDict(y=self.y.copy(), feedback=self.feedback.copy(),
                                        joint_angles=self.joint_angles(physics))
 
     def get_reward(self, physics):
@@ -442,18 +478,18 @@ class HandTask(control.Task):
     def _start(self, finger: int, phase: str):
         state = self.fingers[finger]
         state.phase = phase
-        state.phase_start = state.target.copy()
+        state.phase_start = list(state.target)
         state.phase_elapsed = 0.0
 
-    def _control(self, physics):
+    def control_step(self):
+        """One control period: feedback (Eqs. 6.1–6.4), CPG, motion triggers, Eqs. 6.8–6.11, servo targets."""
         p = self.params
         dt = p.control_period_s
-        q = self.joint_angles(physics)
-        margins = finger_margins(q, self.model.geometry.limits)
+        data = self._data
+        margins = finger_margins(self.joint_angles(), self.model.geometry.limits)
         self.feedback = margin_feedback(margins, self.assignment, p.feedback_gain) if p.feedback else np.zeros(2)
-        y_before = output(self.u)
-        self.u, self.v = rk4_step(self.network, self.u, self.v, dt, self.feedback)
-        y = output(self.u)
+        y_before = self.y
+        self.y = y = self.cpg.step(dt, self.feedback)
         contact_cmd, return_cmd = motion_triggers(y_before, y)
         for finger in range(N_FINGERS):
             k = self.assignment[finger]
@@ -463,79 +499,78 @@ class HandTask(control.Task):
                 self._start(finger, "release")
         # y_g: the output of the grasping set.  The object has one velocity, so while both sets
         # grasp (the hand-over) the larger output sets it and both sets follow it through Eq. 6.8.
-        manipulating = {self.assignment[f] for f in range(N_FINGERS) if self.fingers[f].phase == "manipulate"}
-        y_g = max((y[k] for k in manipulating), default=0.0)
+        y_g = max((float(y[self.assignment[f]]) for f in range(N_FINGERS) if self.fingers[f].phase == "manipulate"),
+                  default=0.0)
         self.object_velocity = np.zeros(3)
         self.object_angular_velocity = np.zeros(3)
         if p.motion == "rotate":
             self.object_angular_velocity[2] = p.velocity_gain * y_g  # Eq. 6.9
         elif p.motion == "lift":
-            self.object_velocity[2] = p.lift_gain * y_g  # Eq. 6.10
+            self.object_velocity[2] = self.model.up * p.lift_gain * y_g  # Eq. 6.10, away from the palm
         else:
             self.object_velocity[0] = p.lift_gain * y_g  # Eq. 6.11
-        tips = physics.data.site_xpos[self._sites]
-        touch = physics.data.sensordata[self._touch]
+        # Eq. 6.8 for every finger at once (only the followers use theirs).
+        offsets = np.array([f.target for f in self.fingers]) - self.center
+        steps = (finger_velocities(self.object_velocity, self.object_angular_velocity, offsets) * dt).tolist()
+        tips = data.site_xpos[self._sites].tolist()
+        touch = data.sensordata[self._touch].tolist()
         for finger in range(N_FINGERS):
-            self._advance(finger, tips[finger], float(touch[finger]), dt)
-        self.center = self.center + self.object_velocity * dt
-        limits = self.model.geometry.limits
+            self._advance(finger, tips[finger], touch[finger], steps[finger], dt)
+        self.center = [c + w * dt for c, w in zip(self.center, self.object_velocity.tolist())]
+        geometry, height = self.model.geometry, self.model.grasp_height_m
         ctrl = np.empty((N_FINGERS, 3))
-        for finger in range(N_FINGERS):
-            state = self.fingers[finger]
-            target = inverse_kinematics(self.model.geometry, finger, state.target, self.model.grasp_height_m)
-            if state.phase == "manipulate" or (state.phase == "approach" and not np.isnan(state.contact_radius)):
+        for finger, state in enumerate(self.fingers):
+            ctrl[finger] = inverse_kinematics(geometry, finger, state.target, height)
+            if state.phase == "manipulate" or (state.phase == "approach" and not math.isnan(state.contact_radius)):
                 # Grip by force, not by a target inside the object: a joint-space squeeze would push
                 # along J⁻ᵀ K J⁻¹ Δx, which has a vertical part that works the object down the fingers.
-                inward = -self._radial(finger, state.target) * p.grip_force_n
-                target = target + self._jacobian(physics, finger).T @ inward / SERVO_GAIN_NM_PER_RAD
-            ctrl[finger] = target
-        physics.data.ctrl[self._ctrl] = np.clip(ctrl, limits[:, 0], limits[:, 1]).ravel()
+                _, ux, uy = self._radial(finger, state.target)
+                jacobian = self._jacobian(finger)
+                ctrl[finger] -= (jacobian[0] * ux + jacobian[1] * uy) * (p.grip_force_n / SERVO_GAIN_NM_PER_RAD)
+        data.ctrl[self._ctrl] = np.clip(ctrl.ravel(), self._ctrl_low, self._ctrl_high)
 
-    def _jacobian(self, physics, finger: int) -> np.ndarray:
+    def _jacobian(self, finger: int) -> np.ndarray:
         """3×3 translational Jacobian of the fingertip centre with respect to this finger's joints."""
-        jacp = np.zeros((3, physics.model.nv))
-        mujoco.mj_jacSite(physics.model.ptr, physics.data.ptr, jacp, None, int(self._sites[finger]))
-        return jacp[:, self._dof[finger]]
+        mujoco.mj_jacSite(self._model, self._data, self._jacp, None, int(self._sites[finger]))
+        return self._jacp[:, self._dof[finger]]
 
-    def _advance(self, finger: int, tip: np.ndarray, touch_n: float, dt: float):
+    def _advance(self, finger: int, tip, touch_n: float, step, dt: float):
+        """Move one finger's target by its phase; ``step`` is its Eq. 6.8 displacement this period."""
         p = self.params
         state = self.fingers[finger]
-        radial = self._radial(finger, state.target)
         touching = touch_n > p.touch_threshold_n
-        if touching and state.phase in ("approach", "manipulate", "release"):
+        if touching and state.phase in _FOLLOWING:
             # A fingertip on the object moves with it (Eq. 6.8), also while it closes or opens:
             # a fingertip held still on a turning object would slip, and under the cone's budget
             # the tangential slip leaves no friction to carry the weight.
-            offset = state.target - self.center
-            state.target = state.target + finger_velocities(self.object_velocity, self.object_angular_velocity,
-                                                            offset[None, :])[0] * dt
-            radial = self._radial(finger, state.target)
-        height = np.array([0.0, 0.0, state.target[2] - self.center[2]])
+            state.target = [t + s for t, s in zip(state.target, step)]
+        cx, cy, cz = self.center
+        radius, ux, uy = self._radial(finger, state.target)
+        height = state.target[2] - cz
         if state.phase == "approach":
             # Inward until the fingertip sensor responds (no object model); the grip force then
-            # presses the fingertip on (see _control).
-            if np.isnan(state.contact_radius) and touching:
-                state.contact_radius = float(np.linalg.norm((tip - self.center)[:2]))
-            radius = float(np.linalg.norm((state.target - self.center)[:2])) - p.approach_speed_m_s * dt
-            goal = state.contact_radius if not np.isnan(state.contact_radius) else 0.0
+            # presses the fingertip on (see control_step).
+            if math.isnan(state.contact_radius) and touching:
+                state.contact_radius = math.hypot(tip[0] - cx, tip[1] - cy)
+            radius -= p.approach_speed_m_s * dt
+            goal = 0.0 if math.isnan(state.contact_radius) else state.contact_radius
             if radius <= goal:
                 radius = goal
                 state.phase = "manipulate"
-            state.target = self.center + radial * radius + height
+            state.target = [cx + ux * radius, cy + uy * radius, cz + height]
         elif state.phase == "release":
-            state.contact_radius = np.nan
-            radius = float(np.linalg.norm((state.target - self.center)[:2])) + p.release_speed_m_s * dt
-            start_radius = float(np.linalg.norm((state.phase_start - self.center)[:2]))
-            goal = start_radius + p.release_clearance_m
-            state.target = self.center + radial * min(radius, goal) + height
+            state.contact_radius = math.nan
+            radius += p.release_speed_m_s * dt
+            goal = self._radial(finger, state.phase_start)[0] + p.release_clearance_m
+            state.target = [cx + ux * min(radius, goal), cy + uy * min(radius, goal), cz + height]
             if radius >= goal:
                 self._start(finger, "back")
         elif state.phase == "back":
             # A smooth (cosine) move to the preset initial position in back_duration_s.
             state.phase_elapsed += dt
             s = min(state.phase_elapsed / p.back_duration_s, 1.0)
-            blend = 0.5 - 0.5 * np.cos(np.pi * s)
-            state.target = (1 - blend) * state.phase_start + blend * self.home(finger)
+            blend = 0.5 - 0.5 * math.cos(math.pi * s)
+            state.target = [(1 - blend) * a + blend * b for a, b in zip(state.phase_start, self.home(finger))]
             if s >= 1.0:
                 state.phase = "idle"
 
@@ -549,7 +584,7 @@ class HandRun:
     y: np.ndarray  # (samples, 2) neural outputs y1, y2
     feedback: np.ndarray  # (samples, 2) S1, S2
     angular_velocity_cmd: np.ndarray  # (samples,) ω_oz commanded (rad/s)
-    velocity_cmd: np.ndarray  # (samples, 3) v_o commanded (m/s)
+    velocity_cmd: np.ndarray  # (samples, 3) v_o commanded (m/s, world)
     joint_angles: np.ndarray  # (samples, fingers, 3) measured
     joint_targets: np.ndarray  # (samples, fingers, 3) servo targets from inverse kinematics
     object_yaw: np.ndarray  # (samples,) unwrapped rotation about the vertical (rad)
@@ -559,54 +594,67 @@ class HandRun:
     phase: np.ndarray  # (samples, fingers) index into PHASES
     grasp_height_m: float
     realtime_factor: float
+    up: float = 1.0  # the world's up along z: +1 with the hand facing down, −1 facing up (lifting)
+
+    @property
+    def object_height(self) -> np.ndarray:
+        """(samples,) object centre height against gravity (m)."""
+        return self.up * self.object_position[:, 2]
 
 
-def _yaw_and_tilt(quat) -> tuple[float, float]:
-    w, x, y, z = quat
+def _yaw_and_tilt(quats) -> tuple[np.ndarray, np.ndarray]:
+    """Yaw (wrapped) and tilt of the object axis from the vertical, for quaternions (samples, 4)."""
+    w, x, y, z = np.asarray(quats, dtype=float).T
     r00 = 1 - 2 * (y * y + z * z)
     r10 = 2 * (x * y + w * z)
     r22 = 1 - 2 * (x * x + y * y)
-    return float(np.arctan2(r10, r00)), float(np.arccos(np.clip(r22, -1.0, 1.0)))
+    return np.arctan2(r10, r00), np.arccos(np.clip(r22, -1.0, 1.0))
 
 
 def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
                   geometry: HandGeometry = HandGeometry(), timestep_s: float = 0.001) -> HandRun:
-    """Run the CPG-controlled hand on the cylinder ``obj`` for ``duration_s`` of simulated time."""
-    import time
+    """Run the CPG-controlled hand on the cylinder ``obj`` for ``duration_s`` of simulated time.
 
-    model = build_hand(obj, geometry, timestep_s)
+    The controller runs every control period; between runs MuJoCo advances the whole
+    period in one ``mj_step(..., nstep)`` (the position servos track the targets at
+    every physics step inside it).
+    """
+    model = build_hand(obj, geometry, timestep_s, facing=HAND_FACING[params.motion])
     physics = physics_for(model)
     task = HandTask(model, params)
     task.initialize_episode(physics)
-    substeps = max(1, int(round(params.control_period_s / timestep_s)))
+    substeps = task.substeps(timestep_s)
     n = int(round(duration_s / (substeps * timestep_s)))
-    object_joint = physics.bind(model.object_joint)
-    log = collections.defaultdict(list)
+    raw_model, data = physics.model.ptr, physics.data.ptr
+    object_qpos = int(physics.bind(model.object_joint).qposadr) + np.arange(7)
+    ctrl_index = task._ctrl
     phase_index = {name: i for i, name in enumerate(PHASES)}
-    yaw_total, yaw_last = 0.0, None
+    t = np.empty(n)
+    y, feedback = np.empty((n, 2)), np.empty((n, 2))
+    angular_velocity_cmd, velocity_cmd = np.empty(n), np.empty((n, 3))
+    joint_angles, joint_targets = np.empty((n, N_FINGERS, 3)), np.empty((n, N_FINGERS, 3))
+    pose, touch = np.empty((n, 7)), np.empty((n, N_FINGERS))
+    phase = np.empty((n, N_FINGERS), dtype=int)
     wall = time.perf_counter()
-    for _ in range(n):
-        for _ in range(substeps):
-            task.before_step(None, physics)
-            physics.step()
-        qpos = np.array(object_joint.qpos)
-        yaw, tilt = _yaw_and_tilt(qpos[3:7])
-        if yaw_last is not None:
-            yaw_total += float(np.angle(np.exp(1j * (yaw - yaw_last))))
-        yaw_last = yaw
-        log["t"].append(physics.data.time)
-        log["y"].append(output(task.u))
-        log["feedback"].append(task.feedback)
-        log["angular_velocity_cmd"].append(task.object_angular_velocity[2])
-        log["velocity_cmd"].append(task.object_velocity)
-        log["joint_angles"].append(task.joint_angles(physics))
-        log["joint_targets"].append(physics.data.ctrl[task._ctrl].reshape(N_FINGERS, 3))
-        log["object_yaw"].append(yaw_total)
-        log["object_position"].append(qpos[:3])
-        log["object_tilt"].append(tilt)
-        log["touch"].append(task.touch_forces(physics))
-        log["phase"].append([phase_index[f.phase] for f in task.fingers])
+    for i in range(n):
+        if i:
+            task.control_step()
+        mujoco.mj_step(raw_model, data, substeps)
+        t[i] = data.time
+        y[i], feedback[i] = task.y, task.feedback
+        angular_velocity_cmd[i], velocity_cmd[i] = task.object_angular_velocity[2], task.object_velocity
+        joint_angles[i] = task.joint_angles()
+        joint_targets[i] = data.ctrl[ctrl_index].reshape(N_FINGERS, 3)
+        pose[i] = data.qpos[object_qpos]
+        touch[i] = task.touch_forces()
+        phase[i] = [phase_index[f.phase] for f in task.fingers]
     wall = time.perf_counter() - wall
-    arrays = {k: np.asarray(v, dtype=int if k == "phase" else float) for k, v in log.items()}
-    return HandRun(**arrays, grasp_height_m=model.grasp_height_m,
-                   realtime_factor=float(n * substeps * timestep_s / wall) if wall > 0 else float("inf"))
+    yaw, tilt = _yaw_and_tilt(pose[:, 3:])
+    # Unwrap the yaw sample to sample (the object turns far less than π per control period).
+    yaw = np.concatenate([[0.0], np.cumsum(np.angle(np.exp(1j * np.diff(yaw))))]) if n else yaw
+    return HandRun(t=t, y=y, feedback=feedback, angular_velocity_cmd=angular_velocity_cmd, velocity_cmd=velocity_cmd,
+                   joint_angles=joint_angles, joint_targets=joint_targets, object_yaw=yaw,
+                   object_position=pose[:, :3].copy(), object_tilt=tilt, touch=touch, phase=phase,
+                   grasp_height_m=model.grasp_height_m,
+                   realtime_factor=float(n * substeps * timestep_s / wall) if wall > 0 else float("inf"),
+                   up=model.up)

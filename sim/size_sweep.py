@@ -112,14 +112,14 @@ def cycle_stats(run: HandRun, settle_cycles: int = 1) -> CycleStats:
     if not cycles:
         nan = float("nan")
         return CycleStats(nan, nan, nan, nan, nan, 0)
-    t, yaw, z = run.t, run.object_yaw, run.object_position[:, 2]
+    t, yaw, z = run.t, run.object_yaw, run.object_height
     a, b, c = (np.array(i) for i in zip(*cycles))
     return CycleStats(float(np.mean(t[c] - t[a])), float(np.mean(t[b] - t[a])), float(np.mean(t[c] - t[b])),
                       float(np.mean(yaw[c] - yaw[a])), float(np.mean(z[c] - z[a])), len(cycles))
 
 
 def dropped(run: HandRun, drop_distance_m: float, max_tilt_rad: float) -> bool:
-    z = run.object_position[:, 2]
+    z = run.object_height
     fall = np.maximum.accumulate(z) - z
     return bool(fall.max() > drop_distance_m or run.object_tilt.max() > max_tilt_rad)
 
