@@ -53,8 +53,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     stage = sub.add_parser("stage", help="run one stage, as dvc.yaml calls it")
     stage.add_argument("name", choices=list(STAGES))
     stage.add_argument("--raw", type=Path, default=None)
-    stage.add_argument("--only", action="append", default=None,
-                       help="restrict a per-subject stage to SUBJECT_CONDITION (repeatable)")
+    stage.add_argument("--only", action="append", default=None, metavar="ITEM",
+                       help="only this subject's part (validate, grasp: SUBJECT) or fit/simulation "
+                            "(contact, cpg, fingertip: SUBJECT_CONDITION); repeatable")
+    stage.add_argument("--collect", action="store_true",
+                       help="validate, grasp, contact: only the tables and figures, from the parts written with --only")
     _common(stage)
 
     for name, (module, help_text) in MODULE_COMMANDS.items():
@@ -111,12 +114,21 @@ def _resolve_all(context: StageContext) -> StageContext:
 
 
 def _stage(args) -> int:
-    from .stages import stage_module
+    from .stages import SPLIT, stage_module
 
     context = _context(args)
+    module = stage_module(args.name)
+    if args.collect:
+        if args.only:
+            raise InputError(Defect("command line", "--collect", "reads every part: it does not take --only"))
+        if not hasattr(module, "collect"):
+            raise InputError(Defect("command line", "--collect", f"stage {args.name} has no parts to collect "
+                                                                  f"(split stages: {', '.join(SPLIT)})"))
+        module.collect(context)
+        return 0
     if args.name == "report":
         _resolve_all(context)
-    stage_module(args.name).run(context, only=args.only)
+    module.run(context, only=args.only)
     return 0
 
 

@@ -1,7 +1,9 @@
 """The stages in pipeline order: one name across the CLI, dvc.yaml, params.yaml and the module.
 
 Each module exposes ``Params`` (a dataclass of its knobs, the ``params.yaml``
-section of the same name) and ``run(context, only=None)``.
+section of the same name) and ``run(context, only=None)``.  The split stages
+(``SPLIT``) also expose ``collect(context)``: ``run(context, only=[...])`` writes
+per-subject parts and ``collect`` the stage's tables from them (see pipeline.stage).
 """
 from __future__ import annotations
 
@@ -17,6 +19,10 @@ STAGES = {
     "size_sweep": "sim.size_sweep",
     "report": "pipeline.report",
 }
+
+
+# Stages whose per-subject part and collect are separate DVC stages (``<name>`` and ``<name>-collect``).
+SPLIT = ("validate", "grasp", "contact")
 
 
 def stage_module(name: str):

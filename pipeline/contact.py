@@ -17,6 +17,7 @@ and 3-finger grasps, the thesis' rules), ``methods.json`` and figures.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -24,14 +25,15 @@ from typing import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from .atomic import write_csv, write_json
+from .atomic import write_bytes, write_csv, write_json
 from .binarize import BinarizeSettings, ChannelContact, binarize_channel
 from .cycles import (THESIS_RULES, Cycle, check_rules, circular_stats, cut_cycles, cycle_edges, resample_cycle,
                      switching_pattern, typical_pattern)
 from .errors import Defect, InputError
-from .layout import scan_study
+from .layout import RunFile, scan_study
 from .pattern import RESOLUTION, ContactPattern
 from .rawio import Recording, Signal, read_run
+from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
 
 CYCLE_COLUMNS = ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept"]
 PATTERN_COLUMNS = ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"]
@@ -374,23 +376,147 @@ def _qc_rows(qc: list[Defect], root: Path) -> list[dict]:
     return [{"file": name(d.file), "where": d.where, "problem": d.problem} for d in qc]
 
 
-def write_outputs(analysis: ContactAnalysis, out: Path, raw_root: Path | None = None) -> None:
-    """cycles.csv, typical_patterns.csv, summary.json, methods.json and (if asked) figures under ``out``."""
-    cycles = analysis.cycles[CYCLE_COLUMNS] if len(analysis.cycles) else pd.DataFrame(columns=CYCLE_COLUMNS)
+def _write_tables(cycles: pd.DataFrame, groups: dict[tuple[str, str], GroupResult], qc: list[Defect],
+                  params: Params, out: Path, raw_root: Path | None) -> None:
+    cycles = cycles[CYCLE_COLUMNS] if len(cycles) else pd.DataFrame(columns=CYCLE_COLUMNS)
+    analysis = ContactAnalysis(cycles, groups, [], qc, params)
     write_csv(out / "cycles.csv", cycles)
     write_csv(out / "typical_patterns.csv", analysis.typical_rows())
-    # One file per subject and condition as well: the per-subject cpg and fingertip stages
-    # depend on their own pattern only, so DVC reruns just the subject whose data changed.
-    for subject, condition in sorted(analysis.groups):
-        write_csv(out / "patterns" / f"{subject}_{condition}.csv", analysis.typical_rows((subject, condition)))
     write_json(out / "summary.json", {
-        "groups": [g.summary for _, g in sorted(analysis.groups.items())],
-        "qc": _qc_rows(analysis.qc, raw_root or Path("/nonexistent")),
+        "groups": [g.summary for _, g in sorted(groups.items())],
+        "qc": _qc_rows(qc, raw_root or Path("/nonexistent")),
     })
-    write_json(out / "methods.json", methods(analysis.params))
+    write_json(out / "methods.json", methods(params))
+
+
+def _write_pattern(out: Path, key: tuple[str, str], pattern: ContactPattern | None) -> None:
+    # One file per subject and condition beside typical_patterns.csv: the per-subject cpg and
+    # fingertip stages depend on their own pattern only, so DVC reruns just the subject whose
+    # data changed.  Header only where no cycle was kept (cpg notes it and fits nothing).
+    rows = pattern.rows(subject=key[0], condition=key[1]) if pattern is not None else []
+    write_csv(out / "patterns" / f"{key[0]}_{key[1]}.csv", pd.DataFrame(rows, columns=PATTERN_COLUMNS))
+
+
+def write_outputs(analysis: ContactAnalysis, out: Path, raw_root: Path | None = None) -> None:
+    """cycles.csv, typical_patterns.csv, patterns/, summary.json, methods.json and (if asked)
+    figures under ``out``, for an analysis held in memory (e.g. of simulated logs)."""
+    _write_tables(analysis.cycles, analysis.groups, analysis.qc, analysis.params, out, raw_root)
+    for key in sorted(analysis.groups):
+        _write_pattern(out, key, analysis.pattern(*key))
     if analysis.params.figures:
         from .contact_figures import write_figures
         write_figures(analysis, out / "figures")
+
+
+# --------------------------------------------------------------------------- the stage: parts per subject and condition
+
+
+def _part_folder(context, item: str) -> Path:
+    return context.derived / "contact" / "parts" / item
+
+
+def _pattern_json(pattern: ContactPattern | None):
+    if pattern is None:
+        return None
+    return {"intervals": pattern.to_json(), "period_s": pattern.period_s, "n_cycles": pattern.n_cycles,
+            "fingers": list(pattern.fingers)}
+
+
+def _pattern_of(stored) -> ContactPattern | None:
+    if stored is None:
+        return None
+    return ContactPattern({f: tuple(tuple(span) for span in spans) for f, spans in stored["intervals"].items()},
+                          stored["period_s"], stored["n_cycles"], tuple(stored["fingers"]))
+
+
+def _group_of(key: tuple[str, str], stored) -> GroupResult:
+    return GroupResult(*key, stored["runs"], tuple(stored["channels"]), stored["n_cycles"], stored["n_kept"],
+                       _pattern_of(stored["pattern"]), stored["summary"])
+
+
+def _analyse_item(runs: list[RunFile], params: Params) -> tuple[dict, dict[str, bytes]]:
+    """One subject and condition: its part (cycle rows, the group's pattern and summary, QC)
+    and its raster figures (one per run), the expensive half of the stage."""
+    analysis = analyse_recordings((read_run(r.path, r) for r in runs), params)
+    group = next(iter(analysis.groups.values()), None)  # none when no run could be analysed
+    figures = {}
+    if params.figures:
+        from .contact_figures import raster_figure
+        figures = {f"raster_{run.subject}_{run.condition}_run-{run.run:02d}.png": raster_figure(run)
+                   for run in analysis.runs if run.excerpt.size}
+    part = {"files": [r.path.name for r in runs], "cycles": analysis.cycles.to_dict("records") if len(analysis.cycles) else [],
+            "qc": defects_to_part(analysis.qc), "figures": sorted(figures),
+            "group": None if group is None else {
+                "runs": group.runs, "channels": list(group.channels), "n_cycles": group.n_cycles,
+                "n_kept": group.n_kept, "pattern": _pattern_json(group.pattern), "summary": group.summary}}
+    return part, figures
+
+
+def _items(runs: list[RunFile]) -> dict[str, list[RunFile]]:
+    """SUBJECT_CONDITION -> its rotate runs, in study order."""
+    items: dict[str, list[RunFile]] = {}
+    for r in runs:
+        items.setdefault(f"{r.subject}_{r.condition}", []).append(r)
+    return items
+
+
+def write_parts(context, only=None) -> None:
+    """Analyse the rotate runs of each SUBJECT_CONDITION in ``only`` (None: all) and write its
+    part (``derived/contact/parts/<item>/``, with its raster figures) and its typical pattern
+    (``derived/contact/patterns/<item>.csv``).  Items fan out through ``context.map``."""
+    params = context.stage_params("contact", Params)
+    items = _items(scan_study(context.raw).runs_of("rotate"))
+    if only is not None:
+        unknown = sorted(set(only) - set(items))
+        if unknown:
+            raise InputError([Defect(str(context.raw), item, f"no rotate runs for {item} (have: {', '.join(items) or 'none'}; "
+                                                             "check study.items in params.yaml)") for item in unknown])
+        items = {item: runs for item, runs in items.items() if item in set(only)}
+    results = context.map(functools.partial(_analyse_item, params=params), items.values(), desc="contact items")
+    out = context.derived / "contact"
+    for (item, runs), (part, figures) in zip(items.items(), results):
+        folder = _part_folder(context, item)
+        for name, png in figures.items():
+            write_bytes(folder / name, png)
+        write_part(folder / "part.json", part)
+        _write_pattern(out, (runs[0].subject, runs[0].condition), part["group"] and _pattern_of(part["group"]["pattern"]))
+
+
+def run(context, only=None) -> None:
+    """The whole stage (every item's part, then the tables); with ``only`` (SUBJECT_CONDITION),
+    just those items' parts and pattern files: ``collect`` makes the tables."""
+    write_parts(context, only)
+    if not only:
+        collect(context)
+
+
+def collect(context) -> None:
+    """cycles.csv, typical_patterns.csv, summary.json, methods.json and the figures across
+    subjects from the items' parts (checked against the study's rotate runs)."""
+    params = context.stage_params("contact", Params)
+    study = scan_study(context.raw)
+    rows, groups, qc, rasters = [], {}, [], {}
+    for item, runs in _items(study.runs_of("rotate")).items():
+        folder = _part_folder(context, item)
+        part = read_part(folder / "part.json", "contact", item)
+        check_part_runs(folder / "part.json", "contact", item, part["files"], [r.path.name for r in runs])
+        rows.extend(part["cycles"])
+        qc.extend(defects_from_part(part["qc"]))
+        rasters.update({name: folder / name for name in part["figures"]})
+        if part["group"] is not None:
+            key = (runs[0].subject, runs[0].condition)
+            groups[key] = _group_of(key, part["group"])
+    if not study.runs_of("rotate"):
+        qc.append(Defect(str(context.raw), "", "no rotate runs: nothing to analyse", fatal=False))
+    cycles = pd.DataFrame(rows) if rows else pd.DataFrame(columns=[*CYCLE_COLUMNS, "exclusion_reason"])
+    out = context.derived / "contact"
+    _write_tables(cycles, groups, qc, params, out, study.root)
+    if params.figures:
+        from .contact_figures import write_figures
+        # The rasters were drawn with each item's part; the figures across items are drawn here.
+        for name, path in rasters.items():
+            write_bytes(out / "figures" / name, path.read_bytes())
+        write_figures(ContactAnalysis(cycles, groups, [], qc, params), out / "figures")
 
 
 def read_typical_pattern(path: Path) -> ContactPattern:
@@ -407,14 +533,3 @@ def read_typical_pattern(path: Path) -> ContactPattern:
     if missing:
         raise InputError(Defect(str(path), "header", f"missing columns {sorted(missing)}"))
     return pattern_from_rows(table.to_dict("records"))
-
-
-def run(context, only=None) -> None:
-    params = context.stage_params("contact", Params)
-    study = scan_study(context.raw)
-    wanted = set(only) if only else None
-    runs = [r for r in study.runs_of("rotate") if wanted is None or f"{r.subject}_{r.condition}" in wanted]
-    analysis = analyse_recordings((read_run(r.path, r) for r in runs), params)
-    if not runs:
-        analysis.qc.append(Defect(str(context.raw), "", "no rotate runs: nothing to analyse", fatal=False))
-    write_outputs(analysis, context.derived / "contact", study.root)

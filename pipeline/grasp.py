@@ -25,7 +25,6 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
-from . import grasp_figures
 from .atomic import write_bytes, write_csv, write_json
 from .emg import EmgChain, process
 from .errors import Defect, InputError
@@ -33,9 +32,8 @@ from .force import ContactRule, detect_contacts, grasp_forces, grip_and_load, lo
 from .layout import RunFile, scan_study
 from .params import to_mapping
 from .rawio import Recording, Signal, read_run
-from .stats import mixed_model, pairwise_tests
+from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
 from .validate import Params as ValidateParams
-from .validate import iter_recordings
 
 PRECONTACT_COLUMNS = ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
                       "precontact_mean", "excluded", "exclusion_reason", "emg_unit"]
@@ -316,6 +314,8 @@ def common_unit_values(table: pd.DataFrame) -> tuple[pd.Series, str]:
 
 def bonferroni_table(precontact: pd.DataFrame, adjust: str) -> pd.DataFrame:
     """Per subject x condition x muscle; means in the family's EMG unit (mV if a family mixes units)."""
+    from .stats import pairwise_tests  # statsmodels: imported where the statistics run, not per part
+
     kept = precontact[~precontact["excluded"]]
     family = ["subject", "condition", "muscle"]
     if kept.empty:
@@ -335,6 +335,8 @@ def bonferroni_table(precontact: pd.DataFrame, adjust: str) -> pd.DataFrame:
 def mixed_models(precontact: pd.DataFrame) -> pd.DataFrame:
     """Across subjects, per muscle: value ~ mass x condition (random intercept per subject),
     and value ~ mass within each condition."""
+    from .stats import mixed_model
+
     kept = precontact[~precontact["excluded"]].copy()
     parts = []
     if kept.empty:
@@ -439,7 +441,9 @@ def _force_summary(grasps: pd.DataFrame) -> dict:
                             for column in ("peak_grip_n", "hold_grip_n", "hold_load_n", "grip_load_ratio",
                                            "safety_margin")
                             for value in [rows[column].median()]}
-    return {"median_per_mass_g": out, "johansson_safety_margin": grasp_figures.JOHANSSON_MARGIN}
+    from .grasp_figures import JOHANSSON_MARGIN
+
+    return {"median_per_mass_g": out, "johansson_safety_margin": JOHANSSON_MARGIN}
 
 
 def _frame(rows: list[dict], columns: list[str], order: list[str]) -> pd.DataFrame:
@@ -465,31 +469,101 @@ def _analyse_file(run_file: RunFile, params: Params, grid: np.ndarray, strict: b
     return _analysed(read_run(run_file.path, run_file), params, grid, strict)
 
 
+def timelock_grid(params: Params) -> np.ndarray:
+    return np.round(np.arange(params.timelock_s[0], params.timelock_s[1] + 1e-9, 0.01), 6)
+
+
+def _part_path(context, subject: str) -> Path:
+    return context.derived / "grasp" / "parts" / f"{subject}.json"
+
+
+def _run_names(runs: list[RunFile]) -> list[str]:
+    return [r.path.name for r in runs]
+
+
+def _study_problems(study, strict: bool) -> list[Defect]:
+    return [d for d in study.defects if d.fatal and strict]
+
+
+def write_parts(context, subjects=None, problems: list[Defect] = ()) -> None:
+    """Analyse the grasp runs of ``subjects`` (None: every subject) and write one part per
+    subject, ``derived/grasp/parts/<subject>.json``: its runs' rows, time-locked traces and QC.
+
+    Every bad run of every subject is reported (with ``problems`` found before) and no part
+    is written then.  Runs fan out through ``context.map``; each worker reads its own run, so
+    memory stays bounded by one run per worker."""
+    params = context.stage_params("grasp", Params)
+    strict = context.stage_params("validate", ValidateParams).strict
+    runs = scan_study(context.raw).runs_of("grasp")
+    if subjects is not None:
+        unknown = sorted(set(subjects) - {r.subject for r in runs})
+        if unknown:
+            raise InputError([Defect(str(context.raw), f"sub-{s}", "no grasp runs for this subject "
+                                                                    "(check study.grasp_subjects in params.yaml)")
+                              for s in unknown])
+        runs = [r for r in runs if r.subject in set(subjects)]
+    analysed = context.map(functools.partial(_analyse_file, params=params, grid=timelock_grid(params), strict=strict),
+                           runs, desc="grasp runs")
+    problems = list(problems) + [d for _, found, _ in analysed for d in found]
+    if problems:
+        raise InputError(problems)
+    parts: dict[str, list] = {}
+    for run_file, (key, _, result) in zip(runs, analysed):
+        parts.setdefault(run_file.subject, []).append({
+            "file": run_file.path.name, "key": list(key), "precontact": result.precontact, "grasps": result.grasps,
+            "traces": [list(trace) for trace in result.traces], "qc": defects_to_part(result.qc)})
+    for subject, entries in parts.items():
+        write_part(_part_path(context, subject), {"subject": subject, "runs": entries})
+
+
 def run(context, only=None) -> None:
+    """The whole stage (every subject's part, then the tables); with ``only`` (subject labels),
+    just those subjects' parts: ``collect`` makes the tables."""
+    if only:
+        write_parts(context, only)
+        return
+    strict = context.stage_params("validate", ValidateParams).strict
+    write_parts(context, None, _study_problems(scan_study(context.raw), strict))
+    collect(context)
+
+
+def _read_parts(context, runs: list[RunFile]) -> list[dict]:
+    """Every run's entry from the subjects' parts, in study order (checked against the study's runs)."""
+    entries = []
+    for subject in dict.fromkeys(r.subject for r in runs):
+        path = _part_path(context, subject)
+        part = read_part(path, "grasp", subject)
+        check_part_runs(path, "grasp", subject, [e["file"] for e in part["runs"]],
+                        _run_names([r for r in runs if r.subject == subject]))
+        entries.extend(part["runs"])
+    return entries
+
+
+def collect(context) -> None:
+    """The tables, statistics across subjects and figures from the subjects' parts."""
+    from . import grasp_figures
+
     params = context.stage_params("grasp", Params)
     strict = context.stage_params("validate", ValidateParams).strict
     study = scan_study(context.raw)
-    runs = [r for r in study.runs_of("grasp") if only is None or f"{r.subject}_{r.condition}" in only]
-    study = dataclasses.replace(study, runs=runs)
-    grid = np.round(np.arange(params.timelock_s[0], params.timelock_s[1] + 1e-9, 0.01), 6)
-    precontact, grasps, problems, qc = [], [], [d for d in study.defects if d.fatal and strict], []
+    if _study_problems(study, strict):
+        raise InputError(_study_problems(study, strict))
+    runs = study.runs_of("grasp")
+    grid = timelock_grid(params)
+    precontact, grasps, qc = [], [], []
     locked: dict[tuple[str, str, float], TimeLocked] = {}
-    # Each worker reads its own run, so memory stays bounded by one run per worker; results
-    # come back in study order, so the sums (and the bytes written) do not depend on jobs.
-    analysed = context.map(functools.partial(_analyse_file, params=params, grid=grid, strict=strict), study.runs, desc="grasp runs")
-    for key, found, result in analysed:
-        problems.extend(found)
-        if result is None:
-            continue
-        qc.extend(result.qc)
-        precontact.extend(result.precontact)
-        grasps.extend(result.grasps)
-        for grip_trace, emg_trace, unit in result.traces:
-            entry = locked.setdefault(key, TimeLocked(np.zeros(grid.size), np.zeros(grid.size),
-                                                      np.zeros(grid.size), np.zeros(grid.size), unit))
-            entry.add(grip_trace, emg_trace)
-    if problems:
-        raise InputError(problems)
+    # Parts come back in study order, so the sums (and the bytes written) do not depend on
+    # how the parts were made (one process, --jobs N, one DVC stage per subject).
+    for entry in _read_parts(context, runs):
+        key = tuple(entry["key"])
+        qc.extend(defects_from_part(entry["qc"]))
+        precontact.extend(entry["precontact"])
+        grasps.extend(entry["grasps"])
+        for grip_trace, emg_trace, unit in entry["traces"]:
+            entry_sums = locked.setdefault(key, TimeLocked(np.zeros(grid.size), np.zeros(grid.size),
+                                                           np.zeros(grid.size), np.zeros(grid.size), unit))
+            entry_sums.add(np.asarray(grip_trace, dtype=float),
+                           None if emg_trace is None else np.asarray(emg_trace, dtype=float))
 
     order = ["subject", "condition", "object_mass_g", "run", "trial"]
     precontact_table = _frame(precontact, PRECONTACT_COLUMNS, order + ["muscle"])

@@ -3,13 +3,22 @@
 Stages are plain functions ``run(context, only=None)`` in their own module; this
 object is the only thing they share, so a notebook can build one and call a
 stage directly.
+
+Split stages (validate, grasp, contact) do their expensive work per subject:
+``run(context, only=[...])`` writes one *part* per subject (or subject and
+condition) under ``derived/<stage>/parts/``, and ``collect(context)`` builds the
+stage's tables and figures from the parts, so under DVC a changed subject
+reruns its own part and the cheap collect only.  ``run(context)`` does both.
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, TypeVar
 
+from .atomic import write_text
+from .errors import Defect, InputError
 from .params import from_mapping, read_params_file
 
 T = TypeVar("T")
@@ -81,3 +90,47 @@ class StageContext:
     def stage_params(self, section: str, cls):
         """The validated parameters of one stage (defaults where the file is silent)."""
         return from_mapping(cls, self.params.get(section), self.params_source, section)
+
+
+# --------------------------------------------------------------------------- parts of split stages
+
+
+def _plain(value):
+    import numpy as np
+
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot store {type(value).__name__} in a part file")
+
+
+def write_part(path: Path, obj) -> None:
+    """One subject's intermediate result of a split stage, as JSON that keeps every value
+    exactly (floats round-trip through repr; NaN and Infinity are allowed because these
+    files are read back only by the stage's own collect, never by users)."""
+    write_text(path, json.dumps(obj, default=_plain, allow_nan=True, separators=(",", ":")) + "\n")
+
+
+def read_part(path: Path, stage: str, item: str):
+    """A part written by ``write_part``; a missing one is an InputError naming the command that writes it."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(Defect(str(path), item, f"no {stage} part for {item}: run `fingergait stage {stage} --only {item}` "
+                                                 f"(under DVC: add {item} to the study section of params.yaml)")) from None
+
+
+def defects_to_part(defects: Iterable[Defect]) -> list[list]:
+    return [[d.file, d.where, d.problem, d.fatal] for d in defects]
+
+
+def defects_from_part(rows: list[list]) -> list[Defect]:
+    return [Defect(*row) for row in rows]
+
+
+def check_part_runs(path: Path, stage: str, item: str, stored: list[str], current: list[str]) -> None:
+    """A part is stale when the study's runs of its subject are no longer the ones it was made from."""
+    if stored != current:
+        raise InputError(Defect(str(path), item, f"made from runs {stored or 'none'} but the study now has "
+                                                 f"{current or 'none'}: rerun `fingergait stage {stage} --only {item}`"))

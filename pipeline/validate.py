@@ -6,6 +6,7 @@ later stage and the report read.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -14,8 +15,9 @@ import pandas as pd
 
 from .atomic import write_csv, write_json
 from .errors import Defect, InputError
-from .layout import Study, scan_study
+from .layout import RunFile, Study, scan_study
 from .rawio import Recording, read_run
+from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
 
 
 @dataclass(frozen=True)
@@ -42,30 +44,94 @@ def recording_defects(recording: Recording, params: Params = Params()) -> list[D
     return defects
 
 
+def _index_row(recording: Recording, root: Path, found: list[Defect]) -> dict:
+    row = {"subject": recording.subject, "task": recording.task, "condition": recording.condition,
+           "run": recording.run, "file": recording.path.relative_to(root).as_posix(),
+           "fatal_defects": sum(d.fatal for d in found)}
+    for topic, signal in sorted(recording.signals.items()):
+        row[f"{topic.strip('/')}_rate_hz"] = signal.rate_hz
+        row[f"{topic.strip('/')}_samples"] = signal.n_samples
+    for key in ("object_mass_g", "object_diameter_mm"):
+        if key in recording.metadata:
+            row[key] = recording.metadata[key]
+    return row
+
+
+def _check_run(run: RunFile, root: Path, params: Params) -> tuple[list[Defect], dict]:
+    """One run read and checked: its defects and its index row."""
+    recording = read_run(run.path, run)
+    found = recording_defects(recording, params)
+    return found, _index_row(recording, root, found)
+
+
 def validate_study(root: str | Path, params: Params = Params()) -> tuple[Study, list[Defect], list[dict]]:
     """Every defect of the study, and one index row per readable run."""
     study = scan_study(root)
     defects = list(study.defects)
     index = []
-    for recording in iter_recordings(study):
-        found = recording_defects(recording, params)
+    for run in study.runs:
+        found, row = _check_run(run, study.root, params)
         defects.extend(found)
-        row = {"subject": recording.subject, "task": recording.task, "condition": recording.condition,
-               "run": recording.run, "file": recording.path.relative_to(study.root).as_posix(),
-               "fatal_defects": sum(d.fatal for d in found)}
-        for topic, signal in sorted(recording.signals.items()):
-            row[f"{topic.strip('/')}_rate_hz"] = signal.rate_hz
-            row[f"{topic.strip('/')}_samples"] = signal.n_samples
-        for key in ("object_mass_g", "object_diameter_mm"):
-            if key in recording.metadata:
-                row[key] = recording.metadata[key]
         index.append(row)
     return study, defects, index
 
 
-def run(context, only=None) -> None:
+# --------------------------------------------------------------------------- the stage: a part per subject
+
+
+def _part_path(context, subject: str) -> Path:
+    return context.derived / "validate" / "parts" / f"{subject}.json"
+
+
+def write_parts(context, subjects=None) -> None:
+    """Read and check every run of ``subjects`` (None: all) and write one part per subject,
+    ``derived/validate/parts/<subject>.json`` (its runs' defects and index rows); runs fan out
+    through ``context.map``.  With ``strict``, any fatal defect refuses them all."""
     params = context.stage_params("validate", Params)
-    study, defects, index = validate_study(context.raw, params)
+    study = scan_study(context.raw)
+    runs = study.runs
+    if subjects is not None:
+        unknown = sorted(set(subjects) - {r.subject for r in runs})
+        if unknown:
+            raise InputError([Defect(str(context.raw), f"sub-{s}", "no runs for this subject "
+                                                                    "(check study.subjects in params.yaml)")
+                              for s in unknown])
+        runs = [r for r in runs if r.subject in set(subjects)]
+    checked = context.map(functools.partial(_check_run, root=study.root, params=params), runs, desc="validate runs")
+    # strict: refused before any part is written (the study's own defects count for the whole study).
+    fatal = [d for d in (study.defects if subjects is None else []) if d.fatal]
+    fatal += [d for found, _ in checked for d in found if d.fatal]
+    if params.strict and fatal:
+        raise InputError(fatal)
+    parts: dict[str, dict] = {}
+    for run, (found, row) in zip(runs, checked):
+        part = parts.setdefault(run.subject, {"subject": run.subject, "files": [], "defects": [], "index": []})
+        part["files"].append(run.path.name)
+        part["defects"].extend(defects_to_part(found))
+        part["index"].append(row)
+    for subject, part in parts.items():
+        write_part(_part_path(context, subject), part)
+
+
+def run(context, only=None) -> None:
+    """The whole stage (every subject's part, then the index and QC); with ``only`` (subject
+    labels), just those subjects' parts: ``collect`` writes the index and QC."""
+    write_parts(context, only)
+    if not only:
+        collect(context)
+
+
+def collect(context) -> None:
+    """``recordings.csv`` and ``qc.json`` from the study's own defects and the subjects' parts."""
+    params = context.stage_params("validate", Params)
+    study = scan_study(context.raw)
+    defects, index = list(study.defects), []
+    for subject in dict.fromkeys(r.subject for r in study.runs):
+        path = _part_path(context, subject)
+        part = read_part(path, "validate", subject)
+        check_part_runs(path, "validate", subject, part["files"], [r.path.name for r in study.runs if r.subject == subject])
+        defects.extend(defects_from_part(part["defects"]))
+        index.extend(part["index"])
     fatal = [d for d in defects if d.fatal]
     if params.strict and fatal:
         raise InputError(fatal)

@@ -256,10 +256,20 @@ def test_a_lab_threshold_outside_the_signal_levels_is_reported():
     assert "no cycles" in analysis.qc[2].problem
 
 
-def test_only_restricts_the_stage_to_the_named_subject_and_condition(held_out, tmp_path):
+def test_parts_per_subject_and_condition_then_collect_equal_the_whole_stage(held_out, tmp_path):
+    """What dvc.yaml runs (`contact@<item>` then `contact-collect`): a part writes that item's
+    pattern file and never the study's tables; all parts then the collect give the whole stage's bytes."""
     context, truth = held_out
-    subset = StageContext(raw=context.raw, out=tmp_path, params={**context.params, "contact": {
-        **HELD_OUT_PARAMS, "figures": False}}, params_source="subset")
-    contact.run(subset, only=["P1_big"])
-    cycles = pd.read_csv(tmp_path / "derived" / "contact" / "cycles.csv")
-    assert set(cycles.subject) == {"P1"} and int(cycles.kept.sum()) == truth[("P1", "big")]["n_kept"]
+    subset = StageContext(raw=context.raw, out=tmp_path, params=context.params, params_source=context.params_source)
+    items = [f"{s}_{c}" for s, c in sorted(truth)]
+    contact.run(subset, only=items[:1])
+    out, whole = tmp_path / "derived" / "contact", context.derived / "contact"
+    assert sorted(p.name for p in out.iterdir()) == ["parts", "patterns"]
+    assert (out / "patterns" / f"{items[0]}.csv").read_bytes() == (whole / "patterns" / f"{items[0]}.csv").read_bytes()
+    for item in items[1:]:
+        contact.run(subset, only=[item])
+    contact.collect(subset)
+    for path in sorted(p.relative_to(whole) for p in whole.rglob("*") if p.is_file() and "parts" not in p.parts):
+        assert (out / path).read_bytes() == (whole / path).read_bytes(), path
+    with pytest.raises(InputError, match="no rotate runs for P9_big"):
+        contact.run(subset, only=["P9_big"])

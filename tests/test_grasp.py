@@ -13,6 +13,7 @@ scikit-posthocs' pooled-SD t test for the Bonferroni table.
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -247,10 +248,36 @@ def test_seniam_chain_and_holm_through_params(study, tmp_path):
     assert methods["emg"]["cutoffs_hz"] == [20.0, 450.0, 6.0] and methods["precontact_window_s"] == 0.3
 
 
-def test_only_restricts_to_subject_condition(study, tmp_path):
-    grasp.run(StageContext(raw=study["raw"], out=tmp_path), only=["P2_slow"])
-    table = pd.read_csv(tmp_path / "derived" / "grasp" / "precontact.csv")
-    assert table.subject.unique().tolist() == ["P2"]
+def test_parts_one_subject_at_a_time_then_collect_equal_the_whole_stage(study, tmp_path):
+    """What dvc.yaml runs (`grasp@<subject>` then `grasp-collect`) gives the whole stage's bytes;
+    a part alone never touches the study's tables."""
+    context = StageContext(raw=study["raw"], out=tmp_path)
+    subjects = sorted({lab.subject for lab in LABS})
+    grasp.run(context, only=subjects[:1])
+    out = tmp_path / "derived" / "grasp"
+    assert sorted(p.name for p in out.iterdir()) == ["parts"]
+    assert [p.stem for p in (out / "parts").iterdir()] == subjects[:1]
+    for subject in subjects[1:]:
+        grasp.run(context, only=[subject])
+    grasp.collect(context)
+    for name in ("precontact.csv", "bonferroni.csv", "grasps.csv", "mixed_model.csv", "summary.json"):
+        assert (out / name).read_bytes() == (study["out"] / name).read_bytes(), name
+    with pytest.raises(InputError, match="no grasp runs for this subject"):
+        grasp.run(context, only=["Nobody"])
+
+
+def test_collect_refuses_a_missing_or_stale_part(study, tmp_path):
+    context = StageContext(raw=study["raw"], out=tmp_path)
+    subjects = sorted({lab.subject for lab in LABS})
+    grasp.run(context, only=subjects[1:])
+    with pytest.raises(InputError, match=f"no grasp part for {subjects[0]}"):
+        grasp.collect(context)
+    grasp.run(context, only=subjects[:1])
+    raw = tmp_path / "raw"
+    shutil.copytree(study["raw"], raw)
+    next((raw / f"sub-{subjects[1]}").glob("*.mcap")).unlink()
+    with pytest.raises(InputError, match="but the study now has"):
+        grasp.collect(StageContext(raw=raw, out=tmp_path))
 
 
 # --------------------------------------------------------------------------- errors
