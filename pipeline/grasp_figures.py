@@ -2,6 +2,14 @@
 
 Pure functions from tables to PNG bytes (matplotlib, Agg, no pyplot state), so
 the stage writes them atomically and reruns give the same bytes.
+
+Figures with a panel or column per subject hold at most ``SUBJECTS_PER_FIGURE``
+subjects: a larger study gets several pages, each named after its subjects
+(``timelocked_rhythm_sub-A_B_C.png``) so that the report files every page
+under the subjects it shows.  The cost and the memory of one figure are then
+bounded whatever the size of the study.  Layouts are fixed margins in inches
+(matplotlib's constrained layout costs more than the drawing itself), at a
+fixed DPI.
 """
 from __future__ import annotations
 
@@ -13,8 +21,13 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 DPI = 100
+SUBJECTS_PER_FIGURE = 6
+# A page's file name lists its subjects; labels so long that the name would pass this are cut to first and last.
+_MAX_NAME_CHARS = 160
 
 
 def _png(figure: Figure) -> bytes:
@@ -23,18 +36,56 @@ def _png(figure: Figure) -> bytes:
     return buffer.getvalue()
 
 
+def _margins(figure: Figure, left: float, right: float, bottom: float, top: float, wspace: float = 0.2,
+             hspace: float = 0.2) -> None:
+    """Fixed margins in inches (the layout does not depend on what is drawn, and costs nothing)."""
+    width, height = figure.get_size_inches()
+    figure.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height,
+                           wspace=wspace, hspace=hspace)
+
+
+def _few_ticks(ax, x: bool = True) -> None:
+    """At most four ticks a side: a tick is a handful of artists, the larger part of a small panel's cost."""
+    if x:
+        ax.xaxis.set_major_locator(MaxNLocator(3))
+    ax.yaxis.set_major_locator(MaxNLocator(3))
+
+
+def subject_pages(subjects, per_page: int = SUBJECTS_PER_FIGURE) -> list[list[str]]:
+    """Sorted subjects cut into pages of at most ``per_page``."""
+    subjects = sorted(subjects)
+    return [subjects[i:i + per_page] for i in range(0, len(subjects), per_page)] or [[]]
+
+
+def page_name(stem: str, page: list[str], pages: int) -> str:
+    """``stem.png`` for a study that fits one figure, else ``stem_sub-A_B_C.png`` (the report reads the labels)."""
+    if pages == 1:
+        return f"{stem}.png"
+    labels = "_".join(page)
+    if len(labels) > _MAX_NAME_CHARS:
+        labels = f"{page[0]}_{page[-1]}"
+    return f"{stem}_sub-{labels}.png"
+
+
 def _mass_colours(masses) -> dict:
     colours = matplotlib.colormaps["viridis"](np.linspace(0.1, 0.85, max(len(masses), 1)))
     return {m: colours[i] for i, m in enumerate(sorted(masses))}
 
 
-def timelocked(locked: dict, grid: np.ndarray, condition: str, muscle: str, window_s: float) -> bytes:
-    """Grip force (top) and the muscle's processed EMG (bottom) around contact, mean per mass, per subject."""
+def timelocked(locked: dict, grid: np.ndarray, condition: str, muscle: str, window_s: float,
+               subjects: list[str] | None = None) -> bytes:
+    """Grip force (top) and the muscle's processed EMG (bottom) around contact, mean per mass, per subject.
+
+    ``subjects``: the page's subjects (default: all); mass colours are the condition's, the same on every page.
+    """
     keys = sorted(k for k in locked if k[1] == condition)
-    subjects = sorted({k[0] for k in keys})
     colours = _mass_colours({k[2] for k in keys})
-    figure = Figure(figsize=(2.6 * len(subjects) + 1, 5.2), layout="constrained")
-    axes = figure.subplots(2, len(subjects), sharex=True, squeeze=False)
+    subjects = sorted({k[0] for k in keys}) if subjects is None else subjects
+    figure = Figure(figsize=(2.6 * len(subjects) + 1, 5.2))
+    _margins(figure, left=0.75, right=0.15, bottom=0.5, top=0.7, wspace=0.3, hspace=0.15)
+    axes = figure.subplots(2, len(subjects), squeeze=False)
+    # Straight lines gain nothing from antialiasing; the traces keep it.
+    plain = {"antialiased": False}
     for column, subject in enumerate(subjects):
         top, bottom = axes[0, column], axes[1, column]
         for key in [k for k in keys if k[0] == subject]:
@@ -42,9 +93,12 @@ def timelocked(locked: dict, grid: np.ndarray, condition: str, muscle: str, wind
             top.plot(grid, grip, color=colours[key[2]], lw=1.2, label=f"{key[2]:g} g")
             bottom.plot(grid, emg, color=colours[key[2]], lw=1.2)
         for ax in (top, bottom):
-            ax.axvline(0, color="k", lw=0.6)
-            ax.axvspan(-window_s, 0, color="0.85", zorder=0)
-        top.set_title(f"sub-{subject}")
+            ax.set_xlim(grid[0], grid[-1])
+            _few_ticks(ax)
+            ax.axvline(0, color="k", lw=0.6, **plain)
+            ax.axvspan(-window_s, 0, color="0.85", zorder=0, **plain)
+        top.tick_params(labelbottom=False)
+        top.set_title(f"sub-{subject}", y=1.0)  # a fixed place: no search for overlapping tick labels
         bottom.set_xlabel("time from contact (s)")
         if column == 0:
             top.set_ylabel("grip force (N)")
@@ -55,39 +109,50 @@ def timelocked(locked: dict, grid: np.ndarray, condition: str, muscle: str, wind
     return _png(figure)
 
 
-def precontact_bars(precontact: pd.DataFrame, condition: str) -> bytes:
-    """Mean +/- SD of the pre-contact EMG per mass, per subject, one panel per muscle (Fig. 3.17/3.19)."""
+def precontact_bars(precontact: pd.DataFrame, condition: str, subjects: list[str] | None = None) -> bytes:
+    """Mean +/- SD of the pre-contact EMG per mass, per subject, one panel per muscle (Fig. 3.17/3.19).
+
+    ``subjects``: the page's subjects (default: all); muscles and mass colours are the condition's.
+    """
     data = precontact[(precontact["condition"] == condition) & ~precontact["excluded"]]
     muscles = sorted(data["muscle"].unique())
-    subjects = sorted(data["subject"].unique())
     masses = sorted(data["object_mass_g"].unique())
     colours = _mass_colours(masses)
-    figure = Figure(figsize=(max(5.0, 1.1 * len(subjects) + 2), 2.8 * max(len(muscles), 1)), layout="constrained")
+    subjects = sorted(data["subject"].unique()) if subjects is None else subjects
+    data = data[data["subject"].isin(subjects)]
+    figure = Figure(figsize=(max(5.0, 1.1 * len(subjects) + 2), 2.8 * max(len(muscles), 1) + 0.4))
+    _margins(figure, left=0.9, right=0.2, bottom=0.35, top=0.45, hspace=0.25)
     axes = figure.subplots(max(len(muscles), 1), 1, squeeze=False)[:, 0]
     width = 0.8 / max(len(masses), 1)
     for ax, muscle in zip(axes, muscles):
         rows = data[data["muscle"] == muscle]
         stats = rows.groupby(["subject", "object_mass_g"])["precontact_mean"].agg(["mean", "std"])
-        for i, mass in enumerate(masses):
-            means = [stats["mean"].get((s, mass), np.nan) for s in subjects]
-            sds = [stats["std"].get((s, mass), np.nan) for s in subjects]
-            ax.bar(np.arange(len(subjects)) + (i - (len(masses) - 1) / 2) * width, means, width, yerr=sds,
-                   color=colours[mass], capsize=2, label=f"{mass:g} g")
+        # All bars of a panel in one call (one container, one set of error-bar lines): far fewer artists.
+        cells = pd.MultiIndex.from_product([subjects, masses])
+        means, sds = (stats[column].reindex(cells).to_numpy() for column in ("mean", "std"))
+        offsets = (np.arange(len(masses)) - (len(masses) - 1) / 2) * width
+        ax.bar((np.arange(len(subjects))[:, None] + offsets).ravel(), means, width, yerr=sds, capsize=2,
+               color=[colours[m] for m in masses] * len(subjects))
+        ax.legend(handles=[Patch(color=colours[m], label=f"{m:g} g") for m in masses], fontsize=7, frameon=False,
+                  ncol=len(masses))
         ax.set_xticks(np.arange(len(subjects)), [f"sub-{s}" for s in subjects])
+        _few_ticks(ax, x=False)
         unit = rows["emg_unit"].iloc[0] if len(rows) else ""
         ax.set_ylabel(f"{muscle} pre-contact mean ({unit})")
-        ax.legend(fontsize=7, frameon=False, ncol=len(masses))
     figure.suptitle(f"Mean of the pre-contact EMG per mass ({condition}); error bars: SD")
     return _png(figure)
 
 
-def significance_table(grid: pd.DataFrame, condition: str, muscle: str, adjust: str = "bonferroni") -> bytes:
-    """The Table 3.2 grid: pairs of masses x subjects, ** / * / NS."""
+def significance_table(grid: pd.DataFrame, condition: str, muscle: str, adjust: str = "bonferroni",
+                       subjects: list[str] | None = None) -> bytes:
+    """The Table 3.2 grid: pairs of masses x subjects (default: all; else the page's), ** / * / NS."""
     data = grid[(grid["condition"] == condition) & (grid["muscle"] == muscle)]
-    table = data.pivot(index="pair", columns="subject", values="significance")
     pairs = list(dict.fromkeys(data["pair"]))
-    table = table.reindex(index=pairs)
-    figure = Figure(figsize=(1.0 * len(table.columns) + 1.6, 0.45 * len(table) + 1.0), layout="constrained")
+    if subjects is not None:
+        data = data[data["subject"].isin(subjects)]
+    table = data.pivot(index="pair", columns="subject", values="significance").reindex(index=pairs)
+    figure = Figure(figsize=(1.0 * len(table.columns) + 1.6, 0.45 * len(table) + 1.0))
+    _margins(figure, left=1.0, right=0.1, bottom=0.05, top=0.55)  # the row labels sit left of the axes
     ax = figure.subplots()
     ax.axis("off")
     if len(table):
@@ -96,7 +161,7 @@ def significance_table(grid: pd.DataFrame, condition: str, muscle: str, adjust: 
                          loc="center", cellLoc="center")
         shown.scale(1, 1.4)
     ax.set_title(f"Pooled-MSe pairwise t tests ({adjust.capitalize()}), {muscle} pre-contact EMG ({condition})\n"
-                 "**: p < 0.01, *: p < 0.05, NS: p >= 0.05 (adjusted)", fontsize=9)
+                 "**: p < 0.01, *: p < 0.05, NS: p >= 0.05 (adjusted)", fontsize=9, y=1.0)
     return _png(figure)
 
 
@@ -135,16 +200,26 @@ def forces(grasps: pd.DataFrame, gravity_m_s2: float = 9.81) -> bytes:
 def all_figures(precontact: pd.DataFrame, grid: pd.DataFrame, locked: dict, timelock_grid: np.ndarray,
                 muscle: str, window_s: float, adjust: str = "bonferroni",
                 grasps: pd.DataFrame | None = None) -> dict[str, bytes]:
-    """Every figure by file name; nothing when there is nothing to draw."""
+    """Every figure by file name (per-subject figures in pages, see ``page_name``); nothing when there is nothing to draw."""
     figures = {}
     if grasps is not None and (~grasps["excluded"]).any() and grasps["hold_load_n"].notna().any():
         figures["forces.png"] = forces(grasps)
     conditions = sorted(precontact["condition"].unique()) if len(precontact) else []
     for condition in conditions:
+        drawn = []
         if any(k[1] == condition for k in locked):
-            figures[f"timelocked_{condition}.png"] = timelocked(locked, timelock_grid, condition, muscle, window_s)
-        if (~precontact.loc[precontact["condition"] == condition, "excluded"]).any():
-            figures[f"precontact_{condition}.png"] = precontact_bars(precontact, condition)
-        if ((grid["condition"] == condition) & (grid["muscle"] == muscle)).any():
-            figures[f"significance_{condition}.png"] = significance_table(grid, condition, muscle, adjust)
+            drawn.append((f"timelocked_{condition}", {k[0] for k in locked if k[1] == condition},
+                          lambda page: timelocked(locked, timelock_grid, condition, muscle, window_s, page)))
+        kept = precontact[(precontact["condition"] == condition) & ~precontact["excluded"]]
+        if len(kept):
+            drawn.append((f"precontact_{condition}", set(kept["subject"]),
+                          lambda page: precontact_bars(precontact, condition, page)))
+        table = grid[(grid["condition"] == condition) & (grid["muscle"] == muscle)]
+        if len(table):
+            drawn.append((f"significance_{condition}", set(table["subject"]),
+                          lambda page: significance_table(grid, condition, muscle, adjust, page)))
+        for stem, subjects, draw in drawn:
+            pages = subject_pages(subjects)
+            for page in pages:
+                figures[page_name(stem, page, len(pages))] = draw(page)
     return figures
