@@ -24,6 +24,29 @@ happens without the feedback.  A Matsuoka network cannot be frozen by an input
 that only lowers the drive of its active neurons: with all of them active the
 linear dynamics, and so the instability that makes it oscillate, do not depend
 on the inputs.
+
+Readings of the thesis checked (Table 5.1 network, 3 N for 1.5 s, five push
+phases 8.0–10.4 s over the 3.07 s cycle):
+- the sign of s_z and the push: z is "the opposite direction of the gravitational
+  force" (Sec. 5.3.3), the push is "along z" and the contact fingers' sensors
+  "respond in the positive direction" (Fig. 5.9), and S_i must fall as s_z rises
+  under an upward push (Sec. 5.2.3) — one consistent reading: an upward push, s_z
+  the upward force on the fingertip (as coded), s_min < 0 minus the threshold;
+- the sign S_i enters Eq. 5.1 with: as printed (inhibition, here) or with the
+  sign of the printed w_ij, which the thesis quotes positive for inhibition
+  (then S_i excites the loaded fingers' neurons, and "the output keeps positive");
+- k_s and s_min (the thesis gives no values): k_s 0.5–30, s_min −0.1 and −0.3.
+None halts the rotation: wherever the grasp survives, the rate during the push
+stays at 0.88–1.0 of the rate before; all the contact fingers at the onset keep
+their command in one run only (printed sign, k_s = 2, push at 10.4 s), which
+loses the object; from k_s ≈ 1–2 on both readings lose it at some phases, and
+at most phases for k_s ≥ 5.  The reason lies in the controller, not the
+CPG: even the CPG's outputs held still through the push (every contact kept, no
+finger switching — the best any S_i could do) leave the rate during the push at
+0.63–0.85 of the rate before, because a touching finger's target moves on until
+its planned sweep ends (the network's contacts last 2.2 s, longer than the push),
+whereas the thesis' fingers "are stopped at the desired position".  So the
+defaults stay the printed equation with k_s = 2 and s_min = −0.3 N.
 """
 from __future__ import annotations
 

@@ -285,7 +285,13 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
 
 
 def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
-    """The simulation keys of metrics.json except pattern_error_vs_human."""
+    """The simulation keys of metrics.json except pattern_error_vs_human.
+
+    Every value is a pure function of the simulated episode, so reruns give the same
+    bytes — except ``realtime_factor`` (simulated seconds per wall-clock second of the
+    closed loop), which results.md requires and which is a measurement of the machine
+    and its load, not a result: the one key the determinism checks leave out.
+    """
     rotation = float(episode.yaw[-1] - episode.yaw[0])
     cycles = (episode.duration_s - episode.settle_s) / episode.period_s
     return {

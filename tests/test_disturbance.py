@@ -123,12 +123,59 @@ def test_with_feedback_rotation_is_held_back_after_the_push_then_resumes(pair):
 
 
 @pytest.mark.xfail(strict=True, reason="not reproduced: Eq. 5.4 inhibits the loaded fingers' neurons, which then "
-                                       "let go; the fingers it adds keep turning the object until the push ends")
+                                       "let go; the fingers it adds keep turning the object until the push ends. "
+                                       "No reading of Eq. 5.4 can halt it with this controller: see "
+                                       "test_holding_every_contact_through_the_push_does_not_halt_the_rotation")
 def test_thesis_claim_contact_fingers_keep_contact_and_rotation_halts_during_the_push(pair):
     _, _, result = pair
     run = result["with_feedback"]
     assert set(run["contact_fingers_at_onset"]) <= set(run["contact_command_kept_through_push"])
     assert abs(run["rotation_rate_during_rad_s"]) < 0.25 * abs(run["rotation_rate_before_rad_s"])
+
+
+class HeldThroughPush:
+    """A CpgDriver whose outputs are held at their values of the push onset until the push ends (its
+    network paused meanwhile): every contact command kept and no finger switching — the best any
+    feedback S_i could do for the thesis' claim."""
+
+    def __init__(self, driver: CpgDriver, push: Disturbance):
+        self.driver, self.push, self.t, self.held = driver, push, 0.0, None
+        for name in ("neuron_fingers", "finger_of_neuron", "period_s", "contact_durations_s", "onset_phases", "s"):
+            setattr(self, name, getattr(driver, name))
+
+    def step(self, dt, s_z):
+        now, self.t = self.t, self.t + dt
+        if self.push.start_s <= now < self.push.end_s:
+            if self.held is None:
+                self.held = self.driver.step(dt, s_z)
+            return self.held.copy()
+        return self.driver.step(dt, s_z)
+
+
+def test_holding_every_contact_through_the_push_does_not_halt_the_rotation():
+    """Why the thesis' halt (Fig. 5.8) is out of reach of Eq. 5.4 here, whatever its sign or gains.
+
+    The thesis: the held contact fingers stop "at the desired position", so the rotation halts.
+    Here each touching finger's target moves on until its planned sweep ends (contacts of the
+    Table 5.1 network last 2.2 s, the push 1.5 s), so even with the CPG held still the object
+    keeps turning — at 0.82 of its rate before at this phase (0.63–0.85 over five phases of
+    the cycle) — and no finger lets go; after the push the rhythm and the rate return.
+    """
+    from sim.fingertip_model import RELEASE
+    from sim.physics_util import mean_rate
+
+    push = Disturbance((0.0, 0.0, 3.0), SHORT["start_s"], SHORT["end_s"])
+    fingertip = FingertipParams()
+    driver = HeldThroughPush(CpgDriver(thesis_chapter5_network("5.1"), None, fingertip.control_dt_s), push)
+    episode = simulate_rotation(driver, 16.0, fingertip.model_spec(), fingertip.gains(), fingertip.control_dt_s,
+                                fingertip.settle_s, push)
+    t, yaw = episode.t, episode.yaw
+    during = (t >= push.start_s) & (t < push.end_s)
+    before = mean_rate(t, yaw, push.start_s - 5.0, push.start_s)
+    assert episode.displacement.max() < 0.01
+    assert not (episode.mode[during] == RELEASE).any()  # every contact kept
+    assert mean_rate(t, yaw, push.start_s, push.end_s) / before > 0.5  # measured 0.82: not halted
+    assert mean_rate(t, yaw, push.end_s + 1.0, 16.0) == pytest.approx(before, rel=0.1)
 
 
 def test_the_push_is_applied_for_its_window_only():

@@ -197,6 +197,15 @@ def test_stage_writes_metrics_log_figures_and_filmstrip(tmp_path, capsys):
     assert "B_d65" in capsys.readouterr().out
 
 
+def test_reruns_agree_in_every_metric_but_the_measured_realtime_factor():
+    """Determinism (results.md: byte-identical reruns); realtime_factor is wall-clock, a measurement."""
+    runs = [rotation_metrics(simulate_rotation(CpgDriver(thesis_chapter5_network("5.2"), None, 0.01), 3.0))
+            for _ in range(2)]
+    factors = [run.pop("realtime_factor") for run in runs]
+    assert runs[0] == runs[1]
+    assert all(f > 1.0 for f in factors)  # faster than real time on any machine this runs on
+
+
 def test_stage_refuses_unknown_subject_and_broken_network(tmp_path):
     context = _study(tmp_path)
     with pytest.raises(InputError, match="no fitted network X_d65"):
