@@ -45,7 +45,9 @@ CPG: even the CPG's outputs held still through the push (every contact kept, no
 finger switching — the best any S_i could do) leave the rate during the push at
 0.63–0.85 of the rate before, because a touching finger's target moves on until
 its planned sweep ends (the network's contacts last 2.2 s, longer than the push),
-whereas the thesis' fingers "are stopped at the desired position".  So the
+whereas the thesis' fingers "are stopped at the desired position".  The thesis'
+fixed targets themselves (p_d at π from home, π/12 for the middle finger, with
+k_p1 = 5, 20 or 60 N/m) lose the object within 8 s without any push.  So the
 defaults stay the printed equation with k_s = 2 and s_min = −0.3 N.
 """
 from __future__ import annotations

@@ -240,8 +240,9 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     push = np.asarray(disturbance.force_n, dtype=float) if disturbance is not None else None
     push_on = False
     wall, cpu = time.perf_counter(), time.process_time()
+    times = t.tolist()  # Python floats: numpy scalars would slow every comparison in the loop and controller
     for k in range(n + 1):
-        now = t[k]
+        now = times[k]
         sensordata = data.sensordata
         sensor_z = -sensordata[force_z_adr]  # as tip_sensor_forces: the force on the fingertip, +z up
         pose[k], touch[k], s_z[k], mode[k] = data.qpos[pose_adr], sensordata[touch_adr], sensor_z, task.mode

@@ -481,58 +481,62 @@ class FingertipTask:
         return forces
 
     def _rotating_forces(self, t, rotating, geometry, forces, cx, cy, cz, cvx, cvy, cvz) -> None:
-        """Eqs. 5.5–5.7 for the rotating fingers (written into ``forces``)."""
-        g, spec, home = self.gains, self.spec, self.home_angle
-        o_z, r_contact, start = self._o_z, self._contact_radius, self.mode_start
+        """Eqs. 5.5–5.7 for the rotating fingers (written into ``forces``).
+
+        Conditional expressions rather than min/max calls: this runs every control step.
+        """
+        g, home, start, limits = self.gains, self.home_angle, self.mode_start, self.sweep_limit
+        o_z, r_contact, direction, hold_until = self._o_z, self._contact_radius, self.direction, self.hold_until_s
         n = len(rotating)
         # Object-position PD compensation, shared by the rotating fingers.
         share_x = (g.kp_object * (0.0 - cx) - g.kv_object * cvx) / n
         share_y = (g.kp_object * (0.0 - cy) - g.kv_object * cvy) / n
         share_z = (g.kp_object * (o_z - cz) - g.kv_object * cvz) / n
-        carried = [None] * 4
+        carried = []  # (i, e_r x, e_r y, force before the grip) per rotating finger
+        mean_x = mean_y = 0.0
         for i in rotating:
             erx, ery, rho, angle, v_r, v_t, pz, vz = geometry[i]
-            # Progress along the sweep from home, in the direction of rotation.
-            swept = self.rotation_rate * max(t - max(start[i], self.hold_until_s), 0.0)
-            touched = self.direction * (self.touch_angle[i] - home[i])
-            limit = self.sweep_limit[i]
-            progress = max(min(touched + swept, limit), min(touched, limit))
-            theta_d = home[i] + self.direction * progress
+            # Progress along the sweep from home, in the direction of rotation, up to its limit.
+            elapsed = t - (hold_until if hold_until > start[i] else start[i])
+            swept = self.rotation_rate * (0.0 if 0.0 > elapsed else elapsed)
+            touched = direction * (self.touch_angle[i] - home[i])
+            limit = limits[i]
+            ahead = limit if limit < touched + swept else touched + swept
+            floor = limit if limit < touched else touched
+            theta_d = home[i] + direction * (floor if floor > ahead else ahead)
             # Eq. 5.6 in cylindrical coordinates about the object axis: tangential and
             # vertical PD to the target p_d on the contact circle (radial is the grip's).
             f_t = g.kp_rotate * r_contact * (theta_d - angle) - g.kv_rotate * v_t
             f_z = g.kp_vertical * (o_z - pz) - g.kv_vertical * vz
-            carried[i] = (-f_t * ery + share_x, f_t * erx + share_y, f_z + share_z)
+            carried.append((i, erx, ery, -f_t * ery + share_x, f_t * erx + share_y, f_z + share_z))
+            mean_x += -erx
+            mean_y += -ery
+        mean_x, mean_y = mean_x / n, mean_y / n
         # Grip directions: squeeze towards the other rotating fingers (inward normals minus
         # their mean, which sum to zero, so the grip forces cancel on the object) — for two
         # fingers along the line between them, the only direction two contacts can hold an
         # object in.  Scaled so the strongest squeeze is 1; alone, a finger pushes inward.
-        mean_x = sum(-geometry[i][0] for i in rotating) / n
-        mean_y = sum(-geometry[i][1] for i in rotating) / n
-        raw = {i: (-geometry[i][0] - mean_x, -geometry[i][1] - mean_y) for i in rotating}
-        largest = max(math.hypot(*raw[i]) for i in rotating)
+        raw = [(-erx - mean_x, -ery - mean_y) for _, erx, ery, _, _, _ in carried]
+        largest = max(math.hypot(rx, ry) for rx, ry in raw)
         if largest > 0.3:
-            squeeze = {i: (raw[i][0] / largest, raw[i][1] / largest) for i in rotating}
+            squeeze = [(rx / largest, ry / largest) for rx, ry in raw]
         else:
-            squeeze = {i: (-geometry[i][0], -geometry[i][1]) for i in rotating}
-        cone = spec.friction / g.grip_safety
+            squeeze = [(-erx, -ery) for _, erx, ery, _, _, _ in carried]
+        cone = self.spec.friction / g.grip_safety
+        load = self.spec.object_weight_n / n
         grip = g.grip_min_n
-        for i in rotating:
-            erx, ery = geometry[i][0], geometry[i][1]
+        for (i, erx, ery, fx, fy, fz), (sx, sy) in zip(carried, squeeze):
             inx, iny = -erx, -ery
-            sx, sy = squeeze[i]
             c_n, c_t = sx * inx + sy * iny, -sx * ery + sy * erx
             if c_n < 0.5:
                 continue  # a finger squeezed only lightly supports; it does not set the grip
             # Eq. 5.7: the least grip f_c that keeps this finger's total force inside the
             # friction cone shrunk by the safety margin, counting what it pushes along
             # the surface and its share of the weight.
-            fx, fy, fz = carried[i]
-            along = math.hypot(-fx * ery + fy * erx, abs(fz) + spec.object_weight_n / n)
-            margin = max(cone * c_n - abs(c_t), 0.05)
-            grip = max(grip, (along - cone * (fx * inx + fy * iny)) / margin)
-        grip = min(grip, g.grip_max_n)
-        for i in rotating:
-            fx, fy, fz = carried[i]
-            sx, sy = squeeze[i]
+            along = math.hypot(-fx * ery + fy * erx, abs(fz) + load)
+            margin = cone * c_n - abs(c_t)
+            needed = (along - cone * (fx * inx + fy * iny)) / (0.05 if 0.05 > margin else margin)
+            grip = needed if needed > grip else grip
+        grip = g.grip_max_n if g.grip_max_n < grip else grip
+        for (i, _, _, fx, fy, fz), (sx, sy) in zip(carried, squeeze):
             forces[3 * i:3 * i + 3] = (fx + grip * sx, fy + grip * sy, fz)
