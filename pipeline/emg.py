@@ -19,10 +19,14 @@ pyemgpipeline's ``bf_order``/``le_order`` count the effective order instead
 
 NaN samples (gaps, non-finite values) never smear into their neighbours: each
 channel's finite stretches are filtered separately; a stretch too short to
-filter comes out as NaN.
+filter comes out as NaN.  Channels are filtered one at a time even when they
+have no NaN: one 2-D ``sosfiltfilt`` over all channels gives the same numbers
+but measured 1.3x slower (a channel's arrays stay in cache through the filter's
+passes; bench/emg_bench.py).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Literal
 
@@ -92,19 +96,46 @@ def _check_cutoffs(chain: EmgChain, rate_hz: float, source: str) -> None:
                                 f"{nyquist:g} Hz (lower it in params or record at a higher rate)"))
 
 
-def _sections(chain: EmgChain, rate_hz: float) -> tuple[np.ndarray, np.ndarray | None]:
+@dataclass(frozen=True)
+class _ZeroPhase:
+    """One Butterworth filter, run forward and backward exactly as ``scipy.signal.sosfiltfilt``
+    (odd extension of ``edge`` samples, initial states ``zi`` scaled by the first sample), with
+    the design and ``sosfilt_zi`` done once instead of per call: sosfiltfilt's own checks and
+    copies cost as much as the filtering on a run's channel (bench/emg_bench.py)."""
+
+    sos: np.ndarray
+    zi: np.ndarray
+    edge: int
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        edge = self.edge
+        extended = np.concatenate((2 * x[0] - x[edge:0:-1], x, 2 * x[-1] - x[-2:-(edge + 2):-1]))
+        y, _ = sps.sosfilt(self.sos, extended, zi=self.zi * extended[0])
+        y, _ = sps.sosfilt(self.sos, y[::-1], zi=self.zi * y[-1])
+        return y[::-1][edge:-edge]
+
+    @property
+    def min_samples(self) -> int:
+        """The shortest stretch it can filter (sosfiltfilt's default padding needs more than ``edge``)."""
+        return self.edge + 1
+
+
+@functools.lru_cache(maxsize=64)
+def _butter(order: int, cutoff_hz: float | tuple[float, float], kind: str, rate_hz: float) -> _ZeroPhase:
+    """A Butterworth design as second-order sections, once per (order, cut-off, kind, rate)."""
+    sos = sps.butter(order, cutoff_hz, kind, fs=rate_hz, output="sos")
+    taps = 2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())
+    return _ZeroPhase(sos, sps.sosfilt_zi(sos), int(3 * taps))
+
+
+def _filters(chain: EmgChain, rate_hz: float) -> tuple[_ZeroPhase, _ZeroPhase | None]:
     """The first filter (on the raw signal) and the envelope filter (after rectification), if any."""
-    order = chain.filter_order
+    order, rate_hz = chain.filter_order, float(rate_hz)
     if chain.name == "thesis":
-        return sps.butter(order, chain.thesis_lowpass_hz, "lowpass", fs=rate_hz, output="sos"), None
-    band = sps.butter(order, chain.seniam_band_hz, "bandpass", fs=rate_hz, output="sos")
-    envelope = sps.butter(order, chain.seniam_envelope_hz, "lowpass", fs=rate_hz, output="sos")
+        return _butter(order, float(chain.thesis_lowpass_hz), "lowpass", rate_hz), None
+    band = _butter(order, tuple(map(float, chain.seniam_band_hz)), "bandpass", rate_hz)
+    envelope = _butter(order, float(chain.seniam_envelope_hz), "lowpass", rate_hz)
     return band, envelope
-
-
-def min_samples(sos: np.ndarray) -> int:
-    """The shortest stretch sosfiltfilt can filter with its default padding."""
-    return 3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())) + 1
 
 
 def finite_segments(column: np.ndarray) -> list[tuple[int, int]]:
@@ -114,12 +145,12 @@ def finite_segments(column: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 
 
-def _process_segment(x: np.ndarray, chain: EmgChain, first: np.ndarray, envelope: np.ndarray | None) -> np.ndarray:
+def _process_segment(x: np.ndarray, chain: EmgChain, first: _ZeroPhase, envelope: _ZeroPhase | None) -> np.ndarray:
     if chain.remove_dc:
         x = x - x.mean()
-    y = np.abs(sps.sosfiltfilt(first, x))
+    y = np.abs(first(x))
     if envelope is not None:
-        y = sps.sosfiltfilt(envelope, y)
+        y = envelope(y)
     return y
 
 
@@ -136,8 +167,8 @@ def process(data: np.ndarray, rate_hz: float, chain: EmgChain = EmgChain(), sour
     if not (np.isfinite(rate_hz) and rate_hz > 0):
         raise InputError(Defect(source, "EMG", f"sampling rate {rate_hz!r}: expected a positive number of Hz"))
     _check_cutoffs(chain, rate_hz, source)
-    first, envelope = _sections(chain, rate_hz)
-    needed = max(min_samples(first), min_samples(envelope) if envelope is not None else 0)
+    first, envelope = _filters(chain, rate_hz)
+    needed = max(first.min_samples, envelope.min_samples if envelope is not None else 0)
     columns = data.reshape(data.shape[0], -1)
     out = np.full(columns.shape, np.nan)
     longest = 0

@@ -155,3 +155,45 @@ def test_any_rate_works():
     for rate in (100.0, 512.0, 2000.0):  # 100 Hz is the thesis' own sampling rate
         out = process(rng.normal(size=(int(5 * rate), 3)), rate, EmgChain("thesis"))
         assert out.shape == (int(5 * rate), 3) and np.isfinite(out).all()
+
+
+def _sosfiltfilt_reference(data: np.ndarray, rate: float, chain: EmgChain) -> np.ndarray:
+    """The chain written out with scipy's own design and ``sosfiltfilt``, one channel's finite stretch at a time."""
+    from scipy import signal as sps
+
+    order = chain.filter_order
+    if chain.name == "thesis":
+        first, envelope = sps.butter(order, chain.thesis_lowpass_hz, "lowpass", fs=rate, output="sos"), None
+    else:
+        first = sps.butter(order, chain.seniam_band_hz, "bandpass", fs=rate, output="sos")
+        envelope = sps.butter(order, chain.seniam_envelope_hz, "lowpass", fs=rate, output="sos")
+    out = np.full(data.shape, np.nan)
+    for c in range(data.shape[1]):
+        finite = np.isfinite(data[:, c])
+        edges = np.flatnonzero(np.diff(np.concatenate([[False], finite, [False]]).astype(int)))
+        for start, stop in zip(edges[::2], edges[1::2]):
+            x = data[start:stop, c] - data[start:stop, c].mean()
+            try:
+                y = np.abs(sps.sosfiltfilt(first, x))
+                out[start:stop, c] = sps.sosfiltfilt(envelope, y) if envelope is not None else y
+            except ValueError:  # too short for sosfiltfilt's padding: NaN, as the chain promises
+                pass
+    return out
+
+
+@pytest.mark.parametrize("chain", [EmgChain("thesis"), EmgChain("seniam"), EmgChain("seniam", filter_order=2)],
+                         ids=["thesis", "seniam", "seniam-order2"])
+def test_chain_equals_scipy_sosfiltfilt_per_channel_and_stretch(chain):
+    """Our zero-phase filter (design and initial states cached) against scipy.signal.sosfiltfilt itself,
+    on the UCI recording with NaN stretches of several lengths cut into two of its channels."""
+    emg = uci("5Nmar.txt")[:6000].copy()
+    emg[1000:1010, 1] = np.nan          # a short gap
+    emg[2000:2040, 2] = np.inf          # a non-finite stretch
+    emg[2050:2070, 2] = np.nan          # leaves 10 finite samples between: too short for every chain here
+    expected = _sosfiltfilt_reference(emg, 1000.0, chain)
+    got = process(emg, 1000.0, chain)
+    assert np.array_equal(np.isnan(got), np.isnan(expected))
+    assert np.isnan(got[2040:2050, 2]).all() and np.isfinite(got[:2000, 2]).all()
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+    # repeated calls reuse the cached design and must not change it
+    np.testing.assert_allclose(process(emg, 1000.0, chain), expected, rtol=0, atol=1e-12)
