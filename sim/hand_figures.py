@@ -1,8 +1,8 @@
 """Figures of the Ch. 6 hand runs: Figs. 6.10–6.12 (6.15–6.16 for lifting) and Fig. 6.13.
 
-Per run: (a) the neural output y1, the feedback S1 and the commanded object velocity
-over a window of the steady run; (b) finger 1's joint angles with the movable range
-of the dominant joint (joint 1 for rotating, joint 3 for lifting).  Per sweep: the
+Per run (rotate, lift, slide): (a) the neural output y1, the feedback S1 and the
+commanded object velocity over a window of the steady run; (b) finger 1's joint angles
+with the movable range of the dominant joint (joint 3 for lifting, joint 1 otherwise).  Per sweep: the
 rotation per cycle (bars) and the cycle, contact and non-contact periods (lines)
 against the object size, ours beside the thesis' Fig. 6.13.
 """
@@ -40,8 +40,9 @@ def run_figure(run: HandRun, motion: str, diameter_mm: float, window_s: float = 
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.6), sharex=True)
     top.plot(t, run.y[keep, 0], label="neural output $y_1$")
     top.plot(t, run.feedback[keep, 0], label="feedback $S_1$")
-    velocity = run.angular_velocity_cmd[keep] if motion == "rotate" else run.up * run.velocity_cmd[keep, 2]
-    label = r"$\omega_{oz}$ [rad/s]" if motion == "rotate" else r"$v_{oz}$ [m/s]"
+    velocity, label = {"rotate": (run.angular_velocity_cmd[keep], r"$\omega_{oz}$ [rad/s]"),
+                       "lift": (run.up * run.velocity_cmd[keep, 2], r"$v_{oz}$ [m/s]"),
+                       "slide": (run.velocity_cmd[keep, 0], r"$v_{ox}$ [m/s]")}[motion]
     ax2 = top.twinx()
     ax2.plot(t, velocity, color="tab:green", label=label)
     ax2.set_ylabel(label)
@@ -53,7 +54,7 @@ def run_figure(run: HandRun, motion: str, diameter_mm: float, window_s: float = 
     for j, name in enumerate(("joint 1", "joint 2", "joint 3")):
         bottom.plot(t, run.joint_angles[keep, 0, j], label=f"finger 1 {name}")
     # The joint that dominates the feedback: joint 1 when rotating (Fig. 6.10(b)), joint 3 when lifting.
-    dominant = 0 if motion == "rotate" else 2
+    dominant = 2 if motion == "lift" else 0
     low, high = THESIS_JOINT_RANGES[dominant]
     for limit, style in ((high, "--"), (low, ":")):
         bottom.axhline(limit, color="k", linestyle=style, linewidth=0.8,

@@ -204,6 +204,12 @@ class HandModel:
 # finger base.  With the palm facing down that would push the object down, so the hand lifts
 # facing up (modelled as gravity along +z: the same physics as the hand turned over).
 HAND_FACING = {"rotate": "down", "lift": "up", "slide": "down"}
+# Sliding (Eq. 6.11) shifts the object along a table.  Its grasping sets are adjacent fingers,
+# 90° apart around the cylinder, and two such fingertips cannot hold it in the air at μ = 1:
+# balancing their normal forces takes a tangential force equal to the normal one at each,
+# the edge of the cone, and nothing is left to carry the weight.
+SUPPORTED = {"rotate": False, "lift": False, "slide": True}
+TABLE_FRICTION = 0.3
 
 
 NOSLIP_ITERATIONS = 0
@@ -213,7 +219,9 @@ SERVO_FORCE_LIMIT_NM = 3.0  # the actuator's 0.3 N m rating × harmonic gear, de
 
 
 def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeometry(),
-               timestep_s: float = 0.001, facing: str = "down") -> HandModel:
+               timestep_s: float = 0.001, facing: str = "down", table: bool = False) -> HandModel:
+    """The hand above (``facing`` "down") or below ("up") the cylinder; ``table``: a table top
+    under the object's lower end (sliding)."""
     if facing not in ("down", "up"):
         raise ValueError(f"facing must be 'down' or 'up', got {facing!r}")
     up = 1.0 if facing == "down" else -1.0
@@ -271,7 +279,12 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
         root.sensor.add("torque", name=f"{name}_torque", site=site)
         joints.append(finger_joints)
         sites.append(site)
-    body = root.worldbody.add("body", name="object", pos=(0, 0, z_grasp - up * obj.grasp_offset_m))
+    object_z = z_grasp - up * obj.grasp_offset_m
+    if table:
+        root.worldbody.add("geom", name="table", type="box", size=(0.3, 0.3, 0.01),
+                           pos=(0, 0, object_z - up * (obj.length_m / 2 + 0.01)),
+                           friction=(TABLE_FRICTION, obj.spin_friction_m, 0.0001), rgba=(0.6, 0.5, 0.4, 1))
+    body = root.worldbody.add("body", name="object", pos=(0, 0, object_z))
     object_joint = body.add("freejoint", name="object")
     body.add("geom", name="object", type="cylinder", size=(obj.radius_m, obj.length_m / 2), mass=obj.mass_kg,
              condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.2, 0.5, 0.8, 1))
@@ -306,13 +319,22 @@ class ControllerParams:
     ``feedback_gain`` (k_s) and ``velocity_gain`` (k_w) are not usable as printed: the thesis
     gives no k_s, and k_w = 0.0004 converts neural output to velocity in the hardware's
     own units (per control cycle).  Both are set here so that the 50 mm object turns about
-    π/3 per cycle with a cycle near 6.8 s, the thesis' 50 mm point; the other sizes are
-    then predictions of the model.
+    π/3 per cycle with a contact period near 4.0 s, the thesis' 50 mm point; the other
+    sizes are then predictions of the model.
+
+    ``back_duration_s``: the release (≈ 0.3 s) and the back motion together fill the thesis'
+    non-contact period (2.8–2.9 s, Fig. 6.13), so the fingers reach the preset initial
+    position just before the next contact command at every size.  The slow return matters
+    for the non-contact period: a finger released near its joint limit (the larger object)
+    recovers its margin, and with it the feedback S of its neuron, later, which holds that
+    neuron off longer.  It offsets part of the shortening of the non-contact period that the
+    other neuron's feedback causes (its contact ends sooner on a larger object), see
+    sim/size_sweep.py.
     """
 
     motion: Motion = "rotate"
-    feedback_gain: float = 20.0  # k_s (Eqs. 6.3–6.4), per rad of joint margin
-    velocity_gain: float = 0.026  # k_w (Eq. 6.9), rad/s per unit of neural output
+    feedback_gain: float = 24.0  # k_s (Eqs. 6.3–6.4), per rad of joint margin
+    velocity_gain: float = 0.024  # k_w (Eq. 6.9), rad/s per unit of neural output
     lift_gain: float = 0.0006  # k_v (Eqs. 6.10, 6.11), m/s per unit of neural output
     feedback: bool = True
     # The object-level loop (CPG, Eq. 6.8, inverse kinematics) runs every control period;
@@ -326,7 +348,7 @@ class ControllerParams:
     grip_force_n: float = 2.0  # inward fingertip force of a grasping finger, through Jᵀ (Eq. 5.7's f_g)
     release_clearance_m: float = 0.008
     release_speed_m_s: float = 0.03
-    back_duration_s: float = 0.8
+    back_duration_s: float = 2.5
     home_radius_m: float = 0.058  # preset initial position, outside every object up to 80 mm
 
     def __post_init__(self):
@@ -612,14 +634,18 @@ def _yaw_and_tilt(quats) -> tuple[np.ndarray, np.ndarray]:
 
 
 def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
-                  geometry: HandGeometry = HandGeometry(), timestep_s: float = 0.001) -> HandRun:
+                  geometry: HandGeometry = HandGeometry(), timestep_s: float = 0.001,
+                  table: bool | None = None) -> HandRun:
     """Run the CPG-controlled hand on the cylinder ``obj`` for ``duration_s`` of simulated time.
+
+    ``table``: a table under the object (default: for sliding only, see ``SUPPORTED``).
 
     The controller runs every control period; between runs MuJoCo advances the whole
     period in one ``mj_step(..., nstep)`` (the position servos track the targets at
     every physics step inside it).
     """
-    model = build_hand(obj, geometry, timestep_s, facing=HAND_FACING[params.motion])
+    model = build_hand(obj, geometry, timestep_s, facing=HAND_FACING[params.motion],
+                       table=SUPPORTED[params.motion] if table is None else table)
     physics = physics_for(model)
     task = HandTask(model, params)
     task.initialize_episode(physics)

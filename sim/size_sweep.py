@@ -12,7 +12,23 @@ beside ours, the size ratios and the trend checks); figures under
 
 Rows: rotation at 50, 60, 75 mm (Fig. 6.13); lifting at 50, 60, 75 and 80 mm —
 results.md asks for every default diameter and both motions, the thesis lifted
-50 and 80 mm (Figs. 6.15, 6.16), so the lift sweep covers the union.
+50 and 80 mm (Figs. 6.15, 6.16), so the lift sweep covers the union.  Sliding
+(Eq. 6.11, adjacent finger pairs, on a table) is not a results.md motion: its runs
+(default 60 mm) go to size_sweep.json under "slide" and to the figures, not to the CSV.
+
+Why the periods change with size (Eqs. 6.1–6.4 in the two-neuron network): S_k is an
+excitatory input of neuron k, high while its fingers' joints are far from their limits.
+On a larger object joint 1 runs nearer its limit π/9 per unit rotation, so S_1 falls
+sooner and further during N1's contact and N1 gives way to N2 sooner — the contact
+period shortens.  N1's non-contact period ends when N1 escapes N2's inhibition, and
+N2's output is lowered the same way by S_2 while fingers 2, 4 turn the object: the
+other neuron's feedback shortens the non-contact period too (an isolated network with
+only N2's fingers on the larger object shortens N1's non-contact by ≈ 0.3 s).  The
+thesis' explanation (release and back motions unchanged → non-contact period unchanged)
+holds only in part: what offsets that shortening here is the return motion's margin
+recovery — a finger released nearer its limit keeps S_1 low for longer during the
+back motion.  The non-contact period still falls with size, by less than the contact
+period (sim/hand_model.ControllerParams.back_duration_s).
 """
 from __future__ import annotations
 
@@ -25,7 +41,7 @@ import pandas as pd
 from pipeline.atomic import write_csv, write_json
 from pipeline.errors import Defect, InputError
 from pipeline.params import to_mapping
-from sim.hand_model import ControllerParams, HandRun, ObjectSpec, simulate_hand
+from sim.hand_model import ControllerParams, HandGeometry, HandRun, ObjectSpec, simulate_hand
 
 # Fig. 6.13 and its text (rotation, Sec. 6.3.3): per diameter in mm.
 THESIS_FIG_6_13 = {
@@ -47,6 +63,7 @@ class Params:
     settle_cycles: int = 1
     timestep_s: float = 0.001
     feedback_gain: float = ControllerParams.feedback_gain
+    back_duration_s: float = ControllerParams.back_duration_s
     velocity_gain: float = ControllerParams.velocity_gain
     lift_gain: float = ControllerParams.lift_gain
     object_mass_kg: float = ObjectSpec.mass_kg
@@ -55,12 +72,21 @@ class Params:
     rotate_object_length_m: float = 0.08
     lift_object_length_m: float = 0.36
     lift_grasp_offset_m: float = 0.12
+    # The lift's preset initial position, below the finger bases (HandGeometry.finger_depth_m
+    # for rotating: 0.09 m).  The thesis' lift runs joint 3 to its limit 0 within a stroke;
+    # 10 mm further out the fingertips start extended enough (θ3 ≈ 0.8–1.0 rad) for that.
+    lift_grasp_depth_m: float = 0.10
+    # Lifting's own k_s and back motion: the rotation's (24, 2.5 s, set for Fig. 6.13's periods)
+    # leave the lifted object slipping at the hand-overs; the thesis gives neither for either motion.
+    lift_feedback_gain: float = 20.0
+    lift_back_duration_s: float = 0.8
+    slide_diameters_mm: tuple[float, ...] = (60.0,)
     # Dropped: the object fell this far below its highest point so far, or tilted past max_tilt_rad.
     drop_distance_m: float = 0.03
     max_tilt_rad: float = 0.5
 
     def __post_init__(self):
-        for name in ("rotate_diameters_mm", "lift_diameters_mm"):
+        for name in ("rotate_diameters_mm", "lift_diameters_mm", "slide_diameters_mm"):
             for d in getattr(self, name):
                 if not 10.0 <= d <= 150.0:
                     raise ValueError(f"{name}: {d!r} mm is outside 10–150 mm")
@@ -70,13 +96,17 @@ class Params:
             raise ValueError(f"settle_cycles must be >= 0, got {self.settle_cycles!r}")
         if not 0 < self.timestep_s <= 0.003:
             raise ValueError(f"timestep_s must be in (0, 0.003] s (the control period), got {self.timestep_s!r}")
-        for name in ("object_mass_kg", "rotate_object_length_m", "lift_object_length_m", "drop_distance_m",
-                     "max_tilt_rad"):
+        for name in ("object_mass_kg", "rotate_object_length_m", "lift_object_length_m", "lift_grasp_depth_m",
+                     "back_duration_s", "lift_back_duration_s", "drop_distance_m", "max_tilt_rad"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
 
     def cases(self) -> list[tuple[str, float]]:
+        """The results.md rows: rotation, then lifting."""
         return [("rotate", d) for d in self.rotate_diameters_mm] + [("lift", d) for d in self.lift_diameters_mm]
+
+    def slide_cases(self) -> list[tuple[str, float]]:
+        return [("slide", d) for d in self.slide_diameters_mm]
 
 
 def case_label(motion: str, diameter_mm: float) -> str:
@@ -89,7 +119,8 @@ class CycleStats:
     contact_period_s: float
     noncontact_period_s: float
     rotation_rad_per_cycle: float
-    lift_m_per_cycle: float
+    lift_m_per_cycle: float  # against gravity
+    slide_m_per_cycle: float  # along x (Eq. 6.11)
     n_cycles: int
 
 
@@ -111,11 +142,12 @@ def cycle_stats(run: HandRun, settle_cycles: int = 1) -> CycleStats:
     cycles = neuron_cycles(run)[settle_cycles:]
     if not cycles:
         nan = float("nan")
-        return CycleStats(nan, nan, nan, nan, nan, 0)
-    t, yaw, z = run.t, run.object_yaw, run.object_height
+        return CycleStats(nan, nan, nan, nan, nan, nan, 0)
+    t, yaw, z, x = run.t, run.object_yaw, run.object_height, run.object_position[:, 0]
     a, b, c = (np.array(i) for i in zip(*cycles))
     return CycleStats(float(np.mean(t[c] - t[a])), float(np.mean(t[b] - t[a])), float(np.mean(t[c] - t[b])),
-                      float(np.mean(yaw[c] - yaw[a])), float(np.mean(z[c] - z[a])), len(cycles))
+                      float(np.mean(yaw[c] - yaw[a])), float(np.mean(z[c] - z[a])), float(np.mean(x[c] - x[a])),
+                      len(cycles))
 
 
 def dropped(run: HandRun, drop_distance_m: float, max_tilt_rad: float) -> bool:
@@ -125,14 +157,18 @@ def dropped(run: HandRun, drop_distance_m: float, max_tilt_rad: float) -> bool:
 
 
 def simulate_case(params: Params, motion: str, diameter_mm: float) -> HandRun:
-    if motion == "rotate":
-        length, offset = params.rotate_object_length_m, 0.0
-    else:
+    geometry = HandGeometry()
+    feedback_gain, back_duration_s = params.feedback_gain, params.back_duration_s
+    if motion == "lift":
         length, offset = params.lift_object_length_m, params.lift_grasp_offset_m
+        geometry = HandGeometry(finger_depth_m=params.lift_grasp_depth_m)
+        feedback_gain, back_duration_s = params.lift_feedback_gain, params.lift_back_duration_s
+    else:
+        length, offset = params.rotate_object_length_m, 0.0
     obj = ObjectSpec(diameter_mm=diameter_mm, length_m=length, mass_kg=params.object_mass_kg, grasp_offset_m=offset)
-    controller = ControllerParams(motion=motion, feedback_gain=params.feedback_gain,
+    controller = ControllerParams(motion=motion, feedback_gain=feedback_gain, back_duration_s=back_duration_s,
                                   velocity_gain=params.velocity_gain, lift_gain=params.lift_gain)
-    return simulate_hand(obj, controller, params.duration_s, timestep_s=params.timestep_s)
+    return simulate_hand(obj, controller, params.duration_s, geometry=geometry, timestep_s=params.timestep_s)
 
 
 def case_row(params: Params, motion: str, diameter_mm: float, run: HandRun) -> dict:
@@ -182,17 +218,38 @@ def summary(table: pd.DataFrame) -> dict:
             # "about constant": its spread across sizes relative to the spread of the cycle period.
             "noncontact_spread_s": _finite(np.ptp(noncontact)),
             "cycle_spread_s": _finite(np.ptp(cycle)),
+            # The thesis: the cycle's change is the contact period's; the non-contact period stays.
+            "contact_share_of_cycle_change": _finite((rotate["contact_period_s"].iloc[-1]
+                                                      - rotate["contact_period_s"].iloc[0]) / (cycle[-1] - cycle[0])),
         }
     lift = table[table["motion"] == "lift"].set_index("diameter_mm").sort_index()
     out["ours_lift"] = {f"{d:g}": {"cycle_period_s": _finite(r["cycle_period_s"]),
                                    "lift_m_per_cycle": _finite(r["lift_m_per_cycle"]),
                                    "dropped": bool(r["dropped"])} for d, r in lift.iterrows()}
+    if len(lift) >= 2:
+        # Sec. 6.3.3: joint 3 reaches its limit sooner on the smaller object, so it switches sooner.
+        out["trend"]["lift_cycle_grows_with_size"] = bool(lift["cycle_period_s"].iloc[0] < lift["cycle_period_s"].iloc[-1])
     out["dropped_any"] = bool(table["dropped"].any())
     return out
 
 
+def slide_summary(params: Params, runs: dict) -> dict:
+    """Per sliding run: the shift along x per cycle and in all, the drift across it, the grasp."""
+    out = {}
+    for (_, diameter), run in sorted(runs.items()):
+        stats = cycle_stats(run, params.settle_cycles)
+        position = run.object_position - run.object_position[0]
+        touching = (run.touch > 0.05).sum(axis=1)
+        out[f"{diameter:g}"] = {"slide_m_per_cycle": _finite(stats.slide_m_per_cycle), "n_cycles": stats.n_cycles,
+                                "slide_m": float(position[-1, 0]), "max_drift_y_m": float(np.abs(position[:, 1]).max()),
+                                "max_tilt_rad": float(run.object_tilt.max()),
+                                "fraction_touched_by_two_or_more": float(np.mean(touching >= 2)),
+                                "dropped": dropped(run, params.drop_distance_m, params.max_tilt_rad)}
+    return out
+
+
 def _selected_cases(params: Params, only) -> list[tuple[str, float]]:
-    cases = params.cases()
+    cases = params.cases() + params.slide_cases()
     if not only:
         return cases
     labels = {case_label(m, d): (m, d) for m, d in cases}
@@ -212,7 +269,10 @@ def run(context, only=None) -> None:
     params = context.stage_params("size_sweep", Params)
     cases = _selected_cases(params, only)
     runs = dict(zip(cases, context.map(functools.partial(_simulate, params), cases, desc="size_sweep")))
-    table = pd.DataFrame([case_row(params, m, d, runs[(m, d)]) for m, d in cases], columns=COLUMNS)
+    rows = [(m, d) for m, d in cases if m != "slide"]
+    table = pd.DataFrame([case_row(params, m, d, runs[(m, d)]) for m, d in rows], columns=COLUMNS)
+    slides = {case: r for case, r in runs.items() if case[0] == "slide"}
     write_csv(context.derived / "sim" / "size_sweep.csv", table)
-    write_json(context.derived / "sim" / "size_sweep.json", summary(table) | {"params": to_mapping(params)})
+    write_json(context.derived / "sim" / "size_sweep.json",
+               summary(table) | {"slide": slide_summary(params, slides), "params": to_mapping(params)})
     write_figures(context.derived / "size_sweep" / "figures", runs, table)

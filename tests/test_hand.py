@@ -167,3 +167,44 @@ def test_cpg_without_feedback_has_the_field_notes_period_and_duty():
     assert period == pytest.approx(9.8, abs=0.05)
     on_time = offsets[(offsets > onsets[1]) & (offsets < onsets[2])][0] - onsets[1]
     assert on_time / period == pytest.approx(0.61, abs=0.01)
+
+
+def test_sliding_eq_6_11_shifts_the_object_along_x_and_keeps_it_grasped():
+    # Adjacent pairs (1, 2) and (3, 4) slide the cylinder along a table with v_ox = k_v y_g (Eq. 6.11).
+    # Reference: the shift the controller commanded, ∫ v_ox dt; the fixed hand's reach ends it after
+    # ≈ 15 s, so 12 s are checked.
+    params = hm.ControllerParams(motion="slide")
+    run = hm.simulate_hand(hm.ObjectSpec(diameter_mm=60.0), params, 12.0)
+    assert run.phase.shape[1] == 4 and hm.ControllerParams(motion="slide").assignment == hm.ADJACENT_PAIRS
+    commanded = np.sum(run.velocity_cmd[:, 0]) * params.control_period_s
+    shift = run.object_position[-1] - run.object_position[0]
+    assert commanded > 0.02
+    assert shift[0] == pytest.approx(commanded, rel=0.25)
+    assert np.abs(run.object_position[:, 1] - run.object_position[0, 1]).max() < 0.005  # no drift across x
+    assert np.abs(run.object_position[:, 2] - run.object_position[0, 2]).max() < 0.005  # on the table
+    assert run.object_tilt.max() < 0.2
+    # Grasped throughout: at least two fingertips on the object at (almost) every sample.
+    touching = (run.touch > 0.05).sum(axis=1)
+    assert np.mean(touching[run.t > 1.0] >= 2) > 0.95
+
+
+def test_two_adjacent_fingers_alone_cannot_hold_the_cylinder_in_the_air():
+    # Why sliding runs on a table (hand_model.SUPPORTED): without it the adjacent pairs drop the object.
+    run = hm.simulate_hand(hm.ObjectSpec(diameter_mm=60.0), hm.ControllerParams(motion="slide"), 3.0, table=False)
+    assert run.object_position[-1, 2] < run.object_position[0, 2] - 0.05
+
+
+def test_lifting_hand_faces_up_and_lifts_against_gravity():
+    # Eq. 6.10 moves the object away from the palm; with the hand facing up that is upwards.
+    obj = hm.ObjectSpec(diameter_mm=50.0, length_m=0.36, grasp_offset_m=0.12)
+    model = hm.build_hand(obj, facing="up")
+    physics = hm.physics_for(model)
+    assert model.up == -1.0 and physics.model.opt.gravity[2] == pytest.approx(9.81)
+    run = hm.simulate_hand(obj, hm.ControllerParams(motion="lift"), 8.0, geometry=hm.HandGeometry(finger_depth_m=0.10))
+    assert run.up == -1.0
+    assert np.all(run.up * run.velocity_cmd[:, 2] >= 0)
+    assert run.object_height[-1] - run.object_height[0] > 0.005
+    # Lifting extends joint 3 (towards its limit 0, Sec. 6.3.3) during N1's first stroke.
+    stroke = np.arange(np.argmax(run.y[:, 0] <= 0))
+    q3 = run.joint_angles[stroke, 0, 2]
+    assert q3[-1] < q3[0] - 0.3
