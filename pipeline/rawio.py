@@ -99,9 +99,12 @@ class Signal:
     def n_samples(self) -> int:
         return self.data.shape[0]
 
-    @property
+    @functools.cached_property
     def time(self) -> np.ndarray:
-        return self.start_s + np.arange(self.n_samples) / self.rate_hz
+        """Sample times (s), computed once per signal (analyses ask for them per trial); read-only."""
+        time = self.start_s + np.arange(self.n_samples) / self.rate_hz
+        time.flags.writeable = False
+        return time
 
     def channel(self, name: str) -> np.ndarray:
         return self.data[:, self.channels.index(name)]
