@@ -222,7 +222,7 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     n_neurons = len(driver.neuron_fingers)
     t = np.arange(n + 1) * control_dt
     pose = np.zeros((n + 1, 7))  # object position and quaternion, as MuJoCo's free joint stores them
-    touch, s_z = np.zeros((n + 1, 4)), np.zeros((n + 1, 4))
+    sensors = np.zeros((n + 1, sim.physics.model.nsensordata))  # all sensor values, split after the loop
     y_log, s_log = np.zeros((n + 1, n_neurons)), np.zeros((n + 1, n_neurons))
     mode = np.zeros((n + 1, 4), dtype=np.int8)
     driven = np.zeros(4, dtype=bool)
@@ -230,6 +230,7 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     finger_of_neuron = driver.finger_of_neuron
     all_fingers_in_order = np.array_equal(finger_of_neuron, np.arange(4))
     finger_y = np.zeros(4)
+    was_active = b""  # which outputs were > 0 at the last step, as bytes (cheap to compare)
     # Addresses into MuJoCo's flat arrays, read every control step.
     data, pose_adr = sim.physics.data.ptr, slice(sim.object_qpos, sim.object_qpos + 7)
     touch_adr, force_z_adr = sim.touch_adr, sim.force_adr[:, 2]
@@ -244,15 +245,14 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     for k in range(n + 1):
         now = times[k]
         sensordata = data.sensordata
-        sensor_z = -sensordata[force_z_adr]  # as tip_sensor_forces: the force on the fingertip, +z up
-        pose[k], touch[k], s_z[k], mode[k] = data.qpos[pose_adr], sensordata[touch_adr], sensor_z, task.mode
+        pose[k], sensors[k], mode[k] = data.qpos[pose_adr], sensordata, task.mode
         if frame_times and now >= frame_times[0] - 1e-9 and renderer is not None:
             frames.append((float(now), renderer(sim.physics)))
             frame_times.pop(0)
         if k == n:
             y_log[k], s_log[k] = y_log[k - 1], s_log[k - 1]
             break
-        y = driver.step(control_dt, sensor_z)
+        y = driver.step(control_dt, -sensordata[force_z_adr])  # as tip_sensor_forces: force on the tip, +z up
         y_log[k], s_log[k] = y, driver.s
         if all_fingers_in_order:
             new_finger_y = y
@@ -263,10 +263,13 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
             if not started:
                 # Hand over to the CPG: fingers whose neuron is silent let go.
                 task.command(now, np.zeros(4, dtype=bool), driven & (new_finger_y <= 0))
-                started = True
-            elif (new_finger_y > 0).tobytes() != (finger_y > 0).tobytes():  # some output crossed 0
-                contact, release = motion_triggers(finger_y, new_finger_y)
-                task.command(now, contact & driven, release & driven)
+                started, was_active = True, (new_finger_y > 0).tobytes()
+            else:
+                active = (new_finger_y > 0).tobytes()
+                if active != was_active:  # some output crossed 0: a motion trigger
+                    contact, release = motion_triggers(finger_y, new_finger_y)
+                    task.command(now, contact & driven, release & driven)
+                was_active = active
         finger_y = new_finger_y
         sim.set_tip_forces(task.control(now))
         if push is not None:
@@ -277,6 +280,7 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
         sim.step(substeps)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     position, quaternion = pose[:, :3].copy(), pose[:, 3:].copy()
+    touch, s_z = sensors[:, touch_adr], -sensors[:, force_z_adr]
     yaw, tilt = physics_util.yaw_and_tilt(quaternion)
     if renderer is not None and hasattr(renderer, "close"):
         renderer.close()
