@@ -1,14 +1,15 @@
 """Benchmark: the Ch. 6 hand's controller + CPG overhead against raw ``mujoco.mj_step``.
 
 Measured in one run, on one core, on the same model (the 60 mm rotation of the size sweep):
-- ours: ``simulate_hand`` as the size_sweep stage runs it — every control period the
-  joint-margin feedback (Eqs. 6.1–6.4), the CPG step, motion triggers, Eq. 6.8 and the
-  inverse kinematics (``HandTask.control_step``), then ``mujoco.mj_step(..., nstep)`` over
-  the period, and the recording;
+- controller: the closed loop alone — every control period the joint-margin feedback
+  (Eqs. 6.1–6.4), the CPG step, motion triggers, Eq. 6.8 and the inverse kinematics
+  (``HandTask.control_step``), then ``mujoco.mj_step(..., nstep)`` over the period;
+- ours: ``simulate_hand`` as the size_sweep stage runs it — the same loop plus building the
+  model and recording every control period;
 - raw: bare ``mujoco.mj_step`` replaying the servo targets the closed loop computed, from the
   same initial state — the same trajectory, contacts and all, without controller or CPG;
-- overhead (ours − raw) / raw per physics step (issue 6's goal ≤ 0.5) and the CPU time of
-  60 s simulated at 1 ms (goal ≤ 5 s).
+- overheads (controller − raw) / raw — issue 6's "controller + CPG overhead", goal ≤ 0.5 —
+  and (ours − raw) / raw, and the CPU time of 60 s simulated at 1 ms (goal ≤ 5 s).
 Times are CPU times of this process (time.process_time), the best of ``repeats`` taken in
 turn (bench/timing.py): the machine is shared.
 
@@ -56,6 +57,14 @@ def closed_loop_cost(seconds: float, repeats: int, params: hm.ControllerParams =
         mujoco.mj_step(raw_model, data, substeps)
     closed_loop_end = data.qpos.copy()
 
+    def closed_loop():
+        mujoco.mj_setState(raw_model, data, start, spec)
+        task.initialize_episode(physics)
+        mujoco.mj_step(raw_model, data, substeps)
+        for _ in range(periods - 1):
+            task.control_step()
+            mujoco.mj_step(raw_model, data, substeps)
+
     def replay():
         mujoco.mj_setState(raw_model, data, start, spec)
         for row in controls:
@@ -65,22 +74,28 @@ def closed_loop_cost(seconds: float, repeats: int, params: hm.ControllerParams =
     def ours():
         hm.simulate_hand(OBJECT, params, seconds)
 
-    raw_time, ours_time = best_of([replay, ours], repeats)
+    raw_time, controller_time, ours_time = best_of([replay, closed_loop, ours], repeats)
+    # The closed loop, rerun from its start, ends where it ended the first time.
+    repeatable = float(np.abs(data.qpos - closed_loop_end).max())
+    replay()
     # The replay is the closed loop's trajectory: the state ends where it ended there.
     mismatch = float(np.abs(data.qpos - closed_loop_end).max())
-    return {"ours_s": ours_time.cpu_s, "raw_s": raw_time.cpu_s, "steps": periods * substeps, "substeps": substeps,
-            "mismatch": mismatch}
+    return {"ours_s": ours_time.cpu_s, "controller_s": controller_time.cpu_s, "raw_s": raw_time.cpu_s,
+            "steps": periods * substeps, "substeps": substeps, "mismatch": max(mismatch, repeatable)}
 
 
 def measure(quick: bool = False) -> list[dict]:
     """bench/run.py's entries for the hand (size_sweep's default control period)."""
     seconds = 20.0 if quick else 60.0
     cost = closed_loop_cost(seconds, 2 if quick else 3)
-    overhead = (cost["ours_s"] - cost["raw_s"]) / cost["raw_s"]
+    raw, baseline = cost["raw_s"], "raw mujoco.mj_step replaying the closed loop's servo targets"
     return [
-        {"name": "hand_sim_overhead_vs_mj_step", "value": overhead, "unit": "(ours - raw) / raw per physics step",
-         "baseline": "raw mujoco.mj_step replaying the closed loop's servo targets",
-         "baseline_value": cost["raw_s"] / cost["steps"], "ratio": cost["ours_s"] / cost["raw_s"]},
+        {"name": "hand_controller_overhead_vs_mj_step", "value": (cost["controller_s"] - raw) / raw,
+         "unit": "(controller loop - raw) / raw per physics step", "baseline": baseline,
+         "baseline_value": raw / cost["steps"], "ratio": cost["controller_s"] / raw},
+        {"name": "hand_sim_overhead_vs_mj_step", "value": (cost["ours_s"] - raw) / raw,
+         "unit": "(simulate_hand - raw) / raw per physics step", "baseline": baseline,
+         "baseline_value": raw / cost["steps"], "ratio": cost["ours_s"] / raw},
         {"name": "hand_sim_60s_at_1ms_cpu_s", "value": cost["ours_s"] * 60.0 / seconds, "unit": "s (CPU)",
          "baseline": "goal 5 s on one core", "baseline_value": 5.0, "ratio": cost["ours_s"] * 60.0 / seconds / 5.0},
     ]
@@ -93,12 +108,14 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     for period in sorted({hm.ControllerParams.control_period_s, 0.012}):
         cost = closed_loop_cost(args.seconds, args.repeats, hm.ControllerParams(control_period_s=period))
-        steps, ours, raw = cost["steps"], cost["ours_s"], cost["raw_s"]
-        print(f"control every {period * 1e3:g} ms ({cost['substeps']} physics steps), {args.seconds:g} s simulated: "
-              f"raw mj_step replay {raw / steps * 1e6:.1f} us/step (state within {cost['mismatch']:.1e} of the "
-              f"closed loop's), simulate_hand {ours / steps * 1e6:.1f} us/step; overhead (ours - raw)/raw = "
-              f"{(ours - raw) / raw:.2f} (goal <= 0.5); 60 s at 1 ms in {ours * 60 / args.seconds:.2f} s CPU "
-              f"(goal <= 5), realtime factor {args.seconds / ours:.1f}")
+        steps, ours, controller, raw = cost["steps"], cost["ours_s"], cost["controller_s"], cost["raw_s"]
+        print(f"control every {period * 1e3:g} ms ({cost['substeps']} physics steps), {args.seconds:g} s simulated "
+              f"(final states within {cost['mismatch']:.1e}):\n"
+              f"  raw mj_step replay {raw / steps * 1e6:.1f} us/step; controller loop {controller / steps * 1e6:.1f} "
+              f"us/step, overhead (controller - raw)/raw = {(controller - raw) / raw:.2f} (goal <= 0.5)\n"
+              f"  simulate_hand {ours / steps * 1e6:.1f} us/step, overhead (ours - raw)/raw = {(ours - raw) / raw:.2f}; "
+              f"60 s at 1 ms in {ours * 60 / args.seconds:.2f} s CPU (goal <= 5), realtime factor "
+              f"{args.seconds / ours:.1f}")
     return 0
 
 

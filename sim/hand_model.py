@@ -140,10 +140,14 @@ def finger_margins(q, limits) -> np.ndarray:
     return joint_margins(q, limits).min(axis=-1)
 
 
-def margin_feedback(margins, assignment, gain: float, n_neurons: int = 2) -> np.ndarray:
-    """Eqs. 6.3–6.4: S_k = k_s · min over the fingers of neuron k of n_i (A_ki selects them)."""
-    selected = np.asarray(assignment)[None, :] == np.arange(n_neurons)[:, None]  # A_ki
-    return gain * np.where(selected, np.asarray(margins, dtype=float), np.inf).min(axis=1)
+def neuron_selection(assignment, n_neurons: int = 2) -> np.ndarray:
+    """Eqs. 6.3–6.4's A_ki (neurons × fingers): true where finger i belongs to neuron k."""
+    return np.asarray(assignment)[None, :] == np.arange(n_neurons)[:, None]
+
+
+def margin_feedback(margins, selection, gain: float) -> np.ndarray:
+    """Eqs. 6.3–6.4: S_k = k_s · min over the fingers i with A_ki of n_i (``selection`` = A)."""
+    return gain * np.where(selection, margins, np.inf).min(axis=1)
 
 
 def finger_velocities(object_velocity, object_angular_velocity, contact_offsets) -> np.ndarray:
@@ -396,7 +400,9 @@ class HandTask(control.Task):
         self.model = model
         self.params = params
         self.network = network or thesis_chapter6_network()
-        self.assignment = np.asarray(params.assignment)
+        self.assignment = tuple(params.assignment)
+        self.selection = neuron_selection(self.assignment)
+        self.limits = model.geometry.limits
         self.cpg: NetworkStepper | None = None
         self._steps_since_control = 0
         self.fingers: list[FingerState] = []
@@ -441,8 +447,8 @@ class HandTask(control.Task):
         self._sites = np.array(physics.bind(self.model.fingertip_sites).element_id)
         self._model, self._data = physics.model.ptr, physics.data.ptr
         self._jacp = np.zeros((3, self._model.nv))
-        limits = self.model.geometry.limits
-        self._ctrl_low, self._ctrl_high = np.tile(limits[:, 0], N_FINGERS), np.tile(limits[:, 1], N_FINGERS)
+        self._ctrl_low = np.tile(self.limits[:, 0], N_FINGERS).tolist()
+        self._ctrl_high = np.tile(self.limits[:, 1], N_FINGERS).tolist()
 
     def joint_angles(self, physics=None) -> np.ndarray:
         """(fingers, 3) measured joint angles."""
@@ -504,52 +510,58 @@ class HandTask(control.Task):
         state.phase_elapsed = 0.0
 
     def control_step(self):
-        """One control period: feedback (Eqs. 6.1–6.4), CPG, motion triggers, Eqs. 6.8–6.11, servo targets."""
+        """One control period: feedback (Eqs. 6.1–6.4), CPG, motion triggers, Eqs. 6.8–6.11, servo targets.
+
+        Written for speed (it runs every control period): array work once for all fingers,
+        scalar float arithmetic per finger.
+        """
         p = self.params
         dt = p.control_period_s
         data = self._data
-        margins = finger_margins(self.joint_angles(), self.model.geometry.limits)
-        self.feedback = margin_feedback(margins, self.assignment, p.feedback_gain) if p.feedback else np.zeros(2)
+        margins = finger_margins(self.joint_angles(), self.limits)
+        self.feedback = margin_feedback(margins, self.selection, p.feedback_gain) if p.feedback else np.zeros(2)
         y_before = self.y
-        self.y = y = self.cpg.step(dt, self.feedback)
-        contact_cmd, return_cmd = motion_triggers(y_before, y)
-        for finger in range(N_FINGERS):
-            k = self.assignment[finger]
+        self.y = self.cpg.step(dt, self.feedback)
+        contact_cmd, return_cmd = motion_triggers(y_before, self.y)
+        contact_cmd, return_cmd, y = contact_cmd.tolist(), return_cmd.tolist(), self.y.tolist()
+        for finger, k in enumerate(self.assignment):
             if contact_cmd[k]:
                 self._start(finger, "approach")
             elif return_cmd[k]:
                 self._start(finger, "release")
         # y_g: the output of the grasping set.  The object has one velocity, so while both sets
         # grasp (the hand-over) the larger output sets it and both sets follow it through Eq. 6.8.
-        y_g = max((float(y[self.assignment[f]]) for f in range(N_FINGERS) if self.fingers[f].phase == "manipulate"),
-                  default=0.0)
-        self.object_velocity = np.zeros(3)
-        self.object_angular_velocity = np.zeros(3)
+        y_g = max((y[k] for k, f in zip(self.assignment, self.fingers) if f.phase == "manipulate"), default=0.0)
+        velocity, angular_velocity = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
         if p.motion == "rotate":
-            self.object_angular_velocity[2] = p.velocity_gain * y_g  # Eq. 6.9
+            angular_velocity[2] = p.velocity_gain * y_g  # Eq. 6.9
         elif p.motion == "lift":
-            self.object_velocity[2] = self.model.up * p.lift_gain * y_g  # Eq. 6.10, away from the palm
+            velocity[2] = self.model.up * p.lift_gain * y_g  # Eq. 6.10, away from the palm
         else:
-            self.object_velocity[0] = p.lift_gain * y_g  # Eq. 6.11
+            velocity[0] = p.lift_gain * y_g  # Eq. 6.11
+        self.object_velocity, self.object_angular_velocity = np.array(velocity), np.array(angular_velocity)
         # Eq. 6.8 for every finger at once (only the followers use theirs).
         offsets = np.array([f.target for f in self.fingers]) - self.center
-        steps = (finger_velocities(self.object_velocity, self.object_angular_velocity, offsets) * dt).tolist()
+        steps = (finger_velocities(velocity, angular_velocity, offsets) * dt).tolist()
         tips = data.site_xpos[self._sites].tolist()
         touch = data.sensordata[self._touch].tolist()
         for finger in range(N_FINGERS):
             self._advance(finger, tips[finger], touch[finger], steps[finger], dt)
-        self.center = [c + w * dt for c, w in zip(self.center, self.object_velocity.tolist())]
+        self.center = [c + v * dt for c, v in zip(self.center, velocity)]
         geometry, height = self.model.geometry, self.model.grasp_height_m
-        ctrl = np.empty((N_FINGERS, 3))
+        grip = p.grip_force_n / SERVO_GAIN_NM_PER_RAD
+        ctrl = []
         for finger, state in enumerate(self.fingers):
-            ctrl[finger] = inverse_kinematics(geometry, finger, state.target, height)
+            q = inverse_kinematics(geometry, finger, state.target, height).tolist()
             if state.phase == "manipulate" or (state.phase == "approach" and not math.isnan(state.contact_radius)):
                 # Grip by force, not by a target inside the object: a joint-space squeeze would push
                 # along J⁻ᵀ K J⁻¹ Δx, which has a vertical part that works the object down the fingers.
+                # The servo target moves by Jᵀ f / K for the inward fingertip force f.
                 _, ux, uy = self._radial(finger, state.target)
-                jacobian = self._jacobian(finger)
-                ctrl[finger] -= (jacobian[0] * ux + jacobian[1] * uy) * (p.grip_force_n / SERVO_GAIN_NM_PER_RAD)
-        data.ctrl[self._ctrl] = np.clip(ctrl.ravel(), self._ctrl_low, self._ctrl_high)
+                jx, jy, _ = self._jacobian(finger).tolist()
+                q = [qj - (ax * ux + ay * uy) * grip for qj, ax, ay in zip(q, jx, jy)]
+            ctrl.extend(q)
+        data.ctrl[self._ctrl] = [min(max(c, lo), hi) for c, lo, hi in zip(ctrl, self._ctrl_low, self._ctrl_high)]
 
     def _jacobian(self, finger: int) -> np.ndarray:
         """3×3 translational Jacobian of the fingertip centre with respect to this finger's joints."""

@@ -228,7 +228,8 @@ def summary(table: pd.DataFrame) -> dict:
                                    "dropped": bool(r["dropped"])} for d, r in lift.iterrows()}
     if len(lift) >= 2:
         # Sec. 6.3.3: joint 3 reaches its limit sooner on the smaller object, so it switches sooner.
-        out["trend"]["lift_cycle_grows_with_size"] = bool(lift["cycle_period_s"].iloc[0] < lift["cycle_period_s"].iloc[-1])
+        cycle = lift["cycle_period_s"]
+        out["trend"]["lift_cycle_grows_with_size"] = bool(cycle.iloc[0] < cycle.iloc[-1])
     out["dropped_any"] = bool(table["dropped"].any())
     return out
 

@@ -91,9 +91,10 @@ def test_joint_margins_eqs_6_1_to_6_4():
     np.testing.assert_allclose(hm.joint_margins(q[0], limits), [np.pi / 9, 4 * np.pi / 9, 0.5])
     margins = hm.finger_margins(q, limits)  # Eq. 6.2
     np.testing.assert_allclose(margins, [np.pi / 9 - 0.0, np.pi / 9 - 0.3, np.pi / 2 - 1.4, 0.05])
-    s = hm.margin_feedback(margins, hm.FACING_PAIRS, gain=10.0)  # Eqs. 6.3–6.4
+    np.testing.assert_array_equal(hm.neuron_selection(hm.FACING_PAIRS), [[1, 0, 1, 0], [0, 1, 0, 1]])  # A_ki
+    s = hm.margin_feedback(margins, hm.neuron_selection(hm.FACING_PAIRS), gain=10.0)  # Eqs. 6.3–6.4
     np.testing.assert_allclose(s, [10 * min(margins[0], margins[2]), 10 * min(margins[1], margins[3])])
-    s = hm.margin_feedback(margins, hm.ADJACENT_PAIRS, gain=2.0)
+    s = hm.margin_feedback(margins, hm.neuron_selection(hm.ADJACENT_PAIRS), gain=2.0)
     np.testing.assert_allclose(s, [2 * min(margins[0], margins[1]), 2 * min(margins[2], margins[3])])
 
 
@@ -149,7 +150,8 @@ def test_servo_targets_and_joints_respect_table_6_2(rotation_run):
 def test_feedback_follows_the_margins_during_the_run(rotation_run):
     run = rotation_run
     margins = hm.finger_margins(run.joint_angles, GEOMETRY.limits)
-    expected = np.stack([hm.margin_feedback(m, hm.FACING_PAIRS, hm.ControllerParams.feedback_gain) for m in margins])
+    selection = hm.neuron_selection(hm.FACING_PAIRS)
+    expected = np.stack([hm.margin_feedback(m, selection, hm.ControllerParams.feedback_gain) for m in margins])
     # S is computed once per control period from the angles read then: compare to the next sample.
     np.testing.assert_allclose(run.feedback[1:], expected[:-1], atol=0.05 * hm.ControllerParams.feedback_gain)
 
