@@ -665,13 +665,11 @@ def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
     n = int(round(duration_s / (substeps * timestep_s)))
     raw_model, data = physics.model.ptr, physics.data.ptr
     object_qpos = int(physics.bind(model.object_joint).qposadr) + np.arange(7)
-    ctrl_index = task._ctrl
     phase_index = {name: i for i, name in enumerate(PHASES)}
-    t = np.empty(n)
-    y, feedback = np.empty((n, 2)), np.empty((n, 2))
-    angular_velocity_cmd, velocity_cmd = np.empty(n), np.empty((n, 3))
-    joint_angles, joint_targets = np.empty((n, N_FINGERS, 3)), np.empty((n, N_FINGERS, 3))
-    pose, touch = np.empty((n, 7)), np.empty((n, N_FINGERS))
+    # Whole rows of MuJoCo's arrays per control period (plain copies); the columns are picked after.
+    qpos, ctrl, sensors = np.empty((n, raw_model.nq)), np.empty((n, raw_model.nu)), np.empty((n, raw_model.nsensordata))
+    t, y, feedback = np.empty(n), np.empty((n, 2)), np.empty((n, 2))
+    velocity_cmd, angular_velocity_cmd = np.empty((n, 3)), np.empty((n, 3))
     phase = np.empty((n, N_FINGERS), dtype=int)
     wall = time.perf_counter()
     for i in range(n):
@@ -679,20 +677,20 @@ def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
             task.control_step()
         mujoco.mj_step(raw_model, data, substeps)
         t[i] = data.time
+        qpos[i], ctrl[i], sensors[i] = data.qpos, data.ctrl, data.sensordata
         y[i], feedback[i] = task.y, task.feedback
-        angular_velocity_cmd[i], velocity_cmd[i] = task.object_angular_velocity[2], task.object_velocity
-        joint_angles[i] = task.joint_angles()
-        joint_targets[i] = data.ctrl[ctrl_index].reshape(N_FINGERS, 3)
-        pose[i] = data.qpos[object_qpos]
-        touch[i] = task.touch_forces()
+        velocity_cmd[i], angular_velocity_cmd[i] = task.object_velocity, task.object_angular_velocity
         phase[i] = [phase_index[f.phase] for f in task.fingers]
     wall = time.perf_counter() - wall
+    pose = qpos[:, object_qpos]
     yaw, tilt = _yaw_and_tilt(pose[:, 3:])
     # Unwrap the yaw sample to sample (the object turns far less than π per control period).
     yaw = np.concatenate([[0.0], np.cumsum(np.angle(np.exp(1j * np.diff(yaw))))]) if n else yaw
-    return HandRun(t=t, y=y, feedback=feedback, angular_velocity_cmd=angular_velocity_cmd, velocity_cmd=velocity_cmd,
-                   joint_angles=joint_angles, joint_targets=joint_targets, object_yaw=yaw,
-                   object_position=pose[:, :3].copy(), object_tilt=tilt, touch=touch, phase=phase,
+    joint_angles = qpos[:, task._qpos].reshape(n, N_FINGERS, 3)
+    joint_targets = ctrl[:, task._ctrl].reshape(n, N_FINGERS, 3)
+    return HandRun(t=t, y=y, feedback=feedback, angular_velocity_cmd=angular_velocity_cmd[:, 2],
+                   velocity_cmd=velocity_cmd, joint_angles=joint_angles, joint_targets=joint_targets, object_yaw=yaw,
+                   object_position=pose[:, :3], object_tilt=tilt, touch=sensors[:, task._touch], phase=phase,
                    grasp_height_m=model.grasp_height_m,
                    realtime_factor=float(n * substeps * timestep_s / wall) if wall > 0 else float("inf"),
                    up=model.up)
