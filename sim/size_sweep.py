@@ -22,8 +22,10 @@ On a larger object joint 1 runs nearer its limit π/9 per unit rotation, so S_1 
 sooner and further during N1's contact and N1 gives way to N2 sooner — the contact
 period shortens.  N1's non-contact period ends when N1 escapes N2's inhibition, and
 N2's output is lowered the same way by S_2 while fingers 2, 4 turn the object: the
-other neuron's feedback shortens the non-contact period too (an isolated network with
-only N2's fingers on the larger object shortens N1's non-contact by ≈ 0.3 s).  The
+other neuron's feedback shortens the non-contact period too, by about as much as it
+shortens the contact (tests/test_hand.py::test_which_neurons_feedback_shortens_which_phase:
+the bare network, S held while the fingers are away, doubling S_2's fall shortens N1's
+non-contact period by ≈ 0.37 s and its contact by ≈ 0.34 s).  The
 thesis' explanation (release and back motions unchanged → non-contact period unchanged)
 holds only in part: what offsets that shortening here is the return motion's margin
 recovery — a finger released nearer its limit keeps S_1 low for longer during the

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from sim import hand_model as hm
+from sim.matsuoka import NetworkStepper, output, thesis_chapter6_network
 
 GEOMETRY = hm.HandGeometry()
 Z = hm.GRASP_HEIGHT_M
@@ -210,3 +211,59 @@ def test_lifting_hand_faces_up_and_lifts_against_gravity():
     stroke = np.arange(np.argmax(run.y[:, 0] <= 0))
     q3 = run.joint_angles[stroke, 0, 2]
     assert q3[-1] < q3[0] - 0.3
+
+
+def _n1_contact_and_noncontact(drop_1, drop_2, s_start=7.0, s_home=5.4, duration_s=90.0, dt=0.02):
+    """N1's mean contact (y1 > 0) and non-contact periods of the Ch. 6 network (Table 6.2) when neuron
+    k's feedback S_k starts at s_start with its contact and falls by drop_k per second of it (its
+    fingers nearing their limit), and is s_home while its fingers are away."""
+    stepper = NetworkStepper(thesis_chapter6_network(), np.array([5.0, 0.0]), np.zeros(2))
+    active_s, y = np.zeros(2), output(stepper.u)
+    rises, falls = [], []
+    for i in range(int(duration_s / dt)):
+        s = np.where(y > 0, np.maximum(s_start - np.array([drop_1, drop_2]) * active_s, 0.0), s_home)
+        y_next = stepper.step(dt, s)
+        active_s = np.where(y_next > 0, active_s + dt, 0.0)
+        if y_next[0] > 0 >= y[0]:
+            rises.append(i * dt)
+        if y[0] > 0 >= y_next[0]:
+            falls.append(i * dt)
+        y = y_next
+    rises = [r for r in rises if r > 30.0]  # past the start's transient
+    contact = [min(f for f in falls if f > r) - r for r in rises[:-1]]
+    cycle = np.diff(rises)
+    return float(np.mean(contact)), float(np.mean(cycle) - np.mean(contact))
+
+
+def test_which_neurons_feedback_shortens_which_phase():
+    # Eqs. 5.1, 6.3–6.4 in the two-neuron network, with S unchanged while a neuron's fingers are away
+    # (the thesis' premise for its constant non-contact period).  A steeper fall of S_1 (N1's fingers
+    # on a larger object) shortens N1's contact more than its non-contact period; a steeper fall of
+    # S_2 (N2's fingers turning the object meanwhile) shortens N1's non-contact period by as much as
+    # its contact.  With both (the larger object) the non-contact period falls too.
+    base = _n1_contact_and_noncontact(0.5, 0.5)
+    own = _n1_contact_and_noncontact(1.0, 0.5)
+    other = _n1_contact_and_noncontact(0.5, 1.0)
+    both = _n1_contact_and_noncontact(1.0, 1.0)
+    assert base[0] - own[0] > 1.5 * (base[1] - own[1]) > 0
+    assert base[1] - other[1] > 0.2
+    assert base[1] - both[1] > 0.4 and base[0] - both[0] > base[1] - both[1]
+
+
+def test_the_slow_return_keeps_the_noncontact_period_from_falling_as_much():
+    # The back motion's margin recovery: a finger released nearer its joint limit (75 mm) holds its
+    # neuron's S low for longer when it returns slowly, which lengthens that neuron's non-contact period.
+    def noncontact_ratio(back_duration_s):
+        periods = []
+        for diameter in (50.0, 75.0):
+            run = hm.simulate_hand(hm.ObjectSpec(diameter_mm=diameter),
+                                   hm.ControllerParams(back_duration_s=back_duration_s), 36.0)
+            active = run.y[:, 0] > 0
+            rises = run.t[1:][active[1:] & ~active[:-1]]
+            falls = run.t[1:][~active[1:] & active[:-1]]
+            periods.append(np.mean([r - falls[falls < r].max() for r in rises[1:]]))
+        return periods[1] / periods[0]
+
+    quick, slow = noncontact_ratio(0.8), noncontact_ratio(hm.ControllerParams.back_duration_s)
+    assert quick < 1 and slow < 1
+    assert slow > quick + 0.03
