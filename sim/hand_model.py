@@ -545,8 +545,11 @@ class HandTask(control.Task):
         steps = (finger_velocities(velocity, angular_velocity, offsets) * dt).tolist()
         tips = data.site_xpos[self._sites].tolist()
         touch = data.sensordata[self._touch].tolist()
+        touching = [t > p.touch_threshold_n for t in touch]
         for finger in range(N_FINGERS):
-            self._advance(finger, tips[finger], touch[finger], steps[finger], dt)
+            # The other set holds the object: at least one of its fingertips senses it.
+            held = any(touching[f] for f, k in enumerate(self.assignment) if k != self.assignment[finger])
+            self._advance(finger, tips[finger], touch[finger], steps[finger], dt, held)
         self.center = [c + v * dt for c, v in zip(self.center, velocity)]
         geometry, height = self.model.geometry, self.model.grasp_height_m
         grip = p.grip_force_n / SERVO_GAIN_NM_PER_RAD
@@ -568,7 +571,7 @@ class HandTask(control.Task):
         mujoco.mj_jacSite(self._model, self._data, self._jacp, None, int(self._sites[finger]))
         return self._jacp[:, self._dof[finger]]
 
-    def _advance(self, finger: int, tip, touch_n: float, step, dt: float):
+    def _advance(self, finger: int, tip, touch_n: float, step, dt: float, held_by_others: bool = True):
         """Move one finger's target by its phase; ``step`` is its Eq. 6.8 displacement this period."""
         p = self.params
         state = self.fingers[finger]
@@ -594,7 +597,11 @@ class HandTask(control.Task):
             state.target = [cx + ux * radius, cy + uy * radius, cz + height]
         elif state.phase == "release":
             state.contact_radius = math.nan
-            radius += p.release_speed_m_s * dt
+            # Open only once the other set has the object (the hand-over's four-finger grasp, Sec.
+            # 6.3.3): a return command that comes before the other set's fingertips arrive would
+            # otherwise leave the object to fall for the length of their approach.
+            if held_by_others or not touching:
+                radius += p.release_speed_m_s * dt
             goal = self._radial(finger, state.phase_start)[0] + p.release_clearance_m
             state.target = [cx + ux * min(radius, goal), cy + uy * min(radius, goal), cz + height]
             if radius >= goal:

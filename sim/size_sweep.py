@@ -78,8 +78,9 @@ class Params:
     # for rotating: 0.09 m).  The thesis' lift runs joint 3 to its limit 0 within a stroke;
     # 10 mm further out the fingertips start extended enough (θ3 ≈ 0.8–1.0 rad) for that.
     lift_grasp_depth_m: float = 0.10
-    # Lifting's own k_s and back motion: the rotation's (24, 2.5 s, set for Fig. 6.13's periods)
-    # leave the lifted object slipping at the hand-overs; the thesis gives neither for either motion.
+    # Lifting's own k_s and back motion (the thesis gives neither for either motion): with the
+    # rotation's (24, 2.5 s, set for Fig. 6.13's periods) the 50 mm lift, its joint 3 at the
+    # limit 0 with S ≈ 0, falls into a 1.3 s chatter of the network instead of regrasping.
     lift_feedback_gain: float = 20.0
     lift_back_duration_s: float = 0.8
     slide_diameters_mm: tuple[float, ...] = (60.0,)

@@ -267,3 +267,16 @@ def test_the_slow_return_keeps_the_noncontact_period_from_falling_as_much():
     quick, slow = noncontact_ratio(0.8), noncontact_ratio(hm.ControllerParams.back_duration_s)
     assert quick < 1 and slow < 1
     assert slow > quick + 0.03
+
+
+def test_a_released_set_keeps_its_grip_until_the_other_set_holds():
+    # The hand-over (Sec. 6.3.3: "temporarily grasped using four fingers").  Lifting 60 mm, N2's
+    # fingers reach joint 3's limit, S_2 falls to 0 and N2 issues its return command at ≈ 13.1 s
+    # while N1's fingers are still approaching; opening then let the object fall 7 cm.
+    obj = hm.ObjectSpec(diameter_mm=60.0, length_m=0.36, grasp_offset_m=0.12)
+    params = hm.ControllerParams(motion="lift", feedback_gain=20.0, back_duration_s=0.8)
+    run = hm.simulate_hand(obj, params, 16.0, geometry=hm.HandGeometry(finger_depth_m=0.10))
+    touching = run.touch > params.touch_threshold_n
+    assert np.all(touching[run.t > 0.5].any(axis=1))
+    height = run.object_height
+    assert (np.maximum.accumulate(height) - height).max() < 0.01

@@ -153,12 +153,12 @@ def test_full_sweep_reproduces_fig_6_13_trend_and_ratios(tmp_path):
     context = StageContext(out=tmp_path, jobs=2)
     size_sweep.run(context)
     table = pd.read_csv(tmp_path / "derived" / "sim" / "size_sweep.csv")
-    assert not table.loc[table["motion"] == "rotate", "dropped"].any()
-    # The thesis' lift sizes hold; at 60 mm one hand-over slips (a known defect, see the report).
-    assert not table.loc[(table["motion"] == "lift") & table["diameter_mm"].isin([50.0, 80.0]), "dropped"].any()
+    assert not table["dropped"].any()
     assert table.loc[table["motion"] == "lift", "diameter_mm"].tolist() == [50.0, 60.0, 75.0, 80.0]
     assert (table.loc[table["motion"] == "lift", "lift_m_per_cycle"] > 0).all()
     assert summary_trend(tmp_path)["lift_cycle_grows_with_size"]
+    # Every lift size switches later than the next smaller one (Sec. 6.3.3's joint-3 limit).
+    assert np.all(np.diff(table.loc[table["motion"] == "lift", "cycle_period_s"]) > 0)
     rotate = table[table["motion"] == "rotate"].sort_values("diameter_mm")
     assert rotate["diameter_mm"].tolist() == [50.0, 60.0, 75.0]
     for key in ("cycle_period_s", "contact_period_s", "rotation_rad_per_cycle"):
