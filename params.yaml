@@ -109,13 +109,18 @@ size_sweep:
   duration_s: 48.0
   settle_cycles: 1
   timestep_s: 0.001
-  feedback_gain: 20.0
-  velocity_gain: 0.026
+  feedback_gain: 24.0
+  back_duration_s: 2.5
+  velocity_gain: 0.024
   lift_gain: 0.0006
   object_mass_kg: 0.05
   rotate_object_length_m: 0.08
   lift_object_length_m: 0.36
   lift_grasp_offset_m: 0.12
+  lift_grasp_depth_m: 0.1
+  lift_feedback_gain: 20.0
+  lift_back_duration_s: 0.8
+  slide_diameters_mm: [60.0]
   drop_distance_m: 0.03
   max_tilt_rad: 0.5
 
