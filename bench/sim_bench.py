@@ -133,6 +133,7 @@ def main(argv=None) -> int:
     calls = 20000
     rk4_s = best(lambda: [rk4_step(network, u, v, 0.005, law(np.zeros(4))) for _ in range(calls)], 1) / calls
     stepper = NetworkStepper(network, u, v)
+    stepper.step(0.005)  # load the compiled kernel (numba's disk cache) before timing
     cpg_s = best(lambda: [stepper.step(0.005, law(np.zeros(4))) for _ in range(calls)], 1) / calls
     mujoco.mj_setState(sim._model, sim._data, state, spec)
     mujoco.mj_forward(sim._model, sim._data)

@@ -198,93 +198,36 @@ class NetworkStepper:
     """One network's state (u, v) advanced by RK4 steps, fast enough for a physics control loop.
 
     Built once per network (``NetworkStepper(network, u, v)``); ``step(dt, feedback) -> y``
-    advances by one classical RK4 step with S held over it, exactly as ``rk4_step``, and
-    returns the outputs y = max(0, u).  ``u`` and ``v`` are the current state (read-only views).
+    advances by one classical RK4 step with S held over it, as ``rk4_step`` does, and
+    returns the outputs y = max(0, u).  ``u`` and ``v`` are the current state (copies).
 
-    Why it is fast: while no u_i changes sign, Eq. 5.1–5.3 are linear, z′ = A_p z + E (u0 + S)
-    with z = (u, v) and p the set of active neurons, so one RK4 step — its three inner stage
-    points and its result — is one affine map of (z, u0 + S), precomputed per (dt, p) on
-    first use.  A step is taken through that map (one small matmul) when the inner stage
-    points have the sign pattern p of the start, i.e. when RK4 evaluates the same linear
-    right-hand side at all four stages; otherwise (a neuron crossing 0 within the step,
-    a few steps per cycle) through the stagewise kernel ``_rk4``.  Both give the RK4
-    step; they differ only by floating-point rounding (≈ 1e-15).
+    The step is the compiled kernel's (``matsuoka_kernel.step``) on state arrays kept
+    in place: a numpy RK4 step of one tiny network costs ~25 array operations (~45 µs),
+    the compiled one a few microseconds, most of it the call itself.
     """
 
     def __init__(self, network: MatsuokaNetwork, u=None, v=None):
         n = network.n_neurons
         self.network = network
-        self._n = n
-        self._params = _network_params(network)
-        z = np.zeros(2 * n)
-        z[:n] = default_initial_u(network) if u is None else np.asarray(u, dtype=float)
-        if v is not None:
-            z[n:] = np.asarray(v, dtype=float)
-        self._z = z
-        self._pattern = (z[:n] > 0).tobytes()
-        self._maps: dict = {}  # (dt, pattern) -> (M_z, M_s, c): stacked stage points and result
+        self._u = np.array(default_initial_u(network) if u is None else u, dtype=float).reshape(n)
+        self._v = np.zeros(n) if v is None else np.array(v, dtype=float).reshape(n)
+        self._constants = (float(network.u0), float(network.beta), 1.0 / float(network.tau),
+                           1.0 / float(network.tau_prime), np.ascontiguousarray(network.weights, dtype=float))
+        self._zero, self._work = np.zeros(n), np.empty((10, n))
 
     @property
     def u(self) -> np.ndarray:
-        view = self._z[:self._n]
-        view.flags.writeable = False
-        return view
+        return self._u.copy()
 
     @property
     def v(self) -> np.ndarray:
-        view = self._z[self._n:]
-        view.flags.writeable = False
-        return view
+        return self._v.copy()
 
     def step(self, dt: float, feedback=None) -> np.ndarray:
         """Advance by one RK4 step of size dt with the feedback S (None: 0) held over it; return y."""
-        n, z = self._n, self._z
-        key = (dt, self._pattern)
-        affine = self._maps.get(key)
-        if affine is None:
-            affine = self._maps[key] = self._affine_step(dt, np.frombuffer(self._pattern, dtype=bool))
-        m_z, m_s, constant = affine
-        increments = m_z @ z + constant
-        if feedback is not None:
-            increments += m_s @ feedback
-        # z plus its increments, as RK4 itself adds them (keeps the rounding of ``_rk4``).
-        stages = z + increments.reshape(4, 2 * n)
-        signs = stages[:, :n] > 0
-        if signs[:3].tobytes() == self._pattern * 3:
-            self._z = stages[3]
-            self._pattern = signs[3].tobytes()
-        else:
-            s = np.zeros(n) if feedback is None else np.asarray(feedback, dtype=float)
-            u, v = _rk4(z[:n], z[n:], float(dt), self._params, s)
-            self._z = np.concatenate([u, v])
-            self._pattern = (u > 0).tobytes()
-        return np.maximum(self._z[:n], 0.0)
-
-    def _affine_step(self, dt: float, active: np.ndarray):
-        """RK4's inner stage points z2, z3, z4 and result as z + M_z z + M_s (u0 + S), for active set ``active``."""
-        net, n = self.network, self._n
-        identity = np.eye(n)
-        a = np.zeros((2 * n, 2 * n))
-        a[:n, :n] = -identity / net.tau - net.weights * active[None, :] / net.tau
-        a[:n, n:] = -net.beta * identity / net.tau
-        a[n:, :n] = np.diag(active.astype(float)) / net.tau_prime
-        a[n:, n:] = -identity / net.tau_prime
-        e = np.zeros((2 * n, n))
-        e[:n] = identity / net.tau
-        # Each stage point's increment over z, as a pair (coefficient on z, coefficient on u0 + S).
-        step_z, step_s = np.zeros((2 * n, 2 * n)), np.zeros((2 * n, n))
-        sum_z, sum_s = np.zeros((2 * n, 2 * n)), np.zeros((2 * n, n))
-        points = []
-        for weight, advance in ((1.0, 0.5 * dt), (2.0, 0.5 * dt), (2.0, dt), (1.0, None)):
-            k_z, k_s = a + a @ step_z, a @ step_s + e  # k = A (z + step) + E (u0 + S)
-            sum_z, sum_s = sum_z + weight * k_z, sum_s + weight * k_s
-            if advance is not None:
-                step_z, step_s = advance * k_z, advance * k_s
-                points.append((step_z, step_s))
-        points.append((dt / 6.0 * sum_z, dt / 6.0 * sum_s))
-        m_z = np.vstack([p for p, _ in points])
-        m_s = np.vstack([q for _, q in points])
-        return m_z, m_s, m_s @ np.full(n, net.u0)
+        s = self._zero if feedback is None else np.ascontiguousarray(feedback, dtype=float)
+        matsuoka_kernel.step(self._u, self._v, float(dt), *self._constants, s, self._work)
+        return np.maximum(self._u, 0.0)
 
 
 def default_initial_u(network: MatsuokaNetwork) -> np.ndarray:

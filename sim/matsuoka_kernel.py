@@ -31,8 +31,9 @@ def _rhs(u, v, u0, beta, inv_tau, inv_tau_prime, weights, feedback, du, dv):
 
 
 @njit(cache=True, nogil=True)
-def _step(u, v, dt, u0, beta, inv_tau, inv_tau_prime, weights, feedback, work):
-    """One classical RK4 step of one network, in place; ``work`` is (10, N) scratch."""
+def step(u, v, dt, u0, beta, inv_tau, inv_tau_prime, weights, feedback, work):
+    """One classical RK4 step of one network, in place: u, v, feedback (N,); u0, β, 1/τ, 1/τ′
+    scalars; weights (N, N); ``work`` (10, N) scratch."""
     n = u.shape[0]
     k1u, k1v, k2u, k2v, k3u, k3v, k4u, k4v, pu, pv = (work[0], work[1], work[2], work[3], work[4],
                                                       work[5], work[6], work[7], work[8], work[9])
@@ -66,7 +67,7 @@ def rk4_steps(u, v, dt, n_steps, u0, beta, inv_tau, inv_tau_prime, weights, feed
     work = np.empty((10, n))
     for _ in range(n_steps):
         for row in range(p):
-            _step(u[row], v[row], dt, u0[row], beta[row], inv_tau[row], inv_tau_prime[row], weights[row],
+            step(u[row], v[row], dt, u0[row], beta[row], inv_tau[row], inv_tau_prime[row], weights[row],
                   feedback[row], work)
 
 
@@ -94,7 +95,7 @@ def rk4_steps_recording(u, v, dt, n_steps, first_recorded, u0, beta, inv_tau, in
             if recording:
                 left_u[:] = u_row
                 left_v[:] = v_row
-            _step(u_row, v_row, dt, u0[row], beta[row], inv_tau[row], inv_tau_prime[row], weights[row], zero, work)
+            step(u_row, v_row, dt, u0[row], beta[row], inv_tau[row], inv_tau_prime[row], weights[row], zero, work)
             if recording:
                 crossed = False
                 for i in range(n):
