@@ -14,11 +14,12 @@ Row i, column j: how strongly neuron j inhibits neuron i.
 
 Time constants are in seconds.  Everything here is a pure function of numpy
 arrays.  ``_derivatives`` states the right-hand side; ``_rk4`` is classical RK4
-over it, broadcasting over any leading batch axes (a single network, a physics
-loop calling ``rk4_step``).  The batch integrator (``integrate_batch``, the CPG
-fit's inner loop) runs the same RK4 compiled (``sim/matsuoka_kernel.py``), because
-a numpy step over P tiny networks costs the same ~25 array operations whatever P
-is; tests/test_matsuoka.py holds the two to 1e-12 of each other.
+over it, broadcasting over any leading batch axes (``rk4_step``, ``simulate``), the
+readable statement of the method.  The hot loops — the batch integrator
+(``integrate_batch``, the CPG fit's inner loop) and ``NetworkStepper`` (a physics
+control loop) — run the same RK4 compiled (``sim/matsuoka_kernel.py``), because a
+numpy step over tiny networks costs ~25 array operations whatever their number;
+tests/test_matsuoka.py and tests/test_matsuoka_kernel.py hold the two to 1e-12.
 """
 from __future__ import annotations
 
