@@ -2,9 +2,9 @@
 
 Per run (rotate, lift, slide): (a) the neural output y1, the feedback S1 and the
 commanded object velocity over a window of the steady run; (b) finger 1's joint angles
-with the movable range of the dominant joint (joint 3 for lifting, joint 1 otherwise).  Per sweep: the
-rotation per cycle (bars) and the cycle, contact and non-contact periods (lines)
-against the object size, ours beside the thesis' Fig. 6.13.
+with the movable range of the dominant joint (joint 1 for rotating, joint 3 otherwise).
+Per sweep: the rotation per cycle (bars) and the cycle, contact and non-contact periods
+(lines) against the object size, ours beside the thesis' Fig. 6.13.
 """
 from __future__ import annotations
 
@@ -53,8 +53,9 @@ def run_figure(run: HandRun, motion: str, diameter_mm: float, window_s: float = 
     top.set_title(f"(a) neural output, feedback and object velocity ({motion}, {diameter_mm:g} mm)")
     for j, name in enumerate(("joint 1", "joint 2", "joint 3")):
         bottom.plot(t, run.joint_angles[keep, 0, j], label=f"finger 1 {name}")
-    # The joint that dominates the feedback: joint 1 when rotating (Fig. 6.10(b)), joint 3 when lifting.
-    dominant = 2 if motion == "lift" else 0
+    # The joint that dominates the feedback: joint 1 when rotating (Fig. 6.10(b)), joint 3 otherwise
+    # (lifting, Sec. 6.3.3; finger 1 slides radially).
+    dominant = 0 if motion == "rotate" else 2
     low, high = THESIS_JOINT_RANGES[dominant]
     for limit, style in ((high, "--"), (low, ":")):
         bottom.axhline(limit, color="k", linestyle=style, linewidth=0.8,
