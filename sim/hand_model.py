@@ -661,7 +661,10 @@ def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
 
     The controller runs every control period; between runs MuJoCo advances the whole
     period in one ``mj_step(..., nstep)`` (the position servos track the targets at
-    every physics step inside it).
+    every physics step inside it).  The touch sensors and fingertip positions the
+    controller then reads are those of the last physics step's start, 1 ms old (the
+    hardware sampled its force sensors every 2 ms); a dm_control ``Environment`` on the
+    same ``HandTask`` reads them current and agrees within that (tests/test_hand.py).
     """
     model = build_hand(obj, geometry, timestep_s, facing=HAND_FACING[params.motion],
                        table=SUPPORTED[params.motion] if table is None else table)

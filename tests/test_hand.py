@@ -280,3 +280,29 @@ def test_a_released_set_keeps_its_grip_until_the_other_set_holds():
     assert np.all(touching[run.t > 0.5].any(axis=1))
     height = run.object_height
     assert (np.maximum.accumulate(height) - height).max() < 0.01
+
+
+def test_the_fast_loop_equals_a_dm_control_environment():
+    # simulate_hand steps MuJoCo a whole control period per call; dm_control's Environment steps the
+    # same task one physics step at a time through before_step (its split mj_step2/mj_step1).  The
+    # fast loop's touch and fingertip readings are one physics step (1 ms) older, which can move a
+    # contact detection by a control period: the runs agree within that.
+    from dm_control.rl import control
+
+    obj = hm.ObjectSpec(diameter_mm=60.0)
+    model = hm.build_hand(obj)
+    physics = hm.physics_for(model)
+    task = hm.HandTask(model, hm.ControllerParams())
+    env = control.Environment(physics, task, time_limit=9.6)  # 400 control periods, past one cycle
+    step = env.reset()
+    while not step.last():
+        step = env.step(np.zeros(0))
+    run = hm.simulate_hand(obj, hm.ControllerParams(), 9.6)
+    assert run.t[-1] == pytest.approx(physics.data.time, abs=1e-9)
+    np.testing.assert_allclose(step.observation["y"], run.y[-1], atol=0.25)  # of ≈ 7
+    pose = np.array(physics.bind(model.object_joint).qpos)
+    np.testing.assert_allclose(pose[:3], run.object_position[-1], atol=1e-5)
+    w, x, y, z = pose[3:]
+    assert np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) == pytest.approx(
+        np.angle(np.exp(1j * run.object_yaw[-1])), abs=1e-3)
+    np.testing.assert_allclose(step.observation["joint_angles"], run.joint_angles[-1], atol=5e-3)
