@@ -1,12 +1,21 @@
 # The pipeline as DVC sees it: one stage per module, the same names as `fingergait stage NAME`
 # and the params.yaml sections. Each stage lists exactly the code it imports (tests/test_dvc.py
-# checks this against the import graph), the data it reads and the params sections it uses.
+# checks this against the import graph), the data it reads and the params it uses.
 # Outputs are not cached (cache: false): DVC records their hashes in dvc.lock and skips
 # unchanged stages; the files themselves stay plain files under derived/ and reports/.
+#
+# Per subject: validate, grasp and contact are split. `<stage>@<item>` runs
+# `fingergait stage <stage> --only <item>` (the expensive part: read and analyse that subject's
+# runs) and writes derived/<stage>/parts/<item>...; `<stage>-collect` runs
+# `fingergait stage <stage> --collect` (cheap: the stage's tables, statistics across subjects
+# and figures, from the parts). A part rewritten with the same bytes leaves its collect alone.
+# cpg and fingertip run per SUBJECT_CONDITION. The items are listed in params.yaml's study section.
 stages:
   demo-data:
     # Writes the embedded demo study only when ${study.raw} holds no study yet, so a user's own
-    # data (or an edited demo file) is never overwritten; persist keeps DVC from deleting it.
+    # data (or an edited demo file) is never overwritten. Only the study's description is declared
+    # (persist: DVC never deletes it): an edited raw file then reruns the stages that read it,
+    # not this one. Every stage that reads raw data depends on that file, so it runs first.
     cmd: fingergait demo-data ${study.raw} --seed ${study.demo_seed} --if-missing
     deps:
       - pipeline/atomic.py
@@ -20,33 +29,112 @@ stages:
     params:
       - study.demo_seed
     outs:
-      - ${study.raw}:
+      - ${study.raw}/dataset_description.json:
           persist: true
           cache: false
 
   validate:
-    cmd: fingergait stage validate --raw ${study.raw} --out . --params params.yaml
+    # Every run of one subject read and checked against the raw data contract.
+    foreach: ${study.subjects}
+    do:
+      cmd: fingergait stage validate --raw ${study.raw} --out . --params params.yaml --only ${item}
+      deps:
+        - ${study.raw}/dataset_description.json
+        - ${study.raw}/sub-${item}
+        - pipeline/atomic.py
+        - pipeline/binarize.py
+        - pipeline/contact.py
+        - pipeline/contact_figures.py
+        - pipeline/cycles.py
+        - pipeline/errors.py
+        - pipeline/layout.py
+        - pipeline/params.py
+        - pipeline/pattern.py
+        - pipeline/progress.py
+        - pipeline/rawio.py
+        - pipeline/stage.py
+        - pipeline/validate.py
+      params:
+        - validate
+        - contact.reference_channel
+      outs:
+        - derived/validate/parts/${item}.json:
+            cache: false
+
+  validate-collect:
+    # The study's own defects (names, participants.tsv) and the subjects' parts: the run index and QC.
+    cmd: fingergait stage validate --raw ${study.raw} --out . --params params.yaml --collect
     deps:
       - ${study.raw}
+      - derived/validate/parts
       - pipeline/atomic.py
+      - pipeline/binarize.py
+      - pipeline/contact.py
+      - pipeline/contact_figures.py
+      - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
       - pipeline/params.py
+      - pipeline/pattern.py
       - pipeline/progress.py
       - pipeline/rawio.py
       - pipeline/stage.py
       - pipeline/validate.py
     params:
       - validate
+      - contact.reference_channel
+      - study.subjects
     outs:
-      - derived/validate:
+      - derived/validate/recordings.csv:
+          cache: false
+      - derived/validate/qc.json:
           cache: false
 
   grasp:
-    cmd: fingergait stage grasp --raw ${study.raw} --out . --params params.yaml
+    # Force, EMG and pre-contact windows of one subject's grasp runs.
+    foreach: ${study.grasp_subjects}
+    do:
+      cmd: fingergait stage grasp --raw ${study.raw} --out . --params params.yaml --only ${item}
+      deps:
+        - ${study.raw}/dataset_description.json
+        - ${study.raw}/sub-${item}
+        - pipeline/atomic.py
+        - pipeline/binarize.py
+        - pipeline/contact.py
+        - pipeline/contact_figures.py
+        - pipeline/cycles.py
+        - pipeline/emg.py
+        - pipeline/errors.py
+        - pipeline/force.py
+        - pipeline/grasp.py
+        - pipeline/grasp_figures.py
+        - pipeline/layout.py
+        - pipeline/params.py
+        - pipeline/pattern.py
+        - pipeline/progress.py
+        - pipeline/rawio.py
+        - pipeline/stage.py
+        - pipeline/stats.py
+        - pipeline/validate.py
+      params:
+        - grasp
+        - validate
+      outs:
+        - derived/grasp/parts/${item}.json:
+            cache: false
+
+  grasp-collect:
+    # The contract tables, ANOVA + Bonferroni, the mixed model across subjects and the figures.
+    cmd: fingergait stage grasp --raw ${study.raw} --out . --params params.yaml --collect
     deps:
-      - ${study.raw}
+      - ${study.raw}/dataset_description.json
+      - ${study.raw}/participants.tsv
+      - derived/grasp/parts
       - pipeline/atomic.py
+      - pipeline/binarize.py
+      - pipeline/contact.py
+      - pipeline/contact_figures.py
+      - pipeline/cycles.py
       - pipeline/emg.py
       - pipeline/errors.py
       - pipeline/force.py
@@ -54,6 +142,7 @@ stages:
       - pipeline/grasp_figures.py
       - pipeline/layout.py
       - pipeline/params.py
+      - pipeline/pattern.py
       - pipeline/progress.py
       - pipeline/rawio.py
       - pipeline/stage.py
@@ -62,6 +151,7 @@ stages:
     params:
       - grasp
       - validate
+      - study.grasp_subjects
     # Listed one by one: DVC metrics may not sit inside a tracked output folder.
     outs:
       - derived/grasp/precontact.csv:
@@ -83,9 +173,40 @@ stages:
           cache: false
 
   contact:
-    cmd: fingergait stage contact --raw ${study.raw} --out . --params params.yaml
+    # One subject and condition (key) of subject (item): cycles, typical pattern, raster figures.
+    foreach: ${study.items}
+    do:
+      cmd: fingergait stage contact --raw ${study.raw} --out . --params params.yaml --only ${key}
+      deps:
+        - ${study.raw}/dataset_description.json
+        - ${study.raw}/sub-${item}
+        - pipeline/atomic.py
+        - pipeline/binarize.py
+        - pipeline/contact.py
+        - pipeline/contact_figures.py
+        - pipeline/cycles.py
+        - pipeline/errors.py
+        - pipeline/layout.py
+        - pipeline/params.py
+        - pipeline/pattern.py
+        - pipeline/progress.py
+        - pipeline/rawio.py
+        - pipeline/stage.py
+      params:
+        - contact
+      outs:
+        - derived/contact/parts/${key}:
+            cache: false
+        - derived/contact/patterns/${key}.csv:
+            cache: false
+
+  contact-collect:
+    # cycles.csv, typical_patterns.csv, summary and the figures across subjects.
+    cmd: fingergait stage contact --raw ${study.raw} --out . --params params.yaml --collect
     deps:
-      - ${study.raw}
+      - ${study.raw}/dataset_description.json
+      - ${study.raw}/participants.tsv
+      - derived/contact/parts
       - pipeline/atomic.py
       - pipeline/binarize.py
       - pipeline/contact.py
@@ -100,42 +221,60 @@ stages:
       - pipeline/stage.py
     params:
       - contact
+      - study.items
     outs:
-      - derived/contact:
+      - derived/contact/cycles.csv:
+          cache: false
+      - derived/contact/typical_patterns.csv:
+          cache: false
+      - derived/contact/methods.json:
+          cache: false
+      - derived/contact/figures:
+          cache: false
+    metrics:
+      - derived/contact/summary.json:
           cache: false
 
   cpg:
-    # One fit per subject and condition; each depends on its own typical pattern only.
+    # One fit per subject and condition; each depends on its own typical pattern only. A subject
+    # without a network (no kept cycle, or a failed fit) gets a placeholder {"no_network": why};
+    # its figure exists only with a fit, so it is not declared.
     foreach: ${study.items}
     do:
-      cmd: fingergait stage cpg --out . --params params.yaml --only ${item}
+      cmd: fingergait stage cpg --out . --params params.yaml --only ${key}
       deps:
-        - derived/contact/patterns/${item}.csv
+        - derived/contact/patterns/${key}.csv
         - pipeline/atomic.py
+        - pipeline/binarize.py
+        - pipeline/contact.py
+        - pipeline/contact_figures.py
+        - pipeline/cycles.py
         - pipeline/errors.py
+        - pipeline/layout.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/rawio.py
         - pipeline/stage.py
         - sim/cpg.py
         - sim/cpg_figures.py
         - sim/matsuoka.py
+        - sim/matsuoka_kernel.py
       params:
         - cpg
+        - contact.reference_channel
       outs:
-        - derived/cpg/${item}.json:
-            cache: false
-        - derived/cpg/figures/${item}.png:
+        - derived/cpg/${key}.json:
             cache: false
 
   fingertip:
     # The dm_control validation run of each fitted network against its human pattern.
     foreach: ${study.items}
     do:
-      cmd: fingergait stage fingertip --out . --params params.yaml --only ${item}
+      cmd: fingergait stage fingertip --out . --params params.yaml --only ${key}
       deps:
-        - derived/cpg/${item}.json
-        - derived/contact/patterns/${item}.csv
+        - derived/cpg/${key}.json
+        - derived/contact/patterns/${key}.csv
         - pipeline/atomic.py
         - pipeline/binarize.py
         - pipeline/contact.py
@@ -152,20 +291,21 @@ stages:
         - sim/fingertip_figures.py
         - sim/fingertip_model.py
         - sim/matsuoka.py
+        - sim/matsuoka_kernel.py
         - sim/physics_util.py
         - sim/render.py
       params:
         - fingertip
         - contact
       outs:
-        - derived/sim/${item}/fsr.mcap:
+        - derived/sim/${key}/fsr.mcap:
             cache: false
-        - derived/sim/${item}/details.json:
+        - derived/sim/${key}/details.json:
             cache: false
-        - derived/sim/${item}/figures:
+        - derived/sim/${key}/figures:
             cache: false
       metrics:
-        - derived/sim/${item}/metrics.json:
+        - derived/sim/${key}/metrics.json:
             cache: false
 
   disturbance:
@@ -188,6 +328,7 @@ stages:
       - sim/fingertip_figures.py
       - sim/fingertip_model.py
       - sim/matsuoka.py
+      - sim/matsuoka_kernel.py
       - sim/physics_util.py
       - sim/render.py
     params:
@@ -212,6 +353,7 @@ stages:
       - sim/hand_figures.py
       - sim/hand_model.py
       - sim/matsuoka.py
+      - sim/matsuoka_kernel.py
       - sim/size_sweep.py
     params:
       - size_sweep

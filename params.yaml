@@ -2,14 +2,19 @@
 # Every key is documented in its stage module's Params dataclass; values here are the defaults.
 # `fingergait run --params FILE` takes any subset of this file; dvc.yaml tracks these sections.
 
-# The study DVC runs on, and the per-subject items its foreach stages fan out over
-# (SUBJECT_CONDITION of every rotate recording). `fingergait run` finds them itself.
+# The study DVC runs on, and the items its foreach stages fan out over (DVC needs them written
+# out; `fingergait run` finds them itself and ignores this section):
+#   subjects: every subject (validate@<subject>); grasp_subjects: those with grasp runs
+#   (grasp@<subject>); items: SUBJECT_CONDITION of every rotate recording, each with its subject
+#   (contact@, cpg@ and fingertip@<subject>_<condition>).
 study:
   raw: raw
   demo_seed: 0
-  items: [A_d65, B_d65, C_d65, D_d65, E_d65]
+  subjects: [A, B, C, D, E, F]
+  grasp_subjects: [A, B, C, D, E, F]
+  items: {A_d65: A, B_d65: B, C_d65: C, D_d65: D, E_d65: E}
 
-validate: {reference_channel: thumb, strict: false}
+validate: {strict: false}
 
 grasp:
   emg_chain: thesis
@@ -70,7 +75,6 @@ cpg:
   horizon_tau: 150.0
   record_tau: 50.0
   target_period_s: 0.8
-  reference_finger: thumb
   figures: true
   figure_cycles: 3
 

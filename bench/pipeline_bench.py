@@ -18,7 +18,8 @@ Entries (the ``bench/results.json`` record of issue 8):
 - ``dvc_incremental_fraction``: in a temporary copy of the repository's tracked
   files (plus the dvc.yaml and params.yaml of the working tree) made a git repo:
   ``dvc repro`` from nothing, then one subject's rotate run trimmed by its last
-  5 s and ``dvc repro`` again; fraction = incremental wall time / full.
+  5 s and ``dvc repro`` again; fraction = incremental wall time / full (goal
+  1.5/N, N = the rotate items, subject x condition; each stage's seconds printed).
 - ``jobs2_speedup``: ``fingergait run DEMO --out TMP --jobs 2`` against
   ``--jobs 1`` on the demo study (wall time; the jobs are separate processes).
 
@@ -31,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -262,7 +264,7 @@ def timed_command(command: list[str], cwd: Path, env: dict) -> tuple[float, str]
     wall = time.perf_counter() - start
     if done.returncode:
         raise RuntimeError(f"{' '.join(command)} exited {done.returncode}: {(done.stderr or done.stdout)[-800:]}")
-    return wall, done.stdout
+    return wall, done.stdout + done.stderr
 
 
 def measure_jobs(studies: Studies) -> dict:
@@ -272,8 +274,10 @@ def measure_jobs(studies: Studies) -> dict:
     walls = {}
     for jobs in (1, 2):
         out = studies.folder / f"jobs{jobs}_out"
-        walls[jobs], _ = timed_command(command + ["--out", str(out), "--jobs", str(jobs)], REPO, _environment())
-        print(f"  jobs: fingergait run --jobs {jobs}: {walls[jobs]:.1f} s wall; {load_note()}")
+        walls[jobs], output = timed_command(command + ["--out", str(out), "--jobs", str(jobs)], REPO, _environment())
+        stages = re.findall(r"fingergait: stage (\S+) done in (\S+) s", output)
+        print(f"  jobs: fingergait run --jobs {jobs}: {walls[jobs]:.1f} s wall; stages (s): "
+              f"{', '.join(f'{name} {seconds}' for name, seconds in stages)}; {load_note()}")
     return {"name": "jobs2_speedup", "value": walls[2], "unit": "s wall (--jobs 2)",
             "baseline": "fingergait run --jobs 1" + (" (quick params)" if studies.quick else ""),
             "baseline_value": walls[1], "ratio": walls[1] / walls[2]}
@@ -319,8 +323,26 @@ def trim_run(path: Path, seconds: float = 5.0) -> None:
     trimmed.replace(path)
 
 
-def _stages_run(output: str) -> list[str]:
-    return [line.split("'")[1] for line in output.splitlines() if line.startswith("Running stage '")]
+def timed_repro(command: list[str], cwd: Path, env: dict) -> tuple[float, list[tuple[str, float]]]:
+    """Wall time of ``dvc repro`` and, per stage it ran, the seconds from its "Running stage"
+    line to the next one (DVC's own bookkeeping included)."""
+    start = time.perf_counter()
+    process = subprocess.Popen(command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    starts, tail = [], []
+    for line in process.stdout:
+        tail = (tail + [line])[-40:]
+        if line.startswith("Running stage '"):
+            starts.append((line.split("'")[1], time.perf_counter() - start))
+    process.wait()
+    wall = time.perf_counter() - start
+    if process.returncode:
+        raise RuntimeError(f"{' '.join(command)} exited {process.returncode}: {''.join(tail)[-800:]}")
+    ends = [t for _, t in starts[1:]] + [wall]
+    return wall, [(name, end - begin) for (name, begin), end in zip(starts, ends)]
+
+
+def _stage_list(stages: list[tuple[str, float]]) -> str:
+    return ", ".join(f"{name} {seconds:.1f}" for name, seconds in stages)
 
 
 def measure_dvc(studies: Studies) -> dict:
@@ -330,19 +352,22 @@ def measure_dvc(studies: Studies) -> dict:
     copy = repository_copy(studies.folder, studies.quick)
     env = _environment(copy)
     dvc = [str(Path(sys.executable).parent / "dvc"), "repro"]
-    full, output = timed_command(dvc, copy, env)
-    print(f"  dvc: full repro {full:.1f} s wall, stages {', '.join(_stages_run(output))}")
+    full, stages = timed_repro(dvc, copy, env)
+    print(f"  dvc: full repro {full:.1f} s wall; stages (s): {_stage_list(stages)}")
     raw = copy / str(yaml.safe_load((copy / "params.yaml").read_text(encoding="utf-8"))["study"]["raw"])
     study = scan_study(raw)
-    subjects = sorted({r.subject for r in study.runs})
     # One subject's rotate run if there is one (it feeds that subject's CPG fit and simulation).
     changed = sorted(study.runs, key=lambda r: (r.task != "rotate", r.subject, r.condition, r.run))[0]
+    # N: the per-subject items the change could reach (subject x condition of the rotate runs, or
+    # the grasp subjects), of which one should rerun.
+    items = ({(r.subject, r.condition) for r in study.runs_of("rotate")} if changed.task == "rotate"
+             else {r.subject for r in study.runs_of("grasp")})
     trim_run(changed.path)
-    incremental, output = timed_command(dvc, copy, env)
-    print(f"  dvc: after changing {changed.path.name}: {incremental:.1f} s wall, "
-          f"stages {', '.join(_stages_run(output))}; goal <= 1.5/{len(subjects)} = {1.5 / len(subjects):.2f}")
+    incremental, stages = timed_repro(dvc, copy, env)
+    print(f"  dvc: after changing {changed.path.name}: {incremental:.1f} s wall; stages (s): {_stage_list(stages)}; "
+          f"goal <= 1.5/{len(items)} = {1.5 / len(items):.2f}; {load_note()}")
     return {"name": name, "value": incremental, "unit": unit,
-            "baseline": f"full dvc repro ({len(subjects)} subjects; {changed.path.name} trimmed by 5 s)",
+            "baseline": f"full dvc repro ({len(items)} {changed.task} items; {changed.path.name} trimmed by 5 s)",
             "baseline_value": full, "ratio": incremental / full}
 
 

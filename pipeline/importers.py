@@ -70,7 +70,7 @@ Examples::
         ../shared/data/physionet-gaitndd/park1.hea --out gaitndd --meta object_diameter_mm=1
     fingergait import gaitpdb ../shared/data/physionet-gaitpdb/GaCo01_01.txt \\
         ../shared/data/physionet-gaitpdb/GaPt03_01.csv --out gaitpdb --meta object_diameter_mm=1
-    fingergait validate gaitpdb --params gaitpdb.yaml   # gaitpdb.yaml: "validate: {reference_channel: R1}"
+    fingergait validate gaitpdb --params gaitpdb.yaml   # gaitpdb.yaml: "contact: {reference_channel: R1}"
 """
 from __future__ import annotations
 

@@ -197,6 +197,8 @@ def _load_cpg(read: Reader):
             if fit is not None:
                 read.note("cpg", path, "expected a JSON object")
             continue
+        if "no_network" in fit:
+            continue  # the cpg stage's placeholder for a subject without a network; its summary.json qc says why
         missing = [k for k in CPG_KEYS if k not in fit]
         if missing:
             read.note("cpg", path, f"missing keys {', '.join(missing)}")

@@ -14,6 +14,7 @@ from typing import Iterator
 import pandas as pd
 
 from .atomic import write_csv, write_json
+from .contact import Params as ContactParams
 from .errors import Defect, InputError
 from .layout import RunFile, Study, scan_study
 from .rawio import Recording, read_run
@@ -22,9 +23,8 @@ from .stage import check_part_runs, defects_from_part, defects_to_part, read_par
 
 @dataclass(frozen=True)
 class Params:
-    # The FSR channel whose touch onsets cut cycles must exist in every rotate run.
-    reference_channel: str = "thumb"
     # strict: refuse the whole run on any data defect instead of excluding what it touches.
+    # (The reference channel every rotate run must have is the contact stage's reference_channel.)
     strict: bool = False
 
 
@@ -35,12 +35,13 @@ def iter_recordings(study: Study, task: str | None = None) -> Iterator[Recording
             yield read_run(run.path, run)
 
 
-def recording_defects(recording: Recording, params: Params = Params()) -> list[Defect]:
+def recording_defects(recording: Recording, reference_channel: str = ContactParams.reference_channel) -> list[Defect]:
+    """The run's defects, and a missing reference channel (the contact stage cuts cycles at its touches)."""
     defects = list(recording.defects)
     fsr = recording.signals.get("/fsr")
-    if recording.task == "rotate" and fsr is not None and params.reference_channel not in fsr.channels:
+    if recording.task == "rotate" and fsr is not None and reference_channel not in fsr.channels:
         defects.append(Defect(str(recording.path), "/fsr",
-                              f"missing reference channel {params.reference_channel!r} (channels: {', '.join(fsr.channels)})"))
+                              f"missing reference channel {reference_channel!r} (channels: {', '.join(fsr.channels)})"))
     return defects
 
 
@@ -57,20 +58,20 @@ def _index_row(recording: Recording, root: Path, found: list[Defect]) -> dict:
     return row
 
 
-def _check_run(run: RunFile, root: Path, params: Params) -> tuple[list[Defect], dict]:
+def _check_run(run: RunFile, root: Path, reference_channel: str) -> tuple[list[Defect], dict]:
     """One run read and checked: its defects and its index row."""
     recording = read_run(run.path, run)
-    found = recording_defects(recording, params)
+    found = recording_defects(recording, reference_channel)
     return found, _index_row(recording, root, found)
 
 
-def validate_study(root: str | Path, params: Params = Params()) -> tuple[Study, list[Defect], list[dict]]:
+def validate_study(root: str | Path, reference_channel: str = ContactParams.reference_channel) -> tuple[Study, list[Defect], list[dict]]:
     """Every defect of the study, and one index row per readable run."""
     study = scan_study(root)
     defects = list(study.defects)
     index = []
     for run in study.runs:
-        found, row = _check_run(run, study.root, params)
+        found, row = _check_run(run, study.root, reference_channel)
         defects.extend(found)
         index.append(row)
     return study, defects, index
@@ -97,7 +98,9 @@ def write_parts(context, subjects=None) -> None:
                                                                     "(check study.subjects in params.yaml)")
                               for s in unknown])
         runs = [r for r in runs if r.subject in set(subjects)]
-    checked = context.map(functools.partial(_check_run, root=study.root, params=params), runs, desc="validate runs")
+    reference = context.stage_params("contact", ContactParams).reference_channel
+    checked = context.map(functools.partial(_check_run, root=study.root, reference_channel=reference), runs,
+                          desc="validate runs")
     # strict: refused before any part is written (the study's own defects count for the whole study).
     fatal = [d for d in (study.defects if subjects is None else []) if d.fatal]
     fatal += [d for found, _ in checked for d in found if d.fatal]

@@ -46,6 +46,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.atomic import write_json
+from pipeline.contact import Params as ContactParams
 from pipeline.errors import Defect, InputError
 from pipeline.pattern import ContactPattern, pattern_error, pattern_from_rows
 
@@ -283,9 +284,8 @@ PATTERN_COLUMNS = ("subject", "condition", "finger", "onset_phase", "offset_phas
 @dataclass(frozen=True)
 class Params(FitSettings):
     # Period the human patterns were resampled to (the contact stage's target_period_s, thesis 0.8 s).
+    # (Neuron 1 is the finger at whose touch onsets the patterns were cut: contact.reference_channel.)
     target_period_s: float = 0.8
-    # Neuron 1: the finger at whose touch onset the patterns are cut.
-    reference_finger: str = "thumb"
     figures: bool = True
     # Cycles of neural output shown per figure (thesis Fig. 5.2 shows a few).
     figure_cycles: int = 3
@@ -385,53 +385,69 @@ def _fit_group(params: Params, group) -> tuple:
     return _fit_one(key, fingers, human, params)
 
 
+# A subject without a network still gets its ``<subject>_<condition>.json`` (DVC declares one per
+# item): a placeholder holding only this key, the reason, and the subject and condition.
+NO_NETWORK = "no_network"
+
+
+def placeholder_reason(data: dict) -> str | None:
+    """Why a ``cpg/<subject>_<condition>.json`` holds no network (None for a fitted network)."""
+    return data.get(NO_NETWORK) if isinstance(data, dict) else None
+
+
+def _write_placeholder(out: Path, key: str, reason: str) -> None:
+    subject, condition = key.split("_", 1)
+    write_json(out / f"{key}.json", {NO_NETWORK: reason, "subject": subject, "condition": condition})
+    (out / "figures" / f"{key}.png").unlink(missing_ok=True)  # the figure of an earlier fit, no longer true
+
+
 def run(context, only=None) -> None:
     params = context.stage_params("cpg", Params)
-    groups = read_pattern_files(context.derived / "contact" / "patterns", params.reference_finger,
-                                params.target_period_s, only)
+    reference_finger = context.stage_params("contact", ContactParams).reference_channel
+    patterns = context.derived / "contact" / "patterns"
+    groups = read_pattern_files(patterns, reference_finger, params.target_period_s, only)
     out = context.derived / "cpg"
-    qc = _skipped(context.derived / "contact" / "patterns", groups, only)
+    for key in _without_pattern(patterns, groups, only):
+        _write_placeholder(out, key, "no typical pattern (the contact stage kept no cycle)")
     fits = context.map(partial(_fit_group, params), groups.items(), desc="cpg fits")
-    failed = {}
     for key, result, reason in fits:
         fingers, human = groups[key]
         if result is None:
-            failed[key] = reason
+            _write_placeholder(out, key, f"fit failed: {reason}")
             continue
         write_json(out / f"{key}.json", fit_json(result, human, params))
         if params.figures:
             from .cpg_figures import write_fit_figure
             write_fit_figure(out / "figures" / f"{key}.png", result.network, result.pattern, human,
                              params.figure_cycles, key)
-    write_json(out / "summary.json", {**summary(out), "failed_in_last_run": failed, "qc": qc})
+    qc = [] if patterns.is_dir() else [{"subject": "", "text": "no typical patterns (the contact stage analysed no "
+                                                                 "rotate run): no network fitted"}]
+    write_json(out / "summary.json", summary(out, qc))
 
 
-def _skipped(folder: Path, groups: dict, only) -> list[dict]:
-    """A QC note per subject and condition the contact stage gave no typical pattern (so no fit)."""
+def _without_pattern(folder: Path, groups: dict, only) -> list[str]:
+    """Subjects and conditions whose pattern file has no rows (the contact stage kept no cycle)."""
     keys = sorted(p.stem for p in folder.glob("*.csv") if not only or p.stem in only) if folder.is_dir() else []
-    notes = []
-    for key in keys:
-        if key not in groups:
-            subject = key.split("_", 1)[0]
-            notes.append({"subject": subject, "text": f"{key}: no typical pattern (the contact stage kept no cycle): "
-                                                      "no network fitted"})
-    if not folder.is_dir():
-        notes.append({"subject": "", "text": "no typical patterns (the contact stage analysed no rotate run): "
-                                             "no network fitted"})
-    return notes
+    return [key for key in keys if key not in groups]
 
 
-def summary(folder: Path) -> dict:
-    """Fit quality of every network in ``folder`` (all of them, so partial reruns with ``only`` agree)."""
-    fits = []
+def summary(folder: Path, qc: list[dict] = ()) -> dict:
+    """Fit quality of every network in ``folder``, and a QC note per placeholder (all of them, so
+    partial reruns with ``only``, e.g. one DVC stage per subject, agree)."""
+    fits, notes = [], list(qc)
     for path in sorted(folder.glob("*.json")):
         if path.name == "summary.json":
             continue
         data = json.loads(path.read_text(encoding="utf-8"))
+        reason = placeholder_reason(data)
+        if reason is not None:
+            notes.append({"subject": data["subject"], "text": f"{path.stem}: {reason}: no network fitted"})
+            continue
         fits.append({"key": path.stem, "pattern_error": data["pattern_error"], "period_s": data["period_s"],
                      "max_start_pattern_error": max(data["start_pattern_errors"]),
                      "reached_from_all_starts": data["reached_from_all_starts"]})
     errors = [f["pattern_error"] for f in fits]
     return {"fits": fits, "n_fits": len(fits),
             "max_pattern_error": max(errors) if errors else None,
-            "mean_pattern_error": float(np.mean(errors)) if errors else None}
+            "mean_pattern_error": float(np.mean(errors)) if errors else None,
+            "qc": notes}

@@ -12,8 +12,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fingergait.stages import STAGES
+from fingergait.stages import SPLIT, STAGES
+from pipeline.demo import write_demo_study
 from pipeline.demo_rotate import write as write_rotate
+from pipeline.layout import scan_study
 from small_study import TINY_PARAMS, cut_study
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,16 +56,34 @@ def _stages() -> dict:
     return yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
 
 
-@pytest.mark.parametrize("name", list(STAGES))
-def test_stage_code_deps_are_exactly_what_it_imports(name):
-    stage = _stages()[name]
+DVC_STAGES = [(name, name) for name in STAGES] + [(f"{name}-collect", name) for name in SPLIT]
+
+
+@pytest.mark.parametrize("dvc_name, name", DVC_STAGES)
+def test_stage_code_deps_are_exactly_what_it_imports(dvc_name, name):
+    stage = _stages()[dvc_name]
     body = stage.get("do", stage)
     assert f"fingergait stage {name} " in body["cmd"]
+    # A split stage: the per-subject entry writes a part, the collect the tables (same module).
+    if name in SPLIT:
+        assert ("--collect" in body["cmd"]) == dvc_name.endswith("-collect")
+        assert ("--only" in body["cmd"]) == ("foreach" in stage)
     code = {d for d in body["deps"] if re.fullmatch(r"(pipeline|sim)/[a-z_0-9]+\.py", d)}
     # Every stage also runs inside the stage framework (its context, params and fan-out).
     assert code == code_closure(STAGES[name]) | code_closure("pipeline.stage")
     sections = {p.split(".")[0] for p in body["params"]}
     assert name in sections
+
+
+def test_foreach_items_are_the_demo_study(tmp_path):
+    """params.yaml's study lists (DVC needs them static) are the subjects and items of the demo
+    study that `dvc repro` writes."""
+    study = yaml.safe_load((REPO / "params.yaml").read_text())["study"]
+    write_demo_study(tmp_path, seed=study["demo_seed"])
+    demo = scan_study(tmp_path)
+    assert study["subjects"] == sorted({r.subject for r in demo.runs})
+    assert study["grasp_subjects"] == sorted({r.subject for r in demo.runs_of("grasp")})
+    assert study["items"] == {f"{r.subject}_{r.condition}": r.subject for r in demo.runs_of("rotate")}
 
 
 def test_demo_stage_code_deps():
@@ -96,7 +116,7 @@ def repo_copy(tmp_path_factory):
             shutil.copy2(REPO / name, copy / name)
     cut_study(copy / "raw", seed=5, grasp_runs="*run-01")
     params = yaml.safe_load((copy / "params.yaml").read_text())
-    params["study"]["items"] = ["A_d65", "B_d65"]
+    params["study"].update(subjects=["A", "B"], grasp_subjects=["A"], items={"A_d65": "A", "B_d65": "B"})
     for section, values in TINY_PARAMS.items():
         params[section].update(values)
     (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
@@ -109,9 +129,17 @@ def repo_copy(tmp_path_factory):
 
 def test_repro_runs_all_then_nothing_then_only_the_changed_subject(repo_copy, tmp_path):
     first = _ran(_repro(repo_copy))
-    assert {"validate", "grasp", "contact", "cpg@A_d65", "cpg@B_d65", "fingertip@A_d65", "fingertip@B_d65",
+    assert {"validate@A", "validate@B", "validate-collect", "grasp@A", "grasp-collect", "contact@A_d65",
+            "contact@B_d65", "contact-collect", "cpg@A_d65", "cpg@B_d65", "fingertip@A_d65", "fingertip@B_d65",
             "disturbance", "size_sweep", "report"} <= first
     assert (repo_copy / "reports" / "index.html").is_file()
+    # The per-subject parts and their collect give the bytes of the whole stage in one process.
+    whole = tmp_path / "whole"
+    for stage in ("validate", "grasp", "contact"):
+        subprocess.run([sys.executable, "-m", "fingergait.cli", "stage", stage, "--raw", "raw", "--out", str(whole),
+                        "--params", "params.yaml"], cwd=repo_copy, check=True, capture_output=True)
+    for path in sorted(p for p in (whole / "derived").rglob("*") if p.is_file()):
+        assert path.read_bytes() == (repo_copy / path.relative_to(whole)).read_bytes(), path
     assert _ran(_repro(repo_copy)) == set()
     # A new recording of subject B's rotation (another seed of the demo generator).
     other = tmp_path / "other"
@@ -119,5 +147,8 @@ def test_repro_runs_all_then_nothing_then_only_the_changed_subject(repo_copy, tm
     target = next((repo_copy / "raw" / "sub-B").glob("*_task-rotate_*.mcap"))
     shutil.copy(next((other / "sub-B").glob("*_task-rotate_*.mcap")), target)
     third = _ran(_repro(repo_copy))
-    assert {"cpg@B_d65", "fingertip@B_d65", "report"} <= third
-    assert not third & {"cpg@A_d65", "fingertip@A_d65", "disturbance", "size_sweep"}
+    assert {"validate@B", "validate-collect", "contact@B_d65", "contact-collect", "cpg@B_d65", "fingertip@B_d65",
+            "report"} <= third
+    # Subject A's parts, fits and simulation, and grasp (B has no grasp runs here), are left alone.
+    assert not third & {"validate@A", "grasp@A", "grasp-collect", "contact@A_d65", "cpg@A_d65", "fingertip@A_d65",
+                        "disturbance", "size_sweep", "demo-data"}

@@ -22,7 +22,7 @@ from pipeline.importers import (CsvOptions, RunLabels, csv_run, gaitpdb_run, rea
                                 wfdb_run, write_runs)
 from pipeline.layout import run_path
 from pipeline.rawio import read_run
-from pipeline.validate import Params, validate_study
+from pipeline.validate import validate_study
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -91,7 +91,7 @@ def test_gait_imports_extend_the_study_files(tmp_path):
     assert [s["URL"] for s in description["SourceDatasets"]] == [
         "https://physionet.org/content/gaitndd/1.0.0/", "https://physionet.org/content/gaitpdb/1.0.0/"]
     # The only fatal defect of the mixed study: gaitpdb runs have no channel 'left'.
-    study, defects, index = validate_study(tmp_path, Params(reference_channel="left"))
+    study, defects, index = validate_study(tmp_path, reference_channel="left")
     assert len(index) == 3
     fatal = [str(d) for d in defects if d.fatal]
     assert fatal == [f"{tmp_path / 'sub-GaCo01' / 'sub-GaCo01_task-rotate_acq-walk_run-01.mcap'}: /fsr: "
@@ -105,7 +105,7 @@ def test_gait_imports_extend_the_study_files(tmp_path):
 ])
 def test_imported_study_has_no_fatal_defects(tmp_path, channel, runs):
     write_runs(tmp_path, runs())
-    study, defects, index = validate_study(tmp_path, Params(reference_channel=channel))
+    study, defects, index = validate_study(tmp_path, reference_channel=channel)
     assert [d for d in defects if d.fatal] == [] and len(index) == len(study.runs) >= 2
 
 
@@ -186,7 +186,7 @@ def test_csv_round_trip_is_exact(tmp_path):
     np.testing.assert_array_equal(fsr.data, values)
     assert recording.metadata["object_diameter_mm"] == "65" and recording.metadata["source_files"] == "fsr_log.csv"
     assert sha256(source) == digest
-    study, defects, _ = validate_study(tmp_path / "study", Params(reference_channel="thumb"))
+    study, defects, _ = validate_study(tmp_path / "study", reference_channel="thumb")
     assert [d for d in defects if d.fatal] == []
     # Same input, same bytes.
     [again] = write_runs(tmp_path / "again", [csv_run([source])])
@@ -442,7 +442,7 @@ def test_docstring_examples_run(tmp_path, monkeypatch):
     assert [c[:3] for c in commands] == [["fingergait", "import", "csv"]] * 2 + [
         ["fingergait", "import", "wfdb"], ["fingergait", "import", "gaitpdb"], ["fingergait", "validate", "gaitpdb"]]
     monkeypatch.chdir(tmp_path)
-    Path("gaitpdb.yaml").write_text("validate: {reference_channel: R1}\n")
+    Path("gaitpdb.yaml").write_text("contact: {reference_channel: R1}\n")
     fsr = write_fsr_csv(tmp_path / "fsr_log.csv")
     (tmp_path / "fsr_log.csv").write_text((tmp_path / "fsr_log.csv").read_text().replace("f_", ""))
     t = np.arange(500) / 500
@@ -454,9 +454,9 @@ def test_docstring_examples_run(tmp_path, monkeypatch):
     Path("emg.json").write_text(json.dumps({"topic": "/emg", "units": "mV"}))
     for command in commands:
         assert main(command[1:]) == 0, command
-    study, defects, index = validate_study(tmp_path / "study", Params(reference_channel="thumb"))
+    study, defects, index = validate_study(tmp_path / "study", reference_channel="thumb")
     assert [d for d in defects if d.fatal] == [] and len(index) == 2
     np.testing.assert_array_equal(read_run(run_path(tmp_path / "study", "A", "rotate", "d65", 1)).signals["/fsr"].data, fsr)
     for folder, channel, runs in (("gaitndd", "left", 2), ("gaitpdb", "R1", 2)):
-        study, defects, index = validate_study(tmp_path / folder, Params(reference_channel=channel))
+        study, defects, index = validate_study(tmp_path / folder, reference_channel=channel)
         assert [d for d in defects if d.fatal] == [] and len(index) == runs

@@ -410,7 +410,7 @@ def test_provenance_hashes_params_packages_and_commit(built, tmp_path):
     else:
         assert record["git"] == {"commit": "unknown", "dirty": None}
     assert record["packages"]["numpy"] == np.__version__
-    assert record["params"]["validate"] == {"reference_channel": "thumb", "strict": False}
+    assert record["params"]["validate"] == {"strict": False}
     assert record["params"]["report"]["max_figures_per_section"] == 8
     assert record["inputs"]["params_file"] == {"name": "defaults", "sha256": None}
 
