@@ -42,6 +42,11 @@ GOALS = {
     "cpg_fit_wall_s": ("value", "<=", 60.0),
     "sim_overhead_vs_mj_step": ("value", "<=", 0.5),
     "sim_60s_at_1ms_wall_s": ("value", "<=", 5.0),
+    # The Ch. 6 hand (bench/bench_hand.py): issue 6's controller + CPG overhead and 60 s budget;
+    # the whole simulate_hand (model build and recording included) is context.
+    "hand_controller_overhead_vs_mj_step": ("value", "<=", 0.5),
+    "hand_sim_overhead_vs_mj_step": None,
+    "hand_sim_60s_at_1ms_cpu_s": ("value", "<=", 5.0),
     "dvc_incremental_fraction": ("ratio", "<=", "1.5/N"),
     "jobs2_speedup": ("ratio", ">=", 1.6),
     # Per-file reader throughput from bench/ingest_bench.py (context for the ingest entry).
@@ -93,6 +98,8 @@ PROVIDERS = [
     (("ingest_msamples_per_s", "peak_rss_growth_1x_to_4x", "dvc_incremental_fraction", "jobs2_speedup"), _pipeline),
     (("cpg_batch_vs_solve_ivp", "cpg_fit_wall_s"), _other("cpg_bench")),
     (("sim_overhead_vs_mj_step", "sim_60s_at_1ms_wall_s"), _other("sim_bench")),
+    (("hand_controller_overhead_vs_mj_step", "hand_sim_overhead_vs_mj_step", "hand_sim_60s_at_1ms_cpu_s"),
+     _other("bench_hand")),
 ]
 ENTRIES = [name for names, _ in PROVIDERS for name in names]
 # Context entries, not goals of the issue: left out of --quick unless asked for with --only.
