@@ -385,8 +385,9 @@ def _fit_group(params: Params, group) -> tuple:
     return _fit_one(key, fingers, human, params)
 
 
-# A subject without a network still gets its ``<subject>_<condition>.json`` (DVC declares one per
-# item): a placeholder holding only this key, the reason, and the subject and condition.
+# Under DVC (``only``) a subject without a network still gets its declared ``<subject>_<condition>.json``:
+# a placeholder holding only this key (the reason) and the subject and condition.  ``fingergait run``
+# writes none (no file = no network); both record the reason in summary.json's qc.
 NO_NETWORK = "no_network"
 
 
@@ -395,10 +396,19 @@ def placeholder_reason(data: dict) -> str | None:
     return data.get(NO_NETWORK) if isinstance(data, dict) else None
 
 
-def _write_placeholder(out: Path, key: str, reason: str) -> None:
-    subject, condition = key.split("_", 1)
-    write_json(out / f"{key}.json", {NO_NETWORK: reason, "subject": subject, "condition": condition})
-    (out / "figures" / f"{key}.png").unlink(missing_ok=True)  # the figure of an earlier fit, no longer true
+def _note(key: str, reason: str) -> dict:
+    return {"subject": key.split("_", 1)[0], "text": f"{key}: {reason}: no network fitted"}
+
+
+def _no_network(out: Path, key: str, reason: str, placeholder: bool) -> dict:
+    """Remove an earlier fit of ``key`` (no longer true); write the placeholder if asked; its QC note."""
+    (out / "figures" / f"{key}.png").unlink(missing_ok=True)
+    if placeholder:
+        subject, condition = key.split("_", 1)
+        write_json(out / f"{key}.json", {NO_NETWORK: reason, "subject": subject, "condition": condition})
+    else:
+        (out / f"{key}.json").unlink(missing_ok=True)
+    return _note(key, reason)
 
 
 def run(context, only=None) -> None:
@@ -407,22 +417,22 @@ def run(context, only=None) -> None:
     patterns = context.derived / "contact" / "patterns"
     groups = read_pattern_files(patterns, reference_finger, params.target_period_s, only)
     out = context.derived / "cpg"
-    for key in _without_pattern(patterns, groups, only):
-        _write_placeholder(out, key, "no typical pattern (the contact stage kept no cycle)")
+    notes = {key: _no_network(out, key, "no typical pattern (the contact stage kept no cycle)", bool(only))
+             for key in _without_pattern(patterns, groups, only)}
     fits = context.map(partial(_fit_group, params), groups.items(), desc="cpg fits")
     for key, result, reason in fits:
         fingers, human = groups[key]
         if result is None:
-            _write_placeholder(out, key, f"fit failed: {reason}")
+            notes[key] = _no_network(out, key, f"fit failed: {reason}", bool(only))
             continue
         write_json(out / f"{key}.json", fit_json(result, human, params))
         if params.figures:
             from .cpg_figures import write_fit_figure
             write_fit_figure(out / "figures" / f"{key}.png", result.network, result.pattern, human,
                              params.figure_cycles, key)
-    qc = [] if patterns.is_dir() else [{"subject": "", "text": "no typical patterns (the contact stage analysed no "
-                                                                 "rotate run): no network fitted"}]
-    write_json(out / "summary.json", summary(out, qc))
+    first = [] if patterns.is_dir() else [{"subject": "", "text": "no typical patterns (the contact stage analysed no "
+                                                                    "rotate run): no network fitted"}]
+    write_json(out / "summary.json", summary(out, notes, first))
 
 
 def _without_pattern(folder: Path, groups: dict, only) -> list[str]:
@@ -431,17 +441,18 @@ def _without_pattern(folder: Path, groups: dict, only) -> list[str]:
     return [key for key in keys if key not in groups]
 
 
-def summary(folder: Path, qc: list[dict] = ()) -> dict:
-    """Fit quality of every network in ``folder``, and a QC note per placeholder (all of them, so
-    partial reruns with ``only``, e.g. one DVC stage per subject, agree)."""
-    fits, notes = [], list(qc)
+def summary(folder: Path, notes: dict[str, dict] | None = None, first: list[dict] = ()) -> dict:
+    """Fit quality of every network in ``folder``, and a QC note per subject without one (from
+    this run's ``notes`` and the placeholders: all of them, so partial reruns with ``only``, e.g.
+    one DVC stage per subject, agree with the whole stage)."""
+    fits, notes = [], dict(notes or {})
     for path in sorted(folder.glob("*.json")):
         if path.name == "summary.json":
             continue
         data = json.loads(path.read_text(encoding="utf-8"))
         reason = placeholder_reason(data)
         if reason is not None:
-            notes.append({"subject": data["subject"], "text": f"{path.stem}: {reason}: no network fitted"})
+            notes.setdefault(path.stem, _note(path.stem, reason))
             continue
         fits.append({"key": path.stem, "pattern_error": data["pattern_error"], "period_s": data["period_s"],
                      "max_start_pattern_error": max(data["start_pattern_errors"]),
@@ -450,4 +461,4 @@ def summary(folder: Path, qc: list[dict] = ()) -> dict:
     return {"fits": fits, "n_fits": len(fits),
             "max_pattern_error": max(errors) if errors else None,
             "mean_pattern_error": float(np.mean(errors)) if errors else None,
-            "qc": notes}
+            "qc": list(first) + [notes[key] for key in sorted(notes)]}

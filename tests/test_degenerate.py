@@ -251,26 +251,24 @@ def test_every_cycle_rejected_is_reported_and_cpg_skips_the_subject(study):
     cpg = json.loads((derived / "cpg" / "summary.json").read_text())
     skipped = [n["text"] for n in cpg["qc"] if n["subject"] == "D"]
     assert len(skipped) == 1 and "no typical pattern" in skipped[0], cpg
-    # DVC declares derived/cpg/D_d65.json (cpg@D_d65): a placeholder that says why, no network keys.
-    assert json.loads((derived / "cpg" / "D_d65.json").read_text()) == {
-        "no_network": "no typical pattern (the contact stage kept no cycle)", "subject": "D", "condition": "d65"}
-    assert not (derived / "cpg" / "figures" / "D_d65.png").exists()
+    assert not (derived / "cpg" / "D_d65.json").exists() and not (derived / "cpg" / "figures" / "D_d65.png").exists()
     assert (derived / "cpg" / "A_d65.json").is_file() and (derived / "cpg" / "B_d65.json").is_file()
     assert _in_qc(study["out"], notes[0]) and _in_qc(study["out"], skipped[0]), _qc_lines(study["out"])
 
 
 def test_cpg_of_a_subject_without_pattern_alone_as_dvc_runs_it(study, tmp_path):
-    """cpg@D_d65 (`--only D_d65`) exits 0 with its declared output, the placeholder, and the
-    summary still covers every subject (the same bytes as the whole stage's)."""
+    """cpg@D_d65 (`--only D_d65`) exits 0 with its declared output, a placeholder that says why,
+    and the summary is the whole stage's, byte for byte."""
     _completed(study, "cpg")
     out = tmp_path / "out"
     shutil.copytree(study["out"] / "derived", out / "derived")
-    (out / "derived" / "cpg" / "D_d65.json").unlink()
     result = run_cli("stage", "cpg", "--raw", study["raw"], "--out", out, "--params", study["raw"].parent / "params.yaml",
                      "--only", "D_d65")
     assert result.returncode == 0, result.stderr
-    for name in ("D_d65.json", "summary.json"):
-        assert (out / "derived" / "cpg" / name).read_bytes() == (study["out"] / "derived" / "cpg" / name).read_bytes()
+    assert json.loads((out / "derived" / "cpg" / "D_d65.json").read_text()) == {
+        "no_network": "no typical pattern (the contact stage kept no cycle)", "subject": "D", "condition": "d65"}
+    summary = "derived/cpg/summary.json"
+    assert (out / summary).read_bytes() == (study["out"] / summary).read_bytes()
 
 
 def test_constant_fsr_channel_is_reported_and_the_other_fingers_analysed(study):
@@ -291,8 +289,7 @@ def test_clean_subjects_are_analysed_in_full(study):
     derived = study["out"] / "derived"
     patterns = pd.read_csv(derived / "contact" / "typical_patterns.csv", dtype={"subject": str})
     assert set(patterns.subject) == {"A", "B", "E"}
-    networks = {p.stem for p in (derived / "cpg").glob("*_d65.json") if "no_network" not in json.loads(p.read_text())}
-    assert networks == {"A_d65", "B_d65", "E_d65"}
+    assert {p.stem for p in (derived / "cpg").glob("*_d65.json")} == {"A_d65", "B_d65", "E_d65"}
     table = _bonferroni(study)
     assert (table[table.subject == "A"].groupby("muscle").size() == 3).all()
 
