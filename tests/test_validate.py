@@ -434,3 +434,31 @@ def test_strict_validation_refuses_the_study(tmp_path, make_study):
         validate_stage.run(StageContext(raw=root, out=tmp_path / "out", params={"validate": {"strict": True}}))
     assert [d.file for d in refused.value.defects] == [str(gap_file)]
     assert not (tmp_path / "out" / "derived" / "validate").exists()  # nothing half-written
+
+
+def test_one_reference_channel_knob_the_contact_stages(tmp_path, fingergait_cli):
+    """The study's FSR channels are named other than the thumb: setting contact.reference_channel
+    alone satisfies validate (it reads that knob; there is no validate.reference_channel)."""
+    raw = tmp_path / "raw"
+    run = _write_rotate_run(raw, "A")
+    _write_study_files(raw, ["A"])
+    index_only = tmp_path / "index.yaml"
+    index_only.write_text("contact: {reference_channel: index}\n")
+    thumb = fingergait_cli("validate", str(raw))
+    assert thumb.returncode == 0, thumb.stderr  # the fixture records a thumb channel
+    pinky = tmp_path / "pinky.yaml"
+    pinky.write_text("contact: {reference_channel: pinky}\n")
+    missing = fingergait_cli("validate", str(raw), "--params", str(pinky))
+    assert missing.returncode == 1
+    assert f"{run.path}: /fsr: missing reference channel 'pinky' (channels: thumb, index, middle, ring)" in missing.stderr
+    assert fingergait_cli("validate", str(raw), "--params", str(index_only)).returncode == 0
+    old = tmp_path / "old.yaml"
+    old.write_text("validate: {reference_channel: pinky}\n")
+    refused = fingergait_cli("validate", str(raw), "--params", str(old))
+    assert refused.returncode == 2 and "validate.reference_channel" in refused.stderr
+    # The stage, per subject part then collect, reads the same knob.
+    context = StageContext(raw=raw, out=tmp_path / "out", params={"contact": {"reference_channel": "pinky"}})
+    validate_stage.run(context, only=["A"])
+    validate_stage.collect(context)
+    qc = json.loads((tmp_path / "out" / "derived" / "validate" / "qc.json").read_text())
+    assert [d["problem"] for d in qc["defects"]] == ["missing reference channel 'pinky' (channels: thumb, index, middle, ring)"]
