@@ -31,30 +31,22 @@ from pipeline.pattern import ContactPattern
 
 from . import physics_util
 from .fingertip_model import (FINGERS, ControlGains, FeedbackLaw, FingertipPhysics, FingertipTask, ModelSpec)
+from . import matsuoka
 from .matsuoka import MatsuokaNetwork, NetworkBatch, NetworkStepper, integrate_batch, motion_triggers
 
-# The topology of the thesis' Fig. 5.1 network (row i: the neurons inhibiting neuron i,
-# order thumb, index, middle, ring).  The thesis draws but does not tabulate it; this is
-# the binary topology, among all 4096 with one shared weight, whose steady pattern comes
-# closest to the pattern it describes (thumb, index and ring release in turn with two of
-# them touching, the middle touching while the ring is off) among those that never leave
-# the object to a pair of fingers that cannot hold it (index–middle and middle–ring are
-# 60° apart, outside the friction cone of μ = 1), found by exhaustive search with
-# sim.matsuoka.integrate_batch at the Fig. 5.2 constants.  A cyclic inhibition
-# thumb ← index ← ring ← thumb, with the middle finger inhibited by index and ring.
-THESIS_CH5_TOPOLOGY = np.array([[0, 1, 0, 0],
-                                [0, 0, 0, 1],
-                                [0, 1, 0, 1],
-                                [1, 0, 0, 0]], dtype=float)
+# The thesis' Ch. 5 constants (τ, τ′, u0, β, w): Fig. 5.2 and Table 5.1 (the Sec. 5.3 simulation).
+THESIS_CH5_CONSTANTS = {"5.2": (0.3, 1.5, 7.0, 3.0, 2.2), "5.1": (0.9, 12.0, 7.0, 3.0, 2.3)}
 
 
 def thesis_chapter5_network(table: str = "5.1") -> MatsuokaNetwork:
-    """The thesis' Ch. 5 network: Fig. 5.2 (τ=0.3, τ′=1.5, u0=7, β=3, w=2.2) or Table 5.1 (0.9, 12, 7, 3, 2.3)."""
-    constants = {"5.2": (0.3, 1.5, 3.0, 7.0, 2.2), "5.1": (0.9, 12.0, 3.0, 7.0, 2.3)}
-    if table not in constants:
+    """The thesis' Ch. 5 network with the constants of Fig. 5.2 or Table 5.1.
+
+    The wiring is the one reconstruction of Fig. 5.1, ``sim.matsuoka.CHAPTER5_STRUCTURE``
+    (its thumb/index/ring sequence follows the three Ch. 4 rules; tests/test_matsuoka.py).
+    """
+    if table not in THESIS_CH5_CONSTANTS:
         raise ValueError(f"table must be '5.1' or '5.2', got {table!r}")
-    tau, tau_prime, beta, u0, w = constants[table]
-    return MatsuokaNetwork(tau, tau_prime, beta, u0, w * THESIS_CH5_TOPOLOGY, FINGERS)
+    return matsuoka.thesis_chapter5_network(*THESIS_CH5_CONSTANTS[table])
 
 
 # --------------------------------------------------------------------------- drivers
@@ -328,6 +320,9 @@ class Params:
     torsional_friction_m: float = 0.02
     # The finger that touches longest sweeps this far per contact (rad).
     finger_sweep_rad: float = math.pi / 3
+    # A touching finger's target reaches the end of its sweep after this fraction of its
+    # planned contact time and holds there until the return command (fingertip_model.ControlGains).
+    sweep_fraction: float = 1.0
     # The object counts as dropped once its centre strays this far from o_d.
     drop_distance_m: float = 0.02
     # Touch threshold written into the simulated log as its fsr_threshold [N] (None: the
@@ -361,6 +356,7 @@ class Params:
         if self.torsional_friction_m < 0:
             raise ValueError("torsional_friction_m must be >= 0")
         self.model_spec()  # validates the physical constants together
+        self.gains()  # and the controller's (sweep_fraction)
 
     def model_spec(self) -> ModelSpec:
         return ModelSpec(object_diameter_mm=self.object_diameter_mm, object_mass_kg=self.object_mass_kg,
@@ -368,7 +364,7 @@ class Params:
                          torsional_friction_m=self.torsional_friction_m)
 
     def gains(self) -> ControlGains:
-        return ControlGains(finger_sweep_rad=self.finger_sweep_rad)
+        return ControlGains(finger_sweep_rad=self.finger_sweep_rad, sweep_fraction=self.sweep_fraction)
 
 
 def read_network(path: Path) -> MatsuokaNetwork:

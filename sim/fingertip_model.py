@@ -318,6 +318,11 @@ class ControlGains:
     # The finger that touches longest sweeps this far per contact; all fingers move
     # the object at the same angular rate, so the others sweep in proportion.
     finger_sweep_rad: float = math.pi / 3
+    # Fraction of its planned contact time in which a touching finger's target p_d sweeps
+    # to its terminal position; it holds there until the return command.  Below 1 a
+    # contact held longer than planned (no return command) stands every touching finger
+    # still at its desired position, so the rotation halts (thesis Fig. 5.8, line 882).
+    sweep_fraction: float = 1.0
     # Upper bound of each finger's sweep from its home angle (thesis: π for thumb,
     # index and ring, π/12 for the middle finger; see the module notes).
     max_sweep_rad: tuple[float, float, float, float] = (math.pi, math.pi, math.pi, math.pi)
@@ -335,6 +340,8 @@ class ControlGains:
         for name in ("grip_min_n", "kp_object", "kv_object"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0")
+        if not (math.isfinite(self.sweep_fraction) and 0 < self.sweep_fraction <= 1):
+            raise ValueError(f"sweep_fraction must be in (0, 1], got {self.sweep_fraction!r}")
         if len(self.max_sweep_rad) != 4 or any(not s > 0 for s in self.max_sweep_rad):
             raise ValueError("max_sweep_rad needs four positive angles (thumb, index, middle, ring)")
 
@@ -385,6 +392,8 @@ class FingertipTask:
         durations = np.asarray(contact_durations_s, dtype=float)
         longest = np.nanmax(durations) if np.isfinite(durations).any() else self.period_s
         self.rotation_rate = gains.finger_sweep_rad / longest
+        # The target moves faster than the mean rate so it arrives after sweep_fraction of the contact.
+        self.sweep_speed = self.rotation_rate / gains.sweep_fraction
         planned = np.where(np.isfinite(durations), self.rotation_rate * durations, 0.0)
         # Python lists: the control loop reads them element by element.
         self.sweep_limit = np.minimum(planned, np.asarray(gains.max_sweep_rad)).tolist()
@@ -498,7 +507,7 @@ class FingertipTask:
             erx, ery, rho, angle, v_r, v_t, pz, vz = geometry[i]
             # Progress along the sweep from home, in the direction of rotation, up to its limit.
             elapsed = t - (hold_until if hold_until > start[i] else start[i])
-            swept = self.rotation_rate * (0.0 if 0.0 > elapsed else elapsed)
+            swept = self.sweep_speed * (0.0 if 0.0 > elapsed else elapsed)
             touched = direction * (self.touch_angle[i] - home[i])
             limit = limits[i]
             ahead = limit if limit < touched + swept else touched + swept

@@ -8,6 +8,7 @@ rotating about the vertical in the air).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -21,7 +22,7 @@ from pipeline.errors import InputError
 from pipeline.pattern import pattern_error
 from pipeline.rawio import read_run
 from pipeline.stage import StageContext
-from sim import fingertip
+from sim import fingertip, matsuoka
 from sim.fingertip import (CpgDriver, PatternDriver, analyse_simulated_log, rotation_metrics, simulate_rotation,
                            thesis_chapter5_network)
 from sim.fingertip_model import FINGERS, FingertipPhysics, FingertipTask, ControlGains, ModelSpec
@@ -100,6 +101,25 @@ def test_demo_subject_pattern_replayed_by_rule_rotates_at_the_human_rhythm():
     assert not metrics["dropped"]
     assert abs(metrics["rotation_rad_per_cycle"]) > 0.8
     assert metrics["max_tilt_rad"] < 0.1
+
+
+def test_fingers_reaching_their_targets_early_still_rotate_the_demo_pattern():
+    # sweep_fraction 0.5: each target sweeps in half the planned contact time and then holds.
+    gains = dataclasses.replace(ControlGains(), sweep_fraction=0.5)
+    episode = simulate_rotation(PatternDriver(pattern_of(PATTERNS["B"]), 0.8), 6.0, gains=gains, control_dt=CONTROL_DT)
+    metrics = rotation_metrics(episode)
+    assert not metrics["dropped"]
+    assert abs(metrics["rotation_rad_per_cycle"]) > 0.8
+    assert metrics["max_tilt_rad"] < 0.1
+
+
+def test_stages_use_the_one_reconstruction_of_the_thesis_fig_5_1_network():
+    # sim.matsuoka's wiring, whose pattern follows the Ch. 4 rules (tests/test_matsuoka.py), with the
+    # constants of Fig. 5.2 and Table 5.1 (τ, τ′, u0, β, w).
+    for table, constants in (("5.2", (0.3, 1.5, 7.0, 3.0, 2.2)), ("5.1", (0.9, 12.0, 7.0, 3.0, 2.3))):
+        assert thesis_chapter5_network(table) == matsuoka.thesis_chapter5_network(*constants)
+    with pytest.raises(ValueError, match="table"):
+        thesis_chapter5_network("5.3")
 
 
 def test_contact_log_analysed_by_the_contact_stage_gives_back_the_cpg_pattern(thesis_fig52_run, tmp_path):
@@ -222,6 +242,9 @@ def test_params_are_validated():
         fingertip.Params(cycle_tolerance=1.5)
     with pytest.raises(ValueError, match="settle_s"):
         fingertip.Params(duration_s=1.0, settle_s=2.0)
+    for bad in (0.0, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="sweep_fraction"):
+            fingertip.Params(sweep_fraction=bad)
     assert math.isclose(fingertip.Params().model_spec().object_radius, 0.0325)
 
 
