@@ -11,44 +11,50 @@ command through the push) and figures as Figs. 5.8 and 5.9.
 The physical model and controller settings are the ``fingertip`` stage's, so
 both stages simulate the same hand.
 
-What Eq. 5.4 does here (tests/test_disturbance.py): S_i ≤ 0 inhibits exactly
-the neurons of the fingers the push presses upward.  Their outputs fall, which
-disinhibits the others, so fingers are added during the push (Sec. 5.2.3), and
-after it the network oscillates low and positive for a while, so no finger lets
-go and the rotation is held back until the rhythm returns (on the order of the
-adaptation time constant τ′).  The thesis' own claims — the contact fingers keep
-their contact command and the rotation halts *during* the push — are not
-reproduced: inhibited neurons fall silent and let go, and the added fingers keep
-turning the object; at some phases of the cycle the object is lost, which never
-happens without the feedback.  A Matsuoka network cannot be frozen by an input
-that only lowers the drive of its active neurons: with all of them active the
-linear dynamics, and so the instability that makes it oscillate, do not depend
-on the inputs.
+The network is the thesis' Table 5.1 constants on ``sim.matsuoka.CHAPTER5_STRUCTURE``,
+the Fig. 5.1 reconstruction whose pattern follows the Ch. 4 rules (period 4.0 s).
 
-Readings of the thesis checked (Table 5.1 network, 3 N for 1.5 s, five push
-phases 8.0–10.4 s over the 3.07 s cycle):
-- the sign of s_z and the push: z is "the opposite direction of the gravitational
-  force" (Sec. 5.3.3), the push is "along z" and the contact fingers' sensors
-  "respond in the positive direction" (Fig. 5.9), and S_i must fall as s_z rises
-  under an upward push (Sec. 5.2.3) — one consistent reading: an upward push, s_z
-  the upward force on the fingertip (as coded), s_min < 0 minus the threshold;
-- the sign S_i enters Eq. 5.1 with: as printed (inhibition, here) or with the
-  sign of the printed w_ij, which the thesis quotes positive for inhibition
-  (then S_i excites the loaded fingers' neurons, and "the output keeps positive");
-- k_s and s_min (the thesis gives no values): k_s 0.5–30, s_min −0.1 and −0.3.
-None halts the rotation: wherever the grasp survives, the rate during the push
-stays at 0.88–1.0 of the rate before; all the contact fingers at the onset keep
-their command in one run only (printed sign, k_s = 2, push at 10.4 s), which
-loses the object; from k_s ≈ 1–2 on both readings lose it at some phases, and
-at most phases for k_s ≥ 5.  The reason lies in the controller, not the
-CPG: even the CPG's outputs held still through the push (every contact kept, no
-finger switching — the best any S_i could do) leave the rate during the push at
-0.63–0.85 of the rate before, because a touching finger's target moves on until
-its planned sweep ends (the network's contacts last 2.2 s, longer than the push),
-whereas the thesis' fingers "are stopped at the desired position".  The thesis'
-fixed targets themselves (p_d at π from home, π/12 for the middle finger, with
-k_p1 = 5, 20 or 60 N/m) lose the object within 8 s without any push.  So the
-defaults stay the printed equation with k_s = 2 and s_min = −0.3 N.
+What Eq. 5.4 does here (tests/test_disturbance.py): S_i ≤ 0 inhibits exactly the
+neurons of the fingers the push presses upward, and the outcome depends on the
+grasp the push meets.  On a three-finger grasp (thumb, index, middle; e.g. 9.6–10.0 s)
+the inhibited neurons stay active, every contact finger keeps its contact command
+and fingers are added (2.3 → 3.0 in contact, Sec. 5.2.3), as the thesis says (line
+882) — but the object keeps turning (0.89–0.97 of its rate before), because each
+finger's target moves on over the whole planned contact (``sweep_fraction`` 1).  On a
+two-finger grasp (thumb–ring at 8.0 s, index–ring at 25.0 s, the thesis' own timing)
+both loaded neurons fall silent, both fingers let go and the object is lost.  Without
+the feedback the object is held at 7 of 8 onsets over the cycle, tilting 0.14 rad on a
+three-finger grasp and 0.18–0.31 rad on two-finger ones (pivoting about the line through
+their contacts); the index–ring grasp met at 9.0 s loses it.
+
+What was tried for the thesis' halt (Fig. 5.8: contact commands kept, rotation halted
+during the push, resumed after it, object held):
+- the controller: ``FingertipParams.sweep_fraction`` makes each target reach its end
+  early and hold there, so "the fingers motions are stopped at the desired position".
+  With every contact held through the push (the CPG frozen, the best any S_i could
+  do) the rate during the push falls from 0.44–0.97 of the rate before (fraction 1)
+  to −0.01–0.07 at 4 of 5 phases (fraction 0.25; the fifth has a finger touching at
+  the onset, whose sweep still turns the object for its first 0.65 s).  Undisturbed,
+  the demo subjects' networks keep the object at fractions 1, 0.5 and 0.4 (E is lost
+  at 0.33 and 0.25); pattern_error_vs_human 0.18–0.27 (1), 0.22–0.29 (0.5),
+  0.22–0.39 (0.4), and the rotation per cycle grows (1.57–1.66 → 2.18–2.53 rad at 0.5).
+- the feedback with early targets, 16 push onsets over the cycle (Table 5.1 network,
+  printed Eq. 5.4, k_s 2, s_min −0.3): the object is lost at 7 of 16 onsets (fraction
+  0.5) or 6 of 16 (0.4); the contact commands are kept at 3 onsets (9.5–10.0 s), and
+  there the rate over the whole push is 0.43–1.16 of its rate before (over its last
+  0.75 s: 0.11 and −0.03 at two of them, fraction 0.4), so the claim as stated (below
+  0.2 over the push) holds at no onset;
+- the opposite sign of S_i (excitation of the loaded fingers' neurons, the reading in
+  which "the output keeps positive"): the strongest loaded neuron wins and silences
+  the others, commands are kept at no onset, and the object is lost at 5 of 5 onsets
+  at k_s 2 (fraction 0.4);
+- the wiring the stages used before (thumb ← index ← ring ← thumb, period 3.07 s):
+  the commands were kept in 1 of 20 runs (both signs, k_s 2, fractions 0.4 and 0.25,
+  5 onsets) and in one run of the grid k_s 0.5–30, s_min −0.1/−0.3 (fraction 1).
+A Matsuoka network cannot be frozen by an input that only lowers the drive of its
+active neurons: with all of them active the linear dynamics, and so the instability
+that makes it oscillate, do not depend on the inputs.  The defaults stay the printed
+equation with k_s = 2, s_min = −0.3 N and sweep_fraction 1.
 """
 from __future__ import annotations
 

@@ -22,8 +22,11 @@ their targets or gains):
 - Eq. 5.6's target p_d moves along the contact circle at one angular rate for
   all touching fingers, set from the CPG's own timing (the longest contact
   sweeps ``finger_sweep_rad``), and stops at the end of the finger's planned
-  sweep — the thesis' fixed targets would make the rotation speed a matter of
-  the PD gains instead of the rhythm.  Its sweep limits (π, and π/12 for the
+  sweep, reached after ``sweep_fraction`` of the planned contact (default 1: the
+  whole contact; below 1 the finger then stands at its desired position until the
+  return command, as the thesis' halt needs: sim/disturbance.py).  The thesis'
+  fixed targets would make the rotation speed a matter of the PD gains instead
+  of the rhythm.  Its sweep limits (π, and π/12 for the
   middle finger) are ``ControlGains.max_sweep_rad``; the default leaves the
   middle finger at π too (π/12 makes it brake the others: 3–5 % less rotation
   per cycle on the demo patterns and the Fig. 5.2 network, none dropped);

@@ -3,7 +3,8 @@
 References: Eq. 5.4 evaluated by hand; the same closed loop without feedback (the
 feedback must be silent, so both runs coincide, until something pushes the
 object); the thesis' Sec. 5.2.3 (the feedback adds grasping fingers while the object
-is pushed) and Fig. 5.8 (rotation is held back during the push and resumes after it).
+is pushed), line 882 (the contact fingers keep their contact command) and Fig. 5.8
+(rotation halts during the push and resumes after it: not reproduced, strict xfail).
 """
 from __future__ import annotations
 
@@ -222,15 +223,22 @@ def test_params_are_validated():
 
 
 @pytest.mark.slow
-def test_without_feedback_the_grasp_survives_the_push_at_every_phase_of_the_cycle():
-    network = thesis_chapter5_network("5.1")  # period 4.0 s: eight onsets spread over one cycle
+def test_without_feedback_two_finger_grasps_tilt_under_the_push_and_one_is_lost():
+    """Eight push onsets over one 4.0 s cycle, no feedback: a three-finger grasp (10.0, 10.5 s) tilts
+    0.14 rad; two-finger grasps pivot about the line through their contacts (0.18–0.31 rad) and the
+    index–ring grasp met at 9.0 s loses the object."""
+    network = thesis_chapter5_network("5.1")
     fingertip = FingertipParams()
     for start in (8.0, 8.5, 9.0, 9.5, 10.0, 10.5, 11.0, 11.5):
         push = Disturbance((0.0, 0.0, 3.0), start, start + 1.5)
         episode = simulate_rotation(CpgDriver(network, None), 20.0, fingertip.model_spec(), fingertip.gains(),
                                     disturbance=push)
+        if start == 9.0:
+            assert episode.displacement.max() > fingertip.drop_distance_m
+            continue
         assert episode.displacement.max() < 0.015, start  # measured up to 0.012 m
-        assert episode.tilt.max() < 0.1, start
+        assert episode.tilt.max() < (0.16 if start in (10.0, 10.5) else 0.35), start
+        assert episode.tilt[episode.t < start].max() < 0.06, start  # before the push
 
 
 @pytest.mark.slow
