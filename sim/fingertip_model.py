@@ -382,8 +382,9 @@ class FingertipTask:
     moves) and ``period_s`` come from the driver's steady rhythm; they set the
     common angular rate of the object (``rotation_rate``) and each finger's sweep.
     Every touching finger sweeps in ``direction`` (+1 counter-clockwise seen
-    from above) and holds still at the end of its planned sweep, so a contact
-    held longer than the rhythm planned halts the rotation (thesis Fig. 5.8).
+    from above), ``1 / sweep_fraction`` times faster than the object's mean rate,
+    and holds still at the end of its planned sweep until its return command, so a
+    contact held longer than the rhythm planned stops the finger (thesis line 882).
     """
 
     def __init__(self, physics: FingertipPhysics, gains: ControlGains, period_s: float,
