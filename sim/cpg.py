@@ -41,7 +41,6 @@ from functools import partial
 from dataclasses import dataclass
 from pathlib import Path
 
-import cma
 import numpy as np
 import pandas as pd
 
@@ -126,6 +125,8 @@ def fit_network(target: ContactPattern, target_period_s: float, fingers: tuple[s
     ``fingers[0]`` is the reference finger (the one at whose onset the target is cut).
     Deterministic given ``settings.seed``.
     """
+    import cma  # 2 s of imports (matplotlib among them): only where a fit runs, not in every stage that reads Params
+
     started = time.perf_counter()
     n = len(fingers)
     rng = np.random.default_rng(settings.seed)
