@@ -436,14 +436,17 @@ def _group_of(key: tuple[str, str], stored) -> GroupResult:
 
 def _analyse_item(runs: list[RunFile], params: Params) -> tuple[dict, dict[str, bytes]]:
     """One subject and condition: its part (cycle rows, the group's pattern and summary, QC)
-    and its raster figures (one per run), the expensive half of the stage."""
+    and its figures (a raster per run, its switching pattern), the expensive half of the stage."""
     analysis = analyse_recordings((read_run(r.path, r) for r in runs), params)
     group = next(iter(analysis.groups.values()), None)  # none when no run could be analysed
     figures = {}
     if params.figures:
-        from .contact_figures import raster_figure
+        from .contact_figures import raster_figure, switching_figure
         figures = {f"raster_{run.subject}_{run.condition}_run-{run.run:02d}.png": raster_figure(run)
                    for run in analysis.runs if run.excerpt.size}
+        if group is not None and group.pattern is not None:
+            figures[f"switching_{group.subject}_{group.condition}.png"] = switching_figure(
+                group.pattern, group.summary["switching"], f"sub-{group.subject} {group.condition}")
     part = {"files": [r.path.name for r in runs], "cycles": analysis.cycles.to_dict("records") if len(analysis.cycles) else [],
             "qc": defects_to_part(analysis.qc), "figures": sorted(figures),
             "group": None if group is None else {
@@ -495,14 +498,14 @@ def collect(context) -> None:
     subjects from the items' parts (checked against the study's rotate runs)."""
     params = context.stage_params("contact", Params)
     study = scan_study(context.raw)
-    rows, groups, qc, rasters = [], {}, [], {}
+    rows, groups, qc, item_figures = [], {}, [], {}
     for item, runs in _items(study.runs_of("rotate")).items():
         folder = _part_folder(context, item)
         part = read_part(folder / "part.json", "contact", item)
         check_part_runs(folder / "part.json", "contact", item, part["files"], [r.path.name for r in runs])
         rows.extend(part["cycles"])
         qc.extend(defects_from_part(part["qc"]))
-        rasters.update({name: folder / name for name in part["figures"]})
+        item_figures.update({name: folder / name for name in part["figures"]})
         if part["group"] is not None:
             key = (runs[0].subject, runs[0].condition)
             groups[key] = _group_of(key, part["group"])
@@ -512,11 +515,17 @@ def collect(context) -> None:
     out = context.derived / "contact"
     _write_tables(cycles, groups, qc, params, out, study.root)
     if params.figures:
-        from .contact_figures import write_figures
-        # The rasters were drawn with each item's part; the figures across items are drawn here.
-        for name, path in rasters.items():
+        from .contact_figures import durations_figure, typical_patterns_figure
+        # Each item's figures were drawn with its part; only those across items are drawn here.
+        for name, path in item_figures.items():
             write_bytes(out / "figures" / name, path.read_bytes())
-        write_figures(ContactAnalysis(cycles, groups, [], qc, params), out / "figures")
+        patterns = {key: g.pattern for key, g in groups.items() if g.pattern is not None}
+        if patterns:
+            write_bytes(out / "figures" / "typical_patterns.png", typical_patterns_figure(patterns))
+        durations = cycles["duration_s"].to_numpy(dtype=float) if len(cycles) else np.zeros(0)
+        kept = cycles["kept"].to_numpy(dtype=bool) if len(cycles) else np.zeros(0, bool)
+        write_bytes(out / "figures" / "cycle_durations.png",
+                    durations_figure(durations, kept, (params.min_cycle_s, params.max_cycle_s)))
 
 
 def read_typical_pattern(path: Path) -> ContactPattern:

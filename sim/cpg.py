@@ -381,9 +381,14 @@ def read_pattern_files(folder: Path, reference_finger: str, period_s: float,
     return groups
 
 
-def _fit_group(params: Params, group) -> tuple:
+def _fit_group(params: Params, figures: Path, group) -> tuple:
+    """One fit and, where asked, its figure (drawn here, in the worker, not one after another after the map)."""
     key, (fingers, human) = group
-    return _fit_one(key, fingers, human, params)
+    key, result, reason = _fit_one(key, fingers, human, params)
+    if result is not None and params.figures:
+        from .cpg_figures import write_fit_figure
+        write_fit_figure(figures / f"{key}.png", result.network, result.pattern, human, params.figure_cycles, key)
+    return key, result, reason
 
 
 # Under DVC (``only``) a subject without a network still gets its declared ``<subject>_<condition>.json``:
@@ -420,17 +425,13 @@ def run(context, only=None) -> None:
     out = context.derived / "cpg"
     notes = {key: _no_network(out, key, "no typical pattern (the contact stage kept no cycle)", bool(only))
              for key in _without_pattern(patterns, groups, only)}
-    fits = context.map(partial(_fit_group, params), groups.items(), desc="cpg fits")
+    fits = context.map(partial(_fit_group, params, out / "figures"), groups.items(), desc="cpg fits")
     for key, result, reason in fits:
         fingers, human = groups[key]
         if result is None:
             notes[key] = _no_network(out, key, f"fit failed: {reason}", bool(only))
             continue
         write_json(out / f"{key}.json", fit_json(result, human, params))
-        if params.figures:
-            from .cpg_figures import write_fit_figure
-            write_fit_figure(out / "figures" / f"{key}.png", result.network, result.pattern, human,
-                             params.figure_cycles, key)
     first = [] if patterns.is_dir() else [{"subject": "", "text": "no typical patterns (the contact stage analysed no "
                                                                     "rotate run): no network fitted"}]
     write_json(out / "summary.json", summary(out, notes, first))
