@@ -88,6 +88,7 @@ fingertip:
   friction: 1.0
   torsional_friction_m: 0.02
   finger_sweep_rad: 1.0471975511965976
+  sweep_fraction: 1.0
   drop_distance_m: 0.02
   fsr_threshold_n: 0.1
   cycle_tolerance: 0.15
