@@ -21,8 +21,8 @@ NaN samples (gaps, non-finite values) never smear into their neighbours: each
 channel's finite stretches are filtered separately; a stretch too short to
 filter comes out as NaN.  Channels are filtered one at a time even when they
 have no NaN: one 2-D ``sosfiltfilt`` over all channels gives the same numbers
-but measured 1.3x slower (a channel's arrays stay in cache through the filter's
-passes; bench/emg_bench.py).
+but measured 1.3x slower on bench/emg_bench.py's 4 channels x 60 s at 2 kHz
+(likely cache: one channel's arrays stay in cache through the filter's passes).
 """
 from __future__ import annotations
 

@@ -200,7 +200,8 @@ def forces(grasps: pd.DataFrame, gravity_m_s2: float = 9.81) -> bytes:
 def all_figures(precontact: pd.DataFrame, grid: pd.DataFrame, locked: dict, timelock_grid: np.ndarray,
                 muscle: str, window_s: float, adjust: str = "bonferroni",
                 grasps: pd.DataFrame | None = None) -> dict[str, bytes]:
-    """Every figure by file name (per-subject figures in pages, see ``page_name``); nothing when there is nothing to draw."""
+    """Every figure by file name (per-subject figures in pages, see ``page_name``);
+    nothing when there is nothing to draw."""
     figures = {}
     if grasps is not None and (~grasps["excluded"]).any() and grasps["hold_load_n"].notna().any():
         figures["forces.png"] = forces(grasps)
