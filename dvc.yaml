@@ -268,7 +268,9 @@ stages:
             cache: false
 
   fingertip:
-    # The dm_control validation run of each fitted network against its human pattern.
+    # The dm_control validation run of each fitted network against its human pattern. For a subject
+    # with a cpg placeholder ({"no_network": why}) the two declared files must say so; until
+    # sim/fingertip.py writes them, dvc repro stops at that subject's fingertip@ stage.
     foreach: ${study.items}
     do:
       cmd: fingergait stage fingertip --out . --params params.yaml --only ${key}
@@ -297,12 +299,10 @@ stages:
       params:
         - fingertip
         - contact
+      # fsr.mcap and figures/ exist only where a network was simulated (a subject the cpg stage
+      # gave a placeholder has none), so only the two JSON files are declared.
       outs:
-        - derived/sim/${key}/fsr.mcap:
-            cache: false
         - derived/sim/${key}/details.json:
-            cache: false
-        - derived/sim/${key}/figures:
             cache: false
       metrics:
         - derived/sim/${key}/metrics.json:
