@@ -20,7 +20,7 @@ import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Iterator, Literal
 
 import numpy as np
 import pandas as pd
@@ -487,7 +487,7 @@ def _study_problems(study, strict: bool) -> list[Defect]:
 
 def write_parts(context, subjects=None, problems: list[Defect] = ()) -> None:
     """Analyse the grasp runs of ``subjects`` (None: every subject) and write one part per
-    subject, ``derived/grasp/parts/<subject>.json``: its runs' rows, time-locked traces and QC.
+    subject, ``derived/grasp/parts/<subject>.json``: its runs' rows and QC, and its time-locked sums.
 
     Every bad run of every subject is reported (with ``problems`` found before) and no part
     is written then.  Runs fan out through ``context.map``; each worker reads its own run, so
@@ -502,18 +502,25 @@ def write_parts(context, subjects=None, problems: list[Defect] = ()) -> None:
                                                                     "(check study.grasp_subjects in params.yaml)")
                               for s in unknown])
         runs = [r for r in runs if r.subject in set(subjects)]
-    analysed = context.map(functools.partial(_analyse_file, params=params, grid=timelock_grid(params), strict=strict),
-                           runs, desc="grasp runs")
+    grid = timelock_grid(params)
+    analysed = context.map(functools.partial(_analyse_file, params=params, grid=grid, strict=strict), runs,
+                           desc="grasp runs")
     problems = list(problems) + [d for _, found, _ in analysed for d in found]
     if problems:
         raise InputError(problems)
-    parts: dict[str, list] = {}
+    parts: dict[str, tuple[list, dict]] = {}
     for run_file, (key, _, result) in zip(runs, analysed):
-        parts.setdefault(run_file.subject, []).append({
-            "file": run_file.path.name, "key": list(key), "precontact": result.precontact, "grasps": result.grasps,
-            "traces": [list(trace) for trace in result.traces], "qc": defects_to_part(result.qc)})
-    for subject, entries in parts.items():
-        write_part(_part_path(context, subject), {"subject": subject, "runs": entries})
+        entries, locked = parts.setdefault(run_file.subject, ([], {}))
+        entries.append({"file": run_file.path.name, "precontact": result.precontact, "grasps": result.grasps,
+                        "qc": defects_to_part(result.qc)})
+        # The time-locked sums are per subject, condition and mass: summed here, in run order,
+        # they are the very sums the collect would make from the traces.
+        for grip_trace, emg_trace, unit in result.traces:
+            locked.setdefault(key, TimeLocked(*(np.zeros(grid.size) for _ in range(4)), unit)).add(grip_trace, emg_trace)
+    for subject, (entries, locked) in parts.items():
+        write_part(_part_path(context, subject), {"subject": subject, "runs": entries, "locked": [
+            [*key, sums.emg_unit, sums.grip_sum, sums.grip_count, sums.emg_sum, sums.emg_count]
+            for key, sums in locked.items()]})
 
 
 def run(context, only=None) -> None:
@@ -527,16 +534,14 @@ def run(context, only=None) -> None:
     collect(context)
 
 
-def _read_parts(context, runs: list[RunFile]) -> list[dict]:
-    """Every run's entry from the subjects' parts, in study order (checked against the study's runs)."""
-    entries = []
+def _read_parts(context, runs: list[RunFile]) -> Iterator[dict]:
+    """The subjects' parts one at a time, in study order (checked against the study's runs)."""
     for subject in dict.fromkeys(r.subject for r in runs):
         path = _part_path(context, subject)
         part = read_part(path, "grasp", subject)
         check_part_runs(path, "grasp", subject, [e["file"] for e in part["runs"]],
                         _run_names([r for r in runs if r.subject == subject]))
-        entries.extend(part["runs"])
-    return entries
+        yield part
 
 
 def collect(context) -> None:
@@ -552,18 +557,15 @@ def collect(context) -> None:
     grid = timelock_grid(params)
     precontact, grasps, qc = [], [], []
     locked: dict[tuple[str, str, float], TimeLocked] = {}
-    # Parts come back in study order, so the sums (and the bytes written) do not depend on
+    # Parts come back in study order, so the tables (and the bytes written) do not depend on
     # how the parts were made (one process, --jobs N, one DVC stage per subject).
-    for entry in _read_parts(context, runs):
-        key = tuple(entry["key"])
-        qc.extend(defects_from_part(entry["qc"]))
-        precontact.extend(entry["precontact"])
-        grasps.extend(entry["grasps"])
-        for grip_trace, emg_trace, unit in entry["traces"]:
-            entry_sums = locked.setdefault(key, TimeLocked(np.zeros(grid.size), np.zeros(grid.size),
-                                                           np.zeros(grid.size), np.zeros(grid.size), unit))
-            entry_sums.add(np.asarray(grip_trace, dtype=float),
-                           None if emg_trace is None else np.asarray(emg_trace, dtype=float))
+    for part in _read_parts(context, runs):
+        for entry in part["runs"]:
+            qc.extend(defects_from_part(entry["qc"]))
+            precontact.extend(entry["precontact"])
+            grasps.extend(entry["grasps"])
+        for subject, condition, mass, unit, *sums in part["locked"]:
+            locked[(subject, condition, mass)] = TimeLocked(*(np.asarray(x, dtype=float) for x in sums), unit)
 
     order = ["subject", "condition", "object_mass_g", "run", "trial"]
     precontact_table = _frame(precontact, PRECONTACT_COLUMNS, order + ["muscle"])
