@@ -132,7 +132,10 @@ def _stage(args) -> int:
         return 0
     if args.name == "report":
         _resolve_all(context)
-    module.run(context, only=args.only)
+    try:
+        module.run(context, only=args.only)
+    finally:
+        context.close()
     return 0
 
 

@@ -17,9 +17,12 @@ def run_all(context: StageContext, stream=None) -> Path:
     # A run killed earlier may have left temporary files (never a half-written output).
     for folder in (context.derived, context.reports):
         remove_stale_temporaries(folder)
-    for number, name in enumerate(STAGES, start=1):
-        print(f"fingergait: stage {number}/{len(STAGES)} {name} ...", file=stream, flush=True)
-        start = time.perf_counter()
-        stage_module(name).run(context)
-        print(f"fingergait: stage {name} done in {time.perf_counter() - start:.1f} s", file=stream, flush=True)
+    try:
+        for number, name in enumerate(STAGES, start=1):
+            print(f"fingergait: stage {number}/{len(STAGES)} {name} ...", file=stream, flush=True)
+            start = time.perf_counter()
+            stage_module(name).run(context)
+            print(f"fingergait: stage {name} done in {time.perf_counter() - start:.1f} s", file=stream, flush=True)
+    finally:
+        context.close()  # the workers every stage's map shared
     return context.reports / "index.html"

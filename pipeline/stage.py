@@ -39,6 +39,9 @@ class StageContext:
     scheduler: str | None = None
     # Every stage's parameters after defaults, for the report's provenance (set by the CLI).
     resolved_params: dict | None = None
+    # The local worker processes: started by the first map and kept for the next ones, so a
+    # worker's imports and warm caches serve every stage of a run; close() ends them.
+    _pool: object = field(default=None, repr=False, compare=False)
 
     @classmethod
     def create(cls, raw=None, out=None, params_file=None, jobs: int = 1, scheduler: str | None = None) -> "StageContext":
@@ -74,10 +77,17 @@ class StageContext:
                 return collect(future.result() for future in client.map(function, items, pure=False))
         if self.jobs <= 1 or len(items) <= 1:
             return collect(function(item) for item in items)
-        from concurrent.futures import ProcessPoolExecutor
+        if self._pool is None:
+            from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(max_workers=min(self.jobs, len(items))) as pool:
-            return collect(pool.map(function, items))
+            self._pool = ProcessPoolExecutor(max_workers=self.jobs)
+        return collect(self._pool.map(function, items))
+
+    def close(self) -> None:
+        """End the worker processes (the next map starts new ones)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     @property
     def derived(self) -> Path:
