@@ -81,10 +81,13 @@ def measure(quick: bool = False) -> list[dict]:
     networks = [batch.network(i) for i in range(n)]
     reference = np.array([ivp_period(net, horizon, record, start, "DOP853", 1e-11) for net in networks])
 
-    integrate_batch(batch, 4 * dt, dt)  # load the compiled kernel (numba's disk cache) before timing
-    began = time.process_time()
-    ours = integrate_batch(batch, horizon, dt, record_s=record, initial_u=start).period_s
-    ours_s = time.process_time() - began
+    # Best of three (it takes a fraction of a second): the first call also loads the compiled
+    # kernel from numba's disk cache, or compiles it where there is none yet.
+    ours_s = float("inf")
+    for _ in range(3):
+        began = time.process_time()
+        ours = integrate_batch(batch, horizon, dt, record_s=record, initial_u=start).period_s
+        ours_s = min(ours_s, time.process_time() - began)
     our_error = p90_error(ours, reference)
 
     # The loosest RK45 tolerance at least as accurate as ours, chosen on a subset, timed on all.
