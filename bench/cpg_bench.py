@@ -79,7 +79,10 @@ def measure(quick: bool = False) -> list[dict]:
     n = batch.size
     start = np.linspace(0.5, 0.0, 4, endpoint=False)
     networks = [batch.network(i) for i in range(n)]
-    reference = np.array([ivp_period(net, horizon, record, start, "DOP853", 1e-11) for net in networks])
+    # Accuracy is compared on the candidates the baseline is timed on (all of them, or 32 with
+    # --quick, where the reference integrations would cost more than the rest of the entry).
+    timed = networks if not quick else networks[:32]
+    reference = np.array([ivp_period(net, horizon, record, start, "DOP853", 1e-11) for net in timed])
 
     # Best of three (it takes a fraction of a second): the first call also loads the compiled
     # kernel from numba's disk cache, or compiles it where there is none yet.
@@ -88,7 +91,7 @@ def measure(quick: bool = False) -> list[dict]:
         began = time.process_time()
         ours = integrate_batch(batch, horizon, dt, record_s=record, initial_u=start).period_s
         ours_s = min(ours_s, time.process_time() - began)
-    our_error = p90_error(ours, reference)
+    our_error = p90_error(ours[:len(timed)], reference)
 
     # The loosest RK45 tolerance at least as accurate as ours, chosen on a subset, timed on all.
     subset = networks[:16]
@@ -99,11 +102,10 @@ def measure(quick: bool = False) -> list[dict]:
             chosen = rtol
             break
     chosen = chosen or 1e-10
-    timed = networks if not quick else networks[:32]
     began = time.process_time()
     baseline = [ivp_period(net, horizon, record, start, "RK45", chosen) for net in timed]
     baseline_s = time.process_time() - began
-    baseline_error = p90_error(baseline, reference[:len(timed)])
+    baseline_error = p90_error(baseline, reference)
     ratio = (baseline_s / len(timed)) / (ours_s / n)
     print(f"candidates {n}: batch RK4 dt=τ/{settings.steps_per_tau} {ours_s:.2f} s "
           f"(p90 period error {our_error:.1e}); solve_ivp RK45 rtol={chosen:g} loop over {len(timed)}: "
