@@ -269,8 +269,8 @@ stages:
 
   fingertip:
     # The dm_control validation run of each fitted network against its human pattern. For a subject
-    # with a cpg placeholder ({"no_network": why}) the two declared files must say so; until
-    # sim/fingertip.py writes them, dvc repro stops at that subject's fingertip@ stage.
+    # with a cpg placeholder ({"no_network": why}) the two declared files say the same and nothing
+    # is simulated (fsr.mcap and figures exist only where a network was simulated: not declared).
     foreach: ${study.items}
     do:
       cmd: fingergait stage fingertip --out . --params params.yaml --only ${key}

@@ -222,6 +222,8 @@ def _load_sim(read: Reader):
         if metrics is not None and not isinstance(metrics, dict):
             read.note("fingertip", folder / "metrics.json", "expected a JSON object")
             metrics = None
+        if isinstance(metrics, dict) and "no_network" in metrics:
+            continue  # fingertip's placeholder for a subject without a network; the cpg qc says why
         if isinstance(metrics, dict):
             missing = [k for k in SIM_KEYS if k not in metrics]
             if missing:

@@ -270,6 +270,25 @@ def test_cpg_of_a_subject_without_pattern_alone_as_dvc_runs_it(study, tmp_path):
     summary = "derived/cpg/summary.json"
     assert (out / summary).read_bytes() == (study["out"] / summary).read_bytes()
 
+    # fingertip@D_d65 next, as DVC runs it: its two declared files say why, nothing is simulated,
+    # and the report still builds without a run for D.
+    sim = out / "derived" / "sim" / "D_d65"
+    (sim / "figures").mkdir(parents=True)
+    (sim / "fsr.mcap").write_bytes(b"an earlier simulation")
+    (sim / "figures" / "rotation.png").write_bytes(b"an earlier figure")
+    params = study["raw"].parent / "params.yaml"
+    result = run_cli("stage", "fingertip", "--out", out, "--params", params, "--only", "D_d65")
+    assert result.returncode == 0, result.stderr
+    assert "D_d65: not simulated: no typical pattern" in result.stderr
+    expected = {"no_network": "no typical pattern (the contact stage kept no cycle)", "subject": "D",
+                "condition": "d65"}
+    assert json.loads((sim / "metrics.json").read_text()) == expected
+    assert json.loads((sim / "details.json").read_text()) == expected
+    assert not (sim / "fsr.mcap").exists() and not list((sim / "figures").glob("*.png"))
+    result = run_cli("stage", "report", "--raw", study["raw"], "--out", out, "--params", params)
+    assert result.returncode == 0, result.stderr
+    assert "missing keys" not in (out / "reports" / "index.html").read_text(encoding="utf-8")
+
 
 def test_constant_fsr_channel_is_reported_and_the_other_fingers_analysed(study):
     _completed(study, "contact", "cpg", "report")
