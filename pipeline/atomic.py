@@ -70,3 +70,15 @@ def write_json(path: str | Path, obj) -> None:
 def write_csv(path: str | Path, frame) -> None:
     """Write a pandas DataFrame with a fixed float format so reruns are byte-identical."""
     write_text(path, frame.to_csv(index=False, lineterminator="\n", float_format="%.10g"))
+
+
+def write_folder(folder: str | Path, files: dict[str, bytes], pattern: str = "*.png") -> None:
+    """Make ``folder``'s files matching ``pattern`` exactly ``files`` (name -> bytes): each written
+    atomically, then the others removed — figures of subjects or pages an earlier run drew and
+    this one did not would otherwise stay beside the new ones, and the report would show them."""
+    folder = Path(folder)
+    for name, data in files.items():
+        write_bytes(folder / name, data)
+    for stale in sorted(folder.glob(pattern)) if folder.is_dir() else ():
+        if stale.name not in files:
+            stale.unlink()

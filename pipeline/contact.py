@@ -25,7 +25,7 @@ from typing import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from .atomic import write_bytes, write_csv, write_json
+from .atomic import write_bytes, write_csv, write_folder, write_json
 from .binarize import BinarizeSettings, ChannelContact, binarize_channel
 from .cycles import (THESIS_RULES, Cycle, check_rules, circular_stats, cut_cycles, cycle_edges, resample_cycle,
                      switching_pattern, typical_pattern)
@@ -517,15 +517,14 @@ def collect(context) -> None:
     if params.figures:
         from .contact_figures import durations_figure, typical_patterns_figure
         # Each item's figures were drawn with its part; only those across items are drawn here.
-        for name, path in item_figures.items():
-            write_bytes(out / "figures" / name, path.read_bytes())
+        figures = {name: path.read_bytes() for name, path in item_figures.items()}
         patterns = {key: g.pattern for key, g in groups.items() if g.pattern is not None}
         if patterns:
-            write_bytes(out / "figures" / "typical_patterns.png", typical_patterns_figure(patterns))
+            figures["typical_patterns.png"] = typical_patterns_figure(patterns)
         durations = cycles["duration_s"].to_numpy(dtype=float) if len(cycles) else np.zeros(0)
         kept = cycles["kept"].to_numpy(dtype=bool) if len(cycles) else np.zeros(0, bool)
-        write_bytes(out / "figures" / "cycle_durations.png",
-                    durations_figure(durations, kept, (params.min_cycle_s, params.max_cycle_s)))
+        figures["cycle_durations.png"] = durations_figure(durations, kept, (params.min_cycle_s, params.max_cycle_s))
+        write_folder(out / "figures", figures)
 
 
 def read_typical_pattern(path: Path) -> ContactPattern:

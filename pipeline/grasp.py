@@ -25,7 +25,7 @@ from typing import Iterator, Literal
 import numpy as np
 import pandas as pd
 
-from .atomic import write_bytes, write_csv, write_json
+from .atomic import write_csv, write_folder, write_json
 from .emg import EmgChain, process
 from .errors import Defect, InputError
 from .force import ContactRule, detect_contacts, grasp_forces, grip_and_load, load_force
@@ -590,8 +590,7 @@ def collect(context) -> None:
     write_csv(out / "grasps.csv", grasp_table)
     write_csv(out / "mixed_model.csv", mixed)
     write_csv(out / "significance_grid.csv", grid_table)
-    for name, png in figures.items():
-        write_bytes(out / "figures" / name, png)
+    write_folder(out / "figures", figures)
     write_json(out / "methods.json", methods(params, context.params_source))
     write_json(out / "summary.json", {**_summary(precontact_table, grasp_table, bonferroni, len(runs), params),
                                       "qc": _qc_rows(qc, study.root)})

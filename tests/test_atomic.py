@@ -26,3 +26,14 @@ def test_failed_write_keeps_the_old_file_and_leaves_no_temp(tmp_path):
             raise RuntimeError("killed")
     assert target.read_text() == '{\n  "a": 1\n}\n'
     assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]
+
+
+def test_write_folder_replaces_the_set_of_figures(tmp_path):
+    from pipeline.atomic import write_folder
+
+    folder = tmp_path / "figures"
+    write_folder(folder, {"a.png": b"A", "b.png": b"B"})
+    (folder / "notes.txt").write_text("kept: not a figure")
+    write_folder(folder, {"b.png": b"B2", "c.png": b"C"})
+    assert sorted(p.name for p in folder.iterdir()) == ["b.png", "c.png", "notes.txt"]
+    assert (folder / "b.png").read_bytes() == b"B2"
