@@ -112,10 +112,10 @@ def _unmeasured(name: str, note: str) -> dict:
 
 
 def _subjects(entry: dict) -> int | None:
-    """N of the DVC goal: the subject count the entry's baseline text names."""
-    words = entry.get("baseline", "").replace("(", " ").split()
+    """N of the DVC goal: the count of subjects (or rotate items) the entry's baseline text names."""
+    words = entry.get("baseline", "").replace("(", " ").replace("rotate items", "items").split()
     for number, word in zip(words, words[1:]):
-        if word.startswith("subject") and number.isdigit():
+        if word.startswith(("subject", "item")) and number.isdigit():
             return int(number)
     return None
 
