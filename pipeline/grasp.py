@@ -29,7 +29,7 @@ from .atomic import write_csv, write_folder, write_json
 from .emg import EmgChain, process
 from .errors import Defect, InputError
 from .force import ContactRule, detect_contacts, grasp_forces, grip_and_load, load_force
-from .layout import RunFile, scan_study
+from .layout import RunFile, runs_of_subjects, scan_study
 from .params import to_mapping
 from .rawio import Recording, Signal, read_run
 from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
@@ -494,14 +494,8 @@ def write_parts(context, subjects=None, problems: list[Defect] = ()) -> None:
     memory stays bounded by one run per worker."""
     params = context.stage_params("grasp", Params)
     strict = context.stage_params("validate", ValidateParams).strict
-    runs = scan_study(context.raw).runs_of("grasp")
-    if subjects is not None:
-        unknown = sorted(set(subjects) - {r.subject for r in runs})
-        if unknown:
-            raise InputError([Defect(str(context.raw), f"sub-{s}", "no grasp runs for this subject "
-                                                                    "(check study.grasp_subjects in params.yaml)")
-                              for s in unknown])
-        runs = [r for r in runs if r.subject in set(subjects)]
+    runs = runs_of_subjects(scan_study(context.raw).runs_of("grasp"), subjects, context.raw, "grasp runs",
+                            "study.grasp_subjects")
     grid = timelock_grid(params)
     analysed = context.map(functools.partial(_analyse_file, params=params, grid=grid, strict=strict), runs,
                            desc="grasp runs")

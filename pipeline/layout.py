@@ -11,7 +11,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import Defect
+from .errors import Defect, InputError
 
 TASKS = ("grasp", "rotate")
 LABEL = re.compile(r"[A-Za-z0-9]+")
@@ -183,3 +183,16 @@ def scan_study(root: str | Path) -> Study:
     for label in sorted(listed - found_subjects):
         defects.append(Defect(str(root / "participants.tsv"), f"sub-{label}", "listed but there is no subject folder"))
     return Study(root, description, participants, runs, defects)
+
+
+def runs_of_subjects(runs: list[RunFile], subjects, root: Path, which: str, params_list: str) -> list[RunFile]:
+    """The runs of ``subjects`` (None: all of ``runs``), refusing a subject with none of them —
+    under DVC that means params.yaml's ``params_list`` names a subject the study lacks."""
+    if subjects is None:
+        return runs
+    wanted = set(subjects)
+    unknown = sorted(wanted - {r.subject for r in runs})
+    if unknown:
+        raise InputError([Defect(str(root), f"sub-{s}", f"no {which} for this subject (check {params_list} in "
+                                                        "params.yaml)") for s in unknown])
+    return [r for r in runs if r.subject in wanted]

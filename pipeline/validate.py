@@ -16,7 +16,7 @@ import pandas as pd
 from .atomic import write_csv, write_json
 from .contact import Params as ContactParams
 from .errors import Defect, InputError
-from .layout import RunFile, Study, scan_study
+from .layout import RunFile, Study, runs_of_subjects, scan_study
 from .rawio import Recording, read_run
 from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
 
@@ -90,14 +90,7 @@ def write_parts(context, subjects=None) -> None:
     through ``context.map``.  With ``strict``, any fatal defect refuses them all."""
     params = context.stage_params("validate", Params)
     study = scan_study(context.raw)
-    runs = study.runs
-    if subjects is not None:
-        unknown = sorted(set(subjects) - {r.subject for r in runs})
-        if unknown:
-            raise InputError([Defect(str(context.raw), f"sub-{s}", "no runs for this subject "
-                                                                    "(check study.subjects in params.yaml)")
-                              for s in unknown])
-        runs = [r for r in runs if r.subject in set(subjects)]
+    runs = runs_of_subjects(study.runs, subjects, context.raw, "runs", "study.subjects")
     reference = context.stage_params("contact", ContactParams).reference_channel
     checked = context.map(functools.partial(_check_run, root=study.root, reference_channel=reference), runs,
                           desc="validate runs")
