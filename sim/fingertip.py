@@ -495,37 +495,36 @@ def run(context, only=None) -> None:
         return
     fitted = {}
     for key, path in networks.items():
-        reason = _placeholder_reason(path)
-        if reason is None:
+        placeholder = _placeholder(path)
+        if placeholder is None:
             fitted[key] = path
         else:
-            _no_network(context.derived / "sim" / key, key, reason)
+            _no_network(context.derived / "sim" / key, key, placeholder)
     patterns = context.derived / "contact" / "patterns"
     jobs = [(key, path, read_typical_pattern(patterns / f"{key}.csv"), params, contact_params,
              context.derived / "sim" / key) for key, path in fitted.items()]
     context.map(_validate_job, jobs, desc="fingertip")
 
 
-def _placeholder_reason(path: Path) -> str | None:
-    """The reason a cpg file is the cpg stage's no-network placeholder (``sim.cpg.NO_NETWORK``,
+def _placeholder(path: Path) -> dict | None:
+    """The cpg stage's no-network placeholder in ``path`` (a dict with ``sim.cpg.NO_NETWORK``,
     read here without importing the fitting code), None for a fitted network."""
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None  # read_network names the problem when the job reads it
-    return data.get("no_network") if isinstance(data, dict) else None
+    return data if isinstance(data, dict) and "no_network" in data else None
 
 
-def _no_network(out: Path, key: str, reason: str) -> None:
-    """A subject the cpg stage left without a network: its two declared files say why (DVC needs
-    them), and the outputs of an earlier simulation of it go, since they no longer hold."""
+def _no_network(out: Path, key: str, placeholder: dict) -> None:
+    """A subject the cpg stage left without a network: its two declared files repeat the cpg
+    placeholder (DVC needs them), and the outputs of an earlier simulation of it go, since they
+    no longer hold."""
     from pipeline.atomic import write_json
 
     (out / "fsr.mcap").unlink(missing_ok=True)
     for figure in (out / "figures").glob("*.png") if (out / "figures").is_dir() else ():
         figure.unlink()
-    subject, condition = key.split("_", 1)
-    note = {"no_network": reason, "subject": subject, "condition": condition}
-    write_json(out / "metrics.json", note)
-    write_json(out / "details.json", note)
-    print(f"fingertip {key}: not simulated: {reason}", file=sys.stderr)
+    write_json(out / "metrics.json", placeholder)
+    write_json(out / "details.json", placeholder)
+    print(f"fingertip {key}: not simulated: {placeholder['no_network']}", file=sys.stderr)
