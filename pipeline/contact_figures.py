@@ -13,13 +13,13 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .atomic import write_bytes  # noqa: E402
 from .pattern import ContactPattern  # noqa: E402
 
-_COLOURS = plt.get_cmap("tab10")
+_COLOURS = matplotlib.colormaps["tab10"]
 
 
 def _png(figure, hspace: float = 0.35, bottom: float = 0.12) -> bytes:
@@ -27,7 +27,6 @@ def _png(figure, hspace: float = 0.35, bottom: float = 0.12) -> bytes:
     figure.subplots_adjust(left=0.12, right=0.97, bottom=bottom, top=0.92, hspace=hspace)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=100, metadata={"Software": None})
-    plt.close(figure)
     return buffer.getvalue()
 
 
@@ -37,7 +36,8 @@ def raster_figure(run) -> bytes:
     time = run.excerpt_start_s + np.arange(n) / run.rate_hz
     first = int(round((run.excerpt_start_s - run.start_s) * run.rate_hz))
     touch = run.touch[first:first + n]
-    figure, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5), sharex=True, height_ratios=(3, 2))
+    figure = Figure(figsize=(8, 5))
+    top, bottom = figure.subplots(2, 1, sharex=True, height_ratios=(3, 2))
     for k, channel in enumerate(run.channels):
         top.plot(time, run.excerpt[:, k], color=_COLOURS(k), lw=1, label=f"{channel} [{run.units[k]}]")
         edges = np.flatnonzero(np.diff(np.concatenate([[0], touch[:, k].astype(int), [0]])))
@@ -67,7 +67,8 @@ def _pattern_axes(axes, pattern: ContactPattern, title: str) -> None:
 
 def typical_patterns_figure(patterns: dict[tuple[str, str], ContactPattern]) -> bytes:
     keys = sorted(patterns)
-    figure, axes = plt.subplots(len(keys), 1, figsize=(6, 1.6 * len(keys) + 0.6), squeeze=False)
+    figure = Figure(figsize=(6, 1.6 * len(keys) + 0.6))
+    axes = figure.subplots(len(keys), 1, squeeze=False)
     for ax, key in zip(axes[:, 0], keys):
         _pattern_axes(ax, patterns[key], f"sub-{key[0]} {key[1]}")
     axes[-1, 0].set_xlabel("time in the cycle [s]")
@@ -76,7 +77,8 @@ def typical_patterns_figure(patterns: dict[tuple[str, str], ContactPattern]) -> 
 
 def switching_figure(pattern: ContactPattern, switching: dict, title: str) -> bytes:
     """The contact pattern with each stretch of one contact set shaded by how many fingers grasp."""
-    figure, (ax, band) = plt.subplots(2, 1, figsize=(8, 3.8), sharex=True, height_ratios=(3, 1))
+    figure = Figure(figsize=(8, 3.8))
+    ax, band = figure.subplots(2, 1, sharex=True, height_ratios=(3, 1))
     _pattern_axes(ax, pattern, title)
     period = pattern.period_s
     shades = {0: "#ffffff", 1: "#f4cccc", 2: "#cfe2f3", 3: "#6fa8dc", 4: "#0b5394"}
@@ -106,7 +108,8 @@ def _duration_bins(durations: np.ndarray, kept_range: tuple[float, float]) -> np
 
 
 def durations_figure(durations: np.ndarray, kept: np.ndarray, kept_range: tuple[float, float]) -> bytes:
-    figure, ax = plt.subplots(figsize=(6, 3.2))
+    figure = Figure(figsize=(6, 3.2))
+    ax = figure.subplots()
     durations = np.asarray(durations, dtype=float)
     if durations.size:
         ax.hist(durations, bins=_duration_bins(durations, kept_range), color="#888888")

@@ -576,7 +576,8 @@ def collect(context) -> None:
         qc.append(Defect("derived/grasp/mixed_model.csv", "", f"mixed model not fitted: {why}", fatal=False))
     grid_table = significance_grid(bonferroni)
     figures = grasp_figures.all_figures(precontact_table, grid_table, locked, grid, params.figure_muscle,
-                                         params.precontact_window_s, params.adjust, grasp_table)
+                                         params.precontact_window_s, params.adjust, grasp_table,
+                                         context.map)
 
     out = context.derived / "grasp"
     write_csv(out / "precontact.csv", precontact_table)

@@ -14,6 +14,7 @@ fixed DPI.
 from __future__ import annotations
 
 import io
+from functools import partial
 
 import matplotlib
 
@@ -23,6 +24,8 @@ import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
+
+from .stage import draw_figures  # noqa: E402
 
 DPI = 100
 SUBJECTS_PER_FIGURE = 6
@@ -199,28 +202,28 @@ def forces(grasps: pd.DataFrame, gravity_m_s2: float = 9.81) -> bytes:
 
 def all_figures(precontact: pd.DataFrame, grid: pd.DataFrame, locked: dict, timelock_grid: np.ndarray,
                 muscle: str, window_s: float, adjust: str = "bonferroni",
-                grasps: pd.DataFrame | None = None) -> dict[str, bytes]:
+                grasps: pd.DataFrame | None = None, map_function=map) -> dict[str, bytes]:
     """Every figure by file name (per-subject figures in pages, see ``page_name``);
-    nothing when there is nothing to draw."""
+    nothing when there is nothing to draw.  ``map_function`` may be a stage context's
+    ``map``, to draw the figures in parallel."""
     figures = {}
     if grasps is not None and (~grasps["excluded"]).any() and grasps["hold_load_n"].notna().any():
-        figures["forces.png"] = forces(grasps)
+        figures["forces.png"] = partial(forces, grasps)
     conditions = sorted(precontact["condition"].unique()) if len(precontact) else []
     for condition in conditions:
         drawn = []
         if any(k[1] == condition for k in locked):
             drawn.append((f"timelocked_{condition}", {k[0] for k in locked if k[1] == condition},
-                          lambda page: timelocked(locked, timelock_grid, condition, muscle, window_s, page)))
+                          partial(timelocked, locked, timelock_grid, condition, muscle, window_s)))
         kept = precontact[(precontact["condition"] == condition) & ~precontact["excluded"]]
         if len(kept):
-            drawn.append((f"precontact_{condition}", set(kept["subject"]),
-                          lambda page: precontact_bars(precontact, condition, page)))
+            drawn.append((f"precontact_{condition}", set(kept["subject"]), partial(precontact_bars, precontact, condition)))
         table = grid[(grid["condition"] == condition) & (grid["muscle"] == muscle)]
         if len(table):
             drawn.append((f"significance_{condition}", set(table["subject"]),
-                          lambda page: significance_table(grid, condition, muscle, adjust, page)))
+                          partial(significance_table, grid, condition, muscle, adjust)))
         for stem, subjects, draw in drawn:
             pages = subject_pages(subjects)
             for page in pages:
-                figures[page_name(stem, page, len(pages))] = draw(page)
-    return figures
+                figures[page_name(stem, page, len(pages))] = partial(draw, subjects=page)
+    return draw_figures(figures, map_function)

@@ -80,6 +80,10 @@ class StageContext:
         if self._pool is None:
             from concurrent.futures import ProcessPoolExecutor
 
+            # The workers are forked and inherit this process's modules. Every stage's workers
+            # draw figures, so matplotlib is imported once here, not once in each worker.
+            import matplotlib.figure  # noqa: F401
+
             self._pool = ProcessPoolExecutor(max_workers=self.jobs)
         return collect(self._pool.map(function, items))
 
@@ -100,6 +104,21 @@ class StageContext:
     def stage_params(self, section: str, cls):
         """The validated parameters of one stage (defaults where the file is silent)."""
         return from_mapping(cls, self.params.get(section), self.params_source, section)
+
+
+def _call(function: Callable[[], R]) -> R:
+    return function()
+
+
+def draw_figures(figures: dict[str, Callable[[], bytes]], map_function=map) -> dict[str, bytes]:
+    """Each figure's PNG bytes by name.
+
+    A figure is a no-argument callable that pickles (a ``functools.partial`` of a
+    module-level function), so ``map_function`` may be a context's ``map``: a stage's
+    figures are then drawn side by side in the workers instead of one after another
+    in the main process, where they were the larger part of a collect's time.
+    """
+    return dict(zip(figures, map_function(_call, list(figures.values()))))
 
 
 # --------------------------------------------------------------------------- parts of split stages

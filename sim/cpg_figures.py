@@ -8,7 +8,7 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
 from pipeline.atomic import write_bytes  # noqa: E402
@@ -37,7 +37,8 @@ def write_fit_figure(path: Path, network: MatsuokaNetwork, generated: ContactPat
                      cycles: int, title: str) -> None:
     t, y, period = steady_outputs(network, cycles)
     fingers = network.neuron_fingers
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 6.0), gridspec_kw={"height_ratios": [3, 2]})
+    fig = Figure(figsize=(7.5, 6.0))
+    top, bottom = fig.subplots(2, 1, gridspec_kw={"height_ratios": [3, 2]})
     for i, finger in enumerate(fingers):
         top.plot(t, y[:, i], lw=1.2, label=finger)
     top.set_xlabel("time from the thumb touch onset [s]" if fingers[0] == "thumb" else "time [s]")
@@ -60,5 +61,4 @@ def write_fit_figure(path: Path, network: MatsuokaNetwork, generated: ContactPat
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
-    plt.close(fig)
     write_bytes(path, buffer.getvalue())

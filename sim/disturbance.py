@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -178,11 +179,14 @@ def _simulate(arguments) -> Episode:
                              fingertip.control_dt_s, fingertip.settle_s, params.disturbance())
 
 
-def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: FingertipParams, derived: Path) -> dict:
+def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: FingertipParams, derived: Path,
+                  map_function=map) -> dict:
     """derived/sim/disturbance.json (results.md) and the figures under derived/disturbance/figures
-    (apart from derived/sim/<subject>_<condition>/, which the fingertip stage owns); returns the JSON content."""
-    out, figures = derived / "sim", derived / "disturbance" / "figures"
-    from pipeline.atomic import write_json
+    (apart from derived/sim/<subject>_<condition>/, which the fingertip stage owns); returns the JSON content.
+    ``map_function`` may be a context's parallel map (the three figures are drawn side by side)."""
+    out = derived / "sim"
+    from pipeline.atomic import write_folder, write_json
+    from pipeline.stage import draw_figures
 
     touch_threshold = fingertip.gains().touch_threshold_n
     result = {name: disturbance_summary(episode, params, fingertip.drop_distance_m, touch_threshold)
@@ -196,12 +200,13 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
         from .fingertip_figures import neural_sensor_figure, rotation_figure
 
         label = f"{params.force_n:g} N push {params.start_s:g}–{params.end_s:g} s"
-        rotation_figure(figures / "disturbance_rotation.png",
-                        {"with feedback": episodes["with_feedback"], "without feedback": episodes["without_feedback"]},
-                        label)
+        figures = {"disturbance_rotation.png": partial(
+            rotation_figure, {"with feedback": episodes["with_feedback"], "without feedback": episodes["without_feedback"]},
+            label)}
         for name, episode in episodes.items():
-            neural_sensor_figure(figures / f"disturbance_neural_{name}.png", episode, params.figure_window_s,
-                                 f"{label}, {name.replace('_', ' ')}")
+            figures[f"disturbance_neural_{name}.png"] = partial(
+                neural_sensor_figure, episode, params.figure_window_s, f"{label}, {name.replace('_', ' ')}")
+        write_folder(derived / "disturbance" / "figures", draw_figures(figures, map_function))
     return result
 
 
@@ -210,7 +215,7 @@ def run(context, only=None) -> None:
     fingertip = context.stage_params("fingertip", FingertipParams)
     network = _network(params.network, context.derived, context.params_source)
     episodes = simulate_pair(network, params, fingertip, context.map)
-    result = write_outputs(episodes, params, fingertip, context.derived)
+    result = write_outputs(episodes, params, fingertip, context.derived, context.map)
     for name in RUNS:
         r = result[name]
         print(f"disturbance {name}: rotation rate {r['rotation_rate_before_rad_s']:.3f} / "

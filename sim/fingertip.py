@@ -462,9 +462,9 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
     if params.figures:
         from .fingertip_figures import neural_sensor_figure, rotation_figure
 
-        rotation_figure(out / "figures" / "rotation.png", {key: episode}, f"{key}, fitted CPG")
-        neural_sensor_figure(out / "figures" / "neural_sensor.png", episode, params.figure_window_s,
-                             f"{key}: neural output and fingertip sensor (z)")
+        write_bytes(out / "figures" / "rotation.png", rotation_figure({key: episode}, f"{key}, fitted CPG"))
+        write_bytes(out / "figures" / "neural_sensor.png",
+                    neural_sensor_figure(episode, params.figure_window_s, f"{key}: neural output and fingertip sensor (z)"))
     print(f"fingertip {key}: rotation {metrics['rotation_rad']:.2f} rad, dropped {metrics['dropped']}, "
           f"pattern error vs human {error if error is None else round(error, 3)}; filmstrip: {filmstrip}")
     return metrics

@@ -8,24 +8,20 @@
 from __future__ import annotations
 
 import io
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from pipeline.atomic import write_bytes  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from .fingertip_model import FINGERS  # noqa: E402
 from .physics_util import euler_zyx  # noqa: E402
 
 
-def _save(figure, path: Path) -> None:
+def _png(figure: Figure) -> bytes:
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110)
-    plt.close(figure)
-    write_bytes(path, buffer.getvalue())
+    return buffer.getvalue()
 
 
 def _shade(axis, episode) -> None:
@@ -33,9 +29,10 @@ def _shade(axis, episode) -> None:
         axis.axvspan(episode.disturbance.start_s, episode.disturbance.end_s, color="0.85", zorder=0)
 
 
-def rotation_figure(path: Path, runs: dict, title: str) -> None:
+def rotation_figure(runs: dict, title: str) -> bytes:
     """``runs``: label -> Episode.  (a) rotation about x, y, z [rad]; (b) displacement from o_d [mm]."""
-    figure, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
+    figure = Figure(figsize=(7.5, 5.5))
+    top, bottom = figure.subplots(2, 1, sharex=True)
     styles = ["-", "--", ":"]
     for (label, episode), style in zip(runs.items(), styles):
         angles = euler_zyx(episode.object_quaternion)
@@ -56,17 +53,18 @@ def rotation_figure(path: Path, runs: dict, title: str) -> None:
     bottom.set_title("(b) relative position of the object", fontsize=10)
     bottom.legend(fontsize=7, ncol=2)
     figure.tight_layout()
-    _save(figure, path)
+    return _png(figure)
 
 
-def neural_sensor_figure(path: Path, episode, window_s: tuple[float, float], title: str) -> None:
+def neural_sensor_figure(episode, window_s: tuple[float, float], title: str) -> bytes:
     """Per finger: neural output y (left) and fingertip sensor s_z (right) over ``window_s``."""
     start, end = window_s
     end = min(end, episode.duration_s)
     start = max(0.0, min(start, end - 1.0))
     inside = (episode.t >= start) & (episode.t <= end)
     t = episode.t[inside]
-    figure, axes = plt.subplots(len(FINGERS), 1, figsize=(7.5, 7.5), sharex=True)
+    figure = Figure(figsize=(7.5, 7.5))
+    axes = figure.subplots(len(FINGERS), 1, sharex=True)
     for k, (axis, finger) in enumerate(zip(axes, FINGERS)):
         if finger in episode.neuron_fingers:
             axis.plot(t, episode.y[inside, episode.neuron_fingers.index(finger)], color="tab:purple", lw=1.0)
@@ -79,4 +77,4 @@ def neural_sensor_figure(path: Path, episode, window_s: tuple[float, float], tit
     axes[-1].set_xlabel("time [s]")
     figure.suptitle(title, fontsize=10)
     figure.tight_layout()
-    _save(figure, path)
+    return _png(figure)

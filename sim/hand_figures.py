@@ -9,16 +9,16 @@ Per sweep: the rotation per cycle (bars) and the cycle, contact and non-contact 
 from __future__ import annotations
 
 import io
-from pathlib import Path
+from functools import partial
+from typing import Callable
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
-from pipeline.atomic import write_bytes  # noqa: E402
 from sim.hand_model import THESIS_JOINT_RANGES, HandRun  # noqa: E402
 
 WINDOW_S = 30.0  # the thesis' figures show 30 s
@@ -28,7 +28,6 @@ def _png(fig) -> bytes:
     buffer = io.BytesIO()
     # Fixed metadata keeps reruns byte-identical.
     fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
-    plt.close(fig)
     return buffer.getvalue()
 
 
@@ -37,7 +36,8 @@ def run_figure(run: HandRun, motion: str, diameter_mm: float, window_s: float = 
     end = run.t[-1]
     keep = run.t >= max(0.0, end - window_s)
     t = run.t[keep] - run.t[keep][0]
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.6), sharex=True)
+    fig = Figure(figsize=(7.5, 5.6))
+    top, bottom = fig.subplots(2, 1, sharex=True)
     top.plot(t, run.y[keep, 0], label="neural output $y_1$")
     top.plot(t, run.feedback[keep, 0], label="feedback $S_1$")
     velocity, label = {"rotate": (run.angular_velocity_cmd[keep], r"$\omega_{oz}$ [rad/s]"),
@@ -76,7 +76,8 @@ def size_figure(table: pd.DataFrame) -> bytes:
     sizes = rotate["diameter_mm"].to_numpy()
     x = np.arange(len(sizes))
     thesis = {k: np.array([v.get(int(d), np.nan) for d in sizes]) for k, v in THESIS_FIG_6_13.items()}
-    fig, ax = plt.subplots(figsize=(7.5, 5.4))
+    fig = Figure(figsize=(7.5, 5.4))
+    ax = fig.subplots()
     width = 0.35
     ax.bar(x - width / 2, thesis["rotation_rad_per_cycle"], width, color="0.75", label="rotation, thesis")
     ax.bar(x + width / 2, rotate["rotation_rad_per_cycle"], width, color="tab:blue", label="rotation, simulation")
@@ -99,16 +100,11 @@ def size_figure(table: pd.DataFrame) -> bytes:
     return _png(fig)
 
 
-def write_figures(folder: Path, runs: dict, table: pd.DataFrame) -> list[Path]:
-    """One run figure per case plus the size figure; returns the written paths."""
-    folder = Path(folder)
-    written = []
-    for (motion, diameter), run in sorted(runs.items()):
-        path = folder / f"{motion}_{diameter:g}mm.png"
-        write_bytes(path, run_figure(run, motion, diameter))
-        written.append(path)
+def figures(runs: dict, table: pd.DataFrame) -> dict[str, Callable[[], bytes]]:
+    """One run figure per case plus the size figure, by file name, each still to draw
+    (``pipeline.stage.draw_figures``; a stage draws them in its workers)."""
+    drawn = {f"{motion}_{diameter:g}mm.png": partial(run_figure, run, motion, diameter)
+             for (motion, diameter), run in sorted(runs.items())}
     if (table["motion"] == "rotate").sum() >= 1:
-        path = folder / "size_rotation_period.png"
-        write_bytes(path, size_figure(table))
-        written.append(path)
-    return written
+        drawn["size_rotation_period.png"] = partial(size_figure, table)
+    return drawn

@@ -13,7 +13,7 @@ from . import physics_util  # noqa: F401  (selects the GL backend before dm_cont
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
 
@@ -51,7 +51,8 @@ def filmstrip_png(frames: list[tuple[float, np.ndarray]], title: str = "") -> by
     frames = [(t, f) for t, f in frames if f is not None]
     if not frames:
         raise ValueError("no frames to show")
-    figure, axes = plt.subplots(1, len(frames), figsize=(2.4 * len(frames), 2.2), squeeze=False)
+    figure = Figure(figsize=(2.4 * len(frames), 2.2))
+    axes = figure.subplots(1, len(frames), squeeze=False)
     for axis, (t, frame) in zip(axes[0], frames):
         axis.imshow(frame)
         axis.set_title(f"t = {t:.1f} s", fontsize=9)
@@ -61,5 +62,4 @@ def filmstrip_png(frames: list[tuple[float, np.ndarray]], title: str = "") -> by
     figure.tight_layout()
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=100)
-    plt.close(figure)
     return buffer.getvalue()

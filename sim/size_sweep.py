@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pipeline.atomic import write_csv, write_json
+from pipeline.atomic import write_csv, write_folder, write_json
 from pipeline.errors import Defect, InputError
 from pipeline.params import to_mapping
 from sim.hand_model import ControllerParams, HandGeometry, HandRun, ObjectSpec, simulate_hand
@@ -268,7 +268,8 @@ def _simulate(params: Params, case: tuple[str, float]) -> HandRun:
 
 
 def run(context, only=None) -> None:
-    from sim.hand_figures import write_figures
+    from pipeline.stage import draw_figures
+    from sim import hand_figures
 
     params = context.stage_params("size_sweep", Params)
     cases = _selected_cases(params, only)
@@ -279,4 +280,4 @@ def run(context, only=None) -> None:
     write_csv(context.derived / "sim" / "size_sweep.csv", table)
     write_json(context.derived / "sim" / "size_sweep.json",
                summary(table) | {"slide": slide_summary(params, slides), "params": to_mapping(params)})
-    write_figures(context.derived / "size_sweep" / "figures", runs, table)
+    write_folder(context.derived / "size_sweep" / "figures", draw_figures(hand_figures.figures(runs, table), context.map))
