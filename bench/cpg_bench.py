@@ -81,7 +81,8 @@ def measure(quick: bool = False) -> list[dict]:
     networks = [batch.network(i) for i in range(n)]
     # Accuracy is compared on the candidates the baseline is timed on (all of them, or 32 with
     # --quick, where the reference integrations would cost more than the rest of the entry).
-    timed = networks if not quick else networks[:32]
+    # The DOP853 references cost about 1 s each (a Python right-hand side at rtol 1e-11): --quick times 16.
+    timed = networks if not quick else networks[:16]
     reference = np.array([ivp_period(net, horizon, record, start, "DOP853", 1e-11) for net in timed])
 
     # Best of three (it takes a fraction of a second): the first call also loads the compiled
@@ -97,14 +98,18 @@ def measure(quick: bool = False) -> list[dict]:
     subset = networks[:16]
     chosen = None
     for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
+        began = time.process_time()
         trial = [ivp_period(net, horizon, record, start, "RK45", rtol) for net in subset]
+        trial_s = time.process_time() - began
+        chosen = rtol
         if p90_error(trial, reference[:16]) <= our_error:
-            chosen = rtol
             break
-    chosen = chosen or 1e-10
-    began = time.process_time()
-    baseline = [ivp_period(net, horizon, record, start, "RK45", chosen) for net in timed]
-    baseline_s = time.process_time() - began
+    if len(timed) == len(subset):  # --quick: the search's last trial already is the timed loop
+        baseline, baseline_s = trial, trial_s
+    else:
+        began = time.process_time()
+        baseline = [ivp_period(net, horizon, record, start, "RK45", chosen) for net in timed]
+        baseline_s = time.process_time() - began
     baseline_error = p90_error(baseline, reference)
     ratio = (baseline_s / len(timed)) / (ours_s / n)
     print(f"candidates {n}: batch RK4 dt=τ/{settings.steps_per_tau} {ours_s:.2f} s "

@@ -21,11 +21,12 @@ Entries (the ``bench/results.json`` record of issue 8):
   5 s and ``dvc repro`` again; fraction = incremental wall time / full (goal
   1.5/N, N = the rotate items, subject x condition; each stage's seconds printed).
 - ``jobs2_speedup``: ``fingergait run DEMO --out TMP --jobs 2`` against
-  ``--jobs 1`` on the demo study (wall time; the jobs are separate processes).
+  ``--jobs 1`` on the demo study at the default settings, also with ``--quick``
+  (wall time; the jobs are separate processes).
 
-``--quick`` runs ``fingergait run`` and ``dvc repro`` with small simulation
-settings (``QUICK_PARAMS``, through a params file), one ingest repeat instead of
-three, and the 6 -> 24 subject memory pair.
+``--quick`` runs ``dvc repro`` with small simulation settings (``QUICK_PARAMS``,
+written into the copy's params.yaml), one ingest repeat instead of three, and the
+6 -> 24 subject memory pair.
 """
 from __future__ import annotations
 
@@ -244,12 +245,6 @@ def measure_memory(runs: StageRuns) -> dict:
             "baseline_value": peaks[small], "ratio": peaks[large] / peaks[small]}
 
 
-def quick_params_file(folder: Path) -> Path:
-    path = folder / "quick_params.yaml"
-    path.write_text(yaml.safe_dump(QUICK_PARAMS, sort_keys=True), encoding="utf-8")
-    return path
-
-
 def _environment(code: Path = REPO) -> dict:
     """Subprocess environment: the venv's commands first on PATH, ``code``'s packages imported."""
     env = dict(os.environ)
@@ -268,9 +263,9 @@ def timed_command(command: list[str], cwd: Path, env: dict) -> tuple[float, str]
 
 
 def measure_jobs(studies: Studies) -> dict:
+    # The default settings even with --quick: the quick simulation settings shrink the parallel
+    # work and leave the serial part (imports, collects, report), which is not what users run.
     command = [sys.executable, "-m", "fingergait.cli", "run", str(studies.demo)]
-    if studies.quick:
-        command += ["--params", str(quick_params_file(studies.folder))]
     walls = {}
     for jobs in (1, 2):
         out = studies.folder / f"jobs{jobs}_out"
@@ -279,7 +274,7 @@ def measure_jobs(studies: Studies) -> dict:
         print(f"  jobs: fingergait run --jobs {jobs}: {walls[jobs]:.1f} s wall; stages (s): "
               f"{', '.join(f'{name} {seconds}' for name, seconds in stages)}; {load_note()}")
     return {"name": "jobs2_speedup", "value": walls[2], "unit": "s wall (--jobs 2)",
-            "baseline": "fingergait run --jobs 1" + (" (quick params)" if studies.quick else ""),
+            "baseline": "fingergait run --jobs 1 (default params)",
             "baseline_value": walls[1], "ratio": walls[1] / walls[2]}
 
 
