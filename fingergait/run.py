@@ -1,28 +1,68 @@
-"""``fingergait run``: every stage in pipeline order on one study."""
+"""``fingergait run``: every stage on one study, each after the stages whose outputs it reads."""
 from __future__ import annotations
 
 import sys
+import threading
 import time
+from concurrent.futures import Future
 from pathlib import Path
 
 from pipeline.atomic import remove_stale_temporaries
 from pipeline.stage import StageContext
 
-from .stages import STAGES, stage_module
+from .stages import AFTER, STAGES, stage_module
 
 
 def run_all(context: StageContext, stream=None) -> Path:
-    """Run every stage; return the path of the report's index page."""
+    """Run every stage; return the path of the report's index page.
+
+    With one job the stages run one after another in pipeline order.  With more, each
+    stage runs in its own thread as soon as the stages it reads (``stages.AFTER``) are
+    done, and all of them share the context's workers: the last fits of one stage then
+    share the cores with the next stages' first items instead of leaving a core idle.
+    Outputs are the same bytes either way; the first failing stage's error is raised
+    once the running stages are done, and stages that read its outputs never start.
+    """
     stream = stream or sys.stderr
     # A run killed earlier may have left temporary files (never a half-written output).
     for folder in (context.derived, context.reports):
         remove_stale_temporaries(folder)
     try:
-        for number, name in enumerate(STAGES, start=1):
-            print(f"fingergait: stage {number}/{len(STAGES)} {name} ...", file=stream, flush=True)
-            start = time.perf_counter()
-            stage_module(name).run(context)
-            print(f"fingergait: stage {name} done in {time.perf_counter() - start:.1f} s", file=stream, flush=True)
+        if context.jobs > 1 or context.scheduler:
+            _run_concurrently(context, stream)
+        else:
+            for name in STAGES:
+                _run_stage(context, name, stream)
     finally:
         context.close()  # the workers every stage's map shared
     return context.reports / "index.html"
+
+
+def _run_stage(context: StageContext, name: str, stream) -> None:
+    number = list(STAGES).index(name) + 1
+    print(f"fingergait: stage {number}/{len(STAGES)} {name} ...", file=stream, flush=True)
+    start = time.perf_counter()
+    stage_module(name).run(context)
+    print(f"fingergait: stage {name} done in {time.perf_counter() - start:.1f} s", file=stream, flush=True)
+
+
+def _run_concurrently(context: StageContext, stream) -> None:
+    finished = {name: Future() for name in STAGES}
+
+    def work(name: str) -> None:
+        try:
+            for before in AFTER[name]:
+                finished[before].result()  # a failed prerequisite's error: this stage does not start
+            _run_stage(context, name, stream)
+        except BaseException as error:  # handed to the main thread, which raises it
+            finished[name].set_exception(error)
+        else:
+            finished[name].set_result(None)
+
+    # Daemon threads: an interrupted run does not wait for them (every output is written atomically).
+    for name in STAGES:
+        threading.Thread(target=work, args=(name,), name=f"stage {name}", daemon=True).start()
+    errors = [finished[name].exception() for name in STAGES]
+    first = next((error for error in errors if error is not None), None)
+    if first is not None:
+        raise first

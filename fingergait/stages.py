@@ -21,6 +21,25 @@ STAGES = {
 }
 
 
+# What must be done before each stage starts, when ``fingergait run`` has more than one job
+# (stages then run side by side and share the workers).  At least the stages whose outputs it
+# reads (dvc.yaml's deps on derived/; tests/test_dvc.py checks), and validate before everything,
+# since a study it refuses must stop the run.  grasp and size_sweep read nothing of contact's but
+# wait for it on purpose: the chain contact -> cpg -> fingertip is the longest, so its items go
+# first into the workers' queue, and the two shorter stages fill the gaps its last items leave.
+AFTER = {
+    "validate": (),
+    "grasp": ("validate", "contact"),
+    "contact": ("validate",),
+    "cpg": ("contact",),
+    "fingertip": ("contact", "cpg"),
+    # A fitted network of the cpg stage may drive the push (disturbance.network).
+    "disturbance": ("cpg",),
+    "size_sweep": ("validate", "contact"),
+    "report": ("validate", "grasp", "contact", "cpg", "fingertip", "disturbance", "size_sweep"),
+}
+
+
 # Stages whose per-subject part and collect are separate DVC stages (``<name>`` and ``<name>-collect``).
 SPLIT = ("validate", "grasp", "contact")
 

@@ -33,7 +33,7 @@ from .errors import Defect, InputError
 from .layout import RunFile, scan_study
 from .pattern import RESOLUTION, ContactPattern
 from .rawio import Recording, Signal, read_run
-from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
+from .stage import check_part_runs, defects_from_part, defects_to_part, draw_figures, read_part, write_part
 
 CYCLE_COLUMNS = ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept"]
 PATTERN_COLUMNS = ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"]
@@ -517,14 +517,16 @@ def collect(context) -> None:
     if params.figures:
         from .contact_figures import durations_figure, typical_patterns_figure
         # Each item's figures were drawn with its part; only those across items are drawn here.
-        figures = {name: path.read_bytes() for name, path in item_figures.items()}
+        across = {}
         patterns = {key: g.pattern for key, g in groups.items() if g.pattern is not None}
         if patterns:
-            figures["typical_patterns.png"] = typical_patterns_figure(patterns)
+            across["typical_patterns.png"] = functools.partial(typical_patterns_figure, patterns)
         durations = cycles["duration_s"].to_numpy(dtype=float) if len(cycles) else np.zeros(0)
         kept = cycles["kept"].to_numpy(dtype=bool) if len(cycles) else np.zeros(0, bool)
-        figures["cycle_durations.png"] = durations_figure(durations, kept, (params.min_cycle_s, params.max_cycle_s))
-        write_folder(out / "figures", figures)
+        across["cycle_durations.png"] = functools.partial(durations_figure, durations, kept,
+                                                          (params.min_cycle_s, params.max_cycle_s))
+        figures = {name: path.read_bytes() for name, path in item_figures.items()}
+        write_folder(out / "figures", figures | draw_figures(across, context.map))
 
 
 def read_typical_pattern(path: Path) -> ContactPattern:

@@ -13,6 +13,7 @@ reruns its own part and the cheap collect only.  ``run(context)`` does both.
 from __future__ import annotations
 
 import json
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, TypeVar
@@ -42,6 +43,8 @@ class StageContext:
     # The local worker processes: started by the first map and kept for the next ones, so a
     # worker's imports and warm caches serve every stage of a run; close() ends them.
     _pool: object = field(default=None, repr=False, compare=False)
+    # ``fingergait run --jobs N`` runs independent stages in threads that share the pool.
+    _pool_lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
     @classmethod
     def create(cls, raw=None, out=None, params_file=None, jobs: int = 1, scheduler: str | None = None) -> "StageContext":
@@ -77,21 +80,24 @@ class StageContext:
                 return collect(future.result() for future in client.map(function, items, pure=False))
         if self.jobs <= 1 or len(items) <= 1:
             return collect(function(item) for item in items)
-        if self._pool is None:
-            from concurrent.futures import ProcessPoolExecutor
+        with self._pool_lock:
+            if self._pool is None:
+                from concurrent.futures import ProcessPoolExecutor
 
-            # The workers are forked and inherit this process's modules. Every stage's workers
-            # draw figures, so matplotlib is imported once here, not once in each worker.
-            import matplotlib.figure  # noqa: F401
+                # The workers are forked and inherit this process's modules. Every stage's workers
+                # draw figures, so matplotlib is imported once here, not once in each worker.
+                import matplotlib.figure  # noqa: F401
 
-            self._pool = ProcessPoolExecutor(max_workers=self.jobs)
-        return collect(self._pool.map(function, items))
+                self._pool = ProcessPoolExecutor(max_workers=self.jobs)
+            pool = self._pool
+        return collect(pool.map(function, items))
 
     def close(self) -> None:
         """End the worker processes (the next map starts new ones)."""
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        with self._pool_lock:
+            if self._pool is not None:
+                self._pool.shutdown()
+                self._pool = None
 
     @property
     def derived(self) -> Path:

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fingergait.stages import SPLIT, STAGES
+from fingergait.stages import AFTER, SPLIT, STAGES
 from pipeline.demo import write_demo_study
 from pipeline.demo_rotate import write as write_rotate
 from pipeline.layout import scan_study
@@ -73,6 +73,29 @@ def test_stage_code_deps_are_exactly_what_it_imports(dvc_name, name):
     assert code == code_closure(STAGES[name]) | code_closure("pipeline.stage")
     sections = {p.split(".")[0] for p in body["params"]}
     assert name in sections
+
+
+def test_run_waits_for_every_stage_whose_outputs_a_stage_reads():
+    """``fingergait run --jobs N`` starts a stage once its ``AFTER`` stages are done: they must
+    include every stage that writes what the stage reads under DVC (its deps on derived/), which
+    must also come before it in pipeline order (the one-job run's order); every stage waits for
+    validate, and the waits have no cycle."""
+    writers = {"sim": {"fingertip", "disturbance", "size_sweep"}}  # derived/sim/ holds all three stages' results
+    order = list(STAGES)
+    for dvc_name, name in DVC_STAGES:
+        stage = _stages()[dvc_name]
+        body = stage.get("do", stage)
+        read = {d.split("/")[1] for d in body["deps"] if d.startswith("derived/")}
+        needed = set().union(*(writers.get(folder, {folder}) for folder in read)) - {name}
+        assert needed <= set(AFTER[name]), (dvc_name, needed - set(AFTER[name]))
+        assert all(order.index(b) < order.index(name) for b in needed), dvc_name
+
+    def waits_for(name, path=()):
+        assert name not in path, f"cycle: {' -> '.join(path + (name,))}"
+        return set(AFTER[name]).union(*(waits_for(b, path + (name,)) for b in AFTER[name]))
+
+    assert AFTER.keys() == STAGES.keys()
+    assert all("validate" in waits_for(name) for name in STAGES if name != "validate")
 
 
 def test_foreach_items_are_the_demo_study(tmp_path):

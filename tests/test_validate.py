@@ -436,6 +436,24 @@ def test_strict_validation_refuses_the_study(tmp_path, make_study):
     assert not (tmp_path / "out" / "derived" / "validate").exists()  # nothing half-written
 
 
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_refused_study_stops_the_run_before_any_other_stage(tmp_path, make_study, fingergait_cli, jobs):
+    """With --jobs 2 the stages run side by side (fingergait.stages.AFTER), but every one of
+    them waits for validate: a study it refuses leaves no other stage's output behind."""
+    root = tmp_path / "raw"
+    gap_file = _study_with_a_gap(root, make_study)
+    params = tmp_path / "strict.yaml"
+    params.write_text("validate: {strict: true}\n")
+    out = tmp_path / "out"
+    result = fingergait_cli("run", root, "--out", out, "--params", params, "--jobs", jobs)
+    assert result.returncode != 0
+    progress = ("fingergait: stage ", "fingergait: validate runs: ")
+    errors = [line for line in result.stderr.splitlines() if not line.startswith(progress)]
+    assert len(errors) == 1 and str(gap_file) in errors[0] and "gap of 5 samples" in errors[0], result.stderr
+    assert "Traceback" not in result.stderr
+    assert not [p for p in out.rglob("*") if p.is_file()]  # nothing written, not even validate's tables
+
+
 def test_one_reference_channel_knob_the_contact_stages(tmp_path, fingergait_cli):
     """The study's FSR channels are named other than the thumb: setting contact.reference_channel
     alone satisfies validate (it reads that knob; there is no validate.reference_channel)."""
