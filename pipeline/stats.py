@@ -6,7 +6,7 @@ factor are compared pairwise with
     t = (mean_a - mean_b) / sqrt(MSe (1/n_a + 1/n_b)),   df = N - k,
 
 MSe being the one-way ANOVA error mean square over all k levels of the family
-(statsmodels OLS).  This is R's ``pairwise.t.test`` with ``pool.sd = TRUE``;
+(from its sums of squares).  This is R's ``pairwise.t.test`` with ``pool.sd = TRUE``;
 p-values are two-sided and adjusted over the k(k-1)/2 pairs of the family
 (Bonferroni: min(1, p x pairs); Holm as an option).
 
@@ -66,18 +66,23 @@ def _sorted_levels(values: pd.Series) -> list:
 
 
 def one_way_anova(values: np.ndarray, groups: np.ndarray) -> dict:
-    """F, p, MSe and error df of a one-way ANOVA (statsmodels OLS on the factor as categorical)."""
-    frame = pd.DataFrame({"y": values, "g": pd.Categorical(groups.astype(str))})
-    k, n = frame["g"].nunique(), len(frame)
+    """F, p, MSe and error df of a one-way ANOVA, from its sums of squares (R's ``aov`` to 1e-12
+    in tests/test_stats.py; a formula fit through statsmodels cost 50 times as much per family)."""
+    levels, index = np.unique(groups.astype(str), return_inverse=True)
+    k, n = levels.size, values.size
     if k < 2 or n - k < 1:
         return {"f": np.nan, "p": np.nan, "mse": np.nan, "df": n - k}
-    fit = smf.ols("y ~ C(g)", data=frame).fit()
-    mse = float(fit.mse_resid)
+    counts = np.bincount(index, minlength=k)
+    means = np.bincount(index, weights=values, minlength=k) / counts
+    within = float(np.sum((values - means[index]) ** 2))
+    between = float(np.sum(counts * (means - values.mean()) ** 2))
+    mse = within / (n - k)
     if mse > 0:
-        f, p = float(fit.fvalue), float(fit.f_pvalue)
+        f = (between / (k - 1)) / mse
+        p = float(sps.f.sf(f, k - 1, n - k))
     else:
         f = p = np.nan
-    return {"f": f, "p": p, "mse": mse, "df": int(round(fit.df_resid))}
+    return {"f": f, "p": p, "mse": mse, "df": n - k}
 
 
 def pairwise_family(values: np.ndarray, groups: np.ndarray) -> pd.DataFrame:
