@@ -593,7 +593,10 @@ class Pages:
         self.subjects = subjects
         self.contact_settings = contact_settings
 
-    def figure_block(self, paths: list[Path], subject: str | None) -> dict:
+    def figure_block(self, paths: list[Path], subject: str | None, every: bool = False) -> dict:
+        """The figures a section shows (at most ``max_figures_per_section``, or all with
+        ``every``) and the names of the rest."""
+        limit = len(paths) if every else self.params.max_figures_per_section
         known = set(self.subjects)
         if subject is not None:
             chosen = [p for p in paths if subject in figure_subjects(p.relative_to(self.figures.derived), known)]
@@ -601,9 +604,9 @@ class Pages:
             # Study-wide figures first, then subjects' figures in order, up to the limit.
             general = [p for p in paths if not figure_subjects(p.relative_to(self.figures.derived), known)]
             chosen = general + [p for p in paths if p not in general]
-        shown = [f for f in (self.figures.get(p) for p in chosen[:self.params.max_figures_per_section]) if f]
+        shown = [f for f in (self.figures.get(p) for p in chosen[:limit]) if f]
         return {"shown": shown, "more": [p.relative_to(self.figures.derived).as_posix()
-                                         for p in chosen[self.params.max_figures_per_section:]]}
+                                         for p in chosen[limit:]]}
 
     def tab(self, frame, columns=None):
         return table(frame, self.params.max_table_rows, columns)
@@ -723,8 +726,10 @@ class Pages:
             disturbance = {"table": self.tab(pd.DataFrame(rows)) if rows else None, "extra": extra}
         figure_block = self.figure_block(sim["figures"], subject)
         return {
-            "disturbance_figures": self.figure_block(sim["disturbance_figures"], None) if subject is None else None,
-            "size_sweep_figures": self.figure_block(sim["size_sweep_figures"], None) if subject is None else None,
+            # One figure per run of the push and of the sweep's cases: their number does not grow
+            # with the study, so the sections show them all.
+            "disturbance_figures": self.figure_block(sim["disturbance_figures"], None, every=True) if subject is None else None,
+            "size_sweep_figures": self.figure_block(sim["size_sweep_figures"], None, every=True) if subject is None else None,
             "metrics": self.tab(metrics) if metrics is not None else None,
             "films": films if subject is not None else films[:self.params.max_figures_per_section],
             "films_more": max(0, len(films) - self.params.max_figures_per_section) if subject is None else 0,

@@ -209,6 +209,10 @@ def write_sim(derived: Path) -> None:
          [["rotate", 50, 6.8, 4.0, 2.8, 1.047, "", 5, False], ["rotate", 75, 6.3, 3.4, 2.9, 0.785, "", 5, False],
           ["lift", 50, 6.5, 3.8, 2.7, "", 0.01, 4, False]])
     _json(base / "size_sweep.json", {"thesis_ratio": {"period_75_over_50": 0.926}})
+    # sim/size_sweep.py's figures: one per case and the size figure.
+    for seed, name in enumerate(("rotate_50mm.png", "rotate_75mm.png", "size_rotation_period.png"), start=7):
+        (derived / "size_sweep" / "figures").mkdir(parents=True, exist_ok=True)
+        (derived / "size_sweep" / "figures" / name).write_bytes(_png(seed, 600, 300))
 
 
 def build(tmp: Path, stages=("grasp", "contact", "cpg", "sim")) -> tuple[Path, Path]:

@@ -231,6 +231,8 @@ def test_figures_are_embedded_downscaled_and_limited(built, tmp_path):
     # grasp has three figures: one embedded (its caption names the file), two listed by name.
     assert limited.all_text.count("derived/grasp/figures/") == 1
     assert "2 more figures not embedded here" in limited.all_text
+    # The size sweep's figures (one per case, not per subject) are all shown whatever the limit.
+    assert limited.all_text.count("derived/size_sweep/figures/") == 3
     assert (copy / "reports" / "index.html").stat().st_size < (out / "reports" / "index.html").stat().st_size
 
 
