@@ -51,7 +51,8 @@ class Params:
     title: str = "fingergait report"
     # Figures wider than this are downscaled before embedding (keeps pages a few MB at most).
     figure_max_width_px: int = 1200
-    # Per section and page; the rest are listed by name (subject pages show each subject's own).
+    # Per section and page; the rest are listed by name (subject pages show each subject's own;
+    # the disturbance and size-sweep sections, whose figures do not grow with the study, show all).
     max_figures_per_section: int = 8
     # Longer tables are cut, saying how many rows were left out (the CSV under derived/ has them all).
     max_table_rows: int = 400
