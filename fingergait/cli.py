@@ -153,6 +153,10 @@ def _run(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line (``argv`` None: ``sys.argv``, and Ctrl-C stops at once, see
+    ``_stop_at_ctrl_c``); with ``argv``, a call from Python that leaves signals alone."""
+    if argv is None:
+        _stop_at_ctrl_c()
     argv = sys.argv[1:] if argv is None else argv
     asked = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(asked).parse_args(argv)
@@ -168,6 +172,31 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("fingergait: interrupted", file=sys.stderr)
         return 130
+
+
+def _stop_at_ctrl_c() -> None:
+    """Ctrl-C (SIGINT) ends the command at once with one line and exit status 130.
+
+    Python's own KeyboardInterrupt is not enough: raised inside the numba-compiled CPG kernel
+    it comes out as a SystemError traceback, raised inside a weakref callback it is printed
+    and ignored (the run goes on), and idle worker processes print their own tracebacks.
+    Stopping at once is safe: every output is written atomically, and the next run removes
+    the temporary files (tests/test_kill.py).
+    """
+    import multiprocessing
+    import os
+    import signal
+
+    command = os.getpid()
+
+    def stop(signum, frame):
+        if os.getpid() == command:  # forked workers inherit the handler: they only leave
+            for worker in multiprocessing.active_children():
+                worker.kill()
+            print("fingergait: interrupted", file=sys.stderr, flush=True)
+        os._exit(130)
+
+    signal.signal(signal.SIGINT, stop)
 
 
 if __name__ == "__main__":

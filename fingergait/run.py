@@ -33,8 +33,11 @@ def run_all(context: StageContext, stream=None) -> Path:
         else:
             for name in STAGES:
                 _run_stage(context, name, stream)
-    finally:
-        context.close()  # the workers every stage's map shared
+    except BaseException:
+        # Interrupted (a failed stage's error comes once the others are done): queued items are dropped.
+        context.close(wait=False)
+        raise
+    context.close()  # the workers every stage's map shared
     return context.reports / "index.html"
 
 

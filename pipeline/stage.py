@@ -92,11 +92,12 @@ class StageContext:
             pool = self._pool
         return collect(pool.map(function, items))
 
-    def close(self) -> None:
-        """End the worker processes (the next map starts new ones)."""
+    def close(self, wait: bool = True) -> None:
+        """End the worker processes (the next map starts new ones); ``wait=False`` (an
+        interrupted run) drops the queued items instead of finishing them."""
         with self._pool_lock:
             if self._pool is not None:
-                self._pool.shutdown()
+                self._pool.shutdown(wait=wait, cancel_futures=not wait)
                 self._pool = None
 
     @property

@@ -84,3 +84,29 @@ def test_killed_runs_leave_complete_files_and_resume_identically(small, tmp_path
 @pytest.mark.slow
 def test_twenty_random_kills(small, tmp_path):
     _kill_and_resume(small, tmp_path, kills=20, seed=1)
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_ctrl_c_stops_a_run_with_one_line_and_no_traceback(small, tmp_path, jobs):
+    """SIGINT to the run's process group (what Ctrl-C in a terminal sends) at moments spread over
+    a run: exit code 130 and "fingergait: interrupted", never a traceback, also when it lands in
+    the numba-compiled CPG kernel or in an idle worker process."""
+    raw, params = small
+    command = _command(raw, params, tmp_path / "clean") + ["--jobs", str(jobs)]
+    started = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True)
+    full_s = time.perf_counter() - started
+    # Within the run (a SIGINT during the interpreter's own shutdown, after the report, is Python's).
+    for number, fraction in enumerate((0.15, 0.35, 0.55, 0.75)):
+        delay = fraction * full_s
+        process = subprocess.Popen(_command(raw, params, tmp_path / f"out{number}") + ["--jobs", str(jobs)],
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                   start_new_session=True)
+        time.sleep(delay)
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGINT)
+        _, stderr = process.communicate(timeout=120)
+        assert process.returncode == 130, stderr[-2000:]
+        assert "Traceback" not in stderr and "Error" not in stderr, stderr[-2000:]
+        assert stderr.splitlines()[-1] == "fingergait: interrupted", stderr[-2000:]
+        _check_complete(tmp_path / f"out{number}")
