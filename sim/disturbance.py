@@ -139,6 +139,26 @@ def disturbance_summary(episode: Episode, params: Params, drop_distance_m: float
     }
 
 
+# Thesis line 882 and Fig. 5.8 as criteria ("halted": below this fraction of the rate before;
+# "resumed": within this fraction of it); tests/test_disturbance.py holds the claim with them.
+HALT_FRACTION = 0.2
+RESUME_TOLERANCE = 0.3
+
+
+def thesis_fig_5_8(run: dict) -> dict:
+    """Whether a with-feedback run (its ``disturbance_summary``) shows what Fig. 5.8 shows, one
+    criterion at a time, and ``reproduced`` when all hold: written beside the runs, so the report
+    says plainly whether this simulation reproduces the thesis."""
+    before = abs(run["rotation_rate_before_rad_s"])
+    criteria = {
+        "object_held": not run["dropped"],
+        "contact_commands_kept": set(run["contact_fingers_at_onset"]) <= set(run["contact_command_kept_through_push"]),
+        "rotation_halted_during_push": abs(run["rotation_rate_during_rad_s"]) < HALT_FRACTION * before,
+        "rotation_resumed_after_push": abs(abs(run["rotation_rate_after_rad_s"]) - before) <= RESUME_TOLERANCE * before,
+    }
+    return {**criteria, "reproduced": all(criteria.values())}
+
+
 def _resumed_after(episode: Episode, end_s: float, rate_before: float) -> float | None:
     """Seconds after the push until the rotation rate over one CPG period is back to half its rate before.
 
@@ -195,6 +215,7 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
                           "end_s": params.end_s, "duration_s": params.duration_s,
                           "feedback_gain": params.feedback_gain, "s_min_n": params.s_min_n,
                           "period_s": round(episodes["with_feedback"].period_s, 9)}
+    result["thesis_fig_5_8"] = thesis_fig_5_8(result["with_feedback"])
     write_json(out / "disturbance.json", result)
     if params.figures:
         from .fingertip_figures import neural_sensor_figure, rotation_figure

@@ -147,12 +147,21 @@ def test_thesis_fig_5_8_contact_commands_kept_rotation_halts_during_the_push_and
     rotation halts during the push (here: below 0.2 of its rate before) and resumes after it (within
     30 %), and the object is not dropped."""
     _, _, result = pair
-    run = result["with_feedback"]
-    before = abs(run["rotation_rate_before_rad_s"])
-    assert not run["dropped"]
-    assert set(run["contact_fingers_at_onset"]) <= set(run["contact_command_kept_through_push"])
-    assert abs(run["rotation_rate_during_rad_s"]) < 0.2 * before
-    assert abs(run["rotation_rate_after_rad_s"]) == pytest.approx(before, rel=0.3)
+    assert result["thesis_fig_5_8"] == {"object_held": True, "contact_commands_kept": True,
+                                        "rotation_halted_during_push": True, "rotation_resumed_after_push": True,
+                                        "reproduced": True}
+
+
+def test_the_verdict_on_fig_5_8_follows_its_criteria():
+    """disturbance.json's thesis_fig_5_8 on hand-made runs: each criterion alone turns it off."""
+    halted = {"dropped": False, "contact_fingers_at_onset": ["index", "ring"],
+              "contact_command_kept_through_push": ["index", "ring", "thumb"], "rotation_rate_before_rad_s": 0.5,
+              "rotation_rate_during_rad_s": 0.05, "rotation_rate_after_rad_s": -0.6}
+    assert disturbance.thesis_fig_5_8(halted)["reproduced"]  # the direction of turning does not matter, only the rate
+    for change in ({"dropped": True}, {"contact_command_kept_through_push": ["index"]},
+                   {"rotation_rate_during_rad_s": 0.1}, {"rotation_rate_after_rad_s": 0.3}):
+        verdict = disturbance.thesis_fig_5_8({**halted, **change})
+        assert not verdict["reproduced"] and sum(not v for v in verdict.values()) == 2, change
 
 
 class HeldThroughPush:
