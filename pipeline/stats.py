@@ -74,7 +74,12 @@ def one_way_anova(values: np.ndarray, groups: np.ndarray) -> dict:
         return {"f": np.nan, "p": np.nan, "mse": np.nan, "df": n - k}
     counts = np.bincount(index, minlength=k)
     means = np.bincount(index, weights=values, minlength=k) / counts
-    within = float(np.sum((values - means[index]) ** 2))
+    residuals = values - means[index]
+    # Groups constant inside leave rounding residue (about 1e-33) that would read as a huge F;
+    # their within-group variance is zero, and the tests below are undefined, as for exact zeros.
+    if np.abs(residuals).max() <= 8 * np.finfo(float).eps * np.abs(values).max():
+        residuals = np.zeros_like(residuals)
+    within = float(np.sum(residuals ** 2))
     between = float(np.sum(counts * (means - values.mean()) ** 2))
     mse = within / (n - k)
     if mse > 0:
@@ -152,7 +157,8 @@ def mixed_model(table: pd.DataFrame, value: str, formula_rhs: str, group: str) -
     """Linear mixed model ``value ~ formula_rhs`` with a random intercept per ``group``.
 
     One row per fixed-effect term: estimate, se, z, p, 95 % CI, and the fit's
-    convergence, number of observations and groups.
+    convergence (the optimiser that finished, BFGS or else Powell, converged and every SE is
+    finite), number of observations and groups.
     """
     data = table.dropna(subset=[value])
     n_groups = data[group].nunique()
@@ -164,16 +170,17 @@ def mixed_model(table: pd.DataFrame, value: str, formula_rhs: str, group: str) -
     scale = float(data[value].std()) or 1.0
     scaled = data.assign(**{value: data[value] / scale})
     model = smf.mixedlm(f"Q('{value}') ~ {formula_rhs}", scaled, groups=scaled[group])
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    # Quiet, but decided from the fit itself: catch_warnings swaps process-wide state, so with
+    # stages running in threads (fingergait run --jobs N) a record of warnings is not reliable.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         # Not L-BFGS: with this statsmodels/numpy it stops at a degenerate point (intercept SE ~1e6).
         fit = model.fit(reml=True, method=["bfgs", "powell"])
         terms = list(fit.fe_params.index)
         ci = fit.conf_int().loc[terms]
         estimate, se = fit.fe_params[terms].to_numpy(), fit.bse_fe[terms].to_numpy()
         z, p = fit.tvalues[terms].to_numpy(), fit.pvalues[terms].to_numpy()
-    converged = (bool(fit.converged) and bool(np.isfinite(se).all())
-                 and not any("converge" in str(w.message).lower() for w in caught))
+    converged = bool(fit.converged) and bool(np.isfinite(se).all())
     return pd.DataFrame({
         "term": terms,
         "estimate": estimate * scale,

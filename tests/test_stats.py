@@ -18,7 +18,7 @@ from scipy import stats as sps
 from statsmodels.stats.multitest import multipletests
 
 from fingergait.cli import main
-from pipeline.stats import adjust_p, mixed_model, pairwise_tests, significance
+from pipeline.stats import adjust_p, mixed_model, one_way_anova, pairwise_family, pairwise_tests, significance
 
 DATA = Path(__file__).parents[2] / "shared" / "data"
 MONTHS = {5: "May", 6: "Jun", 7: "Jul", 8: "Aug", 9: "Sep"}
@@ -208,3 +208,18 @@ def test_mixed_model_handles_tiny_emg_scales():
     fit = mixed_model(data, "value", "mass", "subject").set_index("term")
     assert fit.loc["Intercept", "estimate"] == pytest.approx(0.0125, abs=0.002)
     assert fit.loc["Intercept", "se"] < 0.005 and fit.loc["mass", "p"] > 0.001
+
+
+def test_groups_constant_inside_have_no_within_variance():
+    """Values equal inside each group (0.1, 0.3, 0.7) leave only rounding residue in the group
+    means; that is zero within-group variance, so F, p and the pooled t are undefined (NaN, "NS"),
+    not F ~ 1e31 with "**" as the residue alone would give."""
+    values = np.repeat([0.1, 0.3, 0.7], 3)
+    groups = np.repeat([300, 600, 900], 3)
+    anova = one_way_anova(values, groups)
+    assert anova["mse"] == 0 and np.isnan(anova["f"]) and np.isnan(anova["p"]) and anova["df"] == 6
+    pairs = pairwise_family(values, groups)
+    assert pairs["t"].isna().all() and (pairs["p_bonferroni"].isna()).all()
+    # A real spread inside the groups, however small against the means, is kept.
+    spread = values + np.tile([-1e-9, 0.0, 1e-9], 3)
+    assert one_way_anova(spread, groups)["mse"] == pytest.approx(2e-18 / 6 * 3, rel=1e-6)
