@@ -6,8 +6,13 @@ defect on stderr, exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import multiprocessing
+import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from pipeline.errors import Defect, InputError
@@ -128,14 +133,14 @@ def _stage(args) -> int:
         if not hasattr(module, "collect"):
             raise InputError(Defect("command line", "--collect", f"stage {args.name} has no parts to collect "
                                                                   f"(split stages: {', '.join(SPLIT)})"))
-        module.collect(context)
-        return 0
     if args.name == "report":
         _resolve_all(context)
     try:
-        module.run(context, only=args.only)
-    finally:
-        context.close()
+        module.collect(context) if args.collect else module.run(context, only=args.only)
+    except BaseException:
+        context.close(wait=False)  # failed or interrupted: the queued items are dropped
+        raise
+    context.close()
     return 0
 
 
@@ -153,14 +158,16 @@ def _run(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The command line (``argv`` None: ``sys.argv``, and Ctrl-C stops at once, see
-    ``_stop_at_ctrl_c``); with ``argv``, a call from Python that leaves signals alone."""
-    if argv is None:
-        _stop_at_ctrl_c()
+    """The command line (``argv`` None: ``sys.argv``, and ``run`` and ``stage`` stop at once on
+    Ctrl-C, see ``_stop_at_once``); with ``argv``, a call from Python that leaves signals alone."""
+    from_shell = argv is None
     argv = sys.argv[1:] if argv is None else argv
     asked = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(asked).parse_args(argv)
     handlers = {"run": _run, "validate": _validate, "demo-data": _demo, "stage": _stage}
+    replaced = {}
+    if from_shell and args.command in ("run", "stage") and threading.current_thread() is threading.main_thread():
+        replaced = _stop_at_once()
     try:
         if args.command in handlers:
             return handlers[args.command](args)
@@ -172,31 +179,44 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("fingergait: interrupted", file=sys.stderr)
         return 130
+    finally:
+        for number, handler in replaced.items():
+            signal.signal(number, handler)
 
 
-def _stop_at_ctrl_c() -> None:
-    """Ctrl-C (SIGINT) ends the command at once with one line and exit status 130.
+def _stop_at_once() -> dict:
+    """Ctrl-C (SIGINT) or SIGTERM ends ``run`` and ``stage`` at once: one line, exit status 130
+    (143), the worker processes killed and this process's temporaries removed; returns the
+    handlers it replaced.
 
-    Python's own KeyboardInterrupt is not enough: raised inside the numba-compiled CPG kernel
-    it comes out as a SystemError traceback, raised inside a weakref callback it is printed
-    and ignored (the run goes on), and idle worker processes print their own tracebacks.
-    Stopping at once is safe: every output is written atomically, and the next run removes
-    the temporary files (tests/test_kill.py).
+    Python's own KeyboardInterrupt is not enough there: raised inside the numba-compiled CPG
+    kernel it comes out as a SystemError traceback, raised inside a weakref callback it is
+    printed and ignored (the run goes on), and idle workers print their own tracebacks; on
+    SIGTERM the workers were left running.  Stopping at once loses nothing: every output is
+    written atomically (tests/test_kill.py).
     """
-    import multiprocessing
-    import os
-    import signal
+    from pipeline.atomic import remove_own_temporaries
 
     command = os.getpid()
+    words = {signal.SIGINT: (b"interrupted", 130), signal.SIGTERM: (b"terminated", 143)}
 
     def stop(signum, frame):
-        if os.getpid() == command:  # forked workers inherit the handler: they only leave
-            for worker in multiprocessing.active_children():
-                worker.kill()
-            print("fingergait: interrupted", file=sys.stderr, flush=True)
-        os._exit(130)
+        word, status = words[signum]
+        if os.getpid() == command:  # forked workers inherit the handler: they only clean up and leave
+            workers = multiprocessing.active_children()
+            for worker in workers:
+                worker.terminate()  # this handler, in the worker: its temporaries go too
+            for worker in workers:
+                worker.join(timeout=2.0)  # a worker inside a compiled kernel runs it to its end first
+                if worker.is_alive():
+                    worker.kill()
+            with contextlib.suppress(Exception):  # stdout may be mid-write in this very thread
+                sys.stdout.flush()
+            os.write(2, b"fingergait: " + word + b"\n")
+        remove_own_temporaries()
+        os._exit(status)
 
-    signal.signal(signal.SIGINT, stop)
+    return {number: signal.signal(number, stop) for number in words}
 
 
 if __name__ == "__main__":

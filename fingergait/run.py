@@ -49,13 +49,20 @@ def _run_stage(context: StageContext, name: str, stream) -> None:
     print(f"fingergait: stage {name} done in {time.perf_counter() - start:.1f} s", file=stream, flush=True)
 
 
+class _Skipped(Exception):
+    """A stage not started because a stage it waits for failed."""
+
+
 def _run_concurrently(context: StageContext, stream) -> None:
+    if not context.scheduler:
+        context.start_workers()  # forked now, while this is the only thread
     finished = {name: Future() for name in STAGES}
 
     def work(name: str) -> None:
         try:
             for before in AFTER[name]:
-                finished[before].result()  # a failed prerequisite's error: this stage does not start
+                if finished[before].exception() is not None:
+                    raise _Skipped(before)
             _run_stage(context, name, stream)
         except BaseException as error:  # handed to the main thread, which raises it
             finished[name].set_exception(error)
@@ -65,7 +72,10 @@ def _run_concurrently(context: StageContext, stream) -> None:
     # Daemon threads: an interrupted run does not wait for them (every output is written atomically).
     for name in STAGES:
         threading.Thread(target=work, args=(name,), name=f"stage {name}", daemon=True).start()
-    errors = [finished[name].exception() for name in STAGES]
-    first = next((error for error in errors if error is not None), None)
-    if first is not None:
-        raise first
+    failed = [(name, finished[name].exception()) for name in STAGES]
+    failed = [(name, error) for name, error in failed if error is not None and not isinstance(error, _Skipped)]
+    # The first failure in pipeline order is raised; any other is named here, so none goes unsaid.
+    for name, error in failed[1:]:
+        print(f"fingergait: stage {name} failed too: {type(error).__name__}: {error}", file=stream, flush=True)
+    if failed:
+        raise failed[0][1]

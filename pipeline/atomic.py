@@ -25,22 +25,48 @@ def _umask() -> int:
 _FILE_MODE = 0o666 & ~_umask()
 
 
+# The temporaries this process is writing. A command stopped at once (Ctrl-C or SIGTERM, see
+# fingergait.cli) runs no except clause, so it removes these on its way out.
+_WRITING: set[str] = set()
+
+
 @contextlib.contextmanager
-def atomic_open(path: str | Path, mode: str = "w", **kwargs) -> Iterator[IO]:
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary file beside ``path`` for a writer that opens the file itself: flushed to disk
+    and renamed to ``path`` when the block ends, removed if it raises."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    _WRITING.add(tmp)
     try:
         os.fchmod(fd, _FILE_MODE)
-        with os.fdopen(fd, mode, **kwargs) as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
+        os.close(fd)
+        yield Path(tmp)
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+    finally:
+        _WRITING.discard(tmp)
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | Path, mode: str = "w", **kwargs) -> Iterator[IO]:
+    with atomic_path(path) as tmp, open(tmp, mode, **kwargs) as handle:
+        yield handle
+
+
+def remove_own_temporaries() -> None:
+    """Delete the temporaries this process is still writing (for a process about to end at once)."""
+    for tmp in list(_WRITING):
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
 
 
 def remove_stale_temporaries(folder: str | Path) -> list[Path]:

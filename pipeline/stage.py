@@ -45,6 +45,8 @@ class StageContext:
     _pool: object = field(default=None, repr=False, compare=False)
     # ``fingergait run --jobs N`` runs independent stages in threads that share the pool.
     _pool_lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+    # Set by close(wait=False): a stage thread still running must not start a new pool.
+    _stopped: bool = field(default=False, repr=False, compare=False)
 
     @classmethod
     def create(cls, raw=None, out=None, params_file=None, jobs: int = 1, scheduler: str | None = None) -> "StageContext":
@@ -80,7 +82,17 @@ class StageContext:
                 return collect(future.result() for future in client.map(function, items, pure=False))
         if self.jobs <= 1 or len(items) <= 1:
             return collect(function(item) for item in items)
+        return collect(self.start_workers().map(function, items))
+
+    def start_workers(self):
+        """The local worker pool, its processes started (forked) now if they are not yet.
+
+        ``fingergait run`` calls this before its stage threads exist: a fork while another
+        thread holds a lock (numba's compiler lock, say) gives workers that lock held forever.
+        """
         with self._pool_lock:
+            if self._stopped:
+                raise RuntimeError("the run was stopped: no new work is started")
             if self._pool is None:
                 from concurrent.futures import ProcessPoolExecutor
 
@@ -89,13 +101,15 @@ class StageContext:
                 import matplotlib.figure  # noqa: F401
 
                 self._pool = ProcessPoolExecutor(max_workers=self.jobs)
-            pool = self._pool
-        return collect(pool.map(function, items))
+                # With fork, the first task starts every worker at once (they are never added later).
+                self._pool.submit(int).result()
+            return self._pool
 
     def close(self, wait: bool = True) -> None:
-        """End the worker processes (the next map starts new ones); ``wait=False`` (an
-        interrupted run) drops the queued items instead of finishing them."""
+        """End the worker processes (the next map starts new ones); ``wait=False`` (a failed
+        or interrupted run) drops the queued items and refuses any further map."""
         with self._pool_lock:
+            self._stopped = self._stopped or not wait
             if self._pool is not None:
                 self._pool.shutdown(wait=wait, cancel_futures=not wait)
                 self._pool = None

@@ -73,23 +73,16 @@ def write_contact_log(path, subject: str, condition: str, touch_n: np.ndarray, r
     """
     from pathlib import Path
 
+    from pipeline.atomic import atomic_path
     from pipeline.layout import RunFile
     from pipeline.rawio import RunWriter
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(f".{path.name}.tmp")
     metadata = {"subject": subject, "task": "rotate", "condition": condition, "run": "1",
                 "object_diameter_mm": f"{object_diameter_mm:g}", **(extra_metadata or {})}
     if fsr_threshold_n is not None:
         metadata["fsr_threshold"] = f"{fsr_threshold_n:g}"
-    try:
-        with RunWriter(temporary, compression=compression) as writer:
-            writer.metadata(metadata)
-            writer.samples("/fsr", 0, rate_hz, list(fingers), ["N"] * len(fingers), np.asarray(touch_n, dtype=float))
-        os.replace(temporary, path)
-    except BaseException:
-        if temporary.exists():
-            temporary.unlink()
-        raise
+    with atomic_path(path) as temporary, RunWriter(temporary, compression=compression) as writer:
+        writer.metadata(metadata)
+        writer.samples("/fsr", 0, rate_hz, list(fingers), ["N"] * len(fingers), np.asarray(touch_n, dtype=float))
     return RunFile(path, subject, "rotate", condition, 1)

@@ -86,27 +86,42 @@ def test_twenty_random_kills(small, tmp_path):
     _kill_and_resume(small, tmp_path, kills=20, seed=1)
 
 
+def _workers_of(out: Path) -> list[str]:
+    """Processes still running with ``out`` on their command line (forked workers keep the parent's)."""
+    found = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
+    return [pid for pid in found if int(pid) != os.getpid()]
+
+
 @pytest.mark.parametrize("jobs", [1, 2])
-def test_ctrl_c_stops_a_run_with_one_line_and_no_traceback(small, tmp_path, jobs):
-    """SIGINT to the run's process group (what Ctrl-C in a terminal sends) at moments spread over
-    a run: exit code 130 and "fingergait: interrupted", never a traceback, also when it lands in
-    the numba-compiled CPG kernel or in an idle worker process."""
+def test_ctrl_c_or_sigterm_stops_a_run_with_one_line_and_no_traceback(small, tmp_path, jobs):
+    """SIGINT to the run's process group (Ctrl-C in a terminal) and SIGTERM to the run alone (what
+    `timeout` or a CI runner sends) at moments spread over a run: status 130 or 143 and one line,
+    never a traceback, also when the signal lands in the numba-compiled CPG kernel or in an idle
+    worker; no worker left running and no temporary file left behind."""
     raw, params = small
     command = _command(raw, params, tmp_path / "clean") + ["--jobs", str(jobs)]
     started = time.perf_counter()
     subprocess.run(command, check=True, capture_output=True)
     full_s = time.perf_counter() - started
     # Within the run (a SIGINT during the interpreter's own shutdown, after the report, is Python's).
-    for number, fraction in enumerate((0.15, 0.35, 0.55, 0.75)):
-        delay = fraction * full_s
-        process = subprocess.Popen(_command(raw, params, tmp_path / f"out{number}") + ["--jobs", str(jobs)],
+    cases = [(0.15, "group", signal.SIGINT), (0.35, "run", signal.SIGTERM), (0.55, "group", signal.SIGINT),
+             (0.75, "run", signal.SIGTERM)]
+    for number, (fraction, target, signum) in enumerate(cases):
+        out = tmp_path / f"out{number}"
+        process = subprocess.Popen(_command(raw, params, out) + ["--jobs", str(jobs)],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                    start_new_session=True)
-        time.sleep(delay)
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGINT)
-        _, stderr = process.communicate(timeout=120)
-        assert process.returncode == 130, stderr[-2000:]
+        time.sleep(fraction * full_s)
+        (os.killpg if target == "group" else os.kill)(process.pid, signum)
+        try:
+            _, stderr = process.communicate(timeout=120)
+        except subprocess.TimeoutExpired:  # workers left holding stderr: end them, then fail
+            os.killpg(process.pid, signal.SIGKILL)
+            raise
+        word, status = ("interrupted", 130) if signum == signal.SIGINT else ("terminated", 143)
+        assert process.returncode == status, stderr[-2000:]
         assert "Traceback" not in stderr and "Error" not in stderr, stderr[-2000:]
-        assert stderr.splitlines()[-1] == "fingergait: interrupted", stderr[-2000:]
-        _check_complete(tmp_path / f"out{number}")
+        assert stderr.splitlines()[-1] == f"fingergait: {word}", stderr[-2000:]
+        assert _workers_of(out) == []
+        assert not [p for p in out.rglob(".*tmp")]
+        _check_complete(out)
