@@ -25,8 +25,9 @@ Entries (the ``bench/results.json`` record of issue 8):
   (wall time; the jobs are separate processes).
 
 ``--quick`` runs ``dvc repro`` with small simulation settings (``QUICK_PARAMS``,
-written into the copy's params.yaml), one ingest repeat instead of three, and the
-6 -> 24 subject memory pair.
+written into the copy's params.yaml), one ingest repeat instead of three with the
+baseline on the 1x study's 72 runs (the same recordings the 4x study relabels), and
+the 6 -> 24 subject memory pair.
 """
 from __future__ import annotations
 
@@ -214,21 +215,26 @@ def measure_ingest(runs: StageRuns, repeats: int) -> dict:
     copies = 4
     study, samples = runs.studies.study(copies)
     paths = [r.path for r in scan_study(study).runs_of("grasp")]
+    # --quick reads the 1x study's files for the baseline: the same runs (the 4x study relabels
+    # them), a quarter of the time, and the same throughput.
+    base_study, base_samples = runs.studies.study(1) if runs.studies.quick else (study, samples)
+    base_paths = [r.path for r in scan_study(base_study).runs_of("grasp")]
     baselines, reads = [], []
     for _ in range(repeats):  # alternating: ours in a fresh process, then the baselines here
         runs.run(copies)
-        timings = best_of([lambda: _mcap_every_run(paths)] + ([] if runs.studies.quick else
-                                                               [lambda: _read_every_run(paths)]), 1)
+        timings = best_of([lambda: _mcap_every_run(base_paths)] + ([] if runs.studies.quick else
+                                                                    [lambda: _read_every_run(paths)]), 1)
         baselines.append(timings[0].cpu_s)
         reads.extend(t.cpu_s for t in timings[1:])
     ours, baseline_cpu = runs.best(copies), min(baselines)
     read_note = (f"; read_run of every run alone {min(reads):.1f} s CPU ({samples / min(reads) / 1e6:.1f} M samples/s)"
                  if reads else "")
-    value, baseline_value = samples / ours["cpu_s"] / 1e6, samples / baseline_cpu / 1e6
+    value, baseline_value = samples / ours["cpu_s"] / 1e6, base_samples / baseline_cpu / 1e6
     print(f"  ingest: {len(paths)} runs ({copies * 6} subjects), {samples / 1e6:.1f} M samples; grasp stage "
-          f"{ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall){read_note}; mcap+json.loads {baseline_cpu:.1f} s CPU; {load_note()}")
+          f"{ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall){read_note}; mcap+json.loads of {len(base_paths)} "
+          f"of the runs {baseline_cpu:.1f} s CPU; {load_note()}")
     return {"name": "ingest_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
-            "baseline": f"mcap iter_messages + json.loads of the same {len(paths)} files",
+            "baseline": f"mcap iter_messages + json.loads of {len(base_paths)} of the same runs",
             "baseline_value": baseline_value, "ratio": value / baseline_value}
 
 
