@@ -86,8 +86,10 @@ def closed_loop_cost(seconds: float, repeats: int, params: hm.ControllerParams =
 
 def measure(quick: bool = False) -> list[dict]:
     """bench/run.py's entries for the hand (size_sweep's default control period)."""
+    # Three alternating repeats also with --quick: with two, one busy moment on the shared cores
+    # once read 0.67 for what reads 0.34-0.40 in runs around it.
     seconds = 20.0 if quick else 60.0
-    cost = closed_loop_cost(seconds, 2 if quick else 3)
+    cost = closed_loop_cost(seconds, 3)
     raw, baseline = cost["raw_s"], "raw mujoco.mj_step replaying the closed loop's servo targets"
     return [
         {"name": "hand_controller_overhead_vs_mj_step", "value": (cost["controller_s"] - raw) / raw,
