@@ -7,7 +7,6 @@
 """
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +17,7 @@ import numpy as np  # noqa: E402
 
 from .atomic import write_bytes  # noqa: E402
 from .pattern import ContactPattern  # noqa: E402
+from .stage import figure_png  # noqa: E402
 
 _COLOURS = matplotlib.colormaps["tab10"]
 
@@ -25,9 +25,7 @@ _COLOURS = matplotlib.colormaps["tab10"]
 def _png(figure, hspace: float = 0.35, bottom: float = 0.12) -> bytes:
     # Fixed margins: tight_layout costs more than drawing these small figures.
     figure.subplots_adjust(left=0.12, right=0.97, bottom=bottom, top=0.92, hspace=hspace)
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100, metadata={"Software": None})
-    return buffer.getvalue()
+    return figure_png(figure, dpi=100)
 
 
 def raster_figure(run) -> bytes:

@@ -13,7 +13,6 @@ fixed DPI.
 """
 from __future__ import annotations
 
-import io
 from functools import partial
 
 import matplotlib
@@ -25,7 +24,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from .stage import draw_figures  # noqa: E402
+from .stage import draw_figures, figure_png  # noqa: E402
 
 DPI = 100
 SUBJECTS_PER_FIGURE = 6
@@ -34,9 +33,7 @@ _MAX_NAME_CHARS = 160
 
 
 def _png(figure: Figure) -> bytes:
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=DPI, metadata={"Software": None})
-    return buffer.getvalue()
+    return figure_png(figure, DPI)
 
 
 def _margins(figure: Figure, left: float, right: float, bottom: float, top: float, wspace: float = 0.2,

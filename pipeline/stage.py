@@ -127,6 +127,16 @@ class StageContext:
         return from_mapping(cls, self.params.get(section), self.params_source, section)
 
 
+def figure_png(figure, dpi: int = 100) -> bytes:
+    """A matplotlib Figure as PNG bytes; no "Software" stamp, so reruns are byte-identical
+    whatever matplotlib version drew them."""
+    import io
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi, metadata={"Software": None})
+    return buffer.getvalue()
+
+
 def _call(function: Callable[[], R]) -> R:
     return function()
 

@@ -49,7 +49,7 @@ from pipeline.contact import Params as ContactParams
 from pipeline.errors import Defect, InputError
 from pipeline.pattern import ContactPattern, pattern_error, pattern_from_rows
 
-from .matsuoka import MatsuokaNetwork, NetworkBatch, SteadyOscillation, integrate_batch
+from .matsuoka import MatsuokaNetwork, NetworkBatch, integrate_batch
 
 
 @dataclass(frozen=True)

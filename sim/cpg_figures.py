@@ -2,7 +2,6 @@
 generated contact pattern against the human one."""
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import matplotlib
@@ -13,6 +12,7 @@ import numpy as np  # noqa: E402
 
 from pipeline.atomic import write_bytes  # noqa: E402
 from pipeline.pattern import ContactPattern  # noqa: E402
+from pipeline.stage import figure_png  # noqa: E402
 
 from .matsuoka import MatsuokaNetwork, NetworkBatch, integrate_batch, simulate  # noqa: E402
 
@@ -59,6 +59,4 @@ def write_fit_figure(path: Path, network: MatsuokaNetwork, generated: ContactPat
     bottom.legend(loc="upper right", fontsize=8, ncol=2)
     bottom.set_title("contact pattern in one cycle (touch = y > 0)", fontsize=9)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
-    write_bytes(path, buffer.getvalue())
+    write_bytes(path, figure_png(fig, dpi=110))

@@ -7,21 +7,19 @@
 """
 from __future__ import annotations
 
-import io
-
 import matplotlib
 
 matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
+
+from pipeline.stage import figure_png  # noqa: E402
 
 from .fingertip_model import FINGERS  # noqa: E402
 from .physics_util import euler_zyx  # noqa: E402
 
 
 def _png(figure: Figure) -> bytes:
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110)
-    return buffer.getvalue()
+    return figure_png(figure, dpi=110)
 
 
 def _shade(axis, episode) -> None:

@@ -8,7 +8,6 @@ Per sweep: the rotation per cycle (bars) and the cycle, contact and non-contact 
 """
 from __future__ import annotations
 
-import io
 from functools import partial
 from typing import Callable
 
@@ -19,16 +18,14 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from pipeline.stage import figure_png  # noqa: E402
 from sim.hand_model import THESIS_JOINT_RANGES, HandRun  # noqa: E402
 
 WINDOW_S = 30.0  # the thesis' figures show 30 s
 
 
 def _png(fig) -> bytes:
-    buffer = io.BytesIO()
-    # Fixed metadata keeps reruns byte-identical.
-    fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
-    return buffer.getvalue()
+    return figure_png(fig, dpi=110)
 
 
 def run_figure(run: HandRun, motion: str, diameter_mm: float, window_s: float = WINDOW_S) -> bytes:

@@ -5,7 +5,6 @@ why and grabs nothing, and the stages say so in their outputs instead of failing
 """
 from __future__ import annotations
 
-import io
 import os
 
 from . import physics_util  # noqa: F401  (selects the GL backend before dm_control loads)
@@ -15,6 +14,8 @@ import matplotlib
 matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
+
+from pipeline.stage import figure_png  # noqa: E402
 
 
 class FrameGrabber:
@@ -60,6 +61,4 @@ def filmstrip_png(frames: list[tuple[float, np.ndarray]], title: str = "") -> by
     if title:
         figure.suptitle(title, fontsize=10)
     figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100)
-    return buffer.getvalue()
+    return figure_png(figure, dpi=100)
