@@ -104,8 +104,10 @@ disturbance:
   network: thesis_table5.1
   feedback_gain: 2.0
   s_min_n: -0.3
+  sweep_fraction: 0.25
   before_window_s: 5.0
   figure_window_s: [20.0, 40.0]
+  phase_map_onsets: 16
   figures: true
 
 size_sweep:

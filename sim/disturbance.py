@@ -6,44 +6,47 @@ with and without the force feedback S_i of Eq. 5.4.  Writes
 ``derived/sim/disturbance.json`` (results.md: per run ``dropped``, the object's
 rotation rate before, during and after the push, ``max_displacement_m``, plus
 how many fingers held the object and which contact fingers kept their contact
-command through the push) and figures as Figs. 5.8 and 5.9.
+command through the push, the verdict on Fig. 5.8 and the phase map below) and
+figures as Figs. 5.8 and 5.9, with the phase map's.
 
-The physical model and controller settings are the ``fingertip`` stage's, so
-both stages simulate the same hand.
+The physical model and controller settings are the ``fingertip`` stage's, so both
+stages simulate the same hand, except ``sweep_fraction`` (below).
 
 The network is the thesis' Table 5.1 constants on ``sim.matsuoka.CHAPTER5_STRUCTURE``,
-the Fig. 5.1 reconstruction whose pattern follows the Ch. 4 rules (period 4.0 s).
+the Fig. 5.1 reconstruction whose pattern follows the Ch. 4 rules (period 4.0 s).  The
+driver's cycles start with the thumb's contact command at the 0.5 s hand-over
+(``sim.fingertip.CpgDriver``), so 25.0 s is 0.5 s into a cycle: thumb, index and
+middle hold the object.
 
-What Eq. 5.4 does here (tests/test_disturbance.py): S_i ≤ 0 inhibits exactly the
-neurons of the fingers the push presses upward, and the outcome depends on the
-grasp the push meets.  On a three-finger grasp (thumb, index, middle; e.g. 9.6–10.0 s)
-the inhibited neurons stay active, every contact finger keeps its contact command
-and fingers are added (2.3 → 3.0 in contact, Sec. 5.2.3), as the thesis says (line
-882) — but the object keeps turning (0.89–0.97 of its rate before), because each
-finger's target moves on over the whole planned contact (``sweep_fraction`` 1).  On a
-two-finger grasp (thumb–ring at 8.0 s, index–ring at 25.0 s, the thesis' own timing)
-both loaded neurons fall silent, both fingers let go and the object is lost.  Without
-the feedback the object is held at 7 of 8 onsets over the cycle, tilting 0.14 rad on a
-three-finger grasp and 0.18–0.31 rad on two-finger ones (pivoting about the line through
-their contacts); the index–ring grasp met at 9.0 s loses it.
+Fig. 5.8 is reproduced at the thesis' setting (``thesis_fig_5_8`` in
+disturbance.json; tests/test_disturbance.py): with the printed Eq. 5.4 (k_s 2,
+s_min −0.3 N) the three loaded neurons are inhibited but stay active, so every contact
+finger keeps its contact command and none lets go (3.0 fingers in contact through the
+push, 2.5 without the feedback, whose index and middle hand over to the ring as
+usual), the rotation rate during the push falls to 0.15 of the same window a cycle
+before, and it returns after the push.  Three choices of ours make the halt visible:
+- ``sweep_fraction`` 0.25: each target reaches the end of its sweep after a quarter of
+  the planned contact and stands there — "the fingers motions are stopped at the desired
+  position" (line 882).  With the fingertip stage's 1 (the target moving over the whole
+  contact) the held grasp keeps turning the object (0.83 of the undisturbed rate; 0.65
+  at 0.5);
+- the cycle start at the thumb's command, which puts the thesis' 25.0 s on this grasp
+  (the warm-up alone had put it on an index–ring grasp, which is lost, see below);
+- the undisturbed reference: the rotation rate changes over the cycle (at 25.0 s the
+  object turns at 0.4 of its mean rate), so "halted" compares the push window with the
+  same window one period earlier, not with the mean rate before.
 
-What was tried for the thesis' halt (Fig. 5.8: contact commands kept, rotation halted
-during the push, resumed after it, object held):
-- the controller: ``FingertipParams.sweep_fraction`` makes each target reach its end
-  early and hold there, so "the fingers motions are stopped at the desired position".
-  With every contact held through the push (the CPG frozen, the best any S_i could
-  do) the rate during the push falls from 0.44–0.97 of the rate before (fraction 1)
-  to −0.01–0.07 at 4 of 5 phases (fraction 0.25; the fifth has a finger touching at
-  the onset, whose sweep still turns the object for its first 0.65 s).  Undisturbed,
-  the demo subjects' networks keep the object at fractions 1, 0.5 and 0.4 (E is lost
-  at 0.33 and 0.25); pattern_error_vs_human 0.18–0.27 (1), 0.22–0.29 (0.5),
-  0.22–0.39 (0.4), and the rotation per cycle grows (1.57–1.66 → 2.18–2.53 rad at 0.5).
-- the feedback with early targets, 16 push onsets over the cycle (Table 5.1 network,
-  printed Eq. 5.4, k_s 2, s_min −0.3): the object is lost at 7 of 16 onsets (fraction
-  0.5) or 6 of 16 (0.4); the contact commands are kept at 3 onsets (9.5–10.0 s), and
-  there the rate over the whole push is 0.43–1.16 of its rate before (over its last
-  0.75 s: 0.11 and −0.03 at two of them, fraction 0.4), so the claim as stated (below
-  0.2 over the push) holds at no onset;
+The verdict holds near that phase only.  ``phase_map`` repeats the test at 16 onsets
+over one cycle: the halt is reproduced at 1 of them (0.5 s after the thumb's command);
+the commands are kept at 3 (the thumb–index–middle grasp); and on every two-finger
+grasp met the feedback silences both loaded neurons, both fingers let go and the
+object is lost (7 of 16), where without the feedback it is never lost and the push
+leaves the rotation as it was (0.94–1.15 of the undisturbed rate).  So the printed
+feedback protects a three-finger grasp and loses a two-finger one; the thesis'
+claim that it "enhances the grasp robustness" holds for the grasp its push met.
+
+What else was tried (sessions 1–3), all with the fingertip stage's sweep_fraction 1
+or the start at the warm-up's arbitrary phase:
 - the opposite sign of S_i (excitation of the loaded fingers' neurons, the reading in
   which "the output keeps positive"): the strongest loaded neuron wins and silences
   the others, commands are kept at no onset, and the object is lost at 5 of 5 onsets
@@ -52,14 +55,15 @@ during the push, resumed after it, object held):
   the commands were kept in 1 of 20 runs (both signs, k_s 2, fractions 0.4 and 0.25,
   5 onsets) and in one run of the grid k_s 0.5–30, s_min −0.1/−0.3 (fraction 1).
 A Matsuoka network cannot be frozen by an input that only lowers the drive of its
-active neurons: with all of them active the linear dynamics, and so the instability
-that makes it oscillate, do not depend on the inputs.  The defaults stay the printed
-equation with k_s = 2, s_min = −0.3 N and sweep_fraction 1.
+active neurons when they form the whole active set: with all of them active the linear
+dynamics, and so the instability that makes it oscillate, do not depend on the inputs;
+in the thumb–index–middle grasp the active neurons inhibit one another one way only
+(thumb → index, thumb → middle), and the ring's neuron stays silent through the push.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -87,9 +91,17 @@ class Params:
     # Eq. 5.4: k_s and s_min (minus the upward fingertip force that counts as a disturbance).
     feedback_gain: float = 2.0
     s_min_n: float = -0.3
+    # Each touching finger's target reaches the end of its sweep after this fraction of
+    # its planned contact and stands there (the fingertip stage's sweep_fraction, which
+    # this replaces for these runs): "the fingers motions are stopped at the desired
+    # position" (line 882), so a contact command held through the push halts the rotation.
+    sweep_fraction: float = 0.25
     # The rotation rate before the push is measured over this many seconds before it.
     before_window_s: float = 5.0
     figure_window_s: tuple[float, float] = (20.0, 40.0)
+    # disturbance.json's "phase_map": the same test with the push moved on by k/n of a CPG
+    # period (k = 0 … n−1), since what the push does depends on the grasp it meets; 1: none.
+    phase_map_onsets: int = 16
     figures: bool = True
 
     def __post_init__(self):
@@ -97,11 +109,19 @@ class Params:
             raise ValueError(f"force_n must be >= 0 N (got {self.force_n!r})")
         if not 0 < self.start_s < self.end_s < self.duration_s:
             raise ValueError(f"need 0 < start_s < end_s < duration_s (got {self.start_s}, {self.end_s}, {self.duration_s})")
+        if self.phase_map_onsets < 1:
+            raise ValueError(f"phase_map_onsets must be >= 1 (got {self.phase_map_onsets!r})")
         if not 0 < self.before_window_s <= self.start_s:
             raise ValueError(f"before_window_s must be in (0, start_s] (got {self.before_window_s})")
         if len(self.figure_window_s) != 2 or not 0 <= self.figure_window_s[0] < self.figure_window_s[1]:
             raise ValueError(f"figure_window_s must be (start, end) with 0 <= start < end (got {self.figure_window_s})")
+        if not (math.isfinite(self.sweep_fraction) and 0 < self.sweep_fraction <= 1):
+            raise ValueError(f"sweep_fraction must be in (0, 1] (got {self.sweep_fraction!r})")
         self.feedback()  # validates k_s and s_min
+
+    def hand(self, fingertip: FingertipParams) -> FingertipParams:
+        """The fingertip stage's model and controller with this stage's sweep_fraction."""
+        return replace(fingertip, sweep_fraction=self.sweep_fraction)
 
     def feedback(self) -> FeedbackLaw:
         return FeedbackLaw(self.feedback_gain, self.s_min_n)
@@ -124,10 +144,16 @@ def disturbance_summary(episode: Episode, params: Params, drop_distance_m: float
             kept.append(finger)
     metrics = rotation_metrics(episode, drop_distance_m)
     rate_before = mean_rate(t, yaw, params.start_s - params.before_window_s, params.start_s)
+    # The rotation rate changes over the cycle (fingers stand at their targets, some grasps turn
+    # slower): the same window one CPG period earlier is the undisturbed rate to compare with.
+    earlier = params.start_s - episode.period_s
+    same_window = (round(mean_rate(t, yaw, earlier, params.end_s - episode.period_s), 9)
+                   if earlier >= episode.settle_s else None)
     return {
         "dropped": metrics["dropped"],
         "rotation_rate_before_rad_s": round(rate_before, 9),
         "rotation_rate_during_rad_s": round(mean_rate(t, yaw, params.start_s, params.end_s), 9),
+        "rotation_rate_same_window_a_cycle_before_rad_s": same_window,
         "rotation_rate_after_rad_s": round(mean_rate(t, yaw, params.end_s, params.duration_s + 1e-9), 9),
         "max_displacement_m": round(float(episode.displacement.max()), 9),
         "max_tilt_rad": round(metrics["max_tilt_rad"], 9),
@@ -139,8 +165,9 @@ def disturbance_summary(episode: Episode, params: Params, drop_distance_m: float
     }
 
 
-# Thesis line 882 and Fig. 5.8 as criteria ("halted": below this fraction of the rate before;
-# "resumed": within this fraction of it); tests/test_disturbance.py holds the claim with them.
+# Thesis line 882 and Fig. 5.8 as criteria ("halted": below this fraction of the rate over the same
+# window a cycle before; "resumed": within this fraction of the rate before);
+# tests/test_disturbance.py holds the claim with them.
 HALT_FRACTION = 0.2
 RESUME_TOLERANCE = 0.3
 
@@ -153,10 +180,16 @@ def thesis_fig_5_8(run: dict) -> dict:
     criteria = {
         "object_held": not run["dropped"],
         "contact_commands_kept": set(run["contact_fingers_at_onset"]) <= set(run["contact_command_kept_through_push"]),
-        "rotation_halted_during_push": abs(run["rotation_rate_during_rad_s"]) < HALT_FRACTION * before,
+        "rotation_halted_during_push": abs(run["rotation_rate_during_rad_s"]) < HALT_FRACTION * abs(_undisturbed(run)),
         "rotation_resumed_after_push": abs(abs(run["rotation_rate_after_rad_s"]) - before) <= RESUME_TOLERANCE * before,
     }
     return {**criteria, "reproduced": all(criteria.values())}
+
+
+def _undisturbed(run: dict) -> float:
+    """The rate the push window would have had: the same window a cycle before, else the rate before."""
+    same_window = run.get("rotation_rate_same_window_a_cycle_before_rad_s")
+    return run["rotation_rate_before_rad_s"] if same_window is None else same_window
 
 
 def _resumed_after(episode: Episode, end_s: float, rate_before: float) -> float | None:
@@ -186,10 +219,45 @@ def _network(name: str, derived: Path, source: str = "params"):
     return read_network(path)
 
 
+def phase_map_pushes(params: Params, period_s: float) -> list[Params]:
+    """The push moved on by k/n of the CPG period, k = 0 … n−1 (k = 0 is ``params`` itself); every
+    run lasts as long after its push."""
+    n = params.phase_map_onsets
+    return [replace(params, start_s=params.start_s + k * period_s / n, end_s=params.end_s + k * period_s / n,
+                    duration_s=params.duration_s + k * period_s / n) for k in range(n)]
+
+
+def simulate_pairs(network, pushes: list[Params], fingertip: FingertipParams, map_runs=map) -> list[dict[str, Episode]]:
+    """Both runs (with and without the feedback) for each push, on ``push.hand(fingertip)``;
+    ``map_runs`` may be a context's parallel map (all runs side by side)."""
+    arguments = [(network, push.feedback() if name == "with_feedback" else None, push, push.hand(fingertip))
+                 for push in pushes for name in RUNS]
+    episodes = list(map_runs(_simulate, arguments))
+    return [dict(zip(RUNS, episodes[i:i + len(RUNS)])) for i in range(0, len(episodes), len(RUNS))]
+
+
 def simulate_pair(network, params: Params, fingertip: FingertipParams, map_runs=map) -> dict[str, Episode]:
-    """Both runs (with and without the feedback); ``map_runs`` may be a context's parallel map."""
-    arguments = [(network, params.feedback() if name == "with_feedback" else None, params, fingertip) for name in RUNS]
-    return dict(zip(RUNS, map_runs(_simulate, arguments)))
+    return simulate_pairs(network, [params], fingertip, map_runs)[0]
+
+
+def phase_map_row(summaries: dict, push: Params, period_s: float, settle_s: float) -> dict:
+    """One onset of the phase map from both runs' ``disturbance_summary``."""
+    def during_over_undisturbed(run):
+        undisturbed = _undisturbed(run)
+        return round(run["rotation_rate_during_rad_s"] / undisturbed, 6) if undisturbed else None
+
+    with_feedback, without = summaries["with_feedback"], summaries["without_feedback"]
+    verdict = thesis_fig_5_8(with_feedback)
+    return {"start_s": round(push.start_s, 6),
+            # The driver's cycles start at the hand-over with the thumb's contact command.
+            "after_cycle_start_s": round((push.start_s - settle_s) % period_s, 6),
+            "contact_fingers_at_onset": " ".join(with_feedback["contact_fingers_at_onset"]),
+            "with_feedback_dropped": with_feedback["dropped"],
+            "with_feedback_rate_during_over_undisturbed": during_over_undisturbed(with_feedback),
+            **{k: verdict[k] for k in ("contact_commands_kept", "rotation_halted_during_push",
+                                       "rotation_resumed_after_push", "reproduced")},
+            "without_feedback_dropped": without["dropped"],
+            "without_feedback_rate_during_over_undisturbed": during_over_undisturbed(without)}
 
 
 def _simulate(arguments) -> Episode:
@@ -200,25 +268,42 @@ def _simulate(arguments) -> Episode:
 
 
 def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: FingertipParams, derived: Path,
-                  map_function=map) -> dict:
+                  map_function=map, shifted: list[dict[str, Episode]] = ()) -> dict:
     """derived/sim/disturbance.json (results.md) and the figures under derived/disturbance/figures
     (apart from derived/sim/<subject>_<condition>/, which the fingertip stage owns); returns the JSON content.
-    ``map_function`` may be a context's parallel map (the three figures are drawn side by side)."""
+    ``shifted``: the pairs of ``phase_map_pushes`` after the first (``episodes`` is the first).
+    ``map_function`` may be a context's parallel map (the figures are drawn side by side)."""
     out = derived / "sim"
     from pipeline.atomic import write_folder, write_json
     from pipeline.stage import draw_figures
 
     touch_threshold = fingertip.gains().touch_threshold_n
-    result = {name: disturbance_summary(episode, params, fingertip.drop_distance_m, touch_threshold)
-              for name, episode in episodes.items()}
+    period = episodes["with_feedback"].period_s
+
+    def summaries(pair, push):
+        return {name: disturbance_summary(episode, push, fingertip.drop_distance_m, touch_threshold)
+                for name, episode in pair.items()}
+
+    result = summaries(episodes, params)
     result["settings"] = {"network": params.network, "force_n": params.force_n, "start_s": params.start_s,
                           "end_s": params.end_s, "duration_s": params.duration_s,
                           "feedback_gain": params.feedback_gain, "s_min_n": params.s_min_n,
+                          "sweep_fraction": params.sweep_fraction,
                           "period_s": round(episodes["with_feedback"].period_s, 9)}
     result["thesis_fig_5_8"] = thesis_fig_5_8(result["with_feedback"])
+    if shifted:
+        pushes = phase_map_pushes(params, period)
+        if len(shifted) != len(pushes) - 1:
+            raise ValueError(f"shifted: expected {len(pushes) - 1} pairs (phase_map_onsets − 1), got {len(shifted)}")
+        rows = [phase_map_row(summaries(pair, push), push, period, fingertip.settle_s)
+                for pair, push in zip([episodes, *shifted], pushes)]
+        result["phase_map"] = {"onsets": len(rows), "reproduced": sum(r["reproduced"] for r in rows),
+                               "dropped_with_feedback": sum(r["with_feedback_dropped"] for r in rows),
+                               "dropped_without_feedback": sum(r["without_feedback_dropped"] for r in rows),
+                               "rows": rows}
     write_json(out / "disturbance.json", result)
     if params.figures:
-        from .fingertip_figures import neural_sensor_figure, rotation_figure
+        from .fingertip_figures import neural_sensor_figure, phase_map_figure, rotation_figure
 
         label = f"{params.force_n:g} N push {params.start_s:g}–{params.end_s:g} s"
         figures = {"disturbance_rotation.png": partial(
@@ -227,6 +312,12 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
         for name, episode in episodes.items():
             figures[f"disturbance_neural_{name}.png"] = partial(
                 neural_sensor_figure, episode, params.figure_window_s, f"{label}, {name.replace('_', ' ')}")
+        if "phase_map" in result:
+            figures["disturbance_phase_map.png"] = partial(
+                phase_map_figure, result["phase_map"]["rows"], period,
+                f"{params.force_n:g} N for {params.end_s - params.start_s:g} s, Table 5.1 network" if
+                params.network == "thesis_table5.1" else f"{params.force_n:g} N for {params.end_s - params.start_s:g} s, "
+                                                          f"network {params.network}")
         write_folder(derived / "disturbance" / "figures", draw_figures(figures, map_function))
     return result
 
@@ -235,11 +326,19 @@ def run(context, only=None) -> None:
     params = context.stage_params("disturbance", Params)
     fingertip = context.stage_params("fingertip", FingertipParams)
     network = _network(params.network, context.derived, context.params_source)
-    episodes = simulate_pair(network, params, fingertip, context.map)
-    result = write_outputs(episodes, params, fingertip, context.derived, context.map)
+    period = CpgDriver(network, None, fingertip.control_dt_s).period_s
+    episodes, *shifted = simulate_pairs(network, phase_map_pushes(params, period), fingertip, context.map)
+    result = write_outputs(episodes, params, fingertip, context.derived, context.map, shifted)
     for name in RUNS:
         r = result[name]
         print(f"disturbance {name}: rotation rate {r['rotation_rate_before_rad_s']:.3f} / "
               f"{r['rotation_rate_during_rad_s']:.3f} / {r['rotation_rate_after_rad_s']:.3f} rad/s "
               f"(before / during / after), dropped {r['dropped']}, fingers in contact "
               f"{r['fingers_in_contact_before']:.2f} before, {r['fingers_in_contact_during']:.2f} during the push")
+    verdict = "reproduced" if result["thesis_fig_5_8"]["reproduced"] else "not reproduced"
+    line = f"disturbance: thesis Fig. 5.8 {verdict} at {params.start_s:g} s"
+    if "phase_map" in result:
+        pm = result["phase_map"]
+        line += (f"; over {pm['onsets']} push onsets in one cycle: reproduced at {pm['reproduced']}, object lost at "
+                 f"{pm['dropped_with_feedback']} with the feedback and {pm['dropped_without_feedback']} without")
+    print(line)

@@ -91,7 +91,29 @@ class CpgDriver:
         self.contact_durations_s[self.finger_of_neuron] = steady.duty[0] * period
         self.onset_phases = _onset_phases(steady.patterns[0], self.neuron_fingers)
         self.stepper = NetworkStepper(network, steady.final_u[0], steady.final_v[0])
+        self._advance_to_cycle_start(dt)
         self.s = np.zeros(network.n_neurons)
+
+    def _advance_to_cycle_start(self, dt: float) -> None:
+        """Step on to the first finger's contact command (the thumb's, where it has a neuron).
+
+        Ch. 4 cuts cycles at the thumb's touch onset; starting there gives every time of a
+        run a place in the pattern (the warm-up alone ends at an arbitrary phase), so the
+        disturbance's 25.0 s meets the same grasp whatever the warm-up.
+        """
+        first = int(np.argmin(self.finger_of_neuron))
+        y = self.output
+        for _ in range(int(math.ceil(2 * self.period_s / dt))):
+            was_active = y[first] > 0
+            y = self.stepper.step(dt)
+            if y[first] > 0 and not was_active:
+                return
+        raise ValueError(f"the {self.neuron_fingers[first]} neuron never becomes active")
+
+    @property
+    def output(self) -> np.ndarray:
+        """The outputs y now (per neuron)."""
+        return np.maximum(self.stepper.u, 0.0)
 
     @property
     def u(self) -> np.ndarray:
@@ -125,10 +147,14 @@ class PatternDriver:
         self.onset_phases = _onset_phases(pattern, self.neuron_fingers)
         self.s = np.zeros(len(self.neuron_fingers))
 
-    def step(self, dt: float, s_z: np.ndarray) -> np.ndarray:
-        self.t += dt
+    @property
+    def output(self) -> np.ndarray:
         k = int((self.t / self.period_s % 1.0) * self.resolution) % self.resolution
         return self.masks[:, k]
+
+    def step(self, dt: float, s_z: np.ndarray) -> np.ndarray:
+        self.t += dt
+        return self.output
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -200,7 +226,8 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
 
     The fingertips first grasp the object together (all four approach and
     hold for ``settle_s``); from then on the driver's motion triggers alone
-    move them.  Drivers carry state (the CPG's u and v): use a fresh one per run.  Control (sensors, CPG, force laws) runs every ``control_dt``;
+    move them.  The driver waits at the start of its cycle (the thumb's contact
+    command) until that hand-over, so its cycles start at ``settle_s`` + k periods.  Drivers carry state (the CPG's u and v): use a fresh one per run.  Control (sensors, CPG, force laws) runs every ``control_dt``;
     the physics every ``spec.timestep_s`` with the forces held in between.
     """
     substeps = int(round(control_dt / spec.timestep_s))
@@ -244,7 +271,10 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
         if k == n:
             y_log[k], s_log[k] = y_log[k - 1], s_log[k - 1]
             break
-        y = driver.step(control_dt, -sensordata[force_z_adr])  # as tip_sensor_forces: force on the tip, +z up
+        if now + control_dt >= settle_s:
+            y = driver.step(control_dt, -sensordata[force_z_adr])  # as tip_sensor_forces: force on the tip, +z up
+        else:
+            y = driver.output
         y_log[k], s_log[k] = y, driver.s
         if all_fingers_in_order:
             new_finger_y = y

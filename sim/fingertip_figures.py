@@ -76,3 +76,31 @@ def neural_sensor_figure(episode, window_s: tuple[float, float], title: str) -> 
     figure.suptitle(title, fontsize=10)
     figure.tight_layout()
     return _png(figure)
+
+
+def phase_map_figure(rows: list[dict], period_s: float, title: str) -> bytes:
+    """disturbance.json's phase map: the rotation rate during the push over the undisturbed rate, per push
+    onset in the cycle, with and without the feedback.  Crosses mark a lost object (its rate, that
+    of a falling body, is drawn clipped to the axis); grey bands the onsets where Fig. 5.8 is reproduced."""
+    low, high = -0.5, 1.75
+    figure = Figure(figsize=(7.5, 4.0))
+    axis = figure.subplots()
+    step = period_s / max(len(rows), 1)
+    for r in rows:
+        if r["reproduced"]:
+            axis.axvspan(r["after_cycle_start_s"] - step / 2, r["after_cycle_start_s"] + step / 2, color="0.85", zorder=0)
+    for arm, colour, offset in (("with_feedback", "tab:blue", -0.02), ("without_feedback", "tab:orange", 0.02)):
+        for lost, marker in ((False, "o"), (True, "x")):
+            chosen = [r for r in rows if bool(r[f"{arm}_dropped"]) == lost and r[f"{arm}_rate_during_over_undisturbed"] is not None]
+            axis.plot([r["after_cycle_start_s"] + offset for r in chosen],
+                      [min(max(r[f"{arm}_rate_during_over_undisturbed"], low), high) for r in chosen], marker, color=colour,
+                      ms=5 if not lost else 8, label=arm.replace("_", " ") + (": object lost" if lost else ": held"))
+    axis.axhline(0.2, color="0.4", lw=0.8, ls=":", label="halted (below 0.2)")
+    axis.set_xlim(0.0, period_s)
+    axis.set_ylim(low - 0.05, high + 0.05)
+    axis.set_xlabel("push onset after the thumb's contact command [s]")
+    axis.set_ylabel("rotation rate during the push /\nover the same window a cycle before")
+    axis.set_title(f"Fig. 5.8 over the cycle (grey: reproduced) — {title}", fontsize=10)
+    axis.legend(fontsize=7, ncol=2)
+    figure.tight_layout()
+    return _png(figure)

@@ -14,7 +14,7 @@ TINY_PARAMS = {
     "cpg": {"population": 8, "generations": 3, "initial_samples": 32, "check_starts": 2, "figure_cycles": 1},
     "fingertip": {"duration_s": 6.0, "filmstrip_frames": 2, "figure_window_s": [2.0, 6.0]},
     "disturbance": {"start_s": 3.0, "end_s": 4.0, "duration_s": 6.0, "before_window_s": 2.0,
-                    "figure_window_s": [1.0, 6.0]},
+                    "figure_window_s": [1.0, 6.0], "phase_map_onsets": 2},
     "size_sweep": {"rotate_diameters_mm": [50.0], "lift_diameters_mm": [50.0], "duration_s": 23.0,
                    "settle_cycles": 0},
 }
