@@ -356,9 +356,17 @@ def disturbance_text(s: dict, facts: dict) -> list[str]:
     if gain is not None:
         text += f" (k_s = {_num(gain)}" + (f", s_min = {_num(s_min, 'N')}" if s_min is not None else "") + ")"
     before = find(s, "before_window_s")
-    return [text + " (Kurita, Fig. 5.8); rotation rates were measured "
-            + (f"over the {_num(before, 's')} before the push, " if before is not None else "before, ")
-            + "during and after it."]
+    text += (" (Kurita, Fig. 5.8); rotation rates were measured "
+             + (f"over the {_num(before, 's')} before the push, " if before is not None else "before, ")
+             + "during and after it, and the rate during it against the same window one CPG period earlier.")
+    sweep, onsets = find(s, "sweep_fraction"), find(s, "phase_map_onsets")
+    extra = []
+    if sweep is not None:
+        extra.append(f"Each touching fingertip's target reached the end of its sweep after {_num(sweep)} of its "
+                     "planned contact and stood there until the return command.")
+    if onsets is not None and onsets > 1:
+        extra.append(f"The test was repeated with the push started at {_num(onsets)} onsets spread over one CPG cycle.")
+    return [" ".join([text, *extra])]
 
 
 def size_sweep_text(s: dict, facts: dict) -> list[str]:

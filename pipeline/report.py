@@ -723,8 +723,14 @@ class Pages:
                 if isinstance(values, dict):
                     keys = list(DISTURBANCE_KEYS) + sorted(set(values) - set(DISTURBANCE_KEYS))
                     rows.append({"run": arm.replace("_", " "), **{k: values.get(k) for k in keys}})
-            extra = {k: v for k, v in sorted(sim["disturbance"].items()) if k not in ("with_feedback", "without_feedback")}
-            disturbance = {"table": self.tab(pd.DataFrame(rows)) if rows else None, "extra": extra}
+            extra = {k: v for k, v in sorted(sim["disturbance"].items())
+                     if k not in ("with_feedback", "without_feedback", "phase_map")}
+            phase_map = sim["disturbance"].get("phase_map")
+            phase_rows = phase_map.get("rows") if isinstance(phase_map, dict) else None
+            disturbance = {"table": self.tab(pd.DataFrame(rows)) if rows else None, "extra": extra,
+                           "phase_map": {"counts": {k: v for k, v in phase_map.items() if k != "rows"},
+                                         "table": self.tab(pd.DataFrame(phase_rows))}
+                           if isinstance(phase_rows, list) and phase_rows else None}
         figure_block = self.figure_block(sim["figures"], subject)
         return {
             # One figure per run of the push and of the sweep's cases: their number does not grow
@@ -951,6 +957,12 @@ def headline(stage: str, data: dict) -> str:
             run = sim["disturbance"].get(arm)
             if isinstance(run, dict):
                 parts.append(f"{arm.replace('_', ' ')}: {'dropped' if run.get('dropped') else 'held'}")
+        verdict = sim["disturbance"].get("thesis_fig_5_8")
+        if isinstance(verdict, dict):
+            parts.append(f"Fig. 5.8 {'reproduced' if verdict.get('reproduced') else 'not reproduced'}")
+        phase_map = sim["disturbance"].get("phase_map")
+        if isinstance(phase_map, dict) and "onsets" in phase_map:
+            parts.append(f"at {phase_map.get('reproduced')} of {phase_map['onsets']} push onsets")
         return "; ".join(parts)
     if stage == "size_sweep" and sim.get("size_sweep") is not None:
         return f"{len(sim['size_sweep'])} motion × diameter cases"

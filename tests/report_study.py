@@ -203,7 +203,18 @@ def write_sim(derived: Path) -> None:
         "with_feedback": {"dropped": False, "rotation_rate_before_rad_s": 0.2, "rotation_rate_during_rad_s": 0.01,
                           "rotation_rate_after_rad_s": 0.19, "max_displacement_m": 0.004},
         "without_feedback": {"dropped": True, "rotation_rate_before_rad_s": 0.2, "rotation_rate_during_rad_s": 0.15,
-                             "rotation_rate_after_rad_s": 0.0, "max_displacement_m": 0.05}})
+                             "rotation_rate_after_rad_s": 0.0, "max_displacement_m": 0.05},
+        "thesis_fig_5_8": {"object_held": True, "contact_commands_kept": True, "rotation_halted_during_push": True,
+                           "rotation_resumed_after_push": True, "reproduced": True},
+        "phase_map": {"onsets": 2, "reproduced": 1, "dropped_with_feedback": 1, "dropped_without_feedback": 0, "rows": [
+            {"start_s": 25.0, "after_cycle_start_s": 0.5, "contact_fingers_at_onset": "thumb index middle",
+             "with_feedback_dropped": False, "with_feedback_rate_during_over_undisturbed": 0.15,
+             "contact_commands_kept": True, "rotation_halted_during_push": True, "rotation_resumed_after_push": True,
+             "reproduced": True, "without_feedback_dropped": False, "without_feedback_rate_during_over_undisturbed": 1.03},
+            {"start_s": 27.0, "after_cycle_start_s": 2.5, "contact_fingers_at_onset": "thumb ring",
+             "with_feedback_dropped": True, "with_feedback_rate_during_over_undisturbed": 12.7,
+             "contact_commands_kept": False, "rotation_halted_during_push": False, "rotation_resumed_after_push": False,
+             "reproduced": False, "without_feedback_dropped": False, "without_feedback_rate_during_over_undisturbed": 0.98}]}})
     _csv(base / "size_sweep.csv", ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncontact_period_s",
                                    "rotation_rad_per_cycle", "lift_m_per_cycle", "n_cycles", "dropped"],
          [["rotate", 50, 6.8, 4.0, 2.8, 1.047, "", 5, False], ["rotate", 75, 6.3, 3.4, 2.9, 0.785, "", 5, False],

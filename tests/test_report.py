@@ -246,6 +246,10 @@ def test_simulation_runs_show_filmstrip_on_the_index_and_everything_on_the_subje
     assert metrics == [["A", "d65", "30", "4.2", "0.11", "no", "0.05", "0.12", "9.5"]]
     disturbance = _rows_with(page(out, "index.html"), ["run", "dropped", "rotation_rate_before_rad_s"])
     assert [r[:4] for r in disturbance] == [["with feedback", "no", "0.2", "0.01"], ["without feedback", "yes", "0.2", "0.15"]]
+    # The phase map is a table of its own (one row per push onset), not part of the JSON view.
+    phase_map = _rows_with(page(out, "index.html"), ["start_s", "after_cycle_start_s", "contact_fingers_at_onset"])
+    assert [r[:4] for r in phase_map] == [["25", "0.5", "thumb index middle", "no"], ["27", "2.5", "thumb ring", "yes"]]
+    assert "Fig. 5.8 reproduced at 1 of 2 onsets; object lost at 1 with the feedback and 0 without." in index
     sweep = _rows_with(page(out, "index.html"), ["motion", "diameter_mm", "cycle_period_s"])
     assert [r[:3] for r in sweep] == [["rotate", "50", "6.8"], ["rotate", "75", "6.3"], ["lift", "50", "6.5"]]
 
@@ -290,7 +294,8 @@ def test_study_summary_gives_each_stages_headline(built):
     assert rows["contact"][3] == "5 cycles, 4 kept; 1 typical patterns"
     assert rows["cpg"][3] == "1 fitted networks, pattern_error ≤ 0.05"
     assert rows["fingertip"][3] == "1 runs, 0 dropped the object, pattern_error_vs_human ≤ 0.12"
-    assert rows["disturbance"][3] == "with feedback: held; without feedback: dropped"
+    assert rows["disturbance"][3] == ("with feedback: held; without feedback: dropped; Fig. 5.8 reproduced; "
+                                      "at 1 of 2 push onsets")
     assert rows["size_sweep"][3] == "3 motion × diameter cases"
 
 
