@@ -269,6 +269,36 @@ def test_the_slow_return_keeps_the_noncontact_period_from_falling_as_much():
     assert slow > quick + 0.03
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("settings", [
+    {},  # the defaults
+    {"feedback_gain": 8.66, "velocity_gain": 0.0102, "back_duration_s": 3.89, "release_clearance_m": 0.0053,
+     "release_speed_m_s": 0.0395, "home_radius_m": 0.0594, "approach_speed_m_s": 0.0617},
+    {"feedback_gain": 31.9, "velocity_gain": 0.0325, "back_duration_s": 1.17, "release_clearance_m": 0.0077,
+     "release_speed_m_s": 0.0301, "home_radius_m": 0.0556, "approach_speed_m_s": 0.0775},
+], ids=["defaults", "weak_feedback_slow_return", "strong_feedback_quick_return"])
+def test_the_noncontact_period_falls_with_size_as_the_contact_period_does(settings):
+    """Thesis Fig. 6.13: from 50 to 75 mm the contact period falls to 0.85 of its length and the non-contact
+    period stays (1.04), a gap of 0.19.  In this two-neuron half-centre N1's non-contact period is N2's
+    contact less the overlap, and it follows the contact period whatever the controller's own knobs: over
+    120 random settings of k_s, k_w, the back duration, release clearance and speed, home radius and approach
+    speed (62 holding the object at every size), the 75/50 ratios correlated 0.89 and the non-contact ratio
+    exceeded the contact ratio by −0.04 to +0.08, never above 0.97.  Three of those settings, as measured
+    there (the defaults: contact 0.85, non-contact 0.90)."""
+    ratios = {"contact": [], "noncontact": []}
+    for diameter in (50.0, 75.0):
+        run = hm.simulate_hand(hm.ObjectSpec(diameter_mm=diameter, length_m=0.08), hm.ControllerParams(**settings), 48.0)
+        active = run.y[:, 0] > 0
+        rises = run.t[1:][active[1:] & ~active[:-1]][1:]
+        falls = run.t[1:][~active[1:] & active[:-1]]
+        ratios["contact"].append(np.mean([falls[falls > r].min() - r for r in rises[:-1]]))
+        ratios["noncontact"].append(np.mean([r - falls[falls < r].max() for r in rises]))
+    contact = ratios["contact"][1] / ratios["contact"][0]
+    noncontact = ratios["noncontact"][1] / ratios["noncontact"][0]
+    assert contact < 0.95 and noncontact < 0.97
+    assert -0.05 < noncontact - contact < 0.1  # the thesis: 0.19
+
+
 def test_a_released_set_keeps_its_grip_until_the_other_set_holds():
     # The hand-over (Sec. 6.3.3: "temporarily grasped using four fingers").  Lifting 60 mm, N2's
     # fingers reach joint 3's limit, S_2 falls to 0 and N2 issues its return command at ≈ 13.1 s
