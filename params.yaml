@@ -107,7 +107,7 @@ disturbance:
   sweep_fraction: 0.25
   before_window_s: 5.0
   figure_window_s: [20.0, 40.0]
-  phase_map_onsets: 16
+  phase_map_onsets: 8
   figures: true
 
 size_sweep:

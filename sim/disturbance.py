@@ -36,14 +36,15 @@ before, and it returns after the push.  Three choices of ours make the halt visi
   object turns at 0.4 of its mean rate), so "halted" compares the push window with the
   same window one period earlier, not with the mean rate before.
 
-The verdict holds near that phase only.  ``phase_map`` repeats the test at 16 onsets
-over one cycle: the halt is reproduced at 1 of them (0.5 s after the thumb's command);
-the commands are kept at 3 (the thumb–index–middle grasp); and on every two-finger
-grasp met the feedback silences both loaded neurons, both fingers let go and the
-object is lost (7 of 16), where without the feedback it is never lost and the push
-leaves the rotation as it was (0.94–1.15 of the undisturbed rate).  So the printed
-feedback protects a three-finger grasp and loses a two-finger one; the thesis'
-claim that it "enhances the grasp robustness" holds for the grasp its push met.
+The verdict holds near that phase only.  ``phase_map`` repeats the test with the
+push moved over one cycle (default 8 onsets; measured once at 16): at 16 onsets the
+halt is reproduced at 1 (0.5 s after the thumb's command), the commands are kept at 3
+(the thumb–index–middle grasp), and the object is lost at 7, every one a two-finger
+grasp (7 of the 11 two-finger onsets: the loaded neurons fall silent and both fingers
+let go), where without the feedback it is never lost and the push leaves the rotation
+as it was (0.94–1.15 of the undisturbed rate).  So the printed feedback protects the
+three-finger grasp and often loses a two-finger one; the thesis' claim that it
+"enhances the grasp robustness" holds for the grasp its push met.
 
 What else was tried (sessions 1–3), all with the fingertip stage's sweep_fraction 1
 or the start at the warm-up's arbitrary phase:
@@ -101,7 +102,7 @@ class Params:
     figure_window_s: tuple[float, float] = (20.0, 40.0)
     # disturbance.json's "phase_map": the same test with the push moved on by k/n of a CPG
     # period (k = 0 … n−1), since what the push does depends on the grasp it meets; 1: none.
-    phase_map_onsets: int = 16
+    phase_map_onsets: int = 8
     figures: bool = True
 
     def __post_init__(self):
@@ -315,9 +316,7 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
         if "phase_map" in result:
             figures["disturbance_phase_map.png"] = partial(
                 phase_map_figure, result["phase_map"]["rows"], period,
-                f"{params.force_n:g} N for {params.end_s - params.start_s:g} s, Table 5.1 network" if
-                params.network == "thesis_table5.1" else f"{params.force_n:g} N for {params.end_s - params.start_s:g} s, "
-                                                          f"network {params.network}")
+                f"{params.force_n:g} N for {params.end_s - params.start_s:g} s, network {params.network}")
         write_folder(derived / "disturbance" / "figures", draw_figures(figures, map_function))
     return result
 

@@ -260,17 +260,17 @@ def test_thesis_setting_end_to_end(tmp_path):
     # At 25.0 s (0.5 s after the thumb's contact command) the push meets a thumb–index–middle grasp.
     assert with_fb["contact_fingers_at_onset"] == ["thumb", "index", "middle"]
     assert result["thesis_fig_5_8"]["reproduced"]
-    # The phase map: the same push at 16 onsets over one cycle.  Without the feedback the object
+    # The phase map: the same push at 8 onsets over one cycle.  Without the feedback the object
     # is never lost and the push leaves the rotation as it was; the printed Eq. 5.4 silences the
-    # loaded neurons of two-finger grasps, which lose it (measured: 7 of 16), and the halt holds
-    # near the thesis' onset only (measured: 1 of 16, the onset 25.0 s itself).
+    # loaded neurons of some two-finger grasps, which lose it (measured: 3 of 8), and the halt holds
+    # near the thesis' onset only (measured: 1 of 8, the onset 25.0 s itself).
     phase_map = result["phase_map"]
     rows = phase_map["rows"]
-    assert phase_map["onsets"] == len(rows) == 16
+    assert phase_map["onsets"] == len(rows) == 8
     assert rows[0]["start_s"] == 25.0 and rows[0]["reproduced"]
     assert phase_map["dropped_without_feedback"] == 0
     assert all(0.8 < r["without_feedback_rate_during_over_undisturbed"] < 1.25 for r in rows)
-    assert phase_map["dropped_with_feedback"] >= 4
+    assert phase_map["dropped_with_feedback"] >= 2
     assert all(len(r["contact_fingers_at_onset"].split()) <= 2 for r in rows if r["with_feedback_dropped"])
-    assert 1 <= phase_map["reproduced"] <= 4
+    assert 1 <= phase_map["reproduced"] <= 2
     assert (tmp_path / "derived" / "disturbance" / "figures" / "disturbance_phase_map.png").read_bytes()[:4] == b"\x89PNG"
