@@ -10,14 +10,14 @@ from pathlib import Path
 from pipeline.atomic import remove_stale_temporaries
 from pipeline.stage import StageContext
 
-from .stages import AFTER, STAGES, stage_module
+from .stages import STAGES, stage_module, waits_for
 
 
 def run_all(context: StageContext, stream=None) -> Path:
     """Run every stage; return the path of the report's index page.
 
     With one job the stages run one after another in pipeline order.  With more, each
-    stage runs in its own thread as soon as the stages it reads (``stages.AFTER``) are
+    stage runs in its own thread as soon as the stages it reads (``stages.waits_for``) are
     done, and all of them share the context's workers: the last fits of one stage then
     share the cores with the next stages' first items instead of leaving a core idle.
     Outputs are the same bytes either way; the first failing stage's error is raised
@@ -60,7 +60,7 @@ def _run_concurrently(context: StageContext, stream) -> None:
 
     def work(name: str) -> None:
         try:
-            for before in AFTER[name]:
+            for before in waits_for(name, context):
                 if finished[before].exception() is not None:
                     raise _Skipped(before)
             _run_stage(context, name, stream)

@@ -33,11 +33,19 @@ AFTER = {
     "contact": ("validate",),
     "cpg": ("contact",),
     "fingertip": ("contact", "cpg"),
-    # A fitted network of the cpg stage may drive the push (disturbance.network).
-    "disturbance": ("cpg",),
+    # And cpg when a network it fits drives the push (``waits_for``).
+    "disturbance": ("validate",),
     "size_sweep": ("validate", "contact"),
     "report": ("validate", "grasp", "contact", "cpg", "fingertip", "disturbance", "size_sweep"),
 }
+
+
+def waits_for(name: str, context) -> tuple[str, ...]:
+    """``AFTER[name]``, with cpg for a disturbance whose ``network`` is one the cpg stage fits (the
+    thesis' networks need nothing of it, so the push runs beside the contact → cpg chain)."""
+    if name == "disturbance" and context.stage_params(name, stage_module(name).Params).network_is_fitted:
+        return AFTER[name] + ("cpg",)
+    return AFTER[name]
 
 
 # Stages whose per-subject part and collect are separate DVC stages (``<name>`` and ``<name>-collect``).

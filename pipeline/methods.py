@@ -358,7 +358,8 @@ def disturbance_text(s: dict, facts: dict) -> list[str]:
     before = find(s, "before_window_s")
     text += (" (Kurita, Fig. 5.8); rotation rates were measured "
              + (f"over the {_num(before, 's')} before the push, " if before is not None else "before, ")
-             + "during and after it, and the rate during it against the same window one CPG period earlier.")
+             + "during and after it, and the rate during it against that of the same window one CPG period "
+               "earlier where the run had one.")
     sweep, onsets = find(s, "sweep_fraction"), find(s, "phase_map_onsets")
     extra = []
     if sweep is not None:

@@ -42,7 +42,9 @@ CPG_KEYS = ("tau", "tau_prime", "beta", "u0", "weights", "neuron_fingers", "peri
 SIM_KEYS = ("sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
             "pattern_error_vs_human", "realtime_factor")
 DISTURBANCE_KEYS = ("dropped", "rotation_rate_before_rad_s", "rotation_rate_during_rad_s",
-                    "rotation_rate_after_rad_s", "max_displacement_m")
+                    "rotation_rate_same_window_a_cycle_before_rad_s", "rotation_rate_after_rad_s", "max_displacement_m")
+# disturbance.json's phase_map counts, as the report's sentence names them.
+PHASE_MAP_COUNTS = ("onsets", "reproduced", "dropped_with_feedback", "dropped_without_feedback")
 _RUN_NAME = re.compile(r"(?P<subject>[A-Za-z0-9]+)_(?P<condition>[A-Za-z0-9]+)")
 
 
@@ -723,14 +725,13 @@ class Pages:
                 if isinstance(values, dict):
                     keys = list(DISTURBANCE_KEYS) + sorted(set(values) - set(DISTURBANCE_KEYS))
                     rows.append({"run": arm.replace("_", " "), **{k: values.get(k) for k in keys}})
-            extra = {k: v for k, v in sorted(sim["disturbance"].items())
-                     if k not in ("with_feedback", "without_feedback", "phase_map")}
-            phase_map = sim["disturbance"].get("phase_map")
-            phase_rows = phase_map.get("rows") if isinstance(phase_map, dict) else None
+            phase_map = _phase_map(sim["disturbance"].get("phase_map"))
+            # A phase map the report cannot lay out as a table stays in the JSON view.
+            shown = ("with_feedback", "without_feedback") + (("phase_map",) if phase_map else ())
+            extra = {k: v for k, v in sorted(sim["disturbance"].items()) if k not in shown}
             disturbance = {"table": self.tab(pd.DataFrame(rows)) if rows else None, "extra": extra,
-                           "phase_map": {"counts": {k: v for k, v in phase_map.items() if k != "rows"},
-                                         "table": self.tab(pd.DataFrame(phase_rows))}
-                           if isinstance(phase_rows, list) and phase_rows else None}
+                           "phase_map": {"counts": phase_map["counts"], "table": self.tab(phase_map["rows"])}
+                           if phase_map else None}
         figure_block = self.figure_block(sim["figures"], subject)
         return {
             # One figure per run of the push and of the sweep's cases: their number does not grow
@@ -958,15 +959,31 @@ def headline(stage: str, data: dict) -> str:
             if isinstance(run, dict):
                 parts.append(f"{arm.replace('_', ' ')}: {'dropped' if run.get('dropped') else 'held'}")
         verdict = sim["disturbance"].get("thesis_fig_5_8")
+        phase_map = _phase_map(sim["disturbance"].get("phase_map"))
         if isinstance(verdict, dict):
-            parts.append(f"Fig. 5.8 {'reproduced' if verdict.get('reproduced') else 'not reproduced'}")
-        phase_map = sim["disturbance"].get("phase_map")
-        if isinstance(phase_map, dict) and "onsets" in phase_map:
-            parts.append(f"at {phase_map.get('reproduced')} of {phase_map['onsets']} push onsets")
+            settings = sim["disturbance"].get("settings")
+            start = settings.get("start_s") if isinstance(settings, dict) else None
+            part = f"Fig. 5.8 {'reproduced' if verdict.get('reproduced') else 'not reproduced'}"
+            part += f" at {start:g} s" if isinstance(start, (int, float)) else ""
+            if phase_map:
+                part += f", at {phase_map['counts']['reproduced']} of {phase_map['counts']['onsets']} onsets over a cycle"
+            parts.append(part)
         return "; ".join(parts)
     if stage == "size_sweep" and sim.get("size_sweep") is not None:
         return f"{len(sim['size_sweep'])} motion × diameter cases"
     return ""
+
+
+def _phase_map(value) -> dict | None:
+    """disturbance.json's phase_map as counts and a table of its rows, or None when it is absent or
+    not in that shape (rows a non-empty list of objects, every count an integer)."""
+    if not isinstance(value, dict):
+        return None
+    rows, counts = value.get("rows"), {k: value.get(k) for k in PHASE_MAP_COUNTS}
+    if (not isinstance(rows, list) or not rows or not all(isinstance(r, dict) for r in rows)
+            or not all(isinstance(c, int) and not isinstance(c, bool) for c in counts.values())):
+        return None
+    return {"counts": counts, "rows": pd.DataFrame(rows)}
 
 
 def summary_counts(data: dict, subjects: list[str]) -> dict:

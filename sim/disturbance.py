@@ -18,33 +18,39 @@ driver's cycles start with the thumb's contact command at the 0.5 s hand-over
 (``sim.fingertip.CpgDriver``), so 25.0 s is 0.5 s into a cycle: thumb, index and
 middle hold the object.
 
-Fig. 5.8 is reproduced at the thesis' setting (``thesis_fig_5_8`` in
-disturbance.json; tests/test_disturbance.py): with the printed Eq. 5.4 (k_s 2,
-s_min −0.3 N) the three loaded neurons are inhibited but stay active, so every contact
-finger keeps its contact command and none lets go (3.0 fingers in contact through the
-push, 2.5 without the feedback, whose index and middle hand over to the ring as
-usual), the rotation rate during the push falls to 0.15 of the same window a cycle
-before, and it returns after the push.  Three choices of ours make the halt visible:
+Fig. 5.8 is reproduced at the thesis' push (3 N, 25.0–26.5 s) on the grasp that our
+cycle start puts there (``thesis_fig_5_8`` in disturbance.json;
+tests/test_disturbance.py).  The thesis does not say which fingers held the object at
+25 s, only that the contact fingers' neurons stayed positive (line 882), which in this
+model only the thumb–index–middle grasp does.  With the printed Eq. 5.4 (k_s 2, s_min
+−0.3 N) the three loaded neurons are inhibited but stay active, so every contact finger
+keeps its contact command and none lets go (3.0 fingers in contact through the push;
+2.5 without the feedback, whose index and middle hand over to the ring as usual); the
+rotation rate during the push falls to 0.15 of the same window a cycle before, and it
+returns after the push.  Three choices of ours make the halt visible:
 - ``sweep_fraction`` 0.25: each target reaches the end of its sweep after a quarter of
   the planned contact and stands there — "the fingers motions are stopped at the desired
   position" (line 882).  With the fingertip stage's 1 (the target moving over the whole
   contact) the held grasp keeps turning the object (0.83 of the undisturbed rate; 0.65
-  at 0.5);
+  at 0.5; measured at 25.0 s).  Undisturbed, the five demo subjects' fitted networks hold
+  the object at 0.25 too (their rotation per cycle grows from 1.57–1.66 to 2.57–3.17 rad,
+  the fingers now reaching their planned sweep);
 - the cycle start at the thumb's command, which puts the thesis' 25.0 s on this grasp
   (the warm-up alone had put it on an index–ring grasp, which is lost, see below);
 - the undisturbed reference: the rotation rate changes over the cycle (at 25.0 s the
   object turns at 0.4 of its mean rate), so "halted" compares the push window with the
   same window one period earlier, not with the mean rate before.
 
-The verdict holds near that phase only.  ``phase_map`` repeats the test with the
-push moved over one cycle (default 8 onsets; measured once at 16): at 16 onsets the
-halt is reproduced at 1 (0.5 s after the thumb's command), the commands are kept at 3
-(the thumb–index–middle grasp), and the object is lost at 7, every one a two-finger
-grasp (7 of the 11 two-finger onsets: the loaded neurons fall silent and both fingers
-let go), where without the feedback it is never lost and the push leaves the rotation
-as it was (0.94–1.15 of the undisturbed rate).  So the printed feedback protects the
-three-finger grasp and often loses a two-finger one; the thesis' claim that it
-"enhances the grasp robustness" holds for the grasp its push met.
+The verdict holds near that phase only.  ``phase_map`` repeats the test with the push
+moved over one cycle.  At the default 8 onsets (tests/test_disturbance.py, slow): the
+halt is reproduced at 1, the object is lost at 3, all two-finger grasps (the loaded
+neurons fall silent and both fingers let go), and without the feedback it is never
+lost, the push leaving the rotation as it was (0.97–1.15 of the undisturbed rate).  At
+16 onsets (measured once): reproduced at 1, commands kept at 3 (all on the
+thumb–index–middle grasp), lost at 7 of the 11 two-finger onsets, never without the
+feedback.  So the printed feedback never saves an object the controller without it
+would lose, and often loses a two-finger grasp; what it does as the thesis says is keep
+the thumb–index–middle grasp's commands at some onsets and, at one, halt the rotation.
 
 What else was tried (sessions 1–3), all with the fingertip stage's sweep_fraction 1
 or the start at the warm-up's arbitrary phase:
@@ -78,6 +84,8 @@ from .fingertip_model import FINGERS, FeedbackLaw
 from .physics_util import mean_rate
 
 RUNS = ("with_feedback", "without_feedback")
+# The thesis' own networks (``disturbance.network``); any other name is a network the cpg stage fitted.
+THESIS_NETWORKS = {"thesis_table5.1": "5.1", "thesis_fig5.2": "5.2"}
 
 
 @dataclass(frozen=True)
@@ -120,7 +128,12 @@ class Params:
             raise ValueError(f"sweep_fraction must be in (0, 1] (got {self.sweep_fraction!r})")
         self.feedback()  # validates k_s and s_min
 
-    def hand(self, fingertip: FingertipParams) -> FingertipParams:
+    @property
+    def network_is_fitted(self) -> bool:
+        """Whether ``network`` names one the cpg stage fits (derived/cpg/<network>.json)."""
+        return self.network not in THESIS_NETWORKS
+
+    def fingertip_with_sweep(self, fingertip: FingertipParams) -> FingertipParams:
         """The fingertip stage's model and controller with this stage's sweep_fraction."""
         return replace(fingertip, sweep_fraction=self.sweep_fraction)
 
@@ -147,9 +160,11 @@ def disturbance_summary(episode: Episode, params: Params, drop_distance_m: float
     rate_before = mean_rate(t, yaw, params.start_s - params.before_window_s, params.start_s)
     # The rotation rate changes over the cycle (fingers stand at their targets, some grasps turn
     # slower): the same window one CPG period earlier is the undisturbed rate to compare with.
-    earlier = params.start_s - episode.period_s
-    same_window = (round(mean_rate(t, yaw, earlier, params.end_s - episode.period_s), 9)
-                   if earlier >= episode.settle_s else None)
+    earlier, earlier_end = params.start_s - episode.period_s, params.end_s - episode.period_s
+    same_window = None
+    if earlier >= episode.settle_s and earlier_end <= params.start_s:  # after the hand-over, before the push
+        rate = mean_rate(t, yaw, earlier, earlier_end)
+        same_window = round(rate, 9) if math.isfinite(rate) else None
     return {
         "dropped": metrics["dropped"],
         "rotation_rate_before_rad_s": round(rate_before, 9),
@@ -209,10 +224,8 @@ def _resumed_after(episode: Episode, end_s: float, rate_before: float) -> float 
 
 
 def _network(name: str, derived: Path, source: str = "params"):
-    if name == "thesis_table5.1":
-        return thesis_chapter5_network("5.1")
-    if name == "thesis_fig5.2":
-        return thesis_chapter5_network("5.2")
+    if name in THESIS_NETWORKS:
+        return thesis_chapter5_network(THESIS_NETWORKS[name])
     path = derived / "cpg" / f"{name}.json"
     if not path.exists():
         raise InputError(Defect(source, "disturbance.network", f"{name!r}: expected thesis_table5.1, thesis_fig5.2 "
@@ -229,36 +242,43 @@ def phase_map_pushes(params: Params, period_s: float) -> list[Params]:
 
 
 def simulate_pairs(network, pushes: list[Params], fingertip: FingertipParams, map_runs=map) -> list[dict[str, Episode]]:
-    """Both runs (with and without the feedback) for each push, on ``push.hand(fingertip)``;
+    """Both runs (with and without the feedback) for each push, on ``push.fingertip_with_sweep(fingertip)``;
     ``map_runs`` may be a context's parallel map (all runs side by side)."""
-    arguments = [(network, push.feedback() if name == "with_feedback" else None, push, push.hand(fingertip))
+    arguments = [(network, push.feedback() if name == "with_feedback" else None, push, push.fingertip_with_sweep(fingertip))
                  for push in pushes for name in RUNS]
     episodes = list(map_runs(_simulate, arguments))
     return [dict(zip(RUNS, episodes[i:i + len(RUNS)])) for i in range(0, len(episodes), len(RUNS))]
 
 
 def simulate_pair(network, params: Params, fingertip: FingertipParams, map_runs=map) -> dict[str, Episode]:
+    """Both runs of the one push ``params``."""
     return simulate_pairs(network, [params], fingertip, map_runs)[0]
 
 
-def phase_map_row(summaries: dict, push: Params, period_s: float, settle_s: float) -> dict:
-    """One onset of the phase map from both runs' ``disturbance_summary``."""
+def phase_map_row(summaries: dict, push: Params, cycle_starts_s: np.ndarray) -> dict:
+    """One onset of the phase map from both runs' ``disturbance_summary``; ``cycle_starts_s`` are the
+    with-feedback run's (``Episode.cycle_starts_s``)."""
     def during_over_undisturbed(run):
         undisturbed = _undisturbed(run)
-        return round(run["rotation_rate_during_rad_s"] / undisturbed, 6) if undisturbed else None
+        ratio = run["rotation_rate_during_rad_s"] / undisturbed if undisturbed else math.nan
+        return round(ratio, 6) if math.isfinite(ratio) else None
 
     with_feedback, without = summaries["with_feedback"], summaries["without_feedback"]
     verdict = thesis_fig_5_8(with_feedback)
+    starts = cycle_starts_s[cycle_starts_s <= push.start_s]
     return {"start_s": round(push.start_s, 6),
-            # The driver's cycles start at the hand-over with the thumb's contact command.
-            "after_cycle_start_s": round((push.start_s - settle_s) % period_s, 6),
+            "after_cycle_start_s": round(push.start_s - float(starts[-1]), 6) if starts.size else None,
             "contact_fingers_at_onset": " ".join(with_feedback["contact_fingers_at_onset"]),
             "with_feedback_dropped": with_feedback["dropped"],
             "with_feedback_rate_during_over_undisturbed": during_over_undisturbed(with_feedback),
             **{k: verdict[k] for k in ("contact_commands_kept", "rotation_halted_during_push",
                                        "rotation_resumed_after_push", "reproduced")},
             "without_feedback_dropped": without["dropped"],
-            "without_feedback_rate_during_over_undisturbed": during_over_undisturbed(without)}
+            "without_feedback_rate_during_over_undisturbed": during_over_undisturbed(without),
+            # What "undisturbed" was: the same window a cycle before, or (too early a push) the rate before.
+            "undisturbed_reference": ("same_window_a_cycle_before"
+                                      if with_feedback["rotation_rate_same_window_a_cycle_before_rad_s"] is not None
+                                      else "rate_before")}
 
 
 def _simulate(arguments) -> Episode:
@@ -269,10 +289,10 @@ def _simulate(arguments) -> Episode:
 
 
 def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: FingertipParams, derived: Path,
-                  map_function=map, shifted: list[dict[str, Episode]] = ()) -> dict:
+                  map_function=map, later_onsets: list[tuple[Params, dict[str, Episode]]] = ()) -> dict:
     """derived/sim/disturbance.json (results.md) and the figures under derived/disturbance/figures
     (apart from derived/sim/<subject>_<condition>/, which the fingertip stage owns); returns the JSON content.
-    ``shifted``: the pairs of ``phase_map_pushes`` after the first (``episodes`` is the first).
+    ``later_onsets``: (push, runs) of ``phase_map_pushes`` after the first, which ``episodes`` is.
     ``map_function`` may be a context's parallel map (the figures are drawn side by side)."""
     out = derived / "sim"
     from pipeline.atomic import write_folder, write_json
@@ -280,6 +300,7 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
 
     touch_threshold = fingertip.gains().touch_threshold_n
     period = episodes["with_feedback"].period_s
+    cycle_start_finger = episodes["with_feedback"].cycle_start_finger
 
     def summaries(pair, push):
         return {name: disturbance_summary(episode, push, fingertip.drop_distance_m, touch_threshold)
@@ -289,15 +310,12 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
     result["settings"] = {"network": params.network, "force_n": params.force_n, "start_s": params.start_s,
                           "end_s": params.end_s, "duration_s": params.duration_s,
                           "feedback_gain": params.feedback_gain, "s_min_n": params.s_min_n,
-                          "sweep_fraction": params.sweep_fraction,
+                          "sweep_fraction": params.sweep_fraction, "cycle_start_finger": cycle_start_finger,
                           "period_s": round(episodes["with_feedback"].period_s, 9)}
     result["thesis_fig_5_8"] = thesis_fig_5_8(result["with_feedback"])
-    if shifted:
-        pushes = phase_map_pushes(params, period)
-        if len(shifted) != len(pushes) - 1:
-            raise ValueError(f"shifted: expected {len(pushes) - 1} pairs (phase_map_onsets − 1), got {len(shifted)}")
-        rows = [phase_map_row(summaries(pair, push), push, period, fingertip.settle_s)
-                for pair, push in zip([episodes, *shifted], pushes)]
+    if later_onsets:
+        rows = [phase_map_row(summaries(pair, push), push, pair["with_feedback"].cycle_starts_s)
+                for push, pair in [(params, episodes), *later_onsets]]
         result["phase_map"] = {"onsets": len(rows), "reproduced": sum(r["reproduced"] for r in rows),
                                "dropped_with_feedback": sum(r["with_feedback_dropped"] for r in rows),
                                "dropped_without_feedback": sum(r["without_feedback_dropped"] for r in rows),
@@ -315,7 +333,7 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
                 neural_sensor_figure, episode, params.figure_window_s, f"{label}, {name.replace('_', ' ')}")
         if "phase_map" in result:
             figures["disturbance_phase_map.png"] = partial(
-                phase_map_figure, result["phase_map"]["rows"], period,
+                phase_map_figure, result["phase_map"]["rows"], period, cycle_start_finger,
                 f"{params.force_n:g} N for {params.end_s - params.start_s:g} s, network {params.network}")
         write_folder(derived / "disturbance" / "figures", draw_figures(figures, map_function))
     return result
@@ -325,9 +343,13 @@ def run(context, only=None) -> None:
     params = context.stage_params("disturbance", Params)
     fingertip = context.stage_params("fingertip", FingertipParams)
     network = _network(params.network, context.derived, context.params_source)
-    period = CpgDriver(network, None, fingertip.control_dt_s).period_s
-    episodes, *shifted = simulate_pairs(network, phase_map_pushes(params, period), fingertip, context.map)
-    result = write_outputs(episodes, params, fingertip, context.derived, context.map, shifted)
+    try:
+        period = CpgDriver(network, None, fingertip.control_dt_s).period_s
+    except ValueError as error:  # e.g. a fitted network that does not oscillate
+        raise InputError(Defect(context.params_source, "disturbance.network", f"{params.network}: {error}")) from None
+    pushes = phase_map_pushes(params, period)
+    episodes, *later = simulate_pairs(network, pushes, fingertip, context.map)
+    result = write_outputs(episodes, params, fingertip, context.derived, context.map, list(zip(pushes[1:], later)))
     for name in RUNS:
         r = result[name]
         print(f"disturbance {name}: rotation rate {r['rotation_rate_before_rad_s']:.3f} / "

@@ -32,7 +32,7 @@ from pipeline.pattern import ContactPattern
 from . import physics_util
 from .fingertip_model import (FINGERS, ControlGains, FeedbackLaw, FingertipPhysics, FingertipTask, ModelSpec)
 from . import matsuoka
-from .matsuoka import MatsuokaNetwork, NetworkBatch, NetworkStepper, integrate_batch, motion_triggers
+from .matsuoka import MatsuokaNetwork, NetworkBatch, NetworkStepper, integrate_batch, motion_triggers, output
 
 # The thesis' Ch. 5 constants (τ, τ′, u0, β, w): Fig. 5.2 and Table 5.1 (the Sec. 5.3 simulation).
 THESIS_CH5_CONSTANTS = {"5.2": (0.3, 1.5, 7.0, 3.0, 2.2), "5.1": (0.9, 12.0, 7.0, 3.0, 2.3)}
@@ -95,25 +95,38 @@ class CpgDriver:
         self.s = np.zeros(network.n_neurons)
 
     def _advance_to_cycle_start(self, dt: float) -> None:
-        """Step on to the first finger's contact command (the thumb's, where it has a neuron).
+        """Step on to the contact command of the first finger (in FINGERS order, the thumb
+        where it has a neuron) whose neuron switches on; ``cycle_start_finger`` names it.
 
         Ch. 4 cuts cycles at the thumb's touch onset; starting there gives every time of a
         run a place in the pattern (the warm-up alone ends at an arbitrary phase), so the
-        disturbance's 25.0 s meets the same grasp whatever the warm-up.
+        disturbance's 25.0 s meets the same grasp whatever the warm-up.  A network none of
+        whose neurons switches on keeps the warm-up's state (``cycle_start_finger`` None).
         """
-        first = int(np.argmin(self.finger_of_neuron))
-        y = self.output
-        for _ in range(int(math.ceil(2 * self.period_s / dt))):
-            was_active = y[first] > 0
-            y = self.stepper.step(dt)
-            if y[first] > 0 and not was_active:
-                return
-        raise ValueError(f"the {self.neuron_fingers[first]} neuron never becomes active")
+        steps = int(math.ceil(2 * self.period_s / dt))
+
+        def rising(stepper, until=None):
+            """Neurons that switch on within two periods (stopping at ``until``'s first rise)."""
+            seen, y = set(), output(stepper.u)
+            for _ in range(steps):
+                new_y = stepper.step(dt)
+                seen.update(np.flatnonzero((new_y > 0) & (y <= 0)).tolist())
+                if until in seen:
+                    break
+                y = new_y
+            return seen
+
+        candidates = rising(NetworkStepper(self.network, self.stepper.u, self.stepper.v))
+        self.cycle_start_finger = None
+        if candidates:
+            first = min(candidates, key=lambda k: self.finger_of_neuron[k])
+            rising(self.stepper, until=first)
+            self.cycle_start_finger = self.neuron_fingers[first]
 
     @property
     def output(self) -> np.ndarray:
         """The outputs y now (per neuron)."""
-        return np.maximum(self.stepper.u, 0.0)
+        return output(self.stepper.u)
 
     @property
     def u(self) -> np.ndarray:
@@ -145,6 +158,8 @@ class PatternDriver:
         self.contact_durations_s[self.finger_of_neuron] = [pattern.duty_factor(f) * period_s
                                                            for f in self.neuron_fingers]
         self.onset_phases = _onset_phases(pattern, self.neuron_fingers)
+        # Replayed from the pattern's phase 0 (the contact stage's reference finger's touch onset).
+        self.cycle_start_finger = None
         self.s = np.zeros(len(self.neuron_fingers))
 
     @property
@@ -192,6 +207,10 @@ class Episode:
     rotation_direction: int = 1
     disturbance: Disturbance | None = None
     frames: list = field(default_factory=list)  # (t, RGB array) when a renderer was given
+    cycle_start_finger: str | None = None  # whose contact command starts the driver's cycles
+    # When they start: the step before the hand-over (the driver waited just past that finger's
+    # contact command), then every later command of it.  Empty without a cycle_start_finger.
+    cycle_starts_s: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     @property
     def duration_s(self) -> float:
@@ -226,9 +245,14 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
 
     The fingertips first grasp the object together (all four approach and
     hold for ``settle_s``); from then on the driver's motion triggers alone
-    move them.  The driver waits at the start of its cycle (the thumb's contact
-    command) until that hand-over, so its cycles start at ``settle_s`` + k periods.  Drivers carry state (the CPG's u and v): use a fresh one per run.  Control (sensors, CPG, force laws) runs every ``control_dt``;
-    the physics every ``spec.timestep_s`` with the forces held in between.
+    move them.  The driver waits at the start of its cycle (``CpgDriver``: the first
+    finger's contact command) until that hand-over, and is stepped from the control step
+    that ends at ``settle_s``; ``Episode.cycle_start_finger`` names the finger.  A driver
+    has ``neuron_fingers``, ``finger_of_neuron``, ``period_s``, ``contact_durations_s``,
+    ``onset_phases``, ``s`` (the feedback last applied), ``cycle_start_finger``, ``output`` (the outputs now) and
+    ``step(dt, s_z) -> y``; drivers carry state (the CPG's u and v): use a fresh one per run.
+    Control (sensors, CPG, force laws) runs every ``control_dt``; the physics every
+    ``spec.timestep_s`` with the forces held in between.
     """
     substeps = int(round(control_dt / spec.timestep_s))
     if substeps < 1 or abs(substeps * spec.timestep_s - control_dt) > 1e-9:
@@ -238,6 +262,8 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     task = FingertipTask(sim, gains, driver.period_s, driver.contact_durations_s, direction)
     task.hold_until_s = settle_s
     n = int(round(duration_s / control_dt))
+    # The control step that ends at settle_s (an index, not a float comparison of times).
+    handover = max(0, int(round(settle_s / control_dt)) - 1)
     n_neurons = len(driver.neuron_fingers)
     t = np.arange(n + 1) * control_dt
     pose = np.zeros((n + 1, 7))  # object position and quaternion, as MuJoCo's free joint stores them
@@ -271,7 +297,7 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
         if k == n:
             y_log[k], s_log[k] = y_log[k - 1], s_log[k - 1]
             break
-        if now + control_dt >= settle_s:
+        if k >= handover:
             y = driver.step(control_dt, -sensordata[force_z_adr])  # as tip_sensor_forces: force on the tip, +z up
         else:
             y = driver.output
@@ -281,7 +307,7 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
         else:
             new_finger_y = finger_y.copy()
             new_finger_y[finger_of_neuron] = y
-        if now + control_dt >= settle_s:
+        if k >= handover:
             if not started:
                 # Hand over to the CPG: fingers whose neuron is silent let go.
                 task.command(now, np.zeros(4, dtype=bool), driven & (new_finger_y <= 0))
@@ -301,6 +327,11 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
                 push_on = pushing
         sim.step(substeps)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    cycle_starts = np.empty(0)
+    if driver.cycle_start_finger is not None:
+        y = y_log[handover:, list(driver.neuron_fingers).index(driver.cycle_start_finger)]
+        rises = handover + 1 + np.flatnonzero((y[1:] > 0) & (y[:-1] <= 0))
+        cycle_starts = np.concatenate([[t[handover] - control_dt], t[rises]])
     position, quaternion = pose[:, :3].copy(), pose[:, 3:].copy()
     touch, s_z = sensors[:, touch_adr], -sensors[:, force_z_adr]
     yaw, tilt = physics_util.yaw_and_tilt(quaternion)
@@ -308,7 +339,7 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
         renderer.close()
     return Episode(t, position, quaternion, yaw - yaw[0], tilt, touch, s_z, y_log, s_log, mode, tuple(driver.neuron_fingers),
                    driver.period_s, settle_s, task.o_d.copy(), wall, cpu, direction, disturbance,
-                   frames)
+                   frames, driver.cycle_start_finger, cycle_starts)
 
 
 def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:

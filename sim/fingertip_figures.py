@@ -78,7 +78,7 @@ def neural_sensor_figure(episode, window_s: tuple[float, float], title: str) -> 
     return _png(figure)
 
 
-def phase_map_figure(rows: list[dict], period_s: float, title: str) -> bytes:
+def phase_map_figure(rows: list[dict], period_s: float, cycle_start_finger: str | None, title: str) -> bytes:
     """disturbance.json's phase map: the rotation rate during the push over the undisturbed rate, per push
     onset in the cycle, with and without the feedback.  Crosses mark a lost object (its rate, that
     of a falling body, is drawn clipped to the axis); grey bands the onsets where Fig. 5.8 is reproduced."""
@@ -86,6 +86,7 @@ def phase_map_figure(rows: list[dict], period_s: float, title: str) -> bytes:
     figure = Figure(figsize=(7.5, 4.0))
     axis = figure.subplots()
     step = period_s / max(len(rows), 1)
+    rows = [r for r in rows if r["after_cycle_start_s"] is not None]
     for r in rows:
         if r["reproduced"]:
             axis.axvspan(r["after_cycle_start_s"] - step / 2, r["after_cycle_start_s"] + step / 2, color="0.85", zorder=0)
@@ -98,7 +99,7 @@ def phase_map_figure(rows: list[dict], period_s: float, title: str) -> bytes:
     axis.axhline(0.2, color="0.4", lw=0.8, ls=":", label="halted (below 0.2)")
     axis.set_xlim(0.0, period_s)
     axis.set_ylim(low - 0.05, high + 0.05)
-    axis.set_xlabel("push onset after the thumb's contact command [s]")
+    axis.set_xlabel(f"push onset after the {cycle_start_finger or 'first finger'}'s contact command [s]")
     axis.set_ylabel("rotation rate during the push /\nover the same window a cycle before")
     axis.set_title(f"Fig. 5.8 over the cycle (grey: reproduced) — {title}", fontsize=10)
     axis.legend(fontsize=7, ncol=2)

@@ -41,8 +41,9 @@ duration (0.8–4 s), the release clearance and speed, the home radius and the a
 speed, 62 held the object at every size; their 75/50 ratios of non-contact and contact
 period correlated 0.89, the non-contact ratio exceeded the contact ratio by −0.04 to
 +0.08 (thesis: +0.19) and never passed 0.97 (thesis: 1.04); the defaults scored best
-against all twelve Fig. 6.13 numbers (tests/test_hand.py::
-test_the_noncontact_period_falls_with_size_as_the_contact_period_does).
+against all twelve Fig. 6.13 numbers (research/noncontact_search.py reproduces the search;
+tests/test_hand.py::test_the_noncontact_period_falls_with_size_as_the_contact_period_does
+runs three of its settings).
 """
 from __future__ import annotations
 

@@ -128,7 +128,7 @@ def test_a_push_on_a_two_finger_grasp_silences_both_and_the_object_is_lost():
     """Eq. 5.4 as printed inhibits the loaded fingers' neurons; on a thumb–ring grasp (7.0 s, 2.5 s after
     the thumb's contact command) both fall silent, both fingers let go and nothing holds the pushed
     object (without the feedback it stays held)."""
-    fingertip = disturbance.Params().hand(FingertipParams())
+    fingertip = disturbance.Params().fingertip_with_sweep(FingertipParams())
     push = Disturbance((0.0, 0.0, 3.0), 7.0, 8.5)
     runs = {}
     for name, law in (("with", FeedbackLaw()), ("without", None)):
@@ -180,9 +180,10 @@ class HeldThroughPush:
     says the feedback does (line 882)."""
 
     def __init__(self, driver: CpgDriver, push: Disturbance, first_step_s: float):
-        # The loop first steps the driver at the hand-over (one control step before settle_s).
+        # The loop first steps the driver in the control step that ends at settle_s.
         self.driver, self.push, self.t, self.held = driver, push, first_step_s, None
-        for name in ("neuron_fingers", "finger_of_neuron", "period_s", "contact_durations_s", "onset_phases", "s"):
+        for name in ("neuron_fingers", "finger_of_neuron", "period_s", "contact_durations_s", "onset_phases", "s",
+                     "cycle_start_finger"):
             setattr(self, name, getattr(driver, name))
 
     @property
@@ -205,8 +206,8 @@ def test_held_contacts_halt_the_rotation_only_if_the_fingers_reach_their_targets
 
     Every contact held through the push (thumb and ring at 7.0 s).  With the default sweep
     (target moving over the whole planned contact, 2.6 s, longer than the 1.5 s push) the
-    object keeps turning (measured 0.56 of its rate before); with sweep_fraction 0.4 the
-    targets are reached within 1.05 s of the touch and the object stands still (0.055).
+    object keeps turning (measured 0.54 of its rate before); with sweep_fraction 0.4 the
+    targets are reached within 1.05 s of the touch and the object stands still (0.028).
     After the push the rhythm and the rate return.
     """
     import dataclasses
@@ -270,7 +271,53 @@ def test_thesis_setting_end_to_end(tmp_path):
     assert rows[0]["start_s"] == 25.0 and rows[0]["reproduced"]
     assert phase_map["dropped_without_feedback"] == 0
     assert all(0.8 < r["without_feedback_rate_during_over_undisturbed"] < 1.25 for r in rows)
-    assert phase_map["dropped_with_feedback"] >= 2
+    assert 2 <= phase_map["dropped_with_feedback"] <= 4
     assert all(len(r["contact_fingers_at_onset"].split()) <= 2 for r in rows if r["with_feedback_dropped"])
     assert 1 <= phase_map["reproduced"] <= 2
     assert (tmp_path / "derived" / "disturbance" / "figures" / "disturbance_phase_map.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_phase_map_moves_the_push_over_one_cycle_and_measures_each_onset_from_its_cycle_start():
+    params = disturbance.Params(phase_map_onsets=4)
+    pushes = disturbance.phase_map_pushes(params, 4.0)
+    assert pushes[0] == params  # the first onset is the set push itself
+    assert [p.start_s for p in pushes] == [25.0, 26.0, 27.0, 28.0]
+    assert all(p.end_s - p.start_s == 1.5 and p.duration_s - p.end_s == 13.5 for p in pushes)  # as long after it
+
+    def run(during, same_window, dropped=False):
+        return {"dropped": dropped, "contact_fingers_at_onset": ["thumb", "index"],
+                "contact_command_kept_through_push": ["thumb", "index"], "rotation_rate_before_rad_s": 0.5,
+                "rotation_rate_same_window_a_cycle_before_rad_s": same_window, "rotation_rate_during_rad_s": during,
+                "rotation_rate_after_rad_s": 0.5}
+
+    starts = np.array([0.48, 4.48, 8.48, 24.48, 28.48])
+    row = disturbance.phase_map_row({"with_feedback": run(0.02, 0.4), "without_feedback": run(0.4, 0.4)},
+                                    pushes[0], starts)
+    assert row["after_cycle_start_s"] == pytest.approx(0.52)
+    assert row["with_feedback_rate_during_over_undisturbed"] == pytest.approx(0.05)
+    assert row["without_feedback_rate_during_over_undisturbed"] == pytest.approx(1.0)
+    assert row["reproduced"] and row["undisturbed_reference"] == "same_window_a_cycle_before"
+    assert row["contact_fingers_at_onset"] == "thumb index"
+    # A push just after a cycle start reads as early in that cycle (not as the end of the one before).
+    late = disturbance.phase_map_row({"with_feedback": run(0.3, None), "without_feedback": run(0.3, None)},
+                                     disturbance.Params(start_s=28.5, end_s=30.0, duration_s=43.5), starts)
+    assert late["after_cycle_start_s"] == pytest.approx(0.02)
+    # Without the window a cycle before, the rate before (0.5) is the reference, and the row says so.
+    assert late["with_feedback_rate_during_over_undisturbed"] == pytest.approx(0.6)
+    assert late["undisturbed_reference"] == "rate_before"
+    # No cycle start before the push (a driver without one): no phase.
+    assert disturbance.phase_map_row({"with_feedback": run(0.3, 0.4), "without_feedback": run(0.3, 0.4)},
+                                     pushes[0], np.empty(0))["after_cycle_start_s"] is None
+
+
+def test_the_phase_map_figure_draws_the_rows():
+    from sim.fingertip_figures import phase_map_figure
+
+    rows = [{"after_cycle_start_s": 0.5, "with_feedback_dropped": False, "with_feedback_rate_during_over_undisturbed": 0.1,
+             "reproduced": True, "without_feedback_dropped": False, "without_feedback_rate_during_over_undisturbed": 1.0},
+            {"after_cycle_start_s": 2.5, "with_feedback_dropped": True, "with_feedback_rate_during_over_undisturbed": 12.0,
+             "reproduced": False, "without_feedback_dropped": False, "without_feedback_rate_during_over_undisturbed": None},
+            {"after_cycle_start_s": None, "with_feedback_dropped": False, "with_feedback_rate_during_over_undisturbed": 1.0,
+             "reproduced": False, "without_feedback_dropped": False, "without_feedback_rate_during_over_undisturbed": 1.0}]
+    png = phase_map_figure(rows, 4.0, "thumb", "test")
+    assert png[:4] == b"\x89PNG" and len(png) > 10_000

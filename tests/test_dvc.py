@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fingergait.stages import AFTER, SPLIT, STAGES
+from fingergait.stages import AFTER, SPLIT, STAGES, waits_for
 from pipeline.demo import write_demo_study
 from pipeline.demo_rotate import write as write_rotate
 from pipeline.layout import scan_study
@@ -96,6 +96,19 @@ def test_run_waits_for_every_stage_whose_outputs_a_stage_reads():
 
     assert AFTER.keys() == STAGES.keys()
     assert all("validate" in waits_for(name) for name in STAGES if name != "validate")
+
+
+def test_the_push_waits_for_the_cpg_stage_only_when_a_fitted_network_drives_it(tmp_path):
+    # disturbance reads derived/cpg/<network>.json only for a fitted network (sim/disturbance.py: _network).
+    from pipeline.stage import StageContext
+
+    thesis = StageContext.create(tmp_path / "raw", tmp_path / "out", None, jobs=2)
+    assert waits_for("disturbance", thesis) == ("validate",)
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"disturbance": {"network": "A_d65"}}))
+    fitted = StageContext.create(tmp_path / "raw", tmp_path / "out", params, jobs=2)
+    assert waits_for("disturbance", fitted) == ("validate", "cpg")
+    assert waits_for("fingertip", fitted) == AFTER["fingertip"]
 
 
 def test_foreach_items_are_the_demo_study(tmp_path):

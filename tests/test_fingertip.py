@@ -153,6 +153,23 @@ def test_controller_scales_with_the_rhythm():
     assert rotations[1] == pytest.approx(rotations[0], rel=0.15)
 
 
+def test_a_runs_cycles_start_at_the_first_fingers_contact_command(thesis_fig52_run):
+    # Ch. 4 cuts cycles at the thumb's touch onset: the driver waits just past the thumb's contact
+    # command until the hand-over (settle_s 0.5 s), and the command recurs once a period after.
+    driver, episode = thesis_fig52_run
+    assert driver.cycle_start_finger == episode.cycle_start_finger == "thumb"
+    starts = episode.cycle_starts_s
+    assert starts[0] == pytest.approx(0.5 - 2 * CONTROL_DT)
+    assert len(starts) == 1 + int((episode.duration_s - starts[0]) / driver.period_s)
+    np.testing.assert_allclose(np.diff(starts), driver.period_s, atol=2 * CONTROL_DT)
+    # Without a thumb neuron the first finger with one (in FINGERS order) starts the cycles.
+    two = matsuoka.thesis_chapter6_network()
+    two = type(two)(two.tau, two.tau_prime, two.beta, two.u0, two.weights, ("ring", "index"))
+    no_thumb = CpgDriver(two, None, 0.01)
+    assert no_thumb.cycle_start_finger == "index"
+    assert 0 < no_thumb.output[1] < 0.1  # just switched on (its steady peak is about 3.1)
+
+
 def test_network_with_unknown_fingers_is_refused():
     network = thesis_chapter5_network("5.2")
     bad = type(network)(network.tau, network.tau_prime, network.beta, network.u0, network.weights,

@@ -283,8 +283,8 @@ def test_the_noncontact_period_falls_with_size_as_the_contact_period_does(settin
     contact less the overlap, and it follows the contact period whatever the controller's own knobs: over
     120 random settings of k_s, k_w, the back duration, release clearance and speed, home radius and approach
     speed (62 holding the object at every size), the 75/50 ratios correlated 0.89 and the non-contact ratio
-    exceeded the contact ratio by −0.04 to +0.08, never above 0.97.  Three of those settings, as measured
-    there (the defaults: contact 0.85, non-contact 0.90)."""
+    exceeded the contact ratio by −0.04 to +0.08, never above 0.97 (research/noncontact_search.py, seed 1).
+    Three of those settings (the defaults: contact 0.85, non-contact 0.90)."""
     ratios = {"contact": [], "noncontact": []}
     for diameter in (50.0, 75.0):
         run = hm.simulate_hand(hm.ObjectSpec(diameter_mm=diameter, length_m=0.08), hm.ControllerParams(**settings), 48.0)

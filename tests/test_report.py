@@ -250,6 +250,7 @@ def test_simulation_runs_show_filmstrip_on_the_index_and_everything_on_the_subje
     phase_map = _rows_with(page(out, "index.html"), ["start_s", "after_cycle_start_s", "contact_fingers_at_onset"])
     assert [r[:4] for r in phase_map] == [["25", "0.5", "thumb index middle", "no"], ["27", "2.5", "thumb ring", "yes"]]
     assert "Fig. 5.8 reproduced at 1 of 2 onsets; object lost at 1 with the feedback and 0 without." in index
+    assert "<th>phase_map</th>" not in (out / "reports" / "index.html").read_text(encoding="utf-8")
     sweep = _rows_with(page(out, "index.html"), ["motion", "diameter_mm", "cycle_period_s"])
     assert [r[:3] for r in sweep] == [["rotate", "50", "6.8"], ["rotate", "75", "6.3"], ["lift", "50", "6.5"]]
 
@@ -294,8 +295,8 @@ def test_study_summary_gives_each_stages_headline(built):
     assert rows["contact"][3] == "5 cycles, 4 kept; 1 typical patterns"
     assert rows["cpg"][3] == "1 fitted networks, pattern_error ≤ 0.05"
     assert rows["fingertip"][3] == "1 runs, 0 dropped the object, pattern_error_vs_human ≤ 0.12"
-    assert rows["disturbance"][3] == ("with feedback: held; without feedback: dropped; Fig. 5.8 reproduced; "
-                                      "at 1 of 2 push onsets")
+    assert rows["disturbance"][3] == ("with feedback: held; without feedback: dropped; Fig. 5.8 reproduced at 25 s, "
+                                      "at 1 of 2 onsets over a cycle")
     assert rows["size_sweep"][3] == "3 motion × diameter cases"
 
 
@@ -440,3 +441,26 @@ def test_report_on_the_outputs_of_the_real_stages(tmp_path):
     assert "Stage contact not run" not in text
     assert [t for t, a in index.tags if t == "svg" and "typical pattern of A d65" in a.get("aria-label", "")]
     assert "Force-sensing resistors on the thumb, index, middle and ring fingertips were sampled at 50 Hz" in text
+
+
+@pytest.mark.parametrize("phase_map", [None, {"rows": [{"start_s": 25.0}]}, {"onsets": 2, "reproduced": 1,
+                                       "dropped_with_feedback": 1, "dropped_without_feedback": 0, "rows": []}],
+                         ids=["absent", "counts_missing", "rows_empty"])
+def test_a_disturbance_without_a_usable_phase_map_still_reports(tmp_path, phase_map):
+    """Older or hand-edited disturbance.json: no phase map, or one the report cannot lay out as a table
+    (the page then keeps it in the JSON view, and the headline leaves the onsets out)."""
+    raw, out = study.build(tmp_path)
+    path = out / "derived" / "sim" / "disturbance.json"
+    content = json.loads(path.read_text())
+    content.pop("phase_map")
+    if phase_map is not None:
+        content["phase_map"] = phase_map
+    path.write_text(json.dumps(content))
+    assert study.report(raw, out) == 0
+    index = page(out, "index.html")
+    with pytest.raises(AssertionError, match="no table"):
+        _rows_with(index, ["start_s", "after_cycle_start_s"])
+    rows = {r[0]: r for r in _rows_with(index, ["stage", "outputs", "status", "results"])}
+    assert rows["disturbance"][3] == "with feedback: held; without feedback: dropped; Fig. 5.8 reproduced at 25 s"
+    assert "The push at" not in index.all_text
+    assert ("<th>phase_map</th>" in (out / "reports" / "index.html").read_text(encoding="utf-8")) == (phase_map is not None)
