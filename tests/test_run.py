@@ -119,8 +119,9 @@ def test_second_run_with_two_workers_gives_the_same_bytes(two_runs):
 
 def test_concurrent_run_raises_the_first_failure_names_the_others_and_skips_their_dependents(tmp_path, monkeypatch):
     """fingergait.run with two jobs, on stand-in stages that record what ran: grasp and cpg fail;
-    grasp's error (first in pipeline order) is raised, cpg's is named on the log, and the stages
-    that wait for cpg (fingertip, disturbance) and the report never start."""
+    grasp's error (first in pipeline order) is raised, cpg's is named on the log, and the stage
+    that waits for cpg (fingertip) and the report never start; disturbance, driven by a thesis
+    network, needs nothing of cpg and runs."""
     import io
     import types
 
@@ -141,5 +142,5 @@ def test_concurrent_run_raises_the_first_failure_names_the_others_and_skips_thei
     context = StageContext(raw=tmp_path, out=tmp_path, jobs=2)
     with pytest.raises(ValueError, match="grasp broke"):
         run_module.run_all(context, log)
-    assert sorted(ran) == ["contact", "cpg", "grasp", "size_sweep", "validate"]
+    assert sorted(ran) == ["contact", "cpg", "disturbance", "grasp", "size_sweep", "validate"]
     assert "fingergait: stage cpg failed too: ValueError: cpg broke" in log.getvalue().splitlines()
