@@ -83,7 +83,7 @@ def phase_map_figure(rows: list[dict], period_s: float, cycle_start_finger: str 
     onset in the cycle, with and without the feedback.  Crosses mark a lost object (its rate, that
     of a falling body, is drawn clipped to the axis); grey bands the onsets where Fig. 5.8 is reproduced."""
     low, high = -0.5, 1.75
-    figure = Figure(figsize=(7.5, 4.0))
+    figure = Figure(figsize=(7.5, 4.6))
     axis = figure.subplots()
     step = period_s / max(len(rows), 1)
     rows = [r for r in rows if r["after_cycle_start_s"] is not None]
@@ -100,8 +100,8 @@ def phase_map_figure(rows: list[dict], period_s: float, cycle_start_finger: str 
     axis.set_xlim(0.0, period_s)
     axis.set_ylim(low - 0.05, high + 0.05)
     axis.set_xlabel(f"push onset after the {cycle_start_finger or 'first finger'}'s contact command [s]")
-    axis.set_ylabel("rotation rate during the push /\nover the same window a cycle before")
+    axis.set_ylabel("rotation rate during the push /\nundisturbed rate (undisturbed_reference)")
     axis.set_title(f"Fig. 5.8 over the cycle (grey: reproduced) — {title}", fontsize=10)
-    axis.legend(fontsize=7, ncol=2)
+    axis.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.2))  # below: the points fill the axes
     figure.tight_layout()
     return _png(figure)
