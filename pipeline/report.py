@@ -43,8 +43,14 @@ SIM_KEYS = ("sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped
             "pattern_error_vs_human", "realtime_factor")
 DISTURBANCE_KEYS = ("dropped", "rotation_rate_before_rad_s", "rotation_rate_during_rad_s",
                     "rotation_rate_same_window_a_cycle_before_rad_s", "rotation_rate_after_rad_s", "max_displacement_m")
-# disturbance.json's phase_map counts, as the report's sentence names them.
+# disturbance.json's phase_map counts, as the report's sentence names them, and its rows' columns in
+# reading order (the JSON file sorts keys; any others follow).
 PHASE_MAP_COUNTS = ("onsets", "reproduced", "dropped_with_feedback", "dropped_without_feedback")
+PHASE_MAP_COLUMNS = ("start_s", "after_cycle_start_s", "contact_fingers_at_onset", "with_feedback_dropped",
+                     "with_feedback_rate_during_over_undisturbed", "contact_commands_kept",
+                     "rotation_halted_during_push", "rotation_resumed_after_push", "reproduced",
+                     "without_feedback_dropped", "without_feedback_rate_during_over_undisturbed",
+                     "undisturbed_reference")
 _RUN_NAME = re.compile(r"(?P<subject>[A-Za-z0-9]+)_(?P<condition>[A-Za-z0-9]+)")
 
 
@@ -730,7 +736,9 @@ class Pages:
             shown = ("with_feedback", "without_feedback") + (("phase_map",) if phase_map else ())
             extra = {k: v for k, v in sorted(sim["disturbance"].items()) if k not in shown}
             disturbance = {"table": self.tab(pd.DataFrame(rows)) if rows else None, "extra": extra,
-                           "phase_map": {"counts": phase_map["counts"], "table": self.tab(phase_map["rows"])}
+                           "phase_map": {"counts": phase_map["counts"], "table": self.tab(
+                               phase_map["rows"], [c for c in PHASE_MAP_COLUMNS if c in phase_map["rows"]]
+                               + sorted(set(phase_map["rows"].columns) - set(PHASE_MAP_COLUMNS)))}
                            if phase_map else None}
         figure_block = self.figure_block(sim["figures"], subject)
         return {

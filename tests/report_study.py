@@ -93,9 +93,9 @@ def _field(value) -> str:
     return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\n') else text
 
 
-def _json(path: Path, value) -> None:
+def _json(path: Path, value, sort_keys: bool = False) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(value, indent=1), encoding="utf-8")
+    path.write_text(json.dumps(value, indent=1, sort_keys=sort_keys), encoding="utf-8")
 
 
 # Bonferroni significance per subject and pair for AbPB (rhythm), as the tests expect to see it.
@@ -196,7 +196,8 @@ def write_sim(derived: Path) -> None:
         "period_s": 0.81, "filmstrip": "figures/filmstrip.png", "pattern_error_note": "SIM-NOTE two cycles only",
         "simulated_pattern": {"thumb": [[0.0, 0.5]], "index": [[0.3, 0.7]]},
         "human_pattern": {"thumb": [[0.0, 0.5]], "index": [[0.25, 0.75]]}})
-    _json(base / "disturbance.json", {
+    # Sorted keys, as the stage writes it (pipeline.atomic.write_json).
+    _json(base / "disturbance.json", sort_keys=True, value={
         # sim/disturbance.py records the settings it used here.
         "settings": {"force_n": 3.0, "start_s": 25.0, "end_s": 26.5, "feedback_gain": 2.0, "s_min_n": -0.3,
                      "network": "thesis_table5.1"},
