@@ -21,8 +21,10 @@ Entries (the ``bench/results.json`` record of issue 8):
   5 s and ``dvc repro`` again; fraction = incremental wall time / full (goal
   1.5/N, N = the rotate items, subject x condition; each stage's seconds printed).
 - ``jobs2_speedup``: ``fingergait run DEMO --out TMP --jobs 2`` against
-  ``--jobs 1`` on the demo study at the default settings, also with ``--quick``
-  (wall time; the jobs are separate processes).
+  ``--jobs 1`` on the demo study at the default settings (wall time; the jobs are
+  separate processes).  With ``--quick`` the disturbance stage pushes at one onset
+  instead of its phase map's 8 (``QUICK_JOBS_PARAMS``): those 14 runs are as parallel
+  as the rest and would cost both sides about 11 and 5 s of the 5-minute budget.
 
 ``--quick`` runs ``dvc repro`` with small simulation settings (``QUICK_PARAMS``,
 written into the copy's params.yaml), one ingest repeat instead of three with the
@@ -72,6 +74,8 @@ QUICK_PARAMS = {
                     "figure_window_s": [1.0, 8.0]},
     "size_sweep": {"rotate_diameters_mm": [60.0], "lift_diameters_mm": [60.0], "duration_s": 5.0},
 }
+# The jobs entry's settings under --quick: the defaults but the disturbance phase map.
+QUICK_JOBS_PARAMS = {"disturbance": {"phase_map_onsets": 1}}
 
 
 # --------------------------------------------------------------------------- studies
@@ -272,6 +276,13 @@ def measure_jobs(studies: Studies) -> dict:
     # The default settings even with --quick: the quick simulation settings shrink the parallel
     # work and leave the serial part (imports, collects, report), which is not what users run.
     command = [sys.executable, "-m", "fingergait.cli", "run", str(studies.demo)]
+    if studies.quick:
+        params = yaml.safe_load((REPO / "params.yaml").read_text())
+        for section, values in QUICK_JOBS_PARAMS.items():
+            params[section].update(values)
+        path = studies.folder / "jobs_params.yaml"
+        path.write_text(yaml.safe_dump(params))
+        command += ["--params", str(path)]
     walls = {}
     for jobs in (1, 2):
         out = studies.folder / f"jobs{jobs}_out"
@@ -280,7 +291,7 @@ def measure_jobs(studies: Studies) -> dict:
         print(f"  jobs: fingergait run --jobs {jobs}: {walls[jobs]:.1f} s wall; stages (s): "
               f"{', '.join(f'{name} {seconds}' for name, seconds in stages)}; {load_note()}")
     return {"name": "jobs2_speedup", "value": walls[2], "unit": "s wall (--jobs 2)",
-            "baseline": "fingergait run --jobs 1 (default params)",
+            "baseline": "fingergait run --jobs 1 (default params" + (", one push onset)" if studies.quick else ")"),
             "baseline_value": walls[1], "ratio": walls[1] / walls[2]}
 
 
