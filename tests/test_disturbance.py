@@ -241,6 +241,25 @@ def test_the_push_is_applied_for_its_window_only():
     assert abs(z[(t > 3.5) & (t < 3.9)].mean() - z[(t > 1.0) & (t < 1.5)].mean()) < 1e-3
 
 
+def test_a_fitted_network_that_does_not_oscillate_is_a_one_line_error(tmp_path, capsys):
+    """`fingergait stage disturbance` with disturbance.network naming a network that settles (no
+    inhibition: every neuron at rest): one line naming the setting, no traceback, no output."""
+    from fingergait.cli import main
+
+    network = thesis_chapter5_network("5.1")
+    still = type(network)(network.tau, network.tau_prime, network.beta, network.u0, 0 * network.weights,
+                          network.neuron_fingers)
+    (tmp_path / "derived" / "cpg").mkdir(parents=True)
+    (tmp_path / "derived" / "cpg" / "X_d65.json").write_text(json.dumps(still.to_json()))
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"disturbance": {"network": "X_d65"}}))
+    assert main(["stage", "disturbance", "--out", str(tmp_path), "--params", str(params)]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith(f"fingergait: {params}: disturbance.network: X_d65: ") and "oscillate" in err[-1]
+    assert "Traceback" not in "\n".join(err)
+    assert not (tmp_path / "derived" / "sim" / "disturbance.json").exists()
+
+
 def test_params_are_validated():
     with pytest.raises(ValueError, match="start_s"):
         disturbance.Params(start_s=30.0, end_s=26.0)
