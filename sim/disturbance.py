@@ -15,8 +15,8 @@ stages simulate the same hand, except ``sweep_fraction`` (below).
 The network is the thesis' Table 5.1 constants on ``sim.matsuoka.CHAPTER5_STRUCTURE``,
 the Fig. 5.1 reconstruction whose pattern follows the Ch. 4 rules (period 4.0 s).  The
 driver's cycles start with the thumb's contact command at the 0.5 s hand-over
-(``sim.fingertip.CpgDriver``), so 25.0 s is 0.5 s into a cycle: thumb, index and
-middle hold the object.
+(``sim.fingertip.CpgDriver``; measured in the run, 0.48 s), so 25.0 s is about 0.5 s
+into a cycle (0.53 s): thumb, index and middle hold the object.
 
 Fig. 5.8 is reproduced at the thesis' push (3 N, 25.0–26.5 s) on the grasp that our
 cycle start puts there (``thesis_fig_5_8`` in disturbance.json;
@@ -34,7 +34,8 @@ returns after the push.  Three choices of ours make the halt visible:
   contact) the held grasp keeps turning the object (0.83 of the undisturbed rate; 0.65
   at 0.5; measured at 25.0 s).  Undisturbed, the five demo subjects' fitted networks hold
   the object at 0.25 too (their rotation per cycle grows from 1.57–1.66 to 2.57–3.17 rad,
-  the fingers now reaching their planned sweep);
+  the fingers now reaching their planned sweep); research/disturbance_sweep.py reproduces
+  both;
 - the cycle start at the thumb's command, which puts the thesis' 25.0 s on this grasp
   (the warm-up alone had put it on an index–ring grasp, which is lost, see below);
 - the undisturbed reference: the rotation rate changes over the cycle (at 25.0 s the
@@ -45,10 +46,13 @@ The verdict holds near that phase only.  ``phase_map`` repeats the test with the
 moved over one cycle.  At the default 8 onsets (tests/test_disturbance.py, slow): the
 halt is reproduced at 1, the object is lost at 3, all two-finger grasps (the loaded
 neurons fall silent and both fingers let go), and without the feedback it is never
-lost, the push leaving the rotation as it was (0.97–1.15 of the undisturbed rate).  At
+lost, the push leaving the rotation as it was (0.97–1.15 of the undisturbed rate).
+The feedback is not wholly silent before the push at this sweep: a few touch impacts
+press a fingertip past s_min (12 control steps before 25 s, |S| ≤ 0.33), so the two
+runs part at 15.2 s and their rates before the push differ by 0.3 %.  At
 16 onsets (measured once): reproduced at 1, commands kept at 3 (all on the
-thumb–index–middle grasp), lost at 7 of the 11 two-finger onsets, never without the
-feedback.  So the printed feedback never saves an object the controller without it
+thumb–index–middle grasp), lost at 7 of the 10 two-finger onsets (the 11th non-three-
+finger onset met the ring alone), never without the feedback.  So the printed feedback never saves an object the controller without it
 would lose, and often loses a two-finger grasp; what it does as the thesis says is keep
 the thumb–index–middle grasp's commands at some onsets and, at one, halt the rotation.
 

@@ -331,7 +331,7 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     if driver.cycle_start_finger is not None:
         y = y_log[handover:, list(driver.neuron_fingers).index(driver.cycle_start_finger)]
         rises = handover + 1 + np.flatnonzero((y[1:] > 0) & (y[:-1] <= 0))
-        cycle_starts = np.concatenate([[t[handover] - control_dt], t[rises]])
+        cycle_starts = np.concatenate([[max(0.0, t[handover] - control_dt)], t[rises]])
     position, quaternion = pose[:, :3].copy(), pose[:, 3:].copy()
     touch, s_z = sensors[:, touch_adr], -sensors[:, force_z_adr]
     yaw, tilt = physics_util.yaw_and_tilt(quaternion)

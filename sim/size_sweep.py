@@ -40,8 +40,9 @@ shrinks by as much (thesis: 0.6 s per switch at 50 mm, 0.25 s at 75 mm; here 0.5
 duration (0.8–4 s), the release clearance and speed, the home radius and the approach
 speed, 62 held the object at every size; their 75/50 ratios of non-contact and contact
 period correlated 0.89, the non-contact ratio exceeded the contact ratio by −0.04 to
-+0.08 (thesis: +0.19) and never passed 0.97 (thesis: 1.04); the defaults scored best
-against all twelve Fig. 6.13 numbers (research/noncontact_search.py reproduces the search;
++0.08 (thesis: +0.19) and never passed 0.97 (thesis: 1.04); the defaults came within
+0.5 % of the best score against Fig. 6.13's twelve numbers (setting 90 of the search:
+0.505 against 0.508) (research/noncontact_search.py reproduces the search;
 tests/test_hand.py::test_the_noncontact_period_falls_with_size_as_the_contact_period_does
 runs three of its settings).
 """

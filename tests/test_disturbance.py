@@ -2,7 +2,8 @@
 
 References: Eq. 5.4 evaluated by hand; the same closed loop without feedback (the
 feedback must be silent, so both runs coincide, until something pushes the
-object); the same window one CPG period earlier (the undisturbed rotation rate);
+object; at the stage's sweep_fraction 0.25 a few touch impacts already reach it, see
+sim/disturbance.py); the same window one CPG period earlier (the undisturbed rotation rate);
 the thesis' Sec. 5.2.3 (the feedback adds grasping fingers while the object is
 pushed), line 882 (the contact fingers keep their contact command) and Fig. 5.8
 (rotation halts during the push and resumes after it).
@@ -21,9 +22,9 @@ from sim.fingertip import CpgDriver, Disturbance, Params as FingertipParams, sim
 from sim.fingertip_model import FeedbackLaw
 
 # The thesis' test (Table 5.1 network, period 4.0 s; 3 N for 1.5 s) moved four cycles
-# earlier so the run is short: 9.0 s is, like 25.0 s, 0.5 s after the thumb's contact
-# command (the driver's cycles start at the 0.5 s hand-over), where thumb, index and
-# middle hold the object.  What follows the push depends on the grasp it meets (see
+# earlier so the run is short: 9.0 s is, like 25.0 s, about 0.5 s after the thumb's
+# contact command (the driver's cycles start at the 0.5 s hand-over), where thumb, index
+# and middle hold the object.  What follows the push depends on the grasp it meets (see
 # test_a_push_on_a_two_finger_grasp_silences_both_and_the_object_is_lost).
 SHORT = {"network": "thesis_table5.1", "start_s": 9.0, "end_s": 10.5, "duration_s": 24.0,
          "before_window_s": 5.0, "figure_window_s": [5.0, 20.0], "phase_map_onsets": 1}
@@ -290,9 +291,10 @@ def test_thesis_setting_end_to_end(tmp_path):
     assert rows[0]["start_s"] == 25.0 and rows[0]["reproduced"]
     assert phase_map["dropped_without_feedback"] == 0
     assert all(0.8 < r["without_feedback_rate_during_over_undisturbed"] < 1.25 for r in rows)
-    assert 2 <= phase_map["dropped_with_feedback"] <= 4
+    assert phase_map["dropped_with_feedback"] == 3
     assert all(len(r["contact_fingers_at_onset"].split()) <= 2 for r in rows if r["with_feedback_dropped"])
-    assert 1 <= phase_map["reproduced"] <= 2
+    assert phase_map["reproduced"] == 1
+    assert rows[0]["after_cycle_start_s"] == pytest.approx(0.53, abs=0.02)  # the cycle start measured in the run
     assert (tmp_path / "derived" / "disturbance" / "figures" / "disturbance_phase_map.png").read_bytes()[:4] == b"\x89PNG"
 
 
