@@ -210,6 +210,12 @@ def _stop_at_once() -> dict:
                 worker.join(timeout=2.0)  # a worker inside a compiled kernel runs it to its end first
                 if worker.is_alive():
                     worker.kill()
+            # A signal that lands while the pool forks runs this handler right after the fork,
+            # before multiprocessing lists the new worker; unlisted, it would wait forever on
+            # its task queue (holding the terminal's stderr).  Every child process goes.
+            for child in _child_processes(command):
+                with contextlib.suppress(OSError):
+                    os.kill(child, signal.SIGKILL)
             with contextlib.suppress(Exception):  # stdout may be mid-write in this very thread
                 sys.stdout.flush()
             os.write(2, b"fingergait: " + word + b"\n")
@@ -217,6 +223,22 @@ def _stop_at_once() -> dict:
         os._exit(status)
 
     return {number: signal.signal(number, stop) for number in words}
+
+
+def _child_processes(parent: int) -> list[int]:
+    """The live child processes of ``parent``, read from /proc (none where there is no /proc)."""
+    children = []
+    with contextlib.suppress(OSError):
+        for entry in os.scandir("/proc"):
+            if not entry.name.isdigit():
+                continue
+            with contextlib.suppress(OSError, ValueError, IndexError):
+                with open(f"/proc/{entry.name}/stat", "rb") as stat:
+                    # pid (comm) state ppid …: comm may hold spaces and parentheses, so split after the last ")".
+                    fields = stat.read().rsplit(b")", 1)[1].split()
+                if int(fields[1]) == parent and fields[0] != b"Z":
+                    children.append(int(entry.name))
+    return children
 
 
 if __name__ == "__main__":

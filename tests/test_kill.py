@@ -125,3 +125,46 @@ def test_ctrl_c_or_sigterm_stops_a_run_with_one_line_and_no_traceback(small, tmp
         assert _workers_of(out) == []
         assert not [p for p in out.rglob(".*tmp")]
         _check_complete(out)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_bytes().rsplit(b")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in (b"Z", b"X")
+
+
+def test_the_stop_handler_ends_a_child_multiprocessing_does_not_list():
+    """A signal that lands while the pool forks runs the handler before multiprocessing lists the new
+    worker (seen twice in CI-like runs: the run stopped, its unlisted worker held stderr forever).
+    The handler ends every child process it finds: here one forked outside multiprocessing that
+    ignores SIGTERM."""
+    script = (
+        "import os, signal, time\n"
+        "from fingergait import cli\n"
+        "cli._stop_at_once()\n"
+        "pid = os.fork()\n"
+        "if pid == 0:\n"
+        "    signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
+        "    time.sleep(60)\n"
+        "    os._exit(0)\n"
+        "print(pid, flush=True)\n"
+        "time.sleep(60)\n")
+    process = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    child = int(process.stdout.readline())
+    assert _alive(child)
+    process.send_signal(signal.SIGTERM)
+    try:
+        _, stderr = process.communicate(timeout=20)  # the child holds stderr too, until it is gone
+    except subprocess.TimeoutExpired:
+        os.kill(child, signal.SIGKILL)
+        process.kill()
+        raise
+    assert process.returncode == 143
+    assert stderr.strip().splitlines()[-1] == "fingergait: terminated"
+    deadline = time.monotonic() + 5
+    while _alive(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(child)
