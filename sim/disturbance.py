@@ -51,10 +51,11 @@ The feedback is not wholly silent before the push at this sweep: a few touch imp
 press a fingertip past s_min (12 control steps before 25 s, |S| ≤ 0.33), so the two
 runs part at 15.2 s and their rates before the push differ by 0.3 %.  At
 16 onsets (measured once): reproduced at 1, commands kept at 3 (all on the
-thumb–index–middle grasp), lost at 7 of the 10 two-finger onsets (the 11th non-three-
-finger onset met the ring alone), never without the feedback.  So the printed feedback never saves an object the controller without it
-would lose, and often loses a two-finger grasp; what it does as the thesis says is keep
-the thumb–index–middle grasp's commands at some onsets and, at one, halt the rotation.
+thumb–index–middle grasp), lost at 7 of the 10 two-finger onsets (one more onset met
+the ring alone), never without the feedback.  So the printed feedback never saves an
+object the controller without it would lose, and often loses a two-finger grasp; what it
+does as the thesis says is keep the thumb–index–middle grasp's commands at some onsets
+and, at one, halt the rotation.
 
 What else was tried (sessions 1–3), all with the fingertip stage's sweep_fraction 1
 or the start at the warm-up's arbitrary phase:
