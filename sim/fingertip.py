@@ -110,7 +110,7 @@ class CpgDriver:
             seen, y = set(), output(stepper.u)
             for _ in range(steps):
                 new_y = stepper.step(dt)
-                seen.update(np.flatnonzero((new_y > 0) & (y <= 0)).tolist())
+                seen.update(np.flatnonzero(motion_triggers(y, new_y)[0]).tolist())
                 if until in seen:
                     break
                 y = new_y
@@ -330,7 +330,7 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     cycle_starts = np.empty(0)
     if driver.cycle_start_finger is not None:
         y = y_log[handover:, list(driver.neuron_fingers).index(driver.cycle_start_finger)]
-        rises = handover + 1 + np.flatnonzero((y[1:] > 0) & (y[:-1] <= 0))
+        rises = handover + 1 + np.flatnonzero(motion_triggers(y[:-1], y[1:])[0])  # its contact commands
         cycle_starts = np.concatenate([[max(0.0, t[handover] - control_dt)], t[rises]])
     position, quaternion = pose[:, :3].copy(), pose[:, 3:].copy()
     touch, s_z = sensors[:, touch_adr], -sensors[:, force_z_adr]
