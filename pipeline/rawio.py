@@ -24,6 +24,7 @@ from mcap.writer import CompressionType, Writer
 
 from .errors import Defect, printable
 from .layout import RUN_NUMBER, RunFile, parse_run_filename
+from .protoblocks import FILE_DESCRIPTOR_SET, BlockError, decode_block, encode_block
 
 SAMPLE_BLOCK = "fingergait.SampleBlock"
 EVENT = "fingergait.Event"
@@ -37,6 +38,7 @@ REQUIRED_METADATA = {
 }
 FORCE_CHANNELS = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+ENCODINGS = ("json", "protobuf")  # of sample blocks
 
 _SAMPLE_BLOCK_SCHEMA = json.dumps({
     "title": SAMPLE_BLOCK, "type": "object",
@@ -154,14 +156,18 @@ class RunWriter:
     wrong types) exactly as a broken recorder would.
     """
 
-    def __init__(self, path: str | Path, compression: str = "zstd", chunk_size: int = 1 << 20, chunked: bool = True):
+    def __init__(self, path: str | Path, compression: str = "zstd", chunk_size: int = 1 << 20, chunked: bool = True,
+                 encoding: str = "json"):
+        if encoding not in ENCODINGS:
+            raise ValueError(f"sample block encoding {encoding!r}: expected one of {ENCODINGS}")
+        self.encoding = encoding
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream = open(self.path, "wb")
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=COMPRESSIONS[compression],
                               use_chunking=chunked)
         self._writer.start(profile="", library="fingergait")
-        self._schemas: dict[str, int] = {}
+        self._schemas: dict[tuple[str, str], int] = {}
         self._channels: dict[str, int] = {}
 
     def __enter__(self) -> "RunWriter":
@@ -177,9 +183,10 @@ class RunWriter:
 
     def _channel(self, topic: str, schema_name: str, schema_encoding: str, schema: bytes, message_encoding: str) -> int:
         if topic not in self._channels:
-            if schema_name not in self._schemas:
-                self._schemas[schema_name] = self._writer.register_schema(schema_name, schema_encoding, schema)
-            self._channels[topic] = self._writer.register_channel(topic, message_encoding, self._schemas[schema_name])
+            key = (schema_name, schema_encoding)
+            if key not in self._schemas:
+                self._schemas[key] = self._writer.register_schema(schema_name, schema_encoding, schema)
+            self._channels[topic] = self._writer.register_channel(topic, message_encoding, self._schemas[key])
         return self._channels[topic]
 
     def metadata(self, values: dict[str, str], name: str = "recording") -> None:
@@ -193,7 +200,12 @@ class RunWriter:
 
     def sample_block(self, topic: str, t0_ns: int, rate_hz: float, channels: Sequence[str],
                      units: Sequence[str], data: np.ndarray) -> None:
-        """One block; ``data`` has shape (samples, channels); NaN/inf are written as null."""
+        """One block; ``data`` has shape (samples, channels); NaN/inf are written as null (json) or kept (protobuf)."""
+        if self.encoding == "protobuf":
+            channel = self._channel(topic, SAMPLE_BLOCK, "protobuf", FILE_DESCRIPTOR_SET, "protobuf")
+            payload = encode_block(t0_ns, rate_hz, channels, units, data)
+            self._writer.add_message(channel, log_time=int(t0_ns), publish_time=int(t0_ns), data=payload)
+            return
         # orjson writes numpy arrays ~10x faster than json.dumps, the same compact text, NaN/inf as null.
         columns = np.ascontiguousarray(np.asarray(data, dtype=np.float64).T)
         body = {"t0": int(t0_ns), "rate_hz": float(rate_hz), "channels": list(channels),
@@ -489,6 +501,7 @@ class _Reader:
         self.handlers: dict = {}  # channel id -> function(payload, log_time)
         self.blocks: dict[str, _Blocks] = {}
         self.wrenches: dict[str, _Wrenches] = {}
+        self.encodings: dict[str, str] = {}  # topic -> message encoding of its sample blocks
         self.events: list[tuple[int, str, str]] = []
         self.ignored: set[str] = set()
         self.bad_messages: dict[str, int] = {}
@@ -600,12 +613,16 @@ class _Reader:
             if name == EVENT and encoding == "json":
                 return self.event
             expected = f"{EVENT} in json"
-        elif name == SAMPLE_BLOCK and encoding == "json":
-            return functools.partial(self.sample_block, topic)
+        elif name == SAMPLE_BLOCK and encoding in ("json", "protobuf"):
+            if self.encodings.setdefault(topic, encoding) != encoding:
+                self.defect(topic, f"sample blocks in {encoding} after {self.encodings[topic]}: "
+                                   "expected one encoding per topic (the second channel is not read)")
+                return lambda payload, log_time: None
+            return functools.partial(self.sample_block if encoding == "json" else self.protobuf_block, topic)
         elif topic == "/force" and name == WRENCH and encoding == "cdr":
             return self.wrenches.setdefault(topic, _Wrenches(channel.schema)).add
         else:
-            expected = f"{SAMPLE_BLOCK} in json" + (f" or {WRENCH} in cdr" if topic == "/force" else "")
+            expected = f"{SAMPLE_BLOCK} in json or protobuf" + (f" or {WRENCH} in cdr" if topic == "/force" else "")
         problem = f"schema {name!r} in {encoding!r}: expected {expected}"
         return lambda payload, log_time: self.bad_message(topic, topic, problem)
 
@@ -632,7 +649,26 @@ class _Reader:
         if problem:
             self.bad_message(topic, f"{topic} {_seconds(log_time)}", problem)
             return
-        t0, rate, channels, units = body["t0"], body["rate_hz"], body["channels"], body["units"]
+        self.add_block(topic, log_time, body["t0"], body["rate_hz"], body["channels"], body["units"], array)
+
+    def protobuf_block(self, topic: str, payload: memoryview, log_time: int) -> None:
+        try:
+            t0, rate, channels, units, array = decode_block(payload)
+        except BlockError as exc:
+            self.bad_message(topic, f"{topic} {_seconds(log_time)}", f"not a protobuf SampleBlock ({exc})")
+            return
+        blocks = self.blocks.get(topic)
+        if blocks is None or rate != blocks.rate_hz or channels != blocks.channel_list or units != blocks.unit_list:
+            problem = _header_problem({"t0": t0, "rate_hz": rate, "channels": channels, "units": units})
+            if problem:
+                self.bad_message(topic, f"{topic} {_seconds(log_time)}", problem)
+                return
+        self.add_block(topic, log_time, t0, rate, channels, units, array)
+
+    def add_block(self, topic: str, log_time: int, t0: int, rate: float, channels: list[str], units: list[str],
+                  array: np.ndarray) -> None:
+        """A decoded block whose header is valid: it must repeat its topic's rate, channels and units."""
+        blocks = self.blocks.get(topic)
         if blocks is None:
             blocks = self.blocks[topic] = _Blocks(float(rate), tuple(channels), tuple(units), list(channels), list(units))
         elif rate != blocks.rate_hz:
@@ -712,7 +748,7 @@ def _grid_blocks(reader: _Reader, topic: str, blocks: _Blocks) -> _Gridded | Non
         return None
     if offsets == list(itertools.accumulate(lengths[:-1], initial=0)):
         # the usual case: each block starts where the previous one ended
-        signal = Signal(topic, rate, blocks.channels, blocks.units, 0.0, np.concatenate(arrays))
+        signal = Signal(topic, rate, blocks.channels, blocks.units, 0.0, np.concatenate(arrays, dtype=float))
         return t_first, signal, np.ones(total, dtype=bool)
     data = np.full((total, len(blocks.channels)), np.nan)
     filled = np.zeros(total, dtype=bool)
