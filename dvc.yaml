@@ -25,6 +25,7 @@ stages:
       - pipeline/errors.py
       - pipeline/layout.py
       - pipeline/pattern.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
     params:
       - study.demo_seed
@@ -51,6 +52,7 @@ stages:
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - pipeline/validate.py
@@ -77,6 +79,7 @@ stages:
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
       - pipeline/validate.py
@@ -112,6 +115,7 @@ stages:
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - pipeline/stats.py
@@ -144,6 +148,7 @@ stages:
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
       - pipeline/stats.py
@@ -190,6 +195,7 @@ stages:
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
       params:
@@ -217,6 +223,7 @@ stages:
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
     params:
@@ -254,6 +261,7 @@ stages:
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - sim/cpg.py
@@ -287,6 +295,7 @@ stages:
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - sim/fingertip.py
@@ -321,6 +330,7 @@ stages:
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
       - sim/disturbance.py

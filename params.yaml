@@ -95,6 +95,7 @@ fingertip:
   figure_window_s: [20.0, 40.0]
   filmstrip_frames: 6
   figures: true
+  log_encoding: json
 
 disturbance:
   force_n: 3.0

@@ -52,6 +52,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     demo = sub.add_parser("demo-data", help="write the synthetic demo study with its ground truth")
     demo.add_argument("dir", type=Path)
     demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--encoding", choices=("json", "protobuf"), default="json",
+                      help="sample block encoding of the run files (raw data contract)")
     demo.add_argument("--if-missing", action="store_true",
                       help="do nothing when DIR already holds a study (its dataset_description.json)")
 
@@ -95,7 +97,7 @@ def _demo(args) -> int:
     if args.if_missing and (args.dir / "dataset_description.json").exists():
         print(f"{args.dir}: a study is already there; left as it is")
         return 0
-    write_demo_study(args.dir, seed=args.seed)
+    write_demo_study(args.dir, seed=args.seed, encoding=args.encoding)
     print(args.dir)
     return 0
 

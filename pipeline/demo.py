@@ -12,10 +12,12 @@ from . import demo_grasp, demo_rotate
 from .atomic import write_json, write_text
 
 
-def write_demo_study(root: str | Path, seed: int = 0) -> dict:
+def write_demo_study(root: str | Path, seed: int = 0, encoding: str = "json") -> dict:
+    """The demo study; ``encoding`` is the sample blocks' (json or protobuf; the values are float32 in protobuf)."""
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
-    truth = {"seed": seed, "grasp": demo_grasp.write(root, seed), "rotate": demo_rotate.write(root, seed)}
+    truth = {"seed": seed, "grasp": demo_grasp.write(root, seed, encoding=encoding),
+             "rotate": demo_rotate.write(root, seed, encoding)}
     subjects = sorted(set(truth["grasp"]["subjects"]) | set(truth["rotate"]["subjects"]))
     write_json(root / "dataset_description.json", {
         "Name": "fingergait demo study (synthetic)",

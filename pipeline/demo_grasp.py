@@ -146,7 +146,7 @@ def _onsets(condition: str, first_onset_s: float, rng) -> np.ndarray:
 
 
 def _write_run(root: Path, subject: str, condition: str, run: int, mass_g: int, seed: int,
-               exclusions: tuple[Exclusion, ...] = QC_EXCLUSIONS) -> dict:
+               exclusions: tuple[Exclusion, ...] = QC_EXCLUSIONS, encoding: str = "json") -> dict:
     s_index, c_index = SUBJECTS.index(subject), CONDITIONS.index(condition)
     rng = np.random.default_rng([seed, s_index, c_index, run])
     designed = [e for e in exclusions if (e.subject, e.condition, e.run) == (subject, condition, run)]
@@ -216,7 +216,7 @@ def _write_run(root: Path, subject: str, condition: str, run: int, mass_g: int, 
 
     t0 = T0_BASE_NS + (s_index * 100 + c_index * 10 + run) * 600 * 1_000_000_000
     path = run_path(root, subject, "grasp", condition, run)
-    with RunWriter(path) as writer:
+    with RunWriter(path, encoding=encoding) as writer:
         writer.metadata({"subject": subject, "task": "grasp", "condition": condition, "run": str(run),
                          "object_mass_g": str(mass_g), "grip_axis": grip_axis, "load_axis": load_axis})
         _write_blocks(writer, "/force", t0, FORCE_RATE_HZ, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, force, force_keep)
@@ -250,7 +250,7 @@ def _run_masses(subject: str, condition: str, seed: int) -> list[int]:
     return [int(m) for m in rng.permutation(np.repeat(MASSES_G, RUNS_PER_MASS))]
 
 
-def write(root: Path, seed: int, data_defects: bool = False) -> dict:
+def write(root: Path, seed: int, data_defects: bool = False, encoding: str = "json") -> dict:
     """Write every grasp run under ``root``; return the ground truth (JSON-serialisable).
 
     ``data_defects`` adds a lost EMG block, a null stretch and a lost force block,
@@ -262,7 +262,7 @@ def write(root: Path, seed: int, data_defects: bool = False) -> dict:
     for subject in SUBJECTS:
         for condition in CONDITIONS:
             for run, mass in enumerate(_run_masses(subject, condition, seed), start=1):
-                runs.append(_write_run(root, subject, condition, run, mass, seed, exclusions))
+                runs.append(_write_run(root, subject, condition, run, mass, seed, exclusions, encoding))
     return {
         "subjects": list(SUBJECTS),
         "conditions": list(CONDITIONS),

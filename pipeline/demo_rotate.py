@@ -116,7 +116,7 @@ def _truth_cycles(starts: np.ndarray, durations: np.ndarray) -> tuple[list[float
     return [round(float(d), 6) for d in chosen], kept
 
 
-def write(root: Path, seed: int) -> dict:
+def write(root: Path, seed: int, encoding: str = "json") -> dict:
     root = Path(root)
     subjects = sorted(PATTERNS)
     time = np.arange(int(DURATION_S * RATE_HZ)) / RATE_HZ
@@ -145,7 +145,7 @@ def write(root: Path, seed: int) -> dict:
         if calibrated:
             metadata["fsr_threshold"] = "30"
         path = run_path(root, subject, "rotate", CONDITION, 1)
-        with RunWriter(path, compression="lz4" if calibrated else "zstd") as writer:
+        with RunWriter(path, compression="lz4" if calibrated else "zstd", encoding=encoding) as writer:
             writer.metadata(metadata)
             writer.samples("/fsr", 1_700_000_000_000_000_000 + index * 3_600_000_000_000, RATE_HZ, FINGERS,
                            ("kPa" if calibrated else "V",) * len(FINGERS), np.column_stack(columns))

@@ -91,7 +91,7 @@ import numpy as np
 from .atomic import write_json, write_text
 from .errors import Defect, InputError
 from .layout import TASKS, is_label, run_path
-from .rawio import FORCE_CHANNELS, KNOWN_TOPICS, REQUIRED_METADATA, COMPRESSIONS, RunWriter, read_run
+from .rawio import COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, KNOWN_TOPICS, REQUIRED_METADATA, RunWriter, read_run
 
 TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
@@ -766,13 +766,13 @@ def gaitpdb_run(path: str | Path, labels: RunLabels = RunLabels(), allow_gaps: b
 # --------------------------------------------------------------------------- writing
 
 
-def _write_temporary(target: Path, imported: ImportedRun, compression: str) -> Path:
+def _write_temporary(target: Path, imported: ImportedRun, compression: str, encoding: str) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
     temporary = Path(name)
     try:
-        with RunWriter(temporary, compression=compression) as writer:
+        with RunWriter(temporary, compression=compression, encoding=encoding) as writer:
             writer.metadata(imported.metadata)
             for topic in imported.topics:
                 period_ns = 1e9 / topic.grid.rate_hz
@@ -849,7 +849,8 @@ def _update_description(root: Path, runs: list[ImportedRun], name: str | None) -
 
 
 def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str = "zstd",
-               overwrite: bool = False, allow_gaps: bool = False, name: str | None = None) -> list[Path]:
+               overwrite: bool = False, allow_gaps: bool = False, name: str | None = None,
+               encoding: str = "json") -> list[Path]:
     """Write imported runs into a study folder: all of them, checked, or none."""
     out_root = Path(out_root)
     targets: dict[Path, ImportedRun] = {}
@@ -872,7 +873,7 @@ def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str =
         if out_root.exists() and not out_root.is_dir():
             raise _refuse(out_root, "", "is not a folder: expected a study folder to create or extend")
         for target, imported in targets.items():
-            written[target] = _write_temporary(target, imported, compression)
+            written[target] = _write_temporary(target, imported, compression, encoding)
             defects.extend(_check_written(written[target], target, imported, allow_gaps))
         if defects:
             raise InputError(defects)
@@ -939,6 +940,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         sub.add_argument("--allow-gaps", action="store_true",
                          help="write time gaps and NaN cells as the contract's gaps/nulls instead of refusing")
         sub.add_argument("--compression", choices=list(COMPRESSIONS), default="zstd")
+        sub.add_argument("--encoding", choices=list(ENCODINGS), default="json",
+                         help="sample block encoding (protobuf: float32, smaller and faster to read)")
         sub.add_argument("--overwrite", action="store_true", help="replace existing run files")
         sub.add_argument("--name", default=None, help="study Name for a new dataset_description.json")
 
@@ -959,6 +962,7 @@ def command(args) -> int:
                 defects.extend(exc.defects)
         if defects:
             raise InputError(defects)
-    for target in write_runs(args.out, runs, args.compression, args.overwrite, args.allow_gaps, args.name):
+    for target in write_runs(args.out, runs, args.compression, args.overwrite, args.allow_gaps, args.name,
+                             args.encoding):
         print(target)
     return 0

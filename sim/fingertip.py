@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.errors import Defect, InputError
+from pipeline.rawio import ENCODINGS
 from pipeline.pattern import ContactPattern
 
 from . import physics_util
@@ -397,6 +398,8 @@ class Params:
     figure_window_s: tuple[float, float] = (20.0, 40.0)
     filmstrip_frames: int = 6
     figures: bool = True
+    # Sample block encoding of the simulated fsr.mcap (raw data contract: json or protobuf).
+    log_encoding: str = "json"
 
     def __post_init__(self):
         for name in ("duration_s", "control_dt_s", "object_diameter_mm", "object_mass_kg", "gravity_m_s2",
@@ -416,6 +419,8 @@ class Params:
             raise ValueError(f"fsr_threshold_n must be positive or null (got {self.fsr_threshold_n!r})")
         if self.torsional_friction_m < 0:
             raise ValueError("torsional_friction_m must be >= 0")
+        if self.log_encoding not in ENCODINGS:
+            raise ValueError(f"log_encoding must be one of {', '.join(ENCODINGS)} (got {self.log_encoding!r})")
         self.model_spec()  # validates the physical constants together
         self.gains()  # and the controller's (sweep_fraction)
 
@@ -492,7 +497,8 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
     metrics = rotation_metrics(episode, params.drop_distance_m)
     run_file = physics_util.write_contact_log(out / "fsr.mcap", subject, condition, episode.touch,
                                               1.0 / params.control_dt_s, FINGERS, params.object_diameter_mm,
-                                              params.fsr_threshold_n, {"source": "fingergait fingertip simulation"})
+                                              params.fsr_threshold_n, {"source": "fingergait fingertip simulation"},
+                                              encoding=params.log_encoding)
     simulated, reason = analyse_simulated_log(run_file, driver.period_s, contact_params, params.cycle_tolerance)
     error = pattern_error(simulated, human) if simulated is not None and human is not None else None
     if human is None:

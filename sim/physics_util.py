@@ -65,7 +65,7 @@ def mean_rate(t: np.ndarray, values: np.ndarray, start_s: float, end_s: float) -
 def write_contact_log(path, subject: str, condition: str, touch_n: np.ndarray, rate_hz: float,
                       fingers=("thumb", "index", "middle", "ring"), object_diameter_mm: float = 65.0,
                       fsr_threshold_n: float | None = None, extra_metadata: dict | None = None,
-                      compression: str = "zstd"):
+                      compression: str = "zstd", encoding: str = "json"):
     """Write simulated fingertip contact forces as a rotate run (``/fsr``) in the raw data contract.
 
     Written to a temporary name and renamed, so a killed run leaves no half file.
@@ -82,7 +82,7 @@ def write_contact_log(path, subject: str, condition: str, touch_n: np.ndarray, r
                 "object_diameter_mm": f"{object_diameter_mm:g}", **(extra_metadata or {})}
     if fsr_threshold_n is not None:
         metadata["fsr_threshold"] = f"{fsr_threshold_n:g}"
-    with atomic_path(path) as temporary, RunWriter(temporary, compression=compression) as writer:
+    with atomic_path(path) as temporary, RunWriter(temporary, compression=compression, encoding=encoding) as writer:
         writer.metadata(metadata)
         writer.samples("/fsr", 0, rate_hz, list(fingers), ["N"] * len(fingers), np.asarray(touch_n, dtype=float))
     return RunFile(path, subject, "rotate", condition, 1)

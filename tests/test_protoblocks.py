@@ -154,3 +154,18 @@ def test_bad_blocks_and_mixed_encodings_become_defects(tmp_path):
     assert any("rate_hz is 0.0" in p for p in problems)
     assert any("sample blocks in json after protobuf: expected one encoding per topic" in p for p in problems)
     assert read_run(path).signals["/fsr"].n_samples == 100
+
+
+def test_demo_rotate_runs_in_protobuf_hold_the_json_values_as_float32(tmp_path):
+    from pipeline import demo_rotate
+
+    truth_json = demo_rotate.write(tmp_path / "json", seed=0)
+    truth_protobuf = demo_rotate.write(tmp_path / "protobuf", seed=0, encoding="protobuf")
+    assert truth_json == truth_protobuf
+    runs = sorted((tmp_path / "json").rglob("*.mcap"))
+    assert len(runs) == len(truth_json["subjects"])
+    for path in runs:
+        as_json, as_protobuf = read_run(path), read_run(tmp_path / "protobuf" / path.relative_to(tmp_path / "json"))
+        assert as_protobuf.defects == [] and as_json.defects == []
+        expected = as_json.signals["/fsr"].data.astype(np.float32).astype(float)
+        np.testing.assert_array_equal(as_protobuf.signals["/fsr"].data, expected)
