@@ -76,6 +76,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import csv
 import io
 import json
@@ -99,6 +100,11 @@ EMG_UNITS = ("mV", "uV")
 DEFAULT_UNITS = {"/force": {**{c: "N" for c in FORCE_CHANNELS[:3]}, **{c: "N*m" for c in FORCE_CHANNELS[3:]}},
                  "/fsr": {}}
 DEFAULT_TIME_COLUMNS = ("time", "t")
+# Units the contract spells one way, and the factor into it (lab files write EMG in V, moments in N*mm).
+_NEWTON_METRE = {spelling: ("N*m", 1.0) for spelling in ("Nm", "N.m", "N m", "N·m")}
+_NEWTON_MILLIMETRE = {spelling: ("N*m", 1e-3) for spelling in ("Nmm", "N.mm", "N*mm", "N mm", "N·mm")}
+UNIT_CONVERSIONS = {"/emg": {"V": ("mV", 1e3), "µV": ("uV", 1.0), "μV": ("uV", 1.0)},
+                    "/force": {**_NEWTON_METRE, **_NEWTON_MILLIMETRE}}
 GAITPDB_RATE_HZ = 100.0
 GAITPDB_CHANNELS = tuple(f"L{i}" for i in range(1, 9)) + tuple(f"R{i}" for i in range(1, 9)) + ("Ltotal", "Rtotal")
 SOURCES = {
@@ -108,6 +114,8 @@ SOURCES = {
                 "URL": "https://physionet.org/content/gaitpdb/1.0.0/", "License": "ODC-By-1.0"},
 }
 MAX_LISTED_DEFECTS = 10
+# Recording formats with labelled signals (import_signals.py's shared path), one module each.
+LAB_FORMAT_MODULES = ("pipeline.import_edf",)
 _SIDECAR_KEYS = {"topic", "topics", "channels", "units", "time_column", "time_unit", "rate_hz", "delimiter", "metadata"}
 _BIDS_ENTITY = re.compile(r"(?:^|_)(sub|task|acq|run)-([^_]+)")
 _GAITPDB_NAME = re.compile(r"(?P<study>[A-Za-z]{2})(?P<group>Co|Pt)(?P<number>\d+)_(?P<walk>\d+)")
@@ -167,6 +175,7 @@ class ImportedRun:
     topics: list[TopicData]
     participant: dict[str, str] = field(default_factory=dict)
     source_dataset: str | None = None
+    events: list[tuple[int, str, str]] = field(default_factory=list)  # (t ns on the topics' clock, kind, label)
 
 
 def _refuse(file, where: str, problem: str) -> InputError:
@@ -498,26 +507,29 @@ def read_sidecar(path: str | Path) -> dict:
     return sidecar
 
 
-def _channel_map(spec, table: Table, time_column: str, source) -> dict[str, str]:
-    """column -> channel name, from a sidecar/option spec (dict, list or None = all columns)."""
+def _channel_map(spec, columns: tuple[str, ...], path, excluded: tuple[str, ...], source,
+                 what: str = "column") -> dict[str, str]:
+    """column -> channel name, from a sidecar/option spec (dict, list or None = all columns but ``excluded``)."""
     if spec is None:
-        mapping = {c: c for c in table.columns if c != time_column}
+        mapping = {c: c for c in columns if c not in excluded}
     elif isinstance(spec, list) and all(isinstance(c, str) for c in spec):
         mapping = {c: c for c in spec}
     elif isinstance(spec, dict) and all(isinstance(k, str) and isinstance(v, str) for k, v in spec.items()):
         mapping = dict(spec)
     else:
         raise _refuse(source, "channels", "expected {\"column\": \"channel\", ...} or a list of column names")
-    missing = [c for c in mapping if c not in table.columns]
+    missing = [c for c in mapping if c not in columns]
     if missing:
-        raise _refuse(table.path, "header", f"no column {', '.join(map(repr, missing))}: the file has {list(table.columns)}")
+        raise _refuse(path, "header", f"no {what} {', '.join(map(repr, missing))}: the file has {list(columns)}")
     names = list(mapping.values())
     if not mapping or any(not n.strip() for n in names) or len(set(names)) != len(names):
         raise _refuse(source, "channels", f"channel names must be unique and non-empty, got {names}")
     return mapping
 
 
-def _channel_units(topic: str, channels: list[str], spec, source) -> list[str]:
+def _channel_units(topic: str, channels: list[str], spec, source,
+                   file_units: dict[str, str] | None = None) -> tuple[list[str], np.ndarray]:
+    """Each channel's unit in the contract (given > the file's > the topic's default) and the factor to it."""
     if isinstance(spec, str):
         spec = {c: spec for c in channels}
     elif spec is None:
@@ -527,15 +539,17 @@ def _channel_units(topic: str, channels: list[str], spec, source) -> list[str]:
     unknown = sorted(set(spec) - set(channels))
     if unknown:
         raise _refuse(source, f"{topic} units", f"units given for unknown channels {unknown} (channels: {channels})")
-    defaults = DEFAULT_UNITS.get(topic, {})
-    units = []
+    defaults = {**DEFAULT_UNITS.get(topic, {}), **(file_units or {})}
+    units, scales = [], []
     for channel in channels:
         unit = spec.get(channel, defaults.get(channel, "a.u." if topic == "/fsr" else None))
+        unit, scale = UNIT_CONVERSIONS.get(topic, {}).get(unit, (unit, 1.0))
+        scales.append(scale)
         if unit is None or (topic == "/emg" and unit not in EMG_UNITS):
             raise _refuse(source, f"{topic} {channel}", f"unit {unit or 'missing'}: EMG channels need one of {', '.join(EMG_UNITS)}"
                           if topic == "/emg" else f"no unit for channel {channel!r}: give --unit {channel}=UNIT")
         units.append(unit)
-    return units
+    return units, np.array(scales)
 
 
 def _option_units(items: tuple[str, ...]):
@@ -548,7 +562,7 @@ def _option_units(items: tuple[str, ...]):
 
 
 def _csv_topics(table: Table, sidecar: dict, options: CsvOptions, source, task: str | None) -> tuple[str, list[tuple]]:
-    """The time column and [(topic, {column: channel}, units)] of one file."""
+    """The time column and [(topic, {column: channel}, units, scales)] of one file."""
     time_column = options.time_column or sidecar.get("time_column")
     if time_column is None:
         time_column = next((c for c in table.columns if c.lower() in DEFAULT_TIME_COLUMNS), None)
@@ -557,6 +571,18 @@ def _csv_topics(table: Table, sidecar: dict, options: CsvOptions, source, task: 
                                                 f"(give --time-column; columns: {list(table.columns)})")
     elif time_column not in table.columns:
         raise _refuse(table.path, "header", f"no time column {time_column!r}: the file has {list(table.columns)}")
+    return time_column, topic_groups(table.path, table.columns, sidecar, options, source, task, (time_column,))
+
+
+def topic_groups(path, columns: tuple[str, ...], sidecar: dict, options, source, task: str | None,
+                 excluded: tuple[str, ...] = (), file_units: dict[str, str] | None = None,
+                 what: str = "column") -> list[tuple]:
+    """[(topic, {column: channel}, units, scales)] of one file's ``columns`` by options or sidecar.
+
+    ``options`` has ``topic``, ``channels`` and ``units`` (command-line overrides);
+    ``file_units`` are the units the file itself declares per column; ``scales`` convert the
+    values into the contract's units (V -> mV for EMG, N*mm -> N*m for torques).
+    """
     if options.topic or options.channels or options.units:
         spec = {"topic": options.topic or sidecar.get("topic"),
                 "channels": _parse_channel_options(options.channels) if options.channels else sidecar.get("channels"),
@@ -577,15 +603,17 @@ def _csv_topics(table: Table, sidecar: dict, options: CsvOptions, source, task: 
             topic = "/fsr"
         if topic not in DATA_TOPICS:
             raise _refuse(source, "topic", f"topic {topic!r}: expected one of {', '.join(DATA_TOPICS)}")
-        mapping = _channel_map(spec.get("channels"), table, time_column, source)
-        if time_column in mapping:
-            raise _refuse(source, topic, f"the time column {time_column!r} cannot also be a channel")
+        mapping = _channel_map(spec.get("channels"), columns, path, excluded, source, what)
+        for column in excluded:
+            if column in mapping:
+                raise _refuse(source, topic, f"the time column {column!r} cannot also be a channel")
         for column in mapping:
             if column in used:
                 raise _refuse(source, topic, f"column {column!r} is already mapped to {used[column]}")
             used[column] = topic
-        result.append((topic, mapping, _channel_units(topic, list(mapping.values()), spec.get("units"), source)))
-    return time_column, result
+        declared = {mapping[c]: u for c, u in (file_units or {}).items() if c in mapping}
+        result.append((topic, mapping, *_channel_units(topic, list(mapping.values()), spec.get("units"), source, declared)))
+    return result
 
 
 def _parse_channel_options(items: tuple[str, ...]) -> dict[str, str]:
@@ -635,9 +663,9 @@ def _file_topics(path: Path, sidecar: dict, source: Path, options: CsvOptions, t
     times_s = table.column(time_column) * TIME_UNITS_S[unit]
     grid = sample_grid(times_s, table.lines, path, time_column, rate, options.allow_gaps)
     parts = []
-    for topic, mapping, units in groups:
+    for topic, mapping, units, scales in groups:
         columns = list(mapping)
-        data = table.values[:, [table.columns.index(c) for c in columns]]
+        data = table.values[:, [table.columns.index(c) for c in columns]] * scales
         _missing_samples(data, table.lines, columns, path, options.allow_gaps)
         parts.append((topic, tuple(mapping.values()), tuple(units), grid, data, float(times_s[0])))
     return parts
@@ -780,6 +808,8 @@ def _write_temporary(target: Path, imported: ImportedRun, compression: str, enco
                     t0 = topic.t0_ns + int(round(int(topic.grid.slots[first]) * period_ns))
                     writer.samples(topic.topic, t0, topic.grid.rate_hz, topic.channels, topic.units,
                                    topic.data[first:end])
+            for t_ns, kind, label in imported.events:
+                writer.event(t_ns, kind, label)
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise
@@ -930,7 +960,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     wfdb_parser.add_argument("files", nargs="+", type=Path, help="record headers (.hea), one run each")
     gaitpdb_parser = formats.add_parser("gaitpdb", help="PhysioNet gaitpdb insole files as rotate runs")
     gaitpdb_parser.add_argument("files", nargs="+", type=Path, help=".txt or .csv walks, one run each")
-    for sub in (csv_parser, wfdb_parser, gaitpdb_parser):
+    lab_formats = {module.FORMAT: module for module in map(importlib.import_module, LAB_FORMAT_MODULES)}
+    for sub in (csv_parser, wfdb_parser, gaitpdb_parser, *(m.add_parser(formats) for m in lab_formats.values())):
         sub.add_argument("--out", type=Path, required=True, help="study folder to create or extend")
         sub.add_argument("--subject", default=None, help="subject label (default: from the file name)")
         sub.add_argument("--condition", default=None, help="condition label (acq-; gait default: walk)")
@@ -948,7 +979,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def command(args) -> int:
     labels = _labels(args)
-    if args.import_format == "csv":
+    lab_formats = {module.FORMAT: module for module in map(importlib.import_module, LAB_FORMAT_MODULES)}
+    if args.import_format in lab_formats:
+        runs = lab_formats[args.import_format].runs(args, labels)
+    elif args.import_format == "csv":
         options = CsvOptions(args.time_column, args.time_unit, args.rate, args.delimiter, args.topic,
                              tuple(args.channel), tuple(args.unit), args.allow_gaps)
         runs = [csv_run(args.files, args.sidecar, options, labels)]
