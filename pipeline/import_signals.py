@@ -73,11 +73,11 @@ def each_file(args, reader) -> list[ImportedRun]:
     return runs
 
 
-def signal_run(path: Path, signals: list[SourceSignal], default_topics: dict[str, list[str]],
+def signal_run(path: Path, signals: list[SourceSignal], default_topics: dict[str, list[str] | dict[str, str]],
                options: CsvOptions, labels: RunLabels, derived: dict[str, str], source_metadata: dict[str, str],
                sidecar: Path | None = None, events: list[tuple[int, str, str]] = (),
                participant: dict[str, str] | None = None, given: dict[str, str] | None = None) -> ImportedRun:
-    """One run of ``signals``: topics by sidecar/options, else ``default_topics`` ({topic: [labels]}).
+    """One run of ``signals``: topics by sidecar/options, else ``default_topics`` ({topic: [labels] or {label: channel}}).
 
     ``derived`` are labels from the file or dataset (subject, task, condition, run), ``given``
     metadata a dataset states (used like a sidecar's), ``source_metadata`` what the run records

@@ -115,7 +115,7 @@ SOURCES = {
 }
 MAX_LISTED_DEFECTS = 10
 # Recording formats with labelled signals (import_signals.py's shared path), one module each.
-LAB_FORMAT_MODULES = ("pipeline.import_edf",)
+LAB_FORMAT_MODULES = ("pipeline.import_edf", "pipeline.import_c3d")
 _SIDECAR_KEYS = {"topic", "topics", "channels", "units", "time_column", "time_unit", "rate_hz", "delimiter", "metadata"}
 _BIDS_ENTITY = re.compile(r"(?:^|_)(sub|task|acq|run)-([^_]+)")
 _GAITPDB_NAME = re.compile(r"(?P<study>[A-Za-z]{2})(?P<group>Co|Pt)(?P<number>\d+)_(?P<walk>\d+)")
@@ -899,6 +899,9 @@ def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str =
     if defects:
         raise InputError(defects)
     written: dict[Path, Path] = {}
+    # folders this call creates, deepest first, removed again if it writes nothing
+    created = sorted({p for t in targets for p in (t.parent, *t.parent.parents) if not p.exists()}, key=lambda p: -len(p.parts))
+    done = False
     try:
         if out_root.exists() and not out_root.is_dir():
             raise _refuse(out_root, "", "is not a folder: expected a study folder to create or extend")
@@ -911,12 +914,16 @@ def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str =
             os.replace(temporary, target)
         _update_participants(out_root, runs)
         _update_description(out_root, runs, name)
+        done = True
     except OSError as exc:  # a folder we may not write, a full disk: the user's to fix
         raise _refuse(exc.filename or out_root, "", f"cannot write ({exc.strerror or exc})") from None
     finally:
         for temporary in written.values():
             with contextlib.suppress(FileNotFoundError):
                 temporary.unlink()
+        for folder in created if not done else ():
+            with contextlib.suppress(OSError):  # not empty: someone else's files appeared; leave it
+                folder.rmdir()
     return list(targets)
 
 

@@ -1,0 +1,129 @@
+"""``fingergait import c3d``: motion-capture C3D files (Vicon, Qualisys, Motion Analysis) read with ``ezc3d``.
+
+Analog channels are taken as the file scales them, (stored - ANALOG:OFFSET) x ANALOG:SCALE x
+ANALOG:GEN_SCALE (c3d.org user guide), in ANALOG:UNITS, at ANALOG:RATE.  ezc3d applies that
+rule on reading but with |OFFSET| (ezc3d src/Channel.cpp, release 1.7), so a negative offset is
+corrected here.  By default the channels of force platform 1 (FORCE_PLATFORM:CHANNEL, TYPE 2:
+Fx Fy Fz Mx My Mz) go to ``/force`` as Fx..Tz (moments in N*mm become N*m) and every other
+channel in volts goes to ``/emg``; ``--topic/--channel/--unit`` or a sidecar map them otherwise.
+The EVENT section (LABELS, TIMES as minutes and seconds, CONTEXTS) becomes ``/events``.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .importers import CsvOptions, ImportedRun, RunLabels, _name_labels, _refuse
+from .import_signals import (SourceSignal, add_mapping_arguments, each_file, mapping_options, sidecar_of,
+                             signal_run, voltage_signals)
+from .rawio import FORCE_CHANNELS
+
+FORMAT = "c3d"
+# Force platform types whose six channels are Fx Fy Fz Mx My Mz in this order (c3d.org).
+SIX_COMPONENT_TYPES = (2,)
+
+
+def _values(parameters: dict, group: str, name: str, default=()):
+    entry = parameters.get(group, {}).get(name)
+    return default if entry is None else entry["value"]
+
+
+def _force_platform(path: Path, parameters: dict, labels: list[str]) -> dict[str, str]:
+    """{analog label: Fx..Tz} of force platform 1, or {} when the file has none."""
+    used = _values(parameters, "FORCE_PLATFORM", "USED", [0])
+    if not len(used) or int(used[0]) < 1:
+        return {}
+    kinds = np.asarray(_values(parameters, "FORCE_PLATFORM", "TYPE")).ravel()
+    channels = np.asarray(_values(parameters, "FORCE_PLATFORM", "CHANNEL"))
+    if not kinds.size or int(kinds[0]) not in SIX_COMPONENT_TYPES:
+        raise _refuse(path, "FORCE_PLATFORM:TYPE", f"platform 1 is of type {kinds[:1].tolist()}: expected type 2 "
+                                                   "(Fx Fy Fz Mx My Mz); map its channels with --channel or a sidecar")
+    # ezc3d gives CHANNEL as (6, plates) or, for one plate written row-wise, (1, 6)
+    first = channels[:, 0] if channels.ndim == 2 and channels.shape[0] == 6 else channels.reshape(-1)[:6]
+    if first.size != 6 or not all(1 <= int(c) <= len(labels) for c in first):
+        raise _refuse(path, "FORCE_PLATFORM:CHANNEL", f"platform 1 channels {first.tolist()}: expected six analog "
+                                                      f"channel numbers between 1 and {len(labels)}")
+    return {labels[int(c) - 1]: name for c, name in zip(first, FORCE_CHANNELS)}
+
+
+def _events(parameters: dict) -> list[tuple[int, str, str]]:
+    """EVENT:LABELS at EVENT:TIMES on the trial clock (frame 1 at 0 s, as the analog data's t0 is)."""
+    used = _values(parameters, "EVENT", "USED", [0])
+    count = int(used[0]) if len(used) else 0
+    if not count:
+        return []
+    times = np.asarray(_values(parameters, "EVENT", "TIMES"), dtype=float).reshape(2, -1)
+    names = list(_values(parameters, "EVENT", "LABELS"))
+    contexts = list(_values(parameters, "EVENT", "CONTEXTS"))
+    events = []
+    for i in range(min(count, times.shape[1], len(names))):
+        seconds = 60.0 * times[0, i] + times[1, i]
+        if np.isfinite(seconds) and seconds >= 0 and names[i].strip():
+            events.append((int(round(seconds * 1e9)), names[i].strip(), contexts[i].strip() if i < len(contexts) else ""))
+    return events
+
+
+def read_c3d_signals(path: Path) -> tuple[list[SourceSignal], dict[str, str], list[tuple[int, str, str]], dict[str, str]]:
+    """(analog signals, force-platform mapping, events, source metadata) of one C3D file."""
+    import ezc3d
+
+    if not path.is_file():
+        raise _refuse(path, "", "no such file: expected a C3D file")
+    with open(path, "rb") as stream:
+        head = stream.read(2)
+    if len(head) < 2 or head[1] != 0x50:  # the header's second byte is the C3D key 0x50
+        raise _refuse(path, "byte 1", f"key byte {head[1:2]!r}: expected 0x50, the C3D file key")
+    try:
+        c3d = ezc3d.c3d(str(path))
+        parameters = c3d["parameters"]
+        analogs = np.asarray(c3d["data"]["analogs"], dtype=float)
+        labels = [str(label).strip() for label in _values(parameters, "ANALOG", "LABELS")]
+        units = [str(unit).strip() for unit in _values(parameters, "ANALOG", "UNITS")]
+        rate = float(np.asarray(_values(parameters, "ANALOG", "RATE", [0])).ravel()[0])
+        offsets = np.asarray(_values(parameters, "ANALOG", "OFFSET"), dtype=float).ravel()
+        scales = np.asarray(_values(parameters, "ANALOG", "SCALE"), dtype=float).ravel()
+        general = float(np.asarray(_values(parameters, "ANALOG", "GEN_SCALE", [1.0])).ravel()[0])
+        point_rate = float(c3d["header"]["points"]["frame_rate"])
+        first_frame = int(c3d["header"]["points"]["first_frame"])
+    except Exception as exc:  # noqa: BLE001 - ezc3d raises RuntimeError, IndexError, ... on bad files
+        reason = (str(exc).splitlines() or [type(exc).__name__])[0]
+        raise _refuse(path, "", f"not a readable C3D file ({reason[:160]})") from None
+    if analogs.ndim != 3 or analogs.shape[1] == 0:
+        raise _refuse(path, "ANALOG", "no analog channels: expected force and EMG as analog data")
+    analogs = analogs[0]
+    if len(labels) != analogs.shape[0]:
+        raise _refuse(path, "ANALOG:LABELS", f"{len(labels)} labels for {analogs.shape[0]} analog channels")
+    if not (np.isfinite(rate) and rate > 0):
+        raise _refuse(path, "ANALOG:RATE", f"{rate:g} Hz: expected a positive analog rate")
+    if offsets.size >= analogs.shape[0] and scales.size >= analogs.shape[0]:
+        negative = offsets[:analogs.shape[0]] < 0
+        # ezc3d subtracted |offset|; the file means offset: add back 2|offset| x scale x gen_scale
+        analogs[negative] += (2 * -offsets[:analogs.shape[0]][negative] * scales[:analogs.shape[0]][negative]
+                              * general)[:, None]
+    units = (units + [""] * len(labels))[:len(labels)]
+    t0_ns = int(round(first_frame / point_rate * 1e9)) if point_rate > 0 else 0
+    signals = [SourceSignal(label, unit, rate, analogs[i], t0_ns) for i, (label, unit) in enumerate(zip(labels, units))]
+    metadata = {"source_format": "c3d", "source_files": path.name, "source_signals": ",".join(labels)}
+    return signals, _force_platform(path, parameters, labels), _events(parameters), metadata
+
+
+def c3d_run(path: str | Path, options: CsvOptions = CsvOptions(), labels: RunLabels = RunLabels(),
+            sidecar: Path | None = None) -> ImportedRun:
+    """One run from a C3D file; labels from options, sidecar or the file name."""
+    path = Path(path)
+    signals, plate, events, metadata = read_c3d_signals(path)
+    default = {"/force": plate, "/emg": voltage_signals(signals, set(plate))}
+    return signal_run(path, signals, default, options, labels, _name_labels(path), metadata, sidecar, events)
+
+
+def add_parser(formats):
+    parser = formats.add_parser(FORMAT, help="C3D files (analog force platform and EMG channels), one run each")
+    parser.add_argument("files", nargs="+", type=Path, help=".c3d files")
+    add_mapping_arguments(parser, "channel")
+    return parser
+
+
+def runs(args, labels: RunLabels) -> list[ImportedRun]:
+    options = mapping_options(args)
+    return each_file(args, lambda i, path: c3d_run(path, options, labels, sidecar_of(args, i)))
