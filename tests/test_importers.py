@@ -320,7 +320,7 @@ def test_refused_run_leaves_nothing_behind(tmp_path):
         write_runs(tmp_path / "study", [imported])
     target = run_path(tmp_path / "study", "A", "grasp", "free", 1)
     assert str(refused.value).startswith(f"{target}: /emg: missing required topic /emg")
-    assert list((tmp_path / "study").rglob("*")) == [target.parent]
+    assert not (tmp_path / "study").exists()  # not even the folders it made for the run
 
 
 def test_existing_run_needs_overwrite(tmp_path):
