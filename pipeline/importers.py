@@ -290,7 +290,9 @@ def read_table(path: str | Path, delimiter: str | None = None, fast: bool = True
         raise _refuse(path, "", "empty file: expected a table with a time column")
     separator = _delimiter(path, lines[numbers[0] - 1], delimiter)
     first = _cells(lines[numbers[0] - 1], separator)
-    header = not all(_is_number(cell) for cell in first)
+    # A header names its first column; a first line that starts with a number is data, and a bad
+    # cell in it is that line's defect (not a column name that shifts every line number by one).
+    header = not _is_number(first[0]) if first else False
     if header:
         columns = tuple(first)
         empty = [i + 1 for i, name in enumerate(columns) if not name]

@@ -460,3 +460,14 @@ def test_docstring_examples_run(tmp_path, monkeypatch):
     for folder, channel, runs in (("gaitndd", "left", 2), ("gaitpdb", "R1", 2)):
         study, defects, index = validate_study(tmp_path / folder, reference_channel=channel)
         assert [d for d in defects if d.fatal] == [] and len(index) == runs
+
+
+def test_a_bad_cell_in_the_first_row_is_named_on_its_own_line(tmp_path):
+    # No header: the first row starts with a number, so it is data, and its 'a' is the first defect.
+    source = tmp_path / "labels.csv"
+    source.write_text("0,a\n0.02,b\n0.04,1\n")
+    with pytest.raises(InputError) as refused:
+        read_table(source)
+    lines = str(refused.value).splitlines()
+    assert lines[0] == f"{source}: line 1, column 2 ('2'): 'a' is not a number: expected a number (NaN for a missing sample)"
+    assert lines[1].startswith(f"{source}: line 2, column 2 ('2'): 'b' is not a number")
