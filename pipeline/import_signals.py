@@ -76,15 +76,20 @@ def each_file(args, reader) -> list[ImportedRun]:
 def signal_run(path: Path, signals: list[SourceSignal], default_topics: dict[str, list[str] | dict[str, str]],
                options: CsvOptions, labels: RunLabels, derived: dict[str, str], source_metadata: dict[str, str],
                sidecar: Path | None = None, events: list[tuple[int, str, str]] = (),
-               participant: dict[str, str] | None = None, given: dict[str, str] | None = None) -> ImportedRun:
+               participant: dict[str, str] | None = None, given: dict[str, str] | None = None,
+               sidecar_beside: bool = True) -> ImportedRun:
     """One run of ``signals``: topics by sidecar/options, else ``default_topics`` ({topic: [labels] or {label: channel}}).
 
     ``derived`` are labels from the file or dataset (subject, task, condition, run), ``given``
     metadata a dataset states (used like a sidecar's), ``source_metadata`` what the run records
-    about its source (``source_format``, ...).
+    about its source (``source_format``, ...).  Without ``sidecar``, ``<file stem>.json`` is read
+    when it exists, unless ``sidecar_beside`` is False (a BIDS file's .json is BIDS's own sidecar).
     """
-    loaded, from_sidecar = _load_sidecars([path], [sidecar] if sidecar else None)
-    _, description, source = loaded[0]
+    if sidecar is None and not sidecar_beside:
+        description, source, from_sidecar = {}, path, {}
+    else:
+        loaded, from_sidecar = _load_sidecars([path], [sidecar] if sidecar else None)
+        _, description, source = loaded[0]
     metadata, key = _finish_run(path, {**(given or {}), **from_sidecar}, derived, labels)
     by_label: dict[str, SourceSignal] = {}
     for signal in signals:

@@ -162,9 +162,10 @@ def mixed_model(table: pd.DataFrame, value: str, formula_rhs: str, group: str) -
     """
     data = table.dropna(subset=[value])
     n_groups = data[group].nunique()
+    empty = pd.DataFrame(columns=["term", "estimate", "se", "z", "p", "ci_low", "ci_high",
+                                  "converged", "n_obs", "n_groups"])
     if n_groups < 2 or len(data) <= n_groups + 2:
-        return pd.DataFrame(columns=["term", "estimate", "se", "z", "p", "ci_low", "ci_high",
-                                     "converged", "n_obs", "n_groups"])
+        return empty
     # Fit on the value in units of its SD: MixedLM's optimiser fails on tiny variances
     # (EMG in mV is ~1e-2); estimates, SEs and CIs are scaled back, z and p do not change.
     scale = float(data[value].std()) or 1.0
@@ -175,7 +176,10 @@ def mixed_model(table: pd.DataFrame, value: str, formula_rhs: str, group: str) -
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         # Not L-BFGS: with this statsmodels/numpy it stops at a degenerate point (intercept SE ~1e6).
-        fit = model.fit(reml=True, method=["bfgs", "powell"])
+        try:
+            fit = model.fit(reml=True, method=["bfgs", "powell"])
+        except np.linalg.LinAlgError:  # a design the data cannot identify, e.g. one mass for every run
+            return empty
         terms = list(fit.fe_params.index)
         ci = fit.conf_int().loc[terms]
         estimate, se = fit.fe_params[terms].to_numpy(), fit.bse_fe[terms].to_numpy()
