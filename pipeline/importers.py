@@ -115,7 +115,7 @@ SOURCES = {
 }
 MAX_LISTED_DEFECTS = 10
 # Recording formats with labelled signals (import_signals.py's shared path), one module each.
-LAB_FORMAT_MODULES = ("pipeline.import_edf", "pipeline.import_bids", "pipeline.import_c3d")
+LAB_FORMAT_MODULES = ("pipeline.import_edf", "pipeline.import_bids", "pipeline.import_c3d", "pipeline.import_xdf")
 _SIDECAR_KEYS = {"topic", "topics", "channels", "units", "time_column", "time_unit", "rate_hz", "delimiter", "metadata"}
 _BIDS_ENTITY = re.compile(r"(?:^|_)(sub|task|acq|run)-([^_]+)")
 _GAITPDB_NAME = re.compile(r"(?P<study>[A-Za-z]{2})(?P<group>Co|Pt)(?P<number>\d+)_(?P<walk>\d+)")
