@@ -88,21 +88,38 @@ def _read_varint(payload, pos: int) -> tuple[int, int]:
 _EXPECTED_WIRE = {1: 1, 2: 1, 3: 2, 4: 2, 5: 2}
 
 
-def decode_block(payload: memoryview) -> tuple[int, float, list[str], list[str], np.ndarray]:
+Block = tuple[int, float, list[str], list[str], np.ndarray]
+
+
+def decode_block(payload: memoryview) -> Block:
     """(t0, rate_hz, channels, units, data as (samples, channels) float32) of one message.
 
     Raises BlockError when the bytes are not a SampleBlock (wrong wire types, truncated
     fields, invalid UTF-8, a data length that is no multiple of the channels).  ``data``
     is a view into ``payload`` when the floats arrive in one packed field, as writers emit them.
     """
+    return _parse(payload)[0]
+
+
+def _parse(payload: memoryview) -> tuple[Block, int | None]:
+    """The block, and where its packed data field's tag starts when the message is in the
+    canonical layout (t0 first, then the other fields, then one packed data field), else None."""
     end = len(payload)
+    data_tag = None
+    canonical = end >= 9 and payload[0] == 0x09
     pos, t0, rate = 0, 0, 0.0
     channels: list[str] = []
     units: list[str] = []
     pieces: list[np.ndarray] = []
     while pos < end:
+        tag_at = pos
         key, pos = _read_varint(payload, pos)
         number, wire = key >> 3, key & 7
+        if number == 5:
+            canonical = canonical and data_tag is None and wire == 2
+            data_tag = tag_at if data_tag is None else data_tag
+        elif number == 1 and tag_at or data_tag is not None:
+            canonical = False
         expected = _EXPECTED_WIRE.get(number)
         if number == 5 and wire == 5:  # an unpacked float: parsers must accept it
             expected = 5
@@ -143,4 +160,73 @@ def decode_block(payload: memoryview) -> tuple[int, float, list[str], list[str],
     if values.size % len(channels):
         raise BlockError(f"{values.size} data values for {len(channels)} channels: expected a whole number "
                          "of samples per channel")
-    return t0, rate, channels, units, values.reshape(len(channels), -1).T
+    block = (t0, rate, channels, units, values.reshape(len(channels), -1).T)
+    return block, data_tag if canonical and data_tag is not None else None
+
+
+class TopicDecoder:
+    """Collects one topic's payloads as the container is read; ``decode`` then turns them into blocks.
+
+    A topic's blocks repeat their rate, channels and units byte for byte, and all but the last
+    have one length.  Payloads of one length whose header bytes equal the first canonical block's
+    are decoded together with numpy, t0 and data read as columns of one byte matrix; the rest
+    one by one through the full parse (about 50 us a block in Python, against well under 1 us).
+    """
+
+    def __init__(self):
+        self.payloads: list[memoryview] = []
+        self.log_times: list[int] = []
+
+    def add(self, payload: memoryview, log_time: int) -> None:
+        self.payloads.append(payload)
+        self.log_times.append(log_time)
+
+    def decode(self) -> list[Block | BlockError]:
+        """Every payload's block, or why it is not one, in arrival order."""
+        payloads = self.payloads
+        results: list[Block | BlockError | None] = [None] * len(payloads)
+        for first, payload in enumerate(payloads):
+            try:
+                block, data_tag = _parse(payload)
+            except BlockError as exc:
+                results[first] = exc
+                continue
+            results[first] = block
+            if data_tag is not None:
+                self._decode_alike(bytes(payload[9:data_tag + 1]), block, results)
+                break
+        for i, result in enumerate(results):
+            if result is None:
+                try:
+                    results[i] = _parse(payloads[i])[0]
+                except BlockError as exc:
+                    results[i] = exc
+        return results
+
+    def _decode_alike(self, header: bytes, block: Block, results: list) -> None:
+        """Fill ``results`` for every undecoded payload laid out like ``block`` (``header`` = its bytes
+        from rate_hz to the data field's tag)."""
+        _, rate, channels, units, _ = block
+        data_at = 9 + len(header)
+        by_length: dict[int, list[int]] = {}
+        for i, payload in enumerate(self.payloads):
+            if results[i] is None:
+                by_length.setdefault(len(payload), []).append(i)
+        for length, indices in by_length.items():
+            # the data field's length prefix for a payload of this length
+            for size in range(1, 11):
+                data_bytes = length - data_at - size
+                if data_bytes >= 0 and len(_varint(data_bytes)) == size:
+                    break
+            else:
+                continue
+            if data_bytes % (4 * len(channels)):
+                continue
+            prefix = np.frombuffer(header + _varint(data_bytes), np.uint8)
+            start = data_at + size
+            raw = np.frombuffer(b"".join([self.payloads[i] for i in indices]), np.uint8).reshape(len(indices), length)
+            alike = (raw[:, 0] == 0x09) & (raw[:, 9:start] == prefix).all(axis=1)
+            t0s = np.ascontiguousarray(raw[:, 1:9]).view("<u8").ravel().tolist()
+            values = np.ascontiguousarray(raw[:, start:]).view(_FLOAT32).reshape(len(indices), len(channels), -1)
+            for j in np.flatnonzero(alike).tolist():
+                results[indices[j]] = (t0s[j], rate, channels, units, values[j].T)

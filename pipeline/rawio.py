@@ -24,7 +24,7 @@ from mcap.writer import CompressionType, Writer
 
 from .errors import Defect, printable
 from .layout import RUN_NUMBER, RunFile, parse_run_filename
-from .protoblocks import FILE_DESCRIPTOR_SET, BlockError, decode_block, encode_block
+from .protoblocks import FILE_DESCRIPTOR_SET, BlockError, TopicDecoder, encode_block
 
 SAMPLE_BLOCK = "fingergait.SampleBlock"
 EVENT = "fingergait.Event"
@@ -502,6 +502,7 @@ class _Reader:
         self.blocks: dict[str, _Blocks] = {}
         self.wrenches: dict[str, _Wrenches] = {}
         self.encodings: dict[str, str] = {}  # topic -> message encoding of its sample blocks
+        self.protobuf: dict[str, TopicDecoder] = {}  # payloads of protobuf topics, decoded after the container
         self.events: list[tuple[int, str, str]] = []
         self.ignored: set[str] = set()
         self.bad_messages: dict[str, int] = {}
@@ -618,7 +619,9 @@ class _Reader:
                 self.defect(topic, f"sample blocks in {encoding} after {self.encodings[topic]}: "
                                    "expected one encoding per topic (the second channel is not read)")
                 return lambda payload, log_time: None
-            return functools.partial(self.sample_block if encoding == "json" else self.protobuf_block, topic)
+            if encoding == "json":
+                return functools.partial(self.sample_block, topic)
+            return self.protobuf.setdefault(topic, TopicDecoder()).add
         elif topic == "/force" and name == WRENCH and encoding == "cdr":
             return self.wrenches.setdefault(topic, _Wrenches(channel.schema)).add
         else:
@@ -651,19 +654,24 @@ class _Reader:
             return
         self.add_block(topic, log_time, body["t0"], body["rate_hz"], body["channels"], body["units"], array)
 
-    def protobuf_block(self, topic: str, payload: memoryview, log_time: int) -> None:
-        try:
-            t0, rate, channels, units, array = decode_block(payload)
-        except BlockError as exc:
-            self.bad_message(topic, f"{topic} {_seconds(log_time)}", f"not a protobuf SampleBlock ({exc})")
-            return
-        blocks = self.blocks.get(topic)
-        if blocks is None or rate != blocks.rate_hz or channels != blocks.channel_list or units != blocks.unit_list:
+    def protobuf_blocks(self, topic: str, decoder: TopicDecoder) -> None:
+        """A topic's protobuf payloads, decoded together once the container is read."""
+        for log_time, block in zip(decoder.log_times, decoder.decode()):
+            if isinstance(block, BlockError):
+                self.bad_message(topic, f"{topic} {_seconds(log_time)}", f"not a protobuf SampleBlock ({block})")
+                continue
+            t0, rate, channels, units, array = block
+            blocks = self.blocks.get(topic)
+            if (blocks is not None and rate == blocks.rate_hz and channels == blocks.channel_list
+                    and units == blocks.unit_list):
+                blocks.starts.append(t0)  # the usual block: add_block's checks, passed already
+                blocks.arrays.append(array)
+                continue
             problem = _header_problem({"t0": t0, "rate_hz": rate, "channels": channels, "units": units})
             if problem:
                 self.bad_message(topic, f"{topic} {_seconds(log_time)}", problem)
-                return
-        self.add_block(topic, log_time, t0, rate, channels, units, array)
+                continue
+            self.add_block(topic, log_time, t0, rate, channels, units, array)
 
     def add_block(self, topic: str, log_time: int, t0: int, rate: float, channels: list[str], units: list[str],
                   array: np.ndarray) -> None:
@@ -853,6 +861,8 @@ def _check_metadata(reader: _Reader, run: RunFile | None) -> dict[str, str]:
 def _read_run(path: Path, run: RunFile | None) -> Recording:
     reader = _Reader(path, run)
     reader.read()
+    for topic, decoder in reader.protobuf.items():
+        reader.protobuf_blocks(topic, decoder)
     metadata = _check_metadata(reader, run)
     task = run.task if run else metadata.get("task", "")
     gridded: dict[str, _Gridded | None] = {}
