@@ -63,7 +63,8 @@ from pipeline.layout import run_path, scan_study  # noqa: E402
 from pipeline.rawio import RunWriter, read_run  # noqa: E402
 from pipeline.stage import StageContext  # noqa: E402
 
-ENTRIES = ("ingest_msamples_per_s", "peak_rss_growth_1x_to_4x", "dvc_incremental_fraction", "jobs2_speedup")
+ENTRIES = ("ingest_msamples_per_s", "ingest_protobuf_msamples_per_s", "grasp_stage_protobuf_msamples_per_s",
+           "peak_rss_growth_1x_to_4x", "dvc_incremental_fraction", "jobs2_speedup")
 EMG_RATE_HZ = 2000.0
 T0_NS = 1_700_000_000_000_000_000
 # Small simulation settings for --quick (the human-data stages keep their defaults).
@@ -109,6 +110,22 @@ def write_unit_study(demo: Path, root: Path) -> int:
     return samples
 
 
+def protobuf_study(source: Path, root: Path) -> None:
+    """``source``'s runs with their sample blocks in protobuf (float32), block for block."""
+    runs = scan_study(source).runs_of("grasp")
+    _study_files(root, sorted({r.subject for r in runs}))
+    for run in runs:
+        with open(run.path, "rb") as stream, \
+                RunWriter(run_path(root, run.subject, "grasp", run.condition, run.run), encoding="protobuf") as writer:
+            reader = make_reader(stream)
+            for record in reader.iter_metadata():
+                writer.metadata(record.metadata, record.name)
+            for _, channel, message in reader.iter_messages(log_time_order=False):
+                block = json.loads(message.data)
+                data = np.array(block["data"], dtype=float).T
+                writer.sample_block(channel.topic, block["t0"], block["rate_hz"], block["channels"], block["units"], data)
+
+
 def replicate(unit: Path, root: Path, copies: int) -> None:
     """``copies`` relabelled copies of every subject of ``unit`` (subject A -> A0, A1, ...),
     message by message (no re-encoding)."""
@@ -124,7 +141,8 @@ def replicate(unit: Path, root: Path, copies: int) -> None:
                 for record in reader.iter_metadata():
                     writer.metadata({**record.metadata, "subject": label}, record.name)
                 for schema, channel, message in reader.iter_messages(log_time_order=False):
-                    writer.raw_message(channel.topic, message.data, message.log_time, schema.name)
+                    writer.raw_message(channel.topic, message.data, message.log_time, schema.name,
+                                       channel.message_encoding)
 
 
 class Studies:
@@ -133,7 +151,7 @@ class Studies:
     def __init__(self, folder: Path, quick: bool):
         self.folder, self.quick = folder, quick
         self._demo: Path | None = None
-        self._studies: dict[int, tuple[Path, int]] = {}
+        self._studies: dict[tuple[int, str], tuple[Path, int]] = {}
 
     @property
     def demo(self) -> Path:
@@ -143,18 +161,25 @@ class Studies:
             self._demo = self.folder / "demo"
         return self._demo
 
-    def study(self, copies: int) -> tuple[Path, int]:
-        """A 2 kHz grasp study of ``copies`` x the demo's 6 subjects, and its sample count."""
-        if copies not in self._studies:
-            if copies == 1:
+    def study(self, copies: int, encoding: str = "json") -> tuple[Path, int]:
+        """A 2 kHz grasp study of ``copies`` x the demo's 6 subjects, and its sample count; in
+        protobuf, the same blocks as the JSON study's."""
+        key = (copies, encoding)
+        if key not in self._studies:
+            if copies == 1 and encoding == "json":
                 root = self.folder / "x1"
-                self._studies[1] = (root, write_unit_study(self.demo, root))
-            else:
+                self._studies[key] = (root, write_unit_study(self.demo, root))
+            elif copies == 1:
                 unit, samples = self.study(1)
-                root = self.folder / f"x{copies}"
+                root = self.folder / "x1_protobuf"
+                protobuf_study(unit, root)
+                self._studies[key] = (root, samples)
+            else:
+                unit, samples = self.study(1, encoding)
+                root = self.folder / f"x{copies}_{encoding}"
                 replicate(unit, root, copies)
-                self._studies[copies] = (root, copies * samples)
-        return self._studies[copies]
+                self._studies[key] = (root, copies * samples)
+        return self._studies[key]
 
 
 # --------------------------------------------------------------------------- entries
@@ -204,14 +229,14 @@ class StageRuns:
         self.studies = studies
         self.results: dict[int, list[dict]] = {}
 
-    def run(self, copies: int) -> dict:
-        study, _ = self.studies.study(copies)
-        result = grasp_stage_in_fresh_process(study, self.studies.folder / f"grasp_out_x{copies}")
-        self.results.setdefault(copies, []).append(result)
+    def run(self, copies: int, encoding: str = "json") -> dict:
+        study, _ = self.studies.study(copies, encoding)
+        result = grasp_stage_in_fresh_process(study, self.studies.folder / f"grasp_out_x{copies}_{encoding}")
+        self.results.setdefault((copies, encoding), []).append(result)
         return result
 
-    def best(self, copies: int) -> dict:
-        runs = self.results.get(copies) or [self.run(copies)]
+    def best(self, copies: int, encoding: str = "json") -> dict:
+        runs = self.results.get((copies, encoding)) or [self.run(copies, encoding)]
         return {key: min(r[key] for r in runs) for key in ("cpu_s", "wall_s", "peak_mb")}
 
 
@@ -240,6 +265,63 @@ def measure_ingest(runs: StageRuns, repeats: int) -> dict:
     return {"name": "ingest_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
             "baseline": f"mcap iter_messages + json.loads of {len(base_paths)} of the same runs",
             "baseline_value": baseline_value, "ratio": value / baseline_value}
+
+
+def _mcap_protobuf_every_run(paths: list[Path]) -> None:
+    from mcap_protobuf.decoder import DecoderFactory
+
+    for path in paths:
+        with open(path, "rb") as stream:
+            for _ in make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages(log_time_order=False):
+                pass
+
+
+def measure_ingest_protobuf(runs: StageRuns, repeats: int) -> dict:
+    """read_run of every run of the 4x study in protobuf (one core, CPU time) against
+    mcap-protobuf-support's decoder on the same files; where the time goes is printed."""
+    study, samples = runs.studies.study(4, "protobuf")
+    paths = [r.path for r in scan_study(study).runs_of("grasp")]
+    ours, theirs = best_of([lambda: _read_every_run(paths), lambda: _mcap_protobuf_every_run(paths)], repeats)
+    value, baseline_value = samples / ours.cpu_s / 1e6, samples / theirs.cpu_s / 1e6
+    print(f"  ingest (protobuf): {len(paths)} runs, {samples / 1e6:.1f} M samples; read_run {ours.cpu_s:.2f} s CPU "
+          f"({_read_breakdown(paths[:24])}); mcap-protobuf-support {theirs.cpu_s:.2f} s CPU; {load_note()}")
+    return {"name": "ingest_protobuf_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
+            "baseline": f"mcap-protobuf-support iter_decoded_messages of the same {len(paths)} runs",
+            "baseline_value": baseline_value, "ratio": value / baseline_value}
+
+
+def _read_breakdown(paths: list[Path]) -> str:
+    """Shares of read_run's time on a sample of runs: container, protobuf decoding, grid."""
+    import cProfile
+    import pstats
+
+    profile = cProfile.Profile()
+    profile.runcall(_read_every_run, paths)
+    stats = pstats.Stats(profile).stats
+    total = sum(tottime for _, _, tottime, _, _ in stats.values())
+    cumulative = {f"{Path(file).stem}.{name}": cum for (file, _, name), (_, _, _, cum, _) in stats.items()}
+    parts = {"protobuf decoding": cumulative.get("rawio.protobuf_blocks", 0.0),
+             "grid": cumulative.get("rawio._grid_blocks", 0.0)}
+    parts["container"] = cumulative.get("rawio.read", 0.0)
+    return ", ".join(f"{name} {share / total:.0%}" for name, share in parts.items()) + " of it (profiled)"
+
+
+def measure_grasp_protobuf(runs: StageRuns, repeats: int) -> dict:
+    """The whole grasp stage (fresh process, CPU time) on the protobuf 4x study against the JSON one."""
+    copies = 4
+    _, samples = runs.studies.study(copies, "protobuf")
+    for _ in range(repeats):
+        runs.run(copies, "protobuf")
+    ours, theirs = runs.best(copies, "protobuf"), runs.best(copies)
+    study, _ = runs.studies.study(copies, "protobuf")
+    paths = [r.path for r in scan_study(study).runs_of("grasp")]
+    reading = best_of([lambda: _read_every_run(paths)], 1)[0].cpu_s
+    value, baseline_value = samples / ours["cpu_s"] / 1e6, samples / theirs["cpu_s"] / 1e6
+    print(f"  grasp stage (protobuf): {ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall), of which reading "
+          f"{reading:.1f} s and analysis, statistics and figures the rest; JSON {theirs['cpu_s']:.1f} s CPU")
+    return {"name": "grasp_stage_protobuf_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
+            "baseline": "the grasp stage on the same study in JSON", "baseline_value": baseline_value,
+            "ratio": value / baseline_value}
 
 
 def measure_memory(runs: StageRuns) -> dict:
@@ -390,6 +472,8 @@ def measure(quick: bool = False, only: tuple[str, ...] = ENTRIES) -> list[dict]:
         runs = StageRuns(studies)
         steps = {
             "ingest_msamples_per_s": lambda: measure_ingest(runs, 1 if quick else 3),
+            "ingest_protobuf_msamples_per_s": lambda: measure_ingest_protobuf(runs, 2 if quick else 3),
+            "grasp_stage_protobuf_msamples_per_s": lambda: measure_grasp_protobuf(runs, 1 if quick else 3),
             "peak_rss_growth_1x_to_4x": lambda: measure_memory(runs),
             "dvc_incremental_fraction": lambda: measure_dvc(studies),
             "jobs2_speedup": lambda: measure_jobs(studies),

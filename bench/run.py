@@ -34,7 +34,10 @@ from pipeline.atomic import write_json  # noqa: E402
 
 # Goals of issue 8: (field, comparison, threshold); the DVC threshold depends on the study (1.5/N).
 GOALS = {
-    "ingest_msamples_per_s": ("value", ">=", 10.0),
+    # Issue 16: the JSON study at least as fast as mcap + json.loads; protobuf 40 (reading) and 10 (the stage).
+    "ingest_msamples_per_s": ("ratio", ">=", 1.0),
+    "ingest_protobuf_msamples_per_s": ("value", ">=", 40.0),
+    "grasp_stage_protobuf_msamples_per_s": ("value", ">=", 10.0),
     "peak_rss_growth_1x_to_4x": ("ratio", "<=", 1.2),
     "emg_vs_neurokit2": ("ratio", ">=", 3.0),
     "emg_vs_pyemgpipeline": None,
@@ -95,7 +98,8 @@ def _other(module_name):
 PROVIDERS = [
     (("emg_vs_neurokit2", "emg_vs_pyemgpipeline"), _emg),
     (("read_run_json_msamples_per_s", "read_run_wrench_msamples_per_s"), _other("ingest_bench")),
-    (("ingest_msamples_per_s", "peak_rss_growth_1x_to_4x", "dvc_incremental_fraction", "jobs2_speedup"), _pipeline),
+    (("ingest_msamples_per_s", "ingest_protobuf_msamples_per_s", "grasp_stage_protobuf_msamples_per_s",
+      "peak_rss_growth_1x_to_4x", "dvc_incremental_fraction", "jobs2_speedup"), _pipeline),
     (("cpg_batch_vs_solve_ivp", "cpg_fit_wall_s"), _other("cpg_bench")),
     (("sim_overhead_vs_mj_step", "sim_60s_at_1ms_wall_s"), _other("sim_bench")),
     (("hand_controller_overhead_vs_mj_step", "hand_sim_overhead_vs_mj_step", "hand_sim_60s_at_1ms_cpu_s"),

@@ -10,6 +10,7 @@ The EVENT section (LABELS, TIMES as minutes and seconds, CONTEXTS) becomes ``/ev
 """
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,11 @@ from .rawio import FORCE_CHANNELS
 FORMAT = "c3d"
 # Force platform types whose six channels are Fx Fy Fz Mx My Mz in this order (c3d.org).
 SIX_COMPONENT_TYPES = (2,)
+# ezc3d's child process: time (s) and address space (bytes) it may take for a file of a given size.
+READ_SECONDS_MIN = 5.0
+READ_BYTES_PER_S = 5e6
+READ_MEMORY_BASE = 2 << 30
+READ_MEMORY_FACTOR = 16
 
 
 def _values(parameters: dict, group: str, name: str, default=()):
@@ -64,31 +70,115 @@ def _events(parameters: dict) -> list[tuple[int, str, str]]:
     return events
 
 
-def read_c3d_signals(path: Path) -> tuple[list[SourceSignal], dict[str, str], list[tuple[int, str, str]], dict[str, str]]:
-    """(analog signals, force-platform mapping, events, source metadata) of one C3D file."""
+def _ezc3d_contents(path: str) -> dict:
+    """What the importer needs of a C3D file, as ezc3d reads it (run in a child process)."""
     import ezc3d
 
+    c3d = ezc3d.c3d(path)
+    return {"parameters": {group: {name: {"value": entry["value"]} for name, entry in c3d["parameters"][group].items()
+                                   if isinstance(entry, dict) and "value" in entry}
+                           for group in ("ANALOG", "FORCE_PLATFORM", "EVENT") if group in c3d["parameters"]},
+            "analogs": np.asarray(c3d["data"]["analogs"], dtype=float),
+            "point_rate": float(c3d["header"]["points"]["frame_rate"]),
+            "first_frame": int(c3d["header"]["points"]["first_frame"])}
+
+
+def _child(connection, path: str, address_space: int) -> None:
+    import faulthandler
+    import resource
+
+    faulthandler.disable()  # a crash here is reported by the parent, not dumped on the user's terminal
+    resource.setrlimit(resource.RLIMIT_AS, (address_space, resource.getrlimit(resource.RLIMIT_AS)[1]))
+    try:
+        connection.send(("ok", _ezc3d_contents(path)))
+    except BaseException as exc:  # noqa: BLE001 - whatever ezc3d raises is the file's problem, reported
+        connection.send(("error", (str(exc).splitlines() or [type(exc).__name__])[0]))
+
+
+def _check_extent(path: Path) -> None:
+    """Refuse a file shorter than its header's frames (ezc3d would wait forever for the bytes).
+
+    Header (c3d.org, 16-bit words): 1 parameter block, 2 points, 3 analog values per frame,
+    4 and 5 first and last frame, 7-8 the point scale (negative: float data), 9 the data block.
+    The parameter block's fourth byte says the processor (84 Intel, 85 DEC, 86 MIPS: big-endian).
+    """
+    data = path.read_bytes()[:512]
+    if len(data) < 512:
+        raise _refuse(path, "header", f"{len(data)} bytes: a C3D header is 512")
+    parameters_at = (data[0] - 1) * 512
+    with open(path, "rb") as stream:
+        stream.seek(max(parameters_at, 0))
+        parameter_head = stream.read(4)
+    if data[0] < 2 or len(parameter_head) < 4 or parameter_head[3] not in (84, 85, 86):
+        raise _refuse(path, "header", f"parameter section at block {data[0]}: expected a parameter header "
+                                      "with processor type 84, 85 or 86")
+    if parameter_head[3] == 85:
+        return  # DEC floats: the scale's sign is not where IEEE puts it; ezc3d checks these itself
+    order = ">" if parameter_head[3] == 86 else "<"
+    points, analogs, first, last = struct.unpack_from(order + "4H", data, 2)
+    scale = struct.unpack_from(order + "f", data, 12)[0]
+    data_block = struct.unpack_from(order + "H", data, 16)[0]
+    frames = last - first + 1 if last >= first else 0
+    size = frames * (4 * points + analogs) * (4 if scale < 0 else 2)
+    end = (max(data_block, 1) - 1) * 512 + size
+    if path.stat().st_size < end:
+        raise _refuse(path, "header", f"truncated: the header declares {frames} frames ending at byte {end}, "
+                                      f"the file has {path.stat().st_size} bytes")
+
+
+def read_isolated(path: Path) -> dict:
+    """ezc3d's reading in a forked child: on corrupt files ezc3d loops forever (truncations) or
+    crashes the process (flipped bytes), so it gets a time limit, a memory limit and its own process."""
+    import multiprocessing
+
+    size = path.stat().st_size
+    with open("/proc/self/status") as status:  # the child starts with this process's mappings
+        mapped = next(int(line.split()[1]) * 1024 for line in status if line.startswith("VmSize:"))
+    receiver, sender = multiprocessing.Pipe(duplex=False)
+    limit = mapped + int(READ_MEMORY_FACTOR * size + READ_MEMORY_BASE)
+    child = multiprocessing.get_context("fork").Process(target=_child, args=(sender, str(path), limit), daemon=True)
+    child.start()
+    sender.close()
+    try:
+        if receiver.poll(READ_SECONDS_MIN + size / READ_BYTES_PER_S):
+            status, contents = receiver.recv()
+        else:
+            status, contents = "error", "ezc3d did not finish reading it"
+    except EOFError:
+        status, contents = "error", "ezc3d crashed reading it"
+    finally:
+        receiver.close()
+        if child.is_alive():
+            child.kill()
+        child.join()
+    if status != "ok":
+        raise _refuse(path, "", f"not a readable C3D file ({contents[:160]})")
+    return contents
+
+
+def read_c3d_signals(path: Path) -> tuple[list[SourceSignal], dict[str, str], list[tuple[int, str, str]], dict[str, str]]:
+    """(analog signals, force-platform mapping, events, source metadata) of one C3D file."""
     if not path.is_file():
         raise _refuse(path, "", "no such file: expected a C3D file")
     with open(path, "rb") as stream:
         head = stream.read(2)
     if len(head) < 2 or head[1] != 0x50:  # the header's second byte is the C3D key 0x50
         raise _refuse(path, "byte 1", f"key byte {head[1:2]!r}: expected 0x50, the C3D file key")
+    _check_extent(path)
+    contents = read_isolated(path)
     try:
-        c3d = ezc3d.c3d(str(path))
-        parameters = c3d["parameters"]
-        analogs = np.asarray(c3d["data"]["analogs"], dtype=float)
+        parameters = contents["parameters"]
+        analogs = contents["analogs"]
         labels = [str(label).strip() for label in _values(parameters, "ANALOG", "LABELS")]
         units = [str(unit).strip() for unit in _values(parameters, "ANALOG", "UNITS")]
         rate = float(np.asarray(_values(parameters, "ANALOG", "RATE", [0])).ravel()[0])
         offsets = np.asarray(_values(parameters, "ANALOG", "OFFSET"), dtype=float).ravel()
         scales = np.asarray(_values(parameters, "ANALOG", "SCALE"), dtype=float).ravel()
         general = float(np.asarray(_values(parameters, "ANALOG", "GEN_SCALE", [1.0])).ravel()[0])
-        point_rate = float(c3d["header"]["points"]["frame_rate"])
-        first_frame = int(c3d["header"]["points"]["first_frame"])
-    except Exception as exc:  # noqa: BLE001 - ezc3d raises RuntimeError, IndexError, ... on bad files
-        reason = (str(exc).splitlines() or [type(exc).__name__])[0]
-        raise _refuse(path, "", f"not a readable C3D file ({reason[:160]})") from None
+        point_rate, first_frame = contents["point_rate"], contents["first_frame"]
+    except (KeyError, IndexError, TypeError, ValueError) as exc:  # parameters of the wrong shape or type
+        raise _refuse(path, "ANALOG", f"parameters not as the C3D format defines them ({type(exc).__name__}: "
+                                      f"{str(exc)[:100]})") from None
     if analogs.ndim != 3 or analogs.shape[1] == 0:
         raise _refuse(path, "ANALOG", "no analog channels: expected force and EMG as analog data")
     analogs = analogs[0]

@@ -192,19 +192,21 @@ class RunWriter:
     def metadata(self, values: dict[str, str], name: str = "recording") -> None:
         self._writer.add_metadata(name, {str(k): str(v) for k, v in values.items()})
 
-    def raw_message(self, topic: str, payload: bytes, log_time: int, schema_name: str = SAMPLE_BLOCK) -> None:
-        """Write a JSON message with arbitrary payload bytes (for broken-file tests)."""
-        schema = _EVENT_SCHEMA if schema_name == EVENT else _SAMPLE_BLOCK_SCHEMA
-        channel = self._channel(topic, schema_name, "jsonschema", schema, "json")
+    def raw_message(self, topic: str, payload: bytes, log_time: int, schema_name: str = SAMPLE_BLOCK,
+                    encoding: str = "json") -> None:
+        """Write a message with arbitrary payload bytes (broken-file tests; copies of a file's messages)."""
+        if encoding == "protobuf":
+            channel = self._channel(topic, SAMPLE_BLOCK, "protobuf", FILE_DESCRIPTOR_SET, "protobuf")
+        else:
+            schema = _EVENT_SCHEMA if schema_name == EVENT else _SAMPLE_BLOCK_SCHEMA
+            channel = self._channel(topic, schema_name, "jsonschema", schema, "json")
         self._writer.add_message(channel, log_time=log_time, publish_time=log_time, data=payload)
 
     def sample_block(self, topic: str, t0_ns: int, rate_hz: float, channels: Sequence[str],
                      units: Sequence[str], data: np.ndarray) -> None:
         """One block; ``data`` has shape (samples, channels); NaN/inf are written as null (json) or kept (protobuf)."""
         if self.encoding == "protobuf":
-            channel = self._channel(topic, SAMPLE_BLOCK, "protobuf", FILE_DESCRIPTOR_SET, "protobuf")
-            payload = encode_block(t0_ns, rate_hz, channels, units, data)
-            self._writer.add_message(channel, log_time=int(t0_ns), publish_time=int(t0_ns), data=payload)
+            self.raw_message(topic, encode_block(t0_ns, rate_hz, channels, units, data), int(t0_ns), encoding="protobuf")
             return
         # orjson writes numpy arrays ~10x faster than json.dumps, the same compact text, NaN/inf as null.
         columns = np.ascontiguousarray(np.asarray(data, dtype=np.float64).T)
