@@ -106,6 +106,10 @@ def signal_run(path: Path, signals: list[SourceSignal], default_topics: dict[str
     topics = [_topic(path, topic, [by_label[label] for label in mapping], tuple(mapping.values()), tuple(units),
                      scales, options.allow_gaps)
               for topic, mapping, units, scales in groups]
+    for t_ns, kind, _ in events:
+        if not 0 <= t_ns < 2 ** 63:
+            raise _refuse(path, f"event {kind[:40]!r}", f"at {t_ns / 1e9:g} s: expected a time from the recording's "
+                                                        "start on (events before it cannot be written)")
     for name, value in source_metadata.items():
         metadata.setdefault(name, value)
     return ImportedRun([path], *key, metadata=metadata, topics=topics, participant=participant or {},
