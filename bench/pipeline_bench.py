@@ -12,6 +12,11 @@ Entries (the ``bench/results.json`` record of issue 8):
   library's ``iter_messages`` + ``json.loads`` of every message of the same files
   (``ingest_bench.mcap_json_baseline``), the least any reader does.  CPU time
   (imports excluded), best of alternating repeats: the machine is shared.
+- ``ingest_protobuf_msamples_per_s``: ``read_run`` of every run of the same 4x study with its
+  sample blocks in protobuf (one core, CPU time); baseline: mcap-protobuf-support's decoder
+  (``iter_decoded_messages``) on the same files.  Where the time goes is printed (profiled).
+- ``grasp_stage_protobuf_msamples_per_s``: the grasp stage as above on the protobuf study;
+  baseline: the stage on the JSON study (the ingest entry's).  The stage's parts are printed.
 - ``peak_rss_growth_1x_to_4x``: peak RSS (VmHWM) of the same fresh-process grasp
   stage on the study and on one 4x its size (6 -> 24 subjects with --quick,
   24 -> 96 without); goal about 1: memory bounded by the largest run.
@@ -290,20 +295,34 @@ def measure_ingest_protobuf(runs: StageRuns, repeats: int) -> dict:
             "baseline_value": baseline_value, "ratio": value / baseline_value}
 
 
-def _read_breakdown(paths: list[Path]) -> str:
-    """Shares of read_run's time on a sample of runs: container, protobuf decoding, grid."""
+def _profiled_shares(function, parts: dict[str, str]) -> str:
+    """Shares of ``function``'s profiled time spent in ``parts`` ({label: "module.function"})."""
     import cProfile
     import pstats
 
     profile = cProfile.Profile()
-    profile.runcall(_read_every_run, paths)
+    profile.runcall(function)
     stats = pstats.Stats(profile).stats
     total = sum(tottime for _, _, tottime, _, _ in stats.values())
-    cumulative = {f"{Path(file).stem}.{name}": cum for (file, _, name), (_, _, _, cum, _) in stats.items()}
-    parts = {"protobuf decoding": cumulative.get("rawio.protobuf_blocks", 0.0),
-             "grid": cumulative.get("rawio._grid_blocks", 0.0)}
-    parts["container"] = cumulative.get("rawio.read", 0.0)
-    return ", ".join(f"{name} {share / total:.0%}" for name, share in parts.items()) + " of it (profiled)"
+    cumulative: dict[str, float] = {}
+    for (file, _, name), (_, _, _, cum, _) in stats.items():
+        key = f"{Path(file).stem}.{name}"
+        cumulative[key] = max(cumulative.get(key, 0.0), cum)
+    return ", ".join(f"{label} {cumulative.get(where, 0.0) / total:.0%}" for label, where in parts.items())
+
+
+def _read_breakdown(paths: list[Path]) -> str:
+    """Shares of read_run's time on a sample of runs: container, protobuf decoding, grid."""
+    return _profiled_shares(lambda: _read_every_run(paths), {
+        "container": "rawio.read", "protobuf decoding": "rawio.protobuf_blocks", "grid": "rawio._grid_blocks"}) \
+        + " of it (profiled)"
+
+
+def _stage_breakdown(study: Path, out: Path) -> str:
+    """Shares of the grasp stage's time (in this process, profiled) by part."""
+    return _profiled_shares(lambda: grasp.run(StageContext(raw=study, out=out)), {
+        "reading": "rawio.read_run", "analysis": "grasp.analyse_run", "mixed models": "grasp.mixed_models",
+        "figures": "grasp_figures.all_figures"})
 
 
 def measure_grasp_protobuf(runs: StageRuns, repeats: int) -> dict:
@@ -317,8 +336,11 @@ def measure_grasp_protobuf(runs: StageRuns, repeats: int) -> dict:
     paths = [r.path for r in scan_study(study).runs_of("grasp")]
     reading = best_of([lambda: _read_every_run(paths)], 1)[0].cpu_s
     value, baseline_value = samples / ours["cpu_s"] / 1e6, samples / theirs["cpu_s"] / 1e6
+    unit, _ = runs.studies.study(1, "protobuf")
+    shares = _stage_breakdown(unit, runs.studies.folder / "grasp_profiled")
     print(f"  grasp stage (protobuf): {ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall), of which reading "
-          f"{reading:.1f} s and analysis, statistics and figures the rest; JSON {theirs['cpu_s']:.1f} s CPU")
+          f"{reading:.1f} s (read_run alone); profiled on the 1x study: {shares}; JSON {theirs['cpu_s']:.1f} s CPU; "
+          f"{load_note()}")
     return {"name": "grasp_stage_protobuf_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
             "baseline": "the grasp stage on the same study in JSON", "baseline_value": baseline_value,
             "ratio": value / baseline_value}
