@@ -14,9 +14,9 @@ import csv
 from pathlib import Path
 
 from .errors import Defect, InputError
-from .importers import CsvOptions, ImportedRun, RunLabels, _BIDS_ENTITY, _parse_assignments, _refuse, sanitized_label
+from .importers import CsvOptions, ImportedRun, RunLabels, _BIDS_ENTITY, _refuse, sanitized_label
 from .import_edf import edf_run
-from .import_signals import add_mapping_arguments, mapping_options
+from .import_signals import add_mapping_arguments, assignments, mapping_options
 from .layout import TASKS
 
 FORMAT = "bids-emg"
@@ -120,10 +120,7 @@ def add_parser(formats):
 
 
 def runs(args, labels: RunLabels) -> list[ImportedRun]:
-    task_map = _parse_assignments(args.task_map, "--task-map")
-    bad = {k: v for k, v in task_map.items() if v not in TASKS}
-    if bad:
-        raise InputError(Defect("command line", "--task-map", f"{bad}: expected BIDSTASK=grasp or BIDSTASK=rotate"))
+    task_map = assignments(args.task_map, "--task-map", TASKS)
     if args.sidecar and len(args.sidecar) > 1:
         raise InputError(Defect("command line", "--sidecar", "give one sidecar: it describes every run of the dataset"))
     return bids_runs(args.files[0], mapping_options(args), labels, task_map, args.sidecar[0] if args.sidecar else None)

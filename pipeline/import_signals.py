@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .importers import (DATA_TOPICS, CsvOptions, Grid, ImportedRun, RunLabels, TopicData, _finish_run,
-                        _load_sidecars, _missing_samples, _refuse, _refuse_option, topic_groups)
+                        _load_sidecars, _missing_samples, _parse_assignments, _refuse, _refuse_option, topic_groups)
 from .errors import InputError
 from .layout import TASKS
 
@@ -43,6 +43,15 @@ def add_mapping_arguments(parser: argparse.ArgumentParser, what: str = "signal")
                         help=f"{what} to import, optionally renamed (repeatable; default: the format's mapping)")
     parser.add_argument("--unit", action="append", default=[], metavar="[CHANNEL=]UNIT",
                         help="unit of every channel, or of one, overriding the file's (repeatable)")
+
+
+def assignments(items: list[str], option: str, allowed: tuple[str, ...]) -> dict[str, str]:
+    """``KEY=VALUE`` options whose values must be among ``allowed``."""
+    parsed = _parse_assignments(items, option)
+    bad = {k: v for k, v in parsed.items() if v not in allowed}
+    if bad:
+        raise _refuse_option(option, f"{bad}: expected values among {', '.join(allowed)}")
+    return parsed
 
 
 def mapping_options(args) -> CsvOptions:

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import Defect, InputError
-from .importers import CsvOptions, ImportedRun, RunLabels, _name_labels, _parse_assignments, _refuse
-from .import_signals import SourceSignal, add_mapping_arguments, each_file, mapping_options, sidecar_of, signal_run
+from .importers import CsvOptions, ImportedRun, RunLabels, _name_labels, _refuse
+from .import_signals import (SourceSignal, add_mapping_arguments, assignments, each_file, mapping_options, sidecar_of,
+                             signal_run)
 from .rawio import KNOWN_TOPICS
 
 FORMAT = "xdf"
@@ -134,9 +134,6 @@ def add_parser(formats):
 
 
 def runs(args, labels: RunLabels) -> list[ImportedRun]:
-    streams = _parse_assignments(args.stream, "--stream")
-    bad = {k: v for k, v in streams.items() if v not in KNOWN_TOPICS}
-    if bad:
-        raise InputError(Defect("command line", "--stream", f"{bad}: expected topics among {', '.join(KNOWN_TOPICS)}"))
+    streams = assignments(args.stream, "--stream", KNOWN_TOPICS)
     options = mapping_options(args)
     return each_file(args, lambda i, path: xdf_run(path, streams, options, labels, sidecar_of(args, i)))

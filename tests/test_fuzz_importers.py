@@ -8,7 +8,6 @@ folder.  Anything else escaping (a traceback for the user) fails, and so does a 
 """
 from __future__ import annotations
 
-import json
 import random
 import shutil
 from pathlib import Path

@@ -5,7 +5,6 @@ the signal's resolution ((physical max - min) / (digital max - min)), nothing mo
 """
 from __future__ import annotations
 
-import numpy as np
 import pandas as pd
 import pytest
 
