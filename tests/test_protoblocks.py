@@ -169,3 +169,17 @@ def test_demo_rotate_runs_in_protobuf_hold_the_json_values_as_float32(tmp_path):
         assert as_protobuf.defects == [] and as_json.defects == []
         expected = as_json.signals["/fsr"].data.astype(np.float32).astype(float)
         np.testing.assert_array_equal(as_protobuf.signals["/fsr"].data, expected)
+
+
+def test_simulated_contact_logs_in_protobuf(tmp_path):
+    from sim.fingertip import Params
+    from sim.physics_util import write_contact_log
+
+    touch = np.abs(np.random.default_rng(6).normal(0, 1, (120, 4)))
+    run_file = write_contact_log(tmp_path / "fsr.mcap", "S1", "sim", touch, 100.0, encoding="protobuf")
+    recording = read_run(run_file.path, run_file)
+    assert recording.fatal_defects == []
+    np.testing.assert_array_equal(recording.signals["/fsr"].data, touch.astype(np.float32).astype(float))
+    assert Params(log_encoding="protobuf").log_encoding == "protobuf"
+    with pytest.raises(ValueError, match="log_encoding must be one of json, protobuf"):
+        Params(log_encoding="xml")
