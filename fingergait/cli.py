@@ -15,6 +15,7 @@ import sys
 import threading
 from pathlib import Path
 
+from pipeline import output_lock
 from pipeline.errors import Defect, InputError
 from pipeline.stage import DEMO_RAW, StageContext
 
@@ -135,12 +136,13 @@ def _stage(args) -> int:
                                                                   f"(split stages: {', '.join(SPLIT)})"))
     if args.name == "report":
         _resolve_all(context)
-    try:
-        module.collect(context) if args.collect else module.run(context, only=args.only)
-    except BaseException:
-        context.close(wait=False)  # failed or interrupted: the queued items are dropped
-        raise
-    context.close()
+    with output_lock.hold(context.out):
+        try:
+            module.collect(context) if args.collect else module.run(context, only=args.only)
+        except BaseException:
+            context.close(wait=False)  # failed or interrupted: the queued items are dropped
+            raise
+        context.close()
     return 0
 
 

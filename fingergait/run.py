@@ -7,6 +7,7 @@ import time
 from concurrent.futures import Future
 from pathlib import Path
 
+from pipeline import output_lock
 from pipeline.atomic import remove_stale_temporaries
 from pipeline.stage import StageContext
 
@@ -22,22 +23,24 @@ def run_all(context: StageContext, stream=None) -> Path:
     share the cores with the next stages' first items instead of leaving a core idle.
     Outputs are the same bytes either way; the first failing stage's error is raised
     once the running stages are done, and stages that read its outputs never start.
+    Another process writing the same output folder makes this an ``OutputError`` at once.
     """
     stream = stream or sys.stderr
-    # A run killed earlier may have left temporary files (never a half-written output).
-    for folder in (context.derived, context.reports):
-        remove_stale_temporaries(folder)
-    try:
-        if context.jobs > 1 or context.scheduler:
-            _run_concurrently(context, stream)
-        else:
-            for name in STAGES:
-                _run_stage(context, name, stream)
-    except BaseException:
-        # Interrupted (a failed stage's error comes once the others are done): queued items are dropped.
-        context.close(wait=False)
-        raise
-    context.close()  # the workers every stage's map shared
+    with output_lock.hold(context.out, stream):
+        # A run killed earlier may have left temporary files (never a half-written output).
+        for folder in (context.derived, context.reports):
+            remove_stale_temporaries(folder)
+        try:
+            if context.jobs > 1 or context.scheduler:
+                _run_concurrently(context, stream)
+            else:
+                for name in STAGES:
+                    _run_stage(context, name, stream)
+        except BaseException:
+            # Interrupted (a failed stage's error comes once the others are done): queued items are dropped.
+            context.close(wait=False)
+            raise
+        context.close()  # the workers every stage's map shared
     return context.reports / "index.html"
 
 

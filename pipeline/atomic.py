@@ -2,16 +2,21 @@
 
 A run killed at any moment must leave no half-written file, so each writer
 writes to a temporary name in the target's folder (same file system, so the
-rename is atomic) and renames it into place once flushed to disk.
+rename is atomic) and renames it into place once flushed to disk.  A write the file
+system refuses (a full disk, a read-only folder, a file where a folder should be) is an
+``OutputError``: one line naming the path, the temporary removed, the previous file kept.
 """
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import tempfile
 from pathlib import Path
 from typing import IO, Iterator
+
+from .errors import Defect, InputError
 
 
 def _umask() -> int:
@@ -25,6 +30,31 @@ def _umask() -> int:
 _FILE_MODE = 0o666 & ~_umask()
 
 
+class OutputError(InputError):
+    """An output the file system would not take; printed by the CLI as one line, like bad input."""
+
+    def __reduce__(self):  # rebuilt from its defects when a worker process hands it back
+        return OutputError, (self.defects,)
+
+
+# Errors of the file system holding the outputs rather than of the program writing them.
+_REFUSED_WRITES = frozenset((errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG,
+                             errno.EIO, errno.ENOTDIR, errno.EEXIST, errno.EISDIR))
+
+
+def cannot_write(path: Path, exc: OSError) -> OutputError:
+    """The one-line error for ``path``, which the file system refused with ``exc``."""
+    path = Path(path)
+    if exc.errno in (errno.ENOTDIR, errno.EEXIST):
+        # a file stands where a folder on the way to ``path`` must be: name it
+        blocking = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), None)
+        if blocking is not None:
+            purpose = "for the outputs" if blocking == path else f"on the way to {path}"
+            return OutputError(Defect(str(blocking), "", f"is a file: expected a folder (or nothing) here {purpose}"))
+    return OutputError(Defect(str(path), "", f"cannot be written ({exc.strerror or exc}); "
+                                             "any earlier version of it is left as it was"))
+
+
 # The temporaries this process is writing. A command stopped at once (Ctrl-C or SIGTERM, see
 # fingergait.cli) runs no except clause, so it removes these on its way out.
 _WRITING: set[str] = set()
@@ -35,8 +65,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary file beside ``path`` for a writer that opens the file itself: flushed to disk
     and renamed to ``path`` when the block ends, removed if it raises."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise cannot_write(path, exc) from None
     _WRITING.add(tmp)
     try:
         os.fchmod(fd, _FILE_MODE)
@@ -48,9 +81,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         finally:
             os.close(fd)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno in _REFUSED_WRITES:
+            raise cannot_write(path, exc) from None
         raise
     finally:
         _WRITING.discard(tmp)
@@ -74,7 +109,10 @@ def remove_stale_temporaries(folder: str | Path) -> list[Path]:
     folder = Path(folder)
     stale = sorted(p for p in folder.rglob(".*tmp") if p.is_file()) if folder.is_dir() else []
     for path in stale:
-        path.unlink()
+        try:
+            path.unlink()
+        except OSError as exc:
+            raise cannot_write(path, exc) from None
     return stale
 
 
@@ -107,4 +145,7 @@ def write_folder(folder: str | Path, files: dict[str, bytes], pattern: str = "*.
         write_bytes(folder / name, data)
     for stale in sorted(folder.glob(pattern)) if folder.is_dir() else ():
         if stale.name not in files:
-            stale.unlink()
+            try:
+                stale.unlink()
+            except OSError as exc:
+                raise cannot_write(stale, exc) from None

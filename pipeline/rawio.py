@@ -22,8 +22,10 @@ import numpy as np
 import orjson
 from mcap.writer import CompressionType, Writer
 
+from . import mcap_integrity
 from .errors import Defect, printable
 from .layout import RUN_NUMBER, RunFile, parse_run_filename
+from .mcap_integrity import seconds as _seconds
 
 SAMPLE_BLOCK = "fingergait.SampleBlock"
 EVENT = "fingergait.Event"
@@ -158,8 +160,10 @@ class RunWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream = open(self.path, "wb")
+        # The mcap writer leaves the data section's CRC out unless asked: without it, records
+        # outside chunks (the 'recording' metadata) would have no check at all.
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=COMPRESSIONS[compression],
-                              use_chunking=chunked)
+                              use_chunking=chunked, enable_data_crcs=True)
         self._writer.start(profile="", library="fingergait")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -244,6 +248,9 @@ MAX_CHUNK_BYTES = 256 << 20
 # received: a corrupt timestamp would otherwise ask for gigabytes of NaN.
 _GRID_SLACK_VALUES = 1 << 24
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA = 1, 2, 3, 4, 5, 6, 12
+_OP_ATTACHMENT, _OP_DATA_END = 9, 15
+_SUMMARY_OPCODES = frozenset((mcap_integrity.OP_CHUNK_INDEX, mcap_integrity.OP_ATTACHMENT_INDEX,
+                              mcap_integrity.OP_STATISTICS, mcap_integrity.OP_METADATA_INDEX))
 _RECORD = struct.Struct("<BQ")
 _MESSAGE = struct.Struct("<HIQQ")
 _OPCODE_NAMES = {1: "header", 2: "footer", 3: "schema", 4: "channel", 5: "message", 6: "chunk", 7: "message index",
@@ -395,10 +402,6 @@ def _where(offset: int, inner_offset: int | None) -> str:
     return f"byte {offset}" if inner_offset is None else f"byte {offset} (chunk) + {inner_offset}"
 
 
-def _seconds(ns: int) -> str:
-    return f"t={ns / 1e9:.6f} s"
-
-
 def _spells_boolean(payload: bytes) -> bool:
     """Whether the JSON text contains ``true`` or ``false`` anywhere (single-byte finds are fast)."""
     for letter, word in ((b"t", b"true"), (b"f", b"false")):
@@ -492,6 +495,7 @@ class _Reader:
         self.events: list[tuple[int, str, str]] = []
         self.ignored: set[str] = set()
         self.bad_messages: dict[str, int] = {}
+        self.seen = mcap_integrity.Seen()
 
     def defect(self, where: str, problem: str, fatal: bool = True) -> None:
         self.defects.append(Defect(self.file, where, problem, fatal))
@@ -513,22 +517,29 @@ class _Reader:
         if bytes(data[:8]) != MAGIC:
             self.defect("byte 0", f"not an MCAP file: expected the magic bytes {MAGIC!r}, found {bytes(data[:8])!r}")
             return
-        footer_end = None
+        footer = None
         try:
             for offset, opcode, body in _records(data, len(MAGIC)):
                 if offset == len(MAGIC) and opcode != _OP_HEADER:
                     self.defect("byte 8", "expected the MCAP header record first")
-                self.top_record(offset, opcode, body)
                 if opcode == _OP_FOOTER:
-                    footer_end = offset + _RECORD.size + len(body)
+                    footer = offset, body
                     break
+                self.top_record(offset, opcode, body)
         except _CorruptRecord as exc:
             self.defect("", f"truncated or corrupt MCAP file: {exc}")
             return
-        if footer_end is None:
+        finally:
+            for opcode, (where, count) in sorted(self.seen.unknown.items()):
+                self.defect(where, f"record of unknown opcode 0x{opcode:02x} skipped"
+                                   + (f" ({count} such records)" if count > 1 else ""), fatal=False)
+        footer_end = footer and footer[0] + _RECORD.size + len(footer[1])
+        if footer is None:
             self.defect(f"byte {len(data)}", "truncated MCAP file: it ends before the footer record and closing magic")
         elif bytes(data[footer_end:]) != MAGIC:
             self.defect(f"byte {footer_end}", "truncated or corrupt MCAP file: expected the closing magic bytes after the footer")
+        else:
+            mcap_integrity.check(self.seen, data, *footer, self.defect)
 
     def top_record(self, offset: int, opcode: int, body: memoryview) -> None:
         try:
@@ -537,19 +548,39 @@ class _Reader:
             elif opcode == _OP_METADATA:
                 fields = _Fields(body)
                 name, values = fields.string(), fields.string_map()
+                self.seen.metadata[offset] = name
                 if name == "recording":
                     if self.metadata is not None:
                         self.defect("metadata", "more than one 'recording' metadata record")
                     self.metadata = values
+            elif opcode == _OP_ATTACHMENT:
+                self.attachment(offset, body)
+            elif opcode == _OP_DATA_END:
+                self.seen.data_end = offset, _Fields(body).uint(4)
+            elif opcode in _SUMMARY_OPCODES:
+                self.seen.summary.append((offset, opcode, body))
             else:
                 self.record(offset, opcode, body)
         except (_CorruptRecord, UnicodeDecodeError) as exc:
             name = _OPCODE_NAMES.get(opcode, f"opcode 0x{opcode:02x}")
             self.defect(f"byte {offset}", f"corrupt {name} record ({exc})")
 
+    def attachment(self, offset: int, body: memoryview) -> None:
+        fields = _Fields(body)
+        fields.take(16)  # log and create time
+        name = fields.string()
+        fields.string()  # media type
+        fields.blob(8)
+        covered = fields.pos
+        self.seen.attachments[offset] = name
+        crc = fields.uint(4)
+        if crc and zlib.crc32(body[:covered]) != crc:
+            self.defect(f"byte {offset}", f"attachment {printable(name, 80)!r}: its CRC does not match: it is corrupt")
+
     def chunk(self, offset: int, body: memoryview) -> None:
         fields = _Fields(body)
-        fields.take(16)  # message start and end time: the messages carry their own
+        # the messages carry their own times; these are compared with the summary's chunk index
+        self.seen.chunks[offset] = fields.uint(8), fields.uint(8)
         size, crc = fields.uint(8), fields.uint(4)
         compression = fields.string()
         compressed = fields.blob(8)
@@ -570,6 +601,12 @@ class _Reader:
             if len(body) < _MESSAGE.size:
                 raise _CorruptRecord("message record shorter than its fixed fields")
             channel_id, _, log_time, _ = _MESSAGE.unpack_from(body)
+            seen = self.seen
+            seen.message_counts[channel_id] = seen.message_counts.get(channel_id, 0) + 1
+            if log_time < seen.first_time:
+                seen.first_time = log_time
+            if log_time > seen.last_time:
+                seen.last_time = log_time
             handler = self.handlers.get(channel_id)
             if handler is None:
                 self.bad_message("", _where(offset, inner_offset),
@@ -588,6 +625,9 @@ class _Reader:
                 self.defect(_where(offset, inner_offset), f"channel {topic} refers to schema id {schema_id}, which no schema record defines")
             if channel_id not in self.handlers:
                 self.handlers[channel_id] = self.handler(_Channel(topic, encoding, name, schema))
+                self.seen.topics[channel_id] = topic
+        elif opcode not in _OPCODE_NAMES:
+            self.seen.unknown_record(_where(offset, inner_offset), opcode)
 
     # -- messages
 
