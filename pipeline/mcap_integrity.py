@@ -131,28 +131,24 @@ def _reconcile(seen: Seen, report: Report) -> None:
     if len(statistics) > 1:
         report("summary", f"{len(statistics)} statistics records: expected at most one")
     if statistics:
-        _check_statistics(seen, statistics[0], bool(chunk_index), bool(parsed[OP_METADATA_INDEX]),
-                          bool(parsed[OP_ATTACHMENT_INDEX]), report)
+        _check_statistics(seen, statistics[0], report)
 
 
-def _check_statistics(seen: Seen, statistics: tuple, chunks_indexed: bool, metadata_indexed: bool,
-                      attachments_indexed: bool, report: Report) -> None:
+def _check_statistics(seen: Seen, statistics: tuple, report: Report) -> None:
+    # The schema and channel counts are left alone: writers count channels registered
+    # without messages, which need not appear in the data section.
     messages, _, _, attachments, metadata, chunks, start, end, counts = statistics
     read = sum(seen.message_counts.values())
-    if counts:
-        for channel in sorted(counts.keys() | seen.message_counts.keys()):
-            found, expected = seen.message_counts.get(channel, 0), counts.get(channel, 0)
-            if found != expected:
-                report(seen.topics.get(channel, f"channel id {channel}"),
-                       f"{found} messages read but the summary's statistics count {expected}")
-    elif read != messages:
-        report("summary", f"{read} messages read but the summary's statistics count {messages}")
+    for channel in sorted(counts.keys() | seen.message_counts.keys() if counts else ()):
+        found, expected = seen.message_counts.get(channel, 0), counts.get(channel, 0)
+        if found != expected:
+            report(seen.topics.get(channel, f"channel id {channel}"),
+                   f"{found} messages read but the summary's statistics count {expected}")
+    for kind, found, expected in (("messages", read, messages), ("chunks", len(seen.chunks), chunks),
+                                  ("metadata records", len(seen.metadata), metadata),
+                                  ("attachments", len(seen.attachments), attachments)):
+        if found != expected:
+            report("summary", f"{found} {kind} read in all but the summary's statistics count {expected}")
     if read and messages and (seen.first_time, seen.last_time) != (start, end):
         report("messages", f"messages span {seconds(seen.first_time)} to {seconds(seen.last_time)} but the "
                            f"summary's statistics say {seconds(start)} to {seconds(end)}")
-    # Where an index lists the records, its own comparison above names each one.
-    for kind, found, expected, indexed in (("chunks", len(seen.chunks), chunks, chunks_indexed),
-                                           ("metadata records", len(seen.metadata), metadata, metadata_indexed),
-                                           ("attachments", len(seen.attachments), attachments, attachments_indexed)):
-        if found != expected and not indexed:
-            report("summary", f"{found} {kind} read but the summary's statistics count {expected}")

@@ -6,6 +6,11 @@ printable line each, naming the file: never an exception, never the reader's
 never a large allocation (the address space is capped while fuzzing, so a
 multi-GB request fails loudly as an internal error instead of passing unseen).
 
+The project writes every CRC (chunk, data section, summary), so any change to a file's bytes
+must come out as an error; mutations aimed at the summary, the footer and the metadata record
+(opcode bytes, CRC fields, counts) then also run with the CRCs recomputed, so that the
+comparison of the summary with the data is what has to find them.
+
 The default run feeds 2000+ inputs in well under a minute; ``-m slow`` runs ten times more.
 """
 from __future__ import annotations
@@ -16,6 +21,7 @@ import random
 import resource
 import signal
 import struct
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -133,6 +139,59 @@ def mutate(data: bytes, rng: random.Random) -> bytes:
     return data[:a0 + 1] + struct.pack("<Q", max(0, length)) + data[a0 + 9:]
 
 
+_CHUNK, _MESSAGE, _METADATA, _STATISTICS, _DATA_END, _FOOTER_SIZE = 6, 5, 12, 11, 15, 29
+# Statistics fields the reader compares with the data: (offset in the record's body, size).
+# The schema and channel counts (at 8 and 10) are not compared (writers count unused channels).
+_COMPARED_STATISTICS = [(0, 8), (14, 4), (18, 4), (22, 4), (26, 8), (34, 8)]
+
+
+def _refresh_crcs(data: bytes, end: int) -> bytes:
+    """``data`` with its data-section and summary CRCs recomputed (by the spec's layout; the data
+    end record at ``end``)."""
+    data = bytearray(data)
+    struct.pack_into("<I", data, end + 9, zlib.crc32(data[:end]))
+    footer = len(data) - 8 - _FOOTER_SIZE
+    summary_start = struct.unpack_from("<Q", data, footer + 9)[0] or footer
+    struct.pack_into("<I", data, footer + 25, zlib.crc32(data[summary_start:footer + 25]))
+    return bytes(data)
+
+
+def mutate_aimed(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
+    """One mutation aimed at the summary, the footer or the metadata record, with the CRCs recomputed
+    half of the time; and whether the reader must call the result an error."""
+    spans = _record_spans(data)
+    [end] = [start for start, _ in spans if data[start] == _DATA_END]
+    footer = len(data) - 8 - _FOOTER_SIZE
+    kind = rng.choice(["opcode", "summary", "footer", "metadata", "count"])
+    mutable = bytearray(data)
+    if kind == "opcode":  # any record's opcode byte, one bit
+        start, _ = rng.choice(spans)
+        opcode = mutable[start]
+        mutable[start] ^= 1 << rng.randrange(8)
+        must_fail = opcode in (_CHUNK, _MESSAGE, _METADATA)  # their loss shows in the summary
+    elif kind == "count":  # a compared Statistics field set to another value
+        [statistics] = [start + 9 for start, _ in spans if data[start] == _STATISTICS]
+        counts = (len(data) - statistics - 46) and struct.unpack_from("<I", data, statistics + 42)[0] // 10
+        fields = _COMPARED_STATISTICS + [(46 + 10 * i + 2, 8) for i in range(counts)]
+        at, size = rng.choice(fields)
+        old = int.from_bytes(mutable[at + statistics:at + statistics + size], "little")
+        new = rng.choice([old + 1, max(old - 1, 0) if old else 1, rng.getrandbits(size * 8)])
+        new = new if new != old else old ^ 1
+        mutable[at + statistics:at + statistics + size] = new.to_bytes(size, "little")
+        must_fail = True
+    else:
+        (lo, hi), must_fail = {"summary": ((end + 13, footer), False), "footer": ((end, end + 13), True),
+                               "metadata": (next((s, e) for s, e in spans if data[s] == _METADATA), False)}.get(
+            kind, ((footer, footer + _FOOTER_SIZE), True))
+        mutable[rng.randrange(lo, hi)] ^= 1 << rng.randrange(8)
+        if kind == "footer" and rng.random() < 0.5:  # or the footer's own fields
+            mutable[rng.randrange(footer, footer + _FOOTER_SIZE)] ^= 1 << rng.randrange(8)
+        return bytes(mutable), True  # the CRCs stand: each of these bytes is under one of them
+    if rng.random() < 0.5:
+        return bytes(mutable), True
+    return _refresh_crcs(bytes(mutable), end), must_fail
+
+
 def check_study(root: Path) -> list[dict]:
     """validate_study on ``root``: only well-formed defects; returns the index of readable runs."""
     with bounded():
@@ -153,19 +212,24 @@ def run_mutations(tmp_path: Path, cases: int, seed: int) -> None:
     _write_study_files(study, ["A"])
     outcomes = {"clean": 0, "defective": 0}
     for case in range(cases):
-        data = rng.choice(bases)
-        for _ in range(rng.choice([1, 1, 1, 2, 3])):
-            data = mutate(data, rng)
+        base = data = rng.choice(bases)
+        if case % 3 == 0:
+            data, must_fail = mutate_aimed(data, rng)
+        else:
+            for _ in range(rng.choice([1, 1, 1, 2, 3])):
+                data = mutate(data, rng)
+            must_fail = True
         path.write_bytes(data)
         try:
             recording = check_recording(path)
             if case % 10 == 0:
                 check_study(study)
+            # a changed byte is an error (with the CRCs standing, or where only the summary can tell)
+            assert recording.fatal_defects or data == base or not must_fail, recording.defects
         except BaseException as exc:
             raise AssertionError(f"case {case} (seed {seed}): {type(exc).__name__}: {exc}") from exc
         outcomes["defective" if recording.fatal_defects else "clean"] += 1
-    # the mutations must really reach the reader's checks
-    assert outcomes["defective"] > cases * 0.8, outcomes
+    assert outcomes["defective"] > cases * 0.9, outcomes
 
 
 def test_mutated_mcap_files_give_only_defects(tmp_path):
