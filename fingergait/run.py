@@ -8,7 +8,7 @@ from concurrent.futures import Future
 from pathlib import Path
 
 from pipeline import output_lock
-from pipeline.atomic import remove_stale_temporaries
+from pipeline.atomic import previous_outputs_kept, remove_stale_temporaries
 from pipeline.stage import StageContext
 
 from .stages import STAGES, stage_module, waits_for
@@ -23,25 +23,31 @@ def run_all(context: StageContext, stream=None) -> Path:
     share the cores with the next stages' first items instead of leaving a core idle.
     Outputs are the same bytes either way; the first failing stage's error is raised
     once the running stages are done, and stages that read its outputs never start.
-    Another process writing the same output folder makes this an ``OutputError`` at once.
+    Another process writing the same output folder makes this an ``OutputError`` at once;
+    a run that fails leaves the previous complete run's outputs (``previous_outputs_kept``).
     """
     stream = stream or sys.stderr
     with output_lock.hold(context.out, stream):
         # A run killed earlier may have left temporary files (never a half-written output).
         for folder in (context.derived, context.reports):
             remove_stale_temporaries(folder)
-        try:
-            if context.jobs > 1 or context.scheduler:
-                _run_concurrently(context, stream)
-            else:
-                for name in STAGES:
-                    _run_stage(context, name, stream)
-        except BaseException:
-            # Interrupted (a failed stage's error comes once the others are done): queued items are dropped.
-            context.close(wait=False)
-            raise
-        context.close()  # the workers every stage's map shared
+        with previous_outputs_kept(context.out, (context.derived.name, context.reports.name), stream):
+            _run_all_stages(context, stream)
     return context.reports / "index.html"
+
+
+def _run_all_stages(context: StageContext, stream) -> None:
+    try:
+        if context.jobs > 1 or context.scheduler:
+            _run_concurrently(context, stream)
+        else:
+            for name in STAGES:
+                _run_stage(context, name, stream)
+    except BaseException:
+        # Interrupted (a failed stage's error comes once the others are done): queued items are dropped.
+        context.close(wait=False)
+        raise
+    context.close()  # the workers every stage's map shared
 
 
 def _run_stage(context: StageContext, name: str, stream) -> None:

@@ -12,9 +12,11 @@ import contextlib
 import errno
 import json
 import os
+import shutil
+import sys
 import tempfile
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO, Iterator, Sequence
 
 from .errors import Defect, InputError
 
@@ -114,6 +116,58 @@ def remove_stale_temporaries(folder: str | Path) -> list[Path]:
         except OSError as exc:
             raise cannot_write(path, exc) from None
     return stale
+
+
+# Under the output folder while a run replaces its outputs: hard links to the previous ones.
+PREVIOUS = ".fingergait-previous"
+
+
+@contextlib.contextmanager
+def previous_outputs_kept(out: str | Path, folders: Sequence[str], stream=None) -> Iterator[None]:
+    """While the block rewrites the files under ``out/<folder>``, keep hard links to the
+    previous ones in ``out/.fingergait-previous``; if the block raises (a full disk, a failed
+    stage), put the previous files back and remove those it added, so a run that fails half-way
+    leaves the outputs of the last complete run as they were.  After a run killed on its way,
+    the next call puts them back first (and says so on ``stream``)."""
+    out = Path(out)
+    keep, building = out / PREVIOUS, out / (PREVIOUS + ".tmp")
+    try:
+        if keep.is_dir():
+            _put_back(out, keep, folders)
+            print(f"fingergait: {out}: a run stopped before it completed; its outputs were replaced by the "
+                  "previous complete run's", file=stream or sys.stderr, flush=True)
+        shutil.rmtree(building, ignore_errors=True)  # killed while linking: nothing was rewritten yet
+        for path in _files(out, folders):
+            link = building / path.relative_to(out)
+            link.parent.mkdir(parents=True, exist_ok=True)
+            os.link(path, link, follow_symlinks=False)
+        building.mkdir(exist_ok=True)
+        os.replace(building, keep)
+    except OSError as exc:
+        raise cannot_write(Path(exc.filename or keep), exc) from None
+    try:
+        yield
+    except BaseException:
+        with contextlib.suppress(OSError):
+            _put_back(out, keep, folders)
+        raise
+    shutil.rmtree(keep, ignore_errors=True)
+
+
+def _files(out: Path, folders: Sequence[str]) -> list[Path]:
+    return sorted(p for folder in folders if (out / folder).is_dir()
+                  for p in (out / folder).rglob("*") if p.is_symlink() or p.is_file())
+
+
+def _put_back(out: Path, keep: Path, folders: Sequence[str]) -> None:
+    for path in _files(out, folders):
+        if not os.path.lexists(keep / path.relative_to(out)):
+            path.unlink()  # written by the run that did not complete
+    for link in sorted(p for p in keep.rglob("*") if p.is_symlink() or p.is_file()):
+        target = out / link.relative_to(keep)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(link, target)
+    shutil.rmtree(keep)
 
 
 def write_text(path: str | Path, text: str) -> None:

@@ -9,6 +9,7 @@ but no lock: the next run takes it over and says so.
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import os
 import sys
@@ -33,13 +34,20 @@ def _holder(path: Path) -> str:
     return "unknown"
 
 
+def _refused(path: Path, exc: OSError) -> OutputError:
+    if exc.errno in (errno.ENOTDIR, errno.EEXIST):
+        return cannot_write(path.parent, exc)
+    return OutputError(Defect(str(path.parent), "", f"output folder cannot be written ({exc.strerror or exc}): "
+                                                    "nothing in it was changed"))
+
+
 def _open_locked(path: Path) -> tuple[int, str]:
     """The lock file's descriptor, locked by this process, and the pid it held before ('' if none)."""
     while True:
         try:
             fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
         except OSError as exc:
-            raise cannot_write(path, exc) from None
+            raise _refused(path, exc) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -60,11 +68,11 @@ def hold(folder: str | Path, stream=None) -> Iterator[None]:
     """Hold ``folder`` (made if missing) for this process while the block runs; an
     ``OutputError`` if another live process holds it or the folder cannot be written."""
     folder = Path(folder)
+    path = folder / LOCK_NAME
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise cannot_write(folder, exc) from None
-    path = folder / LOCK_NAME
+        raise _refused(path, exc) from None
     fd, previous = _open_locked(path)
     try:
         if previous:
@@ -74,7 +82,7 @@ def hold(folder: str | Path, stream=None) -> Iterator[None]:
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         except OSError as exc:
-            raise cannot_write(path, exc) from None
+            raise _refused(path, exc) from None
         yield
     finally:
         with contextlib.suppress(OSError):
