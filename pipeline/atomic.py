@@ -160,13 +160,21 @@ def _files(out: Path, folders: Sequence[str]) -> list[Path]:
 
 
 def _put_back(out: Path, keep: Path, folders: Sequence[str]) -> None:
+    """Make the files under ``out/<folder>`` those kept in ``keep``; ``keep`` goes last, so a
+    put-back that is itself killed is finished by the next one."""
     for path in _files(out, folders):
         if not os.path.lexists(keep / path.relative_to(out)):
             path.unlink()  # written by the run that did not complete
-    for link in sorted(p for p in keep.rglob("*") if p.is_symlink() or p.is_file()):
+    for link in _files(keep, folders):
         target = out / link.relative_to(keep)
+        if os.path.lexists(target) and os.lstat(target).st_ino == os.lstat(link).st_ino:
+            continue  # not rewritten
         target.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(link, target)
+        temporary = target.with_name(f".{target.name}.previous.tmp")  # removed as stale if killed here
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(temporary)
+        os.link(link, temporary, follow_symlinks=False)
+        os.replace(temporary, target)
     shutil.rmtree(keep)
 
 

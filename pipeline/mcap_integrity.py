@@ -124,9 +124,11 @@ def _reconcile(seen: Seen, report: Report) -> None:
                               ("attachment", parsed[OP_ATTACHMENT_INDEX], seen.attachments)):
         for offset, name in index:
             if offset not in read:
-                report(f"byte {offset}", f"the summary's {kind} index lists a {kind} record {name!r} here but none was read")
+                report(f"byte {offset}", f"the summary's {kind} index lists a {kind} record {name!r} here "
+                                         "but none was read")
             elif read[offset] != name:
-                report(f"byte {offset}", f"{kind} record named {read[offset]!r} but the summary's {kind} index says {name!r}")
+                report(f"byte {offset}", f"{kind} record named {read[offset]!r} but the summary's {kind} "
+                                         f"index says {name!r}")
     statistics = parsed[OP_STATISTICS]
     if len(statistics) > 1:
         report("summary", f"{len(statistics)} statistics records: expected at most one")

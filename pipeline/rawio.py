@@ -239,7 +239,8 @@ class RunWriter:
 # length field must never make the reader allocate what the file does not hold
 # (every length is checked against the bytes that are really there, chunks are
 # decompressed with a bounded output), every record's byte offset is known for
-# the defect message, and the per-message work is a few struct unpacks.
+# the defect message, and the per-message work is a few struct unpacks.  What the
+# file's CRCs and summary say is then checked against what was read (mcap_integrity).
 
 MAGIC = b"\x89MCAP0\r\n"
 # Writers cut chunks of a few MB; a chunk declaring more than this is corrupt.
@@ -533,10 +534,11 @@ class _Reader:
             for opcode, (where, count) in sorted(self.seen.unknown.items()):
                 self.defect(where, f"record of unknown opcode 0x{opcode:02x} skipped"
                                    + (f" ({count} such records)" if count > 1 else ""), fatal=False)
-        footer_end = footer and footer[0] + _RECORD.size + len(footer[1])
         if footer is None:
             self.defect(f"byte {len(data)}", "truncated MCAP file: it ends before the footer record and closing magic")
-        elif bytes(data[footer_end:]) != MAGIC:
+            return
+        footer_end = footer[0] + _RECORD.size + len(footer[1])
+        if bytes(data[footer_end:]) != MAGIC:
             self.defect(f"byte {footer_end}", "truncated or corrupt MCAP file: expected the closing magic bytes after the footer")
         else:
             mcap_integrity.check(self.seen, data, *footer, self.defect)

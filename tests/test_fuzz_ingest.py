@@ -21,7 +21,6 @@ import random
 import resource
 import signal
 import struct
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +34,8 @@ from pipeline.rawio import RunWriter, read_run
 from pipeline.validate import validate_study
 
 from conftest import FSR_CHANNELS, T0_NS, _write_grasp_run, _write_rotate_run, _write_study_files, rotate_metadata
+from mcap_bytes import (CHUNK, DATA_END, FOOTER_SIZE, MESSAGE, METADATA, STATISTICS, footer_offset, record_spans,
+                        refresh_crcs)
 
 SECONDS_PER_CASE = 10
 ADDRESS_SPACE_HEADROOM = 1 << 30  # a fuzz case may map at most 1 GiB more than the process already has
@@ -94,21 +95,8 @@ def _base_files(root: Path) -> list[bytes]:
     return [path.read_bytes() for path in files]
 
 
-def _record_spans(data: bytes) -> list[tuple[int, int]]:
-    """(start, end) of each top-level record, walked independently of the reader under test."""
-    spans, pos = [], 8
-    while pos + 9 <= len(data):
-        length = struct.unpack_from("<Q", data, pos + 1)[0]
-        end = pos + 9 + length
-        if end > len(data):
-            break
-        spans.append((pos, end))
-        pos = end
-    return spans
-
-
 def mutate(data: bytes, rng: random.Random) -> bytes:
-    spans = _record_spans(data)
+    spans = record_spans(data)
     kind = rng.choice(["truncate", "flip", "overwrite", "insert"]
                       + (["swap", "drop", "duplicate", "length"] if len(spans) >= 2 else []))
     if not data:
@@ -139,57 +127,45 @@ def mutate(data: bytes, rng: random.Random) -> bytes:
     return data[:a0 + 1] + struct.pack("<Q", max(0, length)) + data[a0 + 9:]
 
 
-_CHUNK, _MESSAGE, _METADATA, _STATISTICS, _DATA_END, _FOOTER_SIZE = 6, 5, 12, 11, 15, 29
 # Statistics fields the reader compares with the data: (offset in the record's body, size).
 # The schema and channel counts (at 8 and 10) are not compared (writers count unused channels).
 _COMPARED_STATISTICS = [(0, 8), (14, 4), (18, 4), (22, 4), (26, 8), (34, 8)]
 
 
-def _refresh_crcs(data: bytes, end: int) -> bytes:
-    """``data`` with its data-section and summary CRCs recomputed (by the spec's layout; the data
-    end record at ``end``)."""
-    data = bytearray(data)
-    struct.pack_into("<I", data, end + 9, zlib.crc32(data[:end]))
-    footer = len(data) - 8 - _FOOTER_SIZE
-    summary_start = struct.unpack_from("<Q", data, footer + 9)[0] or footer
-    struct.pack_into("<I", data, footer + 25, zlib.crc32(data[summary_start:footer + 25]))
-    return bytes(data)
-
-
 def mutate_aimed(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
-    """One mutation aimed at the summary, the footer or the metadata record, with the CRCs recomputed
-    half of the time; and whether the reader must call the result an error."""
-    spans = _record_spans(data)
-    [end] = [start for start, _ in spans if data[start] == _DATA_END]
-    footer = len(data) - 8 - _FOOTER_SIZE
+    """One mutation aimed at an opcode byte, the summary, the data end and footer records, the
+    metadata record or a Statistics count, with the CRCs recomputed half of the time (never for
+    the records holding them); and whether the reader must call the result an error."""
+    spans = record_spans(data)
+    [end] = [start for start, _ in spans if data[start] == DATA_END]
+    footer = footer_offset(data)
     kind = rng.choice(["opcode", "summary", "footer", "metadata", "count"])
     mutable = bytearray(data)
-    if kind == "opcode":  # any record's opcode byte, one bit
+    if kind == "opcode":  # one bit of any record's opcode
         start, _ = rng.choice(spans)
         opcode = mutable[start]
         mutable[start] ^= 1 << rng.randrange(8)
-        must_fail = opcode in (_CHUNK, _MESSAGE, _METADATA)  # their loss shows in the summary
+        found_by_summary = opcode in (CHUNK, MESSAGE, METADATA)  # their loss shows in Statistics and the indexes
     elif kind == "count":  # a compared Statistics field set to another value
-        [statistics] = [start + 9 for start, _ in spans if data[start] == _STATISTICS]
-        counts = (len(data) - statistics - 46) and struct.unpack_from("<I", data, statistics + 42)[0] // 10
-        fields = _COMPARED_STATISTICS + [(46 + 10 * i + 2, 8) for i in range(counts)]
-        at, size = rng.choice(fields)
-        old = int.from_bytes(mutable[at + statistics:at + statistics + size], "little")
-        new = rng.choice([old + 1, max(old - 1, 0) if old else 1, rng.getrandbits(size * 8)])
-        new = new if new != old else old ^ 1
-        mutable[at + statistics:at + statistics + size] = new.to_bytes(size, "little")
-        must_fail = True
-    else:
-        (lo, hi), must_fail = {"summary": ((end + 13, footer), False), "footer": ((end, end + 13), True),
-                               "metadata": (next((s, e) for s, e in spans if data[s] == _METADATA), False)}.get(
-            kind, ((footer, footer + _FOOTER_SIZE), True))
+        [statistics] = [start + 9 for start, _ in spans if data[start] == STATISTICS]
+        counts = struct.unpack_from("<I", data, statistics + 42)[0] // 10  # (u16 channel, u64 count) pairs
+        at, size = rng.choice(_COMPARED_STATISTICS + [(46 + 10 * i + 2, 8) for i in range(counts)])
+        at += statistics
+        old = int.from_bytes(mutable[at:at + size], "little")
+        new = rng.choice([old + 1, old - 1 if old else 1, rng.getrandbits(size * 8)])
+        mutable[at:at + size] = (new if new != old else old ^ 1).to_bytes(size, "little")
+        found_by_summary = True
+    else:  # one bit of the summary, the data end or footer record, or the metadata record
+        lo, hi = {"summary": (end + 13, footer),
+                  "footer": rng.choice([(end, end + 13), (footer, footer + FOOTER_SIZE)]),
+                  "metadata": next((s, e) for s, e in spans if data[s] == METADATA)}[kind]
         mutable[rng.randrange(lo, hi)] ^= 1 << rng.randrange(8)
-        if kind == "footer" and rng.random() < 0.5:  # or the footer's own fields
-            mutable[rng.randrange(footer, footer + _FOOTER_SIZE)] ^= 1 << rng.randrange(8)
-        return bytes(mutable), True  # the CRCs stand: each of these bytes is under one of them
+        if kind == "footer":
+            return bytes(mutable), True
+        found_by_summary = False  # a changed value or name can still be valid
     if rng.random() < 0.5:
-        return bytes(mutable), True
-    return _refresh_crcs(bytes(mutable), end), must_fail
+        return bytes(mutable), True  # every byte is under a CRC, or frames the records that are
+    return refresh_crcs(bytes(mutable), end), found_by_summary
 
 
 def check_study(root: Path) -> list[dict]:

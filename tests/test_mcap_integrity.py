@@ -27,39 +27,8 @@ from pipeline.rawio import read_run
 from sim.physics_util import write_contact_log
 
 from conftest import _write_grasp_run, _write_rotate_run
-
-CHUNK, METADATA, ATTACHMENT, STATISTICS, DATA_END, CHUNK_INDEX, SUMMARY_OFFSET = 6, 12, 9, 11, 15, 8, 14
-FOOTER_SIZE = 9 + 20  # opcode, length, summary start, summary offset start, summary CRC
-
-
-def spans(data: bytes) -> list[tuple[int, int, int]]:
-    """(offset, opcode, body length) of each top-level record, walked by the spec's record framing."""
-    found, pos = [], 8
-    while pos + 9 <= len(data) - 8:
-        opcode, length = struct.unpack_from("<BQ", data, pos)
-        found.append((pos, opcode, length))
-        pos += 9 + length
-    return found
-
-
-def offsets(data: bytes, opcode: int) -> list[int]:
-    return [offset for offset, op, _ in spans(data) if op == opcode]
-
-
-def footer_offset(data: bytes) -> int:
-    return len(data) - 8 - FOOTER_SIZE
-
-
-def refresh_crcs(data: bytes, data_section: bool = True) -> bytes:
-    """``data`` with the data-section CRC (or 0 if not ``data_section``) and the summary CRC recomputed."""
-    data = bytearray(data)
-    [end] = offsets(data, DATA_END)
-    struct.pack_into("<I", data, end + 9, zlib.crc32(data[:end]) if data_section else 0)
-    footer = footer_offset(data)
-    summary_start = struct.unpack_from("<Q", data, footer + 9)[0] or footer
-    struct.pack_into("<I", data, footer + 9 + 16, zlib.crc32(data[summary_start:footer + 9 + 16]))
-    return bytes(data)
-
+from mcap_bytes import (ATTACHMENT, CHUNK, CHUNK_INDEX, DATA_END, METADATA, STATISTICS, SUMMARY_OFFSET, footer_offset,
+                        offsets, refresh_crcs)
 
 def defects_of(tmp_path: Path, data: bytes, name: str = "sub-A_task-grasp_acq-rhythm_run-1.mcap"):
     path = tmp_path / "damaged" / "sub-A" / name
@@ -149,10 +118,12 @@ def test_a_lost_chunk_without_a_data_section_crc_is_found_by_the_summary(tmp_pat
     assert lost
     damaged = bytearray(grasp)
     damaged[first] ^= 0x01  # chunk (0x06) becomes 0x07, a message index record, which is skipped
-    recording, defects = defects_of(tmp_path, refresh_crcs(bytes(damaged), data_section=False))
+    damaged = refresh_crcs(bytes(damaged), offsets(grasp, DATA_END)[0], data_section=False)
+    _, defects = defects_of(tmp_path, damaged)
     errors = [(where, problem) for where, problem, fatal in defects if fatal]
-    assert (f"byte {first}", f"the summary's chunk index lists a chunk here (messages t={index.message_start_time / 1e9:.6f} s "
-                             f"to t={index.message_end_time / 1e9:.6f} s) but none was read: its messages are lost") in errors
+    start, end = index.message_start_time / 1e9, index.message_end_time / 1e9
+    assert (f"byte {first}", f"the summary's chunk index lists a chunk here (messages t={start:.6f} s to "
+                             f"t={end:.6f} s) but none was read: its messages are lost") in errors
     for channel, count in lost.items():
         expected = summary.statistics.channel_message_counts[channel]
         assert (summary.channels[channel].topic,
@@ -172,7 +143,8 @@ def test_a_flipped_byte_in_the_metadata_record_is_an_error(tmp_path, grasp):
 def test_a_damaged_metadata_name_disagrees_with_the_metadata_index(tmp_path, grasp):
     [metadata] = offsets(grasp, METADATA)
     at = grasp.index(b"recording", metadata)
-    damaged = refresh_crcs(grasp[:at] + b"recordinf" + grasp[at + 9:], data_section=False)
+    damaged = refresh_crcs(grasp[:at] + b"recordinf" + grasp[at + 9:], offsets(grasp, DATA_END)[0],
+                           data_section=False)
     _, defects = defects_of(tmp_path, damaged)
     assert (f"byte {metadata}", "metadata record named 'recordinf' but the summary's metadata index says 'recording'",
             True) in defects
@@ -191,7 +163,7 @@ def test_statistics_that_disagree_with_the_data_are_errors_per_channel_and_time(
     struct.pack_into("<Q", damaged, body + 42 + 4 + 2, count + 1)
     end_time = struct.unpack_from("<Q", damaged, body + 34)[0]
     struct.pack_into("<Q", damaged, body + 34, end_time + 5_000_000_000)  # message_end_time
-    _, defects = defects_of(tmp_path, refresh_crcs(bytes(damaged)))
+    _, defects = defects_of(tmp_path, refresh_crcs(bytes(damaged), offsets(grasp, DATA_END)[0]))
     with open(tmp_path / "damaged" / "sub-A" / "sub-A_task-grasp_acq-rhythm_run-1.mcap", "rb") as stream:
         topic = make_reader(stream).get_summary().channels[channel].topic
     assert (topic, f"{count} messages read but the summary's statistics count {count + 1}", True) in defects
@@ -205,7 +177,7 @@ def test_a_chunk_index_pointing_elsewhere_is_an_error(tmp_path, grasp):
     damaged = bytearray(grasp)
     chunk = struct.unpack_from("<Q", damaged, index + 16)[0]  # chunk_start_offset
     struct.pack_into("<Q", damaged, index + 16, chunk + 1)
-    _, defects = defects_of(tmp_path, refresh_crcs(bytes(damaged)))
+    _, defects = defects_of(tmp_path, refresh_crcs(bytes(damaged), offsets(grasp, DATA_END)[0]))
     errors = [(where, problem) for where, problem, fatal in defects if fatal]
     assert (f"byte {chunk}", "chunk is not in the summary's chunk index") in errors
     assert any(where == f"byte {chunk + 1}" and "lists a chunk here" in problem for where, problem in errors)
@@ -225,7 +197,7 @@ def test_every_crc_field_is_checked(tmp_path, grasp, field):
     }[field]
     damaged[at] ^= 0x04
     if field == "chunk CRC":  # the chunk's own check, not the data section's
-        damaged = bytearray(refresh_crcs(bytes(damaged), data_section=False))
+        damaged = bytearray(refresh_crcs(bytes(damaged), offsets(grasp, DATA_END)[0], data_section=False))
     _, defects = defects_of(tmp_path, bytes(damaged))
     assert any(where == expected[0] and expected[1] in problem and fatal for where, problem, fatal in defects), defects
 
@@ -242,7 +214,7 @@ def test_a_damaged_attachment_is_an_error(tmp_path):
     data = path.read_bytes()
     [attachment] = offsets(data, ATTACHMENT)
     at = data.index(b"lift", attachment)
-    damaged = refresh_crcs(data[:at] + b"LIFT" + data[at + 4:], data_section=False)
+    damaged = refresh_crcs(data[:at] + b"LIFT" + data[at + 4:], offsets(data, DATA_END)[0], data_section=False)
     _, defects = defects_of(tmp_path, damaged, path.name)
     errors = [(where, problem) for where, problem, fatal in defects if fatal]
     assert errors == [(f"byte {attachment}", "attachment 'protocol.txt': its CRC does not match: it is corrupt")]
@@ -261,6 +233,7 @@ def test_an_unknown_record_is_a_note_with_its_offset(tmp_path):
         struct.pack_into("<Q", moved, footer + field, struct.unpack_from("<Q", moved, footer + field)[0] + shift)
     for offset in offsets(moved, SUMMARY_OFFSET):  # opcode u8, group start u64, group length u64
         struct.pack_into("<Q", moved, offset + 10, struct.unpack_from("<Q", moved, offset + 10)[0] + shift)
-    recording, defects = defects_of(tmp_path, refresh_crcs(bytes(moved)), "sub-A_task-rotate_acq-d65_run-1.mcap")
+    moved = refresh_crcs(bytes(moved), end + shift)
+    recording, defects = defects_of(tmp_path, moved, "sub-A_task-rotate_acq-d65_run-1.mcap")
     assert defects == [(f"byte {end}", "record of unknown opcode 0x80 skipped", False)]
     assert recording.signals["/fsr"].n_samples == 100

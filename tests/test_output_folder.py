@@ -76,7 +76,8 @@ def _mounted(*commands: list[str], target: Path):
         done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode:
             subprocess.run(["umount", str(target)], capture_output=True)
-            pytest.skip(f"cannot mount here ({' '.join(command)}: {done.stderr.strip()}); the injected ENOSPC test runs instead")
+            pytest.skip(f"cannot mount here ({' '.join(command)}: {done.stderr.strip()}); "
+                        "the injected ENOSPC test runs instead")
     try:
         yield target
     finally:
@@ -143,7 +144,8 @@ def test_an_output_path_that_is_a_file_is_one_line(previous, tmp_path):
     for out in (blocking, blocking / "run1"):
         result = subprocess.run(_command(raw, root / "tiny.yaml", out), capture_output=True, text=True)
         purpose = "for the outputs" if out == blocking else f"on the way to {out}"
-        assert _one_line_failure(result) == f"fingergait: {blocking}: is a file: expected a folder (or nothing) here {purpose}"
+        assert _one_line_failure(result) == (f"fingergait: {blocking}: is a file: expected a folder (or nothing) "
+                                             f"here {purpose}")
     assert blocking.read_text() == "not a folder"
 
 
@@ -153,7 +155,8 @@ def test_a_read_only_output_folder_is_one_line_and_changes_nothing(previous, tmp
     before = _files(out)
     with _mounted(["mount", "--bind", str(out), str(out)], ["mount", "-o", "remount,bind,ro", str(out)], target=out):
         result = subprocess.run(_command(raw, root / "changed.yaml", out), capture_output=True, text=True)
-    assert _one_line_failure(result) == f"fingergait: {out}: output folder cannot be written (Read-only file system): nothing in it was changed"
+    assert _one_line_failure(result) == (f"fingergait: {out}: output folder cannot be written (Read-only file "
+                                         "system): nothing in it was changed")
     assert _files(out) == before
 
 
