@@ -24,6 +24,7 @@ stages:
       - pipeline/demo_rotate.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/pattern.py
       - pipeline/rawio.py
     params:
@@ -48,6 +49,7 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -74,6 +76,7 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
@@ -109,6 +112,7 @@ stages:
         - pipeline/grasp.py
         - pipeline/grasp_figures.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -141,6 +145,7 @@ stages:
       - pipeline/grasp.py
       - pipeline/grasp_figures.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
@@ -187,6 +192,7 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -214,6 +220,7 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
@@ -251,6 +258,7 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -284,6 +292,7 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -318,6 +327,7 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
