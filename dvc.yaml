@@ -24,6 +24,7 @@ stages:
       - pipeline/demo_rotate.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/pattern.py
       - pipeline/protoblocks.py
       - pipeline/rawio.py
@@ -49,6 +50,7 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -76,6 +78,7 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
@@ -112,6 +115,7 @@ stages:
         - pipeline/grasp.py
         - pipeline/grasp_figures.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -145,6 +149,7 @@ stages:
       - pipeline/grasp.py
       - pipeline/grasp_figures.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
@@ -192,6 +197,7 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -220,6 +226,7 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
@@ -258,6 +265,7 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -292,6 +300,7 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -327,6 +336,7 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
