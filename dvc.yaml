@@ -346,14 +346,17 @@ stages:
     deps:
       - pipeline/atomic.py
       - pipeline/errors.py
+      - pipeline/layout.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/rawio.py
       - pipeline/stage.py
       - sim/hand_figures.py
       - sim/hand_model.py
       - sim/matsuoka.py
       - sim/matsuoka_kernel.py
+      - sim/physics_util.py
       - sim/size_sweep.py
     params:
       - size_sweep

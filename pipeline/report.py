@@ -719,7 +719,10 @@ class Pages:
             simulated = _json_intervals((run["details"] or {}).get("simulated_pattern"))
             human = _json_intervals((run["details"] or {}).get("human_pattern"))
             if shown or details:
+                renderer = (run["details"] or {}).get("filmstrip_renderer")
                 films.append({"subject": run["subject"], "condition": run["condition"], "shown": shown,
+                              "renderer": str(renderer) if renderer and any("filmstrip" in f["name"] for f in shown)
+                              else None,
                               "details": details if subject is not None else None,
                               "chart": pattern_chart(human, simulated) if subject is not None and human and simulated
                               else None})

@@ -507,7 +507,7 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
     elif grabber is None:
         filmstrip = "not rendered: filmstrip_frames is 0"
     else:
-        filmstrip = f"not rendered: {grabber.error or 'no frame was grabbed'}"
+        filmstrip = "not rendered: no frame was grabbed"
     write_json(out / "metrics.json", metrics)
     write_json(out / "details.json", {
         "period_s": round(driver.period_s, 9),
@@ -519,6 +519,7 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
         "pattern_error_note": reason,
         "contact_log": "fsr.mcap",
         "filmstrip": filmstrip,
+        "filmstrip_renderer": grabber.renderer if frames else None,
     })
     if params.figures:
         from .fingertip_figures import neural_sensor_figure, rotation_figure
@@ -527,7 +528,8 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
         write_bytes(out / "figures" / "neural_sensor.png",
                     neural_sensor_figure(episode, params.figure_window_s, f"{key}: neural output and fingertip sensor (z)"))
     print(f"fingertip {key}: rotation {metrics['rotation_rad']:.2f} rad, dropped {metrics['dropped']}, "
-          f"pattern error vs human {error if error is None else round(error, 3)}; filmstrip: {filmstrip}")
+          f"pattern error vs human {error if error is None else round(error, 3)}; filmstrip: {filmstrip}"
+          + (f" ({grabber.renderer})" if frames else ""))
     return metrics
 
 

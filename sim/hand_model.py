@@ -30,16 +30,13 @@ from __future__ import annotations
 
 import collections
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
-# Headless machines have no display: render (if ever) offscreen, and keep GLFW quiet on import.
-os.environ.setdefault("MUJOCO_GL", "osmesa")
-
+from sim import physics_util  # noqa: F401  (chooses the GL backend before dm_control loads)
 from dm_control import mjcf  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402

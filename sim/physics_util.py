@@ -1,27 +1,79 @@
 """Small helpers shared by the dm_control simulations (fingertip and hand models).
 
 Import this module before dm_control: ``select_gl_backend`` must run before
-dm_control picks its OpenGL backend, which happens on import.
+dm_control picks its OpenGL backend, which happens on import.  It is the one
+place the backend is chosen; every simulation module imports this one first.
 """
 from __future__ import annotations
 
+import ctypes
 import ctypes.util
 import os
 
 import numpy as np
 
+# MUJOCO_GL values that mean "no OpenGL": dm_control's own spelling and ours.
+NO_GL = ("disable", "disabled", "off", "false", "0")
+
+
+def _loads(name: str):
+    """The shared library ``name`` (as PyOpenGL finds it), or None when it is absent or will not load."""
+    path = ctypes.util.find_library(name)
+    try:
+        return ctypes.CDLL(path) if path else None
+    except OSError:
+        return None
+
+
+def _osmesa_works() -> bool:
+    """OSMesa loads and gives an offscreen context (what dm_control's osmesa backend asks of it)."""
+    library = _loads("OSMesa")
+    if library is None or not hasattr(library, "OSMesaCreateContextExt"):
+        return False
+    library.OSMesaCreateContextExt.restype = ctypes.c_void_p
+    library.OSMesaCreateContextExt.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p]
+    context = library.OSMesaCreateContextExt(0x1908, 24, 0, 0, None)  # OSMESA_RGBA (= GL_RGBA), 24-bit depth
+    if not context:
+        return False
+    library.OSMesaDestroyContext.argtypes = [ctypes.c_void_p]
+    library.OSMesaDestroyContext(context)
+    return True
+
+
+def _egl_works() -> bool:
+    """EGL loads and lists at least one device (dm_control's egl backend renders on a device)."""
+    library = _loads("EGL")
+    if library is None or not hasattr(library, "eglGetProcAddress"):
+        return False
+    library.eglGetProcAddress.restype = ctypes.c_void_p
+    library.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    address = library.eglGetProcAddress(b"eglQueryDevicesEXT")
+    if not address:
+        return False
+    query = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_int))(address)
+    devices, count = (ctypes.c_void_p * 4)(), ctypes.c_int(0)
+    return bool(query(4, devices, ctypes.byref(count))) and count.value > 0
+
 
 def select_gl_backend() -> str:
-    """Choose offscreen rendering: OSMesa when its library is installed, otherwise none.
+    """Choose offscreen rendering by probing what works: OSMesa, else EGL, else none ("disable").
 
-    Without this, dm_control tries GLFW first and warns about a missing
-    X display on every headless import.  A user's MUJOCO_GL is respected.
+    Without this, dm_control tries GLFW first and warns about a missing X display on
+    every headless import, and a backend named but not installed fails on import
+    (dm_control's "'NoneType' object has no attribute 'glGetError'").  A user's
+    MUJOCO_GL is respected.  Without a backend the filmstrips are drawn from the
+    simulated state (``sim.render``).
     """
     if "MUJOCO_GL" not in os.environ:
-        os.environ["MUJOCO_GL"] = "osmesa" if ctypes.util.find_library("OSMesa") else "disable"
-    if os.environ["MUJOCO_GL"] == "osmesa":
-        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+        os.environ["MUJOCO_GL"] = "osmesa" if _osmesa_works() else "egl" if _egl_works() else "disable"
+    if os.environ["MUJOCO_GL"] in ("osmesa", "egl"):
+        os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     return os.environ["MUJOCO_GL"]
+
+
+def gl_available() -> bool:
+    """Whether the chosen backend renders at all (False: filmstrips fall back to a drawn top view)."""
+    return select_gl_backend() not in NO_GL
 
 
 select_gl_backend()
