@@ -15,7 +15,7 @@ import sys
 import threading
 from pathlib import Path
 
-from pipeline.errors import Defect, InputError
+from pipeline.errors import Defect, InputError, count_severities
 from pipeline.stage import DEMO_RAW, StageContext
 
 from .stages import STAGES
@@ -45,9 +45,13 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     run.add_argument("raw", nargs="?", type=Path, default=None, help="study folder (default: the embedded demo study)")
     _common(run)
 
-    validate = sub.add_parser("validate", help="check a study against the raw data contract")
+    validate = sub.add_parser("validate", help="check a study against the raw data contract", description=(
+        "Print every finding, one line each, marked error (breaks the contract), warning (data quality the "
+        "pipeline handles: a gap, non-finite samples) or note (an unknown topic). Exit 0 unless there is an "
+        "error, or a warning with --strict (or strict: true in the params file's validate section)."))
     validate.add_argument("raw", type=Path)
     validate.add_argument("--params", type=Path, default=None)
+    validate.add_argument("--strict", action="store_true", help="warnings are fatal too (exit 1), as strict: true does for run")
 
     demo = sub.add_parser("demo-data", help="write the synthetic demo study with its ground truth")
     demo.add_argument("dir", type=Path)
@@ -78,15 +82,16 @@ def _validate(args) -> int:
     from pipeline.validate import Params, validate_study
 
     sections = read_params_file(args.params)
-    from_mapping(Params, sections.get("validate"), str(args.params), "validate")  # a misspelt or old key is refused
+    params = from_mapping(Params, sections.get("validate"), str(args.params), "validate")  # a misspelt or old key is refused
     # The one reference-channel knob is the contact stage's (it cuts the cycles at that channel).
     contact = from_mapping(ContactParams, sections.get("contact"), str(args.params), "contact")
     study, defects, index = validate_study(args.raw, contact.reference_channel)
     for defect in defects:
-        print(("" if defect.fatal else "note: ") + str(defect), file=sys.stderr)
-    fatal = sum(d.fatal for d in defects)
-    print(f"{study.root}: {len(index)} runs, {fatal} defects, {len(defects) - fatal} notes")
-    return 1 if fatal else 0
+        print(f"{defect.severity}: {defect}", file=sys.stderr)
+    counts = count_severities(defects)
+    print(f"{study.root}: {len(index)} runs, " + ", ".join(f"{n} {level}s" for level, n in counts.items()))
+    strict = args.strict or params.strict
+    return 1 if any(d.refuses(strict) for d in defects) else 0
 
 
 def _demo(args) -> int:

@@ -29,7 +29,7 @@ from .atomic import write_bytes, write_csv, write_folder, write_json
 from .binarize import BinarizeSettings, ChannelContact, binarize_channel
 from .cycles import (THESIS_RULES, Cycle, check_rules, circular_stats, cut_cycles, cycle_edges, resample_cycle,
                      switching_pattern, typical_pattern)
-from .errors import Defect, InputError
+from .errors import NOTE, Defect, InputError
 from .layout import RunFile, scan_study
 from .pattern import RESOLUTION, ContactPattern
 from .rawio import Recording, Signal, read_run
@@ -181,7 +181,7 @@ def _threshold(recording: Recording, qc: list[Defect]) -> float | None:
         return value
     except ValueError:
         qc.append(Defect(str(recording.path), "metadata", f"fsr_threshold {text!r} is not a number; "
-                                                          "the data-driven rule is used instead", fatal=False))
+                                                          "the data-driven rule is used instead", severity=NOTE))
         return None
 
 
@@ -191,25 +191,25 @@ def analyse_run(recording: Recording, params: Params = Params()) -> tuple[RunCon
     file = str(recording.path)
     signal = recording.signals.get(params.topic)
     if signal is None:
-        return None, [Defect(file, params.topic, f"no {params.topic} topic: run not analysed", fatal=False)]
+        return None, [Defect(file, params.topic, f"no {params.topic} topic: run not analysed", severity=NOTE)]
     channels = tuple(params.channels) or signal.channels
     missing = [c for c in (*channels, params.reference_channel) if c not in signal.channels]
     if params.reference_channel in missing:
         return None, [Defect(file, params.topic, f"missing reference channel {params.reference_channel!r} "
-                                                 f"(channels: {', '.join(signal.channels)}): run not analysed", fatal=False)]
+                                                 f"(channels: {', '.join(signal.channels)}): run not analysed", severity=NOTE)]
     if missing:
-        qc.append(Defect(file, params.topic, f"channels {missing} not recorded: left out", fatal=False))
+        qc.append(Defect(file, params.topic, f"channels {missing} not recorded: left out", severity=NOTE))
     channels = tuple(c for c in dict.fromkeys((params.reference_channel, *channels)) if c in signal.channels)
     threshold = _threshold(recording, qc)
     settings = params.binarize_settings
     binarized = [binarize_channel(signal.channel(c), signal.rate_hz, c, settings, threshold) for c in channels]
     for contact in binarized:
         if contact.problem:
-            qc.append(Defect(file, f"{params.topic} {contact.channel}", contact.problem, fatal=False))
+            qc.append(Defect(file, f"{params.topic} {contact.channel}", contact.problem, severity=NOTE))
         elif threshold is not None and not contact.release_level < threshold < contact.touch_level:
             qc.append(Defect(file, f"{params.topic} {contact.channel}",
                              f"fsr_threshold {threshold:g} is not between the channel's release level "
-                             f"{contact.release_level:.4g} and touch level {contact.touch_level:.4g}", fatal=False))
+                             f"{contact.release_level:.4g} and touch level {contact.touch_level:.4g}", severity=NOTE))
     touch = np.column_stack([c.touch for c in binarized])
     valid = np.all([c.valid for c in binarized], axis=0)
     if binarized[0].problem:
@@ -218,16 +218,16 @@ def analyse_run(recording: Recording, params: Params = Params()) -> tuple[RunCon
         cycles = cut_cycles(touch[:, 0], valid, signal.rate_hz, signal.start_s, params.min_cycle_s, params.max_cycle_s)
     where = f"{params.topic} {params.reference_channel}"
     if not binarized[0].problem and not cycles:
-        qc.append(Defect(file, where, "fewer than two touch onsets of the reference channel: no cycles", fatal=False))
+        qc.append(Defect(file, where, "fewer than two touch onsets of the reference channel: no cycles", severity=NOTE))
     elif cycles and not any(c.kept for c in cycles):
         durations = np.array([c.duration_s for c in cycles])
         qc.append(Defect(file, where, f"every cycle rejected: {len(cycles)} cycles, durations "
                                       f"{durations.min():.3f}-{durations.max():.3f} s (median {np.median(durations):.3f} s) "
-                                      f"vs accepted [{params.min_cycle_s:g}, {params.max_cycle_s:g}] s", fatal=False))
+                                      f"vs accepted [{params.min_cycle_s:g}, {params.max_cycle_s:g}] s", severity=NOTE))
     gapped = sum("gap" in c.reason for c in cycles)
     if gapped:
         qc.append(Defect(file, params.topic, f"{gapped} of {len(cycles)} cycles excluded: they touch a gap or "
-                                             "non-finite samples", fatal=False))
+                                             "non-finite samples", severity=NOTE))
     kept = [c for c in cycles if c.kept]
     excerpt_start = kept[0].start_s if kept else signal.start_s
     first = max(0, int(round((excerpt_start - signal.start_s) * signal.rate_hz)))
@@ -510,7 +510,7 @@ def collect(context) -> None:
             key = (runs[0].subject, runs[0].condition)
             groups[key] = _group_of(key, part["group"])
     if not study.runs_of("rotate"):
-        qc.append(Defect(str(context.raw), "", "no rotate runs: nothing to analyse", fatal=False))
+        qc.append(Defect(str(context.raw), "", "no rotate runs: nothing to analyse", severity=NOTE))
     cycles = pd.DataFrame(rows) if rows else pd.DataFrame(columns=[*CYCLE_COLUMNS, "exclusion_reason"])
     out = context.derived / "contact"
     _write_tables(cycles, groups, qc, params, out, study.root)

@@ -76,8 +76,8 @@ QC_EXCLUSIONS = (
     Exclusion("B", "rhythm", 1, 1, "early_start", MUSCLES, "window before recording start"),
     Exclusion("E", "rhythm", 4, 3, "emg_clip", ("AdP",), "saturation"),
 )
-# Contract defects (lost blocks, null samples) that `fingergait run` tolerates by excluding the
-# trials they touch; written only with data_defects=True, since `validate` rightly refuses them.
+# Data-quality warnings (lost blocks, null samples) that `fingergait run` tolerates by excluding the
+# trials they touch; written only with data_defects=True, so the default demo has no finding at all.
 DATA_DEFECT_EXCLUSIONS = (
     Exclusion("C", "rhythm", 2, 5, "emg_gap", MUSCLES, "gap"),
     Exclusion("D", "free", 3, 7, "emg_null", ("AbPB",), "non-finite"),
@@ -254,7 +254,7 @@ def write(root: Path, seed: int, data_defects: bool = False) -> dict:
     """Write every grasp run under ``root``; return the ground truth (JSON-serialisable).
 
     ``data_defects`` adds a lost EMG block, a null stretch and a lost force block,
-    each inside one pre-contact window (contract defects the grasp stage must exclude).
+    each inside one pre-contact window (warnings: the grasp stage must exclude those trials).
     """
     root = Path(root)
     exclusions = QC_EXCLUSIONS + (DATA_DEFECT_EXCLUSIONS if data_defects else ())

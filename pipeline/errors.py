@@ -16,23 +16,43 @@ def printable(text: str, limit: int = _MAX_FIELD_CHARS) -> str:
     return text if len(text) <= limit else text[:limit] + f"… ({len(text)} characters)"
 
 
+# How bad a finding is (docs/raw-data.md): an ``error`` breaks the contract; a ``warning`` is a
+# data-quality problem the pipeline handles (a gap, a stretch of non-finite samples: the trials
+# or cycles it touches are excluded, or the run refused under ``strict``); a ``note`` is
+# information (an unknown topic, ignored).
+ERROR, WARNING, NOTE = "error", "warning", "note"
+SEVERITIES = (ERROR, WARNING, NOTE)
+
+
 @dataclass(frozen=True)
 class Defect:
-    """One thing wrong with the raw data, located as precisely as we can.
+    """One finding about the input, located as precisely as we can.
 
-    ``where`` names the record inside the file (a topic, a time, a metadata key);
-    ``fatal`` is false for findings that are reported but do not stop a run
-    (an unknown topic, say).
+    ``where`` names the record inside the file (a topic and time, a metadata key);
+    ``severity`` is one of ``SEVERITIES``.
     """
 
     file: str
     where: str
     problem: str
-    fatal: bool = True
+    severity: str = ERROR
+
+    def __post_init__(self):
+        if self.severity not in SEVERITIES:
+            raise ValueError(f"severity {self.severity!r}: expected one of {', '.join(SEVERITIES)}")
 
     def __str__(self) -> str:
         where = f": {printable(self.where)}" if self.where else ""
         return f"{printable(self.file, 1000)}{where}: {printable(self.problem)}"
+
+    def refuses(self, strict: bool) -> bool:
+        """Whether this finding stops a run: an error always, a warning under ``strict``."""
+        return self.severity == ERROR or (strict and self.severity == WARNING)
+
+
+def count_severities(defects) -> dict[str, int]:
+    """How many findings of each severity, in ``SEVERITIES`` order (the summaries' counts)."""
+    return {level: sum(d.severity == level for d in defects) for level in SEVERITIES}
 
 
 class InputError(Exception):

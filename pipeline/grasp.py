@@ -27,7 +27,7 @@ import pandas as pd
 
 from .atomic import write_csv, write_folder, write_json
 from .emg import EmgChain, process
-from .errors import Defect, InputError
+from .errors import NOTE, Defect, InputError
 from .force import ContactRule, detect_contacts, grasp_forces, grip_and_load, load_force
 from .layout import RunFile, runs_of_subjects, scan_study
 from .params import to_mapping
@@ -200,8 +200,7 @@ def analyse_run(recording: Recording, params: Params, timelock_grid: np.ndarray)
     result = RunResult()
     if not episodes:
         result.qc.append(Defect(source, "/force", f"no grasp detected: grip force never stayed {params.contact_threshold_n:g} N "
-                                                  f"over baseline for {params.min_contact_s:g} s; run left out",
-                                fatal=False))
+                                                  f"over baseline for {params.min_contact_s:g} s; run left out", severity=NOTE))
     for trial, episode in enumerate(episodes, start=1):
         measures = grasp_forces(grip, load, episode, force.rate_hz, force.start_s, params.hold_load_fraction,
                                 params.friction_coefficient)
@@ -263,8 +262,7 @@ def _lost_muscles(precontact: list[dict], source: str) -> list[Defect]:
                 for reason in row["exclusion_reason"].split("; "):
                     counts[reason] = counts.get(reason, 0) + 1
             why = ", ".join(f"{reason} ({counts[reason]})" for reason in REASONS if reason in counts)
-            notes.append(Defect(source, f"/emg {muscle}", f"every pre-contact window of {len(rows)} excluded: {why}",
-                                fatal=False))
+            notes.append(Defect(source, f"/emg {muscle}", f"every pre-contact window of {len(rows)} excluded: {why}", severity=NOTE))
     return notes
 
 
@@ -280,20 +278,16 @@ def untestable_families(precontact: pd.DataFrame) -> list[Defect]:
         if len(kept) < 2:
             which = f"one mass only ({kept[0]:g} g)" if kept else "no trial kept"
             notes.append(Defect(f"sub-{subject}/", f"{condition} {muscle}",
-                                f"{which}: no ANOVA or pairwise tests for this subject", fatal=False))
+                                f"{which}: no ANOVA or pairwise tests for this subject", severity=NOTE))
     return notes
 
 
 # --------------------------------------------------------------------------- the stage
 
 
-def _tolerated(defect: Defect) -> bool:
-    """Data defects the stage handles by excluding the trials they touch."""
-    return defect.problem.startswith("gap of") or "non-finite" in defect.problem or not defect.fatal
-
-
 def _check_recording(recording: Recording, strict: bool) -> list[Defect]:
-    problems = [d for d in recording.fatal_defects if strict or not _tolerated(d)]
+    # Warnings (gaps, non-finite stretches) are handled by excluding the trials they touch, unless strict.
+    problems = [d for d in recording.defects if d.refuses(strict)]
     for topic in ("/force", "/emg"):
         if topic not in recording.signals and not any(d.where.startswith(topic) for d in problems):
             problems.append(Defect(str(recording.path), topic, f"missing required topic {topic} for task 'grasp'"))
@@ -482,7 +476,7 @@ def _run_names(runs: list[RunFile]) -> list[str]:
 
 
 def _study_problems(study, strict: bool) -> list[Defect]:
-    return [d for d in study.defects if d.fatal and strict]
+    return [d for d in study.defects if strict and d.severity != NOTE]
 
 
 def write_parts(context, subjects=None, problems: list[Defect] = ()) -> None:
@@ -566,14 +560,14 @@ def collect(context) -> None:
     grasp_table = _frame(grasps, GRASP_COLUMNS, order)
     bonferroni = bonferroni_table(precontact_table, params.adjust)
     if not runs:
-        qc.append(Defect(str(context.raw), "", "no grasp runs: nothing to analyse", fatal=False))
+        qc.append(Defect(str(context.raw), "", "no grasp runs: nothing to analyse", severity=NOTE))
     qc.extend(untestable_families(precontact_table))
     mixed = mixed_models(precontact_table)
     kept_subjects = precontact_table.loc[~precontact_table["excluded"].astype(bool), "subject"].nunique()
     if mixed.empty and kept_subjects:
         why = (f"{kept_subjects} subject(s) with kept trials (a random intercept per subject needs at least two)"
                if kept_subjects < 2 else "too few kept trials per subject")
-        qc.append(Defect("derived/grasp/mixed_model.csv", "", f"mixed model not fitted: {why}", fatal=False))
+        qc.append(Defect("derived/grasp/mixed_model.csv", "", f"mixed model not fitted: {why}", severity=NOTE))
     grid_table = significance_grid(bonferroni)
     figures = grasp_figures.all_figures(precontact_table, grid_table, locked, grid, params.figure_muscle,
                                          params.precontact_window_s, params.adjust, grasp_table,

@@ -791,10 +791,8 @@ def _check_written(temporary: Path, target: Path, imported: ImportedRun, allow_g
     from .layout import RunFile
 
     recording = read_run(temporary, RunFile(target, imported.subject, imported.task, imported.condition, imported.run))
-    # Gaps and nulls are what --allow-gaps asked for; rawio words their defects this way.
-    tolerated = ("gap of ", ) + (("non-finite sample values",) if allow_gaps else ())
-    return [Defect(str(target), d.where, d.problem) for d in recording.fatal_defects
-            if not (allow_gaps and any(t in d.problem for t in tolerated))]
+    # Gaps and nulls (warnings) are what --allow-gaps asked for.
+    return [Defect(str(target), d.where, d.problem) for d in recording.defects if d.refuses(strict=not allow_gaps)]
 
 
 def _update_participants(root: Path, runs: list[ImportedRun]) -> None:

@@ -22,7 +22,7 @@ import numpy as np
 import orjson
 from mcap.writer import CompressionType, Writer
 
-from .errors import Defect, printable
+from .errors import ERROR, NOTE, WARNING, Defect, printable
 from .layout import RUN_NUMBER, RunFile, parse_run_filename
 
 SAMPLE_BLOCK = "fingergait.SampleBlock"
@@ -136,8 +136,9 @@ class Recording:
     ignored_topics: list[str] = field(default_factory=list)
 
     @property
-    def fatal_defects(self) -> list[Defect]:
-        return [d for d in self.defects if d.fatal]
+    def errors(self) -> list[Defect]:
+        """The defects of severity error: the run breaks the contract."""
+        return [d for d in self.defects if d.severity == ERROR]
 
     def number(self, key: str) -> float:
         """A metadata value as a float (validated on read)."""
@@ -395,8 +396,9 @@ def _where(offset: int, inner_offset: int | None) -> str:
     return f"byte {offset}" if inner_offset is None else f"byte {offset} (chunk) + {inner_offset}"
 
 
-def _seconds(ns: int) -> str:
-    return f"t={ns / 1e9:.6f} s"
+def _seconds(ns: int, origin_ns: int) -> str:
+    """A time in a defect line: seconds from the run's first sample, as every derived time."""
+    return f"t={(ns - origin_ns) / 1e9:.6f} s"
 
 
 def _spells_boolean(payload: bytes) -> bool:
@@ -493,14 +495,28 @@ class _Reader:
         self.ignored: set[str] = set()
         self.bad_messages: dict[str, int] = {}
 
-    def defect(self, where: str, problem: str, fatal: bool = True) -> None:
-        self.defects.append(Defect(self.file, where, problem, fatal))
+    def defect(self, where: str, problem: str, severity: str = ERROR) -> None:
+        self.defects.append(Defect(self.file, where, problem, severity))
 
-    def bad_message(self, topic: str, where: str, problem: str) -> None:
+    def timed_defect(self, topic: str, at_ns: int, problem, severity: str = ERROR) -> None:
+        """A defect at a time: its line is written once the run's time origin is known
+        (``problem`` may be a function of that origin, for a text that quotes a second time)."""
+        def line(origin_ns: int) -> Defect:
+            text = problem(origin_ns) if callable(problem) else problem
+            return Defect(self.file, f"{topic} {_seconds(at_ns, origin_ns)}", text, severity)
+        self.defects.append(line)
+
+    def place_times(self, origin_ns: int) -> None:
+        self.defects = [d(origin_ns) if callable(d) else d for d in self.defects]
+
+    def bad_message(self, topic: str, where: str, problem: str, at_ns: int | None = None) -> None:
         # A corrupt recorder repeats itself; name the first bad message and count the rest.
         self.bad_messages[topic] = self.bad_messages.get(topic, 0) + 1
         if self.bad_messages[topic] == 1:
-            self.defect(where, problem)
+            if at_ns is None:
+                self.defect(where, problem)
+            else:
+                self.timed_defect(where, at_ns, problem)
 
     # -- container
 
@@ -619,7 +635,7 @@ class _Reader:
         if blocks is None or not _same_header(body, blocks):
             problem = _header_problem(body)
             if problem:
-                self.bad_message(topic, f"{topic} {_seconds(log_time)}", problem)
+                self.bad_message(topic, topic, problem, log_time)
                 return
         data = body.get("data")
         if type(data) is not list or len(data) != len(body["channels"]) or not all(type(c) is list for c in data):
@@ -630,18 +646,16 @@ class _Reader:
             array = _block_array(data, payload)
             problem = "samples must be numbers or null" if array is None else None
         if problem:
-            self.bad_message(topic, f"{topic} {_seconds(log_time)}", problem)
+            self.bad_message(topic, topic, problem, log_time)
             return
         t0, rate, channels, units = body["t0"], body["rate_hz"], body["channels"], body["units"]
         if blocks is None:
             blocks = self.blocks[topic] = _Blocks(float(rate), tuple(channels), tuple(units), list(channels), list(units))
         elif rate != blocks.rate_hz:
-            self.defect(f"{topic} {_seconds(log_time)}",
-                        f"rate_hz changes within the topic ({blocks.rate_hz:g} Hz, then {rate:g} Hz)")
+            self.timed_defect(topic, log_time, f"rate_hz changes within the topic ({blocks.rate_hz:g} Hz, then {rate:g} Hz)")
             return
         elif channels != blocks.channel_list or units != blocks.unit_list:
-            self.defect(f"{topic} {_seconds(log_time)}",
-                        f"channels or units change within the topic (expected {blocks.channel_list} "
+            self.timed_defect(topic, log_time, f"channels or units change within the topic (expected {blocks.channel_list} "
                         f"in {blocks.unit_list}, found {channels} in {units})")
             return
         blocks.starts.append(t0)
@@ -654,8 +668,8 @@ class _Reader:
             body = None
         t, kind, label = (body.get(k, "" if k == "label" else None) for k in ("t", "kind", "label")) if isinstance(body, dict) else (None,) * 3
         if type(t) is not int or type(kind) is not str or type(label) is not str:
-            self.bad_message("/events", f"/events {_seconds(log_time)}",
-                             'expected {"t": <int ns>, "kind": <str>, "label": <str>}')
+            self.bad_message("/events", "/events",
+                             'expected {"t": <int ns>, "kind": <str>, "label": <str>}', log_time)
             return
         self.events.append((t, kind, label))
 
@@ -722,14 +736,14 @@ def _grid_blocks(reader: _Reader, topic: str, blocks: _Blocks) -> _Gridded | Non
         if offset > expected:
             missing = offset - expected
             gaps.append((expected / rate, missing / rate))
-            reader.defect(f"{topic} {_seconds(t_first + int(expected * 1e9 / rate))}",
-                          f"gap of {missing} samples ({missing / rate:.4f} s) before the block at {_seconds(t0)}: "
-                          "expected blocks to follow each other within half a sample period")
+            reader.timed_defect(topic, t_first + int(expected * 1e9 / rate),
+                                lambda origin, missing=missing, t0=t0: f"gap of {missing} samples ({missing / rate:.4f} s) "
+                                f"before the block at {_seconds(t0, origin)}: expected blocks to follow each other "
+                                "within half a sample period", WARNING)
         elif offset < expected:
-            reader.defect(f"{topic} {_seconds(t0)}",
-                          f"block overlaps the previous one by {expected - offset} samples "
-                          f"({(expected - offset) / rate:.4f} s): expected it to start at "
-                          f"{_seconds(t_first + int(expected * 1e9 / rate))}")
+            reader.timed_defect(topic, t0, lambda origin, overlap=expected - offset, at=t_first + int(expected * 1e9 / rate):
+                                f"block overlaps the previous one by {overlap} samples ({overlap / rate:.4f} s): "
+                                f"expected it to start at {_seconds(at, origin)}")
         fresh = ~filled[offset:offset + array.shape[0]]
         data[offset:offset + array.shape[0]][fresh] = array[fresh]
         filled[offset:offset + array.shape[0]] = True
@@ -760,8 +774,8 @@ def _grid_wrenches(reader: _Reader, topic: str, stamps: np.ndarray, values: np.n
     period = float(np.polyfit(slots[~duplicate], (stamps[~duplicate] - stamps[0]).astype(float), 1)[0])
     if duplicate.any():
         first = int(np.flatnonzero(duplicate)[0])
-        reader.defect(f"{topic} {_seconds(int(stamps[first]))}",
-                      f"{int(duplicate.sum())} WrenchStamped samples overlap earlier ones (less than half a period apart)")
+        reader.timed_defect(topic, int(stamps[first]),
+                            f"{int(duplicate.sum())} WrenchStamped samples overlap earlier ones (less than half a period apart)")
     data = np.full((total, 6), np.nan)
     data[slots[~duplicate]] = values[~duplicate]
     received = np.zeros(total, dtype=bool)
@@ -770,9 +784,9 @@ def _grid_wrenches(reader: _Reader, topic: str, stamps: np.ndarray, values: np.n
     for j in np.flatnonzero(step_slots > 1):
         missing = int(step_slots[j] - 1)
         gaps.append(((slots[j] + 1) * period / 1e9, missing * period / 1e9))
-        reader.defect(f"{topic} {_seconds(int(stamps[j]))}",
-                      f"gap of {missing} samples ({missing * period / 1e9:.4f} s) before the sample at "
-                      f"{_seconds(int(stamps[j + 1]))}: expected one sample every {period / 1e6:.4g} ms")
+        reader.timed_defect(topic, int(stamps[j]), lambda origin, missing=missing, at=int(stamps[j + 1]):
+                            f"gap of {missing} samples ({missing * period / 1e9:.4f} s) before the sample at "
+                            f"{_seconds(at, origin)}: expected one sample every {period / 1e6:.4g} ms", WARNING)
     signal = Signal(topic, 1e9 / period, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, 0.0, data, tuple(gaps))
     return int(stamps[0]), signal, received
 
@@ -849,13 +863,15 @@ def _read_run(path: Path, run: RunFile | None) -> Recording:
         bad = int(nonfinite.sum())
         if bad:
             first = int(np.argmax(nonfinite.any(axis=1)))
-            reader.defect(f"{topic} {_seconds(starts[topic] + int(first * 1e9 / signal.rate_hz))}",
-                          f"{bad} non-finite sample values (null, NaN or inf), the first here: expected finite numbers")
+            reader.timed_defect(topic, starts[topic] + int(first * 1e9 / signal.rate_hz),
+                                f"{bad} non-finite sample values (null, NaN or inf), the first here: expected finite numbers",
+                                WARNING)
     for topic, count in sorted(reader.bad_messages.items()):
         if count > 1:
             reader.defect(topic or "messages", f"{count} messages refused in all (the first is listed above)")
     for topic in sorted(reader.ignored):
-        reader.defect(topic, f"unknown topic, ignored (the contract's topics are {', '.join(KNOWN_TOPICS)})", fatal=False)
+        reader.defect(topic, f"unknown topic, ignored (the contract's topics are {', '.join(KNOWN_TOPICS)})", NOTE)
+    reader.place_times(origin)
     events = sorted((Event((t - origin) / 1e9, kind, label) for t, kind, label in reader.events), key=lambda e: e.t_s)
     metadata_run = metadata.get("run", "")
     return Recording(

@@ -18,6 +18,7 @@ import io
 import json
 import math
 import re
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +28,7 @@ import pandas as pd
 
 from . import methods, provenance
 from .atomic import write_json, write_text
+from .errors import ERROR, SEVERITIES
 from .layout import is_label
 from .stage import REPO_ROOT
 
@@ -155,7 +157,9 @@ def _load_validate(read: Reader):
     for item in (qc or {}).get("defects", []) if isinstance(qc, dict) else []:
         if isinstance(item, dict):
             defects.append({"file": str(item.get("file", "")), "where": str(item.get("where", "")),
-                            "problem": str(item.get("problem", "")), "fatal": bool(item.get("fatal", True))})
+                            "problem": str(item.get("problem", "")),
+                            # A severity the report does not know is shown as an error, never hidden.
+                            "severity": item.get("severity") if item.get("severity") in SEVERITIES else ERROR})
     return {"study": str(qc.get("study", "")) if isinstance(qc, dict) else "", "defects": defects,
             "recordings": recordings}
 
@@ -455,8 +459,9 @@ def recordings_overview(recordings: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for (subject, task, condition), group in recordings.groupby(["subject", "task", "condition"], sort=True):
         row = {"subject": subject, "task": task, "condition": condition, "runs": len(group)}
-        if "fatal_defects" in group.columns:
-            row["runs with defects"] = int((group["fatal_defects"].fillna(0).astype(float) > 0).sum())
+        for level in ("errors", "warnings"):
+            if level in group.columns:
+                row[f"runs with {level}"] = int((group[level].fillna(0).astype(float) > 0).sum())
         for column in ("object_mass_g", "object_diameter_mm"):
             if column in group.columns and group[column].notna().any():
                 values = sorted(group[column].dropna().astype(float).unique())
@@ -934,7 +939,8 @@ def headline(stage: str, data: dict) -> str:
     if stage == "validate" and data["validate"]:
         v = data["validate"]
         runs = len(v["recordings"]) if v["recordings"] is not None else 0
-        return f"{runs} runs; {sum(d['fatal'] for d in v['defects'])} defects, {sum(not d['fatal'] for d in v['defects'])} notes"
+        counts = Counter(d["severity"] for d in v["defects"])
+        return f"{runs} runs; " + ", ".join(f"{counts[level]} {level}s" for level in SEVERITIES)
     if stage == "grasp" and data["grasp"]:
         g, parts = data["grasp"], []
         if g["precontact"] is not None:
@@ -1005,8 +1011,7 @@ def summary_counts(data: dict, subjects: list[str]) -> dict:
         counts["runs"] = len(recordings)
         counts["tasks"] = {task: int((recordings["task"] == task).sum()) for task in sorted(recordings["task"].unique())}
         counts["conditions"] = sorted(recordings["condition"].unique())
-        counts["defects"] = sum(d["fatal"] for d in validate["defects"])
-        counts["notes"] = sum(not d["fatal"] for d in validate["defects"])
+        counts["severities"] = dict(Counter(d["severity"] for d in validate["defects"]))
     return counts
 
 

@@ -182,7 +182,7 @@ def read_part(path: Path, stage: str, item: str):
 
 
 def defects_to_part(defects: Iterable[Defect]) -> list[list]:
-    return [[d.file, d.where, d.problem, d.fatal] for d in defects]
+    return [[d.file, d.where, d.problem, d.severity] for d in defects]
 
 
 def defects_from_part(rows: list[list]) -> list[Defect]:

@@ -15,7 +15,7 @@ import pandas as pd
 
 from .atomic import write_csv, write_json
 from .contact import Params as ContactParams
-from .errors import Defect, InputError
+from .errors import Defect, InputError, count_severities
 from .layout import RunFile, Study, runs_of_subjects, scan_study
 from .rawio import Recording, read_run
 from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
@@ -23,7 +23,8 @@ from .stage import check_part_runs, defects_from_part, defects_to_part, read_par
 
 @dataclass(frozen=True)
 class Params:
-    # strict: refuse the whole run on any data defect instead of excluding what it touches.
+    # strict: refuse the whole run on any error or warning (a gap, non-finite samples) instead of
+    # excluding what it touches.
     # (The reference channel every rotate run must have is the contact stage's reference_channel.)
     strict: bool = False
 
@@ -48,7 +49,7 @@ def recording_defects(recording: Recording, reference_channel: str = ContactPara
 def _index_row(recording: Recording, root: Path, found: list[Defect]) -> dict:
     row = {"subject": recording.subject, "task": recording.task, "condition": recording.condition,
            "run": recording.run, "file": recording.path.relative_to(root).as_posix(),
-           "fatal_defects": sum(d.fatal for d in found)}
+           **{f"{level}s": count for level, count in count_severities(found).items()}}
     for topic, signal in sorted(recording.signals.items()):
         row[f"{topic.strip('/')}_rate_hz"] = signal.rate_hz
         row[f"{topic.strip('/')}_samples"] = signal.n_samples
@@ -87,7 +88,7 @@ def _part_path(context, subject: str) -> Path:
 def write_parts(context, subjects=None) -> None:
     """Read and check every run of ``subjects`` (None: all) and write one part per subject,
     ``derived/validate/parts/<subject>.json`` (its runs' defects and index rows); runs fan out
-    through ``context.map``.  With ``strict``, any fatal defect refuses them all."""
+    through ``context.map``.  With ``strict``, any error or warning refuses them all."""
     params = context.stage_params("validate", Params)
     study = scan_study(context.raw)
     runs = runs_of_subjects(study.runs, subjects, context.raw, "runs", "study.subjects")
@@ -95,10 +96,10 @@ def write_parts(context, subjects=None) -> None:
     checked = context.map(functools.partial(_check_run, root=study.root, reference_channel=reference), runs,
                           desc="validate runs")
     # strict: refused before any part is written (the study's own defects count for the whole study).
-    fatal = [d for d in (study.defects if subjects is None else []) if d.fatal]
-    fatal += [d for found, _ in checked for d in found if d.fatal]
-    if params.strict and fatal:
-        raise InputError(fatal)
+    refused = [d for d in (study.defects if subjects is None else []) if d.refuses(params.strict)]
+    refused += [d for found, _ in checked for d in found if d.refuses(params.strict)]
+    if params.strict and refused:
+        raise InputError(refused)
     parts: dict[str, dict] = {}
     for run, (found, row) in zip(runs, checked):
         part = parts.setdefault(run.subject, {"subject": run.subject, "files": [], "defects": [], "index": []})
@@ -128,15 +129,16 @@ def collect(context) -> None:
         check_part_runs(path, "validate", subject, part["files"], [r.path.name for r in study.runs if r.subject == subject])
         defects.extend(defects_from_part(part["defects"]))
         index.extend(part["index"])
-    fatal = [d for d in defects if d.fatal]
-    if params.strict and fatal:
-        raise InputError(fatal)
+    refused = [d for d in defects if d.refuses(params.strict)]
+    if params.strict and refused:
+        raise InputError(refused)
     if not study.runs:
         raise InputError(defects or [Defect(str(context.raw), "", "no run files found")])
     out = context.derived / "validate"
     write_csv(out / "recordings.csv", pd.DataFrame(index))
     write_json(out / "qc.json", {
         "study": study.name,
+        "counts": count_severities(defects),
         "defects": [{"file": Path(d.file).relative_to(study.root).as_posix() if Path(d.file).is_relative_to(study.root) else d.file,
-                     "where": d.where, "problem": d.problem, "fatal": d.fatal} for d in defects],
+                     "where": d.where, "problem": d.problem, "severity": d.severity} for d in defects],
     })

@@ -452,8 +452,8 @@ def analyse_simulated_log(run_file, period_s: float, contact_params, tolerance: 
     from pipeline.rawio import read_run
 
     recording = read_run(run_file.path, run_file)
-    if recording.fatal_defects:
-        return None, "; ".join(str(d) for d in recording.fatal_defects)
+    if recording.errors:
+        return None, "; ".join(str(d) for d in recording.errors)
     params = dataclasses.replace(contact_params, min_cycle_s=period_s * (1 - tolerance),
                                  max_cycle_s=period_s * (1 + tolerance), target_period_s=period_s, figures=False)
     try:

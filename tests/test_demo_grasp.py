@@ -148,11 +148,11 @@ def test_default_demo_runs_have_no_contract_defects(demo, tmp_path):
         entry = _run_entry(demo["truth"], subject, condition, run)
         demo_grasp._write_run(tmp_path, subject, condition, run, entry["object_mass_g"], 0)
         recording = read_run(tmp_path / entry["file"])
-        assert recording.fatal_defects == [], entry["file"]
-    # ... while the data-defect variant carries exactly the designed ones.
+        assert recording.errors == [], entry["file"]
+    # ... while the data-defect variant carries exactly the designed ones, each a warning.
     for subject, condition, run in DESIGNED_RUNS[1:4]:
         recording = read_run(demo["root"] / "raw" / _run_entry(demo["truth"], subject, condition, run)["file"])
-        assert len(recording.fatal_defects) == 1, [str(d) for d in recording.defects]
+        assert [d.severity for d in recording.defects] == ["warning"], [str(d) for d in recording.defects]
 
 
 @pytest.mark.slow
@@ -160,5 +160,5 @@ def test_default_demo_validates_clean(tmp_path):
     truth = demo_grasp.write(tmp_path, 0)
     _study_files(tmp_path, truth)
     _, defects, index = validate_study(tmp_path)
-    assert [d for d in defects if d.fatal] == [] and len(index) == 72
+    assert [d for d in defects if d.severity == "error"] == [] and len(index) == 72
     assert {e["reason"] for e in truth["exclusions"]} == {"window before recording start", "saturation"}

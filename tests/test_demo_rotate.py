@@ -44,7 +44,7 @@ def test_same_seed_gives_byte_identical_files_and_another_seed_does_not(demo, tm
 def test_demo_is_in_the_contract_and_as_described(demo):
     root, truth = demo
     study, defects, index = validate_study(root)
-    assert [d for d in defects if d.fatal] == []
+    assert [d for d in defects if d.severity == "error"] == []
     assert truth["subjects"] == ["A", "B", "C", "D", "E"]
     assert len(study.runs_of("rotate")) == 5
     recording = read_run(study.runs[0].path, study.runs[0])

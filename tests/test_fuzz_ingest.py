@@ -163,7 +163,7 @@ def run_mutations(tmp_path: Path, cases: int, seed: int) -> None:
                 check_study(study)
         except BaseException as exc:
             raise AssertionError(f"case {case} (seed {seed}): {type(exc).__name__}: {exc}") from exc
-        outcomes["defective" if recording.fatal_defects else "clean"] += 1
+        outcomes["defective" if recording.errors else "clean"] += 1
     # the mutations must really reach the reader's checks
     assert outcomes["defective"] > cases * 0.8, outcomes
 

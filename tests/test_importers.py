@@ -90,11 +90,11 @@ def test_gait_imports_extend_the_study_files(tmp_path):
     assert description["Name"] == tmp_path.name
     assert [s["URL"] for s in description["SourceDatasets"]] == [
         "https://physionet.org/content/gaitndd/1.0.0/", "https://physionet.org/content/gaitpdb/1.0.0/"]
-    # The only fatal defect of the mixed study: gaitpdb runs have no channel 'left'.
+    # The only error of the mixed study: gaitpdb runs have no channel 'left'.
     study, defects, index = validate_study(tmp_path, reference_channel="left")
     assert len(index) == 3
-    fatal = [str(d) for d in defects if d.fatal]
-    assert fatal == [f"{tmp_path / 'sub-GaCo01' / 'sub-GaCo01_task-rotate_acq-walk_run-01.mcap'}: /fsr: "
+    errors = [str(d) for d in defects if d.severity == "error"]
+    assert errors == [f"{tmp_path / 'sub-GaCo01' / 'sub-GaCo01_task-rotate_acq-walk_run-01.mcap'}: /fsr: "
                      "missing reference channel 'left' (channels: L1, L2, L3, L4, L5, L6, L7, L8, "
                      "R1, R2, R3, R4, R5, R6, R7, R8, Ltotal, Rtotal)"]
 
@@ -103,10 +103,10 @@ def test_gait_imports_extend_the_study_files(tmp_path):
     ("right", lambda: [wfdb_run(GAITNDD / "control1.hea", ROTATE), wfdb_run(GAITNDD / "park1.hea", ROTATE)]),
     ("R1", lambda: [gaitpdb_run(GAITPDB / f, ROTATE) for f in ("GaCo01_01.txt", "GaCo02_01.txt", "GaPt03_01.csv")]),
 ])
-def test_imported_study_has_no_fatal_defects(tmp_path, channel, runs):
+def test_imported_study_has_no_errors(tmp_path, channel, runs):
     write_runs(tmp_path, runs())
     study, defects, index = validate_study(tmp_path, reference_channel=channel)
-    assert [d for d in defects if d.fatal] == [] and len(index) == len(study.runs) >= 2
+    assert [d for d in defects if d.severity == "error"] == [] and len(index) == len(study.runs) >= 2
 
 
 # --------------------------------------------------------------------------- gaitpdb
@@ -180,14 +180,14 @@ def test_csv_round_trip_is_exact(tmp_path):
     assert path == run_path(tmp_path / "study", "P12", "rotate", "d65", 3)
     recording = read_run(path)
     fsr = recording.signals["/fsr"]
-    assert recording.fatal_defects == []
+    assert recording.errors == []
     assert fsr.channels == ("thumb", "index", "middle", "ring") and fsr.units == ("V",) * 4
     assert abs(fsr.rate_hz - 50.0) < 0.05 and fsr.n_samples == 400
     np.testing.assert_array_equal(fsr.data, values)
     assert recording.metadata["object_diameter_mm"] == "65" and recording.metadata["source_files"] == "fsr_log.csv"
     assert sha256(source) == digest
     study, defects, _ = validate_study(tmp_path / "study", reference_channel="thumb")
-    assert [d for d in defects if d.fatal] == []
+    assert [d for d in defects if d.severity == "error"] == []
     # Same input, same bytes.
     [again] = write_runs(tmp_path / "again", [csv_run([source])])
     assert again.read_bytes() == path.read_bytes()
@@ -215,14 +215,14 @@ def test_force_and_emg_from_two_files_and_from_column_groups(tmp_path):
                        [tmp_path / "force_side.json", tmp_path / "emg_side.json"], labels=labels)
     [path] = write_runs(tmp_path / "study", [imported])
     recording = read_run(path)
-    assert recording.fatal_defects == []
+    assert recording.errors == []
     assert recording.signals["/force"].rate_hz == 500.0 and recording.signals["/emg"].rate_hz == 1000.0
     assert recording.signals["/force"].units == ("N",) * 3 + ("N*m",) * 3
     np.testing.assert_array_equal(recording.signals["/force"].data, force)
     np.testing.assert_array_equal(recording.signals["/emg"].data, emg)
     assert abs(recording.signals["/emg"].start_s - 0.001) < 1e-9  # the files' common clock is kept
     study, defects, _ = validate_study(tmp_path / "study")
-    assert [d for d in defects if d.fatal] == []
+    assert [d for d in defects if d.severity == "error"] == []
 
     # One file holding both, with column groups mapped to topics; a 1000 Hz DAQ for both.
     both = pd.DataFrame({"t": t_emg, **{f"ch{i}": np.repeat(force, 2, axis=0)[:, i] for i in range(6)},
@@ -234,7 +234,7 @@ def test_force_and_emg_from_two_files_and_from_column_groups(tmp_path):
     [path] = write_runs(tmp_path / "study", [csv_run([tmp_path / "both.csv"], labels=RunLabels(
         subject="A", task="grasp", condition="free", run=2))])
     recording = read_run(path)
-    assert recording.fatal_defects == [] and recording.signals["/emg"].units == ("uV", "uV")
+    assert recording.errors == [] and recording.signals["/emg"].units == ("uV", "uV")
     np.testing.assert_array_equal(recording.signals["/force"].data, np.repeat(force, 2, axis=0))
 
 
@@ -455,8 +455,8 @@ def test_docstring_examples_run(tmp_path, monkeypatch):
     for command in commands:
         assert main(command[1:]) == 0, command
     study, defects, index = validate_study(tmp_path / "study", reference_channel="thumb")
-    assert [d for d in defects if d.fatal] == [] and len(index) == 2
+    assert [d for d in defects if d.severity == "error"] == [] and len(index) == 2
     np.testing.assert_array_equal(read_run(run_path(tmp_path / "study", "A", "rotate", "d65", 1)).signals["/fsr"].data, fsr)
     for folder, channel, runs in (("gaitndd", "left", 2), ("gaitpdb", "R1", 2)):
         study, defects, index = validate_study(tmp_path / folder, reference_channel=channel)
-        assert [d for d in defects if d.fatal] == [] and len(index) == runs
+        assert [d for d in defects if d.severity == "error"] == [] and len(index) == runs

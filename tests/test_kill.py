@@ -41,7 +41,7 @@ def _check_complete(out: Path) -> None:
         elif path.suffix == ".html":
             assert data.rstrip().endswith(b"</html>"), path
         elif path.suffix == ".mcap":
-            assert not read_run(path).fatal_defects, path
+            assert not read_run(path).errors, path
 
 
 def _tables(out: Path) -> dict[str, object]:

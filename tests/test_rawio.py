@@ -30,15 +30,15 @@ from conftest import FSR_CHANNELS, T0_NS, grasp_metadata, rotate_metadata
 COMPRESSIONS = [("zstd", True), ("lz4", True), ("none", True), ("zstd", False)]
 
 
-def fatal(recording):
-    return [str(d) for d in recording.defects if d.fatal]
+def findings(recording, severity="error"):
+    return [str(d) for d in recording.defects if d.severity == severity]
 
 
 @pytest.mark.parametrize("compression,chunked", COMPRESSIONS, ids=["zstd", "lz4", "none", "unchunked"])
 def test_sample_blocks_read_back_exactly(tmp_path, write_grasp_run, compression, chunked):
     written = write_grasp_run(tmp_path, compression=compression, chunked=chunked, emg_delay_ns=3_000_000)
     recording = read_run(written.path)
-    assert fatal(recording) == [] and recording.defects == []
+    assert findings(recording) == [] and recording.defects == []
     assert (recording.subject, recording.task, recording.condition, recording.run) == ("A", "grasp", "rhythm", 1)
     assert recording.metadata == written.metadata
     for topic, (t0, rate, channels, units, data) in written.topics.items():
@@ -93,7 +93,7 @@ def test_wrench_from_the_mcap_ros2_writer_with_frame_ids_of_several_lengths(tmp_
     assert np.array_equal(recording.signals["/force"].data, rows)
     assert recording.signals["/force"].rate_hz == pytest.approx(500.0, rel=1e-9)
     # only /emg is missing: the force topic decoded completely
-    assert fatal(recording) == [f"{path}: /emg: missing required topic /emg for task 'grasp' (expected /force and /emg)"]
+    assert findings(recording) == [f"{path}: /emg: missing required topic /emg for task 'grasp' (expected /force and /emg)"]
 
 
 def test_json_null_is_nan_and_counted(tmp_path):
@@ -110,7 +110,7 @@ def test_json_null_is_nan_and_counted(tmp_path):
     assert np.isnan(fsr[2, 1]) and np.isnan(fsr[7, 0]) and np.isnan(fsr[7, 3])
     finite = np.isfinite(data)
     assert np.array_equal(fsr[finite], data[finite])
-    assert fatal(recording) == [f"{path}: /fsr t=1700000000.040000 s: 3 non-finite sample values (null, NaN or inf), "
+    assert findings(recording, "warning") == [f"{path}: /fsr t=0.040000 s: 3 non-finite sample values (null, NaN or inf), "
                                 "the first here: expected finite numbers"]
 
 
@@ -128,8 +128,9 @@ def test_gap_is_filled_with_nan_and_located(tmp_path):
     assert np.isnan(fsr.data[10:15]).all() and not np.isnan(fsr.data[:10]).any() and not np.isnan(fsr.data[15:]).any()
     assert fsr.gaps == ((0.2, 0.1),)
     # gaps are reported as gaps, not also as non-finite samples
-    assert fatal(recording) == [f"{path}: /fsr t=1700000000.200000 s: gap of 5 samples (0.1000 s) before the block "
-                                "at t=1700000000.300000 s: expected blocks to follow each other within half a sample period"]
+    assert findings(recording) == []
+    assert findings(recording, "warning") == [f"{path}: /fsr t=0.200000 s: gap of 5 samples (0.1000 s) before the block "
+                                              "at t=0.300000 s: expected blocks to follow each other within half a sample period"]
 
 
 def test_block_half_a_period_off_the_grid_is_no_gap(tmp_path):
@@ -221,7 +222,7 @@ def test_json_block_defects_name_topic_time_and_expectation(tmp_path):
         writer.raw_message("/fsr", b'{"t0": 1.5}', T0_NS + 80_000_000)
     recording = read_run(path)
     assert [str(d) for d in recording.defects] == [
-        f"{path}: /fsr t=1700000000.040000 s: samples must be numbers or null",
+        f"{path}: /fsr t=0.040000 s: samples must be numbers or null",
         f"{path}: /fsr: 2 messages refused in all (the first is listed above)"]
     assert recording.signals["/fsr"].n_samples == 2
 
@@ -245,5 +246,5 @@ def test_one_corrupt_wrench_payload_is_counted_and_the_rest_decoded(tmp_path):
         writer.finish()
     recording = read_run(path)
     assert np.array_equal(recording.signals["/force"].data, rows)
-    assert fatal(recording)[0] == (f"{path}: /force: 1 WrenchStamped payloads do not decode as CDR {WRENCH} "
+    assert findings(recording)[0] == (f"{path}: /force: 1 WrenchStamped payloads do not decode as CDR {WRENCH} "
                                    "(expected the layout of the topic's other messages, with nanosec < 1e9)")

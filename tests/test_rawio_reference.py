@@ -46,6 +46,10 @@ def reference_block(payload: bytes) -> np.ndarray | None:
         return None
     if not all(type(value) in (int, float, type(None)) for column in data for value in column):
         return None
+    # JSON has no infinity token: an infinite float is a number beyond float64 (1e400), which a
+    # sample cannot be (the contract writes non-finite samples as null); read_run refuses it too.
+    if any(type(value) is float and math.isinf(value) for column in data for value in column):
+        return None
     return np.array([[math.nan if v is None else float(v) for v in column] for column in data]).T.reshape(
         len(data[0]), len(data))
 
@@ -75,7 +79,7 @@ def _demo_runs(root, subjects=None):
 
 def _check_run_against_reference(path) -> None:
     recording = read_run(path)
-    assert recording.fatal_defects == []
+    assert recording.errors == []
     expected = reference_topics(path)
     assert sorted(expected) == sorted(recording.signals)
     for topic, data in expected.items():
@@ -139,6 +143,6 @@ def test_drawn_blocks_are_read_or_refused_as_the_reference_does(tmp_path, payloa
     expected = reference_block(payload)
     if expected is None:
         assert "/fsr" not in recording.signals, payload
-        assert any(d.where.startswith("/fsr") for d in recording.fatal_defects), payload
+        assert any(d.where.startswith("/fsr") for d in recording.errors), payload
     else:
         assert np.array_equal(recording.signals["/fsr"].data, expected, equal_nan=True), payload

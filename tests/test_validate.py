@@ -1,9 +1,11 @@
 """``fingergait validate``: every defect class of the raw data contract, through the real command.
 
 Each defect class is checked twice: alone in a study (through the library, so
-the defect is shown to be the only thing wrong and fatal on its own), and all
-together in one study through the installed ``fingergait validate`` (exit
-status, one stderr line naming the file and the defect, never a traceback).
+the defect is shown to be the only thing wrong, with its severity: error, or
+warning for the data-quality findings of docs/raw-data.md), and all together in
+one study through the installed ``fingergait validate`` (exit status, one stderr
+line naming the severity, the file and the defect, never a traceback).  Times are
+seconds from the run's first sample.
 A study written by hand with the mcap and mcap_ros2 writers, not the project's,
 validates clean.
 """
@@ -173,6 +175,7 @@ class Case:
     build: Callable[[Path, str], Path]  # writes the defect for one subject; returns the file the message names
     expected: str
     listed: bool = True  # is the subject in participants.tsv
+    severity: str = "error"  # docs/raw-data.md: gaps and non-finite stretches are warnings
     extra_participants: tuple[str, ...] = ()
 
 
@@ -187,12 +190,14 @@ CASES = {
     "task mismatch": Case(task_mismatch, "metadata: task is 'grasp' but the file name says 'rotate'"),
     "condition mismatch": Case(condition_mismatch, "metadata: condition is 'd80' but the file name says 'd65'"),
     "run mismatch": Case(run_mismatch, "metadata: run is '2' but the file name says 1"),
-    "gap": Case(gap, "/fsr t=1700000000.200000 s: gap of 5 samples (0.1000 s) before the block at t=1700000000.300000 s"),
-    "overlap": Case(overlap, "/fsr t=1700000000.100000 s: block overlaps the previous one by 5 samples (0.1000 s)"),
-    "rate change": Case(rate_change, "/fsr t=1700000000.200000 s: rate_hz changes within the topic (50 Hz, then 100 Hz)"),
-    "channel change": Case(channel_change, "/fsr t=1700000000.200000 s: channels or units change within the topic"),
-    "non-finite": Case(non_finite, "/fsr t=1700000000.060000 s: 3 non-finite sample values (null, NaN or inf)"),
-    "wrench gap": Case(wrench_gap, "/force t=1700000000.198000 s: gap of 10 samples (0.0200 s) before the sample at t=1700000000.220000 s"),
+    "gap": Case(gap, "/fsr t=0.200000 s: gap of 5 samples (0.1000 s) before the block at t=0.300000 s", severity="warning"),
+    "overlap": Case(overlap, "/fsr t=0.100000 s: block overlaps the previous one by 5 samples (0.1000 s): "
+                             "expected it to start at t=0.200000 s"),
+    "rate change": Case(rate_change, "/fsr t=0.200000 s: rate_hz changes within the topic (50 Hz, then 100 Hz)"),
+    "channel change": Case(channel_change, "/fsr t=0.200000 s: channels or units change within the topic"),
+    "non-finite": Case(non_finite, "/fsr t=0.060000 s: 3 non-finite sample values (null, NaN or inf)", severity="warning"),
+    "wrench gap": Case(wrench_gap, "/force t=0.198000 s: gap of 10 samples (0.0200 s) before the sample at t=0.220000 s",
+                       severity="warning"),
     "label in file name": Case(bad_label_in_file_name, "file name: condition label 'd.65' is not letters and digits only"),
     "label in participants": Case(bad_label_in_participants, "participant_id 'sub-../../etc' is not sub-<letters and digits>",
                                   extra_participants=("sub-../../etc",)),
@@ -222,13 +227,14 @@ def _build(root: Path, cases: dict[str, Case]) -> dict[str, Path]:
 
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_each_defect_class_alone_is_fatal_and_named(tmp_path, name):
+def test_each_defect_class_alone_has_its_severity_and_is_named(tmp_path, name):
     named = _build(tmp_path, {name: CASES[name]})[name]
     _, defects, _ = validate_study(tmp_path)
-    fatal = [str(d) for d in defects if d.fatal]
-    assert any(line.startswith(str(named)) and CASES[name].expected in line for line in fatal), fatal
-    # nothing else is wrong with the study: every fatal line is about the case's own file or its subject
-    assert all(line.startswith((str(named), str(named.parent))) or "participants.tsv" in line for line in fatal), fatal
+    found = [str(d) for d in defects if d.severity == CASES[name].severity]
+    assert any(line.startswith(str(named)) and CASES[name].expected in line for line in found), found
+    # nothing else is wrong with the study: every finding is about the case's own file or its subject
+    lines = [str(d) for d in defects]
+    assert all(line.startswith((str(named), str(named.parent))) or "participants.tsv" in line for line in lines), lines
 
 
 @pytest.fixture(scope="module")
@@ -244,14 +250,18 @@ def test_validate_exits_non_zero_listing_every_defect(all_defects):
     assert "Traceback" not in result.stderr and "Traceback" not in result.stdout
     lines = result.stderr.splitlines()
     for name, case in CASES.items():
-        assert any(line.startswith(str(named[name])) and case.expected in line for line in lines), (name, lines)
+        assert any(line.startswith(f"{case.severity}: {named[name]}") and case.expected in line for line in lines), (name, lines)
+    counts = {level: sum(line.startswith(f"{level}: ") for line in lines) for level in ("error", "warning", "note")}
+    assert counts["warning"] == 3 and counts["note"] == 0 and counts["error"] >= len(CASES) - 3
+    assert result.stdout.strip().endswith(f"runs, {counts['error']} errors, 3 warnings, 0 notes")
 
 
 def test_every_defect_line_is_one_line_naming_a_file(all_defects):
     named, result = all_defects
     root = str(next(iter(named.values())).parents[1])
     for line in result.stderr.splitlines():
-        assert line.removeprefix("note: ").startswith(root), line
+        severity, _, rest = line.partition(": ")
+        assert severity in ("error", "warning", "note") and rest.startswith(root), line
         assert line.count(": ") >= 1 and line.isprintable()
 
 
@@ -323,7 +333,7 @@ def test_a_study_written_by_someone_else_validates_clean(tmp_path, fingergait_cl
     path = root / "sub-P02" / "sub-P02_task-grasp_acq-rhythm_run-03.mcap"
     assert result.stderr.splitlines() == [f"note: {path}: /diagnostics: unknown topic, ignored "
                                           "(the contract's topics are /force, /emg, /fsr, /events)"]
-    assert result.stdout.strip() == f"{root}: 2 runs, 0 defects, 1 notes"
+    assert result.stdout.strip() == f"{root}: 2 runs, 0 errors, 0 warnings, 1 notes"
 
 
 # --------------------------------------------------------------------------- hostile metadata, read-only raw data
@@ -378,9 +388,9 @@ def test_hostile_labels_are_refused(hostile):
 def test_hostile_text_cannot_forge_lines(hostile):
     root, checked, *_ = hostile
     lines = checked.stderr.splitlines()
-    assert all(line.removeprefix("note: ").startswith(str(root)) for line in lines), lines
+    assert all(line.partition(": ")[2].startswith(str(root)) for line in lines), lines
     assert "\x1b" not in checked.stderr and "\r" not in checked.stderr
-    assert f"{root / 'sub-A' / 'sub-A_task-rotate_acq-d65_run-01.mcap'}: metadata: subject is " \
+    assert f"error: {root / 'sub-A' / 'sub-A_task-rotate_acq-d65_run-01.mcap'}: metadata: subject is " \
            "'A\\n\\x1b[31mOK: all clean' but the file name says 'A'" in lines
     assert f"note: {root / 'sub-B' / 'sub-B_task-rotate_acq-d65_run-01.mcap'}: /x\\n/fake: line\\r: unknown topic, " \
            "ignored (the contract's topics are /force, /emg, /fsr, /events)" in lines
@@ -418,12 +428,12 @@ def test_validate_stage_writes_the_run_index_and_qc(tmp_path, make_study):
     gap_file = _study_with_a_gap(root, make_study)
     validate_stage.run(StageContext(raw=root, out=tmp_path / "out"))
     index = pd.read_csv(tmp_path / "out" / "derived" / "validate" / "recordings.csv")
-    assert index[["subject", "fatal_defects", "fsr_rate_hz", "fsr_samples"]].values.tolist() == [
-        ["A", 0, 50.0, 100], ["B", 1, 50.0, 25]]  # 2 s at 50 Hz; B: 10 + 5 missing + 10
+    assert index[["subject", "errors", "warnings", "notes", "fsr_rate_hz", "fsr_samples"]].values.tolist() == [
+        ["A", 0, 0, 0, 50.0, 100], ["B", 0, 1, 0, 50.0, 25]]  # 2 s at 50 Hz; B: 10 + 5 missing + 10
     qc = json.loads((tmp_path / "out" / "derived" / "validate" / "qc.json").read_text())
-    assert qc == {"study": "test study", "defects": [{
-        "file": gap_file.relative_to(root).as_posix(), "where": "/fsr t=1700000000.200000 s", "fatal": True,
-        "problem": "gap of 5 samples (0.1000 s) before the block at t=1700000000.300000 s: "
+    assert qc == {"study": "test study", "counts": {"error": 0, "warning": 1, "note": 0}, "defects": [{
+        "file": gap_file.relative_to(root).as_posix(), "where": "/fsr t=0.200000 s", "severity": "warning",
+        "problem": "gap of 5 samples (0.1000 s) before the block at t=0.300000 s: "
                    "expected blocks to follow each other within half a sample period"}]}
 
 
@@ -480,3 +490,56 @@ def test_one_reference_channel_knob_the_contact_stages(tmp_path, fingergait_cli)
     validate_stage.collect(context)
     qc = json.loads((tmp_path / "out" / "derived" / "validate" / "qc.json").read_text())
     assert [d["problem"] for d in qc["defects"]] == ["missing reference channel 'pinky' (channels: thumb, index, middle, ring)"]
+
+
+# --------------------------------------------------------------------------- severities and exit codes
+
+
+def _study_with_null_emg(root: Path) -> Path:
+    """One clean grasp run but for 25 null EMG samples (a wireless EMG dropout) 0.5 s after its first sample."""
+    path = run_path(root, "A", "grasp", "free", 1)
+    emg = np.random.default_rng(4).normal(size=(2000, 2))
+    emg[500:525, 1] = np.nan  # written as null
+    with RunWriter(path) as writer:
+        writer.metadata(grasp_metadata("A", "free", 1))
+        writer.samples("/force", T0_NS, 500.0, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, np.zeros((1000, 6)))
+        writer.samples("/emg", T0_NS, 1000.0, EMG_CHANNELS, ("mV", "mV"), emg)
+    _write_study_files(root, ["A"])
+    return path
+
+
+def test_a_null_emg_stretch_is_a_warning_fatal_only_under_strict(tmp_path, fingergait_cli):
+    """The contract (docs/raw-data.md): a stretch of non-finite samples is a data-quality warning;
+    validate exits 0 unless --strict (or strict: true in the params file)."""
+    root = tmp_path / "raw"
+    path = _study_with_null_emg(root)
+    expected = [f"warning: {path}: /emg t=0.500000 s: 25 non-finite sample values (null, NaN or inf), "
+                "the first here: expected finite numbers"]
+    relaxed = fingergait_cli("validate", root)
+    assert relaxed.returncode == 0, relaxed.stderr
+    assert relaxed.stderr.splitlines() == expected
+    assert relaxed.stdout.strip() == f"{root}: 1 runs, 0 errors, 1 warnings, 0 notes"
+    strict = fingergait_cli("validate", root, "--strict")
+    assert strict.returncode == 1 and strict.stderr.splitlines() == expected
+    params = tmp_path / "strict.yaml"
+    params.write_text("validate: {strict: true}\n")
+    assert fingergait_cli("validate", root, "--params", params).returncode == 1
+
+
+def test_a_note_never_fails_validation_and_an_error_always_does(tmp_path, fingergait_cli):
+    root = tmp_path / "raw"
+    run = _write_rotate_run(root, "A")
+    with RunWriter(run.path) as writer:  # the same run again, with an unknown topic beside /fsr
+        writer.metadata(rotate_metadata("A", "d65", 1))
+        writer.samples("/fsr", T0_NS, 50.0, FSR_CHANNELS, ("V",) * 4, np.ones((100, 4)))
+        writer.raw_message("/camera", b"{}", T0_NS)
+    _write_study_files(root, ["A"])
+    noted = fingergait_cli("validate", root, "--strict")
+    assert noted.returncode == 0, noted.stderr
+    assert noted.stderr.splitlines() == [f"note: {run.path}: /camera: unknown topic, ignored "
+                                         "(the contract's topics are /force, /emg, /fsr, /events)"]
+    (root / "participants.tsv").write_text("participant_id\n")  # sub-A now unlisted: an error
+    refused = fingergait_cli("validate", root)
+    assert refused.returncode == 1
+    assert any(line.startswith(f"error: {root / 'sub-A'}") and "not listed in participants.tsv" in line
+               for line in refused.stderr.splitlines()), refused.stderr
