@@ -20,9 +20,9 @@ Entries (the ``bench/results.json`` record of issue 8):
   ``dvc repro`` from nothing, then one subject's rotate run trimmed by its last
   5 s and ``dvc repro`` again; fraction = incremental wall time / full (goal
   1.5/N, N = the rotate items, subject x condition; each stage's seconds printed).
-- ``jobs2_speedup``: ``fingergait run DEMO --out TMP --jobs 2`` against
-  ``--jobs 1`` on the demo study at the default settings (wall time; the jobs are
-  separate processes).  With ``--quick`` the disturbance stage pushes at one onset
+- ``jobs2_speedup``: ``fingergait run DEMO --out TMP`` with its default ``--jobs``
+  (the usable cores: 2 on the project's machines) against ``--jobs 1`` on the demo study
+  at the default settings (wall time; the jobs are separate processes).  With ``--quick`` the disturbance stage pushes at one onset
   instead of its phase map's 8 (``QUICK_JOBS_PARAMS``): those 14 runs are as parallel
   as the rest and would cost both sides about 11 and 5 s of the 5-minute budget.
 
@@ -284,15 +284,17 @@ def measure_jobs(studies: Studies) -> dict:
         path.write_text(yaml.safe_dump(params))
         command += ["--params", str(path)]
     walls = {}
-    for jobs in (1, 2):
-        out = studies.folder / f"jobs{jobs}_out"
-        walls[jobs], output = timed_command(command + ["--out", str(out), "--jobs", str(jobs)], REPO, _environment())
+    cores = len(os.sched_getaffinity(0))
+    for side, jobs in (("--jobs 1", ["--jobs", "1"]), (f"default --jobs ({cores} usable cores)", [])):
+        out = studies.folder / f"jobs{len(walls)}_out"
+        walls[side], output = timed_command(command + ["--out", str(out), *jobs], REPO, _environment())
         stages = re.findall(r"fingergait: stage (\S+) done in (\S+) s", output)
-        print(f"  jobs: fingergait run --jobs {jobs}: {walls[jobs]:.1f} s wall; stages (s): "
+        print(f"  jobs: fingergait run, {side}: {walls[side]:.1f} s wall; stages (s): "
               f"{', '.join(f'{name} {seconds}' for name, seconds in stages)}; {load_note()}")
-    return {"name": "jobs2_speedup", "value": walls[2], "unit": "s wall (--jobs 2)",
-            "baseline": "fingergait run --jobs 1 (default params" + (", one push onset)" if studies.quick else ")"),
-            "baseline_value": walls[1], "ratio": walls[1] / walls[2]}
+    (baseline, serial), (default, parallel) = walls.items()
+    return {"name": "jobs2_speedup", "value": parallel, "unit": f"s wall ({default})",
+            "baseline": f"fingergait run {baseline} (default params" + (", one push onset)" if studies.quick else ")"),
+            "baseline_value": serial, "ratio": serial / parallel}
 
 
 def _skipped(name: str, unit: str, baseline: str, note: str) -> dict:

@@ -30,7 +30,8 @@ MODULE_COMMANDS = {
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: the repository root)")
     parser.add_argument("--params", type=Path, default=None, help="params YAML file (default: built-in defaults)")
-    parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
+    parser.add_argument("--jobs", type=int, default=len(os.sched_getaffinity(0)),
+                        help="parallel worker processes (default: the usable cores, %(default)s here; 1: one at a time)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run the per-run and per-subject work on a Dask distributed scheduler (tcp://host:port)")
 

@@ -41,8 +41,9 @@ unless letters and digits.  Otherwise they come from the file name: BIDS entitie
 ``task-``, ``acq-``, ``run-``) if present, else the name with everything but letters and digits
 dropped (gaitndd ``control1`` -> subject ``control1``; gaitpdb ``GaCo01_01`` -> subject ``GaCo01``,
 run 1, condition ``walk``, or ``dualtask`` for Ga walk 10); condition defaults to ``walk`` for gait
-records and must be given for CSV.  ``rotate`` runs need ``--meta object_diameter_mm=MM`` (the
-contract requires it; gait records have no object, so give the value your analysis should carry).
+records and must be given for CSV.  ``rotate`` runs of an object should carry
+``--meta object_diameter_mm=MM``; gait records have no object and leave it out (the contract's
+``object_diameter_mm`` is optional).
 
 Time and rate: the rate is inferred from the time column -- the median step, refined by a least
 squares fit over the whole file and written as the shortest decimal that stays within a tenth of a
@@ -66,10 +67,10 @@ Examples::
     fingergait import csv fsr_log.csv --out study --task rotate --subject A --condition d65 \\
         --run 1 --time-column t --unit V --meta object_diameter_mm=65
     fingergait import csv force.csv emg.csv --sidecar force.json --sidecar emg.json --out study
-    fingergait import wfdb ../shared/data/physionet-gaitndd/control1.hea \\
-        ../shared/data/physionet-gaitndd/park1.hea --out gaitndd --meta object_diameter_mm=1
-    fingergait import gaitpdb ../shared/data/physionet-gaitpdb/GaCo01_01.txt \\
-        ../shared/data/physionet-gaitpdb/GaPt03_01.csv --out gaitpdb --meta object_diameter_mm=1
+    fingergait import wfdb tests/data/physionet-gaitndd/control1.hea \\
+        tests/data/physionet-gaitndd/park1.hea --out gaitndd
+    fingergait import gaitpdb tests/data/physionet-gaitpdb/GaCo01_01.txt \\
+        tests/data/physionet-gaitpdb/GaPt03_01.csv --out gaitpdb
     fingergait validate gaitpdb --params gaitpdb.yaml   # gaitpdb.yaml: "contact: {reference_channel: R1}"
 """
 from __future__ import annotations

@@ -33,7 +33,8 @@ REQUIRED_TOPICS = {"grasp": ("/force", "/emg"), "rotate": ("/fsr",)}
 REQUIRED_METADATA = {
     "all": ("subject", "task", "condition", "run"),
     "grasp": ("object_mass_g", "grip_axis", "load_axis"),
-    "rotate": ("object_diameter_mm",),
+    # object_diameter_mm only where an object is rotated (imported gait footswitches have none).
+    "rotate": (),
 }
 FORCE_CHANNELS = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}

@@ -30,9 +30,10 @@ T0 = 1_700_000_000_000_000_000
 def write_raw(root: Path, hostile: bool = True) -> Path:
     """Two subjects: three grasp runs (300/600/900 g, two grasps each) and one rotate run each.
 
-    ``hostile``: markup in the study name, description and channel names, and
-    subject 07's FSR without the reference channel (a validate defect);
-    otherwise a clean study every stage can analyse.
+    ``hostile``: markup in the study name, description and channel names, subject 07's FSR
+    without the reference channel (a validate error), a null stretch in subject A's run-2 EMG
+    (a warning) and an unknown topic in A's rotate run (a note); otherwise a clean study every
+    stage can analyse.
     """
     rng = np.random.default_rng(0)
     root.mkdir(parents=True, exist_ok=True)
@@ -55,6 +56,8 @@ def write_raw(root: Path, hostile: bool = True) -> Path:
                 writer.samples("/force", T0, 1000.0, ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"],
                                ["N", "N", "N", "N*m", "N*m", "N*m"], force)
                 emg = rng.normal(0, 0.01, (8000, 2))
+                if hostile and subject == "A" and run == 2:
+                    emg[3000:3010, 0] = np.nan  # a wireless dropout 1.5 s in: written as null
                 writer.samples("/emg", T0, 2000.0, ["AbPB", HOSTILE_MUSCLE if hostile else "AdP"], ["mV", "mV"], emg)
         path = root / f"sub-{subject}" / f"sub-{subject}_task-rotate_acq-d65_run-01.mcap"
         # Subject 07's FSR lacks the reference channel: validate reports it, naming the hostile channels.
@@ -66,6 +69,8 @@ def write_raw(root: Path, hostile: bool = True) -> Path:
             phase = np.arange(600) / 50.0 / 0.75
             fsr = np.stack([(np.sin(2 * np.pi * (phase - k / 4)) > 0).astype(float) for k in range(len(fingers))], 1)
             writer.samples("/fsr", T0, 50.0, fingers, ["V"] * len(fingers), fsr)
+            if hostile and subject == "A":
+                writer.raw_message("/camera", b"{}", T0)
     return root
 
 

@@ -2,8 +2,8 @@
 
 References: the Butterworth magnitude response (zero-phase: |H(f)|^2, one half at the
 cut-off), pyemgpipeline's envelope on the same signal and settings (a named second
-implementation), and the real files ../shared/data/uci-emg-lower-limb (4 channels,
-1 kHz, mV) and ../shared/data/biosppy-emg-example (1 kHz ADC counts).
+implementation), and the real files tests/data/uci-emg-lower-limb (4 channels,
+1 kHz, mV) and tests/data/biosppy-emg-example (1 kHz ADC counts).
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from pyemgpipeline.processors import (BandpassFilter, DCOffsetRemover, FullWaveR
 from pipeline.emg import EmgChain, finite_segments, process
 from pipeline.errors import InputError
 
-DATA = Path(__file__).parents[2] / "shared" / "data"
+DATA = Path(__file__).parent / "data"  # copies of ../shared/data (tests/data/*/SOURCE.md)
 
 
 def uci(name: str) -> np.ndarray:

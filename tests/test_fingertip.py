@@ -227,10 +227,10 @@ def test_stage_writes_metrics_log_figures_and_filmstrip(tmp_path, capsys):
     assert recording.metadata["fsr_threshold"] == "0.1"
     for name in ("rotation.png", "neural_sensor.png"):
         assert (out / "figures" / name).read_bytes()[:4] == b"\x89PNG"
-    if details["filmstrip"] == "figures/filmstrip.png":
-        assert (out / "figures" / "filmstrip.png").read_bytes()[:4] == b"\x89PNG"
-    else:
-        assert details["filmstrip"].startswith("not rendered: ")
+    # A filmstrip always: MuJoCo's render with OpenGL, else the top view (tests/test_no_gl.py forces that).
+    assert details["filmstrip"] == "figures/filmstrip.png"
+    assert (out / "figures" / "filmstrip.png").read_bytes()[:4] == b"\x89PNG"
+    assert details["filmstrip_renderer"].startswith(("MuJoCo offscreen render", "matplotlib top view"))
     assert "B_d65" in capsys.readouterr().out
 
 

@@ -12,13 +12,12 @@ import wfdb
 from pipeline.contact import Params, analyse_recordings, recording_from_arrays
 from pipeline.rawio import RunWriter, read_run
 
-DATA = Path(__file__).parents[2] / "shared" / "data"
+DATA = Path(__file__).parent / "data"  # copies of ../shared/data (tests/data/*/SOURCE.md)
 GAITNDD = DATA / "physionet-gaitndd"
 GAITPDB = DATA / "physionet-gaitpdb"
 # Strides of healthy and Parkinsonian walking last about 1 s; standing at the start is excluded by the range.
 GAIT = dict(min_cycle_s=0.5, max_cycle_s=2.0, target_period_s=1.0, rules=())
 
-pytestmark = pytest.mark.skipif(not GAITNDD.is_dir(), reason="shared data not available")
 
 
 @pytest.mark.parametrize("record", ["control1", "park1"])

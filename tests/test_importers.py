@@ -25,7 +25,7 @@ from pipeline.rawio import read_run
 from pipeline.validate import validate_study
 
 REPO = Path(__file__).resolve().parents[1]
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parent / "data"  # copies of ../shared/data (tests/data/*/SOURCE.md)
 GAITNDD = DATA / "physionet-gaitndd"
 GAITPDB = DATA / "physionet-gaitpdb"
 ROTATE = RunLabels(metadata={"object_diameter_mm": "1"})
@@ -117,8 +117,10 @@ def test_gaitpdb_file_matches_source_and_independent_parse(tmp_path, name):
     [path] = write_runs(tmp_path, [gaitpdb_run(GAITPDB / name, ROTATE)])
     recording = read_run(path)
     fsr = recording.signals["/fsr"]
-    # SOURCE.md: 100 Hz, 12119 rows, 19 columns: time, L1-L8, R1-R8 in N, total left, total right.
-    assert fsr.rate_hz == 100.0 and fsr.n_samples == 12119 and fsr.gaps == ()
+    # SOURCE.md: 100 Hz, 12119 rows, 19 columns: time, L1-L8, R1-R8 in N, total left, total right;
+    # tests/data keeps the first 2000 rows of two of the files (their TRIMMED.md).
+    rows = 12119 if name == "GaCo01_01.txt" else 2000
+    assert fsr.rate_hz == 100.0 and fsr.n_samples == rows and fsr.gaps == ()
     assert fsr.channels == tuple(f"L{i}" for i in range(1, 9)) + tuple(f"R{i}" for i in range(1, 9)) + ("Ltotal", "Rtotal")
     assert set(fsr.units) == {"N"}
     reference = (pd.read_csv(GAITPDB / name).to_numpy() if name.endswith(".csv") else np.loadtxt(GAITPDB / name))
@@ -287,9 +289,9 @@ def test_bad_csv_names_file_line_and_expectation(tmp_path, edit, message):
     (RunLabels(subject="A", task="rotate", condition="d_65"), "condition: 'd_65' is not a label: expected letters and digits only (e.g. A, 07, P12)"),
     (RunLabels(subject="A", task="rotate"), "condition: no condition label: give --condition or metadata.condition in the sidecar"),
     (RunLabels(subject="A", condition="c"), "task: task is None: expected one of grasp, rotate (give --task)"),
-    (RunLabels(subject="A", task="rotate", condition="c", metadata={}),
-     "object_diameter_mm: missing metadata 'object_diameter_mm', required for task 'rotate': "
-     "give --meta object_diameter_mm=VALUE or put it in the sidecar's metadata"),
+    (RunLabels(subject="A", task="grasp", condition="c", metadata={"grip_axis": "x", "load_axis": "z"}),
+     "object_mass_g: missing metadata 'object_mass_g', required for task 'grasp': "
+     "give --meta object_mass_g=VALUE or put it in the sidecar's metadata"),
 ])
 def test_bad_labels_are_refused(tmp_path, labels, message):
     source = tmp_path / "log.csv"
@@ -341,8 +343,8 @@ def test_sample_grid_tolerates_jitter_and_rounds_the_rate():
 
 def test_header_less_table_names_columns_by_number(tmp_path):
     table = read_table(GAITPDB / "GaCo02_01.txt")
-    assert table.columns == tuple(str(i) for i in range(1, 20)) and table.values.shape == (12119, 19)
-    assert table.lines[0] == 1 and table.lines[-1] == 12119
+    assert table.columns == tuple(str(i) for i in range(1, 20)) and table.values.shape == (2000, 19)  # TRIMMED.md
+    assert table.lines[0] == 1 and table.lines[-1] == 2000
 
 
 # --------------------------------------------------------------------------- command line
@@ -438,7 +440,7 @@ def test_docstring_examples_run(tmp_path, monkeypatch):
     from fingergait.cli import main
 
     examples = pipeline.importers.__doc__.split("Examples::")[1].replace("\\\n", " ")
-    commands = [shlex.split(line.replace("../shared/data", str(DATA)), comments=True) for line in examples.splitlines() if line.strip()]
+    commands = [shlex.split(line.replace("tests/data", str(DATA)), comments=True) for line in examples.splitlines() if line.strip()]
     assert [c[:3] for c in commands] == [["fingergait", "import", "csv"]] * 2 + [
         ["fingergait", "import", "wfdb"], ["fingergait", "import", "gaitpdb"], ["fingergait", "validate", "gaitpdb"]]
     monkeypatch.chdir(tmp_path)

@@ -172,6 +172,27 @@ def test_quality_control_lists_every_defect_exclusion_rejection_and_note(built):
     assert "QC-NOTE-A" in own_a and "QC-NOTE-A" not in own_07
 
 
+def test_quality_control_classifies_the_raw_data_findings_as_validate_does(built):
+    """The report's QC shows each finding of qc.json under its severity (docs/results.md), with the
+    same counts as ``fingergait validate`` prints: the error (07's missing reference channel), the
+    warning (A's null EMG, at its time from the run's first sample) and the note (an unknown topic)."""
+    raw, out = built
+    index = page(out, "index.html")
+    assert "Findings in the raw data (1 errors, 1 warnings, 1 notes)" in index.all_text
+    classes = [attrs.get("class") for tag, attrs in index.tags if tag == "li" and attrs.get("class", "").startswith("finding-")]
+    assert sorted(classes) == ["finding-error", "finding-note", "finding-warning"]
+    text = index.all_text
+    assert ("warning: sub-A/sub-A_task-grasp_acq-rhythm_run-02.mcap · /emg t=1.500000 s: 10 non-finite sample values"
+            in text)
+    assert "note: sub-A/sub-A_task-rotate_acq-d65_run-01.mcap · /camera: unknown topic, ignored" in text
+    assert "error: sub-07/sub-07_task-rotate_acq-d65_run-01.mcap · /fsr: missing reference channel 'thumb'" in text
+    assert "in the raw data 1 errors, 1 warnings, 1 notes" in text  # the study summary's counts
+    validated = study.fingergait(["validate", str(raw)])
+    assert validated == 1  # the error; the summary line counts the same (test_validate checks its format)
+    own_a = page(out, "sub-A.html").all_text
+    assert "Findings in the raw data (0 errors, 1 warnings, 1 notes)" in own_a
+
+
 def test_methods_text_comes_from_the_settings_used(built):
     raw, out = built
     text = (out / "reports" / "methods.md").read_text(encoding="utf-8")
@@ -289,7 +310,7 @@ def test_every_link_points_to_a_page_or_anchor_that_exists(built):
 def test_study_summary_gives_each_stages_headline(built):
     raw, out = built
     rows = {r[0]: r for r in _rows_with(page(out, "index.html"), ["stage", "outputs", "status", "results"])}
-    assert rows["validate"][2:] == ["present", "8 runs; 1 defects, 0 notes"]
+    assert rows["validate"][2:] == ["present", "8 runs; 1 errors, 1 warnings, 1 notes"]
     # 24 grasp × muscle rows of which A's run-1 trial 2 (both muscles); 8 of the 12 tests are * or **.
     assert rows["grasp"][3] == "24 grasp × muscle values, 2 excluded; 8 of 12 pairwise tests significant"
     assert rows["contact"][3] == "5 cycles, 4 kept; 1 typical patterns"

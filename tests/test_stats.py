@@ -1,7 +1,7 @@
 """Pooled-MSe pairwise t tests (thesis Appendix A), the stats command, and the mixed model.
 
 References: R's documented ``pairwise.t.test(Ozone, Month)`` output (printed in
-../shared/data/r-airquality/SOURCE.md), scikit-posthocs ``posthoc_ttest(pool_sd=True)``,
+tests/data/r-airquality/SOURCE.md), scikit-posthocs ``posthoc_ttest(pool_sd=True)``,
 statsmodels ``OLS.t_test_pairwise`` and ``multipletests``, scipy's Welch test, and the
 WAY-EEG-GAL per-lift table (Luciw et al. 2014).
 """
@@ -20,7 +20,9 @@ from statsmodels.stats.multitest import multipletests
 from fingergait.cli import main
 from pipeline.stats import adjust_p, mixed_model, one_way_anova, pairwise_family, pairwise_tests, significance
 
-DATA = Path(__file__).parents[2] / "shared" / "data"
+DATA = Path(__file__).parent / "data"  # copies of ../shared/data (tests/data/*/SOURCE.md)
+# WAY-EEG-GAL is not copied into the repository (its licence is unverified): read beside the clone.
+WAY_EEG_GAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "way-eeg-gal"
 MONTHS = {5: "May", 6: "Jun", 7: "Jul", 8: "Aug", 9: "Sep"}
 
 # R's printed output (SOURCE.md): pairwise.t.test(Ozone, Month), Holm (default) and Bonferroni.
@@ -142,7 +144,9 @@ def test_stats_command_refuses_text_in_the_value_column(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def lifts() -> pd.DataFrame:
-    table = pd.read_csv(DATA / "way-eeg-gal" / "P1_AllLifts.derived.csv")
+    if not WAY_EEG_GAL.is_dir():
+        pytest.skip(f"WAY-EEG-GAL not beside the clone ({WAY_EEG_GAL}): its licence keeps it out of tests/data")
+    table = pd.read_csv(WAY_EEG_GAL / "P1_AllLifts.derived.csv")
     table["weight_g"] = table["CurW"].map({1: 165, 2: 330, 4: 660})
     return table
 

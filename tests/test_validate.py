@@ -30,8 +30,8 @@ from pipeline.rawio import FORCE_CHANNELS, WRENCH, RunWriter, _WRENCH_MSGDEF
 from pipeline.stage import StageContext
 from pipeline.validate import validate_study
 
-from conftest import (EMG_CHANNELS, FSR_CHANNELS, T0_NS, _write_rotate_run, _write_study_files, grasp_metadata,
-                      rotate_metadata)
+from conftest import (EMG_CHANNELS, FSR_CHANNELS, T0_NS, _write_grasp_run, _write_rotate_run, _write_study_files,
+                      grasp_metadata, rotate_metadata)
 
 
 # --------------------------------------------------------------------------- the defect classes
@@ -79,7 +79,7 @@ def missing_channel(root, subject):
 
 
 def missing_key(root, subject):
-    return _write_rotate_run(root, subject, metadata={"object_diameter_mm": None}).path
+    return _write_grasp_run(root, subject, "free", metadata={"object_mass_g": None}).path
 
 
 def missing_metadata(root, subject):
@@ -184,7 +184,7 @@ CASES = {
     "not MCAP": Case(not_mcap, "byte 0: not an MCAP file: expected the magic bytes"),
     "missing topic": Case(missing_topic, "/emg: missing required topic /emg for task 'grasp'"),
     "missing channel": Case(missing_channel, "/force: missing channels ['Fz']"),
-    "missing key": Case(missing_key, "metadata: missing required key 'object_diameter_mm' for task 'rotate'"),
+    "missing key": Case(missing_key, "metadata: missing required key 'object_mass_g' for task 'grasp'"),
     "missing metadata": Case(missing_metadata, "metadata: no 'recording' metadata record"),
     "subject mismatch": Case(subject_mismatch, "metadata: subject is 'Q7' but the file name says"),
     "task mismatch": Case(task_mismatch, "metadata: task is 'grasp' but the file name says 'rotate'"),
