@@ -34,8 +34,8 @@ def top_view(physics, width: int = 320, height: int = 240, span_m: float = 0.08)
 
     Drawn from the model and its state alone, no OpenGL: cylinders, spheres and capsules as
     circles, boxes as their rotated rectangles, in their colours and from the bottom up;
-    each contact's force on its first geom as an arrow of its horizontal part (MuJoCo orders a
-    pair by geom id; the object comes before the fingertips, so the arrows are their pushes on it).
+    each contact's force on its lower-numbered geom as an arrow of its horizontal part (the
+    object is defined before the fingertips, so the arrows are their pushes on it).
     """
     model, data = physics.model.ptr, physics.data.ptr
     figure = Figure(figsize=(width / 100, height / 100), dpi=100)
@@ -63,7 +63,9 @@ def top_view(physics, width: int = 320, height: int = 240, span_m: float = 0.08)
     for k in range(data.ncon):
         contact = data.contact[k]
         mujoco.mj_contactForce(model, data, k, force)
-        world = -(contact.frame.reshape(3, 3).T @ force[:3])  # mj_contactForce: on geom2
+        world = contact.frame.reshape(3, 3).T @ force[:3]  # mj_contactForce: the force on geom2
+        if contact.geom1 < contact.geom2:
+            world = -world
         if np.linalg.norm(world[:2]) > 1e-6:
             axis.annotate("", xy=tuple(contact.pos[:2] + _ARROW_M_PER_N * world[:2]), xytext=tuple(contact.pos[:2]),
                           arrowprops={"arrowstyle": "->", "color": "crimson", "lw": 1.5}, zorder=10)
