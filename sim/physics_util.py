@@ -16,38 +16,32 @@ import numpy as np
 NO_GL = ("disable", "disabled", "off", "false", "0")
 
 
-def _loads(name: str):
-    """The shared library ``name`` (as PyOpenGL finds it), or None when it is absent or will not load."""
-    path = ctypes.util.find_library(name)
+def _function(library: str, name: str, restype, *argtypes):
+    """``name`` of the shared library ``library`` (found as PyOpenGL finds it) with its C signature,
+    or None when the library is absent, will not load or lacks it."""
+    path = ctypes.util.find_library(library)
     try:
-        return ctypes.CDLL(path) if path else None
-    except OSError:
+        function = getattr(ctypes.CDLL(path), name) if path else None
+    except (OSError, AttributeError):
         return None
+    if function is not None:
+        function.restype, function.argtypes = restype, list(argtypes)
+    return function
 
 
 def _osmesa_works() -> bool:
     """OSMesa loads and gives an offscreen context (what dm_control's osmesa backend asks of it)."""
-    library = _loads("OSMesa")
-    if library is None or not hasattr(library, "OSMesaCreateContextExt"):
-        return False
-    library.OSMesaCreateContextExt.restype = ctypes.c_void_p
-    library.OSMesaCreateContextExt.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p]
-    context = library.OSMesaCreateContextExt(0x1908, 24, 0, 0, None)  # OSMESA_RGBA (= GL_RGBA), 24-bit depth
-    if not context:
-        return False
-    library.OSMesaDestroyContext.argtypes = [ctypes.c_void_p]
-    library.OSMesaDestroyContext(context)
-    return True
+    create = _function("OSMesa", "OSMesaCreateContextExt", ctypes.c_void_p, *[ctypes.c_int] * 4, ctypes.c_void_p)
+    context = create(0x1908, 24, 0, 0, None) if create else None  # OSMESA_RGBA (= GL_RGBA), 24-bit depth
+    if context:
+        _function("OSMesa", "OSMesaDestroyContext", None, ctypes.c_void_p)(context)
+    return bool(context)
 
 
 def _egl_works() -> bool:
     """EGL loads and lists at least one device (dm_control's egl backend renders on a device)."""
-    library = _loads("EGL")
-    if library is None or not hasattr(library, "eglGetProcAddress"):
-        return False
-    library.eglGetProcAddress.restype = ctypes.c_void_p
-    library.eglGetProcAddress.argtypes = [ctypes.c_char_p]
-    address = library.eglGetProcAddress(b"eglQueryDevicesEXT")
+    lookup = _function("EGL", "eglGetProcAddress", ctypes.c_void_p, ctypes.c_char_p)
+    address = lookup(b"eglQueryDevicesEXT") if lookup else None
     if not address:
         return False
     query = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_int))(address)
