@@ -9,6 +9,9 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -49,6 +52,20 @@ def _egl_works() -> bool:
     return bool(query(4, devices, ctypes.byref(count))) and count.value > 0
 
 
+def _probe() -> str:
+    return "osmesa" if _osmesa_works() else "egl" if _egl_works() else "disable"
+
+
+def _probe_in_a_child() -> str:
+    """``_probe`` in a fresh interpreter: a GL context made here would leave Mesa's threads and
+    locks in every worker forked later (they then wait forever on the first render)."""
+    done = subprocess.run([sys.executable, "-c", "from sim.physics_util import _probe; print(_probe())"],
+                          capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1],
+                          env={**os.environ, "MUJOCO_GL": "disable"})  # the child must not probe itself on import
+    answer = done.stdout.strip()
+    return answer if done.returncode == 0 and answer in ("osmesa", "egl") else "disable"
+
+
 def select_gl_backend() -> str:
     """Choose offscreen rendering by probing what works: OSMesa, else EGL, else none ("disable").
 
@@ -59,7 +76,7 @@ def select_gl_backend() -> str:
     simulated state (``sim.render``).
     """
     if "MUJOCO_GL" not in os.environ:
-        os.environ["MUJOCO_GL"] = "osmesa" if _osmesa_works() else "egl" if _egl_works() else "disable"
+        os.environ["MUJOCO_GL"] = _probe_in_a_child()
     if os.environ["MUJOCO_GL"] in ("osmesa", "egl"):
         os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     return os.environ["MUJOCO_GL"]
@@ -117,7 +134,6 @@ def write_contact_log(path, subject: str, condition: str, touch_n: np.ndarray, r
     Written to a temporary name and renamed, so a killed run leaves no half file.
     Returns the ``RunFile`` to read it back with ``pipeline.rawio.read_run``.
     """
-    from pathlib import Path
 
     from pipeline.atomic import atomic_path
     from pipeline.layout import RunFile
