@@ -134,7 +134,6 @@ def write_contact_log(path, subject: str, condition: str, touch_n: np.ndarray, r
     Written to a temporary name and renamed, so a killed run leaves no half file.
     Returns the ``RunFile`` to read it back with ``pipeline.rawio.read_run``.
     """
-
     from pipeline.atomic import atomic_path
     from pipeline.layout import RunFile
     from pipeline.rawio import RunWriter
