@@ -357,6 +357,7 @@ stages:
       - pipeline/atomic.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
