@@ -1,27 +1,90 @@
 """Small helpers shared by the dm_control simulations (fingertip and hand models).
 
 Import this module before dm_control: ``select_gl_backend`` must run before
-dm_control picks its OpenGL backend, which happens on import.
+dm_control picks its OpenGL backend, which happens on import.  It is the one
+place the backend is chosen; every simulation module imports this one first.
 """
 from __future__ import annotations
 
+import ctypes
 import ctypes.util
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 
+# MUJOCO_GL values that mean "no OpenGL": dm_control's own spelling and ours.
+NO_GL = ("disable", "disabled", "off", "false", "0")
+
+
+def _function(library: str, name: str, restype, *argtypes):
+    """``name`` of the shared library ``library`` (found as PyOpenGL finds it) with its C signature,
+    or None when the library is absent, will not load or lacks it."""
+    path = ctypes.util.find_library(library)
+    try:
+        function = getattr(ctypes.CDLL(path), name) if path else None
+    except (OSError, AttributeError):
+        return None
+    if function is not None:
+        function.restype, function.argtypes = restype, list(argtypes)
+    return function
+
+
+def _osmesa_works() -> bool:
+    """OSMesa loads and gives an offscreen context (what dm_control's osmesa backend asks of it)."""
+    create = _function("OSMesa", "OSMesaCreateContextExt", ctypes.c_void_p, *[ctypes.c_int] * 4, ctypes.c_void_p)
+    context = create(0x1908, 24, 0, 0, None) if create else None  # OSMESA_RGBA (= GL_RGBA), 24-bit depth
+    if context:
+        _function("OSMesa", "OSMesaDestroyContext", None, ctypes.c_void_p)(context)
+    return bool(context)
+
+
+def _egl_works() -> bool:
+    """EGL loads and lists at least one device (dm_control's egl backend renders on a device)."""
+    lookup = _function("EGL", "eglGetProcAddress", ctypes.c_void_p, ctypes.c_char_p)
+    address = lookup(b"eglQueryDevicesEXT") if lookup else None
+    if not address:
+        return False
+    query = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_int))(address)
+    devices, count = (ctypes.c_void_p * 4)(), ctypes.c_int(0)
+    return bool(query(4, devices, ctypes.byref(count))) and count.value > 0
+
+
+def _probe() -> str:
+    return "osmesa" if _osmesa_works() else "egl" if _egl_works() else "disable"
+
+
+def _probe_in_a_child() -> str:
+    """``_probe`` in a fresh interpreter: a GL context made here would leave Mesa's threads and
+    locks in every worker forked later (they then wait forever on the first render)."""
+    done = subprocess.run([sys.executable, "-c", "from sim.physics_util import _probe; print(_probe())"],
+                          capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1],
+                          env={**os.environ, "MUJOCO_GL": "disable"})  # the child must not probe itself on import
+    answer = done.stdout.strip()
+    return answer if done.returncode == 0 and answer in ("osmesa", "egl") else "disable"
+
 
 def select_gl_backend() -> str:
-    """Choose offscreen rendering: OSMesa when its library is installed, otherwise none.
+    """Choose offscreen rendering by probing what works: OSMesa, else EGL, else none ("disable").
 
-    Without this, dm_control tries GLFW first and warns about a missing
-    X display on every headless import.  A user's MUJOCO_GL is respected.
+    Without this, dm_control tries GLFW first and warns about a missing X display on
+    every headless import, and a backend named but not installed fails on import
+    (dm_control's "'NoneType' object has no attribute 'glGetError'").  A user's
+    MUJOCO_GL is respected.  Without a backend the filmstrips are drawn from the
+    simulated state (``sim.render``).
     """
     if "MUJOCO_GL" not in os.environ:
-        os.environ["MUJOCO_GL"] = "osmesa" if ctypes.util.find_library("OSMesa") else "disable"
-    if os.environ["MUJOCO_GL"] == "osmesa":
-        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+        os.environ["MUJOCO_GL"] = _probe_in_a_child()
+    if os.environ["MUJOCO_GL"] in ("osmesa", "egl"):
+        os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     return os.environ["MUJOCO_GL"]
+
+
+def gl_available() -> bool:
+    """Whether the chosen backend renders at all (False: filmstrips fall back to a drawn top view)."""
+    return select_gl_backend() not in NO_GL
 
 
 select_gl_backend()
@@ -71,8 +134,6 @@ def write_contact_log(path, subject: str, condition: str, touch_n: np.ndarray, r
     Written to a temporary name and renamed, so a killed run leaves no half file.
     Returns the ``RunFile`` to read it back with ``pipeline.rawio.read_run``.
     """
-    from pathlib import Path
-
     from pipeline.atomic import atomic_path
     from pipeline.layout import RunFile
     from pipeline.rawio import RunWriter

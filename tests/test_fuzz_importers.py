@@ -69,7 +69,7 @@ def check_import(source: Path, out: Path, importer) -> str:
         return "refused"
     for path in paths:
         recording = read_run(path)
-        assert recording.fatal_defects == [], recording.fatal_defects
+        assert recording.errors == [], recording.errors
     shutil.rmtree(out)
     return "ok"
 

@@ -201,10 +201,10 @@ def run_mutations(tmp_path: Path, cases: int, seed: int) -> None:
             if case % 10 == 0:
                 check_study(study)
             # a changed byte is an error (with the CRCs standing, or where only the summary can tell)
-            assert recording.fatal_defects or data == base or not must_fail, recording.defects
+            assert recording.errors or data == base or not must_fail, recording.defects
         except BaseException as exc:
             raise AssertionError(f"case {case} (seed {seed}): {type(exc).__name__}: {exc}") from exc
-        outcomes["defective" if recording.fatal_defects else "clean"] += 1
+        outcomes["defective" if recording.errors else "clean"] += 1
     assert outcomes["defective"] > cases * 0.9, outcomes
 
 

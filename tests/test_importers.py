@@ -25,7 +25,7 @@ from pipeline.rawio import read_run
 from pipeline.validate import validate_study
 
 REPO = Path(__file__).resolve().parents[1]
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parent / "data"  # copies of ../shared/data (tests/data/*/SOURCE.md)
 GAITNDD = DATA / "physionet-gaitndd"
 GAITPDB = DATA / "physionet-gaitpdb"
 ROTATE = RunLabels(metadata={"object_diameter_mm": "1"})
@@ -90,11 +90,11 @@ def test_gait_imports_extend_the_study_files(tmp_path):
     assert description["Name"] == tmp_path.name
     assert [s["URL"] for s in description["SourceDatasets"]] == [
         "https://physionet.org/content/gaitndd/1.0.0/", "https://physionet.org/content/gaitpdb/1.0.0/"]
-    # The only fatal defect of the mixed study: gaitpdb runs have no channel 'left'.
+    # The only error of the mixed study: gaitpdb runs have no channel 'left'.
     study, defects, index = validate_study(tmp_path, reference_channel="left")
     assert len(index) == 3
-    fatal = [str(d) for d in defects if d.fatal]
-    assert fatal == [f"{tmp_path / 'sub-GaCo01' / 'sub-GaCo01_task-rotate_acq-walk_run-01.mcap'}: /fsr: "
+    errors = [str(d) for d in defects if d.severity == "error"]
+    assert errors == [f"{tmp_path / 'sub-GaCo01' / 'sub-GaCo01_task-rotate_acq-walk_run-01.mcap'}: /fsr: "
                      "missing reference channel 'left' (channels: L1, L2, L3, L4, L5, L6, L7, L8, "
                      "R1, R2, R3, R4, R5, R6, R7, R8, Ltotal, Rtotal)"]
 
@@ -103,10 +103,10 @@ def test_gait_imports_extend_the_study_files(tmp_path):
     ("right", lambda: [wfdb_run(GAITNDD / "control1.hea", ROTATE), wfdb_run(GAITNDD / "park1.hea", ROTATE)]),
     ("R1", lambda: [gaitpdb_run(GAITPDB / f, ROTATE) for f in ("GaCo01_01.txt", "GaCo02_01.txt", "GaPt03_01.csv")]),
 ])
-def test_imported_study_has_no_fatal_defects(tmp_path, channel, runs):
+def test_imported_study_has_no_errors(tmp_path, channel, runs):
     write_runs(tmp_path, runs())
     study, defects, index = validate_study(tmp_path, reference_channel=channel)
-    assert [d for d in defects if d.fatal] == [] and len(index) == len(study.runs) >= 2
+    assert [d for d in defects if d.severity == "error"] == [] and len(index) == len(study.runs) >= 2
 
 
 # --------------------------------------------------------------------------- gaitpdb
@@ -117,8 +117,10 @@ def test_gaitpdb_file_matches_source_and_independent_parse(tmp_path, name):
     [path] = write_runs(tmp_path, [gaitpdb_run(GAITPDB / name, ROTATE)])
     recording = read_run(path)
     fsr = recording.signals["/fsr"]
-    # SOURCE.md: 100 Hz, 12119 rows, 19 columns: time, L1-L8, R1-R8 in N, total left, total right.
-    assert fsr.rate_hz == 100.0 and fsr.n_samples == 12119 and fsr.gaps == ()
+    # SOURCE.md: 100 Hz, 12119 rows, 19 columns: time, L1-L8, R1-R8 in N, total left, total right;
+    # tests/data keeps the first 2000 rows of two of the files (their TRIMMED.md).
+    rows = 12119 if name == "GaCo01_01.txt" else 2000
+    assert fsr.rate_hz == 100.0 and fsr.n_samples == rows and fsr.gaps == ()
     assert fsr.channels == tuple(f"L{i}" for i in range(1, 9)) + tuple(f"R{i}" for i in range(1, 9)) + ("Ltotal", "Rtotal")
     assert set(fsr.units) == {"N"}
     reference = (pd.read_csv(GAITPDB / name).to_numpy() if name.endswith(".csv") else np.loadtxt(GAITPDB / name))
@@ -180,14 +182,14 @@ def test_csv_round_trip_is_exact(tmp_path):
     assert path == run_path(tmp_path / "study", "P12", "rotate", "d65", 3)
     recording = read_run(path)
     fsr = recording.signals["/fsr"]
-    assert recording.fatal_defects == []
+    assert recording.errors == []
     assert fsr.channels == ("thumb", "index", "middle", "ring") and fsr.units == ("V",) * 4
     assert abs(fsr.rate_hz - 50.0) < 0.05 and fsr.n_samples == 400
     np.testing.assert_array_equal(fsr.data, values)
     assert recording.metadata["object_diameter_mm"] == "65" and recording.metadata["source_files"] == "fsr_log.csv"
     assert sha256(source) == digest
     study, defects, _ = validate_study(tmp_path / "study", reference_channel="thumb")
-    assert [d for d in defects if d.fatal] == []
+    assert [d for d in defects if d.severity == "error"] == []
     # Same input, same bytes.
     [again] = write_runs(tmp_path / "again", [csv_run([source])])
     assert again.read_bytes() == path.read_bytes()
@@ -215,14 +217,14 @@ def test_force_and_emg_from_two_files_and_from_column_groups(tmp_path):
                        [tmp_path / "force_side.json", tmp_path / "emg_side.json"], labels=labels)
     [path] = write_runs(tmp_path / "study", [imported])
     recording = read_run(path)
-    assert recording.fatal_defects == []
+    assert recording.errors == []
     assert recording.signals["/force"].rate_hz == 500.0 and recording.signals["/emg"].rate_hz == 1000.0
     assert recording.signals["/force"].units == ("N",) * 3 + ("N*m",) * 3
     np.testing.assert_array_equal(recording.signals["/force"].data, force)
     np.testing.assert_array_equal(recording.signals["/emg"].data, emg)
     assert abs(recording.signals["/emg"].start_s - 0.001) < 1e-9  # the files' common clock is kept
     study, defects, _ = validate_study(tmp_path / "study")
-    assert [d for d in defects if d.fatal] == []
+    assert [d for d in defects if d.severity == "error"] == []
 
     # One file holding both, with column groups mapped to topics; a 1000 Hz DAQ for both.
     both = pd.DataFrame({"t": t_emg, **{f"ch{i}": np.repeat(force, 2, axis=0)[:, i] for i in range(6)},
@@ -234,7 +236,7 @@ def test_force_and_emg_from_two_files_and_from_column_groups(tmp_path):
     [path] = write_runs(tmp_path / "study", [csv_run([tmp_path / "both.csv"], labels=RunLabels(
         subject="A", task="grasp", condition="free", run=2))])
     recording = read_run(path)
-    assert recording.fatal_defects == [] and recording.signals["/emg"].units == ("uV", "uV")
+    assert recording.errors == [] and recording.signals["/emg"].units == ("uV", "uV")
     np.testing.assert_array_equal(recording.signals["/force"].data, np.repeat(force, 2, axis=0))
 
 
@@ -287,9 +289,9 @@ def test_bad_csv_names_file_line_and_expectation(tmp_path, edit, message):
     (RunLabels(subject="A", task="rotate", condition="d_65"), "condition: 'd_65' is not a label: expected letters and digits only (e.g. A, 07, P12)"),
     (RunLabels(subject="A", task="rotate"), "condition: no condition label: give --condition or metadata.condition in the sidecar"),
     (RunLabels(subject="A", condition="c"), "task: task is None: expected one of grasp, rotate (give --task)"),
-    (RunLabels(subject="A", task="rotate", condition="c", metadata={}),
-     "object_diameter_mm: missing metadata 'object_diameter_mm', required for task 'rotate': "
-     "give --meta object_diameter_mm=VALUE or put it in the sidecar's metadata"),
+    (RunLabels(subject="A", task="grasp", condition="c", metadata={"grip_axis": "x", "load_axis": "z"}),
+     "object_mass_g: missing metadata 'object_mass_g', required for task 'grasp': "
+     "give --meta object_mass_g=VALUE or put it in the sidecar's metadata"),
 ])
 def test_bad_labels_are_refused(tmp_path, labels, message):
     source = tmp_path / "log.csv"
@@ -341,8 +343,8 @@ def test_sample_grid_tolerates_jitter_and_rounds_the_rate():
 
 def test_header_less_table_names_columns_by_number(tmp_path):
     table = read_table(GAITPDB / "GaCo02_01.txt")
-    assert table.columns == tuple(str(i) for i in range(1, 20)) and table.values.shape == (12119, 19)
-    assert table.lines[0] == 1 and table.lines[-1] == 12119
+    assert table.columns == tuple(str(i) for i in range(1, 20)) and table.values.shape == (2000, 19)  # TRIMMED.md
+    assert table.lines[0] == 1 and table.lines[-1] == 2000
 
 
 # --------------------------------------------------------------------------- command line
@@ -438,7 +440,7 @@ def test_docstring_examples_run(tmp_path, monkeypatch):
     from fingergait.cli import main
 
     examples = pipeline.importers.__doc__.split("Examples::")[1].replace("\\\n", " ")
-    commands = [shlex.split(line.replace("../shared/data", str(DATA)), comments=True) for line in examples.splitlines() if line.strip()]
+    commands = [shlex.split(line.replace("tests/data", str(DATA)), comments=True) for line in examples.splitlines() if line.strip()]
     assert [c[:3] for c in commands] == [["fingergait", "import", "csv"]] * 2 + [
         ["fingergait", "import", "wfdb"], ["fingergait", "import", "gaitpdb"], ["fingergait", "validate", "gaitpdb"]]
     monkeypatch.chdir(tmp_path)
@@ -455,11 +457,11 @@ def test_docstring_examples_run(tmp_path, monkeypatch):
     for command in commands:
         assert main(command[1:]) == 0, command
     study, defects, index = validate_study(tmp_path / "study", reference_channel="thumb")
-    assert [d for d in defects if d.fatal] == [] and len(index) == 2
+    assert [d for d in defects if d.severity == "error"] == [] and len(index) == 2
     np.testing.assert_array_equal(read_run(run_path(tmp_path / "study", "A", "rotate", "d65", 1)).signals["/fsr"].data, fsr)
     for folder, channel, runs in (("gaitndd", "left", 2), ("gaitpdb", "R1", 2)):
         study, defects, index = validate_study(tmp_path / folder, reference_channel=channel)
-        assert [d for d in defects if d.fatal] == [] and len(index) == runs
+        assert [d for d in defects if d.severity == "error"] == [] and len(index) == runs
 
 
 def test_a_bad_cell_in_the_first_row_is_named_on_its_own_line(tmp_path):

@@ -36,7 +36,7 @@ def defects_of(tmp_path: Path, data: bytes, name: str = "sub-A_task-grasp_acq-rh
     path.write_bytes(data)
     recording = read_run(path)
     assert all(d.file == str(path) for d in recording.defects)
-    return recording, [(d.where, d.problem, d.fatal) for d in recording.defects]
+    return recording, [(d.where, d.problem, d.severity == "error") for d in recording.defects]
 
 
 @pytest.fixture()
@@ -83,7 +83,7 @@ def test_files_the_project_writes_carry_crcs_statistics_and_a_chunk_index(tmp_pa
             messages = sum(1 for _ in reader.iter_messages())
         assert summary.statistics.message_count == messages > 0, path
         assert summary.chunk_indexes, path
-        assert read_run(path).fatal_defects == [], path
+        assert read_run(path).errors == [], path
 
 
 # --------------------------------------------------------------------------- damage and what is said

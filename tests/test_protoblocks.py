@@ -97,7 +97,7 @@ def test_files_mcap_protobuf_support_writes_read_here(tmp_path):
                                 data=fsr[start:start + 50].T.ravel().tolist())
             writer.write_message("/fsr", block, log_time=t0, publish_time=t0)
     recording = read_run(path)
-    assert recording.fatal_defects == []
+    assert recording.errors == []
     signal = recording.signals["/fsr"]
     assert signal.rate_hz == 50.0 and signal.channels == FSR_CHANNELS and signal.units == ("V",) * 4
     np.testing.assert_array_equal(signal.data, fsr.astype(float))
@@ -178,7 +178,7 @@ def test_simulated_contact_logs_in_protobuf(tmp_path):
     touch = np.abs(np.random.default_rng(6).normal(0, 1, (120, 4)))
     run_file = write_contact_log(tmp_path / "fsr.mcap", "S1", "sim", touch, 100.0, encoding="protobuf")
     recording = read_run(run_file.path, run_file)
-    assert recording.fatal_defects == []
+    assert recording.errors == []
     np.testing.assert_array_equal(recording.signals["/fsr"].data, touch.astype(np.float32).astype(float))
     assert Params(log_encoding="protobuf").log_encoding == "protobuf"
     with pytest.raises(ValueError, match="log_encoding must be one of json, protobuf"):
