@@ -42,16 +42,12 @@ stages:
         - ${study.raw}/dataset_description.json
         - ${study.raw}/sub-${item}
         - pipeline/atomic.py
-        - pipeline/binarize.py
-        - pipeline/contact.py
-        - pipeline/contact_figures.py
-        - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
         - pipeline/params.py
-        - pipeline/pattern.py
         - pipeline/progress.py
         - pipeline/rawio.py
+        - pipeline/settings.py
         - pipeline/stage.py
         - pipeline/validate.py
       params:
@@ -68,16 +64,12 @@ stages:
       - ${study.raw}
       - derived/validate/parts
       - pipeline/atomic.py
-      - pipeline/binarize.py
-      - pipeline/contact.py
-      - pipeline/contact_figures.py
-      - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
       - pipeline/params.py
-      - pipeline/pattern.py
       - pipeline/progress.py
       - pipeline/rawio.py
+      - pipeline/settings.py
       - pipeline/stage.py
       - pipeline/validate.py
     params:
@@ -99,10 +91,6 @@ stages:
         - ${study.raw}/dataset_description.json
         - ${study.raw}/sub-${item}
         - pipeline/atomic.py
-        - pipeline/binarize.py
-        - pipeline/contact.py
-        - pipeline/contact_figures.py
-        - pipeline/cycles.py
         - pipeline/emg.py
         - pipeline/errors.py
         - pipeline/force.py
@@ -110,12 +98,11 @@ stages:
         - pipeline/grasp_figures.py
         - pipeline/layout.py
         - pipeline/params.py
-        - pipeline/pattern.py
         - pipeline/progress.py
         - pipeline/rawio.py
+        - pipeline/settings.py
         - pipeline/stage.py
         - pipeline/stats.py
-        - pipeline/validate.py
       params:
         - grasp
         - validate
@@ -131,10 +118,6 @@ stages:
       - ${study.raw}/participants.tsv
       - derived/grasp/parts
       - pipeline/atomic.py
-      - pipeline/binarize.py
-      - pipeline/contact.py
-      - pipeline/contact_figures.py
-      - pipeline/cycles.py
       - pipeline/emg.py
       - pipeline/errors.py
       - pipeline/force.py
@@ -142,12 +125,11 @@ stages:
       - pipeline/grasp_figures.py
       - pipeline/layout.py
       - pipeline/params.py
-      - pipeline/pattern.py
       - pipeline/progress.py
       - pipeline/rawio.py
+      - pipeline/settings.py
       - pipeline/stage.py
       - pipeline/stats.py
-      - pipeline/validate.py
     params:
       - grasp
       - validate
@@ -191,6 +173,7 @@ stages:
         - pipeline/pattern.py
         - pipeline/progress.py
         - pipeline/rawio.py
+        - pipeline/settings.py
         - pipeline/stage.py
       params:
         - contact
@@ -218,6 +201,7 @@ stages:
       - pipeline/pattern.py
       - pipeline/progress.py
       - pipeline/rawio.py
+      - pipeline/settings.py
       - pipeline/stage.py
     params:
       - contact
@@ -245,16 +229,11 @@ stages:
       deps:
         - derived/contact/patterns/${key}.csv
         - pipeline/atomic.py
-        - pipeline/binarize.py
-        - pipeline/contact.py
-        - pipeline/contact_figures.py
-        - pipeline/cycles.py
         - pipeline/errors.py
-        - pipeline/layout.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
-        - pipeline/rawio.py
+        - pipeline/settings.py
         - pipeline/stage.py
         - sim/cpg.py
         - sim/cpg_figures.py
@@ -288,6 +267,7 @@ stages:
         - pipeline/pattern.py
         - pipeline/progress.py
         - pipeline/rawio.py
+        - pipeline/settings.py
         - pipeline/stage.py
         - sim/fingertip.py
         - sim/fingertip_figures.py
@@ -322,6 +302,7 @@ stages:
       - pipeline/pattern.py
       - pipeline/progress.py
       - pipeline/rawio.py
+      - pipeline/settings.py
       - pipeline/stage.py
       - sim/disturbance.py
       - sim/fingertip.py
@@ -349,6 +330,7 @@ stages:
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/settings.py
       - pipeline/stage.py
       - sim/hand_figures.py
       - sim/hand_model.py
@@ -385,6 +367,7 @@ stages:
       - pipeline/progress.py
       - pipeline/provenance.py
       - pipeline/report.py
+      - pipeline/settings.py
       - pipeline/stage.py
       - pipeline/templates
     # The report's provenance records every stage's parameters, so it depends on all of them.

@@ -1,5 +1,6 @@
 # fingergait parameters: one section per stage (same name in the CLI, dvc.yaml and the module).
-# Every key is documented in its stage module's Params dataclass; values here are the defaults.
+# Every key is documented where its stage declares it: pipeline/settings.py for the pipeline stages,
+# the Params dataclass of the sim/ stage module for the simulations; values here are the defaults.
 # `fingergait run --params FILE` takes any subset of this file; dvc.yaml tracks these sections.
 
 # The study DVC runs on, and the items its foreach stages fan out over (DVC needs them written

@@ -73,12 +73,12 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def _validate(args) -> int:
-    from pipeline.contact import Params as ContactParams
     from pipeline.params import from_mapping, read_params_file
-    from pipeline.validate import Params, validate_study
+    from pipeline.settings import ContactParams, ValidateParams
+    from pipeline.validate import validate_study
 
     sections = read_params_file(args.params)
-    from_mapping(Params, sections.get("validate"), str(args.params), "validate")  # a misspelt or old key is refused
+    from_mapping(ValidateParams, sections.get("validate"), str(args.params), "validate")  # a misspelt or old key is refused
     # The one reference-channel knob is the contact stage's (it cuts the cycles at that channel).
     contact = from_mapping(ContactParams, sections.get("contact"), str(args.params), "contact")
     study, defects, index = validate_study(args.raw, contact.reference_channel)

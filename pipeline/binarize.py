@@ -33,27 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-
-@dataclass(frozen=True)
-class BinarizeSettings:
-    level_fraction: float = 0.1
-    hysteresis: float = 0.05
-    level_window_s: float = 6.0
-    min_touch_s: float = 0.08
-    min_release_s: float = 0.08
-    # A channel is usable when its touch-release span is this many times its sample noise.
-    min_contrast: float = 5.0
-
-    def __post_init__(self):
-        if not 0.0 <= self.hysteresis < self.level_fraction < 1.0 - self.hysteresis:
-            raise ValueError("need 0 <= hysteresis < level_fraction < 1 - hysteresis "
-                             f"(got level_fraction={self.level_fraction}, hysteresis={self.hysteresis})")
-        for name in ("level_window_s", "min_contrast"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive (got {getattr(self, name)})")
-        for name in ("min_touch_s", "min_release_s"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0 (got {getattr(self, name)})")
+from .settings import BinarizeSettings
 
 
 @dataclass(frozen=True)

@@ -26,71 +26,18 @@ import numpy as np
 import pandas as pd
 
 from .atomic import write_bytes, write_csv, write_folder, write_json
-from .binarize import BinarizeSettings, ChannelContact, binarize_channel
-from .cycles import (THESIS_RULES, Cycle, check_rules, circular_stats, cut_cycles, cycle_edges, resample_cycle,
+from .binarize import ChannelContact, binarize_channel
+from .cycles import (Cycle, check_rules, circular_stats, cut_cycles, cycle_edges, resample_cycle,
                      switching_pattern, typical_pattern)
 from .errors import Defect, InputError
 from .layout import RunFile, scan_study
 from .pattern import RESOLUTION, ContactPattern
 from .rawio import Recording, Signal, read_run
+from .settings import ContactParams as Params
 from .stage import check_part_runs, defects_from_part, defects_to_part, draw_figures, read_part, write_part
 
 CYCLE_COLUMNS = ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept"]
 PATTERN_COLUMNS = ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"]
-
-
-@dataclass(frozen=True)
-class Params:
-    # Topic holding one contact channel per finger (or foot sensor, or simulated fingertip).
-    topic: str = "/fsr"
-    # Channel whose touch onsets cut the cycles (thesis: the thumb).
-    reference_channel: str = "thumb"
-    # Channels to analyse; empty = every channel of the topic.
-    channels: tuple[str, ...] = ()
-    # Accepted cycle durations, inclusive (thesis: 0.7-0.8 s).
-    min_cycle_s: float = 0.7
-    max_cycle_s: float = 0.8
-    # Kept cycles are resampled to this period before averaging (thesis: 0.8 s).
-    target_period_s: float = 0.8
-    # Two-level rule (see pipeline.binarize): threshold at this fraction of the touch-release span ...
-    level_fraction: float = 0.1
-    # ... with a hysteresis band of +/- this fraction of the span.
-    hysteresis: float = 0.05
-    # Sliding window for the release and touch levels (follows slow drift).
-    level_window_s: float = 6.0
-    # Shorter touches are dropped; shorter releases inside a touch are bridged (contact bounce).
-    min_touch_s: float = 0.08
-    min_release_s: float = 0.08
-    # A channel whose span is under this many noise SDs is reported unusable.
-    min_contrast: float = 5.0
-    # "a>b": when finger a touches, finger b releases (thesis Ch. 4.2.3).
-    rules: tuple[str, ...] = THESIS_RULES
-    # Largest |release - touch| phase difference for a rule to hold, as a fraction of the cycle.
-    rule_tolerance: float = 0.05
-    # Seconds of signal shown in each run's raster figure (thesis Fig. 4.3 shows 2 s).
-    raster_window_s: float = 4.0
-    figures: bool = True
-
-    def __post_init__(self):
-        if not 0 < self.min_cycle_s < self.max_cycle_s:
-            raise ValueError(f"need 0 < min_cycle_s < max_cycle_s (got {self.min_cycle_s}, {self.max_cycle_s})")
-        for name in ("target_period_s", "raster_window_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive (got {getattr(self, name)})")
-        if not 0 <= self.rule_tolerance < 0.5:
-            raise ValueError(f"rule_tolerance must be in [0, 0.5) of the cycle (got {self.rule_tolerance})")
-        for rule in self.rules:
-            parts = rule.split(">")
-            if len(parts) != 2 or not all(parts) or parts[0] == parts[1]:
-                raise ValueError(f"rule {rule!r}: expected 'touching_finger>releasing_finger', e.g. 'thumb>ring'")
-        if not self.reference_channel:
-            raise ValueError("reference_channel must name a channel")
-        self.binarize_settings  # validates the binarization knobs
-
-    @property
-    def binarize_settings(self) -> BinarizeSettings:
-        return BinarizeSettings(self.level_fraction, self.hysteresis, self.level_window_s,
-                                self.min_touch_s, self.min_release_s, self.min_contrast)
 
 
 @dataclass
@@ -201,8 +148,7 @@ def analyse_run(recording: Recording, params: Params = Params()) -> tuple[RunCon
         qc.append(Defect(file, params.topic, f"channels {missing} not recorded: left out", fatal=False))
     channels = tuple(c for c in dict.fromkeys((params.reference_channel, *channels)) if c in signal.channels)
     threshold = _threshold(recording, qc)
-    settings = params.binarize_settings
-    binarized = [binarize_channel(signal.channel(c), signal.rate_hz, c, settings, threshold) for c in channels]
+    binarized = [binarize_channel(signal.channel(c), signal.rate_hz, c, params, threshold) for c in channels]
     for contact in binarized:
         if contact.problem:
             qc.append(Defect(file, f"{params.topic} {contact.channel}", contact.problem, fatal=False))

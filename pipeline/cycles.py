@@ -24,7 +24,7 @@ import numpy as np
 
 from .pattern import RESOLUTION, ContactPattern, pattern_from_masks
 
-THESIS_RULES = ("thumb>ring", "ring>index", "index>thumb")
+from .settings import THESIS_RULES  # noqa: F401  (the thesis' rules, checked by check_rules)
 
 
 @dataclass(frozen=True)

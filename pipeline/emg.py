@@ -28,70 +28,19 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from scipy import signal as sps
 
 from .errors import Defect, InputError
-
-ChainName = Literal["thesis", "seniam"]
-CHAINS = ("thesis", "seniam")
-
-
-@dataclass(frozen=True)
-class EmgChain:
-    """One processing chain with its settings (the report's Methods text reads them)."""
-
-    name: ChainName = "thesis"
-    filter_order: int = 4
-    thesis_lowpass_hz: float = 30.0
-    seniam_band_hz: tuple[float, float] = (20.0, 450.0)
-    seniam_envelope_hz: float = 6.0
-    remove_dc: bool = True
-
-    def __post_init__(self):
-        if self.name not in CHAINS:
-            raise ValueError(f"EMG chain {self.name!r} is not one of {', '.join(CHAINS)}")
-        if self.filter_order < 1:
-            raise ValueError(f"filter_order must be at least 1, got {self.filter_order}")
-        low, high = self.seniam_band_hz
-        if not 0 < low < high:
-            raise ValueError(f"seniam_band_hz must be (low, high) with 0 < low < high, got {self.seniam_band_hz}")
-        if self.thesis_lowpass_hz <= 0 or self.seniam_envelope_hz <= 0:
-            raise ValueError("EMG cut-off frequencies must be positive")
-
-    def cutoffs_hz(self) -> list[float]:
-        if self.name == "thesis":
-            return [self.thesis_lowpass_hz]
-        return [*self.seniam_band_hz, self.seniam_envelope_hz]
-
-    def describe(self) -> dict:
-        """The settings as ISEK asks a paper to report them (type, order, cut-offs, direction)."""
-        steps = ["DC offset removal (segment mean)"] if self.remove_dc else []
-        if self.name == "thesis":
-            steps += [f"Butterworth low-pass {self.thesis_lowpass_hz:g} Hz", "full-wave rectification"]
-        else:
-            low, high = self.seniam_band_hz
-            steps += [f"Butterworth band-pass {low:g}-{high:g} Hz", "full-wave rectification",
-                      f"Butterworth low-pass envelope {self.seniam_envelope_hz:g} Hz"]
-        return {
-            "chain": self.name,
-            "steps": steps,
-            "filter": "Butterworth, second-order sections, applied forward and backward (scipy.signal.sosfiltfilt, zero phase)",
-            "design_order": self.filter_order,
-            "effective_order": 2 * self.filter_order,
-            "cutoffs_hz": self.cutoffs_hz(),
-            "remove_dc": self.remove_dc,
-        }
-
+from .settings import EmgChain
 
 def _check_cutoffs(chain: EmgChain, rate_hz: float, source: str) -> None:
     nyquist = rate_hz / 2
     too_high = [c for c in chain.cutoffs_hz() if c >= nyquist]
     if too_high:
         raise InputError(Defect(source, "EMG filter",
-                                f"cut-off {too_high[0]:g} Hz of the {chain.name!r} chain is at or above the Nyquist "
+                                f"cut-off {too_high[0]:g} Hz of the {chain.emg_chain!r} chain is at or above the Nyquist "
                                 f"frequency {nyquist:g} Hz of the {rate_hz:g} Hz signal: expected a cut-off below "
                                 f"{nyquist:g} Hz (lower it in params or record at a higher rate)"))
 
@@ -131,7 +80,7 @@ def _butter(order: int, cutoff_hz: float | tuple[float, float], kind: str, rate_
 def _filters(chain: EmgChain, rate_hz: float) -> tuple[_ZeroPhase, _ZeroPhase | None]:
     """The first filter (on the raw signal) and the envelope filter (after rectification), if any."""
     order, rate_hz = chain.filter_order, float(rate_hz)
-    if chain.name == "thesis":
+    if chain.emg_chain == "thesis":
         return _butter(order, float(chain.thesis_lowpass_hz), "lowpass", rate_hz), None
     band = _butter(order, tuple(map(float, chain.seniam_band_hz)), "bandpass", rate_hz)
     envelope = _butter(order, float(chain.seniam_envelope_hz), "lowpass", rate_hz)
@@ -180,6 +129,6 @@ def process(data: np.ndarray, rate_hz: float, chain: EmgChain = EmgChain(), sour
     if longest < needed:
         raise InputError(Defect(source, "EMG",
                                 f"signal too short to filter: the longest finite stretch has {longest} samples "
-                                f"({longest / rate_hz:.4f} s at {rate_hz:g} Hz), the {chain.name!r} chain "
+                                f"({longest / rate_hz:.4f} s at {rate_hz:g} Hz), the {chain.emg_chain!r} chain "
                                 f"(order {chain.filter_order}) needs at least {needed}"))
     return out.reshape(data.shape)

@@ -9,8 +9,8 @@ Contact is detected on grip force with two thresholds (hysteresis) and two
 minimum durations, so that noise, threshold chatter at touch and release, and
 sensor offsets neither split one grasp nor invent one:
 
-- an episode starts where grip force first exceeds ``on_threshold_n`` above baseline,
-- it ends at the trailing edge, the last sample above ``off_threshold_n``,
+- an episode starts where grip force first exceeds ``contact_threshold_n`` above baseline,
+- it ends at the trailing edge, the last sample above ``release_threshold_n``,
 - stretches above threshold shorter than ``min_touch_s`` are glitches and ignored,
 - episodes separated by less than ``min_release_s`` are one grasp,
 - episodes shorter than ``min_contact_s`` are not grasps.
@@ -21,24 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .settings import ContactRule
+
 AXES = {"x": 0, "y": 1, "z": 2}
-
-
-@dataclass(frozen=True)
-class ContactRule:
-    on_threshold_n: float = 0.2
-    off_threshold_n: float = 0.1
-    min_contact_s: float = 0.2
-    min_release_s: float = 0.3
-    # Stretches above threshold shorter than this are glitches, not touches (a bounce is longer).
-    min_touch_s: float = 0.01
-
-    def __post_init__(self):
-        if not 0 < self.off_threshold_n <= self.on_threshold_n:
-            raise ValueError(f"contact thresholds must satisfy 0 < off ({self.off_threshold_n}) <= on "
-                             f"({self.on_threshold_n}) N")
-        if self.min_contact_s < 0 or self.min_release_s < 0 or self.min_touch_s < 0:
-            raise ValueError("minimum contact and release durations must be non-negative")
 
 
 @dataclass(frozen=True)
@@ -120,11 +105,11 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def detect_contacts(grip: np.ndarray, rate_hz: float, rule: ContactRule = ContactRule()) -> list[Episode]:
     """Contact episodes of a baseline-free grip force (NaN samples never start or end one)."""
-    above_on = np.nan_to_num(grip, nan=-np.inf) > rule.on_threshold_n
+    above_on = np.nan_to_num(grip, nan=-np.inf) > rule.contact_threshold_n
     # Hysteresis: an episode is a stretch of grip above the off threshold that
     # reaches the on threshold; it starts at the first on-crossing within it.
     # NaN samples count as "still in the same state" so a gap does not split a grasp.
-    stretch_mask = np.nan_to_num(grip, nan=np.inf) > rule.off_threshold_n
+    stretch_mask = np.nan_to_num(grip, nan=np.inf) > rule.release_threshold_n
     raw = []
     min_touch = rule.min_touch_s * rate_hz
     for start, stop in _runs(stretch_mask):

@@ -20,20 +20,20 @@ import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, Literal
+from typing import Iterator
 
 import numpy as np
 import pandas as pd
 
 from .atomic import write_csv, write_folder, write_json
-from .emg import EmgChain, process
+from .emg import process
 from .errors import Defect, InputError
-from .force import ContactRule, detect_contacts, grasp_forces, grip_and_load, load_force
+from .force import detect_contacts, grasp_forces, grip_and_load, load_force
 from .layout import RunFile, runs_of_subjects, scan_study
 from .params import to_mapping
 from .rawio import Recording, Signal, read_run
+from .settings import GraspParams as Params, ValidateParams
 from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
-from .validate import Params as ValidateParams
 
 PRECONTACT_COLUMNS = ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
                       "precontact_mean", "excluded", "exclusion_reason", "emg_unit"]
@@ -49,68 +49,6 @@ MIXED_COLUMNS = ["muscle", "model", "data", "unit", "term", "estimate", "se", "z
 REASONS = ("window before recording start", "window beyond recording end", "gap", "non-finite", "saturation")
 # Factors to millivolts, for pooling EMG recorded in different units.
 TO_MILLIVOLT = {"V": 1e3, "mV": 1.0, "uV": 1e-3, "µV": 1e-3, "μV": 1e-3}
-
-
-@dataclass(frozen=True)
-class Params:
-    # EMG chain: "thesis" (zero-phase Butterworth low-pass, then full-wave rectification, Ch. 3.3.3)
-    # or "seniam" (band-pass, rectification, low-pass envelope).
-    emg_chain: Literal["thesis", "seniam"] = "thesis"
-    # Butterworth design order; each filter runs forward and backward, doubling the effective order.
-    filter_order: int = 4
-    thesis_lowpass_hz: float = 30.0
-    seniam_band_hz: tuple[float, float] = (20.0, 450.0)
-    seniam_envelope_hz: float = 6.0
-    # Subtract each finite stretch's mean before filtering (the amplifier's DC offset).
-    remove_dc: bool = True
-    # Contact: grip force above contact_threshold_n (above baseline) starts a grasp, the trailing
-    # edge below release_threshold_n ends it; shorter breaks merge, shorter contacts are dropped.
-    contact_threshold_n: float = 0.2
-    release_threshold_n: float = 0.1
-    min_contact_s: float = 0.2
-    min_release_s: float = 0.3
-    # Stretches above the thresholds shorter than this are glitches (a touch bounce lasts longer).
-    min_touch_s: float = 0.01
-    # Pre-contact window [onset - precontact_window_s, onset) (the thesis' 0.4 s pre-contact period).
-    precontact_window_s: float = 0.4
-    # Saturation: |raw EMG| at or above this level (EMG unit); null = detect clipping, i.e.
-    # saturation_min_samples consecutive samples stuck at the channel's extreme value.
-    saturation_level: float | None = None
-    saturation_min_samples: int = 3
-    # Hold phase: load force at or above this fraction of its plateau.
-    hold_load_fraction: float = 0.9
-    # Friction coefficient mu for the safety margin mu*f_g/f_l (Eq. 3.2); null = not computed.
-    friction_coefficient: float | None = None
-    # Adjustment the significance column uses (p_bonferroni and p_holm are both written).
-    adjust: Literal["bonferroni", "holm"] = "bonferroni"
-    # Muscle of the time-locked, bar and Table 3.2 figures (the thesis' AbPB).
-    figure_muscle: str = "AbPB"
-    # Span of the time-locked averages around contact onset, s.
-    timelock_s: tuple[float, float] = (-1.0, 1.5)
-
-    def __post_init__(self):
-        self.chain()
-        self.contact_rule()
-        if not self.precontact_window_s > 0:
-            raise ValueError(f"precontact_window_s must be positive, got {self.precontact_window_s}")
-        if self.saturation_min_samples < 2:
-            raise ValueError("saturation_min_samples must be at least 2")
-        if self.saturation_level is not None and self.saturation_level <= 0:
-            raise ValueError("saturation_level must be positive (or null)")
-        if not 0 < self.hold_load_fraction <= 1:
-            raise ValueError("hold_load_fraction must be in (0, 1]")
-        if self.friction_coefficient is not None and self.friction_coefficient <= 0:
-            raise ValueError("friction_coefficient must be positive (or null)")
-        if len(self.timelock_s) != 2 or not self.timelock_s[0] < 0 < self.timelock_s[1]:
-            raise ValueError("timelock_s must be (before, after) with before < 0 < after")
-
-    def chain(self) -> EmgChain:
-        return EmgChain(self.emg_chain, self.filter_order, self.thesis_lowpass_hz, tuple(self.seniam_band_hz),
-                        self.seniam_envelope_hz, self.remove_dc)
-
-    def contact_rule(self) -> ContactRule:
-        return ContactRule(self.contact_threshold_n, self.release_threshold_n, self.min_contact_s,
-                           self.min_release_s, self.min_touch_s)
 
 
 # --------------------------------------------------------------------------- one run
@@ -188,9 +126,9 @@ def analyse_run(recording: Recording, params: Params, timelock_grid: np.ndarray)
     source = str(recording.path)
     grip, load_raw, _ = grip_and_load(force.data, force.channels, recording.metadata["grip_axis"],
                                       recording.metadata["load_axis"])
-    episodes = detect_contacts(grip, force.rate_hz, params.contact_rule())
+    episodes = detect_contacts(grip, force.rate_hz, params)
     load = load_force(load_raw, episodes, force.rate_hz)
-    envelope = process(emg.data, emg.rate_hz, params.chain(), source=f"{source}: /emg")
+    envelope = process(emg.data, emg.rate_hz, params, source=f"{source}: /emg")
     saturated = saturation_mask(emg.data, params)
     recording_start = max(force.start_s, emg.start_s)
     tolerance = 0.5 / emg.rate_hz
@@ -371,18 +309,17 @@ def methods(params: Params, params_source: str) -> dict:
     import scipy
     import statsmodels
 
-    rule = params.contact_rule()
     return {
-        "emg": params.chain().describe(),
+        "emg": params.describe(),
         "force": {
             "grip": "absolute value of the grip_axis component after removing its unloaded baseline",
             "load": "absolute value of the load_axis component minus its median out of contact",
-            "contact_onset": f"grip force first above {rule.on_threshold_n:g} N over baseline",
-            "release": f"trailing edge below {rule.off_threshold_n:g} N",
-            "hysteresis_n": [rule.off_threshold_n, rule.on_threshold_n],
-            "min_contact_s": rule.min_contact_s,
-            "min_release_s": rule.min_release_s,
-            "min_touch_s": rule.min_touch_s,
+            "contact_onset": f"grip force first above {params.contact_threshold_n:g} N over baseline",
+            "release": f"trailing edge below {params.release_threshold_n:g} N",
+            "hysteresis_n": [params.release_threshold_n, params.contact_threshold_n],
+            "min_contact_s": params.min_contact_s,
+            "min_release_s": params.min_release_s,
+            "min_touch_s": params.min_touch_s,
             "hold_phase": f"load force at or above {params.hold_load_fraction:g} of its plateau (95th percentile)",
             "friction_coefficient": params.friction_coefficient,
             "safety_margin": "mu * f_g / f_l (thesis Eq. 3.2)",

@@ -1,6 +1,7 @@
-"""Stage parameters: one frozen dataclass per stage, validated like scikit-learn estimators.
+"""Reading stage parameters: a params file's sections into each stage's settings dataclass.
 
-The dataclass defaults are the documented defaults; ``params.yaml`` at the
+The dataclasses (``pipeline.settings`` and the sim/ stage modules) declare the knobs, their
+defaults and their constraints; ``params.yaml`` at the
 repository root holds the same values for DVC to track (a test keeps the two
 equal).  A user's params file may set any subset; unknown keys and wrong types
 are refused with the file and key named.

@@ -18,7 +18,6 @@ import io
 import json
 import math
 import re
-from dataclasses import dataclass
 from pathlib import Path
 
 import jinja2
@@ -28,6 +27,7 @@ import pandas as pd
 from . import methods, provenance
 from .atomic import write_json, write_text
 from .layout import is_label
+from .settings import ReportParams as Params
 from .stage import REPO_ROOT
 
 TEMPLATES = Path(__file__).with_name("templates")
@@ -52,23 +52,6 @@ PHASE_MAP_COLUMNS = ("start_s", "after_cycle_start_s", "contact_fingers_at_onset
                      "without_feedback_dropped", "without_feedback_rate_during_over_undisturbed",
                      "undisturbed_reference")
 _RUN_NAME = re.compile(r"(?P<subject>[A-Za-z0-9]+)_(?P<condition>[A-Za-z0-9]+)")
-
-
-@dataclass(frozen=True)
-class Params:
-    title: str = "fingergait report"
-    # Figures wider than this are downscaled before embedding (keeps pages a few MB at most).
-    figure_max_width_px: int = 1200
-    # Per section and page; the rest are listed by name (subject pages show each subject's own;
-    # the disturbance and size-sweep sections, whose figures do not grow with the study, show all).
-    max_figures_per_section: int = 8
-    # Longer tables are cut, saying how many rows were left out (the CSV under derived/ has them all).
-    max_table_rows: int = 400
-
-    def __post_init__(self):
-        for name in ("figure_max_width_px", "max_figures_per_section", "max_table_rows"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
 
 
 # --------------------------------------------------------------------------- reading derived/

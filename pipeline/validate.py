@@ -7,25 +7,17 @@ later stage and the report read.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
 import pandas as pd
 
 from .atomic import write_csv, write_json
-from .contact import Params as ContactParams
 from .errors import Defect, InputError
 from .layout import RunFile, Study, runs_of_subjects, scan_study
 from .rawio import Recording, read_run
+from .settings import ContactParams, ValidateParams as Params
 from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
-
-
-@dataclass(frozen=True)
-class Params:
-    # strict: refuse the whole run on any data defect instead of excluding what it touches.
-    # (The reference channel every rotate run must have is the contact stage's reference_channel.)
-    strict: bool = False
 
 
 def iter_recordings(study: Study, task: str | None = None) -> Iterator[Recording]:

@@ -45,7 +45,8 @@ import numpy as np
 import pandas as pd
 
 from pipeline.atomic import write_json
-from pipeline.contact import Params as ContactParams
+from pipeline.settings import (AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, ContactParams, Interval, Pair, Relation,
+                               Settings)
 from pipeline.errors import Defect, InputError
 from pipeline.pattern import ContactPattern, pattern_error, pattern_from_rows
 
@@ -53,7 +54,7 @@ from .matsuoka import MatsuokaNetwork, NetworkBatch, integrate_batch
 
 
 @dataclass(frozen=True)
-class FitSettings:
+class FitSettings(Settings):
     # u0 of the written network (it only scales the state; the fit runs at u0 = 1).
     u0: float = 7.0
     # Search box: τ′/τ (log-uniform), β, and 0 <= a_ij <= weight_max.
@@ -82,23 +83,13 @@ class FitSettings:
     horizon_tau: float = 150.0
     record_tau: float = 50.0
 
-    def __post_init__(self):
-        for name in ("tau_prime_ratio_range", "beta_range"):
-            low, high = getattr(self, name)
-            if not 0 < low < high:
-                raise ValueError(f"{name} must be (low, high) with 0 < low < high, got {(low, high)}")
-        if not self.weight_max > 0:
-            raise ValueError(f"weight_max must be > 0, got {self.weight_max}")
-        for name in ("population", "generations", "initial_samples", "fit_starts", "check_starts", "steps_per_tau"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.population < 4:
-            raise ValueError(f"population must be >= 4 for CMA-ES, got {self.population}")
-        if not 10 <= self.record_tau <= self.horizon_tau:
-            raise ValueError("need 10 <= record_tau <= horizon_tau (units of τ)")
-        for name in ("period_weight", "unsteady_penalty", "target_error", "start_tolerance"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+    CONSTRAINTS = {"tau_prime_ratio_range": Pair(POSITIVE), "beta_range": Pair(POSITIVE), "weight_max": POSITIVE,
+                   # CMA-ES needs at least 4 candidates per generation.
+                   "population": Interval(4, None), "generations": AT_LEAST_ONE, "initial_samples": AT_LEAST_ONE,
+                   "fit_starts": AT_LEAST_ONE, "check_starts": AT_LEAST_ONE, "steps_per_tau": AT_LEAST_ONE,
+                   "record_tau": Interval(10, None), "period_weight": NON_NEGATIVE, "unsteady_penalty": NON_NEGATIVE,
+                   "target_error": NON_NEGATIVE, "start_tolerance": NON_NEGATIVE}
+    RELATIONS = (Relation(("record_tau", "horizon_tau"), "record_tau <= horizon_tau (units of τ)", lambda r, h: r <= h),)
 
 
 class FitFailed(RuntimeError):
@@ -291,12 +282,7 @@ class Params(FitSettings):
     # Cycles of neural output shown per figure (thesis Fig. 5.2 shows a few).
     figure_cycles: int = 3
 
-    def __post_init__(self):
-        super().__post_init__()
-        if not self.target_period_s > 0:
-            raise ValueError(f"target_period_s must be > 0, got {self.target_period_s}")
-        if self.figure_cycles < 1:
-            raise ValueError(f"figure_cycles must be >= 1, got {self.figure_cycles}")
+    CONSTRAINTS = {"target_period_s": POSITIVE, "figure_cycles": AT_LEAST_ONE}
 
 
 def read_typical_patterns(path: Path, reference_finger: str, period_s: float) -> dict[str, tuple[tuple[str, ...], ContactPattern]]:

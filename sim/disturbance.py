@@ -82,6 +82,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.errors import Defect, InputError
+from pipeline.settings import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, Pair, Relation, Settings
 
 from .fingertip import (CpgDriver, Disturbance, Episode, Params as FingertipParams, read_network, rotation_metrics,
                         simulate_rotation, thesis_chapter5_network)
@@ -94,7 +95,7 @@ THESIS_NETWORKS = {"thesis_table5.1": "5.1", "thesis_fig5.2": "5.2"}
 
 
 @dataclass(frozen=True)
-class Params:
+class Params(Settings):
     force_n: float = 3.0
     start_s: float = 25.0
     end_s: float = 26.5
@@ -103,8 +104,8 @@ class Params:
     # or SUBJECT_CONDITION for a network fitted by the cpg stage.
     network: str = "thesis_table5.1"
     # Eq. 5.4: k_s and s_min (minus the upward fingertip force that counts as a disturbance).
-    feedback_gain: float = 2.0
-    s_min_n: float = -0.3
+    feedback_gain: float = FeedbackLaw.gain
+    s_min_n: float = FeedbackLaw.s_min_n
     # Each touching finger's target reaches the end of its sweep after this fraction of
     # its planned contact and stands there (the fingertip stage's sweep_fraction, which
     # this replaces for these runs): "the fingers motions are stopped at the desired
@@ -118,20 +119,12 @@ class Params:
     phase_map_onsets: int = 8
     figures: bool = True
 
-    def __post_init__(self):
-        if not (math.isfinite(self.force_n) and self.force_n >= 0):
-            raise ValueError(f"force_n must be >= 0 N (got {self.force_n!r})")
-        if not 0 < self.start_s < self.end_s < self.duration_s:
-            raise ValueError(f"need 0 < start_s < end_s < duration_s (got {self.start_s}, {self.end_s}, {self.duration_s})")
-        if self.phase_map_onsets < 1:
-            raise ValueError(f"phase_map_onsets must be >= 1 (got {self.phase_map_onsets!r})")
-        if not 0 < self.before_window_s <= self.start_s:
-            raise ValueError(f"before_window_s must be in (0, start_s] (got {self.before_window_s})")
-        if len(self.figure_window_s) != 2 or not 0 <= self.figure_window_s[0] < self.figure_window_s[1]:
-            raise ValueError(f"figure_window_s must be (start, end) with 0 <= start < end (got {self.figure_window_s})")
-        if not (math.isfinite(self.sweep_fraction) and 0 < self.sweep_fraction <= 1):
-            raise ValueError(f"sweep_fraction must be in (0, 1] (got {self.sweep_fraction!r})")
-        self.feedback()  # validates k_s and s_min
+    CONSTRAINTS = {"force_n": NON_NEGATIVE, "start_s": POSITIVE, "phase_map_onsets": AT_LEAST_ONE,
+                   "before_window_s": POSITIVE, "figure_window_s": Pair(NON_NEGATIVE), "sweep_fraction": FRACTION,
+                   # Eq. 5.4's k_s and s_min, as FeedbackLaw takes them.
+                   "feedback_gain": FeedbackLaw.CONSTRAINTS["gain"], "s_min_n": FeedbackLaw.CONSTRAINTS["s_min_n"]}
+    RELATIONS = (Relation(("start_s", "end_s", "duration_s"), "start_s < end_s < duration_s", lambda a, b, c: a < b < c),
+                 Relation(("before_window_s", "start_s"), "before_window_s <= start_s", lambda before, start: before <= start))
 
     @property
     def network_is_fitted(self) -> bool:

@@ -28,6 +28,7 @@ import numpy as np
 
 from pipeline.errors import Defect, InputError
 from pipeline.pattern import ContactPattern
+from pipeline.settings import NON_NEGATIVE, POSITIVE, Interval, Pair, Relation, Settings, optional
 
 from . import physics_util
 from .fingertip_model import (FINGERS, ControlGains, FeedbackLaw, FingertipPhysics, FingertipTask, ModelSpec)
@@ -365,25 +366,29 @@ def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
 # --------------------------------------------------------------------------- stage
 
 
+MODEL_KNOBS = ("object_diameter_mm", "object_mass_kg", "gravity_m_s2", "friction", "torsional_friction_m")
+GAIN_KNOBS = ("finger_sweep_rad", "sweep_fraction")
+
+
 @dataclass(frozen=True)
-class Params:
+class Params(Settings):
     # Simulated seconds per subject (the thesis shows 40 s; Fig. 5.7 the window 20–40 s).
     duration_s: float = 60.0
     # Sensors, CPG and force laws run at this step (100 Hz); the physics at 1 ms.
     control_dt_s: float = 0.01
     # The four fingertips first grasp the object together for this long.
     settle_s: float = 0.5
-    object_diameter_mm: float = 65.0
-    object_mass_kg: float = 1.0
-    gravity_m_s2: float = 0.1
-    friction: float = 1.0
-    # Torsional friction length of the soft fingertip contact [m] (MuJoCo condim 6).
-    torsional_friction_m: float = 0.02
-    # The finger that touches longest sweeps this far per contact (rad).
-    finger_sweep_rad: float = math.pi / 3
-    # A touching finger's target reaches the end of its sweep after this fraction of its
-    # planned contact time and holds there until the return command (fingertip_model.ControlGains).
-    sweep_fraction: float = 1.0
+    # The physical constants and controller knobs this stage exposes (MODEL_KNOBS, GAIN_KNOBS):
+    # their defaults and constraints are fingertip_model's ModelSpec and ControlGains.
+    object_diameter_mm: float = ModelSpec.object_diameter_mm
+    object_mass_kg: float = ModelSpec.object_mass_kg
+    gravity_m_s2: float = ModelSpec.gravity_m_s2
+    friction: float = ModelSpec.friction
+    torsional_friction_m: float = ModelSpec.torsional_friction_m
+    # The finger that touches longest sweeps this far per contact (rad); a touching finger's
+    # target reaches the end of its sweep after sweep_fraction of its planned contact time.
+    finger_sweep_rad: float = ControlGains.finger_sweep_rad
+    sweep_fraction: float = ControlGains.sweep_fraction
     # The object counts as dropped once its centre strays this far from o_d.
     drop_distance_m: float = 0.02
     # Touch threshold written into the simulated log as its fsr_threshold [N] (None: the
@@ -398,34 +403,19 @@ class Params:
     filmstrip_frames: int = 6
     figures: bool = True
 
-    def __post_init__(self):
-        for name in ("duration_s", "control_dt_s", "object_diameter_mm", "object_mass_kg", "gravity_m_s2",
-                     "friction", "finger_sweep_rad", "drop_distance_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number (got {value!r})")
-        if not 0 <= self.settle_s < self.duration_s:
-            raise ValueError(f"settle_s must be in [0, duration_s) (got {self.settle_s})")
-        if not 0 < self.cycle_tolerance < 1:
-            raise ValueError(f"cycle_tolerance must be in (0, 1) (got {self.cycle_tolerance})")
-        if len(self.figure_window_s) != 2 or not 0 <= self.figure_window_s[0] < self.figure_window_s[1]:
-            raise ValueError(f"figure_window_s must be (start, end) with 0 <= start < end (got {self.figure_window_s})")
-        if self.filmstrip_frames < 0:
-            raise ValueError("filmstrip_frames must be >= 0")
-        if self.fsr_threshold_n is not None and not (math.isfinite(self.fsr_threshold_n) and self.fsr_threshold_n > 0):
-            raise ValueError(f"fsr_threshold_n must be positive or null (got {self.fsr_threshold_n!r})")
-        if self.torsional_friction_m < 0:
-            raise ValueError("torsional_friction_m must be >= 0")
-        self.model_spec()  # validates the physical constants together
-        self.gains()  # and the controller's (sweep_fraction)
+    CONSTRAINTS = {**{name: ModelSpec.CONSTRAINTS[name] for name in MODEL_KNOBS},
+                   **{name: ControlGains.CONSTRAINTS[name] for name in GAIN_KNOBS},
+                   "duration_s": POSITIVE, "control_dt_s": POSITIVE, "drop_distance_m": POSITIVE,
+                   "settle_s": NON_NEGATIVE, "fsr_threshold_n": optional(POSITIVE),
+                   "cycle_tolerance": Interval(0, 1, "neither"), "figure_window_s": Pair(NON_NEGATIVE),
+                   "filmstrip_frames": NON_NEGATIVE}
+    RELATIONS = (Relation(("settle_s", "duration_s"), "settle_s < duration_s", lambda settle, duration: settle < duration),)
 
     def model_spec(self) -> ModelSpec:
-        return ModelSpec(object_diameter_mm=self.object_diameter_mm, object_mass_kg=self.object_mass_kg,
-                         gravity_m_s2=self.gravity_m_s2, friction=self.friction,
-                         torsional_friction_m=self.torsional_friction_m)
+        return ModelSpec(**{name: getattr(self, name) for name in MODEL_KNOBS})
 
     def gains(self) -> ControlGains:
-        return ControlGains(finger_sweep_rad=self.finger_sweep_rad, sweep_fraction=self.sweep_fraction)
+        return ControlGains(**{name: getattr(self, name) for name in GAIN_KNOBS})
 
 
 def read_network(path: Path) -> MatsuokaNetwork:
@@ -536,7 +526,7 @@ def _validate_job(args):
 
 
 def run(context, only=None) -> None:
-    from pipeline.contact import Params as ContactParams
+    from pipeline.settings import ContactParams
     from pipeline.contact import read_typical_pattern
 
     params = context.stage_params("fingertip", Params)

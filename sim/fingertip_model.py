@@ -55,6 +55,8 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
+from pipeline.settings import FRACTION, NON_NEGATIVE, POSITIVE, Each, Interval, Relation, Settings
+
 FINGERS = ("thumb", "index", "middle", "ring")
 HOME_ANGLES = (0.0, 2.0 * math.pi / 3.0, math.pi, 4.0 * math.pi / 3.0)
 
@@ -63,7 +65,7 @@ _TIP_TYPE, _OBJECT_TYPE, _FLOOR_TYPE = 2, 1, 4
 
 
 @dataclass(frozen=True)
-class ModelSpec:
+class ModelSpec(Settings):
     """Physical constants of the fingertip simulator (thesis Ch. 5.3.1 where it gives them)."""
 
     object_diameter_mm: float = 65.0
@@ -84,17 +86,12 @@ class ModelSpec:
     impratio: float = 10.0
     max_tip_force_n: float = 20.0
 
-    def __post_init__(self):
-        for name in ("object_diameter_mm", "object_height_mm", "object_mass_kg", "gravity_m_s2", "friction",
-                     "tip_radius_mm", "tip_mass_kg", "home_clearance_mm", "center_height_m", "timestep_s",
-                     "impratio", "max_tip_force_n"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
-        if self.torsional_friction_m < 0 or self.rolling_friction_m < 0:
-            raise ValueError("torsional_friction_m and rolling_friction_m must be >= 0")
-        if self.center_height_m <= self.object_height_mm / 2000.0:
-            raise ValueError("center_height_m must lift the object clear of the floor")
+    CONSTRAINTS = {**{name: POSITIVE for name in (
+        "object_diameter_mm", "object_height_mm", "object_mass_kg", "gravity_m_s2", "friction", "tip_radius_mm",
+        "tip_mass_kg", "home_clearance_mm", "center_height_m", "timestep_s", "impratio", "max_tip_force_n")},
+        "torsional_friction_m": NON_NEGATIVE, "rolling_friction_m": NON_NEGATIVE}
+    RELATIONS = (Relation(("center_height_m", "object_height_mm"), "center_height_m lifting the object clear of the floor",
+                          lambda height, object_mm: height > object_mm / 2000.0),)
 
     @property
     def object_radius(self) -> float:
@@ -294,7 +291,7 @@ MOTION_NAMES = ("approach", "rotate", "release", "back")
 
 
 @dataclass(frozen=True)
-class ControlGains:
+class ControlGains(Settings):
     """Force laws of Eqs. 5.5–5.8 and the timing of the four motions.
 
     Gains are per fingertip; motion durations are fractions of the driving
@@ -334,23 +331,18 @@ class ControlGains:
     release_fraction_of_period: float = 0.1
     touch_threshold_n: float = 0.01
 
-    def __post_init__(self):
-        for name in ("kp_rotate", "kv_rotate", "kp_vertical", "kv_vertical", "kp_back", "kv_back", "approach_force_n", "release_force_n",
-                     "grip_safety", "grip_max_n", "finger_sweep_rad", "release_fraction_of_period", "touch_threshold_n"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
-        for name in ("grip_min_n", "kp_object", "kv_object"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0")
-        if not (math.isfinite(self.sweep_fraction) and 0 < self.sweep_fraction <= 1):
-            raise ValueError(f"sweep_fraction must be in (0, 1], got {self.sweep_fraction!r}")
-        if len(self.max_sweep_rad) != 4 or any(not s > 0 for s in self.max_sweep_rad):
-            raise ValueError("max_sweep_rad needs four positive angles (thumb, index, middle, ring)")
+    CONSTRAINTS = {**{name: POSITIVE for name in (
+        "kp_rotate", "kv_rotate", "kp_vertical", "kv_vertical", "kp_back", "kv_back", "approach_force_n",
+        "release_force_n", "grip_safety", "grip_max_n", "finger_sweep_rad", "release_fraction_of_period",
+        "touch_threshold_n")},
+        **{name: NON_NEGATIVE for name in ("grip_min_n", "kp_object", "kv_object")},
+        "sweep_fraction": FRACTION,
+        # thumb, index, middle, ring
+        "max_sweep_rad": Each(POSITIVE, 4)}
 
 
 @dataclass(frozen=True)
-class FeedbackLaw:
+class FeedbackLaw(Settings):
     """Eq. 5.4: S_i = −k_s · max(0, s_zi + s_min), s_zi the fingertip sensor's vertical value.
 
     s_zi is the vertical (+z, against gravity) force the object exerts on
@@ -365,11 +357,8 @@ class FeedbackLaw:
     gain: float = 2.0  # k_s [1/N]
     s_min_n: float = -0.3
 
-    def __post_init__(self):
-        if not (math.isfinite(self.gain) and self.gain > 0):
-            raise ValueError(f"feedback gain k_s must be positive, got {self.gain!r}")
-        if not (math.isfinite(self.s_min_n) and self.s_min_n <= 0):
-            raise ValueError(f"s_min_n is minus the detection threshold and must be <= 0, got {self.s_min_n!r}")
+    # k_s > 0; s_min is minus the detection threshold, so <= 0.
+    CONSTRAINTS = {"gain": POSITIVE, "s_min_n": Interval(None, 0)}
 
     def __call__(self, s_z: np.ndarray) -> np.ndarray:
         return -self.gain * np.maximum(0.0, np.asarray(s_z, dtype=float) + self.s_min_n)

@@ -57,6 +57,7 @@ import pandas as pd
 from pipeline.atomic import write_csv, write_folder, write_json
 from pipeline.errors import Defect, InputError
 from pipeline.params import to_mapping
+from pipeline.settings import NON_NEGATIVE, POSITIVE, Each, Interval, Settings
 from sim.hand_model import ControllerParams, HandGeometry, HandRun, ObjectSpec, simulate_hand
 
 # Fig. 6.13 and its text (rotation, Sec. 6.3.3): per diameter in mm.
@@ -71,7 +72,7 @@ COLUMNS = ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "nonco
 
 
 @dataclass(frozen=True)
-class Params:
+class Params(Settings):
     rotate_diameters_mm: tuple[float, ...] = (50.0, 60.0, 75.0)
     lift_diameters_mm: tuple[float, ...] = (50.0, 60.0, 75.0, 80.0)
     # Simulated time per case; the first cycles after the start are a transient (settle_cycles).
@@ -102,21 +103,14 @@ class Params:
     drop_distance_m: float = 0.03
     max_tilt_rad: float = 0.5
 
-    def __post_init__(self):
-        for name in ("rotate_diameters_mm", "lift_diameters_mm", "slide_diameters_mm"):
-            for d in getattr(self, name):
-                if not 10.0 <= d <= 150.0:
-                    raise ValueError(f"{name}: {d!r} mm is outside 10–150 mm")
-        if not self.duration_s > 0:
-            raise ValueError(f"duration_s must be positive, got {self.duration_s!r}")
-        if self.settle_cycles < 0:
-            raise ValueError(f"settle_cycles must be >= 0, got {self.settle_cycles!r}")
-        if not 0 < self.timestep_s <= 0.003:
-            raise ValueError(f"timestep_s must be in (0, 0.003] s (the control period), got {self.timestep_s!r}")
-        for name in ("object_mass_kg", "rotate_object_length_m", "lift_object_length_m", "lift_grasp_depth_m",
-                     "back_duration_s", "lift_back_duration_s", "drop_distance_m", "max_tilt_rad"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+    CONSTRAINTS = {**{name: Each(Interval(10.0, 150.0)) for name in ("rotate_diameters_mm", "lift_diameters_mm",
+                                                                    "slide_diameters_mm")},
+                   "settle_cycles": NON_NEGATIVE,
+                   # At most the control period.
+                   "timestep_s": Interval(0, 0.003, "right"),
+                   **{name: POSITIVE for name in ("duration_s", "object_mass_kg", "rotate_object_length_m",
+                                                  "lift_object_length_m", "lift_grasp_depth_m", "back_duration_s",
+                                                  "lift_back_duration_s", "drop_distance_m", "max_tilt_rad")}}
 
     def cases(self) -> list[tuple[str, float]]:
         """The results.md rows: rotation, then lifting."""

@@ -4,7 +4,8 @@
 
 REFERENCE and NEW are output folders (each holding ``derived/``).  Every CSV and JSON file of
 REFERENCE must exist in NEW with the same bytes, or differ only by added columns (CSV) or
-added keys (JSON), whose values are not compared.  Files only in NEW are listed.  Exit
+added keys (JSON), whose values are not compared; ``WALL_CLOCK_KEYS`` are left out (measurements
+of the machine that results.md asks for, never the same twice).  Files only in NEW are listed.  Exit
 status 1 on any other difference, each named on one line.
 """
 from __future__ import annotations
@@ -14,6 +15,8 @@ import io
 import json
 import sys
 from pathlib import Path
+
+WALL_CLOCK_KEYS = {"realtime_factor"}
 
 
 def _csv_difference(old: str, new: str) -> str | None:
@@ -35,7 +38,7 @@ def _csv_difference(old: str, new: str) -> str | None:
 
 def _json_difference(old, new, where: str = "") -> str | None:
     if isinstance(old, dict) and isinstance(new, dict):
-        for key in old:
+        for key in set(old) - WALL_CLOCK_KEYS:
             if key not in new:
                 return f"key {where}{key} is gone"
             found = _json_difference(old[key], new[key], f"{where}{key}.")

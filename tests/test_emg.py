@@ -143,7 +143,7 @@ def test_too_short_signal_is_an_input_error_saying_what_was_expected():
     assert "short.mcap" in message and "too short" in message and "needs at least" in message
 
 
-@pytest.mark.parametrize("bad", [dict(name="rms"), dict(filter_order=0), dict(seniam_band_hz=(450.0, 20.0)),
+@pytest.mark.parametrize("bad", [dict(emg_chain="rms"), dict(filter_order=0), dict(seniam_band_hz=(450.0, 20.0)),
                                  dict(thesis_lowpass_hz=0.0)])
 def test_invalid_chain_settings_are_refused(bad):
     with pytest.raises(ValueError):
@@ -162,7 +162,7 @@ def _sosfiltfilt_reference(data: np.ndarray, rate: float, chain: EmgChain) -> np
     from scipy import signal as sps
 
     order = chain.filter_order
-    if chain.name == "thesis":
+    if chain.emg_chain == "thesis":
         first, envelope = sps.butter(order, chain.thesis_lowpass_hz, "lowpass", fs=rate, output="sos"), None
     else:
         first = sps.butter(order, chain.seniam_band_hz, "bandpass", fs=rate, output="sos")

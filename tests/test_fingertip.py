@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
-from pipeline.contact import Params as ContactParams
+from pipeline.settings import ContactParams
 from pipeline.demo_rotate import PATTERNS, pattern_of
 from pipeline.errors import InputError
 from pipeline.pattern import pattern_error

@@ -120,7 +120,7 @@ def test_grasp_forces_of_an_episode_without_load_are_nan():
     assert measures.peak_grip_n == 2.0 and np.isnan(measures.grip_load_ratio)
 
 
-@pytest.mark.parametrize("bad", [dict(on_threshold_n=0.1, off_threshold_n=0.2), dict(off_threshold_n=0.0),
+@pytest.mark.parametrize("bad", [dict(contact_threshold_n=0.1, release_threshold_n=0.2), dict(release_threshold_n=0.0),
                                  dict(min_contact_s=-1.0)])
 def test_contact_rule_is_validated(bad):
     with pytest.raises(ValueError):
