@@ -42,6 +42,7 @@ stages:
         - ${study.raw}/dataset_description.json
         - ${study.raw}/sub-${item}
         - pipeline/atomic.py
+        - pipeline/contract.py
         - pipeline/errors.py
         - pipeline/layout.py
         - pipeline/params.py
@@ -64,6 +65,7 @@ stages:
       - ${study.raw}
       - derived/validate/parts
       - pipeline/atomic.py
+      - pipeline/contract.py
       - pipeline/errors.py
       - pipeline/layout.py
       - pipeline/params.py
@@ -91,6 +93,7 @@ stages:
         - ${study.raw}/dataset_description.json
         - ${study.raw}/sub-${item}
         - pipeline/atomic.py
+        - pipeline/contract.py
         - pipeline/emg.py
         - pipeline/errors.py
         - pipeline/force.py
@@ -118,6 +121,7 @@ stages:
       - ${study.raw}/participants.tsv
       - derived/grasp/parts
       - pipeline/atomic.py
+      - pipeline/contract.py
       - pipeline/emg.py
       - pipeline/errors.py
       - pipeline/force.py
@@ -166,6 +170,7 @@ stages:
         - pipeline/binarize.py
         - pipeline/contact.py
         - pipeline/contact_figures.py
+        - pipeline/contract.py
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
@@ -194,6 +199,7 @@ stages:
       - pipeline/binarize.py
       - pipeline/contact.py
       - pipeline/contact_figures.py
+      - pipeline/contract.py
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
@@ -229,6 +235,7 @@ stages:
       deps:
         - derived/contact/patterns/${key}.csv
         - pipeline/atomic.py
+        - pipeline/contract.py
         - pipeline/errors.py
         - pipeline/params.py
         - pipeline/pattern.py
@@ -260,6 +267,7 @@ stages:
         - pipeline/binarize.py
         - pipeline/contact.py
         - pipeline/contact_figures.py
+        - pipeline/contract.py
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
@@ -295,6 +303,7 @@ stages:
       - pipeline/binarize.py
       - pipeline/contact.py
       - pipeline/contact_figures.py
+      - pipeline/contract.py
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
@@ -326,6 +335,7 @@ stages:
     cmd: fingergait stage size_sweep --out . --params params.yaml
     deps:
       - pipeline/atomic.py
+      - pipeline/contract.py
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/pattern.py
@@ -360,6 +370,7 @@ stages:
       - derived/disturbance
       - derived/size_sweep
       - pipeline/atomic.py
+      - pipeline/contract.py
       - pipeline/errors.py
       - pipeline/layout.py
       - pipeline/methods.py

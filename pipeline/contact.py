@@ -25,7 +25,9 @@ from typing import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from .atomic import write_bytes, write_csv, write_folder, write_json
+from .atomic import write_bytes, write_folder
+from .contract import (CYCLES, TYPICAL_PATTERNS, Files, check_part_runs, defects_from_part, defects_to_part, frame,
+                       qc_rows, read_part, write_json, write_part, write_table)
 from .binarize import ChannelContact, binarize_channel
 from .cycles import (Cycle, check_rules, circular_stats, cut_cycles, cycle_edges, resample_cycle,
                      switching_pattern, typical_pattern)
@@ -34,11 +36,7 @@ from .layout import RunFile, scan_study
 from .pattern import RESOLUTION, ContactPattern
 from .rawio import Recording, Signal, read_run
 from .settings import ContactParams as Params
-from .stage import check_part_runs, defects_from_part, defects_to_part, draw_figures, read_part, write_part
-
-CYCLE_COLUMNS = ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept"]
-PATTERN_COLUMNS = ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"]
-
+from .stage import draw_figures
 
 @dataclass
 class RunContact:
@@ -80,7 +78,7 @@ class GroupResult:
 
 @dataclass
 class ContactAnalysis:
-    cycles: pd.DataFrame                   # CYCLE_COLUMNS + exclusion_reason + duty_<channel>
+    cycles: pd.DataFrame                   # contract.CYCLES columns + duty_<channel>
     groups: dict[tuple[str, str], GroupResult]
     runs: list[RunContact]
     qc: list[Defect]
@@ -96,7 +94,7 @@ class ContactAnalysis:
         for (subject, condition), group in sorted(self.groups.items()):
             if group.pattern is not None and key in (None, (subject, condition)):
                 rows.extend(group.pattern.rows(subject=subject, condition=condition))
-        return pd.DataFrame(rows, columns=PATTERN_COLUMNS)
+        return frame(rows, TYPICAL_PATTERNS)
 
 
 # --------------------------------------------------------------------------- building recordings in memory
@@ -279,7 +277,7 @@ def analyse_recordings(recordings: Iterable[Recording], params: Params = Params(
         if keep_runs:
             runs.append(run_contact)
     results = {key: _summarise(*key, group, params) for key, group in sorted(groups.items())}
-    cycles = pd.DataFrame(rows) if rows else pd.DataFrame(columns=[*CYCLE_COLUMNS, "exclusion_reason"])
+    cycles = pd.DataFrame(rows) if rows else frame([], CYCLES)
     return ContactAnalysis(cycles, results, runs, qc, params)
 
 
@@ -315,50 +313,39 @@ def methods(params: Params) -> dict:
             "text": text}
 
 
-def _qc_rows(qc: list[Defect], root: Path) -> list[dict]:
-    def name(file: str) -> str:
-        path = Path(file)
-        return path.relative_to(root).as_posix() if path.is_relative_to(root) else file
-    return [{"file": name(d.file), "where": d.where, "problem": d.problem} for d in qc]
-
-
 def _write_tables(cycles: pd.DataFrame, groups: dict[tuple[str, str], GroupResult], qc: list[Defect],
-                  params: Params, out: Path, raw_root: Path | None) -> None:
-    cycles = cycles[CYCLE_COLUMNS] if len(cycles) else pd.DataFrame(columns=CYCLE_COLUMNS)
+                  params: Params, files: Files, raw_root: Path | None) -> None:
     analysis = ContactAnalysis(cycles, groups, [], qc, params)
-    write_csv(out / "cycles.csv", cycles)
-    write_csv(out / "typical_patterns.csv", analysis.typical_rows())
-    write_json(out / "summary.json", {
+    write_table(files.contact("cycles.csv"), cycles, CYCLES)
+    write_table(files.contact("typical_patterns.csv"), analysis.typical_rows(), TYPICAL_PATTERNS)
+    write_json(files.contact("summary.json"), {
         "groups": [g.summary for _, g in sorted(groups.items())],
-        "qc": _qc_rows(qc, raw_root or Path("/nonexistent")),
+        "qc": qc_rows(qc, raw_root),
     })
-    write_json(out / "methods.json", methods(params))
+    write_json(files.contact("methods.json"), methods(params))
 
 
-def _write_pattern(out: Path, key: tuple[str, str], pattern: ContactPattern | None) -> None:
+def _write_pattern(files: Files, key: tuple[str, str], pattern: ContactPattern | None) -> None:
     # One file per subject and condition beside typical_patterns.csv: the per-subject cpg and
     # fingertip stages depend on their own pattern only, so DVC reruns just the subject whose
     # data changed.  Header only where no cycle was kept (cpg notes it and fits nothing).
     rows = pattern.rows(subject=key[0], condition=key[1]) if pattern is not None else []
-    write_csv(out / "patterns" / f"{key[0]}_{key[1]}.csv", pd.DataFrame(rows, columns=PATTERN_COLUMNS))
+    write_table(files.pattern(f"{key[0]}_{key[1]}"), frame(rows, TYPICAL_PATTERNS), TYPICAL_PATTERNS)
 
 
-def write_outputs(analysis: ContactAnalysis, out: Path, raw_root: Path | None = None) -> None:
+def write_outputs(analysis: ContactAnalysis, derived: Path, raw_root: Path | None = None) -> None:
     """cycles.csv, typical_patterns.csv, patterns/, summary.json, methods.json and (if asked)
-    figures under ``out``, for an analysis held in memory (e.g. of simulated logs)."""
-    _write_tables(analysis.cycles, analysis.groups, analysis.qc, analysis.params, out, raw_root)
+    figures under ``derived``/contact, for an analysis held in memory (e.g. of simulated logs)."""
+    files = Files(derived)
+    _write_tables(analysis.cycles, analysis.groups, analysis.qc, analysis.params, files, raw_root)
     for key in sorted(analysis.groups):
-        _write_pattern(out, key, analysis.pattern(*key))
+        _write_pattern(files, key, analysis.pattern(*key))
     if analysis.params.figures:
         from .contact_figures import write_figures
-        write_figures(analysis, out / "figures")
+        write_figures(analysis, files.figures("contact"))
 
 
 # --------------------------------------------------------------------------- the stage: parts per subject and condition
-
-
-def _part_folder(context, item: str) -> Path:
-    return context.derived / "contact" / "parts" / item
 
 
 def _pattern_json(pattern: ContactPattern | None):
@@ -422,13 +409,12 @@ def write_parts(context, only=None) -> None:
                                                              "check study.items in params.yaml)") for item in unknown])
         items = {item: runs for item, runs in items.items() if item in set(only)}
     results = context.map(functools.partial(_analyse_item, params=params), items.values(), desc="contact items")
-    out = context.derived / "contact"
     for (item, runs), (part, figures) in zip(items.items(), results):
-        folder = _part_folder(context, item)
+        folder = context.files.contact_part_folder(item)
         for name, png in figures.items():
             write_bytes(folder / name, png)
-        write_part(folder / "part.json", part)
-        _write_pattern(out, (runs[0].subject, runs[0].condition), part["group"] and _pattern_of(part["group"]["pattern"]))
+        write_part(context.files.contact_part(item), part)
+        _write_pattern(context.files, (runs[0].subject, runs[0].condition), part["group"] and _pattern_of(part["group"]["pattern"]))
 
 
 def run(context, only=None) -> None:
@@ -446,9 +432,9 @@ def collect(context) -> None:
     study = scan_study(context.raw)
     rows, groups, qc, item_figures = [], {}, [], {}
     for item, runs in _items(study.runs_of("rotate")).items():
-        folder = _part_folder(context, item)
-        part = read_part(folder / "part.json", "contact", item)
-        check_part_runs(folder / "part.json", "contact", item, part["files"], [r.path.name for r in runs])
+        folder = context.files.contact_part_folder(item)
+        part = read_part(context.files.contact_part(item), "contact", item)
+        check_part_runs(context.files.contact_part(item), "contact", item, part["files"], [r.path.name for r in runs])
         rows.extend(part["cycles"])
         qc.extend(defects_from_part(part["qc"]))
         item_figures.update({name: folder / name for name in part["figures"]})
@@ -457,9 +443,8 @@ def collect(context) -> None:
             groups[key] = _group_of(key, part["group"])
     if not study.runs_of("rotate"):
         qc.append(Defect(str(context.raw), "", "no rotate runs: nothing to analyse", fatal=False))
-    cycles = pd.DataFrame(rows) if rows else pd.DataFrame(columns=[*CYCLE_COLUMNS, "exclusion_reason"])
-    out = context.derived / "contact"
-    _write_tables(cycles, groups, qc, params, out, study.root)
+    cycles = pd.DataFrame(rows) if rows else frame([], CYCLES)
+    _write_tables(cycles, groups, qc, params, context.files, study.root)
     if params.figures:
         from .contact_figures import durations_figure, typical_patterns_figure
         # Each item's figures were drawn with its part; only those across items are drawn here.
@@ -472,20 +457,4 @@ def collect(context) -> None:
         across["cycle_durations.png"] = functools.partial(durations_figure, durations, kept,
                                                           (params.min_cycle_s, params.max_cycle_s))
         figures = {name: path.read_bytes() for name, path in item_figures.items()}
-        write_folder(out / "figures", figures | draw_figures(across, context.map))
-
-
-def read_typical_pattern(path: Path) -> ContactPattern:
-    """One subject's typical pattern from ``contact/patterns/<subject>_<condition>.csv``."""
-    from .pattern import pattern_from_rows
-
-    try:
-        table = pd.read_csv(path, dtype={"subject": str, "condition": str, "finger": str})
-    except FileNotFoundError:
-        raise InputError(Defect(str(path), "", "typical pattern not found (run the contact stage first)")) from None
-    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise InputError(Defect(str(path), "", f"unreadable typical pattern ({exc})")) from None
-    missing = set(PATTERN_COLUMNS) - set(table.columns)
-    if missing:
-        raise InputError(Defect(str(path), "header", f"missing columns {sorted(missing)}"))
-    return pattern_from_rows(table.to_dict("records"))
+        write_folder(context.files.figures("contact"), figures | draw_figures(across, context.map))

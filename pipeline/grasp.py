@@ -19,13 +19,14 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 import pandas as pd
 
-from .atomic import write_csv, write_folder, write_json
+from .atomic import write_folder
+from .contract import (BONFERRONI, GRASPS, MIXED_MODEL, PRECONTACT, SIGNIFICANCE_GRID, Table, check_part_runs,
+                       defects_from_part, defects_to_part, qc_rows, read_part, write_json, write_part, write_table)
 from .emg import process
 from .errors import Defect, InputError
 from .force import detect_contacts, grasp_forces, grip_and_load, load_force
@@ -33,18 +34,7 @@ from .layout import RunFile, runs_of_subjects, scan_study
 from .params import to_mapping
 from .rawio import Recording, Signal, read_run
 from .settings import GraspParams as Params, ValidateParams
-from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
 
-PRECONTACT_COLUMNS = ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
-                      "precontact_mean", "excluded", "exclusion_reason", "emg_unit"]
-BONFERRONI_COLUMNS = ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a", "mean_b",
-                      "sd_a", "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance", "p_holm",
-                      "anova_f", "anova_p", "emg_unit"]
-GRASP_COLUMNS = ["subject", "condition", "object_mass_g", "run", "trial", "contact_onset_s", "release_s",
-                 "contact_duration_s", "peak_grip_n", "hold_grip_n", "hold_load_n", "grip_load_ratio",
-                 "safety_margin", "excluded", "exclusion_reason"]
-MIXED_COLUMNS = ["muscle", "model", "data", "unit", "term", "estimate", "se", "z", "p", "ci_low", "ci_high",
-                 "converged", "n_obs", "n_groups"]
 # Reasons in the order they are listed when several apply.
 REASONS = ("window before recording start", "window beyond recording end", "gap", "non-finite", "saturation")
 # Factors to millivolts, for pooling EMG recorded in different units.
@@ -257,7 +247,7 @@ def bonferroni_table(precontact: pd.DataFrame, adjust: str) -> pd.DataFrame:
     kept = precontact[~precontact["excluded"]]
     family = ["subject", "condition", "muscle"]
     if kept.empty:
-        return pd.DataFrame(columns=BONFERRONI_COLUMNS)
+        return pd.DataFrame(columns=list(BONFERRONI.columns))
     parts = []
     for _, data in kept.groupby(family, sort=True):
         values, unit = common_unit_values(data)
@@ -267,7 +257,7 @@ def bonferroni_table(precontact: pd.DataFrame, adjust: str) -> pd.DataFrame:
     result = result.rename(columns={"level_a": "mass_a_g", "level_b": "mass_b_g"})
     units = kept.groupby(family)["emg_unit"].first()
     result["emg_unit"] = [units[key] for key in zip(result.subject, result.condition, result.muscle)]
-    return result[BONFERRONI_COLUMNS]
+    return result[list(BONFERRONI.columns)]
 
 
 def mixed_models(precontact: pd.DataFrame) -> pd.DataFrame:
@@ -278,7 +268,7 @@ def mixed_models(precontact: pd.DataFrame) -> pd.DataFrame:
     kept = precontact[~precontact["excluded"]].copy()
     parts = []
     if kept.empty:
-        return pd.DataFrame(columns=MIXED_COLUMNS)
+        return pd.DataFrame(columns=list(MIXED_MODEL.columns))
     kept["value"], unit = common_unit_values(kept)
     kept["mass_kg"] = kept["object_mass_g"] / 1000
     for muscle, data in kept.groupby("muscle", sort=True):
@@ -293,16 +283,16 @@ def mixed_models(precontact: pd.DataFrame) -> pd.DataFrame:
             fit.insert(2, "data", scope)
             fit.insert(3, "unit", unit)
             parts.append(fit)
-    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=MIXED_COLUMNS)
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(MIXED_MODEL.columns))
 
 
 def significance_grid(bonferroni: pd.DataFrame) -> pd.DataFrame:
     """Table 3.2 in long form: one row per condition, muscle, pair and subject."""
     if bonferroni.empty:
-        return pd.DataFrame(columns=["condition", "muscle", "pair", "subject", "significance"])
+        return pd.DataFrame(columns=list(SIGNIFICANCE_GRID.columns))
     grid = bonferroni[["condition", "muscle", "subject", "significance"]].copy()
     grid["pair"] = [f"{a:g}-{b:g}" for a, b in zip(bonferroni["mass_a_g"], bonferroni["mass_b_g"])]
-    return grid[["condition", "muscle", "pair", "subject", "significance"]]
+    return grid[list(SIGNIFICANCE_GRID.columns)]
 
 
 def methods(params: Params, params_source: str) -> dict:
@@ -383,8 +373,8 @@ def _force_summary(grasps: pd.DataFrame) -> dict:
     return {"median_per_mass_g": out, "johansson_safety_margin": JOHANSSON_MARGIN}
 
 
-def _frame(rows: list[dict], columns: list[str], order: list[str]) -> pd.DataFrame:
-    frame = pd.DataFrame(rows, columns=columns)
+def _frame(rows: list[dict], table: Table, order: list[str]) -> pd.DataFrame:
+    frame = pd.DataFrame(rows, columns=list(table.columns))
     if frame.empty:
         return frame
     return frame.sort_values(order, kind="stable").reset_index(drop=True)
@@ -408,10 +398,6 @@ def _analyse_file(run_file: RunFile, params: Params, grid: np.ndarray, strict: b
 
 def timelock_grid(params: Params) -> np.ndarray:
     return np.round(np.arange(params.timelock_s[0], params.timelock_s[1] + 1e-9, 0.01), 6)
-
-
-def _part_path(context, subject: str) -> Path:
-    return context.derived / "grasp" / "parts" / f"{subject}.json"
 
 
 def _run_names(runs: list[RunFile]) -> list[str]:
@@ -449,7 +435,7 @@ def write_parts(context, subjects=None, problems: list[Defect] = ()) -> None:
         for grip_trace, emg_trace, unit in result.traces:
             locked.setdefault(key, TimeLocked(*(np.zeros(grid.size) for _ in range(4)), unit)).add(grip_trace, emg_trace)
     for subject, (entries, locked) in parts.items():
-        write_part(_part_path(context, subject), {"subject": subject, "runs": entries, "locked": [
+        write_part(context.files.grasp_part(subject), {"subject": subject, "runs": entries, "locked": [
             [*key, sums.emg_unit, sums.grip_sum, sums.grip_count, sums.emg_sum, sums.emg_count]
             for key, sums in locked.items()]})
 
@@ -468,7 +454,7 @@ def run(context, only=None) -> None:
 def _read_parts(context, runs: list[RunFile]) -> Iterator[dict]:
     """The subjects' parts one at a time, in study order (checked against the study's runs)."""
     for subject in dict.fromkeys(r.subject for r in runs):
-        path = _part_path(context, subject)
+        path = context.files.grasp_part(subject)
         part = read_part(path, "grasp", subject)
         check_part_runs(path, "grasp", subject, [e["file"] for e in part["runs"]],
                         _run_names([r for r in runs if r.subject == subject]))
@@ -499,8 +485,8 @@ def collect(context) -> None:
             locked[(subject, condition, mass)] = TimeLocked(*(np.asarray(x, dtype=float) for x in sums), unit)
 
     order = ["subject", "condition", "object_mass_g", "run", "trial"]
-    precontact_table = _frame(precontact, PRECONTACT_COLUMNS, order + ["muscle"])
-    grasp_table = _frame(grasps, GRASP_COLUMNS, order)
+    precontact_table = _frame(precontact, PRECONTACT, order + ["muscle"])
+    grasp_table = _frame(grasps, GRASPS, order)
     bonferroni = bonferroni_table(precontact_table, params.adjust)
     if not runs:
         qc.append(Defect(str(context.raw), "", "no grasp runs: nothing to analyse", fatal=False))
@@ -510,26 +496,18 @@ def collect(context) -> None:
     if mixed.empty and kept_subjects:
         why = (f"{kept_subjects} subject(s) with kept trials (a random intercept per subject needs at least two)"
                if kept_subjects < 2 else "too few kept trials per subject")
-        qc.append(Defect("derived/grasp/mixed_model.csv", "", f"mixed model not fitted: {why}", fatal=False))
+        qc.append(Defect(context.files.grasp("mixed_model.csv").relative_to(context.out).as_posix(), "", f"mixed model not fitted: {why}", fatal=False))
     grid_table = significance_grid(bonferroni)
     figures = grasp_figures.all_figures(precontact_table, grid_table, locked, grid, params.figure_muscle,
                                          params.precontact_window_s, params.adjust, grasp_table,
                                          context.map)
 
-    out = context.derived / "grasp"
-    write_csv(out / "precontact.csv", precontact_table)
-    write_csv(out / "bonferroni.csv", bonferroni)
-    write_csv(out / "grasps.csv", grasp_table)
-    write_csv(out / "mixed_model.csv", mixed)
-    write_csv(out / "significance_grid.csv", grid_table)
-    write_folder(out / "figures", figures)
-    write_json(out / "methods.json", methods(params, context.params_source))
-    write_json(out / "summary.json", {**_summary(precontact_table, grasp_table, bonferroni, len(runs), params),
-                                      "qc": _qc_rows(qc, study.root)})
-
-
-def _qc_rows(qc: list[Defect], root) -> list[dict]:
-    """QC notes as the report reads them, files relative to the study folder."""
-    def name(file: str) -> str:
-        return Path(file).relative_to(root).as_posix() if Path(file).is_relative_to(root) else file
-    return [{"file": name(d.file), "where": d.where, "problem": d.problem} for d in qc]
+    files = context.files
+    for table, data, name in ((PRECONTACT, precontact_table, "precontact.csv"), (BONFERRONI, bonferroni, "bonferroni.csv"),
+                              (GRASPS, grasp_table, "grasps.csv"), (MIXED_MODEL, mixed, "mixed_model.csv"),
+                              (SIGNIFICANCE_GRID, grid_table, "significance_grid.csv")):
+        write_table(files.grasp(name), data, table)
+    write_folder(files.figures("grasp"), figures)
+    write_json(files.grasp("methods.json"), methods(params, context.params_source))
+    write_json(files.grasp("summary.json"), {**_summary(precontact_table, grasp_table, bonferroni, len(runs), params),
+                                             "qc": qc_rows(qc, study.root)})

@@ -12,14 +12,12 @@ reruns its own part and the cheap collect only.  ``run(context)`` does both.
 """
 from __future__ import annotations
 
-import json
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, TypeVar
 
-from .atomic import write_text
-from .errors import Defect, InputError
+from .contract import Files
 from .params import from_mapping, read_params_file
 
 T = TypeVar("T")
@@ -119,6 +117,11 @@ class StageContext:
         return self.out / "derived"
 
     @property
+    def files(self) -> Files:
+        """The path of every derived file (pipeline.contract)."""
+        return Files(self.derived)
+
+    @property
     def reports(self) -> Path:
         return self.out / "reports"
 
@@ -150,47 +153,3 @@ def draw_figures(figures: dict[str, Callable[[], bytes]], map_function=map) -> d
     in the main process, where they were the larger part of a collect's time.
     """
     return dict(zip(figures, map_function(_call, list(figures.values()))))
-
-
-# --------------------------------------------------------------------------- parts of split stages
-
-
-def _plain(value):
-    import numpy as np
-
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"cannot store {type(value).__name__} in a part file")
-
-
-def write_part(path: Path, obj) -> None:
-    """One subject's intermediate result of a split stage, as JSON that keeps every value
-    exactly (floats round-trip through repr; NaN and Infinity are allowed because these
-    files are read back only by the stage's own collect, never by users)."""
-    write_text(path, json.dumps(obj, default=_plain, allow_nan=True, separators=(",", ":")) + "\n")
-
-
-def read_part(path: Path, stage: str, item: str):
-    """A part written by ``write_part``; a missing one is an InputError naming the command that writes it."""
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(Defect(str(path), item, f"no {stage} part for {item}: run `fingergait stage {stage} --only {item}` "
-                                                 f"(under DVC: add {item} to the study section of params.yaml)")) from None
-
-
-def defects_to_part(defects: Iterable[Defect]) -> list[list]:
-    return [[d.file, d.where, d.problem, d.fatal] for d in defects]
-
-
-def defects_from_part(rows: list[list]) -> list[Defect]:
-    return [Defect(*row) for row in rows]
-
-
-def check_part_runs(path: Path, stage: str, item: str, stored: list[str], current: list[str]) -> None:
-    """A part is stale when the study's runs of its subject are no longer the ones it was made from."""
-    if stored != current:
-        raise InputError(Defect(str(path), item, f"made from runs {stored or 'none'} but the study now has "
-                                                 f"{current or 'none'}: rerun `fingergait stage {stage} --only {item}`"))

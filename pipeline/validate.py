@@ -12,12 +12,12 @@ from typing import Iterator
 
 import pandas as pd
 
-from .atomic import write_csv, write_json
+from .contract import (RECORDINGS, check_part_runs, defects_from_part, defects_to_part, qc_rows, read_part,
+                       write_json, write_part, write_table)
 from .errors import Defect, InputError
 from .layout import RunFile, Study, runs_of_subjects, scan_study
 from .rawio import Recording, read_run
 from .settings import ContactParams, ValidateParams as Params
-from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
 
 
 def iter_recordings(study: Study, task: str | None = None) -> Iterator[Recording]:
@@ -72,10 +72,6 @@ def validate_study(root: str | Path, reference_channel: str = ContactParams.refe
 # --------------------------------------------------------------------------- the stage: a part per subject
 
 
-def _part_path(context, subject: str) -> Path:
-    return context.derived / "validate" / "parts" / f"{subject}.json"
-
-
 def write_parts(context, subjects=None) -> None:
     """Read and check every run of ``subjects`` (None: all) and write one part per subject,
     ``derived/validate/parts/<subject>.json`` (its runs' defects and index rows); runs fan out
@@ -98,7 +94,7 @@ def write_parts(context, subjects=None) -> None:
         part["defects"].extend(defects_to_part(found))
         part["index"].append(row)
     for subject, part in parts.items():
-        write_part(_part_path(context, subject), part)
+        write_part(context.files.validate_part(subject), part)
 
 
 def run(context, only=None) -> None:
@@ -115,7 +111,7 @@ def collect(context) -> None:
     study = scan_study(context.raw)
     defects, index = list(study.defects), []
     for subject in dict.fromkeys(r.subject for r in study.runs):
-        path = _part_path(context, subject)
+        path = context.files.validate_part(subject)
         part = read_part(path, "validate", subject)
         check_part_runs(path, "validate", subject, part["files"], [r.path.name for r in study.runs if r.subject == subject])
         defects.extend(defects_from_part(part["defects"]))
@@ -125,10 +121,5 @@ def collect(context) -> None:
         raise InputError(fatal)
     if not study.runs:
         raise InputError(defects or [Defect(str(context.raw), "", "no run files found")])
-    out = context.derived / "validate"
-    write_csv(out / "recordings.csv", pd.DataFrame(index))
-    write_json(out / "qc.json", {
-        "study": study.name,
-        "defects": [{"file": Path(d.file).relative_to(study.root).as_posix() if Path(d.file).is_relative_to(study.root) else d.file,
-                     "where": d.where, "problem": d.problem, "fatal": d.fatal} for d in defects],
-    })
+    write_table(context.files.recordings, pd.DataFrame(index), RECORDINGS)
+    write_json(context.files.validate_qc, {"study": study.name, "defects": qc_rows(defects, study.root, fatal=True)})

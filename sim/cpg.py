@@ -35,7 +35,6 @@ network rather than of one lucky start.
 from __future__ import annotations
 
 import itertools
-import json
 import time
 from functools import partial
 from dataclasses import dataclass
@@ -44,7 +43,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.atomic import write_json
+from pipeline.contract import Files, no_network_reason, read_json, read_pattern_rows, write_json, write_no_network
 from pipeline.settings import (AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, ContactParams, Interval, Pair, Relation,
                                Settings)
 from pipeline.errors import Defect, InputError
@@ -270,7 +269,6 @@ def _to_physical(unit_network: MatsuokaNetwork, target_period_s: float, settings
 
 # ---------------------------------------------------------------- the stage
 CANONICAL_FINGERS = ("thumb", "index", "middle", "ring")
-PATTERN_COLUMNS = ("subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles")
 
 
 @dataclass(frozen=True)
@@ -286,24 +284,9 @@ class Params(FitSettings):
 
 
 def read_typical_patterns(path: Path, reference_finger: str, period_s: float) -> dict[str, tuple[tuple[str, ...], ContactPattern]]:
-    """``{SUBJECT_CONDITION: (neuron fingers, pattern)}`` from typical_patterns.csv, checked."""
-    if not path.exists():
-        raise InputError(Defect(str(path), "", "not found: run the contact stage first (fingergait stage contact)"))
-    try:
-        table = pd.read_csv(path, dtype={"subject": str, "condition": str, "finger": str})
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(Defect(str(path), "", f"not a readable CSV ({str(exc).splitlines()[0]})")) from None
-    missing = [c for c in PATTERN_COLUMNS if c not in table.columns]
-    if missing:
-        raise InputError(Defect(str(path), "header", f"missing columns {', '.join(missing)} (expected {', '.join(PATTERN_COLUMNS)})"))
-    defects = []
-    for number, row in enumerate(table.itertuples(index=False), start=2):
-        onset, offset = pd.to_numeric(row.onset_phase, errors="coerce"), pd.to_numeric(row.offset_phase, errors="coerce")
-        if not (np.isfinite(onset) and np.isfinite(offset) and 0.0 <= onset <= offset <= 1.0):
-            defects.append(Defect(str(path), f"line {number}",
-                                  f"onset_phase={row.onset_phase!r}, offset_phase={row.offset_phase!r}: expected 0 <= onset <= offset <= 1"))
-    if defects:
-        raise InputError(defects)
+    """``{SUBJECT_CONDITION: (neuron fingers, pattern)}`` from a typical-pattern CSV, checked;
+    the reference finger is neuron 1, the others follow in hand order."""
+    table = read_pattern_rows(path)
     groups = {}
     for (subject, condition), rows in table.groupby(["subject", "condition"], sort=True):
         present = set(rows["finger"])
@@ -342,7 +325,7 @@ def _fit_one(key: str, fingers, human: ContactPattern, params: Params):
         return key, None, str(exc)
 
 
-def read_pattern_files(folder: Path, reference_finger: str, period_s: float,
+def read_pattern_files(files: Files, reference_finger: str, period_s: float,
                        only=None) -> dict[str, tuple[tuple[str, ...], ContactPattern]]:
     """The typical patterns the contact stage wrote, one file per subject and condition
     (``contact/patterns/<subject>_<condition>.csv``), all of them or the keys in ``only``.
@@ -350,8 +333,9 @@ def read_pattern_files(folder: Path, reference_finger: str, period_s: float,
     A file without rows (the contact stage kept no cycle of that subject) gives no entry.
     The folder may be missing only where the contact stage ran (its summary.json is there)
     and found no rotate run to analyse."""
+    folder = files.patterns
     if not folder.is_dir():
-        if (folder.parent / "summary.json").is_file() and not only:
+        if files.contact("summary.json").is_file() and not only:
             return {}
         raise InputError(Defect(str(folder), "", "not found: run the contact stage first (fingergait stage contact)"))
     files = {p.stem: p for p in sorted(folder.glob("*.csv"))}
@@ -367,60 +351,49 @@ def read_pattern_files(folder: Path, reference_finger: str, period_s: float,
     return groups
 
 
-def _fit_group(params: Params, figures: Path, group) -> tuple:
+def _fit_group(params: Params, files: Files, group) -> tuple:
     """One fit and, where asked, its figure (drawn here, in the worker, not one after another after the map)."""
     key, (fingers, human) = group
     key, result, reason = _fit_one(key, fingers, human, params)
     if result is not None and params.figures:
         from .cpg_figures import write_fit_figure
-        write_fit_figure(figures / f"{key}.png", result.network, result.pattern, human, params.figure_cycles, key)
+        write_fit_figure(files.network_figure(key), result.network, result.pattern, human, params.figure_cycles, key)
     return key, result, reason
-
-
-# Under DVC (``only``) a subject without a network still gets its declared ``<subject>_<condition>.json``:
-# a placeholder holding only this key (the reason) and the subject and condition.  ``fingergait run``
-# writes none (no file = no network); both record the reason in summary.json's qc.
-NO_NETWORK = "no_network"
-
-
-def placeholder_reason(data: dict) -> str | None:
-    """Why a ``cpg/<subject>_<condition>.json`` holds no network (None for a fitted network)."""
-    return data.get(NO_NETWORK) if isinstance(data, dict) else None
 
 
 def _note(key: str, reason: str) -> dict:
     return {"subject": key.split("_", 1)[0], "text": f"{key}: {reason}: no network fitted"}
 
 
-def _no_network(out: Path, key: str, reason: str, placeholder: bool) -> dict:
-    """Remove an earlier fit of ``key`` (no longer true); write the placeholder if asked; its QC note."""
-    (out / "figures" / f"{key}.png").unlink(missing_ok=True)
+def _no_network(files: Files, key: str, reason: str, placeholder: bool) -> dict:
+    """Remove an earlier fit of ``key`` (no longer true); its QC note.  Under DVC (``placeholder``)
+    the subject still gets its declared file, holding the reason (contract.write_no_network);
+    ``fingergait run`` writes none (no file = no network)."""
+    files.network_figure(key).unlink(missing_ok=True)
     if placeholder:
-        subject, condition = key.split("_", 1)
-        write_json(out / f"{key}.json", {NO_NETWORK: reason, "subject": subject, "condition": condition})
+        write_no_network(files.network(key), key, reason)
     else:
-        (out / f"{key}.json").unlink(missing_ok=True)
+        files.network(key).unlink(missing_ok=True)
     return _note(key, reason)
 
 
 def run(context, only=None) -> None:
     params = context.stage_params("cpg", Params)
     reference_finger = context.stage_params("contact", ContactParams).reference_channel
-    patterns = context.derived / "contact" / "patterns"
-    groups = read_pattern_files(patterns, reference_finger, params.target_period_s, only)
-    out = context.derived / "cpg"
-    notes = {key: _no_network(out, key, "no typical pattern (the contact stage kept no cycle)", bool(only))
-             for key in _without_pattern(patterns, groups, only)}
-    fits = context.map(partial(_fit_group, params, out / "figures"), groups.items(), desc="cpg fits")
+    files = context.files
+    groups = read_pattern_files(files, reference_finger, params.target_period_s, only)
+    notes = {key: _no_network(files, key, "no typical pattern (the contact stage kept no cycle)", bool(only))
+             for key in _without_pattern(files.patterns, groups, only)}
+    fits = context.map(partial(_fit_group, params, files), groups.items(), desc="cpg fits")
     for key, result, reason in fits:
         fingers, human = groups[key]
         if result is None:
-            notes[key] = _no_network(out, key, f"fit failed: {reason}", bool(only))
+            notes[key] = _no_network(files, key, f"fit failed: {reason}", bool(only))
             continue
-        write_json(out / f"{key}.json", fit_json(result, human, params))
-    first = [] if patterns.is_dir() else [{"subject": "", "text": "no typical patterns (the contact stage analysed no "
-                                                                    "rotate run): no network fitted"}]
-    write_json(out / "summary.json", summary(out, notes, first))
+        write_json(files.network(key), fit_json(result, human, params))
+    first = [] if files.patterns.is_dir() else [{"subject": "", "text": "no typical patterns (the contact stage "
+                                                                          "analysed no rotate run): no network fitted"}]
+    write_json(files.cpg_summary, summary(files, notes, first))
 
 
 def _without_pattern(folder: Path, groups: dict, only) -> list[str]:
@@ -429,20 +402,18 @@ def _without_pattern(folder: Path, groups: dict, only) -> list[str]:
     return [key for key in keys if key not in groups]
 
 
-def summary(folder: Path, notes: dict[str, dict] | None = None, first: list[dict] = ()) -> dict:
-    """Fit quality of every network in ``folder``, and a QC note per subject without one (from
+def summary(files: Files, notes: dict[str, dict] | None = None, first: list[dict] = ()) -> dict:
+    """Fit quality of every network the cpg folder holds, and a QC note per subject without one (from
     this run's ``notes`` and the placeholders: all of them, so partial reruns with ``only``, e.g.
     one DVC stage per subject, agree with the whole stage)."""
     fits, notes = [], dict(notes or {})
-    for path in sorted(folder.glob("*.json")):
-        if path.name == "summary.json":
-            continue
-        data = json.loads(path.read_text(encoding="utf-8"))
-        reason = placeholder_reason(data)
+    for key, path in files.networks().items():
+        data = read_json(path)
+        reason = no_network_reason(data)
         if reason is not None:
-            notes.setdefault(path.stem, _note(path.stem, reason))
+            notes.setdefault(key, _note(key, reason))
             continue
-        fits.append({"key": path.stem, "pattern_error": data["pattern_error"], "period_s": data["period_s"],
+        fits.append({"key": key, "pattern_error": data["pattern_error"], "period_s": data["period_s"],
                      "max_start_pattern_error": max(data["start_pattern_errors"]),
                      "reached_from_all_starts": data["reached_from_all_starts"]})
     errors = [f["pattern_error"] for f in fits]

@@ -81,6 +81,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.contract import Files, write_json
 from pipeline.errors import Defect, InputError
 from pipeline.settings import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, Pair, Relation, Settings
 
@@ -224,7 +225,7 @@ def _resumed_after(episode: Episode, end_s: float, rate_before: float) -> float 
 def _network(name: str, derived: Path, source: str = "params"):
     if name in THESIS_NETWORKS:
         return thesis_chapter5_network(THESIS_NETWORKS[name])
-    path = derived / "cpg" / f"{name}.json"
+    path = Files(derived).network(name)
     if not path.exists():
         raise InputError(Defect(source, "disturbance.network", f"{name!r}: expected thesis_table5.1, thesis_fig5.2 "
                                                                  f"or a fitted network ({path} not found)"))
@@ -292,9 +293,10 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
     (apart from derived/sim/<subject>_<condition>/, which the fingertip stage owns); returns the JSON content.
     ``later_onsets``: (push, runs) of ``phase_map_pushes`` after the first, which ``episodes`` is.
     ``map_function`` may be a context's parallel map (the figures are drawn side by side)."""
-    out = derived / "sim"
-    from pipeline.atomic import write_folder, write_json
+    from pipeline.atomic import write_folder
     from pipeline.stage import draw_figures
+
+    files = Files(derived)
 
     touch_threshold = fingertip.gains().touch_threshold_n
     period = episodes["with_feedback"].period_s
@@ -318,7 +320,7 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
                                "dropped_with_feedback": sum(r["with_feedback_dropped"] for r in rows),
                                "dropped_without_feedback": sum(r["without_feedback_dropped"] for r in rows),
                                "rows": rows}
-    write_json(out / "disturbance.json", result)
+    write_json(files.disturbance, result)
     if params.figures:
         from .fingertip_figures import neural_sensor_figure, phase_map_figure, rotation_figure
 
@@ -333,7 +335,7 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
             figures["disturbance_phase_map.png"] = partial(
                 phase_map_figure, result["phase_map"]["rows"], period, cycle_start_finger,
                 f"{params.force_n:g} N for {params.end_s - params.start_s:g} s, network {params.network}")
-        write_folder(derived / "disturbance" / "figures", draw_figures(figures, map_function))
+        write_folder(files.figures("disturbance"), draw_figures(figures, map_function))
     return result
 
 

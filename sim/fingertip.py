@@ -17,7 +17,6 @@ against the human typical pattern, and write metrics.json, figures and a filmstr
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -420,15 +419,13 @@ class Params(Settings):
 
 def read_network(path: Path) -> MatsuokaNetwork:
     """The network of a ``cpg/<subject>_<condition>.json`` file; InputError naming the file otherwise."""
+    from pipeline.contract import read_json
+
+    data = read_json(path, "run the cpg stage first")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
         if not isinstance(data, dict):
             raise ValueError("expected a JSON object")
         return MatsuokaNetwork.from_json(data)
-    except FileNotFoundError:
-        raise InputError(Defect(str(path), "", "CPG network file not found (run the cpg stage first)")) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(Defect(str(path), "", f"not valid JSON ({exc})")) from None
     except (ValueError, TypeError, KeyError) as exc:
         raise InputError(Defect(str(path), "network", f"{exc}; expected the keys of results.md "
                                                       "(tau, tau_prime, beta, u0, weights, neuron_fingers)")) from None
@@ -526,56 +523,57 @@ def _validate_job(args):
 
 
 def run(context, only=None) -> None:
+    from pipeline.contract import read_pattern_rows
+    from pipeline.pattern import pattern_from_rows
     from pipeline.settings import ContactParams
-    from pipeline.contact import read_typical_pattern
 
     params = context.stage_params("fingertip", Params)
     contact_params = context.stage_params("contact", ContactParams)
-    source = context.derived / "cpg"
-    networks = {p.stem: p for p in sorted(source.glob("*_*.json"))}
+    files = context.files
+    networks = files.networks()
     if only:
         unknown = sorted(set(only) - set(networks))
         if unknown:
-            raise InputError([Defect(str(source), key, f"no fitted network {key}.json (have: "
+            raise InputError([Defect(str(files.stage_folder("cpg")), key, f"no fitted network {key}.json (have: "
                                                        f"{', '.join(networks) or 'none'})") for key in unknown])
         networks = {k: v for k, v in networks.items() if k in set(only)}
     if not networks:
         # A study without rotate runs, or whose every subject the cpg stage skipped (its QC says
         # why): nothing to validate, and the rest of the study's results still stand.
-        print(f"fingertip: no fitted networks in {source}: nothing to simulate", file=sys.stderr)
+        print(f"fingertip: no fitted networks in {files.stage_folder('cpg')}: nothing to simulate", file=sys.stderr)
         return
     fitted = {}
     for key, path in networks.items():
-        placeholder = _placeholder(path)
-        if placeholder is None:
+        reason = _placeholder_reason(path)
+        if reason is None:
             fitted[key] = path
         else:
-            _no_network(context.derived / "sim" / key, key, placeholder)
-    patterns = context.derived / "contact" / "patterns"
-    jobs = [(key, path, read_typical_pattern(patterns / f"{key}.csv"), params, contact_params,
-             context.derived / "sim" / key) for key, path in fitted.items()]
+            _no_network(files.simulation(key), key, reason)
+    jobs = [(key, path, pattern_from_rows(read_pattern_rows(files.pattern(key)).to_dict("records")), params,
+             contact_params, files.simulation(key)) for key, path in fitted.items()]
     context.map(_validate_job, jobs, desc="fingertip")
 
 
-def _placeholder(path: Path) -> dict | None:
-    """The cpg stage's no-network placeholder in ``path`` (a dict with ``sim.cpg.NO_NETWORK``,
-    read here without importing the fitting code), None for a fitted network."""
+def _placeholder_reason(path: Path) -> str | None:
+    """Why the cpg stage left ``path`` without a network, None for a fitted network (or an
+    unreadable file: read_network names the problem when the job reads it)."""
+    from pipeline.contract import no_network_reason, read_json
+
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None  # read_network names the problem when the job reads it
-    return data if isinstance(data, dict) and "no_network" in data else None
+        return no_network_reason(read_json(path))
+    except InputError:
+        return None
 
 
-def _no_network(out: Path, key: str, placeholder: dict) -> None:
+def _no_network(out: Path, key: str, reason: str) -> None:
     """A subject the cpg stage left without a network: its two declared files repeat the cpg
     placeholder (DVC needs them), and the outputs of an earlier simulation of it go, since they
     no longer hold."""
-    from pipeline.atomic import write_json
+    from pipeline.contract import write_no_network
 
     (out / "fsr.mcap").unlink(missing_ok=True)
     for figure in (out / "figures").glob("*.png") if (out / "figures").is_dir() else ():
         figure.unlink()
-    write_json(out / "metrics.json", placeholder)
-    write_json(out / "details.json", placeholder)
-    print(f"fingertip {key}: not simulated: {placeholder['no_network']}", file=sys.stderr)
+    write_no_network(out / "metrics.json", key, reason)
+    write_no_network(out / "details.json", key, reason)
+    print(f"fingertip {key}: not simulated: {reason}", file=sys.stderr)

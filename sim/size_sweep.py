@@ -54,7 +54,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pipeline.atomic import write_csv, write_folder, write_json
+from pipeline.atomic import write_folder
+from pipeline.contract import SIZE_SWEEP, frame, write_json, write_table
 from pipeline.errors import Defect, InputError
 from pipeline.params import to_mapping
 from pipeline.settings import NON_NEGATIVE, POSITIVE, Each, Interval, Settings
@@ -67,8 +68,6 @@ THESIS_FIG_6_13 = {
     "noncontact_period_s": {50: 2.8, 60: 2.9, 75: 2.9},
     "rotation_rad_per_cycle": {50: np.pi / 3, 60: 11 * np.pi / 36, 75: np.pi / 4},
 }
-COLUMNS = ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncontact_period_s",
-           "rotation_rad_per_cycle", "lift_m_per_cycle", "n_cycles", "dropped"]
 
 
 @dataclass(frozen=True)
@@ -283,9 +282,9 @@ def run(context, only=None) -> None:
     cases = _selected_cases(params, only)
     runs = dict(zip(cases, context.map(functools.partial(_simulate, params), cases, desc="size_sweep")))
     rows = [(m, d) for m, d in cases if m != "slide"]
-    table = pd.DataFrame([case_row(params, m, d, runs[(m, d)]) for m, d in rows], columns=COLUMNS)
+    table = frame([case_row(params, m, d, runs[(m, d)]) for m, d in rows], SIZE_SWEEP)
     slides = {case: r for case, r in runs.items() if case[0] == "slide"}
-    write_csv(context.derived / "sim" / "size_sweep.csv", table)
-    write_json(context.derived / "sim" / "size_sweep.json",
+    write_table(context.files.size_sweep_table, table, SIZE_SWEEP)
+    write_json(context.files.size_sweep_summary,
                summary(table) | {"slide": slide_summary(params, slides), "params": to_mapping(params)})
-    write_folder(context.derived / "size_sweep" / "figures", draw_figures(hand_figures.figures(runs, table), context.map))
+    write_folder(context.files.figures("size_sweep"), draw_figures(hand_figures.figures(runs, table), context.map))

@@ -16,6 +16,7 @@ import yaml
 from pipeline import contact
 from pipeline.atomic import write_json, write_text
 from pipeline.contact import Params, analyse_recordings, recording_from_arrays, typical_pattern_of
+from pipeline.contract import Files
 from pipeline.errors import InputError
 from pipeline.layout import run_path
 from pipeline.pattern import ContactPattern, pattern_error, pattern_from_rows
@@ -120,7 +121,7 @@ def test_held_out_study_kept_cycles_and_typical_patterns_match_its_truth(held_ou
     context, truth = held_out
     out = context.derived / "contact"
     cycles = pd.read_csv(out / "cycles.csv")
-    assert list(cycles.columns) == ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept"]
+    assert list(cycles.columns) == ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept", "exclusion_reason"]
     patterns = pd.read_csv(out / "typical_patterns.csv")
     assert list(patterns.columns) == ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"]
     for (subject, condition), expected in truth.items():
@@ -195,9 +196,10 @@ def test_every_cycle_rejected_gives_qc_and_empty_pattern_tables(tmp_path):
     assert any("every cycle rejected" in d.problem and "1.500" in d.problem for d in analysis.qc)
     assert analysis.groups[("S1", "c1")].pattern is None
     contact.write_outputs(analysis, tmp_path)
-    assert (tmp_path / "typical_patterns.csv").read_text().strip() == \
+    files = Files(tmp_path)
+    assert files.contact("typical_patterns.csv").read_text().strip() == \
         "subject,condition,finger,onset_phase,offset_phase,n_cycles"
-    assert len(pd.read_csv(tmp_path / "cycles.csv")) == len(analysis.cycles) > 10
+    assert len(pd.read_csv(files.contact("cycles.csv"))) == len(analysis.cycles) > 10
     with pytest.raises(InputError, match="no kept cycle"):
         typical_pattern_of([recording])
 

@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from pipeline.atomic import write_csv
+from pipeline.contract import TYPICAL_PATTERNS, Files, frame, write_table
 from pipeline.errors import InputError
 from pipeline.params import from_mapping
 from pipeline.pattern import ContactPattern, pattern_error, pattern_from_masks, pattern_from_rows
@@ -102,8 +103,8 @@ def test_fit_is_deterministic_given_the_seed():
 def _write_patterns(root: Path, patterns: dict[str, ContactPattern], condition="d65") -> Path:
     """The per-subject pattern files as the contact stage writes them; returns the last one."""
     for subject, pattern in patterns.items():
-        path = root / "derived" / "contact" / "patterns" / f"{subject}_{condition}.csv"
-        write_csv(path, pd.DataFrame(pattern.rows(subject=subject, condition=condition), columns=list(cpg.PATTERN_COLUMNS)))
+        path = Files(root / "derived").pattern(f"{subject}_{condition}")
+        write_table(path, frame(pattern.rows(subject=subject, condition=condition), TYPICAL_PATTERNS), TYPICAL_PATTERNS)
     return path
 
 
