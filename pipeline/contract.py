@@ -110,6 +110,17 @@ class Files:
     def size_sweep_summary(self) -> Path:
         return self.root / "sim" / "size_sweep.json"
 
+    def qc_summaries(self) -> dict[str, Path]:
+        """The summary.json of each stage that lists QC notes under "qc" (validate has qc.json)."""
+        return {"grasp": self.grasp("summary.json"), "contact": self.contact("summary.json"), "cpg": self.cpg_summary}
+
+    def recorded_settings(self, stage: str) -> tuple[Path, str | None] | None:
+        """Where a stage records the settings it applied, for the Methods text: the file and the
+        key inside it holding them (None: the whole file); None for a stage that records none."""
+        return {"grasp": (self.grasp("methods.json"), None), "contact": (self.contact("methods.json"), None),
+                "disturbance": (self.disturbance, "settings"),
+                "size_sweep": (self.size_sweep_summary, "params")}.get(stage)
+
     def figures(self, stage: str) -> Path:
         """A stage's figure folder (fingertip's are in each subject's simulation folder)."""
         return self.root / stage / "figures"
@@ -157,6 +168,13 @@ SIZE_SWEEP = Table(("motion", "diameter_mm", "cycle_period_s", "contact_period_s
                    text=("motion",), flags=("dropped",))
 
 
+# The declared tables by their path under derived/ (the report reads any other CSV as it is).
+TABLES = {"validate/recordings.csv": RECORDINGS, "grasp/precontact.csv": PRECONTACT, "grasp/bonferroni.csv": BONFERRONI,
+          "grasp/grasps.csv": GRASPS, "grasp/mixed_model.csv": MIXED_MODEL,
+          "grasp/significance_grid.csv": SIGNIFICANCE_GRID, "contact/cycles.csv": CYCLES,
+          "contact/typical_patterns.csv": TYPICAL_PATTERNS, "sim/size_sweep.csv": SIZE_SWEEP}
+
+
 def frame(rows: list[dict], table: Table) -> pd.DataFrame:
     """Rows as a frame with the table's columns (header only when there are none)."""
     return pd.DataFrame(rows, columns=list(table.columns))
@@ -187,9 +205,9 @@ def read_table(path: Path, table: Table, what: str = "") -> pd.DataFrame:
     if missing:
         raise InputError(Defect(str(path), "header", f"missing columns {', '.join(missing)} "
                                                      f"(expected {', '.join(table.columns)})"))
-    for column in table.text:
+    for column in (c for c in table.text if c in data.columns):
         data[column] = data[column].fillna("")
-    for column in table.flags:
+    for column in (c for c in table.flags if c in data.columns):
         data[column] = data[column].astype(str).str.strip().str.lower().isin(("true", "1", "yes"))
     return data
 

@@ -2,11 +2,11 @@
 
 Sources, later ones winning: each stage's parameters as the run saw them
 (params file over defaults, from provenance) and the settings the stage itself
-recorded in ``derived/<stage>/methods.json`` (what it really applied, e.g. the
-EMG filter's design).  ``methods.json`` is free-form: a JSON object, nested or
-flat; a key ``text`` (a string or a list of strings) is the stage's own paragraph and is used
-instead of the generated one (the sentences about the recorded data are kept).
-Settings are found by their key name at any depth, so a stage may group them.
+recorded (``contract.Files.recorded_settings``: what it really applied, e.g. the
+EMG filter's design), a JSON object, nested or flat; a key ``text`` (a string or a
+list of strings) is the stage's own paragraph and is used instead of the generated one
+(the sentences about the recorded data are kept).  Each setting is read by the one key
+its stage writes, found at any depth, so a stage may group them.
 
 EMG filtering is described as the ISEK reporting list asks (Merletti & Di
 Torino 1999; Stegeman & Hermens): filter type, order, cut-offs and direction
@@ -19,9 +19,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-# Where each stage writes its outputs (the three simulation stages share derived/sim/).
-STAGE_DIRS = {"validate": "validate", "grasp": "grasp", "contact": "contact", "cpg": "cpg",
-              "fingertip": "sim", "disturbance": "sim", "size_sweep": "sim"}
+from .contract import Files, read_json
+from .errors import InputError
+
 TITLES = {"validate": "Data and quality control", "grasp": "Grip force and EMG (grasp-and-lift)",
           "contact": "Fingertip contact patterns", "cpg": "CPG fitting",
           "fingertip": "Fingertip simulation", "disturbance": "Disturbance test",
@@ -39,13 +39,12 @@ def flatten(value, prefix: str = "") -> dict:
     return {prefix[:-1]: value}
 
 
-def find(settings: dict, *names: str, default=_MISSING):
-    """The first of ``names`` found as a key at any depth of ``settings`` (shallowest first)."""
+def find(settings: dict, name: str, default=_MISSING):
+    """The value of key ``name`` at any depth of ``settings`` (the shallowest), else ``default`` (None)."""
     flat = flatten(settings)
-    for name in names:
-        hits = sorted((k for k in flat if k == name or k.endswith("." + name)), key=lambda k: k.count("."))
-        if hits:
-            return flat[hits[0]]
+    hits = sorted((k for k in flat if k == name or k.endswith("." + name)), key=lambda k: k.count("."))
+    if hits:
+        return flat[hits[0]]
     return None if default is _MISSING else default
 
 
@@ -73,38 +72,18 @@ def _list(items) -> str:
     return ", ".join(items[:-1]) + " and " + items[-1]
 
 
-# Stages that record the settings they used inside their result file instead of a methods.json.
-EMBEDDED_SETTINGS = {"disturbance": ("sim/disturbance.json", "settings"), "size_sweep": ("sim/size_sweep.json", "params")}
-
-
-def _read_object(path: Path) -> dict | None:
-    try:
-        value = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        return None
-    return value if isinstance(value, dict) else None
-
-
 def read_stage_settings(derived: Path, stage: str) -> dict:
-    """What the stage recorded in its methods.json, or inside its result file ({} when absent or unreadable)."""
-    embedded = {}
-    if stage in EMBEDDED_SETTINGS:
-        name, key = EMBEDDED_SETTINGS[stage]
-        value = _read_object(derived / name) if (derived / name).is_file() else None
-        if value is not None and isinstance(value.get(key), dict):
-            embedded = value[key]
-    candidates = [derived / stage / "methods.json"]
-    if STAGE_DIRS[stage] != stage:
-        candidates += [derived / STAGE_DIRS[stage] / f"{stage}_methods.json", derived / STAGE_DIRS[stage] / "methods.json"]
-    for path in candidates:
-        value = _read_object(path) if path.is_file() else None
-        if value is None:
-            continue
-        # A methods.json shared by the simulation stages may hold one section per stage.
-        if path.name == "methods.json" and path.parent.name != stage and isinstance(value.get(stage), dict):
-            return {**embedded, **value[stage]}
-        return {**embedded, **value}
-    return embedded
+    """The settings the stage recorded ({} when it records none, has not run, or the file is unreadable:
+    the report notes an unreadable file where it shows it)."""
+    source = Files(derived).recorded_settings(stage)
+    if source is None or not source[0].is_file():
+        return {}
+    try:
+        value = read_json(source[0])
+    except InputError:
+        return {}
+    value = value.get(source[1]) if source[1] is not None and isinstance(value, dict) else value
+    return value if isinstance(value, dict) else {}
 
 
 # --------------------------------------------------------------------------- sentences per stage
@@ -144,8 +123,8 @@ def grasp_facts(facts: dict) -> list[str]:
 
 def grasp_text(s: dict, facts: dict) -> list[str]:
     out = []
-    chain = find(s, "chain", "emg_chain")
-    order = find(s, "design_order", "filter_order", "emg_filter_order")
+    chain = find(s, "chain")
+    order = find(s, "design_order")
     effective = find(s, "effective_order")
     if effective is None and isinstance(order, int):
         effective = 2 * order
@@ -154,23 +133,22 @@ def grasp_text(s: dict, facts: dict) -> list[str]:
     remove_dc = find(s, "remove_dc")
     dc = "After removal of the DC offset (segment mean), the" if remove_dc else "The"
     if chain == "thesis":
-        cutoff = find(s, "thesis_lowpass_hz", "lowpass_hz")
+        cutoff = find(s, "thesis_lowpass_hz")
         out.append(f"{dc} raw EMG was low-pass filtered with a Butterworth filter"
                    + (f" at {_num(cutoff, 'Hz')}" if cutoff is not None else "")
                    + f", {direction}, and then full-wave rectified, as in Kurita's Ch. 3.3.3.")
     elif chain == "seniam":
-        band = find(s, "seniam_band_hz", "band_hz")
-        envelope = find(s, "seniam_envelope_hz", "envelope_hz")
+        band = find(s, "seniam_band_hz")
+        envelope = find(s, "seniam_envelope_hz")
         band_text = f" {_num(band[0])}–{_num(band[1], 'Hz')}" if isinstance(band, (list, tuple)) and len(band) == 2 else ""
         out.append(f"{dc} raw EMG was band-pass filtered with a Butterworth filter{band_text}, {direction}, full-wave "
                    "rectified and smoothed with a Butterworth low-pass"
                    + (f" at {_num(envelope, 'Hz')}" if envelope is not None else "") + " of the same order and direction.")
-    if find(s, "filter_segments", default=True):
-        if chain in ("thesis", "seniam"):
-            out.append("Each stretch of finite samples was filtered separately so that missing samples could not spread "
-                       "into neighbouring trials.")
-    on = find(s, "on_threshold_n", "contact_threshold_n", "onset_threshold_n")
-    off = find(s, "off_threshold_n", "release_threshold_n")
+    if chain in ("thesis", "seniam"):
+        out.append("Each stretch of finite samples was filtered separately so that missing samples could not spread "
+                   "into neighbouring trials.")
+    on = find(s, "contact_threshold_n")
+    off = find(s, "release_threshold_n")
     if on is not None:
         text = (f"Grip force was the absolute value of the force component normal to the grip surface, with its baseline "
                 f"removed; contact onset was the first sample at which it exceeded {_num(on, 'N')} above baseline")
@@ -181,7 +159,7 @@ def grasp_text(s: dict, facts: dict) -> list[str]:
             text += (f"; contacts shorter than {_num(min_contact, 's')} were discarded and releases shorter than "
                      f"{_num(min_release, 's')} bridged, so that each contact episode counted as one grasp")
         out.append(text + ".")
-    window = find(s, "precontact_window_s", "window_s")
+    window = find(s, "precontact_window_s")
     if window is not None:
         text = f"Pre-contact activity was the mean processed EMG over the {_num(window, 's')} before contact onset"
         if facts.get("precontact_rows"):
@@ -192,7 +170,7 @@ def grasp_text(s: dict, facts: dict) -> list[str]:
                       f" (at least {_num(run)} consecutive samples at the channel's extreme value)" if run is not None else "")
         out.append(text + "; trials whose window began before the recording, contained missing samples or reached "
                           f"saturation{saturation} were excluded.")
-    adjust = find(s, "adjust", "adjustment", "p_adjust", "correction")
+    adjust = find(s, "adjust")
     masses = facts.get("masses_g")
     if adjust is not None or masses:
         adjust_name = {"bonferroni": "Bonferroni", "holm": "Holm"}.get(str(adjust).lower(), str(adjust or "Bonferroni"))
@@ -201,7 +179,7 @@ def grasp_text(s: dict, facts: dict) -> list[str]:
                    + " by one-way ANOVA followed by pairwise t tests on the pooled ANOVA error mean square "
                      f"(t = (mean_a − mean_b) / √(MSe (1/n_a + 1/n_b)), df = N − k, two-sided), {adjust_name}-adjusted "
                      "within each family of pairs; ** marks p < 0.01 and * p < 0.05 (Kurita, Appendix A).")
-    if find(s, "mixed_model", default=True) is not False and masses:
+    if masses:
         out.append("Across participants, a linear mixed model (value ~ mass × condition, random intercept per "
                    "participant; statsmodels MixedLM) was fitted to the non-excluded trials.")
     return out
@@ -231,12 +209,8 @@ def contact_text(s: dict, facts: dict) -> list[str]:
             text += (f"; releases shorter than {_num(release, 's')} were bridged and touches shorter than "
                      f"{_num(touch, 's')} dropped")
         out.append(text + ".")
-    reference = find(s, "reference_finger", "reference_channel", "reference")
-    low = find(s, "min_cycle_s", "cycle_min_s")
-    high = find(s, "max_cycle_s", "cycle_max_s")
-    accepted = find(s, "accepted_cycle_s", "cycle_range_s")
-    if isinstance(accepted, (list, tuple)) and len(accepted) == 2:
-        low, high = accepted
+    reference = find(s, "reference_channel")
+    low, high = find(s, "min_cycle_s"), find(s, "max_cycle_s")
     if reference is not None:
         text = f"Cycles were cut at the touch onsets of the {reference}; incomplete first and last cycles were discarded"
         if low is not None and high is not None:
@@ -244,13 +218,13 @@ def contact_text(s: dict, facts: dict) -> list[str]:
         if facts.get("cycles"):
             text += f" ({facts['cycles_kept']} of {facts['cycles']})"
         out.append(text + ".")
-    period = find(s, "target_period_s", "period_s")
+    period = find(s, "target_period_s")
     if period is not None:
         out.append(f"Kept cycles were resampled linearly to {_num(period, 's')}, averaged and binarized again at "
-                   f"{_num(find(s, 'binarize_at', 'average_threshold', default=0.5))} to give each participant's typical "
+                   "0.5 to give each participant's typical "
                    "contact pattern (Kurita, Ch. 4.2.3); duty factors, circular mean and spread of touch-onset phases and "
                    "the switching sequence of contact sets were derived from it.")
-    tolerance = find(s, "rule_tolerance", "coincidence_tolerance", "tolerance")
+    tolerance = find(s, "rule_tolerance")
     if tolerance is not None:
         out.append(f"A touch and a release were taken to coincide when within {_num(tolerance)} of the cycle.")
     return out
@@ -260,7 +234,7 @@ def cpg_text(s: dict, facts: dict) -> list[str]:
     out = ["Each typical pattern was fitted by a Matsuoka oscillator network with one neuron per finger "
            "(τ u̇_i = −u_i − Σ_j a_ij y_j − β v_i + u0, τ′ v̇_i = −v_i + y_i, y_i = max(0, u_i); weights a_ij ≥ 0, "
            "mutual inhibition), a finger touching while its neuron's output is positive (Kurita, Ch. 5)."]
-    optimizers = facts.get("cpg_optimizers") or ([find(s, "optimizer")] if find(s, "optimizer") else [])
+    optimizers = facts.get("cpg_optimizers") or []
     names = {"cma-es": "CMA-ES (the cma package)", "cma": "CMA-ES (the cma package)",
              "differential_evolution": "differential evolution (scipy)"}
     search = []
@@ -323,7 +297,7 @@ def fingertip_text(s: dict, facts: dict) -> list[str]:
                   "the neurons' outputs (contact command where y_i rises above 0, return where it falls back to 0)."]
     timing = _setting_list([(find(s, "control_dt_s"), "sensors, CPG and force laws were updated every {} s"),
                             (find(s, "settle_s"), "the fingertips first grasped the object together for {} s"),
-                            (find(s, "duration_s", "sim_duration_s"), "each run lasted {} s of simulated time")])
+                            (find(s, "duration_s"), "each run lasted {} s of simulated time")])
     if timing:
         out.append("Physics ran at a 1 ms step; " + "; ".join(timing) + ".")
     sweep, drop = find(s, "finger_sweep_rad"), find(s, "drop_distance_m")
@@ -352,7 +326,7 @@ def disturbance_text(s: dict, facts: dict) -> list[str]:
     if network is not None:
         text += f" during rotation driven by the network {network}"
     text += ", once with and once without the force feedback S_i = −k_s·max(0, s_zi + s_min) of Eq. 5.4"
-    gain, s_min = find(s, "feedback_gain", "k_s"), find(s, "s_min_n", "s_min")
+    gain, s_min = find(s, "feedback_gain"), find(s, "s_min_n")
     if gain is not None:
         text += f" (k_s = {_num(gain)}" + (f", s_min = {_num(s_min, 'N')}" if s_min is not None else "") + ")"
     before = find(s, "before_window_s")
@@ -373,7 +347,7 @@ def disturbance_text(s: dict, facts: dict) -> list[str]:
 def size_sweep_text(s: dict, facts: dict) -> list[str]:
     if not s:
         return []
-    rotate, lift = find(s, "rotate_diameters_mm", "diameters_mm"), find(s, "lift_diameters_mm")
+    rotate, lift = find(s, "rotate_diameters_mm"), find(s, "lift_diameters_mm")
     text = ("A four-finger hand with three joints per finger (joint ranges of Kurita's Table 6.2), facing down, was "
             "driven by the two-neuron CPG of Table 6.2 on the facing finger pairs with joint-margin feedback "
             "(Eqs. 6.1–6.4)")

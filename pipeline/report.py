@@ -26,13 +26,16 @@ import pandas as pd
 
 from . import methods, provenance
 from .atomic import write_json, write_text
+from .contract import NO_NETWORK, TABLES, Files, Table, read_json, read_table
+from .errors import InputError
 from .layout import is_label
 from .settings import ReportParams as Params
 from .stage import REPO_ROOT
 
 TEMPLATES = Path(__file__).with_name("templates")
 FIGURE_SUFFIXES = (".png", ".svg", ".jpg", ".jpeg", ".gif")
-# Columns that hold labels: read as text so a subject "07" never becomes the number 7.
+# Columns that hold labels in a table the contract does not declare: read as text so a subject
+# "07" never becomes the number 7.
 TEXT_COLUMNS = ("subject", "condition", "muscle", "finger", "motion", "task", "file", "exclusion_reason",
                 "significance", "reason")
 # Columns the report computes with: a value that is not a number becomes missing (and a QC note).
@@ -62,6 +65,7 @@ class Reader:
 
     def __init__(self, derived: Path):
         self.derived = derived
+        self.files = Files(derived)
         self.notes: list[dict] = []
 
     def note(self, stage: str, path: Path, problem: str) -> None:
@@ -74,26 +78,21 @@ class Reader:
         if not path.is_file():
             return None
         try:
-            return json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            self.note(stage, path, f"not readable JSON ({str(exc).splitlines()[0][:120]})")
+            return read_json(path)
+        except InputError as error:
+            self.note(stage, path, error.defects[0].problem)
             return None
 
-    def csv(self, stage: str, path: Path, required: tuple[str, ...] = ()) -> pd.DataFrame | None:
+    def csv(self, stage: str, path: Path) -> pd.DataFrame | None:
+        """A derived table through the contract's reader (its declared columns checked)."""
         if not path.is_file():
             return None
+        name = path.relative_to(self.derived).as_posix() if path.is_relative_to(self.derived) else ""
         try:
-            frame = pd.read_csv(path, dtype={c: str for c in TEXT_COLUMNS})
-        except (OSError, UnicodeDecodeError, ValueError, pd.errors.ParserError) as exc:
-            self.note(stage, path, f"not a readable CSV table ({str(exc).splitlines()[0][:120]})")
+            frame = read_table(path, TABLES.get(name, Table((), text=TEXT_COLUMNS)))
+        except InputError as error:
+            self.note(stage, path, error.defects[0].problem)
             return None
-        missing = [c for c in required if c not in frame.columns]
-        if missing:
-            self.note(stage, path, f"missing columns {', '.join(missing)}")
-            return None
-        for column in TEXT_COLUMNS:
-            if column in frame.columns:
-                frame[column] = frame[column].fillna("")
         for column in NUMBER_COLUMNS:
             if column in frame.columns and not pd.api.types.is_numeric_dtype(frame[column]):
                 numbers = pd.to_numeric(frame[column], errors="coerce")
@@ -129,9 +128,8 @@ def load(derived: Path) -> tuple[dict, list[dict]]:
 
 
 def _load_validate(read: Reader):
-    base = read.derived / "validate"
-    qc = read.json("validate", base / "qc.json")
-    recordings = read.csv("validate", base / "recordings.csv", ("subject", "task", "condition", "run"))
+    qc = read.json("validate", read.files.validate_qc)
+    recordings = read.csv("validate", read.files.recordings)
     if qc is None and recordings is None:
         return None
     defects = []
@@ -144,15 +142,11 @@ def _load_validate(read: Reader):
 
 
 def _load_grasp(read: Reader):
-    base = read.derived / "grasp"
-    precontact = read.csv("grasp", base / "precontact.csv",
-                          ("subject", "condition", "object_mass_g", "muscle", "precontact_mean", "excluded"))
-    bonferroni = read.csv("grasp", base / "bonferroni.csv",
-                          ("subject", "condition", "muscle", "mass_a_g", "mass_b_g", "p_bonferroni", "significance"))
+    base = read.files.stage_folder("grasp")
+    precontact = read.csv("grasp", read.files.grasp("precontact.csv"))
+    bonferroni = read.csv("grasp", read.files.grasp("bonferroni.csv"))
     if precontact is None and bonferroni is None:
         return None
-    if precontact is not None:
-        precontact["excluded"] = _as_bool(precontact["excluded"])
     mixed = {}
     for path in sorted(base.glob("mixed*")):
         if path.suffix == ".json":
@@ -160,28 +154,25 @@ def _load_grasp(read: Reader):
         elif path.suffix == ".csv":
             mixed[read.rel(path)] = read.csv("grasp", path)
     return {"precontact": precontact, "bonferroni": bonferroni, "mixed": mixed,
-            "figures": _figures(base / "figures"), "other": _other_files(read, base, {"precontact.csv", "bonferroni.csv", "significance_grid.csv"})}
+            "figures": _figures(read.files.figures("grasp")),
+            "other": _other_files(read, base, {"precontact.csv", "bonferroni.csv", "significance_grid.csv"})}
 
 
 def _load_contact(read: Reader):
-    base = read.derived / "contact"
-    cycles = read.csv("contact", base / "cycles.csv", ("subject", "condition", "cycle", "duration_s", "kept"))
-    typical = read.csv("contact", base / "typical_patterns.csv",
-                       ("subject", "condition", "finger", "onset_phase", "offset_phase"))
-    summary = read.json("contact", base / "summary.json")
+    cycles = read.csv("contact", read.files.contact("cycles.csv"))
+    typical = read.csv("contact", read.files.contact("typical_patterns.csv"))
+    summary = read.json("contact", read.files.contact("summary.json"))
     if cycles is None and typical is None and summary is None:
         return None
-    if cycles is not None:
-        cycles["kept"] = _as_bool(cycles["kept"])
-    return {"cycles": cycles, "typical": typical, "summary": summary, "figures": _figures(base / "figures"),
-            "other": _other_files(read, base, {"cycles.csv", "typical_patterns.csv", "summary.json"})}
+    return {"cycles": cycles, "typical": typical, "summary": summary, "figures": _figures(read.files.figures("contact")),
+            "other": _other_files(read, read.files.stage_folder("contact"),
+                                  {"cycles.csv", "typical_patterns.csv", "summary.json"})}
 
 
 def _load_cpg(read: Reader):
-    base = read.derived / "cpg"
     fits = []
-    for path in sorted(base.glob("*.json")) if base.is_dir() else []:
-        names = _run_name(path.stem)
+    for key, path in read.files.networks().items():
+        names = _run_name(key)
         if names is None:
             continue
         fit = read.json("cpg", path)
@@ -189,14 +180,14 @@ def _load_cpg(read: Reader):
             if fit is not None:
                 read.note("cpg", path, "expected a JSON object")
             continue
-        if "no_network" in fit:
+        if NO_NETWORK in fit:
             continue  # the cpg stage's placeholder for a subject without a network; its summary.json qc says why
         missing = [k for k in CPG_KEYS if k not in fit]
         if missing:
             read.note("cpg", path, f"missing keys {', '.join(missing)}")
         fits.append({"subject": names[0], "condition": names[1], "fit": fit, "file": read.rel(path)})
-    figures = _figures(base / "figures")
-    summary = read.json("cpg", base / "summary.json")
+    figures = _figures(read.files.figures("cpg"))
+    summary = read.json("cpg", read.files.cpg_summary)
     if not fits and not figures and summary is None:
         return None
     return {"fits": fits, "figures": figures, "summary": summary if isinstance(summary, dict) else None}
@@ -204,17 +195,17 @@ def _load_cpg(read: Reader):
 
 def _load_sim(read: Reader):
     """The three simulation stages: fingertip runs, disturbance and size sweep (all under derived/sim/)."""
-    base = read.derived / "sim"
+    base = read.files.stage_folder("sim")
     runs = []
-    for folder in sorted(p for p in base.iterdir() if p.is_dir() and p.name != "figures") if base.is_dir() else []:
-        names = _run_name(folder.name)
+    for key, folder in read.files.simulations().items():
+        names = _run_name(key)
         if names is None:
             continue
         metrics = read.json("fingertip", folder / "metrics.json")
         if metrics is not None and not isinstance(metrics, dict):
             read.note("fingertip", folder / "metrics.json", "expected a JSON object")
             metrics = None
-        if isinstance(metrics, dict) and "no_network" in metrics:
+        if isinstance(metrics, dict) and NO_NETWORK in metrics:
             continue  # fingertip's placeholder for a subject without a network; the cpg qc says why
         if isinstance(metrics, dict):
             missing = [k for k in SIM_KEYS if k not in metrics]
@@ -223,21 +214,16 @@ def _load_sim(read: Reader):
         details = read.json("fingertip", folder / "details.json")
         runs.append({"subject": names[0], "condition": names[1], "metrics": metrics, "figures": _figures(folder),
                      "details": details if isinstance(details, dict) else None})
-    disturbance = read.json("disturbance", base / "disturbance.json")
-    size_sweep = read.csv("size_sweep", base / "size_sweep.csv", ("motion", "diameter_mm"))
-    size_summary = read.json("size_sweep", base / "size_sweep.json")
-    shared = _figures(base / "figures")
-    # A stage may put its figures in derived/sim/figures/ or in derived/<stage>/figures/.
-    disturbance_figures = [p for p in shared if p.name.startswith("disturbance")] + _figures(
-        read.derived / "disturbance" / "figures")
-    sweep_figures = [p for p in shared if p.name.startswith("size")] + _figures(read.derived / "size_sweep" / "figures")
-    figures = [p for p in shared if p not in disturbance_figures and p not in sweep_figures] + _figures(
-        read.derived / "fingertip" / "figures")
-    if (not runs and disturbance is None and size_sweep is None and size_summary is None and not figures
+    disturbance = read.json("disturbance", read.files.disturbance)
+    size_sweep = read.csv("size_sweep", read.files.size_sweep_table)
+    size_summary = read.json("size_sweep", read.files.size_sweep_summary)
+    disturbance_figures = _figures(read.files.figures("disturbance"))
+    sweep_figures = _figures(read.files.figures("size_sweep"))
+    if (not runs and disturbance is None and size_sweep is None and size_summary is None
             and not disturbance_figures and not sweep_figures):
         return None
     return {"runs": runs, "disturbance": disturbance if isinstance(disturbance, dict) else None,
-            "size_sweep": size_sweep, "size_summary": size_summary, "figures": figures,
+            "size_sweep": size_sweep, "size_summary": size_summary,
             "disturbance_figures": disturbance_figures, "size_sweep_figures": sweep_figures,
             "other": _other_files(read, base, {"disturbance.json", "size_sweep.csv", "size_sweep.json"})}
 
@@ -263,43 +249,23 @@ _SUBJECT_FILE = re.compile(r"sub-(?P<subject>[A-Za-z0-9]+)/")
 
 
 def _load_stage_qc(read: Reader) -> list[dict]:
-    """Notes a stage left in derived/<stage>/qc.json or under "qc" in its summary.json.
-
-    validate's defects are shown on their own.  A note belongs to a subject when
-    it says so or names a file in the subject's folder.
-    """
+    """The notes each stage lists under "qc" in its summary.json (contract.Files.qc_summaries):
+    ``{"subject", "text"}`` or a defect ``{"file", "where", "problem"}``, which belongs to the
+    subject whose folder holds the file.  validate's defects are shown on their own."""
     notes = []
-    for folder in sorted(p for p in read.derived.glob("*") if p.is_dir() and p.name != "validate"):
-        items = []
-        qc = read.json(folder.name, folder / "qc.json")
-        summary = read.json(folder.name, folder / "summary.json")
-        for value in (qc, summary.get("qc") if isinstance(summary, dict) else None):
-            if isinstance(value, dict):
-                for key in ("notes", "defects", "warnings", "excluded", "problems"):
-                    if isinstance(value.get(key), list):
-                        items.extend(value[key])
-            elif isinstance(value, list):
-                items.extend(value)
-        failed = summary.get("failed_in_last_run") if isinstance(summary, dict) else None
-        for key, reason in sorted(failed.items()) if isinstance(failed, dict) else []:
-            names = _run_name(str(key))
-            items.append({"subject": names[0] if names else "", "text": f"{key}: fit failed: {reason}"})
-        for item in items:
-            if isinstance(item, dict) and set(item) == {"subject", "text"}:
-                notes.append({"stage": folder.name, "subject": item["subject"], "text": item["text"]})
-            elif isinstance(item, dict):
-                subject = str(item.get("subject", ""))
-                match = _SUBJECT_FILE.match(str(item.get("file", "")))
-                if not subject and match:
-                    subject = match["subject"]
-                if {"file", "problem"} <= set(item):
-                    where = f" · {item['where']}" if item.get("where") else ""
-                    text = f"{item['file']}{where}: {item['problem']}"
-                else:
-                    text = "; ".join(f"{k}: {v}" for k, v in sorted(item.items()) if k not in ("subject", "stage"))
-                notes.append({"stage": folder.name, "subject": subject, "text": text})
+    for stage, path in read.files.qc_summaries().items():
+        summary = read.json(stage, path)
+        items = summary.get("qc") if isinstance(summary, dict) else None
+        for item in items if isinstance(items, list) else []:
+            if isinstance(item, dict) and {"subject", "text"} <= set(item):
+                notes.append({"stage": stage, "subject": str(item["subject"]), "text": str(item["text"])})
+            elif isinstance(item, dict) and {"file", "problem"} <= set(item):
+                match = _SUBJECT_FILE.match(str(item["file"]))
+                where = f" · {item['where']}" if item.get("where") else ""
+                notes.append({"stage": stage, "subject": match["subject"] if match else "",
+                              "text": f"{item['file']}{where}: {item['problem']}"})
             else:
-                notes.append({"stage": folder.name, "subject": "", "text": str(item)})
+                read.note(stage, path, f"qc entry {json.dumps(item)[:80]} is neither a note nor a defect")
     return notes
 
 
@@ -579,11 +545,9 @@ def _for_subject(value, subject: str):
 class Pages:
     """Builds the template context of the index page (subject=None) or of one subject's page."""
 
-    def __init__(self, data: dict, notes: list[dict], figures: Figures, params: Params, subjects: list[str],
-                 contact_settings: dict):
+    def __init__(self, data: dict, notes: list[dict], figures: Figures, params: Params, subjects: list[str]):
         self.data, self.notes, self.figures, self.params = data, notes, figures, params
         self.subjects = subjects
-        self.contact_settings = contact_settings
 
     def figure_block(self, paths: list[Path], subject: str | None, every: bool = False) -> dict:
         """The figures a section shows (at most ``max_figures_per_section``, or all with
@@ -723,7 +687,6 @@ class Pages:
                                phase_map["rows"], [c for c in PHASE_MAP_COLUMNS if c in phase_map["rows"]]
                                + sorted(set(phase_map["rows"].columns) - set(PHASE_MAP_COLUMNS)))}
                            if phase_map else None}
-        figure_block = self.figure_block(sim["figures"], subject)
         return {
             # One figure per run of the push and of the sweep's cases: their number does not grow
             # with the study, so the sections show them all.
@@ -735,7 +698,6 @@ class Pages:
             "disturbance": disturbance,
             "size_sweep": self.tab(sim["size_sweep"]) if subject is None else None,
             "size_summary": sim["size_summary"] if subject is None else None,
-            "figures": figure_block,
             "other": self.other(sim["other"], subject),
         }
 
@@ -769,10 +731,7 @@ class Pages:
                                    "contact_onset_s", "exclusion_reason"])
         if contact is not None and contact["cycles"] is not None:
             frame = _subset(contact["cycles"], subject)
-            rejected = frame[~frame["kept"]].copy()
-            if "exclusion_reason" not in rejected.columns:
-                rejected["exclusion_reason"] = [self.cycle_reason(d) for d in rejected["duration_s"]]
-            rejected = self.tab(rejected, ["subject", "condition", "run", "cycle", "start_s", "duration_s",
+            rejected = self.tab(frame[~frame["kept"]], ["subject", "condition", "run", "cycle", "start_s", "duration_s",
                                            "exclusion_reason"])
         stage_notes = [n for n in self.data["stage_qc"] if subject is None or n["subject"] in ("", subject)]
         # Exclusions in a stage's further tables (e.g. grasp/grasps.csv: grasps whose force measures were excluded).
@@ -801,15 +760,6 @@ class Pages:
         return {"defects": defects, "exclusions": exclusions, "rejected": rejected, "stage_notes": stage_notes,
                 "other_exclusions": other_exclusions,
                 "report_notes": self.notes if subject is None else [], "sims_dropped": sims_dropped}
-
-    def cycle_reason(self, duration_s) -> str:
-        """Why a cycle was not kept, when cycles.csv does not say: its duration, or else a gap it touches."""
-        low, high = methods.find(self.contact_settings, "min_cycle_s"), methods.find(self.contact_settings, "max_cycle_s")
-        if not isinstance(low, (int, float)) or not isinstance(high, (int, float)):
-            return "not kept by the contact stage"
-        if not low <= float(duration_s) <= high:
-            return f"duration {float(duration_s):.4g} s outside {low:g}–{high:g} s"
-        return "touches a gap or non-finite samples"
 
     def recordings(self, subject):
         validate = self.data["validate"]
@@ -1000,8 +950,7 @@ def render(context, params: Params) -> dict[str, str]:
     methods_text = methods.methods_sections(context.derived, prov["params"], facts,
                                             {s["stage"] for s in status if s["ran"]})
     figures = Figures(notes, context.derived, params.figure_max_width_px)
-    contact_settings = {**prov["params"].get("contact", {}), **methods.read_stage_settings(context.derived, "contact")}
-    pages = Pages(data, notes, figures, params, subjects, contact_settings)
+    pages = Pages(data, notes, figures, params, subjects)
     env = environment()
     common = {"title": params.title, "study": study_facts(context, data["validate"]), "subjects": subjects,
               "status": status}

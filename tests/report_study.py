@@ -112,19 +112,23 @@ def write_grasp(derived: Path) -> None:
                 for muscle in ("AbPB", HOSTILE_MUSCLE):
                     excluded = subject == "A" and run == 1 and trial == 2
                     rows.append([subject, "rhythm", mass, run, trial, muscle, 0.8 + trial, 0.01 * mass / 300 + 0.001 * trial,
-                                 excluded, "gap in the pre-contact window" if excluded else ""])
+                                 excluded, "gap in the pre-contact window" if excluded else "", "mV"])
     _csv(base / "precontact.csv", ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
-                                   "precontact_mean", "excluded", "exclusion_reason"], rows)
+                                   "precontact_mean", "excluded", "exclusion_reason", "emg_unit"], rows)
     rows = []
     for (subject, a, b), (mark, p) in SIGNIFICANCE.items():
         for muscle in ("AbPB", HOSTILE_MUSCLE):
-            rows.append([subject, "rhythm", muscle, a, b, 2, 2, 0.01, 0.02, 0.001, 0.001, 1e-6, 3, 2.5, p / 3, p, mark])
+            rows.append([subject, "rhythm", muscle, a, b, 2, 2, 0.01, 0.02, 0.001, 0.001, 1e-6, 3, 2.5, p / 3, p, mark,
+                         p, 9.0, 0.004, "mV"])
     _csv(base / "bonferroni.csv", ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a",
-                                   "mean_b", "sd_a", "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance"], rows)
-    # grasp/grasps.csv (force measures per grasp, beyond the contract): one excluded grasp.
-    _csv(base / "grasps.csv", ["subject", "condition", "object_mass_g", "run", "trial", "peak_grip_n", "excluded",
-                               "exclusion_reason"],
-         [["A", "rhythm", 300, 1, 1, 5.0, False, ""], ["07", "rhythm", 600, 2, 2, 5.1, True, "GRASP-EXCLUDED gap"]])
+                                   "mean_b", "sd_a", "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance",
+                                   "p_holm", "anova_f", "anova_p", "emg_unit"], rows)
+    # grasp/grasps.csv (force measures per grasp, beyond the results contract): one excluded grasp.
+    _csv(base / "grasps.csv", ["subject", "condition", "object_mass_g", "run", "trial", "contact_onset_s", "release_s",
+                               "contact_duration_s", "peak_grip_n", "hold_grip_n", "hold_load_n", "grip_load_ratio",
+                               "safety_margin", "excluded", "exclusion_reason"],
+         [["A", "rhythm", 300, 1, 1, 1.0, 3.0, 2.0, 5.0, 4.0, 3.0, 1.3, "", False, ""],
+          ["07", "rhythm", 600, 2, 2, 1.0, 3.0, 2.0, 5.1, 4.1, 3.0, 1.4, "", True, "GRASP-EXCLUDED gap"]])
     _csv(base / "mixed_model.csv", ["muscle", "model", "data", "unit", "term", "estimate", "se", "z", "p", "ci_low",
                                     "ci_high", "converged", "n_obs", "n_groups"],
          [["AbPB", "value ~ mass_kg * C(condition) + (1 | subject)", "all", "mV", "mass_kg", 0.0331, 0.005, 6.6,
@@ -142,8 +146,10 @@ def write_grasp(derived: Path) -> None:
 
 def write_contact(derived: Path) -> None:
     base = derived / "contact"
-    rows = [["A", "d65", 1, c, 0.8 * c, 0.9 if c == 3 else 0.78, c != 3] for c in range(1, 6)]
-    _csv(base / "cycles.csv", ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept"], rows)
+    rows = [["A", "d65", 1, c, 0.8 * c, 0.9 if c == 3 else 0.78, c != 3,
+             "duration 0.900 s outside [0.7, 0.8] s" if c == 3 else ""] for c in range(1, 6)]
+    _csv(base / "cycles.csv", ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept", "exclusion_reason"],
+         rows)
     _csv(base / "typical_patterns.csv", ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"],
          [["A", "d65", "thumb", 0.0, 0.5, 4], ["A", "d65", "index", 0.25, 0.75, 4],
           ["A", "d65", "middle", 0.5, 1.0, 4], ["A", "d65", "ring", 0.75, 1.0, 4], ["A", "d65", "ring", 0.0, 0.25, 4]])
@@ -180,7 +186,8 @@ def write_cpg(derived: Path) -> None:
         "fit": {"optimizer": "cma-es", "seed": 0, "generations": 12, "evaluations": 480}})
     # The layout of sim/cpg.py's summary.json: a failed fit is a QC note.
     _json(derived / "cpg" / "summary.json", {"fits": [{"key": "A_d65", "pattern_error": 0.05, "period_s": 0.81}],
-                                             "n_fits": 1, "failed_in_last_run": {"07_d65": "CPG-FAILED no oscillation"}})
+                                             "n_fits": 1, "qc": [{"subject": "07", "text": "07_d65: fit failed: "
+                                                                  "CPG-FAILED no oscillation: no network fitted"}]})
 
 
 def write_sim(derived: Path) -> None:

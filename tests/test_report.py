@@ -22,6 +22,7 @@ import pytest
 
 import report_study as study
 from pipeline import methods
+from pipeline.contract import BONFERRONI, PRECONTACT
 
 
 class Page(HTMLParser):
@@ -159,7 +160,7 @@ def test_quality_control_lists_every_defect_exclusion_rejection_and_note(built):
     assert sorted((r[0], r[5], r[-1]) for r in exclusions) == sorted(
         [("A", m, "gap in the pre-contact window") for m in ("AbPB", study.HOSTILE_MUSCLE)])
     rejected = _rows_with(page(out, "index.html"), ["subject", "condition", "run", "cycle", "start_s", "duration_s"])
-    assert [(r[0], r[3], r[-1]) for r in rejected] == [("A", "3", "duration 0.9 s outside 0.7–0.8 s")]
+    assert [(r[0], r[3], r[-1]) for r in rejected] == [("A", "3", "duration 0.900 s outside [0.7, 0.8] s")]
     own_a, own_07 = page(out, "sub-A.html").all_text, page(out, "sub-07.html").all_text
     assert "QC-NOTE-A channel flat" in index
     assert "Excluded rows of derived/grasp/grasps.csv (1)" in index and "GRASP-EXCLUDED" in own_07
@@ -195,7 +196,7 @@ def test_methods_text_comes_from_the_settings_used(built):
 
 def test_methods_follow_changed_parameters():
     facts = {"muscles": ["AbPB"], "emg_rate_hz": [1000.0], "masses_g": [165.0, 330.0]}
-    thesis = methods.grasp_text({"emg_chain": "thesis", "filter_order": 3, "thesis_lowpass_hz": 25.0,
+    thesis = methods.grasp_text({"chain": "thesis", "design_order": 3, "thesis_lowpass_hz": 25.0,
                                  "remove_dc": False, "adjust": "holm", "precontact_window_s": 0.25}, facts)
     text = " ".join(thesis)
     assert "low-pass filtered with a Butterworth filter at 25 Hz" in text
@@ -326,14 +327,14 @@ def test_degenerate_outputs_render_with_their_qc(tmp_path):
     raw, out = study.build(tmp_path, stages=())
     derived = out / "derived"
     (derived / "grasp").mkdir(parents=True)
-    (derived / "grasp" / "precontact.csv").write_text(
-        "subject,condition,object_mass_g,run,trial,muscle,contact_onset_s,precontact_mean,excluded,exclusion_reason\n",
-        encoding="utf-8")
-    (derived / "grasp" / "bonferroni.csv").write_text(
-        "subject,condition,muscle,mass_a_g,mass_b_g,p_bonferroni,significance\n", encoding="utf-8")
+    # Header only, as the grasp stage writes a table without rows.
+    for name, table in (("precontact.csv", PRECONTACT), ("bonferroni.csv", BONFERRONI)):
+        (derived / "grasp" / name).write_text(",".join(table.columns) + "\n", encoding="utf-8")
     (derived / "contact").mkdir()
     (derived / "contact" / "cycles.csv").write_text(
-        "subject,condition,run,cycle,start_s,duration_s,kept\nA,d65,1,1,0.5,1.5,False\nA,d65,1,2,2.0,0.3,False\n",
+        "subject,condition,run,cycle,start_s,duration_s,kept,exclusion_reason\n"
+        'A,d65,1,1,0.5,1.5,False,"duration 1.500 s outside [0.7, 0.8] s"\n'
+        'A,d65,1,2,2.0,0.3,False,"duration 0.300 s outside [0.7, 0.8] s"\n',
         encoding="utf-8")
     (derived / "contact" / "typical_patterns.csv").write_text(
         "subject,condition,finger,onset_phase,offset_phase,n_cycles\n", encoding="utf-8")
@@ -344,7 +345,8 @@ def test_degenerate_outputs_render_with_their_qc(tmp_path):
         encoding="utf-8")
     (derived / "cpg").mkdir()
     (derived / "cpg" / "summary.json").write_text(json.dumps(
-        {"fits": [], "n_fits": 0, "failed_in_last_run": {"A_d65": "no typical pattern"}}), encoding="utf-8")
+        {"fits": [], "n_fits": 0, "qc": [{"subject": "A", "text": "A_d65: fit failed: no typical pattern"}]}),
+        encoding="utf-8")
     # A palette PNG wider than the limit (the resize must convert it first).
     (derived / "contact" / "figures").mkdir()
     Image.new("P", (2000, 100), 3).save(derived / "contact" / "figures" / "palette.png")
@@ -354,7 +356,7 @@ def test_degenerate_outputs_render_with_their_qc(tmp_path):
     assert "Stage grasp not run" not in text and "Stage contact not run" not in text
     assert "No Bonferroni tests" in text and "No trial was excluded" in text
     assert "Rejected cycles (2)" in text and "every cycle rejected: 2 cycles" in text
-    assert "duration 1.5 s outside 0.7–0.8 s" in text and "duration 0.3 s outside 0.7–0.8 s" in text
+    assert "duration 1.500 s outside [0.7, 0.8] s" in text and "duration 0.300 s outside [0.7, 0.8] s" in text
     assert "No fitted networks" in text and "A_d65: fit failed: no typical pattern" in text
     assert [a["width"] for t, a in index.tags if t == "img"] == ["1200"]
 
