@@ -33,6 +33,11 @@ class Files:
 
     root: Path
 
+    @classmethod
+    def of(cls, out: Path) -> "Files":
+        """The derived files of the output folder ``out``."""
+        return cls(Path(out) / "derived")
+
     # validate
     def validate_part(self, subject: str) -> Path:
         return self.root / "validate" / "parts" / f"{subject}.json"
@@ -92,6 +97,19 @@ class Files:
     def simulation(self, item: str) -> Path:
         """The folder of one subject's fingertip run: metrics.json, details.json, fsr.mcap, figures/."""
         return self.root / "sim" / item
+
+    def metrics(self, item: str) -> Path:
+        return self.simulation(item) / "metrics.json"
+
+    def details(self, item: str) -> Path:
+        return self.simulation(item) / "details.json"
+
+    def contact_log(self, item: str) -> Path:
+        """The simulated fingertip contacts as a rotate run (MCAP)."""
+        return self.simulation(item) / "fsr.mcap"
+
+    def simulation_figures(self, item: str) -> Path:
+        return self.simulation(item) / "figures"
 
     def simulations(self) -> dict[str, Path]:
         folder = self.root / "sim"

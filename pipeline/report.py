@@ -201,17 +201,17 @@ def _load_sim(read: Reader):
         names = _run_name(key)
         if names is None:
             continue
-        metrics = read.json("fingertip", folder / "metrics.json")
+        metrics = read.json("fingertip", read.files.metrics(key))
         if metrics is not None and not isinstance(metrics, dict):
-            read.note("fingertip", folder / "metrics.json", "expected a JSON object")
+            read.note("fingertip", read.files.metrics(key), "expected a JSON object")
             metrics = None
         if isinstance(metrics, dict) and NO_NETWORK in metrics:
             continue  # fingertip's placeholder for a subject without a network; the cpg qc says why
         if isinstance(metrics, dict):
             missing = [k for k in SIM_KEYS if k not in metrics]
             if missing:
-                read.note("fingertip", folder / "metrics.json", f"missing keys {', '.join(missing)}")
-        details = read.json("fingertip", folder / "details.json")
+                read.note("fingertip", read.files.metrics(key), f"missing keys {', '.join(missing)}")
+        details = read.json("fingertip", read.files.details(key))
         runs.append({"subject": names[0], "condition": names[1], "metrics": metrics, "figures": _figures(folder),
                      "details": details if isinstance(details, dict) else None})
     disturbance = read.json("disturbance", read.files.disturbance)

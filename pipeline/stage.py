@@ -113,13 +113,13 @@ class StageContext:
                 self._pool = None
 
     @property
-    def derived(self) -> Path:
-        return self.out / "derived"
-
-    @property
     def files(self) -> Files:
         """The path of every derived file (pipeline.contract)."""
-        return Files(self.derived)
+        return Files.of(self.out)
+
+    @property
+    def derived(self) -> Path:
+        return self.files.root
 
     @property
     def reports(self) -> Path:

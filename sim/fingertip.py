@@ -459,8 +459,9 @@ def _filmstrip_times(params: Params, period_s: float) -> list[float]:
 
 
 def validate_subject(key: str, network_path: Path, human: ContactPattern | None, params: Params,
-                     contact_params, out: Path) -> dict:
-    """Simulate one fitted network and write everything under ``out``; return metrics.json's content."""
+                     contact_params, files) -> dict:
+    """Simulate one fitted network and write its simulation folder (``files``: the run's
+    contract.Files); return metrics.json's content."""
     from pipeline.atomic import write_bytes, write_json
     from pipeline.pattern import pattern_error
 
@@ -477,7 +478,8 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
                                 params.settle_s, renderer=grabber,
                                 frame_times_s=_filmstrip_times(params, driver.period_s))
     metrics = rotation_metrics(episode, params.drop_distance_m)
-    run_file = physics_util.write_contact_log(out / "fsr.mcap", subject, condition, episode.touch,
+    figures = files.simulation_figures(key)
+    run_file = physics_util.write_contact_log(files.contact_log(key), subject, condition, episode.touch,
                                               1.0 / params.control_dt_s, FINGERS, params.object_diameter_mm,
                                               params.fsr_threshold_n, {"source": "fingergait fingertip simulation"})
     simulated, reason = analyse_simulated_log(run_file, driver.period_s, contact_params, params.cycle_tolerance)
@@ -489,14 +491,14 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
     metrics["realtime_factor"] = round(metrics["realtime_factor"], 2)
     frames = [(t, f) for t, f in episode.frames if f is not None]
     if frames:
-        write_bytes(out / "figures" / "filmstrip.png", filmstrip_png(frames, f"{key}: one CPG cycle"))
-        filmstrip = "figures/filmstrip.png"
+        write_bytes(figures / "filmstrip.png", filmstrip_png(frames, f"{key}: one CPG cycle"))
+        filmstrip = (figures / "filmstrip.png").relative_to(files.simulation(key)).as_posix()
     elif grabber is None:
         filmstrip = "not rendered: filmstrip_frames is 0"
     else:
         filmstrip = f"not rendered: {grabber.error or 'no frame was grabbed'}"
-    write_json(out / "metrics.json", metrics)
-    write_json(out / "details.json", {
+    write_json(files.metrics(key), metrics)
+    write_json(files.details(key), {
         "period_s": round(driver.period_s, 9),
         "rotation_direction": "counter-clockwise" if episode.rotation_direction > 0 else "clockwise",
         "max_displacement_m": round(float(episode.displacement.max()), 9),
@@ -504,14 +506,14 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
         "simulated_pattern_n_cycles": simulated.n_cycles if simulated is not None else 0,
         "human_pattern": human.to_json() if human is not None else None,
         "pattern_error_note": reason,
-        "contact_log": "fsr.mcap",
+        "contact_log": files.contact_log(key).name,
         "filmstrip": filmstrip,
     })
     if params.figures:
         from .fingertip_figures import neural_sensor_figure, rotation_figure
 
-        write_bytes(out / "figures" / "rotation.png", rotation_figure({key: episode}, f"{key}, fitted CPG"))
-        write_bytes(out / "figures" / "neural_sensor.png",
+        write_bytes(figures / "rotation.png", rotation_figure({key: episode}, f"{key}, fitted CPG"))
+        write_bytes(figures / "neural_sensor.png",
                     neural_sensor_figure(episode, params.figure_window_s, f"{key}: neural output and fingertip sensor (z)"))
     print(f"fingertip {key}: rotation {metrics['rotation_rad']:.2f} rad, dropped {metrics['dropped']}, "
           f"pattern error vs human {error if error is None else round(error, 3)}; filmstrip: {filmstrip}")
@@ -548,9 +550,9 @@ def run(context, only=None) -> None:
         if reason is None:
             fitted[key] = path
         else:
-            _no_network(files.simulation(key), key, reason)
+            _no_network(files, key, reason)
     jobs = [(key, path, pattern_from_rows(read_pattern_rows(files.pattern(key)).to_dict("records")), params,
-             contact_params, files.simulation(key)) for key, path in fitted.items()]
+             contact_params, files) for key, path in fitted.items()]
     context.map(_validate_job, jobs, desc="fingertip")
 
 
@@ -565,15 +567,16 @@ def _placeholder_reason(path: Path) -> str | None:
         return None
 
 
-def _no_network(out: Path, key: str, reason: str) -> None:
+def _no_network(files, key: str, reason: str) -> None:
     """A subject the cpg stage left without a network: its two declared files repeat the cpg
     placeholder (DVC needs them), and the outputs of an earlier simulation of it go, since they
     no longer hold."""
     from pipeline.contract import write_no_network
 
-    (out / "fsr.mcap").unlink(missing_ok=True)
-    for figure in (out / "figures").glob("*.png") if (out / "figures").is_dir() else ():
+    files.contact_log(key).unlink(missing_ok=True)
+    figures = files.simulation_figures(key)
+    for figure in figures.glob("*.png") if figures.is_dir() else ():
         figure.unlink()
-    write_no_network(out / "metrics.json", key, reason)
-    write_no_network(out / "details.json", key, reason)
+    write_no_network(files.metrics(key), key, reason)
+    write_no_network(files.details(key), key, reason)
     print(f"fingertip {key}: not simulated: {reason}", file=sys.stderr)

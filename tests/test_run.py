@@ -83,7 +83,8 @@ def test_contract_tables_have_their_columns(two_runs):
     # 2 conditions x 2 muscles x 3 pairs of masses for subject A
     assert len(bonferroni) == 12 and (bonferroni["mass_a_g"] < bonferroni["mass_b_g"]).all()
     assert set(bonferroni["significance"]) <= {"**", "*", "NS"}
-    assert list(pd.read_csv(derived / "contact" / "cycles.csv").columns) == CYCLES
+    # results.md's columns first; the stage adds exclusion_reason (its decision, which the report shows).
+    assert list(pd.read_csv(derived / "contact" / "cycles.csv").columns) == CYCLES + ["exclusion_reason"]
     patterns = pd.read_csv(derived / "contact" / "typical_patterns.csv")
     assert list(patterns.columns) == PATTERNS and set(patterns["subject"]) == {"A", "B"}
     for key in ("A_d65", "B_d65"):
