@@ -22,14 +22,11 @@ Entries (the ``bench/results.json`` record of issue 8):
   1.5/N, N = the rotate items, subject x condition; each stage's seconds printed).
 - ``jobs2_speedup``: ``fingergait run DEMO --out TMP --jobs 2`` against
   ``--jobs 1`` on the demo study at the default settings (wall time; the jobs are
-  separate processes).  With ``--quick`` the disturbance stage pushes at one onset
-  instead of its phase map's 8 (``QUICK_JOBS_PARAMS``): those 14 runs are as parallel
-  as the rest and would cost both sides about 11 and 5 s of the 5-minute budget.
+  separate processes); with ``--quick`` the push at one onset (``QUICK_JOBS_PARAMS``).
 
-``--quick`` runs ``dvc repro`` with small simulation settings (``QUICK_PARAMS``,
-written into the copy's params.yaml), one ingest repeat instead of three with the
-baseline on the 1x study's 72 runs (the same recordings the 4x study relabels), and
-the 6 -> 24 subject memory pair.
+``--quick`` runs ``dvc repro`` with small simulation settings (``QUICK_PARAMS``, written
+into the copy's params.yaml), one ingest repeat with the baseline on the 1x study's 72
+runs (the recordings the 4x study relabels), and the 6 -> 24 subject memory pair.
 """
 from __future__ import annotations
 

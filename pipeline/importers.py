@@ -1,5 +1,52 @@
 """``fingergait import``: lab exports into the raw data contract (one MCAP run file each).
 
+Three input formats, one sub-command each: ``csv`` (CSV/TSV tables described by sidecar JSON
+or options), ``wfdb`` (PhysioNet WFDB records) and ``gaitpdb`` (the PhysioNet gaitpdb force
+tables).  ``MANUAL`` is the user's description of every option (``fingergait import -h``).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import io
+import json
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import write_json, write_text
+from .errors import Defect, InputError
+from .layout import TASKS, is_label, run_path
+from .rawio import FORCE_CHANNELS, KNOWN_TOPICS, REQUIRED_METADATA, COMPRESSIONS, RunWriter, read_run
+
+TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
+EMG_UNITS = ("mV", "uV")
+DEFAULT_UNITS = {"/force": {**{c: "N" for c in FORCE_CHANNELS[:3]}, **{c: "N*m" for c in FORCE_CHANNELS[3:]}},
+                 "/fsr": {}}
+DEFAULT_TIME_COLUMNS = ("time", "t")
+GAITPDB_RATE_HZ = 100.0
+GAITPDB_CHANNELS = tuple(f"L{i}" for i in range(1, 9)) + tuple(f"R{i}" for i in range(1, 9)) + ("Ltotal", "Rtotal")
+SOURCES = {
+    "gaitndd": {"Name": "PhysioNet Gait in Neurodegenerative Disease Database 1.0.0",
+                "URL": "https://physionet.org/content/gaitndd/1.0.0/", "License": "ODC-By-1.0"},
+    "gaitpdb": {"Name": "PhysioNet Gait in Parkinson's Disease 1.0.0",
+                "URL": "https://physionet.org/content/gaitpdb/1.0.0/", "License": "ODC-By-1.0"},
+}
+MAX_LISTED_DEFECTS = 10
+_SIDECAR_KEYS = {"topic", "topics", "channels", "units", "time_column", "time_unit", "rate_hz", "delimiter", "metadata"}
+_BIDS_ENTITY = re.compile(r"(?:^|_)(sub|task|acq|run)-([^_]+)")
+_GAITPDB_NAME = re.compile(r"(?P<study>[A-Za-z]{2})(?P<group>Co|Pt)(?P<number>\d+)_(?P<walk>\d+)")
+
+# The help text of ``fingergait import``, shown by -h.
+MANUAL = """``fingergait import``: lab exports into the raw data contract (one MCAP run file each).
+
 Three input formats, one sub-command each::
 
     fingergait import csv FILE [FILE ...] --out STUDY [options]
@@ -72,45 +119,6 @@ Examples::
         ../shared/data/physionet-gaitpdb/GaPt03_01.csv --out gaitpdb --meta object_diameter_mm=1
     fingergait validate gaitpdb --params gaitpdb.yaml   # gaitpdb.yaml: "contact: {reference_channel: R1}"
 """
-from __future__ import annotations
-
-import argparse
-import contextlib
-import csv
-import io
-import json
-import math
-import os
-import re
-import tempfile
-from dataclasses import dataclass, field
-from pathlib import Path
-
-import numpy as np
-
-from .atomic import write_json, write_text
-from .errors import Defect, InputError
-from .layout import TASKS, is_label, run_path
-from .rawio import FORCE_CHANNELS, KNOWN_TOPICS, REQUIRED_METADATA, COMPRESSIONS, RunWriter, read_run
-
-TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
-DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
-EMG_UNITS = ("mV", "uV")
-DEFAULT_UNITS = {"/force": {**{c: "N" for c in FORCE_CHANNELS[:3]}, **{c: "N*m" for c in FORCE_CHANNELS[3:]}},
-                 "/fsr": {}}
-DEFAULT_TIME_COLUMNS = ("time", "t")
-GAITPDB_RATE_HZ = 100.0
-GAITPDB_CHANNELS = tuple(f"L{i}" for i in range(1, 9)) + tuple(f"R{i}" for i in range(1, 9)) + ("Ltotal", "Rtotal")
-SOURCES = {
-    "gaitndd": {"Name": "PhysioNet Gait in Neurodegenerative Disease Database 1.0.0",
-                "URL": "https://physionet.org/content/gaitndd/1.0.0/", "License": "ODC-By-1.0"},
-    "gaitpdb": {"Name": "PhysioNet Gait in Parkinson's Disease 1.0.0",
-                "URL": "https://physionet.org/content/gaitpdb/1.0.0/", "License": "ODC-By-1.0"},
-}
-MAX_LISTED_DEFECTS = 10
-_SIDECAR_KEYS = {"topic", "topics", "channels", "units", "time_column", "time_unit", "rate_hz", "delimiter", "metadata"}
-_BIDS_ENTITY = re.compile(r"(?:^|_)(sub|task|acq|run)-([^_]+)")
-_GAITPDB_NAME = re.compile(r"(?P<study>[A-Za-z]{2})(?P<group>Co|Pt)(?P<number>\d+)_(?P<walk>\d+)")
 
 
 # --------------------------------------------------------------------------- records
@@ -908,7 +916,7 @@ def _positive_rate(text: str) -> float:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.description = __doc__
+    parser.description = MANUAL
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     formats = parser.add_subparsers(dest="import_format", required=True, metavar="FORMAT")
     csv_parser = formats.add_parser("csv", help="CSV/TSV tables with a time column (one run from all files)")

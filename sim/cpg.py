@@ -26,11 +26,7 @@ Objective of a candidate = worst over the fit's initial states of
 pattern_error(candidate, target) + period_weight · |ln(period / period of the
 first start)| + unsteady_penalty where the oscillation is not periodic; a
 candidate that does not oscillate (or whose first finger never touches) scores
-the maximum pattern error, N.  Uniform rings settle into two anti-phase pairs
-and uniform all-to-all inhibition gives start-dependent orders (tests show
-both), so the worst-over-starts objective and the winner's final check from
-``check_starts`` generic states are what make the pattern a property of the
-network rather than of one lucky start.
+the maximum pattern error, N (docs/cpg_fit.md says why the worst start counts).
 """
 from __future__ import annotations
 

@@ -1,76 +1,20 @@
 """Stage ``disturbance``: the thesis' Ch. 5 disturbance test on the fingertip simulator (Figs. 5.8, 5.9).
 
-An external force along the vertical (default 3.0 N, 30 times the object's
-weight) pushes the rotating object from 25.0 s to 26.5 s; the same run is made
-with and without the force feedback S_i of Eq. 5.4.  Writes
-``derived/sim/disturbance.json`` (results.md: per run ``dropped``, the object's
-rotation rate before, during and after the push, ``max_displacement_m``, plus
-how many fingers held the object and which contact fingers kept their contact
-command through the push, the verdict on Fig. 5.8 and the phase map below) and
-figures as Figs. 5.8 and 5.9, with the phase map's.
+An external vertical force (default 3.0 N, 30 times the object's weight) pushes the rotating
+object from 25.0 s to 26.5 s; the same run is made with and without the force feedback S_i of
+Eq. 5.4.  Writes ``derived/sim/disturbance.json`` (results.md: per run ``dropped``, the rotation
+rate before, during and after the push, ``max_displacement_m``; beside them the fingers holding
+the object, which contact fingers kept their command, the verdict on Fig. 5.8, and
+``phase_map``: the same test with the push moved over one CPG cycle) and figures as Figs. 5.8
+and 5.9.
 
-The physical model and controller settings are the ``fingertip`` stage's, so both
-stages simulate the same hand, except ``sweep_fraction`` (below).
-
-The network is the thesis' Table 5.1 constants on ``sim.matsuoka.CHAPTER5_STRUCTURE``,
-the Fig. 5.1 reconstruction whose pattern follows the Ch. 4 rules (period 4.0 s).  The
-driver's cycles start with the thumb's contact command at the 0.5 s hand-over
-(``sim.fingertip.CpgDriver``; measured in the run, 0.48 s), so 25.0 s is about 0.5 s
-into a cycle (0.53 s): thumb, index and middle hold the object.
-
-Fig. 5.8 is reproduced at the thesis' push (3 N, 25.0–26.5 s) on the grasp that our
-cycle start puts there (``thesis_fig_5_8`` in disturbance.json;
-tests/test_disturbance.py).  The thesis does not say which fingers held the object at
-25 s, only that the contact fingers' neurons stayed positive (line 882), which in this
-model only the thumb–index–middle grasp does.  With the printed Eq. 5.4 (k_s 2, s_min
-−0.3 N) the three loaded neurons are inhibited but stay active, so every contact finger
-keeps its contact command and none lets go (3.0 fingers in contact through the push;
-2.5 without the feedback, whose index and middle hand over to the ring as usual); the
-rotation rate during the push falls to 0.15 of the same window a cycle before, and it
-returns after the push.  Three choices of ours make the halt visible:
-- ``sweep_fraction`` 0.25: each target reaches the end of its sweep after a quarter of
-  the planned contact and stands there — "the fingers motions are stopped at the desired
-  position" (line 882).  With the fingertip stage's 1 (the target moving over the whole
-  contact) the held grasp keeps turning the object (0.83 of the undisturbed rate; 0.65
-  at 0.5; measured at 25.0 s).  Undisturbed, the five demo subjects' fitted networks hold
-  the object at 0.25 too (their rotation per cycle grows from 1.57–1.66 to 2.57–3.17 rad,
-  the fingers now reaching their planned sweep); research/disturbance_sweep.py reproduces
-  both;
-- the cycle start at the thumb's command, which puts the thesis' 25.0 s on this grasp
-  (the warm-up alone had put it on an index–ring grasp, which is lost, see below);
-- the undisturbed reference: the rotation rate changes over the cycle (at 25.0 s the
-  object turns at 0.4 of its mean rate), so "halted" compares the push window with the
-  same window one period earlier, not with the mean rate before.
-
-The verdict holds near that phase only.  ``phase_map`` repeats the test with the push
-moved over one cycle.  At the default 8 onsets (tests/test_disturbance.py, slow): the
-halt is reproduced at 1, the object is lost at 3, all two-finger grasps (the loaded
-neurons fall silent and both fingers let go), and without the feedback it is never
-lost, the push leaving the rotation as it was (0.97–1.15 of the undisturbed rate).
-The feedback is not wholly silent before the push at this sweep: a few touch impacts
-press a fingertip past s_min (12 control steps before 25 s, |S| ≤ 0.33), so the two
-runs part at 15.2 s and their rates before the push differ by 0.3 %.  At
-16 onsets (measured once): reproduced at 1, commands kept at 3 (all on the
-thumb–index–middle grasp), lost at 7 of the 10 two-finger onsets (one more onset met
-the ring alone), never without the feedback.  So the printed feedback never saves an
-object the controller without it would lose, and often loses a two-finger grasp; what it
-does as the thesis says is keep the thumb–index–middle grasp's commands at some onsets
-and, at one, halt the rotation.
-
-What else was tried (sessions 1–3), all with the fingertip stage's sweep_fraction 1
-or the start at the warm-up's arbitrary phase:
-- the opposite sign of S_i (excitation of the loaded fingers' neurons, the reading in
-  which "the output keeps positive"): the strongest loaded neuron wins and silences
-  the others, commands are kept at no onset, and the object is lost at 5 of 5 onsets
-  at k_s 2 (fraction 0.4);
-- the wiring the stages used before (thumb ← index ← ring ← thumb, period 3.07 s):
-  the commands were kept in 1 of 20 runs (both signs, k_s 2, fractions 0.4 and 0.25,
-  5 onsets) and in one run of the grid k_s 0.5–30, s_min −0.1/−0.3 (fraction 1).
-A Matsuoka network cannot be frozen by an input that only lowers the drive of its
-active neurons when they form the whole active set: with all of them active the linear
-dynamics, and so the instability that makes it oscillate, do not depend on the inputs;
-in the thumb–index–middle grasp the active neurons inhibit one another one way only
-(thumb → index, thumb → middle), and the ring's neuron stays silent through the push.
+The model and controller are the ``fingertip`` stage's except ``sweep_fraction``: each touching
+finger's target reaches the end of its sweep after that fraction of the planned contact and
+stands there ("the fingers motions are stopped at the desired position", line 882).  "Halted"
+compares the push window with the same window one CPG period earlier, since the rotation rate
+changes over the cycle.  The network is the thesis' Table 5.1 constants on
+``sim.matsuoka.CHAPTER5_STRUCTURE`` unless ``network`` names a fitted one.  What the test finds
+and why: docs/disturbance.md (research/disturbance_sweep.py reproduces its numbers).
 """
 from __future__ import annotations
 

@@ -17,30 +17,8 @@ contact command starts approach → rotate, a return command release → back),
 with the force laws of Eqs. 5.5–5.8 and the object-position PD compensation
 the thesis adds to the rotating fingers.  ``feedback_input`` is Eq. 5.4.
 
-Where the force laws go beyond the thesis' text (which gives their form, not
-their targets or gains):
-- Eq. 5.6's target p_d moves along the contact circle at one angular rate for
-  all touching fingers, set from the CPG's own timing (the longest contact
-  sweeps ``finger_sweep_rad``), and stops at the end of the finger's planned
-  sweep, reached after ``sweep_fraction`` of the planned contact (default 1: the
-  whole contact; below 1 the finger then stands at its desired position until the
-  return command, as the thesis' halt needs: sim/disturbance.py).  The thesis'
-  fixed targets would make the rotation speed a matter of the PD gains instead
-  of the rhythm.  Its sweep limits (π, and π/12 for the
-  middle finger) are ``ControlGains.max_sweep_rad``; the default leaves the
-  middle finger at π too (π/12 makes it brake the others: 3–5 % less rotation
-  per cycle on the demo patterns and the Fig. 5.2 network, none dropped);
-- Eq. 5.7's f_c is recomputed every control step as the least grip that keeps
-  each squeezing finger's force inside its friction cone (shrunk by
-  ``grip_safety``), counting the weight and what the finger pushes along the
-  surface, and the grip directions cancel on the object (for two fingers: the
-  line between them);
-- Eqs. 5.6 and 5.8 act in cylindrical coordinates about the object's axis, so
-  a finger going home follows the arc around the object, not a chord through it;
-- the sweep direction is chosen from the order in which the fingers touch
-  (``sim.fingertip.rotation_direction``), so the pair left holding the object
-  when a finger lets go spreads apart instead of closing below the 90° a
-  two-finger grasp needs with μ = 1.
+Where the force laws go beyond the thesis' text (which gives their form, not their targets
+or gains) is listed, with the measurements behind each choice, in docs/fingertip_model.md.
 
 All positions are in metres, forces in newtons, angles in radians.
 """

@@ -1,50 +1,20 @@
 """Stage ``size_sweep``: the thesis' Ch. 6 object-size experiment on the four-finger 3-DOF hand.
 
-For every object diameter and motion the CPG-controlled hand (``sim.hand_model``)
-runs in MuJoCo with joint-margin feedback; the cycles of neuron N1 (contact
-command to contact command, Fig. 6.10's A → C) give the cycle, contact (A → B)
-and non-contact (B → C) periods and the object rotation (or lift) per cycle.
+For every object diameter and motion the CPG-controlled hand (``sim.hand_model``) runs in
+MuJoCo with joint-margin feedback; the cycles of neuron N1 (contact command to contact command,
+Fig. 6.10's A → C) give the cycle, contact (A → B) and non-contact (B → C) periods and the object
+rotation (or lift) per cycle.
 
-Outputs (results.md): ``derived/sim/size_sweep.csv`` (one row per motion and
-diameter) and ``derived/sim/size_sweep.json`` (the thesis' Fig. 6.13 numbers
-beside ours, the size ratios and the trend checks); figures under
-``derived/size_sweep/figures/``.
+Outputs (results.md): ``derived/sim/size_sweep.csv`` (one row per motion and diameter) and
+``derived/sim/size_sweep.json`` (the thesis' Fig. 6.13 numbers beside ours, the size ratios and
+the trend checks); figures under ``derived/size_sweep/figures/``.  Rows: rotation at 50, 60 and
+75 mm (Fig. 6.13), lifting at 50, 60, 75 and 80 mm (results.md asks for every default diameter
+and both motions; the thesis lifted 50 and 80 mm).  Sliding (Eq. 6.11, adjacent finger pairs,
+on a table) is not a results.md motion: its runs go to size_sweep.json under "slide" and to the
+figures, not to the CSV.
 
-Rows: rotation at 50, 60, 75 mm (Fig. 6.13); lifting at 50, 60, 75 and 80 mm —
-results.md asks for every default diameter and both motions, the thesis lifted
-50 and 80 mm (Figs. 6.15, 6.16), so the lift sweep covers the union.  Sliding
-(Eq. 6.11, adjacent finger pairs, on a table) is not a results.md motion: its runs
-(default 60 mm) go to size_sweep.json under "slide" and to the figures, not to the CSV.
-
-Why the periods change with size (Eqs. 6.1–6.4 in the two-neuron network): S_k is an
-excitatory input of neuron k, high while its fingers' joints are far from their limits.
-On a larger object joint 1 runs nearer its limit π/9 per unit rotation, so S_1 falls
-sooner and further during N1's contact and N1 gives way to N2 sooner — the contact
-period shortens.  N1's non-contact period ends when N1 escapes N2's inhibition, and
-N2's output is lowered the same way by S_2 while fingers 2, 4 turn the object: the
-other neuron's feedback shortens the non-contact period too, by about as much as it
-shortens the contact (tests/test_hand.py::test_which_neurons_feedback_shortens_which_phase:
-the bare network, S held while the fingers are away, doubling S_2's fall shortens N1's
-non-contact period by ≈ 0.37 s and its contact by ≈ 0.34 s).  The
-thesis' explanation (release and back motions unchanged → non-contact period unchanged)
-holds only in part: what offsets that shortening here is the return motion's margin
-recovery — a finger released nearer its limit keeps S_1 low for longer during the
-back motion.  The non-contact period still falls with size, by less than the contact
-period (sim/hand_model.ControllerParams.back_duration_s).
-
-The thesis' constant non-contact period is not within reach of the controller's own
-knobs.  N1's non-contact period is N2's contact period less the overlap of the two
-neurons' activity, so it can stay while the contact shortens only if the overlap
-shrinks by as much (thesis: 0.6 s per switch at 50 mm, 0.25 s at 75 mm; here 0.52 and
-0.37 s).  Over 120 random settings of k_s (8–60), k_w (0.01–0.05 rad/s), the back
-duration (0.8–4 s), the release clearance and speed, the home radius and the approach
-speed, 62 held the object at every size; their 75/50 ratios of non-contact and contact
-period correlated 0.89, the non-contact ratio exceeded the contact ratio by −0.04 to
-+0.08 (thesis: +0.19) and never passed 0.97 (thesis: 1.04); the defaults came within
-0.5 % of the best score against Fig. 6.13's twelve numbers (setting 90 of the search:
-0.505 against 0.508) (research/noncontact_search.py reproduces the search;
-tests/test_hand.py::test_the_noncontact_period_falls_with_size_as_the_contact_period_does
-runs three of its settings).
+Why the periods change with size, and how far the controller's own knobs move the non-contact
+period: docs/size_sweep.md (research/noncontact_search.py reproduces the search).
 """
 from __future__ import annotations
 
