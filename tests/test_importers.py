@@ -430,14 +430,14 @@ def test_nan_cells_refused_by_default_and_written_as_nulls_when_allowed(tmp_path
     np.testing.assert_array_equal(fsr.data, values)
 
 
-def test_docstring_examples_run(tmp_path, monkeypatch):
+def test_manual_examples_run(tmp_path, monkeypatch):
     """The usage examples the README quotes, run as written (in-process: same parser, no startup cost)."""
     import shlex
 
     import pipeline.importers
     from fingergait.cli import main
 
-    examples = pipeline.importers.__doc__.split("Examples::")[1].replace("\\\n", " ")
+    examples = pipeline.importers.MANUAL.split("Examples::")[1].replace("\\\n", " ")
     commands = [shlex.split(line.replace("../shared/data", str(DATA)), comments=True) for line in examples.splitlines() if line.strip()]
     assert [c[:3] for c in commands] == [["fingergait", "import", "csv"]] * 2 + [
         ["fingergait", "import", "wfdb"], ["fingergait", "import", "gaitpdb"], ["fingergait", "validate", "gaitpdb"]]
