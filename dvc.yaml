@@ -45,6 +45,7 @@ stages:
         - pipeline/contract.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/progress.py
         - pipeline/rawio.py
@@ -68,6 +69,7 @@ stages:
       - pipeline/contract.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/progress.py
       - pipeline/rawio.py
@@ -100,6 +102,7 @@ stages:
         - pipeline/grasp.py
         - pipeline/grasp_figures.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/progress.py
         - pipeline/rawio.py
@@ -128,6 +131,7 @@ stages:
       - pipeline/grasp.py
       - pipeline/grasp_figures.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/progress.py
       - pipeline/rawio.py
@@ -174,6 +178,7 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -203,6 +208,7 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
@@ -271,6 +277,7 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
@@ -307,6 +314,7 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
