@@ -44,18 +44,15 @@ stages:
         - ${study.raw}/dataset_description.json
         - ${study.raw}/sub-${item}
         - pipeline/atomic.py
-        - pipeline/binarize.py
-        - pipeline/contact.py
-        - pipeline/contact_figures.py
-        - pipeline/cycles.py
+        - pipeline/contract.py
         - pipeline/errors.py
         - pipeline/layout.py
         - pipeline/mcap_integrity.py
         - pipeline/params.py
-        - pipeline/pattern.py
         - pipeline/progress.py
         - pipeline/protoblocks.py
         - pipeline/rawio.py
+        - pipeline/settings.py
         - pipeline/stage.py
         - pipeline/validate.py
       params:
@@ -72,18 +69,15 @@ stages:
       - ${study.raw}
       - derived/validate/parts
       - pipeline/atomic.py
-      - pipeline/binarize.py
-      - pipeline/contact.py
-      - pipeline/contact_figures.py
-      - pipeline/cycles.py
+      - pipeline/contract.py
       - pipeline/errors.py
       - pipeline/layout.py
       - pipeline/mcap_integrity.py
       - pipeline/params.py
-      - pipeline/pattern.py
       - pipeline/progress.py
       - pipeline/protoblocks.py
       - pipeline/rawio.py
+      - pipeline/settings.py
       - pipeline/stage.py
       - pipeline/validate.py
     params:
@@ -105,10 +99,7 @@ stages:
         - ${study.raw}/dataset_description.json
         - ${study.raw}/sub-${item}
         - pipeline/atomic.py
-        - pipeline/binarize.py
-        - pipeline/contact.py
-        - pipeline/contact_figures.py
-        - pipeline/cycles.py
+        - pipeline/contract.py
         - pipeline/emg.py
         - pipeline/errors.py
         - pipeline/force.py
@@ -117,13 +108,12 @@ stages:
         - pipeline/layout.py
         - pipeline/mcap_integrity.py
         - pipeline/params.py
-        - pipeline/pattern.py
         - pipeline/progress.py
         - pipeline/protoblocks.py
         - pipeline/rawio.py
+        - pipeline/settings.py
         - pipeline/stage.py
         - pipeline/stats.py
-        - pipeline/validate.py
       params:
         - grasp
         - validate
@@ -139,10 +129,7 @@ stages:
       - ${study.raw}/participants.tsv
       - derived/grasp/parts
       - pipeline/atomic.py
-      - pipeline/binarize.py
-      - pipeline/contact.py
-      - pipeline/contact_figures.py
-      - pipeline/cycles.py
+      - pipeline/contract.py
       - pipeline/emg.py
       - pipeline/errors.py
       - pipeline/force.py
@@ -151,13 +138,12 @@ stages:
       - pipeline/layout.py
       - pipeline/mcap_integrity.py
       - pipeline/params.py
-      - pipeline/pattern.py
       - pipeline/progress.py
       - pipeline/protoblocks.py
       - pipeline/rawio.py
+      - pipeline/settings.py
       - pipeline/stage.py
       - pipeline/stats.py
-      - pipeline/validate.py
     params:
       - grasp
       - validate
@@ -194,6 +180,7 @@ stages:
         - pipeline/binarize.py
         - pipeline/contact.py
         - pipeline/contact_figures.py
+        - pipeline/contract.py
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
@@ -203,6 +190,7 @@ stages:
         - pipeline/progress.py
         - pipeline/protoblocks.py
         - pipeline/rawio.py
+        - pipeline/settings.py
         - pipeline/stage.py
       params:
         - contact
@@ -223,6 +211,7 @@ stages:
       - pipeline/binarize.py
       - pipeline/contact.py
       - pipeline/contact_figures.py
+      - pipeline/contract.py
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
@@ -232,6 +221,7 @@ stages:
       - pipeline/progress.py
       - pipeline/protoblocks.py
       - pipeline/rawio.py
+      - pipeline/settings.py
       - pipeline/stage.py
     params:
       - contact
@@ -259,18 +249,12 @@ stages:
       deps:
         - derived/contact/patterns/${key}.csv
         - pipeline/atomic.py
-        - pipeline/binarize.py
-        - pipeline/contact.py
-        - pipeline/contact_figures.py
-        - pipeline/cycles.py
+        - pipeline/contract.py
         - pipeline/errors.py
-        - pipeline/layout.py
-        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
-        - pipeline/protoblocks.py
-        - pipeline/rawio.py
+        - pipeline/settings.py
         - pipeline/stage.py
         - sim/cpg.py
         - sim/cpg_figures.py
@@ -297,6 +281,7 @@ stages:
         - pipeline/binarize.py
         - pipeline/contact.py
         - pipeline/contact_figures.py
+        - pipeline/contract.py
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
@@ -306,6 +291,7 @@ stages:
         - pipeline/progress.py
         - pipeline/protoblocks.py
         - pipeline/rawio.py
+        - pipeline/settings.py
         - pipeline/stage.py
         - sim/fingertip.py
         - sim/fingertip_figures.py
@@ -333,6 +319,7 @@ stages:
       - pipeline/binarize.py
       - pipeline/contact.py
       - pipeline/contact_figures.py
+      - pipeline/contract.py
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
@@ -342,6 +329,7 @@ stages:
       - pipeline/progress.py
       - pipeline/protoblocks.py
       - pipeline/rawio.py
+      - pipeline/settings.py
       - pipeline/stage.py
       - sim/disturbance.py
       - sim/fingertip.py
@@ -365,13 +353,16 @@ stages:
     cmd: fingergait stage size_sweep --out . --params params.yaml
     deps:
       - pipeline/atomic.py
+      - pipeline/contract.py
       - pipeline/errors.py
       - pipeline/layout.py
       - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
+      - pipeline/settings.py
       - pipeline/stage.py
       - sim/hand_figures.py
       - sim/hand_model.py
@@ -402,6 +393,7 @@ stages:
       - derived/disturbance
       - derived/size_sweep
       - pipeline/atomic.py
+      - pipeline/contract.py
       - pipeline/errors.py
       - pipeline/layout.py
       - pipeline/methods.py
@@ -409,6 +401,7 @@ stages:
       - pipeline/progress.py
       - pipeline/provenance.py
       - pipeline/report.py
+      - pipeline/settings.py
       - pipeline/stage.py
       - pipeline/templates
     # The report's provenance records every stage's parameters, so it depends on all of them.

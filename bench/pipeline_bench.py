@@ -1,40 +1,28 @@
-"""Whole-pipeline benchmarks: study ingest, memory growth, DVC incremental reruns, ``--jobs 2``.
+"""Whole-pipeline benchmarks: study ingest, memory growth, DVC incremental reruns, ``--jobs``.
 
     .venv/bin/python bench/pipeline_bench.py [--quick] [--only NAME ...]
 
-Entries (the ``bench/results.json`` record of issue 8):
+Entries (the ``bench/results.json`` records):
 
-- ``ingest_msamples_per_s``: ``fingergait stage grasp`` (reads every run of the
-  study, one at a time, and analyses it; statistics and figures included) in a
-  fresh process on a large synthetic study: the demo's grasp runs with EMG
-  resampled to 2 kHz, relabelled into 24 subjects (288 runs, 66 M samples).
-  Samples = values of all channels of /force and /emg.  Baseline: the mcap
-  library's ``iter_messages`` + ``json.loads`` of every message of the same files
-  (``ingest_bench.mcap_json_baseline``), the least any reader does.  CPU time
-  (imports excluded), best of alternating repeats: the machine is shared.
-- ``ingest_protobuf_msamples_per_s``: ``read_run`` of every run of the same 4x study with its
-  sample blocks in protobuf (one core, CPU time); baseline: mcap-protobuf-support's decoder
-  (``iter_decoded_messages``) on the same files.  Where the time goes is printed (profiled).
-- ``grasp_stage_protobuf_msamples_per_s``: the grasp stage as above on the protobuf study;
-  baseline: the stage on the JSON study (the ingest entry's).  The stage's parts are printed.
-- ``peak_rss_growth_1x_to_4x``: peak RSS (VmHWM) of the same fresh-process grasp
-  stage on the study and on one 4x its size (6 -> 24 subjects with --quick,
-  24 -> 96 without); goal about 1: memory bounded by the largest run.
-- ``dvc_incremental_fraction``: in a temporary copy of the repository's tracked
-  files (plus the dvc.yaml and params.yaml of the working tree) made a git repo:
-  ``dvc repro`` from nothing, then one subject's rotate run trimmed by its last
-  5 s and ``dvc repro`` again; fraction = incremental wall time / full (goal
-  1.5/N, N = the rotate items, subject x condition; each stage's seconds printed).
-- ``jobs2_speedup``: ``fingergait run DEMO --out TMP`` with its default ``--jobs``
-  (the usable cores: 2 on the project's machines) against ``--jobs 1`` on the demo study
-  at the default settings (wall time; the jobs are separate processes).  With ``--quick`` the disturbance stage pushes at one onset
-  instead of its phase map's 8 (``QUICK_JOBS_PARAMS``): those 14 runs are as parallel
-  as the rest and would cost both sides about 11 and 5 s of the 5-minute budget.
+- ``ingest_msamples_per_s``: ``fingergait stage grasp`` in a fresh process on the demo's grasp
+  runs with EMG resampled to 2 kHz, relabelled into 24 subjects (288 runs, 66 M samples of
+  /force and /emg).  Baseline: mcap's ``iter_messages`` + ``json.loads`` of the same files
+  (``ingest_bench.mcap_json_baseline``).  CPU time, imports excluded, best of alternating repeats.
+- ``ingest_protobuf_msamples_per_s``: ``read_run`` of every run of the 4x study in protobuf (one
+  core, CPU time); baseline: mcap-protobuf-support's decoder on the same files (profiled).
+- ``grasp_stage_protobuf_msamples_per_s``: the grasp stage on the protobuf study; baseline: the
+  stage on the JSON study.  The stage's parts are printed.
+- ``peak_rss_growth_1x_to_4x``: peak RSS (VmHWM) of the same grasp stage on the study and on one
+  4x its size (6 -> 24 subjects with --quick, 24 -> 96 without); goal about 1.
+- ``dvc_incremental_fraction``: in a temporary git copy of the repository, ``dvc repro`` from
+  nothing, then one subject's rotate run trimmed by 5 s and ``dvc repro`` again; fraction =
+  incremental / full wall time (goal 1.5/N, N = the rotate items).
+- ``jobs2_speedup``: ``fingergait run DEMO`` with its default ``--jobs`` (the usable cores) against
+  ``--jobs 1`` at the default settings (wall time).  With ``--quick`` the disturbance stage pushes
+  at one onset instead of its phase map's 8 (``QUICK_JOBS_PARAMS``).
 
-``--quick`` runs ``dvc repro`` with small simulation settings (``QUICK_PARAMS``,
-written into the copy's params.yaml), one ingest repeat instead of three with the
-baseline on the 1x study's 72 runs (the same recordings the 4x study relabels), and
-the 6 -> 24 subject memory pair.
+``--quick`` runs ``dvc repro`` with small simulation settings (``QUICK_PARAMS``), one ingest
+repeat with the baseline on the 1x study's 72 runs, and the 6 -> 24 subject memory pair.
 """
 from __future__ import annotations
 

@@ -19,98 +19,26 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Iterator, Literal
+from typing import Iterator
 
 import numpy as np
 import pandas as pd
 
-from .atomic import write_csv, write_folder, write_json
-from .emg import EmgChain, process
+from .atomic import write_folder
+from .contract import (BONFERRONI, GRASPS, MIXED_MODEL, PRECONTACT, SIGNIFICANCE_GRID, Table, check_part_runs,
+                       defects_from_part, defects_to_part, qc_rows, read_part, write_json, write_part, write_table)
+from .emg import process
 from .errors import NOTE, Defect, InputError
-from .force import ContactRule, detect_contacts, grasp_forces, grip_and_load, load_force
+from .force import detect_contacts, grasp_forces, grip_and_load, load_force
 from .layout import RunFile, runs_of_subjects, scan_study
 from .params import to_mapping
 from .rawio import Recording, Signal, read_run
-from .stage import check_part_runs, defects_from_part, defects_to_part, read_part, write_part
-from .validate import Params as ValidateParams
+from .settings import GraspParams as Params, ValidateParams
 
-PRECONTACT_COLUMNS = ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
-                      "precontact_mean", "excluded", "exclusion_reason", "emg_unit"]
-BONFERRONI_COLUMNS = ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a", "mean_b",
-                      "sd_a", "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance", "p_holm",
-                      "anova_f", "anova_p", "emg_unit"]
-GRASP_COLUMNS = ["subject", "condition", "object_mass_g", "run", "trial", "contact_onset_s", "release_s",
-                 "contact_duration_s", "peak_grip_n", "hold_grip_n", "hold_load_n", "grip_load_ratio",
-                 "safety_margin", "excluded", "exclusion_reason"]
-MIXED_COLUMNS = ["muscle", "model", "data", "unit", "term", "estimate", "se", "z", "p", "ci_low", "ci_high",
-                 "converged", "n_obs", "n_groups"]
 # Reasons in the order they are listed when several apply.
 REASONS = ("window before recording start", "window beyond recording end", "gap", "non-finite", "saturation")
 # Factors to millivolts, for pooling EMG recorded in different units.
 TO_MILLIVOLT = {"V": 1e3, "mV": 1.0, "uV": 1e-3, "µV": 1e-3, "μV": 1e-3}
-
-
-@dataclass(frozen=True)
-class Params:
-    # EMG chain: "thesis" (zero-phase Butterworth low-pass, then full-wave rectification, Ch. 3.3.3)
-    # or "seniam" (band-pass, rectification, low-pass envelope).
-    emg_chain: Literal["thesis", "seniam"] = "thesis"
-    # Butterworth design order; each filter runs forward and backward, doubling the effective order.
-    filter_order: int = 4
-    thesis_lowpass_hz: float = 30.0
-    seniam_band_hz: tuple[float, float] = (20.0, 450.0)
-    seniam_envelope_hz: float = 6.0
-    # Subtract each finite stretch's mean before filtering (the amplifier's DC offset).
-    remove_dc: bool = True
-    # Contact: grip force above contact_threshold_n (above baseline) starts a grasp, the trailing
-    # edge below release_threshold_n ends it; shorter breaks merge, shorter contacts are dropped.
-    contact_threshold_n: float = 0.2
-    release_threshold_n: float = 0.1
-    min_contact_s: float = 0.2
-    min_release_s: float = 0.3
-    # Stretches above the thresholds shorter than this are glitches (a touch bounce lasts longer).
-    min_touch_s: float = 0.01
-    # Pre-contact window [onset - precontact_window_s, onset) (the thesis' 0.4 s pre-contact period).
-    precontact_window_s: float = 0.4
-    # Saturation: |raw EMG| at or above this level (EMG unit); null = detect clipping, i.e.
-    # saturation_min_samples consecutive samples stuck at the channel's extreme value.
-    saturation_level: float | None = None
-    saturation_min_samples: int = 3
-    # Hold phase: load force at or above this fraction of its plateau.
-    hold_load_fraction: float = 0.9
-    # Friction coefficient mu for the safety margin mu*f_g/f_l (Eq. 3.2); null = not computed.
-    friction_coefficient: float | None = None
-    # Adjustment the significance column uses (p_bonferroni and p_holm are both written).
-    adjust: Literal["bonferroni", "holm"] = "bonferroni"
-    # Muscle of the time-locked, bar and Table 3.2 figures (the thesis' AbPB).
-    figure_muscle: str = "AbPB"
-    # Span of the time-locked averages around contact onset, s.
-    timelock_s: tuple[float, float] = (-1.0, 1.5)
-
-    def __post_init__(self):
-        self.chain()
-        self.contact_rule()
-        if not self.precontact_window_s > 0:
-            raise ValueError(f"precontact_window_s must be positive, got {self.precontact_window_s}")
-        if self.saturation_min_samples < 2:
-            raise ValueError("saturation_min_samples must be at least 2")
-        if self.saturation_level is not None and self.saturation_level <= 0:
-            raise ValueError("saturation_level must be positive (or null)")
-        if not 0 < self.hold_load_fraction <= 1:
-            raise ValueError("hold_load_fraction must be in (0, 1]")
-        if self.friction_coefficient is not None and self.friction_coefficient <= 0:
-            raise ValueError("friction_coefficient must be positive (or null)")
-        if len(self.timelock_s) != 2 or not self.timelock_s[0] < 0 < self.timelock_s[1]:
-            raise ValueError("timelock_s must be (before, after) with before < 0 < after")
-
-    def chain(self) -> EmgChain:
-        return EmgChain(self.emg_chain, self.filter_order, self.thesis_lowpass_hz, tuple(self.seniam_band_hz),
-                        self.seniam_envelope_hz, self.remove_dc)
-
-    def contact_rule(self) -> ContactRule:
-        return ContactRule(self.contact_threshold_n, self.release_threshold_n, self.min_contact_s,
-                           self.min_release_s, self.min_touch_s)
 
 
 # --------------------------------------------------------------------------- one run
@@ -188,9 +116,9 @@ def analyse_run(recording: Recording, params: Params, timelock_grid: np.ndarray)
     source = str(recording.path)
     grip, load_raw, _ = grip_and_load(force.data, force.channels, recording.metadata["grip_axis"],
                                       recording.metadata["load_axis"])
-    episodes = detect_contacts(grip, force.rate_hz, params.contact_rule())
+    episodes = detect_contacts(grip, force.rate_hz, params)
     load = load_force(load_raw, episodes, force.rate_hz)
-    envelope = process(emg.data, emg.rate_hz, params.chain(), source=f"{source}: /emg")
+    envelope = process(emg.data, emg.rate_hz, params, source=f"{source}: /emg")
     saturated = saturation_mask(emg.data, params)
     recording_start = max(force.start_s, emg.start_s)
     tolerance = 0.5 / emg.rate_hz
@@ -313,7 +241,7 @@ def bonferroni_table(precontact: pd.DataFrame, adjust: str) -> pd.DataFrame:
     kept = precontact[~precontact["excluded"]]
     family = ["subject", "condition", "muscle"]
     if kept.empty:
-        return pd.DataFrame(columns=BONFERRONI_COLUMNS)
+        return pd.DataFrame(columns=list(BONFERRONI.columns))
     parts = []
     for _, data in kept.groupby(family, sort=True):
         values, unit = common_unit_values(data)
@@ -323,7 +251,7 @@ def bonferroni_table(precontact: pd.DataFrame, adjust: str) -> pd.DataFrame:
     result = result.rename(columns={"level_a": "mass_a_g", "level_b": "mass_b_g"})
     units = kept.groupby(family)["emg_unit"].first()
     result["emg_unit"] = [units[key] for key in zip(result.subject, result.condition, result.muscle)]
-    return result[BONFERRONI_COLUMNS]
+    return result[list(BONFERRONI.columns)]
 
 
 def mixed_models(precontact: pd.DataFrame) -> pd.DataFrame:
@@ -334,7 +262,7 @@ def mixed_models(precontact: pd.DataFrame) -> pd.DataFrame:
     kept = precontact[~precontact["excluded"]].copy()
     parts = []
     if kept.empty:
-        return pd.DataFrame(columns=MIXED_COLUMNS)
+        return pd.DataFrame(columns=list(MIXED_MODEL.columns))
     kept["value"], unit = common_unit_values(kept)
     kept["mass_kg"] = kept["object_mass_g"] / 1000
     for muscle, data in kept.groupby("muscle", sort=True):
@@ -349,34 +277,33 @@ def mixed_models(precontact: pd.DataFrame) -> pd.DataFrame:
             fit.insert(2, "data", scope)
             fit.insert(3, "unit", unit)
             parts.append(fit)
-    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=MIXED_COLUMNS)
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(MIXED_MODEL.columns))
 
 
 def significance_grid(bonferroni: pd.DataFrame) -> pd.DataFrame:
     """Table 3.2 in long form: one row per condition, muscle, pair and subject."""
     if bonferroni.empty:
-        return pd.DataFrame(columns=["condition", "muscle", "pair", "subject", "significance"])
+        return pd.DataFrame(columns=list(SIGNIFICANCE_GRID.columns))
     grid = bonferroni[["condition", "muscle", "subject", "significance"]].copy()
     grid["pair"] = [f"{a:g}-{b:g}" for a, b in zip(bonferroni["mass_a_g"], bonferroni["mass_b_g"])]
-    return grid[["condition", "muscle", "pair", "subject", "significance"]]
+    return grid[list(SIGNIFICANCE_GRID.columns)]
 
 
 def methods(params: Params, params_source: str) -> dict:
     import scipy
     import statsmodels
 
-    rule = params.contact_rule()
     return {
-        "emg": params.chain().describe(),
+        "emg": params.describe(),
         "force": {
             "grip": "absolute value of the grip_axis component after removing its unloaded baseline",
             "load": "absolute value of the load_axis component minus its median out of contact",
-            "contact_onset": f"grip force first above {rule.on_threshold_n:g} N over baseline",
-            "release": f"trailing edge below {rule.off_threshold_n:g} N",
-            "hysteresis_n": [rule.off_threshold_n, rule.on_threshold_n],
-            "min_contact_s": rule.min_contact_s,
-            "min_release_s": rule.min_release_s,
-            "min_touch_s": rule.min_touch_s,
+            "contact_onset": f"grip force first above {params.contact_threshold_n:g} N over baseline",
+            "release": f"trailing edge below {params.release_threshold_n:g} N",
+            "hysteresis_n": [params.release_threshold_n, params.contact_threshold_n],
+            "min_contact_s": params.min_contact_s,
+            "min_release_s": params.min_release_s,
+            "min_touch_s": params.min_touch_s,
             "hold_phase": f"load force at or above {params.hold_load_fraction:g} of its plateau (95th percentile)",
             "friction_coefficient": params.friction_coefficient,
             "safety_margin": "mu * f_g / f_l (thesis Eq. 3.2)",
@@ -440,8 +367,8 @@ def _force_summary(grasps: pd.DataFrame) -> dict:
     return {"median_per_mass_g": out, "johansson_safety_margin": JOHANSSON_MARGIN}
 
 
-def _frame(rows: list[dict], columns: list[str], order: list[str]) -> pd.DataFrame:
-    frame = pd.DataFrame(rows, columns=columns)
+def _frame(rows: list[dict], table: Table, order: list[str]) -> pd.DataFrame:
+    frame = pd.DataFrame(rows, columns=list(table.columns))
     if frame.empty:
         return frame
     return frame.sort_values(order, kind="stable").reset_index(drop=True)
@@ -465,10 +392,6 @@ def _analyse_file(run_file: RunFile, params: Params, grid: np.ndarray, strict: b
 
 def timelock_grid(params: Params) -> np.ndarray:
     return np.round(np.arange(params.timelock_s[0], params.timelock_s[1] + 1e-9, 0.01), 6)
-
-
-def _part_path(context, subject: str) -> Path:
-    return context.derived / "grasp" / "parts" / f"{subject}.json"
 
 
 def _run_names(runs: list[RunFile]) -> list[str]:
@@ -506,7 +429,7 @@ def write_parts(context, subjects=None, problems: list[Defect] = ()) -> None:
         for grip_trace, emg_trace, unit in result.traces:
             locked.setdefault(key, TimeLocked(*(np.zeros(grid.size) for _ in range(4)), unit)).add(grip_trace, emg_trace)
     for subject, (entries, locked) in parts.items():
-        write_part(_part_path(context, subject), {"subject": subject, "runs": entries, "locked": [
+        write_part(context.files.grasp_part(subject), {"subject": subject, "runs": entries, "locked": [
             [*key, sums.emg_unit, sums.grip_sum, sums.grip_count, sums.emg_sum, sums.emg_count]
             for key, sums in locked.items()]})
 
@@ -525,7 +448,7 @@ def run(context, only=None) -> None:
 def _read_parts(context, runs: list[RunFile]) -> Iterator[dict]:
     """The subjects' parts one at a time, in study order (checked against the study's runs)."""
     for subject in dict.fromkeys(r.subject for r in runs):
-        path = _part_path(context, subject)
+        path = context.files.grasp_part(subject)
         part = read_part(path, "grasp", subject)
         check_part_runs(path, "grasp", subject, [e["file"] for e in part["runs"]],
                         _run_names([r for r in runs if r.subject == subject]))
@@ -556,8 +479,8 @@ def collect(context) -> None:
             locked[(subject, condition, mass)] = TimeLocked(*(np.asarray(x, dtype=float) for x in sums), unit)
 
     order = ["subject", "condition", "object_mass_g", "run", "trial"]
-    precontact_table = _frame(precontact, PRECONTACT_COLUMNS, order + ["muscle"])
-    grasp_table = _frame(grasps, GRASP_COLUMNS, order)
+    precontact_table = _frame(precontact, PRECONTACT, order + ["muscle"])
+    grasp_table = _frame(grasps, GRASPS, order)
     bonferroni = bonferroni_table(precontact_table, params.adjust)
     if not runs:
         qc.append(Defect(str(context.raw), "", "no grasp runs: nothing to analyse", severity=NOTE))
@@ -567,26 +490,18 @@ def collect(context) -> None:
     if mixed.empty and kept_subjects:
         why = (f"{kept_subjects} subject(s) with kept trials (a random intercept per subject needs at least two)"
                if kept_subjects < 2 else "too few kept trials per subject")
-        qc.append(Defect("derived/grasp/mixed_model.csv", "", f"mixed model not fitted: {why}", severity=NOTE))
+        qc.append(Defect(context.files.grasp("mixed_model.csv").relative_to(context.out).as_posix(), "", f"mixed model not fitted: {why}", severity=NOTE))
     grid_table = significance_grid(bonferroni)
     figures = grasp_figures.all_figures(precontact_table, grid_table, locked, grid, params.figure_muscle,
                                          params.precontact_window_s, params.adjust, grasp_table,
                                          context.map)
 
-    out = context.derived / "grasp"
-    write_csv(out / "precontact.csv", precontact_table)
-    write_csv(out / "bonferroni.csv", bonferroni)
-    write_csv(out / "grasps.csv", grasp_table)
-    write_csv(out / "mixed_model.csv", mixed)
-    write_csv(out / "significance_grid.csv", grid_table)
-    write_folder(out / "figures", figures)
-    write_json(out / "methods.json", methods(params, context.params_source))
-    write_json(out / "summary.json", {**_summary(precontact_table, grasp_table, bonferroni, len(runs), params),
-                                      "qc": _qc_rows(qc, study.root)})
-
-
-def _qc_rows(qc: list[Defect], root) -> list[dict]:
-    """QC notes as the report reads them, files relative to the study folder."""
-    def name(file: str) -> str:
-        return Path(file).relative_to(root).as_posix() if Path(file).is_relative_to(root) else file
-    return [{"file": name(d.file), "where": d.where, "problem": d.problem} for d in qc]
+    files = context.files
+    for table, data, name in ((PRECONTACT, precontact_table, "precontact.csv"), (BONFERRONI, bonferroni, "bonferroni.csv"),
+                              (GRASPS, grasp_table, "grasps.csv"), (MIXED_MODEL, mixed, "mixed_model.csv"),
+                              (SIGNIFICANCE_GRID, grid_table, "significance_grid.csv")):
+        write_table(files.grasp(name), data, table)
+    write_folder(files.figures("grasp"), figures)
+    write_json(files.grasp("methods.json"), methods(params, context.params_source))
+    write_json(files.grasp("summary.json"), {**_summary(precontact_table, grasp_table, bonferroni, len(runs), params),
+                                             "qc": qc_rows(qc, study.root)})

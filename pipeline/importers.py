@@ -1,5 +1,60 @@
 """``fingergait import``: lab exports into the raw data contract (one MCAP run file each).
 
+One sub-command per input format: ``csv`` (CSV/TSV tables described by sidecar JSON or
+options), ``wfdb`` (PhysioNet WFDB records), ``gaitpdb`` (the PhysioNet gaitpdb force tables),
+and the lab formats of ``LAB_FORMAT_MODULES`` (C3D, EDF/BDF, BIDS-EMG, XDF), each in its own module.
+``MANUAL`` is the user's description of every option (``fingergait import -h``).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib
+import csv
+import io
+import json
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import write_json, write_text
+from .errors import Defect, InputError
+from .layout import TASKS, is_label, run_path
+from .rawio import COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, KNOWN_TOPICS, REQUIRED_METADATA, RunWriter, read_run
+
+TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
+EMG_UNITS = ("mV", "uV")
+DEFAULT_UNITS = {"/force": {**{c: "N" for c in FORCE_CHANNELS[:3]}, **{c: "N*m" for c in FORCE_CHANNELS[3:]}},
+                 "/fsr": {}}
+DEFAULT_TIME_COLUMNS = ("time", "t")
+# Units the contract spells one way, and the factor into it (lab files write EMG in V, moments in N*mm).
+_NEWTON_METRE = {spelling: ("N*m", 1.0) for spelling in ("Nm", "N.m", "N m", "N·m")}
+_NEWTON_MILLIMETRE = {spelling: ("N*m", 1e-3) for spelling in ("Nmm", "N.mm", "N*mm", "N mm", "N·mm")}
+UNIT_CONVERSIONS = {"/emg": {"V": ("mV", 1e3), "µV": ("uV", 1.0), "μV": ("uV", 1.0)},
+                    "/force": {**_NEWTON_METRE, **_NEWTON_MILLIMETRE}}
+GAITPDB_RATE_HZ = 100.0
+GAITPDB_CHANNELS = tuple(f"L{i}" for i in range(1, 9)) + tuple(f"R{i}" for i in range(1, 9)) + ("Ltotal", "Rtotal")
+SOURCES = {
+    "gaitndd": {"Name": "PhysioNet Gait in Neurodegenerative Disease Database 1.0.0",
+                "URL": "https://physionet.org/content/gaitndd/1.0.0/", "License": "ODC-By-1.0"},
+    "gaitpdb": {"Name": "PhysioNet Gait in Parkinson's Disease 1.0.0",
+                "URL": "https://physionet.org/content/gaitpdb/1.0.0/", "License": "ODC-By-1.0"},
+}
+MAX_LISTED_DEFECTS = 10
+# Recording formats with labelled signals (import_signals.py's shared path), one module each.
+LAB_FORMAT_MODULES = ("pipeline.import_edf", "pipeline.import_bids", "pipeline.import_c3d", "pipeline.import_xdf")
+_SIDECAR_KEYS = {"topic", "topics", "channels", "units", "time_column", "time_unit", "rate_hz", "delimiter", "metadata"}
+_BIDS_ENTITY = re.compile(r"(?:^|_)(sub|task|acq|run)-([^_]+)")
+_GAITPDB_NAME = re.compile(r"(?P<study>[A-Za-z]{2})(?P<group>Co|Pt)(?P<number>\d+)_(?P<walk>\d+)")
+
+MANUAL = """``fingergait import``: lab exports into the raw data contract (one MCAP run file each).
+
 Three input formats, one sub-command each::
 
     fingergait import csv FILE [FILE ...] --out STUDY [options]
@@ -73,53 +128,6 @@ Examples::
         tests/data/physionet-gaitpdb/GaPt03_01.csv --out gaitpdb
     fingergait validate gaitpdb --params gaitpdb.yaml   # gaitpdb.yaml: "contact: {reference_channel: R1}"
 """
-from __future__ import annotations
-
-import argparse
-import contextlib
-import importlib
-import csv
-import io
-import json
-import math
-import os
-import re
-import tempfile
-from dataclasses import dataclass, field
-from pathlib import Path
-
-import numpy as np
-
-from .atomic import write_json, write_text
-from .errors import Defect, InputError
-from .layout import TASKS, is_label, run_path
-from .rawio import COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, KNOWN_TOPICS, REQUIRED_METADATA, RunWriter, read_run
-
-TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
-DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
-EMG_UNITS = ("mV", "uV")
-DEFAULT_UNITS = {"/force": {**{c: "N" for c in FORCE_CHANNELS[:3]}, **{c: "N*m" for c in FORCE_CHANNELS[3:]}},
-                 "/fsr": {}}
-DEFAULT_TIME_COLUMNS = ("time", "t")
-# Units the contract spells one way, and the factor into it (lab files write EMG in V, moments in N*mm).
-_NEWTON_METRE = {spelling: ("N*m", 1.0) for spelling in ("Nm", "N.m", "N m", "N·m")}
-_NEWTON_MILLIMETRE = {spelling: ("N*m", 1e-3) for spelling in ("Nmm", "N.mm", "N*mm", "N mm", "N·mm")}
-UNIT_CONVERSIONS = {"/emg": {"V": ("mV", 1e3), "µV": ("uV", 1.0), "μV": ("uV", 1.0)},
-                    "/force": {**_NEWTON_METRE, **_NEWTON_MILLIMETRE}}
-GAITPDB_RATE_HZ = 100.0
-GAITPDB_CHANNELS = tuple(f"L{i}" for i in range(1, 9)) + tuple(f"R{i}" for i in range(1, 9)) + ("Ltotal", "Rtotal")
-SOURCES = {
-    "gaitndd": {"Name": "PhysioNet Gait in Neurodegenerative Disease Database 1.0.0",
-                "URL": "https://physionet.org/content/gaitndd/1.0.0/", "License": "ODC-By-1.0"},
-    "gaitpdb": {"Name": "PhysioNet Gait in Parkinson's Disease 1.0.0",
-                "URL": "https://physionet.org/content/gaitpdb/1.0.0/", "License": "ODC-By-1.0"},
-}
-MAX_LISTED_DEFECTS = 10
-# Recording formats with labelled signals (import_signals.py's shared path), one module each.
-LAB_FORMAT_MODULES = ("pipeline.import_edf", "pipeline.import_bids", "pipeline.import_c3d", "pipeline.import_xdf")
-_SIDECAR_KEYS = {"topic", "topics", "channels", "units", "time_column", "time_unit", "rate_hz", "delimiter", "metadata"}
-_BIDS_ENTITY = re.compile(r"(?:^|_)(sub|task|acq|run)-([^_]+)")
-_GAITPDB_NAME = re.compile(r"(?P<study>[A-Za-z]{2})(?P<group>Co|Pt)(?P<number>\d+)_(?P<walk>\d+)")
 
 
 # --------------------------------------------------------------------------- records
@@ -947,7 +955,7 @@ def _positive_rate(text: str) -> float:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.description = __doc__
+    parser.description = MANUAL
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     formats = parser.add_subparsers(dest="import_format", required=True, metavar="FORMAT")
     csv_parser = formats.add_parser("csv", help="CSV/TSV tables with a time column (one run from all files)")

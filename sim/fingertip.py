@@ -17,7 +17,6 @@ against the human typical pattern, and write metrics.json, figures and a filmstr
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -29,6 +28,7 @@ import numpy as np
 from pipeline.errors import Defect, InputError
 from pipeline.rawio import ENCODINGS
 from pipeline.pattern import ContactPattern
+from pipeline.settings import NON_NEGATIVE, POSITIVE, Interval, Options, Pair, Relation, Settings, optional
 
 from . import physics_util
 from .fingertip_model import (FINGERS, ControlGains, FeedbackLaw, FingertipPhysics, FingertipTask, ModelSpec)
@@ -366,25 +366,29 @@ def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
 # --------------------------------------------------------------------------- stage
 
 
+MODEL_KNOBS = ("object_diameter_mm", "object_mass_kg", "gravity_m_s2", "friction", "torsional_friction_m")
+GAIN_KNOBS = ("finger_sweep_rad", "sweep_fraction")
+
+
 @dataclass(frozen=True)
-class Params:
+class Params(Settings):
     # Simulated seconds per subject (the thesis shows 40 s; Fig. 5.7 the window 20–40 s).
     duration_s: float = 60.0
     # Sensors, CPG and force laws run at this step (100 Hz); the physics at 1 ms.
     control_dt_s: float = 0.01
     # The four fingertips first grasp the object together for this long.
     settle_s: float = 0.5
-    object_diameter_mm: float = 65.0
-    object_mass_kg: float = 1.0
-    gravity_m_s2: float = 0.1
-    friction: float = 1.0
-    # Torsional friction length of the soft fingertip contact [m] (MuJoCo condim 6).
-    torsional_friction_m: float = 0.02
-    # The finger that touches longest sweeps this far per contact (rad).
-    finger_sweep_rad: float = math.pi / 3
-    # A touching finger's target reaches the end of its sweep after this fraction of its
-    # planned contact time and holds there until the return command (fingertip_model.ControlGains).
-    sweep_fraction: float = 1.0
+    # The physical constants and controller knobs this stage exposes (MODEL_KNOBS, GAIN_KNOBS):
+    # their defaults and constraints are fingertip_model's ModelSpec and ControlGains.
+    object_diameter_mm: float = ModelSpec.object_diameter_mm
+    object_mass_kg: float = ModelSpec.object_mass_kg
+    gravity_m_s2: float = ModelSpec.gravity_m_s2
+    friction: float = ModelSpec.friction
+    torsional_friction_m: float = ModelSpec.torsional_friction_m
+    # The finger that touches longest sweeps this far per contact (rad); a touching finger's
+    # target reaches the end of its sweep after sweep_fraction of its planned contact time.
+    finger_sweep_rad: float = ControlGains.finger_sweep_rad
+    sweep_fraction: float = ControlGains.sweep_fraction
     # The object counts as dropped once its centre strays this far from o_d.
     drop_distance_m: float = 0.02
     # Touch threshold written into the simulated log as its fsr_threshold [N] (None: the
@@ -401,49 +405,30 @@ class Params:
     # Sample block encoding of the simulated fsr.mcap (raw data contract: json or protobuf).
     log_encoding: str = "json"
 
-    def __post_init__(self):
-        for name in ("duration_s", "control_dt_s", "object_diameter_mm", "object_mass_kg", "gravity_m_s2",
-                     "friction", "finger_sweep_rad", "drop_distance_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number (got {value!r})")
-        if not 0 <= self.settle_s < self.duration_s:
-            raise ValueError(f"settle_s must be in [0, duration_s) (got {self.settle_s})")
-        if not 0 < self.cycle_tolerance < 1:
-            raise ValueError(f"cycle_tolerance must be in (0, 1) (got {self.cycle_tolerance})")
-        if len(self.figure_window_s) != 2 or not 0 <= self.figure_window_s[0] < self.figure_window_s[1]:
-            raise ValueError(f"figure_window_s must be (start, end) with 0 <= start < end (got {self.figure_window_s})")
-        if self.filmstrip_frames < 0:
-            raise ValueError("filmstrip_frames must be >= 0")
-        if self.fsr_threshold_n is not None and not (math.isfinite(self.fsr_threshold_n) and self.fsr_threshold_n > 0):
-            raise ValueError(f"fsr_threshold_n must be positive or null (got {self.fsr_threshold_n!r})")
-        if self.torsional_friction_m < 0:
-            raise ValueError("torsional_friction_m must be >= 0")
-        if self.log_encoding not in ENCODINGS:
-            raise ValueError(f"log_encoding must be one of {', '.join(ENCODINGS)} (got {self.log_encoding!r})")
-        self.model_spec()  # validates the physical constants together
-        self.gains()  # and the controller's (sweep_fraction)
+    CONSTRAINTS = {**{name: ModelSpec.CONSTRAINTS[name] for name in MODEL_KNOBS},
+                   **{name: ControlGains.CONSTRAINTS[name] for name in GAIN_KNOBS},
+                   "duration_s": POSITIVE, "control_dt_s": POSITIVE, "drop_distance_m": POSITIVE,
+                   "settle_s": NON_NEGATIVE, "fsr_threshold_n": optional(POSITIVE),
+                   "cycle_tolerance": Interval(0, 1, "neither"), "figure_window_s": Pair(NON_NEGATIVE),
+                   "filmstrip_frames": NON_NEGATIVE, "log_encoding": Options(ENCODINGS)}
+    RELATIONS = (Relation(("settle_s", "duration_s"), "settle_s < duration_s", lambda settle, duration: settle < duration),)
 
     def model_spec(self) -> ModelSpec:
-        return ModelSpec(object_diameter_mm=self.object_diameter_mm, object_mass_kg=self.object_mass_kg,
-                         gravity_m_s2=self.gravity_m_s2, friction=self.friction,
-                         torsional_friction_m=self.torsional_friction_m)
+        return ModelSpec(**{name: getattr(self, name) for name in MODEL_KNOBS})
 
     def gains(self) -> ControlGains:
-        return ControlGains(finger_sweep_rad=self.finger_sweep_rad, sweep_fraction=self.sweep_fraction)
+        return ControlGains(**{name: getattr(self, name) for name in GAIN_KNOBS})
 
 
 def read_network(path: Path) -> MatsuokaNetwork:
     """The network of a ``cpg/<subject>_<condition>.json`` file; InputError naming the file otherwise."""
+    from pipeline.contract import read_json
+
+    data = read_json(path, "run the cpg stage first")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
         if not isinstance(data, dict):
             raise ValueError("expected a JSON object")
         return MatsuokaNetwork.from_json(data)
-    except FileNotFoundError:
-        raise InputError(Defect(str(path), "", "CPG network file not found (run the cpg stage first)")) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(Defect(str(path), "", f"not valid JSON ({exc})")) from None
     except (ValueError, TypeError, KeyError) as exc:
         raise InputError(Defect(str(path), "network", f"{exc}; expected the keys of results.md "
                                                       "(tau, tau_prime, beta, u0, weights, neuron_fingers)")) from None
@@ -477,8 +462,9 @@ def _filmstrip_times(params: Params, period_s: float) -> list[float]:
 
 
 def validate_subject(key: str, network_path: Path, human: ContactPattern | None, params: Params,
-                     contact_params, out: Path) -> dict:
-    """Simulate one fitted network and write everything under ``out``; return metrics.json's content."""
+                     contact_params, files) -> dict:
+    """Simulate one fitted network and write its simulation folder (``files``: the run's
+    contract.Files); return metrics.json's content."""
     from pipeline.atomic import write_bytes, write_json
     from pipeline.pattern import pattern_error
 
@@ -495,7 +481,8 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
                                 params.settle_s, renderer=grabber,
                                 frame_times_s=_filmstrip_times(params, driver.period_s))
     metrics = rotation_metrics(episode, params.drop_distance_m)
-    run_file = physics_util.write_contact_log(out / "fsr.mcap", subject, condition, episode.touch,
+    figures = files.simulation_figures(key)
+    run_file = physics_util.write_contact_log(files.contact_log(key), subject, condition, episode.touch,
                                               1.0 / params.control_dt_s, FINGERS, params.object_diameter_mm,
                                               params.fsr_threshold_n, {"source": "fingergait fingertip simulation"},
                                               encoding=params.log_encoding)
@@ -508,14 +495,14 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
     metrics["realtime_factor"] = round(metrics["realtime_factor"], 2)
     frames = [(t, f) for t, f in episode.frames if f is not None]
     if frames:
-        write_bytes(out / "figures" / "filmstrip.png", filmstrip_png(frames, f"{key}: one CPG cycle"))
-        filmstrip = "figures/filmstrip.png"
+        write_bytes(figures / "filmstrip.png", filmstrip_png(frames, f"{key}: one CPG cycle"))
+        filmstrip = (figures / "filmstrip.png").relative_to(files.simulation(key)).as_posix()
     elif grabber is None:
         filmstrip = "not rendered: filmstrip_frames is 0"
     else:
         filmstrip = "not rendered: no frame was grabbed"
-    write_json(out / "metrics.json", metrics)
-    write_json(out / "details.json", {
+    write_json(files.metrics(key), metrics)
+    write_json(files.details(key), {
         "period_s": round(driver.period_s, 9),
         "rotation_direction": "counter-clockwise" if episode.rotation_direction > 0 else "clockwise",
         "max_displacement_m": round(float(episode.displacement.max()), 9),
@@ -523,15 +510,15 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
         "simulated_pattern_n_cycles": simulated.n_cycles if simulated is not None else 0,
         "human_pattern": human.to_json() if human is not None else None,
         "pattern_error_note": reason,
-        "contact_log": "fsr.mcap",
+        "contact_log": files.contact_log(key).name,
         "filmstrip": filmstrip,
         "filmstrip_renderer": grabber.renderer if frames else None,
     })
     if params.figures:
         from .fingertip_figures import neural_sensor_figure, rotation_figure
 
-        write_bytes(out / "figures" / "rotation.png", rotation_figure({key: episode}, f"{key}, fitted CPG"))
-        write_bytes(out / "figures" / "neural_sensor.png",
+        write_bytes(figures / "rotation.png", rotation_figure({key: episode}, f"{key}, fitted CPG"))
+        write_bytes(figures / "neural_sensor.png",
                     neural_sensor_figure(episode, params.figure_window_s, f"{key}: neural output and fingertip sensor (z)"))
     print(f"fingertip {key}: rotation {metrics['rotation_rad']:.2f} rad, dropped {metrics['dropped']}, "
           f"pattern error vs human {error if error is None else round(error, 3)}; filmstrip: {filmstrip}"
@@ -544,56 +531,58 @@ def _validate_job(args):
 
 
 def run(context, only=None) -> None:
-    from pipeline.contact import Params as ContactParams
-    from pipeline.contact import read_typical_pattern
+    from pipeline.contract import read_pattern_rows
+    from pipeline.pattern import pattern_from_rows
+    from pipeline.settings import ContactParams
 
     params = context.stage_params("fingertip", Params)
     contact_params = context.stage_params("contact", ContactParams)
-    source = context.derived / "cpg"
-    networks = {p.stem: p for p in sorted(source.glob("*_*.json"))}
+    files = context.files
+    networks = files.networks()
     if only:
         unknown = sorted(set(only) - set(networks))
         if unknown:
-            raise InputError([Defect(str(source), key, f"no fitted network {key}.json (have: "
+            raise InputError([Defect(str(files.stage_folder("cpg")), key, f"no fitted network {key}.json (have: "
                                                        f"{', '.join(networks) or 'none'})") for key in unknown])
         networks = {k: v for k, v in networks.items() if k in set(only)}
     if not networks:
         # A study without rotate runs, or whose every subject the cpg stage skipped (its QC says
         # why): nothing to validate, and the rest of the study's results still stand.
-        print(f"fingertip: no fitted networks in {source}: nothing to simulate", file=sys.stderr)
+        print(f"fingertip: no fitted networks in {files.stage_folder('cpg')}: nothing to simulate", file=sys.stderr)
         return
     fitted = {}
     for key, path in networks.items():
-        placeholder = _placeholder(path)
-        if placeholder is None:
+        reason = _placeholder_reason(path)
+        if reason is None:
             fitted[key] = path
         else:
-            _no_network(context.derived / "sim" / key, key, placeholder)
-    patterns = context.derived / "contact" / "patterns"
-    jobs = [(key, path, read_typical_pattern(patterns / f"{key}.csv"), params, contact_params,
-             context.derived / "sim" / key) for key, path in fitted.items()]
+            _no_network(files, key, reason)
+    jobs = [(key, path, pattern_from_rows(read_pattern_rows(files.pattern(key)).to_dict("records")), params,
+             contact_params, files) for key, path in fitted.items()]
     context.map(_validate_job, jobs, desc="fingertip")
 
 
-def _placeholder(path: Path) -> dict | None:
-    """The cpg stage's no-network placeholder in ``path`` (a dict with ``sim.cpg.NO_NETWORK``,
-    read here without importing the fitting code), None for a fitted network."""
+def _placeholder_reason(path: Path) -> str | None:
+    """Why the cpg stage left ``path`` without a network, None for a fitted network (or an
+    unreadable file: read_network names the problem when the job reads it)."""
+    from pipeline.contract import no_network_reason, read_json
+
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None  # read_network names the problem when the job reads it
-    return data if isinstance(data, dict) and "no_network" in data else None
+        return no_network_reason(read_json(path))
+    except InputError:
+        return None
 
 
-def _no_network(out: Path, key: str, placeholder: dict) -> None:
+def _no_network(files, key: str, reason: str) -> None:
     """A subject the cpg stage left without a network: its two declared files repeat the cpg
     placeholder (DVC needs them), and the outputs of an earlier simulation of it go, since they
     no longer hold."""
-    from pipeline.atomic import write_json
+    from pipeline.contract import write_no_network
 
-    (out / "fsr.mcap").unlink(missing_ok=True)
-    for figure in (out / "figures").glob("*.png") if (out / "figures").is_dir() else ():
+    files.contact_log(key).unlink(missing_ok=True)
+    figures = files.simulation_figures(key)
+    for figure in figures.glob("*.png") if figures.is_dir() else ():
         figure.unlink()
-    write_json(out / "metrics.json", placeholder)
-    write_json(out / "details.json", placeholder)
-    print(f"fingertip {key}: not simulated: {placeholder['no_network']}", file=sys.stderr)
+    write_no_network(files.metrics(key), key, reason)
+    write_no_network(files.details(key), key, reason)
+    print(f"fingertip {key}: not simulated: {reason}", file=sys.stderr)

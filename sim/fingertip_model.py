@@ -17,30 +17,8 @@ contact command starts approach → rotate, a return command release → back),
 with the force laws of Eqs. 5.5–5.8 and the object-position PD compensation
 the thesis adds to the rotating fingers.  ``feedback_input`` is Eq. 5.4.
 
-Where the force laws go beyond the thesis' text (which gives their form, not
-their targets or gains):
-- Eq. 5.6's target p_d moves along the contact circle at one angular rate for
-  all touching fingers, set from the CPG's own timing (the longest contact
-  sweeps ``finger_sweep_rad``), and stops at the end of the finger's planned
-  sweep, reached after ``sweep_fraction`` of the planned contact (default 1: the
-  whole contact; below 1 the finger then stands at its desired position until the
-  return command, as the thesis' halt needs: sim/disturbance.py).  The thesis'
-  fixed targets would make the rotation speed a matter of the PD gains instead
-  of the rhythm.  Its sweep limits (π, and π/12 for the
-  middle finger) are ``ControlGains.max_sweep_rad``; the default leaves the
-  middle finger at π too (π/12 makes it brake the others: 3–5 % less rotation
-  per cycle on the demo patterns and the Fig. 5.2 network, none dropped);
-- Eq. 5.7's f_c is recomputed every control step as the least grip that keeps
-  each squeezing finger's force inside its friction cone (shrunk by
-  ``grip_safety``), counting the weight and what the finger pushes along the
-  surface, and the grip directions cancel on the object (for two fingers: the
-  line between them);
-- Eqs. 5.6 and 5.8 act in cylindrical coordinates about the object's axis, so
-  a finger going home follows the arc around the object, not a chord through it;
-- the sweep direction is chosen from the order in which the fingers touch
-  (``sim.fingertip.rotation_direction``), so the pair left holding the object
-  when a finger lets go spreads apart instead of closing below the 90° a
-  two-finger grasp needs with μ = 1.
+Where the force laws go beyond the thesis' text (which gives their form, not their targets
+or gains) is listed, with the measurements behind each choice, in docs/fingertip_model.md.
 
 All positions are in metres, forces in newtons, angles in radians.
 """
@@ -55,6 +33,8 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
+from pipeline.settings import FRACTION, NON_NEGATIVE, POSITIVE, Each, Interval, Relation, Settings
+
 FINGERS = ("thumb", "index", "middle", "ring")
 HOME_ANGLES = (0.0, 2.0 * math.pi / 3.0, math.pi, 4.0 * math.pi / 3.0)
 
@@ -63,7 +43,7 @@ _TIP_TYPE, _OBJECT_TYPE, _FLOOR_TYPE = 2, 1, 4
 
 
 @dataclass(frozen=True)
-class ModelSpec:
+class ModelSpec(Settings):
     """Physical constants of the fingertip simulator (thesis Ch. 5.3.1 where it gives them)."""
 
     object_diameter_mm: float = 65.0
@@ -84,17 +64,12 @@ class ModelSpec:
     impratio: float = 10.0
     max_tip_force_n: float = 20.0
 
-    def __post_init__(self):
-        for name in ("object_diameter_mm", "object_height_mm", "object_mass_kg", "gravity_m_s2", "friction",
-                     "tip_radius_mm", "tip_mass_kg", "home_clearance_mm", "center_height_m", "timestep_s",
-                     "impratio", "max_tip_force_n"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
-        if self.torsional_friction_m < 0 or self.rolling_friction_m < 0:
-            raise ValueError("torsional_friction_m and rolling_friction_m must be >= 0")
-        if self.center_height_m <= self.object_height_mm / 2000.0:
-            raise ValueError("center_height_m must lift the object clear of the floor")
+    CONSTRAINTS = {**{name: POSITIVE for name in (
+        "object_diameter_mm", "object_height_mm", "object_mass_kg", "gravity_m_s2", "friction", "tip_radius_mm",
+        "tip_mass_kg", "home_clearance_mm", "center_height_m", "timestep_s", "impratio", "max_tip_force_n")},
+        "torsional_friction_m": NON_NEGATIVE, "rolling_friction_m": NON_NEGATIVE}
+    RELATIONS = (Relation(("center_height_m", "object_height_mm"), "center_height_m lifting the object clear of the floor",
+                          lambda height, object_mm: height > object_mm / 2000.0),)
 
     @property
     def object_radius(self) -> float:
@@ -294,7 +269,7 @@ MOTION_NAMES = ("approach", "rotate", "release", "back")
 
 
 @dataclass(frozen=True)
-class ControlGains:
+class ControlGains(Settings):
     """Force laws of Eqs. 5.5–5.8 and the timing of the four motions.
 
     Gains are per fingertip; motion durations are fractions of the driving
@@ -334,23 +309,18 @@ class ControlGains:
     release_fraction_of_period: float = 0.1
     touch_threshold_n: float = 0.01
 
-    def __post_init__(self):
-        for name in ("kp_rotate", "kv_rotate", "kp_vertical", "kv_vertical", "kp_back", "kv_back", "approach_force_n", "release_force_n",
-                     "grip_safety", "grip_max_n", "finger_sweep_rad", "release_fraction_of_period", "touch_threshold_n"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
-        for name in ("grip_min_n", "kp_object", "kv_object"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0")
-        if not (math.isfinite(self.sweep_fraction) and 0 < self.sweep_fraction <= 1):
-            raise ValueError(f"sweep_fraction must be in (0, 1], got {self.sweep_fraction!r}")
-        if len(self.max_sweep_rad) != 4 or any(not s > 0 for s in self.max_sweep_rad):
-            raise ValueError("max_sweep_rad needs four positive angles (thumb, index, middle, ring)")
+    CONSTRAINTS = {**{name: POSITIVE for name in (
+        "kp_rotate", "kv_rotate", "kp_vertical", "kv_vertical", "kp_back", "kv_back", "approach_force_n",
+        "release_force_n", "grip_safety", "grip_max_n", "finger_sweep_rad", "release_fraction_of_period",
+        "touch_threshold_n")},
+        **{name: NON_NEGATIVE for name in ("grip_min_n", "kp_object", "kv_object")},
+        "sweep_fraction": FRACTION,
+        # thumb, index, middle, ring
+        "max_sweep_rad": Each(POSITIVE, 4)}
 
 
 @dataclass(frozen=True)
-class FeedbackLaw:
+class FeedbackLaw(Settings):
     """Eq. 5.4: S_i = −k_s · max(0, s_zi + s_min), s_zi the fingertip sensor's vertical value.
 
     s_zi is the vertical (+z, against gravity) force the object exerts on
@@ -365,11 +335,8 @@ class FeedbackLaw:
     gain: float = 2.0  # k_s [1/N]
     s_min_n: float = -0.3
 
-    def __post_init__(self):
-        if not (math.isfinite(self.gain) and self.gain > 0):
-            raise ValueError(f"feedback gain k_s must be positive, got {self.gain!r}")
-        if not (math.isfinite(self.s_min_n) and self.s_min_n <= 0):
-            raise ValueError(f"s_min_n is minus the detection threshold and must be <= 0, got {self.s_min_n!r}")
+    # k_s > 0; s_min is minus the detection threshold, so <= 0.
+    CONSTRAINTS = {"gain": POSITIVE, "s_min_n": Interval(None, 0)}
 
     def __call__(self, s_z: np.ndarray) -> np.ndarray:
         return -self.gain * np.maximum(0.0, np.asarray(s_z, dtype=float) + self.s_min_n)

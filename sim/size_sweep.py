@@ -1,50 +1,20 @@
 """Stage ``size_sweep``: the thesis' Ch. 6 object-size experiment on the four-finger 3-DOF hand.
 
-For every object diameter and motion the CPG-controlled hand (``sim.hand_model``)
-runs in MuJoCo with joint-margin feedback; the cycles of neuron N1 (contact
-command to contact command, Fig. 6.10's A → C) give the cycle, contact (A → B)
-and non-contact (B → C) periods and the object rotation (or lift) per cycle.
+For every object diameter and motion the CPG-controlled hand (``sim.hand_model``) runs in
+MuJoCo with joint-margin feedback; the cycles of neuron N1 (contact command to contact command,
+Fig. 6.10's A → C) give the cycle, contact (A → B) and non-contact (B → C) periods and the object
+rotation (or lift) per cycle.
 
-Outputs (results.md): ``derived/sim/size_sweep.csv`` (one row per motion and
-diameter) and ``derived/sim/size_sweep.json`` (the thesis' Fig. 6.13 numbers
-beside ours, the size ratios and the trend checks); figures under
-``derived/size_sweep/figures/``.
+Outputs (results.md): ``derived/sim/size_sweep.csv`` (one row per motion and diameter) and
+``derived/sim/size_sweep.json`` (the thesis' Fig. 6.13 numbers beside ours, the size ratios and
+the trend checks); figures under ``derived/size_sweep/figures/``.  Rows: rotation at 50, 60 and
+75 mm (Fig. 6.13), lifting at 50, 60, 75 and 80 mm (results.md asks for every default diameter
+and both motions; the thesis lifted 50 and 80 mm).  Sliding (Eq. 6.11, adjacent finger pairs,
+on a table) is not a results.md motion: its runs go to size_sweep.json under "slide" and to the
+figures, not to the CSV.
 
-Rows: rotation at 50, 60, 75 mm (Fig. 6.13); lifting at 50, 60, 75 and 80 mm —
-results.md asks for every default diameter and both motions, the thesis lifted
-50 and 80 mm (Figs. 6.15, 6.16), so the lift sweep covers the union.  Sliding
-(Eq. 6.11, adjacent finger pairs, on a table) is not a results.md motion: its runs
-(default 60 mm) go to size_sweep.json under "slide" and to the figures, not to the CSV.
-
-Why the periods change with size (Eqs. 6.1–6.4 in the two-neuron network): S_k is an
-excitatory input of neuron k, high while its fingers' joints are far from their limits.
-On a larger object joint 1 runs nearer its limit π/9 per unit rotation, so S_1 falls
-sooner and further during N1's contact and N1 gives way to N2 sooner — the contact
-period shortens.  N1's non-contact period ends when N1 escapes N2's inhibition, and
-N2's output is lowered the same way by S_2 while fingers 2, 4 turn the object: the
-other neuron's feedback shortens the non-contact period too, by about as much as it
-shortens the contact (tests/test_hand.py::test_which_neurons_feedback_shortens_which_phase:
-the bare network, S held while the fingers are away, doubling S_2's fall shortens N1's
-non-contact period by ≈ 0.37 s and its contact by ≈ 0.34 s).  The
-thesis' explanation (release and back motions unchanged → non-contact period unchanged)
-holds only in part: what offsets that shortening here is the return motion's margin
-recovery — a finger released nearer its limit keeps S_1 low for longer during the
-back motion.  The non-contact period still falls with size, by less than the contact
-period (sim/hand_model.ControllerParams.back_duration_s).
-
-The thesis' constant non-contact period is not within reach of the controller's own
-knobs.  N1's non-contact period is N2's contact period less the overlap of the two
-neurons' activity, so it can stay while the contact shortens only if the overlap
-shrinks by as much (thesis: 0.6 s per switch at 50 mm, 0.25 s at 75 mm; here 0.52 and
-0.37 s).  Over 120 random settings of k_s (8–60), k_w (0.01–0.05 rad/s), the back
-duration (0.8–4 s), the release clearance and speed, the home radius and the approach
-speed, 62 held the object at every size; their 75/50 ratios of non-contact and contact
-period correlated 0.89, the non-contact ratio exceeded the contact ratio by −0.04 to
-+0.08 (thesis: +0.19) and never passed 0.97 (thesis: 1.04); the defaults came within
-0.5 % of the best score against Fig. 6.13's twelve numbers (setting 90 of the search:
-0.505 against 0.508) (research/noncontact_search.py reproduces the search;
-tests/test_hand.py::test_the_noncontact_period_falls_with_size_as_the_contact_period_does
-runs three of its settings).
+Why the periods change with size, and how far the controller's own knobs move the non-contact
+period: docs/size_sweep.md (research/noncontact_search.py reproduces the search).
 """
 from __future__ import annotations
 
@@ -54,9 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pipeline.atomic import write_csv, write_folder, write_json
+from pipeline.atomic import write_folder
+from pipeline.contract import SIZE_SWEEP, frame, write_json, write_table
 from pipeline.errors import Defect, InputError
 from pipeline.params import to_mapping
+from pipeline.settings import NON_NEGATIVE, POSITIVE, Each, Interval, Settings
 from sim.hand_model import ControllerParams, HandGeometry, HandRun, ObjectSpec, simulate_hand
 
 # Fig. 6.13 and its text (rotation, Sec. 6.3.3): per diameter in mm.
@@ -66,12 +38,10 @@ THESIS_FIG_6_13 = {
     "noncontact_period_s": {50: 2.8, 60: 2.9, 75: 2.9},
     "rotation_rad_per_cycle": {50: np.pi / 3, 60: 11 * np.pi / 36, 75: np.pi / 4},
 }
-COLUMNS = ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncontact_period_s",
-           "rotation_rad_per_cycle", "lift_m_per_cycle", "n_cycles", "dropped"]
 
 
 @dataclass(frozen=True)
-class Params:
+class Params(Settings):
     rotate_diameters_mm: tuple[float, ...] = (50.0, 60.0, 75.0)
     lift_diameters_mm: tuple[float, ...] = (50.0, 60.0, 75.0, 80.0)
     # Simulated time per case; the first cycles after the start are a transient (settle_cycles).
@@ -102,21 +72,14 @@ class Params:
     drop_distance_m: float = 0.03
     max_tilt_rad: float = 0.5
 
-    def __post_init__(self):
-        for name in ("rotate_diameters_mm", "lift_diameters_mm", "slide_diameters_mm"):
-            for d in getattr(self, name):
-                if not 10.0 <= d <= 150.0:
-                    raise ValueError(f"{name}: {d!r} mm is outside 10–150 mm")
-        if not self.duration_s > 0:
-            raise ValueError(f"duration_s must be positive, got {self.duration_s!r}")
-        if self.settle_cycles < 0:
-            raise ValueError(f"settle_cycles must be >= 0, got {self.settle_cycles!r}")
-        if not 0 < self.timestep_s <= 0.003:
-            raise ValueError(f"timestep_s must be in (0, 0.003] s (the control period), got {self.timestep_s!r}")
-        for name in ("object_mass_kg", "rotate_object_length_m", "lift_object_length_m", "lift_grasp_depth_m",
-                     "back_duration_s", "lift_back_duration_s", "drop_distance_m", "max_tilt_rad"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+    CONSTRAINTS = {**{name: Each(Interval(10.0, 150.0)) for name in ("rotate_diameters_mm", "lift_diameters_mm",
+                                                                    "slide_diameters_mm")},
+                   "settle_cycles": NON_NEGATIVE,
+                   # At most the control period.
+                   "timestep_s": Interval(0, 0.003, "right"),
+                   **{name: POSITIVE for name in ("duration_s", "object_mass_kg", "rotate_object_length_m",
+                                                  "lift_object_length_m", "lift_grasp_depth_m", "back_duration_s",
+                                                  "lift_back_duration_s", "drop_distance_m", "max_tilt_rad")}}
 
     def cases(self) -> list[tuple[str, float]]:
         """The results.md rows: rotation, then lifting."""
@@ -289,9 +252,9 @@ def run(context, only=None) -> None:
     cases = _selected_cases(params, only)
     runs = dict(zip(cases, context.map(functools.partial(_simulate, params), cases, desc="size_sweep")))
     rows = [(m, d) for m, d in cases if m != "slide"]
-    table = pd.DataFrame([case_row(params, m, d, runs[(m, d)]) for m, d in rows], columns=COLUMNS)
+    table = frame([case_row(params, m, d, runs[(m, d)]) for m, d in rows], SIZE_SWEEP)
     slides = {case: r for case, r in runs.items() if case[0] == "slide"}
-    write_csv(context.derived / "sim" / "size_sweep.csv", table)
-    write_json(context.derived / "sim" / "size_sweep.json",
+    write_table(context.files.size_sweep_table, table, SIZE_SWEEP)
+    write_json(context.files.size_sweep_summary,
                summary(table) | {"slide": slide_summary(params, slides), "params": to_mapping(params)})
-    write_folder(context.derived / "size_sweep" / "figures", draw_figures(hand_figures.figures(runs, table), context.map))
+    write_folder(context.files.figures("size_sweep"), draw_figures(hand_figures.figures(runs, table), context.map))
