@@ -362,9 +362,12 @@ def significance_grid(bonferroni: pd.DataFrame) -> pd.DataFrame:
     """Table 3.2 in long form: one row per condition, muscle, pair and subject."""
     if bonferroni.empty:
         return pd.DataFrame(columns=["condition", "muscle", "pair", "subject", "significance"])
-    grid = bonferroni[["condition", "muscle", "subject", "significance"]].copy()
-    grid["pair"] = [f"{a:g}-{b:g}" for a, b in zip(bonferroni["mass_a_g"], bonferroni["mass_b_g"])]
-    return grid[["condition", "muscle", "pair", "subject", "significance"]]
+    # The thesis' row order: adjacent pairs first (300-600, 600-900), the widest last (300-900).
+    ordered = bonferroni.assign(span=bonferroni["mass_b_g"] - bonferroni["mass_a_g"]).sort_values(
+        ["span", "mass_a_g"], kind="stable")
+    grid = ordered[["condition", "muscle", "subject", "significance"]].copy()
+    grid["pair"] = [f"{a:g}-{b:g}" for a, b in zip(ordered["mass_a_g"], ordered["mass_b_g"])]
+    return grid[["condition", "muscle", "pair", "subject", "significance"]].reset_index(drop=True)
 
 
 def methods(params: Params, params_source: str) -> dict:

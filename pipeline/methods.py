@@ -374,8 +374,8 @@ def size_sweep_text(s: dict, facts: dict) -> list[str]:
     if not s:
         return []
     rotate, lift = find(s, "rotate_diameters_mm", "diameters_mm"), find(s, "lift_diameters_mm")
-    text = ("A four-finger hand with three joints per finger (joint ranges of Kurita's Table 6.2), facing down, was "
-            "driven by the two-neuron CPG of Table 6.2 on the facing finger pairs with joint-margin feedback "
+    text = ("A four-finger hand with three joints per finger (joint ranges of Kurita's Table 6.2), facing down "
+            "to rotate and slide and facing up to lift, was driven by the two-neuron CPG of Table 6.2 on the facing finger pairs with joint-margin feedback "
             "(Eqs. 6.1–6.4)")
     gains = _setting_list([(find(s, "feedback_gain"), "k_s = {}"), (find(s, "velocity_gain"), "k_w = {} rad/s"),
                            (find(s, "lift_gain"), "k_v = {} m/s")])

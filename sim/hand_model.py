@@ -320,11 +320,12 @@ def set_joint_angles(physics: mjcf.Physics, model: HandModel, q) -> None:
 class ControllerParams:
     """The CPG controller's knobs.  Gains the thesis gives are its values; the rest are ours.
 
-    ``feedback_gain`` (k_s) and ``velocity_gain`` (k_w) are not usable as printed: the thesis
-    gives no k_s, and k_w = 0.0004 converts neural output to velocity in the hardware's
-    own units (per control cycle).  Both are set here so that the 50 mm object turns about
-    π/3 per cycle with a contact period near 4.0 s, the thesis' 50 mm point; the other
-    sizes are then predictions of the model.
+    ``feedback_gain`` (k_s) and ``velocity_gain`` (k_w) are ours: the thesis gives no k_s, and
+    prints k_w = 0.0004 without a unit.  Read as rad/s per unit of output it would turn the
+    50 mm object about 1/60 of the π/3 per cycle of Fig. 6.13; our k_w = 0.024 rad/s is 60×
+    the printed number.  Both are set so that the 50 mm object turns about π/3 per cycle
+    with a contact period near 4.0 s, the thesis' 50 mm point; the other sizes are then
+    predictions of the model.
 
     ``back_duration_s``: the release (≈ 0.3 s) and the back motion together fill the thesis'
     non-contact period (2.8–2.9 s, Fig. 6.13), so the fingers reach the preset initial

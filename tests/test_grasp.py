@@ -353,3 +353,14 @@ def test_stats_command_on_precontact_csv_reproduces_bonferroni_csv(study, tmp_pa
     # Means stay in each subject's recorded unit (P1 in uV, P2 in mV).
     np.testing.assert_allclose(again.mean_a, table.mean_a, rtol=1e-7)
     assert table.groupby("subject").emg_unit.first().to_dict() == {"P1": "uV", "P2": "mV"}
+
+
+def test_significance_grid_rows_follow_the_thesis_table_3_2_order():
+    # Table 3.2 (and the HTML report) list 300-600, 600-900, then the widest pair 300-900;
+    # statistics write the pairs in itertools order (300-600, 300-900, 600-900).
+    bonferroni = pd.DataFrame({"condition": "rhythm", "muscle": "AbPB", "subject": "A",
+                               "mass_a_g": [300.0, 300.0, 600.0], "mass_b_g": [600.0, 900.0, 900.0],
+                               "significance": ["NS", "**", "*"]})
+    grid = grasp.significance_grid(bonferroni)
+    assert grid["pair"].tolist() == ["300-600", "600-900", "300-900"]
+    assert grid["significance"].tolist() == ["NS", "*", "**"]
