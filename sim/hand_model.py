@@ -321,9 +321,8 @@ class ControllerParams:
     """The CPG controller's knobs.  Gains the thesis gives are its values; the rest are ours.
 
     ``feedback_gain`` (k_s) and ``velocity_gain`` (k_w) are ours: the thesis gives no k_s, and
-    prints k_w = 0.0004 without a unit.  Read as rad/s per unit of output it would turn the
-    50 mm object about 1/60 of the π/3 per cycle of Fig. 6.13; our k_w = 0.024 rad/s is 60×
-    the printed number.  Both are set so that the 50 mm object turns about π/3 per cycle
+    prints k_w = 0.0004 without a unit.  Our k_w = 0.024 rad/s per unit of output is 60× the
+    printed number (read as rad/s, the printed one would command a 60 times slower turn).  Both are set so that the 50 mm object turns about π/3 per cycle
     with a contact period near 4.0 s, the thesis' 50 mm point; the other sizes are then
     predictions of the model.
 
