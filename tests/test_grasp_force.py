@@ -1,0 +1,79 @@
+"""sim.grasp_force (thesis Eqs. 6.5–6.7) against closed-form grasps.
+
+References are hand-derived statics: a weight W carried by k fingertips in a horizontal ring
+needs Σ normal ≥ W/μ (each carries W/k at the edge of its cone); a moment about the line
+through two antipodal soft contacts can be carried only by their torsional moments,
+|s_i| ≤ γ·normal, so each normal ≥ M/(2γ).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.grasp_force import distribute
+
+R = 0.025
+
+
+def ring(k: int):
+    angles = 2 * np.pi * np.arange(k) / k
+    points = R * np.stack([np.cos(angles), np.sin(angles), np.zeros(k)], axis=1)
+    return points, -points / R  # inward normals
+
+
+def balance(result, points, force, moment, normals=None):
+    np.testing.assert_allclose(result.forces.sum(axis=0), -np.asarray(force), atol=1e-9)
+    normals = -points / np.linalg.norm(points, axis=1, keepdims=True) if normals is None else normals
+    total = np.cross(points, result.forces).sum(axis=0) + (result.torsion[:, None] * normals).sum(axis=0)
+    np.testing.assert_allclose(total, -np.asarray(moment), atol=1e-9)
+
+
+@pytest.mark.parametrize("k", [2, 3, 4])
+@pytest.mark.parametrize("mu", [0.5, 1.0])
+def test_a_weight_in_a_ring_of_fingertips_takes_w_over_k_mu_each(k, mu):
+    weight = 0.49
+    points, normals = ring(k)
+    result = distribute(points, normals, (0, 0, -weight), (0, 0, 0), mu, 0.005, min_normal_n=0.01)
+    balance(result, points, (0, 0, -weight), (0, 0, 0))
+    assert result.normal.sum() == pytest.approx(weight / mu, rel=1e-6)
+    if k == 2:  # two contacts: the in-plane balance forces equal normals, each at its cone's edge
+        np.testing.assert_allclose(result.normal, weight / (2 * mu), rtol=1e-6)
+        np.testing.assert_allclose(result.forces[:, 2], weight / 2, rtol=1e-6)
+
+
+def test_the_margin_holds_when_the_load_needs_less():
+    points, normals = ring(3)
+    result = distribute(points, normals, (0, 0, -0.01), (0, 0, 0), 1.0, 0.005, min_normal_n=0.5)
+    np.testing.assert_allclose(result.normal, 0.5, rtol=1e-6)
+    balance(result, points, (0, 0, -0.01), (0, 0, 0))
+
+
+def test_a_moment_about_the_grasp_axis_is_carried_by_the_soft_finger_moments():
+    points, normals = ring(2)  # contacts on ±x: only s_i resists a moment about x
+    moment, gamma = (0.004, 0.0, 0.0), 0.005
+    result = distribute(points, normals, (0, 0, 0), moment, 1.0, gamma, min_normal_n=0.01)
+    np.testing.assert_allclose(result.normal, 0.004 / (2 * gamma), rtol=1e-6)
+    np.testing.assert_allclose(np.abs(result.torsion), 0.002, rtol=1e-6)
+    balance(result, points, (0, 0, 0), moment)
+    with pytest.raises(ValueError, match="friction cones"):  # point contacts (γ = 0) cannot
+        distribute(points, normals, (0, 0, 0), moment, 1.0, 0.0, min_normal_n=0.01)
+
+
+def test_random_grasps_balance_inside_the_linearised_cones():
+    rng = np.random.default_rng(3)
+    mu = 0.8
+    for _ in range(20):
+        points, normals = ring(4)
+        points = points + rng.normal(0, 0.002, points.shape)
+        force, moment = rng.normal(0, 0.3, 3), rng.normal(0, 0.002, 3)
+        result = distribute(points, normals, force, moment, mu, 0.005, min_normal_n=0.05)
+        balance(result, points, force, moment, normals)
+        unit = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        along = (result.forces * unit).sum(axis=1)
+        tangential = np.linalg.norm(result.forces - along[:, None] * unit, axis=1)
+        assert np.all(along >= 0.05 - 1e-9) and np.all(tangential <= mu * along + 1e-9)  # Eq. 6.7
+
+
+def test_bad_input_is_one_clear_error():
+    with pytest.raises(ValueError, match="points and normals"):
+        distribute(np.zeros((2, 3)), np.zeros((3, 3)), (0, 0, 0), (0, 0, 0), 1.0, 0.0, 0.1)
