@@ -1,0 +1,79 @@
+"""Intrinsic contact sensing (the thesis' Appendix B, after Bicchi): where a soft fingertip touches,
+from its force/torque sensor alone, and the object centre those contacts imply.
+
+A soft contact passes a force f and a moment T·n along the fingertip's outward normal n at
+the contact point r, so the sensor (origin at the fingertip's centre) reads m = T·n + r × f
+(Eq. B.3).  ``cylinder_contact`` is Eq. B.16 for the thesis' cylindrical fingertip (axis z,
+radius R).  Our hand's fingertips are spheres; ``sphere_contact`` is the same derivation with
+S(r) = |r|² − R²: n = r/R, m = K·r + r × f (K = T/R), so r = (K² m + K f × m + (f·m) f) /
+(K (K² + |f|²)) and |r| = R gives a cubic in K²; sign K = −sign(f·m), as B.15 (f·r ≤ 0:
+the object pushes on the fingertip).  Where f·m → 0 (no torsion) the limit is the point
+contact, r on the line of f.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# Below this torsional moment (N m) the contact is solved as a point contact (K → 0).
+POINT_CONTACT_TORQUE_NM = 1e-9
+
+
+def cylinder_contact(force, moment, radius: float) -> np.ndarray:
+    """Eq. B.16: contact point (sensor frame) on a cylindrical fingertip x² + y² = R²."""
+    f, m = np.asarray(force, float), np.asarray(moment, float)
+    f_plane = np.array([f[0], f[1], 0.0])
+    fm = float(f @ m)
+    denominator = radius ** 2 * (f_plane @ f_plane) - m[2] ** 2
+    if denominator <= 0:
+        raise ValueError("force/moment reading is not one contact on this fingertip (Eq. B.14 has no root)")
+    k = -np.sign(fm) * abs(fm) / np.sqrt(denominator)  # B.14 with B.15's sign
+    if abs(k) * radius < POINT_CONTACT_TORQUE_NM:
+        # The K → 0 limit, m = r × f: r = f × m / |f|² + λ f with |r'| = R and f·r' ≤ 0 (smaller λ).
+        base = np.cross(f, m) / (f @ f)
+        a, b, c = f_plane @ f_plane, 2 * base[:2] @ f[:2], base[:2] @ base[:2] - radius ** 2
+        return base + (-b - np.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a) * f
+    e_z_m = np.array([0.0, 0.0, m[2]])
+    return (k * k * e_z_m + k * np.cross(f_plane, m) + fm * f) / (k * (f_plane @ f_plane))
+
+
+def sphere_contact(force, moment, radius: float) -> np.ndarray:
+    """Contact point (sensor frame, origin at the centre) on a spherical fingertip |r| = R."""
+    f, m = np.asarray(force, float), np.asarray(moment, float)
+    ff, mm, fm = float(f @ f), float(m @ m), float(f @ m)
+    if ff <= 0:
+        raise ValueError("no force on the fingertip: no contact to locate")
+    f_cross_m = np.cross(f, m)
+    r2 = radius ** 2
+    # |K² m + K f×m + (f·m) f|² = R² K² (K² + |f|²)², a cubic in s = K².
+    roots = np.roots([-r2, mm - 2 * r2 * ff, ff * mm + fm * fm - r2 * ff * ff, fm * fm * ff])
+    candidates = []
+    for s in roots:
+        if abs(s.imag) > 1e-12 * max(1.0, abs(s.real)) or s.real <= 0:
+            continue
+        k = -np.sign(fm) * np.sqrt(s.real)
+        if abs(k) * radius < POINT_CONTACT_TORQUE_NM:
+            continue
+        r = (k * k * m + k * f_cross_m + fm * f) / (k * (k * k + ff))
+        if f @ r <= 1e-12:
+            candidates.append((float(np.linalg.norm(m - k * r - np.cross(r, f))), r))
+    if candidates:
+        return min(candidates, key=lambda c: c[0])[1]
+    # Point contact: r = f × m / |f|² + λ f, |r| = R, λ < 0 (f·r ≤ 0).
+    base = f_cross_m / ff
+    lam = -np.sqrt(max(r2 - base @ base, 0.0) / ff)
+    return base + lam * f
+
+
+def object_centre(points, normals) -> np.ndarray:
+    """Least-squares point nearest every contact's normal line in the horizontal plane (the axis of a
+    vertical cylinder), and the contacts' mean height; on parallel lines (two facing contacts) the
+    point of their shared line nearest the contacts' mean."""
+    points, normals = np.atleast_2d(np.asarray(points, float)), np.atleast_2d(np.asarray(normals, float))
+    mean = points.mean(axis=0)
+    a, b = 1e-9 * np.eye(2), 1e-9 * mean[:2]  # a tie-break only for parallel lines
+    for p, n in zip(points, normals):
+        n2 = n[:2] / np.linalg.norm(n[:2])
+        projector = np.eye(2) - np.outer(n2, n2)
+        a, b = a + projector, b + projector @ p[:2]
+    xy = np.linalg.solve(a, b)
+    return np.array([xy[0], xy[1], mean[2]])
