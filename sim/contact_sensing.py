@@ -64,16 +64,19 @@ def sphere_contact(force, moment, radius: float) -> np.ndarray:
     return base + lam * f
 
 
-def object_centre(points, normals) -> np.ndarray:
+def object_centre(points, normals, parallel_tolerance: float = 0.05) -> np.ndarray:
     """Least-squares point nearest every contact's normal line in the horizontal plane (the axis of a
-    vertical cylinder), and the contacts' mean height; on parallel lines (two facing contacts) the
-    point of their shared line nearest the contacts' mean."""
+    vertical cylinder) and the contacts' mean height.  Along a direction the lines hardly constrain
+    (two facing contacts: within ~13° of parallel) it takes the contacts' mean there instead
+    (a truncated least squares; for facing contacts on a circle that is the centre to R·δ²/8)."""
     points, normals = np.atleast_2d(np.asarray(points, float)), np.atleast_2d(np.asarray(normals, float))
     mean = points.mean(axis=0)
-    a, b = 1e-9 * np.eye(2), 1e-9 * mean[:2]  # a tie-break only for parallel lines
+    a, b = np.zeros((2, 2)), np.zeros(2)
     for p, n in zip(points, normals):
         n2 = n[:2] / np.linalg.norm(n[:2])
         projector = np.eye(2) - np.outer(n2, n2)
-        a, b = a + projector, b + projector @ p[:2]
-    xy = np.linalg.solve(a, b)
+        a, b = a + projector, b + projector @ (p[:2] - mean[:2])
+    eigenvalues, vectors = np.linalg.eigh(a)
+    kept = eigenvalues > parallel_tolerance * len(points)
+    xy = mean[:2] + vectors[:, kept] @ ((vectors[:, kept].T @ b) / eigenvalues[kept])
     return np.array([xy[0], xy[1], mean[2]])

@@ -8,8 +8,9 @@ cone n_i·f_i ≥ ‖f_i‖/√(1+μ²) is linearised by ``edges`` generators in
 solution is inside the true cone), and the torsional moment is bounded by |s_i| ≤ γ n_i·f_i
 (γ: MuJoCo's torsional friction length).  Among the forces that balance, the LP takes the
 least total normal force with every normal force at least ``min_normal_n`` (the margin that
-keeps each fingertip pressed on).  The thesis does not say how it chose among balancing
-forces; minimum normal force above a margin is ours.
+keeps each fingertip pressed on), and among those the one whose largest tangential component
+is least (it shares the load instead of twisting the object with opposed shear forces).  The
+thesis does not say how it chose among balancing forces; this choice is ours.
 """
 from __future__ import annotations
 
@@ -55,8 +56,9 @@ def distribute(points, normals, wrench_force, wrench_moment, friction: float, to
         unit_normals.append(n)
     generators, unit_normals = np.array(generators), np.array(unit_normals)  # (c, k, 3), (c, 3)
     n_lambda = n_contacts * edges
-    # Variables: λ (c·k), then s (c).
-    equality = np.zeros((6, n_lambda + n_contacts))
+    n_vars = n_lambda + n_contacts + 1
+    # Variables: λ (c·k), then s (c), then the largest tangential component t_max.
+    equality = np.zeros((6, n_vars))
     for i in range(n_contacts):
         columns = slice(i * edges, (i + 1) * edges)
         equality[:3, columns] = generators[i].T
@@ -67,8 +69,16 @@ def distribute(points, normals, wrench_force, wrench_moment, friction: float, to
     rows = []
     bounds_rhs = []
     for i in range(n_contacts):
-        normal_row = np.zeros(n_lambda + n_contacts)
-        normal_row[i * edges:(i + 1) * edges] = 1.0
+        columns = slice(i * edges, (i + 1) * edges)
+        for tangent in tangent_basis(unit_normals[i]):
+            for sign in (1.0, -1.0):  # ±f_i·t − t_max ≤ 0
+                row = np.zeros(n_vars)
+                row[columns] = sign * (generators[i] @ tangent)
+                row[-1] = -1.0
+                rows.append(row)
+                bounds_rhs.append(0.0)
+        normal_row = np.zeros(n_vars)
+        normal_row[columns] = 1.0
         rows.append(-normal_row)  # −n·f ≤ −margin
         bounds_rhs.append(-min_normal_n)
         for sign in (1.0, -1.0):  # ±s_i − γ n·f ≤ 0
@@ -76,12 +86,13 @@ def distribute(points, normals, wrench_force, wrench_moment, friction: float, to
             row[n_lambda + i] = sign
             rows.append(row)
             bounds_rhs.append(0.0)
-    cost = np.concatenate([np.ones(n_lambda), np.zeros(n_contacts)])
-    bounds = [(0, None)] * n_lambda + [(None, None)] * n_contacts
+    # Normal force first; t_max's weight is small enough not to buy shear with extra squeeze.
+    cost = np.concatenate([np.ones(n_lambda), np.zeros(n_contacts), [0.01]])
+    bounds = [(0, None)] * n_lambda + [(None, None)] * n_contacts + [(0, None)]
     result = linprog(cost, A_ub=np.array(rows), b_ub=np.array(bounds_rhs), A_eq=equality, b_eq=target,
                      bounds=bounds, method="highs")
     if result.status != 0:
         raise ValueError(f"no grasp forces inside the friction cones balance the object ({result.message})")
     lam = result.x[:n_lambda].reshape(n_contacts, edges)
     forces = np.einsum("ck,ckj->cj", lam, generators)
-    return GraspForces(forces=forces, torsion=result.x[n_lambda:], normal=lam.sum(axis=1))
+    return GraspForces(forces=forces, torsion=result.x[n_lambda:n_lambda + n_contacts], normal=lam.sum(axis=1))

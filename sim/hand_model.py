@@ -45,6 +45,8 @@ from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402
 import mujoco  # noqa: E402
 
+from sim.contact_sensing import object_centre, sphere_contact  # noqa: E402
+from sim.grasp_force import distribute  # noqa: E402
 from sim.matsuoka import MatsuokaNetwork, NetworkStepper, motion_triggers, output, thesis_chapter6_network  # noqa: E402
 
 N_FINGERS = 4
@@ -198,8 +200,11 @@ class HandModel:
     fingertip_sites: list
     touch_sensors: list
     force_sensors: list
+    torque_sensors: list
     object_joint: object
+    hold: object  # weld of the object to the world until the first grasp is sensed
     up: float = 1.0  # world up along z: +1 with the hand facing down, −1 facing up
+    table: bool = False  # a table carries the object's weight (sliding)
 
 
 # Which way the palm faces for each motion.  Lifting (Eq. 6.10) moves the object away from the
@@ -220,6 +225,7 @@ NOSLIP_ITERATIONS = 0
 GRASP_HEIGHT_M = 0.25  # object centre height at the start; the floor (z = 0) catches a dropped object
 SERVO_GAIN_NM_PER_RAD = 4.0
 SERVO_FORCE_LIMIT_NM = 3.0  # the actuator's 0.3 N m rating × harmonic gear, derated (Table 6.1)
+TIP_MASS_KG = 0.01  # the fingertip body below the force/torque sensor (its weight is tared off the reading)
 
 
 def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeometry(),
@@ -245,7 +251,7 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
     root.worldbody.add("geom", name="palm", type="cylinder", contype=0, conaffinity=0,
                        size=(geometry.base_radius_m + 0.015, 0.01), pos=(0, 0, palm_z + 0.025),
                        rgba=(0.3, 0.3, 0.35, 1))
-    joints, actuators, sites, touches, forces = [], [], [], [], []
+    joints, actuators, sites, touches, forces, torques = [], [], [], [], [], []
     for finger in range(N_FINGERS):
         name = f"f{finger + 1}"
         base = geometry.base_position(finger, z_grasp)
@@ -266,7 +272,7 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
                fromto=(0, 0, 0, 0, 0, -geometry.distal_m + geometry.fingertip_radius_m),
                contype=0, conaffinity=0, rgba=(0.5, 0.5, 0.6, 1))
         tip = b2.add("body", name=f"{name}_tip", pos=(0, 0, -geometry.distal_m))
-        tip.add("geom", name=f"{name}_tip", type="sphere", size=(geometry.fingertip_radius_m,), mass=0.01,
+        tip.add("geom", name=f"{name}_tip", type="sphere", size=(geometry.fingertip_radius_m,), mass=TIP_MASS_KG,
                 condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.9, 0.5, 0.2, 1))
         site = tip.add("site", name=f"{name}_tip", type="sphere", size=(geometry.fingertip_radius_m * 1.3,),
                        rgba=(0, 0, 0, 0))
@@ -280,7 +286,7 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
                 ctrlrange=geometry.joint_ranges[j], forcerange=(-SERVO_FORCE_LIMIT_NM, SERVO_FORCE_LIMIT_NM)))
         touches.append(root.sensor.add("touch", name=f"{name}_touch", site=site))
         forces.append(root.sensor.add("force", name=f"{name}_force", site=site))
-        root.sensor.add("torque", name=f"{name}_torque", site=site)
+        torques.append(root.sensor.add("torque", name=f"{name}_torque", site=site))
         joints.append(finger_joints)
         sites.append(site)
     object_z = z_grasp - up * obj.grasp_offset_m
@@ -293,8 +299,11 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
     body.add("geom", name="object", type="cylinder", size=(obj.radius_m, obj.length_m / 2), mass=obj.mass_kg,
              condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.2, 0.5, 0.8, 1))
     body.add("site", name="object_mark", pos=(obj.radius_m * 0.8, 0, obj.length_m / 2), size=(0.004,))
+    # The object is handed in: held where it is until the fingertips have closed on it (HandTask).
+    hold = root.equality.add("weld", name="hold", body1="object")
     actuator_grid = [actuators[3 * f:3 * f + 3] for f in range(N_FINGERS)]
-    return HandModel(root, geometry, obj, z_grasp, joints, actuator_grid, sites, touches, forces, object_joint, up)
+    return HandModel(root, geometry, obj, z_grasp, joints, actuator_grid, sites, touches, forces, torques,
+                     object_joint, hold, up, table)
 
 
 def physics_for(model: HandModel) -> mjcf.Physics:
@@ -349,7 +358,14 @@ class ControllerParams:
     control_period_s: float = 0.024
     approach_speed_m_s: float = 0.1
     touch_threshold_n: float = 0.05
-    grip_force_n: float = 2.0  # inward fingertip force of a grasping finger, through Jᵀ (Eq. 5.7's f_g)
+    # Eqs. 6.5–6.7 (sim.grasp_force): each grasping fingertip presses with at least this normal
+    # force, inside friction cones of μ / friction_safety (μ: ObjectSpec.friction).  The thesis
+    # gives neither; 1.4 is Johansson and Westling's human grip margin (Ch. 3.3.1).
+    min_normal_force_n: float = 2.0
+    friction_safety: float = 1.4
+    # The first grasp: all four fingertips close from the preset initial position until their
+    # sensors respond; the object is released this long after the last one touched.
+    grasp_settle_s: float = 0.2
     release_clearance_m: float = 0.008
     release_speed_m_s: float = 0.03
     back_duration_s: float = 2.5
@@ -358,12 +374,15 @@ class ControllerParams:
     def __post_init__(self):
         if self.motion not in ("rotate", "lift", "slide"):
             raise ValueError(f"motion must be 'rotate', 'lift' or 'slide', got {self.motion!r}")
-        for name in ("control_period_s", "approach_speed_m_s", "touch_threshold_n", "grip_force_n",
-                     "release_clearance_m", "release_speed_m_s", "back_duration_s", "home_radius_m"):
+        for name in ("control_period_s", "approach_speed_m_s", "touch_threshold_n",
+                     "release_clearance_m", "release_speed_m_s", "back_duration_s", "home_radius_m",
+                     "min_normal_force_n", "grasp_settle_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
         if self.feedback_gain < 0:
             raise ValueError(f"feedback_gain must be >= 0, got {self.feedback_gain!r}")
+        if not self.friction_safety >= 1:
+            raise ValueError(f"friction_safety must be >= 1, got {self.friction_safety!r}")
 
     @property
     def assignment(self) -> tuple:
@@ -444,6 +463,13 @@ class HandTask(control.Task):
         self._dof = np.array(physics.bind(joints).dofadr).reshape(N_FINGERS, 3)
         self._ctrl = np.array(physics.bind([a for finger in self.model.actuators for a in finger]).element_id)
         self._touch = np.array(physics.bind(self.model.touch_sensors).adr)
+        self._force = np.array(physics.bind(self.model.force_sensors).adr)[:, None] + np.arange(3)
+        self._torque = np.array(physics.bind(self.model.torque_sensors).adr)[:, None] + np.arange(3)
+        self._hold = int(physics.bind(self.model.hold).element_id)
+        self._tip_weight = TIP_MASS_KG * np.array(physics.model.opt.gravity)
+        # The external force of Eq. 6.5: the weight, unless a table carries it.
+        self._object_weight = (0.0 if self.model.table else self.model.object.mass_kg) * np.array(
+            physics.model.opt.gravity)
         self._sites = np.array(physics.bind(self.model.fingertip_sites).element_id)
         self._model, self._data = physics.model.ptr, physics.data.ptr
         self._jacp = np.zeros((3, self._model.nv))
@@ -459,27 +485,74 @@ class HandTask(control.Task):
 
     # -- dm_control Task interface
     def initialize_episode(self, physics):
-        """Start in a four-finger grasp at the home direction; the inactive set then releases."""
+        """All four fingertips close from the preset initial position until each senses the object
+        (held in the hand by a weld meanwhile); ``grasp_settle_s`` after the last touch the weld lets
+        go, the CPG starts (N1 leading) and the inactive set releases."""
         geometry = self.model.geometry
         self._bind_addresses(physics)
+        # The object is handed in on the hand's axis: the centre estimate starts there and is
+        # corrected from the sensed contacts (``sensed_contacts``).
         self.center = [0.0, 0.0, self.model.grasp_height_m]
-        contact = self.model.object.radius_m + geometry.fingertip_radius_m
-        self.fingers = []
-        for finger in range(N_FINGERS):
-            _, ux, uy = self._radial(finger, self.home(finger))
-            touching = [self.center[0] + ux * contact, self.center[1] + uy * contact, self.center[2]]
-            self.fingers.append(FingerState("manipulate", list(touching), list(touching), contact))
+        self.fingers = [FingerState("approach", self.home(f), self.home(f)) for f in range(N_FINGERS)]
         q = [inverse_kinematics(geometry, f, state.target, self.model.grasp_height_m)
              for f, state in enumerate(self.fingers)]
         set_joint_angles(physics, self.model, np.clip(q, geometry.limits[:, 0], geometry.limits[:, 1]))
-        # sim.matsuoka's default start: N1 leads.
+        self._data.eq_active[self._hold] = 1
+        self.grasped_for_s = math.nan  # time since all four fingertips sensed the object (NaN: not yet)
         self.cpg = NetworkStepper(self.network, np.array([0.5 * self.network.u0, 0.0]), np.zeros(2))
+        self.y = np.zeros(2)
+        self.contacts = [None] * N_FINGERS
+        self.grasp_forces = np.zeros((N_FINGERS, 3))
+        self._steps_since_control = 0
+        self.control_step()
+
+    def _start_cpg(self):
+        """The first grasp is made: let the object go and hand the fingers to the CPG."""
+        self._data.eq_active[self._hold] = 0
         self.y = output(self.cpg.u)
         for finger in range(N_FINGERS):
             if self.y[self.assignment[finger]] <= 0:
                 self._start(finger, "release")
-        self._steps_since_control = 0
-        self.control_step()
+
+    def sensed_contacts(self) -> list:
+        """Per finger: (contact point, unit normal into the object), world frame, from its force/torque
+        sensor by intrinsic contact sensing (Appendix B, ``sim.contact_sensing``); None where the
+        touch sensor does not respond.  The sensor reads the force the finger exerts on the
+        fingertip body: the contact's wrench is its negative less the fingertip's own weight."""
+        data, radius = self._data, self.model.geometry.fingertip_radius_m
+        sensors, threshold = data.sensordata, self.params.touch_threshold_n
+        out = []
+        for finger in range(N_FINGERS):
+            if sensors[self._touch[finger]] <= threshold:
+                out.append(None)
+                continue
+            site = self._sites[finger]
+            rotation = data.site_xmat[site].reshape(3, 3)
+            force = -(rotation @ sensors[self._force[finger]]) - self._tip_weight
+            moment = -(rotation @ sensors[self._torque[finger]])
+            offset = sphere_contact(force, moment, radius)
+            out.append((data.site_xpos[site] + offset, offset / radius))
+        return out
+
+    def _grasp_forces(self, grasping: list) -> np.ndarray:
+        """Eqs. 6.5–6.7 for the grasping fingers at their sensed contacts (the object's weight is the
+        external force; the manipulation fingers touch nothing).  One fingertip alone cannot
+        balance it: it presses with the margin force."""
+        p, forces = self.params, np.zeros((N_FINGERS, 3))
+        if not grasping:
+            return forces
+        points = np.array([self.contacts[f][0] for f in grasping]) - np.asarray(self.center)
+        normals = np.array([self.contacts[f][1] for f in grasping])
+        try:
+            if len(grasping) < 2:
+                raise ValueError("one contact")
+            result = distribute(points, normals, self._object_weight, np.zeros(3),
+                                self.model.object.friction / p.friction_safety, self.model.object.spin_friction_m,
+                                p.min_normal_force_n)
+            forces[grasping] = result.forces
+        except ValueError:
+            forces[grasping] = p.min_normal_force_n * normals
+        return forces
 
     def before_step(self, action, physics):
         self._steps_since_control += 1
@@ -518,8 +591,16 @@ class HandTask(control.Task):
         p = self.params
         dt = p.control_period_s
         data = self._data
+        self.contacts = self.sensed_contacts()
+        sensed = [c for c in self.contacts if c is not None]
+        if len(sensed) >= 2:  # the object state from the sensed contacts (horizontal position)
+            cx, cy, _ = object_centre([c[0] for c in sensed], [c[1] for c in sensed])
+            self.center = [float(cx), float(cy), self.center[2]]
         margins = finger_margins(self.joint_angles(), self.limits)
         self.feedback = margin_feedback(margins, self.selection, p.feedback_gain) if p.feedback else np.zeros(2)
+        if math.isnan(self.grasped_for_s) or self.grasped_for_s < p.grasp_settle_s:
+            self._first_grasp(dt, len(sensed) == N_FINGERS)
+            return
         y_before = self.y
         self.y = self.cpg.step(dt, self.feedback)
         contact_cmd, return_cmd = motion_triggers(y_before, self.y)
@@ -540,8 +621,10 @@ class HandTask(control.Task):
         else:
             velocity[0] = p.lift_gain * y_g  # Eq. 6.11
         self.object_velocity, self.object_angular_velocity = np.array(velocity), np.array(angular_velocity)
-        # Eq. 6.8 for every finger at once (only the followers use theirs).
-        offsets = np.array([f.target for f in self.fingers]) - self.center
+        # Eq. 6.8 for every finger at once (only the followers use theirs): r_i is the sensed
+        # contact where there is one, else the fingertip target.
+        offsets = np.array([c[0] if c is not None else f.target for c, f in zip(self.contacts, self.fingers)]) \
+            - self.center
         steps = (finger_velocities(velocity, angular_velocity, offsets) * dt).tolist()
         tips = data.site_xpos[self._sites].tolist()
         touch = data.sensordata[self._touch].tolist()
@@ -551,20 +634,38 @@ class HandTask(control.Task):
             held = any(touching[f] for f, k in enumerate(self.assignment) if k != self.assignment[finger])
             self._advance(finger, tips[finger], touch[finger], steps[finger], dt, held)
         self.center = [c + v * dt for c, v in zip(self.center, velocity)]
+        self._command_servos()
+
+    def _first_grasp(self, dt: float, all_touching: bool):
+        """Close every fingertip until it senses the object; count the time all four have."""
+        p = self.params
+        for finger, state in enumerate(self.fingers):
+            if state.phase == "approach":
+                self._advance(finger, self._data.site_xpos[self._sites[finger]].tolist(),
+                              float(self._data.sensordata[self._touch[finger]]), [0.0, 0.0, 0.0], dt)
+        if all_touching:
+            self.grasped_for_s = (0.0 if math.isnan(self.grasped_for_s) else self.grasped_for_s) + dt
+        self._command_servos()
+        if self.grasped_for_s >= p.grasp_settle_s:
+            self._start_cpg()
+
+    def _command_servos(self):
+        """Servo targets: inverse kinematics of each target plus, for the grasping fingers, the joint
+        offset Jᵀ f / K that makes the servo press with the grasp force f (Eqs. 6.5–6.7).  Grip by
+        force, not by a target inside the object: a joint-space squeeze would push along
+        J⁻ᵀ K J⁻¹ Δx, which has a vertical part that works the object down the fingers."""
         geometry, height = self.model.geometry, self.model.grasp_height_m
-        grip = p.grip_force_n / SERVO_GAIN_NM_PER_RAD
+        grasping = [f for f, (state, contact) in enumerate(zip(self.fingers, self.contacts)) if contact is not None
+                    and (state.phase == "manipulate" or (state.phase == "approach"
+                                                         and not math.isnan(state.contact_radius)))]
+        self.grasp_forces = self._grasp_forces(grasping)
         ctrl = []
         for finger, state in enumerate(self.fingers):
-            q = inverse_kinematics(geometry, finger, state.target, height).tolist()
-            if state.phase == "manipulate" or (state.phase == "approach" and not math.isnan(state.contact_radius)):
-                # Grip by force, not by a target inside the object: a joint-space squeeze would push
-                # along J⁻ᵀ K J⁻¹ Δx, which has a vertical part that works the object down the fingers.
-                # The servo target moves by Jᵀ f / K for the inward fingertip force f.
-                _, ux, uy = self._radial(finger, state.target)
-                jx, jy, _ = self._jacobian(finger).tolist()
-                q = [qj - (ax * ux + ay * uy) * grip for qj, ax, ay in zip(q, jx, jy)]
-            ctrl.extend(q)
-        data.ctrl[self._ctrl] = [min(max(c, lo), hi) for c, lo, hi in zip(ctrl, self._ctrl_low, self._ctrl_high)]
+            q = inverse_kinematics(geometry, finger, state.target, height)
+            if finger in grasping:
+                q = q + self._jacobian(finger).T @ self.grasp_forces[finger] / SERVO_GAIN_NM_PER_RAD
+            ctrl.extend(q.tolist())
+        self._data.ctrl[self._ctrl] = [min(max(c, lo), hi) for c, lo, hi in zip(ctrl, self._ctrl_low, self._ctrl_high)]
 
     def _jacobian(self, finger: int) -> np.ndarray:
         """3×3 translational Jacobian of the fingertip centre with respect to this finger's joints."""

@@ -77,3 +77,12 @@ def test_random_grasps_balance_inside_the_linearised_cones():
 def test_bad_input_is_one_clear_error():
     with pytest.raises(ValueError, match="points and normals"):
         distribute(np.zeros((2, 3)), np.zeros((3, 3)), (0, 0, 0), (0, 0, 0), 1.0, 0.0, 0.1)
+
+
+def test_the_load_is_shared_not_twisted():
+    # Four fingertips at the margin carry a small weight: the least largest shear gives each W/4,
+    # not opposed up and down forces that also balance (the LP's normal cost alone is indifferent).
+    points, normals = ring(4)
+    result = distribute(points, normals, (0, 0, -0.49), (0, 0, 0), 0.7, 0.005, min_normal_n=2.0)
+    np.testing.assert_allclose(result.forces[:, 2], 0.49 / 4, atol=1e-6)
+    np.testing.assert_allclose(result.normal, 2.0, rtol=1e-6)

@@ -159,16 +159,17 @@ def test_feedback_follows_the_margins_during_the_run(rotation_run):
 
 def test_cpg_without_feedback_has_the_field_notes_period_and_duty():
     # Field notes: the Ch. 6 network without feedback has a period ≈ 9.8 s and y > 0 for ≈ 61 %.
-    # The first cycle after the start is a transient (9.7 s): measure the second.
+    # The CPG starts once the first grasp is sensed (the first onset, ≈ 0.4 s); the first cycle
+    # after it is a transient (9.7 s): measure the second.
     run = hm.simulate_hand(hm.ObjectSpec(diameter_mm=60.0), hm.ControllerParams(feedback=False), 29.6)
     assert np.all(run.feedback == 0)
     active = run.y[:, 0] > 0
     onsets = run.t[1:][active[1:] & ~active[:-1]]
     offsets = run.t[1:][~active[1:] & active[:-1]]
-    assert onsets.size == 3
-    period = onsets[2] - onsets[1]
+    assert onsets.size == 4 and onsets[0] < 0.6
+    period = onsets[3] - onsets[2]
     assert period == pytest.approx(9.8, abs=0.05)
-    on_time = offsets[(offsets > onsets[1]) & (offsets < onsets[2])][0] - onsets[1]
+    on_time = offsets[(offsets > onsets[2]) & (offsets < onsets[3])][0] - onsets[2]
     assert on_time / period == pytest.approx(0.61, abs=0.01)
 
 
@@ -186,9 +187,13 @@ def test_sliding_eq_6_11_shifts_the_object_along_x_and_keeps_it_grasped():
     assert np.abs(run.object_position[:, 1] - run.object_position[0, 1]).max() < 0.005  # no drift across x
     assert np.abs(run.object_position[:, 2] - run.object_position[0, 2]).max() < 0.005  # on the table
     assert run.object_tilt.max() < 0.2
-    # Grasped throughout: at least two fingertips on the object at (almost) every sample.
+    # Grasped throughout: at least two fingertips on the object at most samples.  Two adjacent
+    # fingertips have no balancing forces inside cones of μ/1.4 (their normals are perpendicular),
+    # so they press with the margin force along their normals (HandTask._grasp_forces) and now
+    # and then one loses touch while the table holds the object (0.90 of the samples with the
+    # sensed-contact controller; 0.95 with the former fixed radial grip).
     touching = (run.touch > 0.05).sum(axis=1)
-    assert np.mean(touching[run.t > 1.0] >= 2) > 0.95
+    assert np.mean(touching[run.t > 1.0] >= 2) > 0.85
 
 
 def test_two_adjacent_fingers_alone_cannot_hold_the_cylinder_in_the_air():
@@ -207,8 +212,10 @@ def test_lifting_hand_faces_up_and_lifts_against_gravity():
     assert run.up == -1.0
     assert np.all(run.up * run.velocity_cmd[:, 2] >= 0)
     assert run.object_height[-1] - run.object_height[0] > 0.005
-    # Lifting extends joint 3 (towards its limit 0, Sec. 6.3.3) during N1's first stroke.
-    stroke = np.arange(np.argmax(run.y[:, 0] <= 0))
+    # Lifting extends joint 3 (towards its limit 0, Sec. 6.3.3) during N1's first stroke, from the
+    # CPG's start at the first sensed grasp.
+    start = np.argmax(run.y[:, 0] > 0)
+    stroke = np.arange(start, start + np.argmax(run.y[start:, 0] <= 0))
     q3 = run.joint_angles[stroke, 0, 2]
     assert q3[-1] < q3[0] - 0.3
 
@@ -315,8 +322,9 @@ def test_a_released_set_keeps_its_grip_until_the_other_set_holds():
 def test_the_fast_loop_equals_a_dm_control_environment():
     # simulate_hand steps MuJoCo a whole control period per call; dm_control's Environment steps the
     # same task one physics step at a time through before_step (its split mj_step2/mj_step1).  The
-    # fast loop's touch and fingertip readings are one physics step (1 ms) older, which can move a
-    # contact detection by a control period: the runs agree within that.
+    # fast loop's touch, force/torque and fingertip readings are one physics step (1 ms) older, which
+    # can move a contact detection by a control period and shifts the sensed contacts the grasp
+    # forces are solved at: the runs agree within that (object position within 0.05 mm).
     from dm_control.rl import control
 
     obj = hm.ObjectSpec(diameter_mm=60.0)
@@ -331,8 +339,65 @@ def test_the_fast_loop_equals_a_dm_control_environment():
     assert run.t[-1] == pytest.approx(physics.data.time, abs=1e-9)
     np.testing.assert_allclose(step.observation["y"], run.y[-1], atol=0.25)  # of ≈ 7
     pose = np.array(physics.bind(model.object_joint).qpos)
-    np.testing.assert_allclose(pose[:3], run.object_position[-1], atol=1e-5)
+    np.testing.assert_allclose(pose[:3], run.object_position[-1], atol=5e-5)
     w, x, y, z = pose[3:]
     assert np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) == pytest.approx(
         np.angle(np.exp(1j * run.object_yaw[-1])), abs=1e-3)
     np.testing.assert_allclose(step.observation["joint_angles"], run.joint_angles[-1], atol=5e-3)
+
+
+def _held_grasp(diameter_mm=60.0, control_periods=30):
+    """The first grasp, made by closing until contact is sensed, 0.3 s after the object is let go
+    (all four fingertips still on it: set 2's return comes later)."""
+    import mujoco
+
+    model = hm.build_hand(hm.ObjectSpec(diameter_mm=diameter_mm))
+    physics = hm.physics_for(model)
+    task = hm.HandTask(model, hm.ControllerParams())
+    task.initialize_episode(physics)
+    raw, data = physics.model.ptr, physics.data.ptr
+    for _ in range(control_periods):
+        task.control_step()
+        mujoco.mj_step(raw, data, task.substeps(raw.opt.timestep))
+    tips = [mujoco.mj_name2id(raw, mujoco.mjtObj.mjOBJ_GEOM, f"f{f + 1}_tip") for f in range(hm.N_FINGERS)]
+    contacts = []
+    for geom in tips:
+        ids = [i for i in range(data.ncon) if geom in (data.contact[i].geom1, data.contact[i].geom2)]
+        assert len(ids) == 1
+        contact, wrench = data.contact[ids[0]], np.zeros(6)
+        mujoco.mj_contactForce(raw, data, ids[0], wrench)
+        on_object = contact.frame.reshape(3, 3).T @ wrench[:3] * (1 if contact.geom1 == geom else -1)
+        contacts.append((contact.pos.copy(), on_object))
+    return task, physics, contacts
+
+
+def test_the_first_grasp_is_found_by_sensing_and_the_sensed_contacts_match_mujoco():
+    # Appendix B against MuJoCo's own contact points: within 1 mm on a held grasp.  The object starts
+    # on the hand's axis held by a weld; no finger is placed at its radius.
+    task, physics, contacts = _held_grasp()
+    assert not physics.data.eq_active[task._hold]  # let go: the fingertips hold it
+    assert all(f.phase == "manipulate" for f in task.fingers)
+    task.contacts = task.sensed_contacts()
+    for (point, normal), (mujoco_point, _) in zip(task.contacts, contacts):
+        assert np.linalg.norm(point - mujoco_point) < 1e-3
+        centre = physics.named.data.xpos["object"]
+        radial = (centre - mujoco_point)[:2] / np.linalg.norm((centre - mujoco_point)[:2])
+        assert normal[:2] @ radial > 0.99  # the sensed normal points into the object
+    # The object state from the sensed contacts: its centre within 1 mm.
+    np.testing.assert_allclose(task.center[:2], physics.named.data.xpos["object"][:2], atol=1e-3)
+
+
+def test_the_grasp_forces_balance_the_weight_and_mujoco_carries_them():
+    # Eqs. 6.5–6.7 in the held grasp: the solved forces cancel the weight exactly, and MuJoCo's contact
+    # forces on the object (what the servos actually press with) come close to the solved normal forces
+    # and carry the weight (the object hangs still).
+    task, physics, contacts = _held_grasp()
+    weight = task.model.object.mass_kg * np.array(physics.model.opt.gravity)
+    np.testing.assert_allclose(task.grasp_forces.sum(axis=0), -weight, atol=1e-6)
+    normals = np.array([c[1] for c in task.contacts])
+    solved = (task.grasp_forces * normals).sum(axis=1)
+    assert np.all(solved >= hm.ControllerParams.min_normal_force_n - 1e-6)
+    simulated = np.array([(force * n).sum() for (_, force), n in zip(contacts, normals)])
+    np.testing.assert_allclose(simulated, solved, rtol=0.3)
+    net = np.sum([force for _, force in contacts], axis=0)
+    np.testing.assert_allclose(net, -weight, atol=0.05 * np.abs(weight).max() + 0.02)
