@@ -116,9 +116,9 @@ size_sweep:
   duration_s: 48.0
   settle_cycles: 1
   timestep_s: 0.001
-  feedback_gain: 24.0
+  feedback_gain: 28.0
   back_duration_s: 2.5
-  velocity_gain: 0.024
+  velocity_gain: 0.031
   lift_gain: 0.0006
   object_mass_kg: 0.05
   rotate_object_length_m: 0.08

@@ -330,8 +330,8 @@ class ControllerParams:
     """The CPG controller's knobs.  Gains the thesis gives are its values; the rest are ours.
 
     ``feedback_gain`` (k_s) and ``velocity_gain`` (k_w) are ours: the thesis gives no k_s, and
-    prints k_w = 0.0004 without a unit.  Our k_w = 0.024 rad/s per unit of output is 60× the
-    printed number (read as rad/s, the printed one would command a 60 times slower turn).  Both are set so that the 50 mm object turns about π/3 per cycle
+    prints k_w = 0.0004 without a unit.  Our k_w = 0.031 rad/s per unit of output is 77.5× the
+    printed number (read as rad/s, the printed one would command a 77.5 times slower turn).  Both are set so that the 50 mm object turns about π/3 per cycle
     with a contact period near 4.0 s, the thesis' 50 mm point; the other sizes are then
     predictions of the model.
 
@@ -346,8 +346,8 @@ class ControllerParams:
     """
 
     motion: Motion = "rotate"
-    feedback_gain: float = 24.0  # k_s (Eqs. 6.3–6.4), per rad of joint margin
-    velocity_gain: float = 0.024  # k_w (Eq. 6.9), rad/s per unit of neural output
+    feedback_gain: float = 28.0  # k_s (Eqs. 6.3–6.4), per rad of joint margin
+    velocity_gain: float = 0.031  # k_w (Eq. 6.9), rad/s per unit of neural output
     lift_gain: float = 0.0006  # k_v (Eqs. 6.10, 6.11), m/s per unit of neural output
     feedback: bool = True
     # The object-level loop (CPG, Eq. 6.8, inverse kinematics) runs every control period;
@@ -543,15 +543,18 @@ class HandTask(control.Task):
             return forces
         points = np.array([self.contacts[f][0] for f in grasping]) - np.asarray(self.center)
         normals = np.array([self.contacts[f][1] for f in grasping])
-        try:
+        # Inside the cones of μ / friction_safety where that balances, else of μ itself (two adjacent
+        # fingertips, 90° apart, need μ ≥ 1), else the margin force along each normal.
+        for friction in (self.model.object.friction / p.friction_safety, self.model.object.friction):
             if len(grasping) < 2:
-                raise ValueError("one contact")
-            result = distribute(points, normals, self._object_weight, np.zeros(3),
-                                self.model.object.friction / p.friction_safety, self.model.object.spin_friction_m,
-                                p.min_normal_force_n)
-            forces[grasping] = result.forces
-        except ValueError:
-            forces[grasping] = p.min_normal_force_n * normals
+                break
+            try:
+                forces[grasping] = distribute(points, normals, self._object_weight, np.zeros(3), friction,
+                                              self.model.object.spin_friction_m, p.min_normal_force_n).forces
+                return forces
+            except ValueError:
+                continue
+        forces[grasping] = p.min_normal_force_n * normals
         return forces
 
     def before_step(self, action, physics):

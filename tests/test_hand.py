@@ -187,13 +187,9 @@ def test_sliding_eq_6_11_shifts_the_object_along_x_and_keeps_it_grasped():
     assert np.abs(run.object_position[:, 1] - run.object_position[0, 1]).max() < 0.005  # no drift across x
     assert np.abs(run.object_position[:, 2] - run.object_position[0, 2]).max() < 0.005  # on the table
     assert run.object_tilt.max() < 0.2
-    # Grasped throughout: at least two fingertips on the object at most samples.  Two adjacent
-    # fingertips have no balancing forces inside cones of μ/1.4 (their normals are perpendicular),
-    # so they press with the margin force along their normals (HandTask._grasp_forces) and now
-    # and then one loses touch while the table holds the object (0.90 of the samples with the
-    # sensed-contact controller; 0.95 with the former fixed radial grip).
+    # Grasped throughout: at least two fingertips on the object at (almost) every sample.
     touching = (run.touch > 0.05).sum(axis=1)
-    assert np.mean(touching[run.t > 1.0] >= 2) > 0.85
+    assert np.mean(touching[run.t > 1.0] >= 2) > 0.95
 
 
 def test_two_adjacent_fingers_alone_cannot_hold_the_cylinder_in_the_air():
