@@ -11,6 +11,14 @@ stage's defaults, Eq. 5.4 feedback off, 30 s) and reports whether they rotate th
 (|rotation per cycle| > 0.05 rad without a drop).
 
     nice -n 5 .venv/bin/python research/chapter5_rules_search.py --seed 1 --networks 20000 --out ch5.jsonl
+
+Result (2026-12-17, seed 1, 20001 networks with Table 5.1 first): Table 5.1 on the
+reconstruction breaks ring>index (lag −0.113; thumb>ring −0.015, index>thumb −0.005) and
+rotates 1.91 rad per cycle; 14761 networks were steady from both starts and 1074 kept all
+three rules within 0.05.  The nearest to Table 5.1 (every parameter within 22 %: τ 1.10,
+τ′ 9.87, β 2.90, weights 1.94–2.54; worst lag 0.049, period 4.49 s) rotates the object
+1.86 rad per cycle without a drop; five of the six nearest rotate (1.65–1.86 rad per cycle),
+one drops it.  So such a network exists; the stages keep the thesis' constants.
 """
 from __future__ import annotations
 

@@ -13,7 +13,8 @@ The physical model and controller settings are the ``fingertip`` stage's, so bot
 stages simulate the same hand, except ``sweep_fraction`` (below).
 
 The network is the thesis' Table 5.1 constants on ``sim.matsuoka.CHAPTER5_STRUCTURE``,
-the Fig. 5.1 reconstruction whose pattern follows the Ch. 4 rules (period 4.0 s).  The
+the Fig. 5.1 reconstruction (period 4.0 s; it breaks the ring>index rule, see
+``sim.fingertip.thesis_chapter5_network``).  The
 driver's cycles start with the thumb's contact command at the 0.5 s hand-over
 (``sim.fingertip.CpgDriver``; measured in the run, 0.48 s), so 25.0 s is about 0.5 s
 into a cycle (0.53 s): thumb, index and middle hold the object.

@@ -41,8 +41,12 @@ THESIS_CH5_CONSTANTS = {"5.2": (0.3, 1.5, 7.0, 3.0, 2.2), "5.1": (0.9, 12.0, 7.0
 def thesis_chapter5_network(table: str = "5.1") -> MatsuokaNetwork:
     """The thesis' Ch. 5 network with the constants of Fig. 5.2 or Table 5.1.
 
-    The wiring is the one reconstruction of Fig. 5.1, ``sim.matsuoka.CHAPTER5_STRUCTURE``
-    (its thumb/index/ring sequence follows the three Ch. 4 rules; tests/test_matsuoka.py).
+    The wiring is the one reconstruction of Fig. 5.1, ``sim.matsuoka.CHAPTER5_STRUCTURE``.
+    With either set of constants it keeps two of the three Ch. 4 rules (``check_rules``:
+    thumb>ring, index>thumb) and breaks ring>index: the ring touches 0.10 (Fig. 5.2) or 0.11
+    (Table 5.1) of the cycle after the index lets go, against a tolerance of 0.05.  Networks on
+    the same wiring that keep all three and still rotate the object exist near Table 5.1
+    (research/chapter5_rules_search.py); the stages keep the thesis' constants.
     """
     if table not in THESIS_CH5_CONSTANTS:
         raise ValueError(f"table must be '5.1' or '5.2', got {table!r}")

@@ -116,7 +116,8 @@ def thesis_chapter6_network() -> MatsuokaNetwork:
 
 # Fig. 5.1's wiring is not in the thesis text, only its parameters and the pattern it makes (Fig. 5.2).
 # This one was reconstructed by scanning all 4096 off-diagonal 0/1 structures with the uniform weight:
-# it reproduces the Ch. 4 rules best for both Ch. 5 parameter sets, from several starts alike.
+# it comes closest to the Ch. 4 rules for both Ch. 5 parameter sets, from several starts alike,
+# and still breaks one of them with the uniform weight (ring>index, sim.fingertip.thesis_chapter5_network).
 # Row = inhibited neuron, column = inhibitor: a directed ring thumb → index → ring → thumb over the
 # principal fingers, the middle finger inhibited by thumb and ring and itself inhibiting the ring.
 CHAPTER5_STRUCTURE = np.array([[0, 0, 0, 1],   # thumb  ← ring

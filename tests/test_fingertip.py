@@ -114,8 +114,8 @@ def test_fingers_reaching_their_targets_early_still_rotate_the_demo_pattern():
 
 
 def test_stages_use_the_one_reconstruction_of_the_thesis_fig_5_1_network():
-    # sim.matsuoka's wiring, whose pattern follows the Ch. 4 rules (tests/test_matsuoka.py), with the
-    # constants of Fig. 5.2 and Table 5.1 (τ, τ′, u0, β, w).
+    # sim.matsuoka's wiring (tests/test_matsuoka.py: which Ch. 4 rules it keeps) with the constants
+    # of Fig. 5.2 and Table 5.1 (τ, τ′, u0, β, w).
     for table, constants in (("5.2", (0.3, 1.5, 7.0, 3.0, 2.2)), ("5.1", (0.9, 12.0, 7.0, 3.0, 2.3))):
         assert thesis_chapter5_network(table) == matsuoka.thesis_chapter5_network(*constants)
     with pytest.raises(ValueError, match="table"):
@@ -271,3 +271,18 @@ def test_stage_without_fitted_networks_is_a_note_not_a_failure(tmp_path, capsys)
     fingertip.run(StageContext.create(tmp_path / "raw", tmp_path, None))
     assert "no fitted networks" in capsys.readouterr().err
     assert not (tmp_path / "derived" / "sim").exists()
+
+
+@pytest.mark.parametrize("table, ring_lag", [("5.2", -0.104), ("5.1", -0.113)])
+def test_the_reconstructed_network_breaks_the_ring_index_rule(table, ring_lag):
+    # What sim.fingertip.thesis_chapter5_network's docstring claims, by the contact stage's own
+    # check_rules at params.yaml's tolerance (0.05 of the cycle): two rules kept, ring>index broken.
+    from pipeline.cycles import check_rules
+    from sim.matsuoka import NetworkBatch, integrate_batch
+
+    network = thesis_chapter5_network(table)
+    pattern = integrate_batch(NetworkBatch.of([network]), 250 * network.tau, network.tau / 10).patterns[0]
+    rows = {r["rule"]: r for r in check_rules(pattern, ["thumb>ring", "ring>index", "index>thumb"], 0.05)}
+    assert rows["thumb>ring"]["holds"] and rows["index>thumb"]["holds"]
+    assert not rows["ring>index"]["holds"]
+    assert rows["ring>index"]["release_lag_phase"] == pytest.approx(ring_lag, abs=0.002)

@@ -286,7 +286,7 @@ def test_json_round_trip_and_validation():
 @pytest.mark.parametrize("parameters", [(0.3, 1.5, 7.0, 3.0, 2.2), (0.9, 12.0, 7.0, 3.0, 2.3)],
                          ids=["fig5.2", "table5.1"])
 def test_thesis_chapter5_networks_make_the_chapter4_pattern(parameters):
-    """Ch. 5's sets (τ, τ′, u0, β, w): a start-independent sequence obeying the Ch. 4 observations.
+    """Ch. 5's sets (τ, τ′, u0, β, w): a start-independent sequence close to the Ch. 4 observations.
 
     Thumb touch ⇒ ring release; index touch ⇒ thumb release (both within 0.03 of the cycle);
     ring touch follows the index release (within 0.12: the reconstructed wiring leaves a short
