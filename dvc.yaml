@@ -350,6 +350,8 @@ stages:
       - pipeline/pattern.py
       - pipeline/progress.py
       - pipeline/stage.py
+      - sim/contact_sensing.py
+      - sim/grasp_force.py
       - sim/hand_figures.py
       - sim/hand_model.py
       - sim/matsuoka.py

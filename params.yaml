@@ -95,6 +95,9 @@ fingertip:
   figure_window_s: [20.0, 40.0]
   filmstrip_frames: 6
   figures: true
+  feedback: true
+  feedback_gain: 2.0
+  s_min_n: -0.3
 
 disturbance:
   force_n: 3.0

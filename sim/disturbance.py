@@ -294,11 +294,18 @@ def _simulate(arguments) -> Episode:
                              fingertip.control_dt_s, fingertip.settle_s, params.disturbance())
 
 
+def undisturbed_push(params: Params) -> Params:
+    """The same run without the push (thesis Figs. 5.6, 5.7), the feedback on."""
+    return replace(params, force_n=0.0)
+
+
 def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: FingertipParams, derived: Path,
-                  map_function=map, later_onsets: list[tuple[Params, dict[str, Episode]]] = ()) -> dict:
+                  map_function=map, later_onsets: list[tuple[Params, dict[str, Episode]]] = (),
+                  undisturbed: Episode | None = None) -> dict:
     """derived/sim/disturbance.json (results.md) and the figures under derived/disturbance/figures
     (apart from derived/sim/<subject>_<condition>/, which the fingertip stage owns); returns the JSON content.
-    ``later_onsets``: (push, runs) of ``phase_map_pushes`` after the first, which ``episodes`` is.
+    ``later_onsets``: (push, runs) of ``phase_map_pushes`` after the first, which ``episodes`` is;
+    ``undisturbed``: the run without the push (``undisturbed_push``), as Figs. 5.6 and 5.7.
     ``map_function`` may be a context's parallel map (the figures are drawn side by side)."""
     out = derived / "sim"
     from pipeline.atomic import write_folder, write_json
@@ -319,6 +326,12 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
                           "sweep_fraction": params.sweep_fraction, "cycle_start_finger": cycle_start_finger,
                           "period_s": round(episodes["with_feedback"].period_s, 9)}
     result["thesis_fig_5_8"] = thesis_fig_5_8(result["with_feedback"])
+    if undisturbed is not None:
+        metrics = rotation_metrics(undisturbed, fingertip.drop_distance_m)
+        result["undisturbed"] = {**{k: round(metrics[k], 9) if isinstance(metrics[k], float) else metrics[k]
+                                    for k in ("rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad")},
+                                 "max_displacement_m": round(float(undisturbed.displacement.max()), 9),
+                                 "force_feedback": True}
     if later_onsets:
         rows = [phase_map_row(summaries(pair, push), push, pair["with_feedback"].cycle_starts_s)
                 for push, pair in [(params, episodes), *later_onsets]]
@@ -337,6 +350,11 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
         for name, episode in episodes.items():
             figures[f"disturbance_neural_{name}.png"] = partial(
                 neural_sensor_figure, episode, params.figure_window_s, f"{label}, {name.replace('_', ' ')}")
+        if undisturbed is not None:
+            figures["undisturbed_rotation_fig_5_6.png"] = partial(
+                rotation_figure, {"with feedback": undisturbed}, f"no push, network {params.network}")
+            figures["undisturbed_neural_fig_5_7.png"] = partial(
+                neural_sensor_figure, undisturbed, params.figure_window_s, f"no push, network {params.network}")
         if "phase_map" in result:
             figures["disturbance_phase_map.png"] = partial(
                 phase_map_figure, result["phase_map"]["rows"], period, cycle_start_finger,
@@ -354,8 +372,12 @@ def run(context, only=None) -> None:
     except ValueError as error:  # e.g. a fitted network that does not oscillate
         raise InputError(Defect(context.params_source, "disturbance.network", f"{params.network}: {error}")) from None
     pushes = phase_map_pushes(params, period)
+    calm = undisturbed_push(params)
+    arguments = [(network, params.feedback(), calm, calm.fingertip_with_sweep(fingertip))]
     episodes, *later = simulate_pairs(network, pushes, fingertip, context.map)
-    result = write_outputs(episodes, params, fingertip, context.derived, context.map, list(zip(pushes[1:], later)))
+    (undisturbed,) = context.map(_simulate, arguments)
+    result = write_outputs(episodes, params, fingertip, context.derived, context.map, list(zip(pushes[1:], later)),
+                           undisturbed)
     for name in RUNS:
         r = result[name]
         print(f"disturbance {name}: rotation rate {r['rotation_rate_before_rad_s']:.3f} / "
@@ -368,4 +390,6 @@ def run(context, only=None) -> None:
         pm = result["phase_map"]
         line += (f"; over {pm['onsets']} push onsets in one cycle: reproduced at {pm['reproduced']}, object lost at "
                  f"{pm['dropped_with_feedback']} with the feedback and {pm['dropped_without_feedback']} without")
-    print(line)
+    calm = result["undisturbed"]
+    print(line + f"; without a push (Figs. 5.6, 5.7): {calm['rotation_rad_per_cycle']:.2f} rad per cycle, "
+                 f"dropped {calm['dropped']}")

@@ -401,6 +401,12 @@ class Params:
     figure_window_s: tuple[float, float] = (20.0, 40.0)
     filmstrip_frames: int = 6
     figures: bool = True
+    # The force feedback of Eq. 5.4 on the fitted networks, as the thesis runs its Ch. 5
+    # simulation (k_s, s_min: the disturbance stage's defaults).  Without a push the fingertips
+    # read about −0.03 N, below the −s_min threshold, so S_i stays 0 save at impacts.
+    feedback: bool = True
+    feedback_gain: float = 2.0
+    s_min_n: float = -0.3
 
     def __post_init__(self):
         for name in ("duration_s", "control_dt_s", "object_diameter_mm", "object_mass_kg", "gravity_m_s2",
@@ -422,6 +428,11 @@ class Params:
             raise ValueError("torsional_friction_m must be >= 0")
         self.model_spec()  # validates the physical constants together
         self.gains()  # and the controller's (sweep_fraction)
+        self.feedback_law()  # and Eq. 5.4's
+
+    def feedback_law(self) -> FeedbackLaw | None:
+        law = FeedbackLaw(self.feedback_gain, self.s_min_n)
+        return law if self.feedback else None
 
     def model_spec(self) -> ModelSpec:
         return ModelSpec(object_diameter_mm=self.object_diameter_mm, object_mass_kg=self.object_mass_kg,
@@ -486,7 +497,7 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
     subject, condition = key.split("_", 1)
     network = read_network(network_path)
     try:
-        driver = CpgDriver(network, None, params.control_dt_s)
+        driver = CpgDriver(network, params.feedback_law(), params.control_dt_s)
     except ValueError as exc:
         raise InputError(Defect(str(network_path), "network", str(exc))) from None
     grabber = FrameGrabber() if params.filmstrip_frames else None
@@ -501,7 +512,7 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
     error = pattern_error(simulated, human) if simulated is not None and human is not None else None
     if human is None:
         reason = reason or "no human typical pattern for this subject and condition"
-    metrics = {**metrics, "pattern_error_vs_human": error}
+    metrics = {**metrics, "pattern_error_vs_human": error, "force_feedback": params.feedback}
     metrics = {k: (round(v, 9) if isinstance(v, float) else v) for k, v in metrics.items()}
     metrics["realtime_factor"] = round(metrics["realtime_factor"], 2)
     frames = [(t, f) for t, f in episode.frames if f is not None]

@@ -57,9 +57,12 @@ def pair(tmp_path_factory):
     context = StageContext.create(root / "raw", root, params_file, jobs=2)
     params = context.stage_params("disturbance", disturbance.Params)
     fingertip = context.stage_params("fingertip", FingertipParams)
-    episodes = disturbance.simulate_pair(thesis_chapter5_network("5.1"), params, fingertip, context.map)
-    result = disturbance.write_outputs(episodes, params, fingertip, root / "derived")
-    return root, episodes, result
+    network = thesis_chapter5_network("5.1")
+    episodes = disturbance.simulate_pair(network, params, fingertip, context.map)
+    calm = disturbance.undisturbed_push(params)
+    undisturbed = disturbance._simulate((network, params.feedback(), calm, calm.fingertip_with_sweep(fingertip)))
+    result = disturbance.write_outputs(episodes, params, fingertip, root / "derived", undisturbed=undisturbed)
+    return root, {**episodes, "undisturbed": undisturbed}, result
 
 
 def test_stage_writes_the_contract_keys_and_figures(pair):
@@ -72,8 +75,21 @@ def test_stage_writes_the_contract_keys_and_figures(pair):
     assert on_disk["settings"]["force_n"] == 3.0
     figures = root / "derived" / "disturbance" / "figures"
     for name in ("disturbance_rotation.png", "disturbance_neural_with_feedback.png",
-                 "disturbance_neural_without_feedback.png"):
+                 "disturbance_neural_without_feedback.png", "undisturbed_rotation_fig_5_6.png",
+                 "undisturbed_neural_fig_5_7.png"):
         assert (figures / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_undisturbed_run_is_the_pushed_run_without_its_push(pair):
+    # Figs. 5.6/5.7: the Table 5.1 network with the feedback on and no push.  Until the push starts it
+    # is the with-feedback run step for step; it keeps the object and turns it on through the window.
+    root, episodes, result = pair
+    calm, pushed = episodes["undisturbed"], episodes["with_feedback"]
+    before = calm.t < SHORT["start_s"]
+    np.testing.assert_array_equal(calm.yaw[before], pushed.yaw[before])
+    assert not result["undisturbed"]["dropped"] and result["undisturbed"]["force_feedback"] is True
+    assert abs(result["undisturbed"]["rotation_rad_per_cycle"]) > 0.8
+    assert np.abs(calm.feedback).max() < np.abs(pushed.feedback).max()
 
 
 def test_without_feedback_the_grasp_holds_and_rotation_goes_on_through_the_push(pair):

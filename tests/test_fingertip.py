@@ -208,7 +208,8 @@ def test_stage_writes_metrics_log_figures_and_filmstrip(tmp_path, capsys):
     out = tmp_path / "derived" / "sim" / "B_d65"
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics) == {"sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
-                            "pattern_error_vs_human", "realtime_factor"}
+                            "pattern_error_vs_human", "realtime_factor", "force_feedback"}
+    assert metrics["force_feedback"] is True  # Eq. 5.4 on, as the thesis' Ch. 5 runs
     assert metrics["sim_duration_s"] == pytest.approx(8.0)
     assert metrics["dropped"] is False
     assert abs(metrics["rotation_rad"]) > 3.0
