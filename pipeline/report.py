@@ -726,14 +726,16 @@ class Pages:
         disturbance = None
         if sim["disturbance"] is not None and subject is None:
             rows = []
-            for arm in ("with_feedback", "without_feedback"):
+            # The undisturbed run (no push, feedback on: thesis Figs. 5.6, 5.7) is the table's last row.
+            arms = ("with_feedback", "without_feedback", "undisturbed")
+            for arm in arms:
                 values = sim["disturbance"].get(arm)
                 if isinstance(values, dict):
                     keys = list(DISTURBANCE_KEYS) + sorted(set(values) - set(DISTURBANCE_KEYS))
                     rows.append({"run": arm.replace("_", " "), **{k: values.get(k) for k in keys}})
             phase_map = _phase_map(sim["disturbance"].get("phase_map"))
             # A phase map the report cannot lay out as a table stays in the JSON view.
-            shown = ("with_feedback", "without_feedback") + (("phase_map",) if phase_map else ())
+            shown = arms + (("phase_map",) if phase_map else ())
             extra = {k: v for k, v in sorted(sim["disturbance"].items()) if k not in shown}
             disturbance = {"table": self.tab(pd.DataFrame(rows)) if rows else None, "extra": extra,
                            "phase_map": {"counts": phase_map["counts"], "table": self.tab(

@@ -30,7 +30,7 @@ KEYS = ("cycle_period_s", "contact_period_s", "noncontact_period_s", "rotation_r
 # Log-uniform ranges of the knobs the thesis does not give.
 RANGES = {"feedback_gain": (8.0, 60.0), "velocity_gain": (0.01, 0.05), "back_duration_s": (0.8, 4.0),
           "release_clearance_m": (0.003, 0.02), "release_speed_m_s": (0.01, 0.1), "home_radius_m": (0.052, 0.07),
-          "approach_speed_m_s": (0.03, 0.3)}
+          "approach_speed_m_s": (0.03, 0.3), "min_normal_force_n": (0.7, 5.0), "friction_safety": (1.0, 2.0)}
 
 
 def simulate(case: tuple[dict, float]) -> dict:
@@ -68,7 +68,7 @@ def main() -> None:
                              for _ in range(args.settings - 1)]
     with Pool() as pool:
         results = pool.map(simulate, [(s, d) for s in settings for d in DIAMETERS_MM])
-    held = []
+    held, knobs_held = [], []
     with open(args.out, "w") as out:
         for i, knobs in enumerate(settings):
             rows = results[3 * i:3 * i + 3]
@@ -76,11 +76,16 @@ def main() -> None:
             out.write(json.dumps({"knobs": knobs, "rows": rows, "loss": None if math.isinf(score) else score}) + "\n")
             if math.isfinite(score):
                 held.append([rows[2][k] / rows[0][k] for k in ("contact_period_s", "noncontact_period_s")])
+                knobs_held.append([math.log(knobs[k]) for k in RANGES])
     contact, noncontact = np.array(held).T
     print(f"{len(held)} of {len(settings)} settings held the object at every size; 75/50 ratios: "
           f"correlation {np.corrcoef(contact, noncontact)[0, 1]:.2f}, non-contact − contact "
           f"{(noncontact - contact).min():+.3f} … {(noncontact - contact).max():+.3f}, "
           f"non-contact ratio at most {noncontact.max():.3f}")
+    # What moves the non-contact ratio: its correlation with each knob (log scale) over the held settings.
+    logs = np.array(knobs_held)
+    print("correlation of the 75/50 non-contact ratio with each knob: " + ", ".join(
+        f"{k} {np.corrcoef(logs[:, j], noncontact)[0, 1]:+.2f}" for j, k in enumerate(RANGES)))
 
 
 if __name__ == "__main__":

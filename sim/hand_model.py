@@ -22,9 +22,11 @@ triggers start approach → manipulation (contact command) and release → back
 (return command).  The joint-margin feedback S (Eqs. 6.1–6.4) closes the loop;
 while a set manipulates, the object velocity is set from the neural output of
 the grasping set (ω_oz = k_w·y_g, Eq. 6.9; v_oz = k_v·y_g, Eq. 6.10;
-v_ox = k_v·y_g, Eq. 6.11), turned into fingertip velocities by Eq. 6.8 and
-into joint servo targets by inverse kinematics.  No object model is used:
-the approach stops where the fingertip touch sensor responds.
+v_ox = k_v·y_g, Eq. 6.11), turned into fingertip velocities by Eq. 6.8 at the
+contacts sensed from the force/torque sensors (Appendix B, ``sim.contact_sensing``,
+which also gives the object centre) and into servo targets by inverse kinematics;
+the grasping fingers press with the forces of Eqs. 6.5–6.7 (``sim.grasp_force``).
+The object's size is not used: the first grasp closes until contact is sensed.
 """
 from __future__ import annotations
 

@@ -35,8 +35,8 @@ period (sim/hand_model.ControllerParams.back_duration_s).
 The thesis' constant non-contact period is not within reach of the controller's own
 knobs.  N1's non-contact period is N2's contact period less the overlap of the two
 neurons' activity, so it can stay while the contact shortens only if the overlap
-shrinks by as much (thesis: 0.6 s per switch at 50 mm, 0.25 s at 75 mm; here 0.52 and
-0.37 s).  Over 120 random settings of k_s (8–60), k_w (0.01–0.05 rad/s), the back
+shrinks by as much (thesis: 0.6 s per switch at 50 mm, 0.25 s at 75 mm; here 0.44 and
+0.29 s).  Over 120 random settings of k_s (8–60), k_w (0.01–0.05 rad/s), the back
 duration (0.8–4 s), the release clearance and speed, the home radius and the approach
 speed, 62 held the object at every size; their 75/50 ratios of non-contact and contact
 period correlated 0.89, the non-contact ratio exceeded the contact ratio by −0.04 to

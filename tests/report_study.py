@@ -205,6 +205,8 @@ def write_sim(derived: Path) -> None:
                           "rotation_rate_after_rad_s": 0.19, "max_displacement_m": 0.004},
         "without_feedback": {"dropped": True, "rotation_rate_before_rad_s": 0.2, "rotation_rate_during_rad_s": 0.15,
                              "rotation_rate_after_rad_s": 0.0, "max_displacement_m": 0.05},
+        "undisturbed": {"dropped": False, "max_displacement_m": 0.003, "rotation_rad": 19.0,
+                        "rotation_rad_per_cycle": 1.91, "max_tilt_rad": 0.02, "force_feedback": True},
         "thesis_fig_5_8": {"object_held": True, "contact_commands_kept": True, "rotation_halted_during_push": True,
                            "rotation_resumed_after_push": True, "reproduced": True},
         "phase_map": {"onsets": 2, "reproduced": 1, "dropped_with_feedback": 1, "dropped_without_feedback": 0, "rows": [

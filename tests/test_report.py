@@ -245,7 +245,8 @@ def test_simulation_runs_show_filmstrip_on_the_index_and_everything_on_the_subje
     metrics = _rows_with(page(out, "index.html"), ["subject", "condition", "sim_duration_s", "rotation_rad"])
     assert metrics == [["A", "d65", "30", "4.2", "0.11", "no", "0.05", "0.12", "9.5"]]
     disturbance = _rows_with(page(out, "index.html"), ["run", "dropped", "rotation_rate_before_rad_s"])
-    assert [r[:4] for r in disturbance] == [["with feedback", "no", "0.2", "0.01"], ["without feedback", "yes", "0.2", "0.15"]]
+    assert [r[:4] for r in disturbance] == [["with feedback", "no", "0.2", "0.01"], ["without feedback", "yes", "0.2", "0.15"],
+                                            ["undisturbed", "no", "—", "—"]]  # Figs. 5.6/5.7: no push, no rates
     # The phase map is a table of its own (one row per push onset), not part of the JSON view.
     phase_map = _rows_with(page(out, "index.html"), ["start_s", "after_cycle_start_s", "contact_fingers_at_onset"])
     assert [r[:4] for r in phase_map] == [["25", "0.5", "thumb index middle", "no"], ["27", "2.5", "thumb ring", "yes"]]
