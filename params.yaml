@@ -123,6 +123,8 @@ size_sweep:
   back_duration_s: 2.5
   velocity_gain: 0.031
   lift_gain: 0.0006
+  min_normal_force_n: 2.0
+  friction_safety: 1.4
   object_mass_kg: 0.05
   rotate_object_length_m: 0.08
   lift_object_length_m: 0.36

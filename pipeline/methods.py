@@ -321,6 +321,9 @@ def fingertip_text(s: dict, facts: dict) -> list[str]:
             + (" (" + ", ".join(parts) + ")" if parts else ""))
     out = [text + ", with the approach, rotation, release and return motions of Kurita's Eqs. 5.5–5.8 started by "
                   "the neurons' outputs (contact command where y_i rises above 0, return where it falls back to 0)."]
+    feedback = find(s, "force_feedback", "feedback")
+    if feedback is not None:
+        out.append("The fingertip force feedback of Eq. 5.4 was " + ("on" if feedback else "off") + ".")
     timing = _setting_list([(find(s, "control_dt_s"), "sensors, CPG and force laws were updated every {} s"),
                             (find(s, "settle_s"), "the fingertips first grasped the object together for {} s"),
                             (find(s, "duration_s", "sim_duration_s"), "each run lasted {} s of simulated time")])
@@ -381,6 +384,12 @@ def size_sweep_text(s: dict, facts: dict) -> list[str]:
                            (find(s, "lift_gain"), "k_v = {} m/s")])
     if gains:
         text += " (" + ", ".join(gains) + ")"
+    grasp = _setting_list([(find(s, "min_normal_force_n"), "at least {} N normal force each"),
+                           (find(s, "friction_safety"), "friction cones of μ/{}")])
+    text += ("; the grasping fingers pressed with forces balancing the object's weight with soft-finger moments "
+             "(Eqs. 6.5–6.7, least total normal force" + (", " + ", ".join(grasp) if grasp else "") + ") at "
+             "contact points sensed from each fingertip's force/torque sensor (Appendix B), which also gave "
+             "the object centre and the r_i of Eq. 6.8; the first grasp closed until contact was sensed")
     if rotate is not None:
         text += f"; cylinders of {_list(_num(d) for d in rotate)} mm were rotated"
     if lift is not None:

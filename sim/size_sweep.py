@@ -82,6 +82,9 @@ class Params:
     back_duration_s: float = ControllerParams.back_duration_s
     velocity_gain: float = ControllerParams.velocity_gain
     lift_gain: float = ControllerParams.lift_gain
+    # Eqs. 6.5–6.7: each grasping fingertip's least normal force and the cones' μ divisor.
+    min_normal_force_n: float = ControllerParams.min_normal_force_n
+    friction_safety: float = ControllerParams.friction_safety
     object_mass_kg: float = ObjectSpec.mass_kg
     # Rotation holds the object at its middle; lifting regrasps lower on it every stroke, so
     # the lifted cylinder is long and first grasped near its top (see ObjectSpec.grasp_offset_m).
@@ -93,7 +96,7 @@ class Params:
     # 10 mm further out the fingertips start extended enough (θ3 ≈ 0.8–1.0 rad) for that.
     lift_grasp_depth_m: float = 0.10
     # Lifting's own k_s and back motion (the thesis gives neither for either motion): with the
-    # rotation's (24, 2.5 s, set for Fig. 6.13's periods) the 50 mm lift, its joint 3 at the
+    # rotation's (28, 2.5 s, set for Fig. 6.13's periods) the 50 mm lift, its joint 3 at the
     # limit 0 with S ≈ 0, falls into a 1.3 s chatter of the network instead of regrasping.
     lift_feedback_gain: float = 20.0
     lift_back_duration_s: float = 0.8
@@ -184,7 +187,8 @@ def simulate_case(params: Params, motion: str, diameter_mm: float) -> HandRun:
         length, offset = params.rotate_object_length_m, 0.0
     obj = ObjectSpec(diameter_mm=diameter_mm, length_m=length, mass_kg=params.object_mass_kg, grasp_offset_m=offset)
     controller = ControllerParams(motion=motion, feedback_gain=feedback_gain, back_duration_s=back_duration_s,
-                                  velocity_gain=params.velocity_gain, lift_gain=params.lift_gain)
+                                  velocity_gain=params.velocity_gain, lift_gain=params.lift_gain,
+                                  min_normal_force_n=params.min_normal_force_n, friction_safety=params.friction_safety)
     return simulate_hand(obj, controller, params.duration_s, geometry=geometry, timestep_s=params.timestep_s)
 
 

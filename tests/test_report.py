@@ -465,3 +465,12 @@ def test_a_disturbance_without_a_usable_phase_map_still_reports(tmp_path, phase_
     assert rows["disturbance"][3] == "with feedback: held; without feedback: dropped; Fig. 5.8 reproduced at 25 s"
     assert "The push at" not in index.all_text
     assert ("<th>phase_map</th>" in (out / "reports" / "index.html").read_text(encoding="utf-8")) == (phase_map is not None)
+
+
+def test_methods_state_the_hand_facing_the_grasp_forces_and_the_fingertip_feedback():
+    sweep = " ".join(methods.size_sweep_text({"min_normal_force_n": 2.0, "friction_safety": 1.4,
+                                              "lift_diameters_mm": [50.0]}, {}))
+    assert "facing down to rotate and slide and facing up to lift" in sweep
+    assert "at least 2 N normal force each, friction cones of μ/1.4" in sweep and "Appendix B" in sweep
+    assert "Eq. 5.4 was on" in " ".join(methods.fingertip_text({"feedback": True, "duration_s": 60.0}, {}))
+    assert "Eq. 5.4 was off" in " ".join(methods.fingertip_text({"feedback": False, "duration_s": 60.0}, {}))
