@@ -227,6 +227,9 @@ NOSLIP_ITERATIONS = 0
 GRASP_HEIGHT_M = 0.25  # object centre height at the start; the floor (z = 0) catches a dropped object
 SERVO_GAIN_NM_PER_RAD = 4.0
 SERVO_FORCE_LIMIT_NM = 3.0  # the actuator's 0.3 N m rating × harmonic gear, derated (Table 6.1)
+# Re-solve the grasp forces once a contact has moved this far or its normal turned this much.
+GRASP_RESOLVE_M = 0.0005
+GRASP_RESOLVE_RAD = 0.01
 TIP_MASS_KG = 0.01  # the fingertip body below the force/torque sensor (its weight is tared off the reading)
 
 
@@ -505,6 +508,7 @@ class HandTask(control.Task):
         self.y = np.zeros(2)
         self.contacts = [None] * N_FINGERS
         self.grasp_forces = np.zeros((N_FINGERS, 3))
+        self._solved_grasp = None  # (grasping fingers, points, normals) the grasp forces were solved for
         self._steps_since_control = 0
         self.control_step()
 
@@ -539,12 +543,21 @@ class HandTask(control.Task):
     def _grasp_forces(self, grasping: list) -> np.ndarray:
         """Eqs. 6.5–6.7 for the grasping fingers at their sensed contacts (the object's weight is the
         external force; the manipulation fingers touch nothing).  One fingertip alone cannot
-        balance it: it presses with the margin force."""
+        balance it: it presses with the margin force.  The LP is solved again once the grasping set
+        changes or a contact has moved ``GRASP_RESOLVE_M`` or turned ``GRASP_RESOLVE_RAD`` since
+        the last solution (a solve costs several physics steps); otherwise that solution stands."""
         p, forces = self.params, np.zeros((N_FINGERS, 3))
         if not grasping:
+            self._solved_grasp = None
             return forces
         points = np.array([self.contacts[f][0] for f in grasping]) - np.asarray(self.center)
         normals = np.array([self.contacts[f][1] for f in grasping])
+        solved = self._solved_grasp
+        if (solved is not None and solved[0] == grasping
+                and np.abs(points - solved[1]).max() < GRASP_RESOLVE_M
+                and np.abs(normals - solved[2]).max() < GRASP_RESOLVE_RAD):
+            return self.grasp_forces
+        self._solved_grasp = (grasping, points, normals)
         # Inside the cones of μ / friction_safety where that balances, else of μ itself (two adjacent
         # fingertips, 90° apart, need μ ≥ 1), else the margin force along each normal.
         for friction in (self.model.object.friction / p.friction_safety, self.model.object.friction):
