@@ -290,8 +290,9 @@ def phase_map_row(summaries: dict, push: Params, cycle_starts_s: np.ndarray) -> 
 def _simulate(arguments) -> Episode:
     network, feedback, params, fingertip = arguments
     driver = CpgDriver(network, feedback, fingertip.control_dt_s)
+    push = params.disturbance() if params.force_n > 0 else None  # none: no push window on its figures
     return simulate_rotation(driver, params.duration_s, fingertip.model_spec(), fingertip.gains(),
-                             fingertip.control_dt_s, fingertip.settle_s, params.disturbance())
+                             fingertip.control_dt_s, fingertip.settle_s, push)
 
 
 def undisturbed_push(params: Params) -> Params:
