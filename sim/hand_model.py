@@ -704,8 +704,8 @@ class HandTask(control.Task):
         radius, ux, uy = self._radial(finger, state.target)
         height = state.target[2] - cz
         if state.phase == "approach":
-            # Inward until the fingertip sensor responds (no object model); the grip force then
-            # presses the fingertip on (see control_step).
+            # Inward until the fingertip sensor responds (the object's size is not used); the grasp
+            # force then presses the fingertip on (see _command_servos).
             if math.isnan(state.contact_radius) and touching:
                 state.contact_radius = math.hypot(tip[0] - cx, tip[1] - cy)
             radius -= p.approach_speed_m_s * dt
