@@ -3,8 +3,13 @@ contact period falls with object size (thesis Fig. 6.13)?
 
 Reproduces the measurement quoted in sim/size_sweep.py's docstring and
 tests/test_hand.py::test_the_noncontact_period_falls_with_size_as_the_contact_period_does
-(2026-12-13: seed 1, 120 settings, 62 held the object at every size; the 75/50 mm ratios
-of non-contact and contact period correlated 0.89, non-contact − contact −0.04 … +0.08).
+(2026-12-13, the fixed-grip controller: seed 1, 120 settings, 62 held the object at every
+size; the 75/50 mm ratios of non-contact and contact period correlated 0.89, non-contact −
+contact −0.04 … +0.08.  2026-12-17, with the Eqs. 6.5–6.7 grasp forces at sensed contacts and
+their two knobs added: seed 2, 16 settings, 10 held; correlation 0.87, non-contact − contact
+−0.02 … +0.05, non-contact ratio at most 0.94; it fell with the normal-force margin (r = −0.82),
+k_s and k_w (−0.57 each) and rose with the back duration (+0.54) and friction_safety (+0.49);
+the settings nearest 1 were those whose contact ratio also rose to 0.92; the defaults scored best.)
 
     .venv/bin/python research/noncontact_search.py --seed 1 --settings 120 --out search.jsonl
 

@@ -36,13 +36,13 @@ The thesis' constant non-contact period is not within reach of the controller's 
 knobs.  N1's non-contact period is N2's contact period less the overlap of the two
 neurons' activity, so it can stay while the contact shortens only if the overlap
 shrinks by as much (thesis: 0.6 s per switch at 50 mm, 0.25 s at 75 mm; here 0.44 and
-0.29 s).  Over 120 random settings of k_s (8–60), k_w (0.01–0.05 rad/s), the back
-duration (0.8–4 s), the release clearance and speed, the home radius and the approach
-speed, 62 held the object at every size; their 75/50 ratios of non-contact and contact
-period correlated 0.89, the non-contact ratio exceeded the contact ratio by −0.04 to
-+0.08 (thesis: +0.19) and never passed 0.97 (thesis: 1.04); the defaults came within
-0.5 % of the best score against Fig. 6.13's twelve numbers (setting 90 of the search:
-0.505 against 0.508) (research/noncontact_search.py reproduces the search;
+0.29 s).  Over 16 random settings of k_s (8–60), k_w (0.01–0.05 rad/s), the back
+duration (0.8–4 s), the release clearance and speed, the home radius, the approach speed,
+the normal-force margin (0.7–5 N) and friction_safety (1–2), 10 held the object at every
+size; their 75/50 ratios of non-contact and contact period correlated 0.87, the non-contact
+ratio exceeded the contact ratio by −0.02 to +0.05 (thesis: +0.19) and never passed 0.94
+(thesis: 1.04); the defaults scored best against Fig. 6.13's twelve numbers
+(research/noncontact_search.py reproduces the search, and what moves the ratio;
 tests/test_hand.py::test_the_noncontact_period_falls_with_size_as_the_contact_period_does
 runs three of its settings).
 """

@@ -284,10 +284,11 @@ def test_the_noncontact_period_falls_with_size_as_the_contact_period_does(settin
     """Thesis Fig. 6.13: from 50 to 75 mm the contact period falls to 0.85 of its length and the non-contact
     period stays (1.04), a gap of 0.19.  In this two-neuron half-centre N1's non-contact period is N2's
     contact less the overlap, and it follows the contact period whatever the controller's own knobs: over
-    120 random settings of k_s, k_w, the back duration, release clearance and speed, home radius and approach
-    speed (62 holding the object at every size), the 75/50 ratios correlated 0.89 and the non-contact ratio
-    exceeded the contact ratio by −0.04 to +0.08, never above 0.97 (research/noncontact_search.py, seed 1).
-    Three of those settings (the defaults: contact 0.85, non-contact 0.90)."""
+    16 random settings of k_s, k_w, the back duration, release clearance and speed, home radius, approach
+    speed, normal-force margin and friction_safety (10 holding the object at every size), the 75/50 ratios
+    correlated 0.87 and the non-contact ratio exceeded the contact ratio by −0.02 to +0.05, never above 0.94
+    (research/noncontact_search.py, seed 2).  The defaults (contact 0.83, non-contact 0.88) and two settings
+    of the earlier fixed-grip search (seed 1)."""
     ratios = {"contact": [], "noncontact": []}
     for diameter in (50.0, 75.0):
         run = hm.simulate_hand(hm.ObjectSpec(diameter_mm=diameter, length_m=0.08), hm.ControllerParams(**settings), 48.0)
