@@ -98,6 +98,7 @@ fingertip:
   feedback: true
   feedback_gain: 2.0
   s_min_n: -0.3
+  log_encoding: json
 
 disturbance:
   force_n: 3.0

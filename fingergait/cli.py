@@ -15,6 +15,7 @@ import sys
 import threading
 from pathlib import Path
 
+from pipeline import output_lock
 from pipeline.errors import Defect, InputError
 from pipeline.stage import DEMO_RAW, StageContext
 
@@ -52,6 +53,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     demo = sub.add_parser("demo-data", help="write the synthetic demo study with its ground truth")
     demo.add_argument("dir", type=Path)
     demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--encoding", choices=("json", "protobuf"), default="json",
+                      help="sample block encoding of the run files (raw data contract)")
     demo.add_argument("--if-missing", action="store_true",
                       help="do nothing when DIR already holds a study (its dataset_description.json)")
 
@@ -95,7 +98,7 @@ def _demo(args) -> int:
     if args.if_missing and (args.dir / "dataset_description.json").exists():
         print(f"{args.dir}: a study is already there; left as it is")
         return 0
-    write_demo_study(args.dir, seed=args.seed)
+    write_demo_study(args.dir, seed=args.seed, encoding=args.encoding)
     print(args.dir)
     return 0
 
@@ -135,12 +138,13 @@ def _stage(args) -> int:
                                                                   f"(split stages: {', '.join(SPLIT)})"))
     if args.name == "report":
         _resolve_all(context)
-    try:
-        module.collect(context) if args.collect else module.run(context, only=args.only)
-    except BaseException:
-        context.close(wait=False)  # failed or interrupted: the queued items are dropped
-        raise
-    context.close()
+    with output_lock.hold(context.out):
+        try:
+            module.collect(context) if args.collect else module.run(context, only=args.only)
+        except BaseException:
+            context.close(wait=False)  # failed or interrupted: the queued items are dropped
+            raise
+        context.close()
     return 0
 
 

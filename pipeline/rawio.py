@@ -22,8 +22,11 @@ import numpy as np
 import orjson
 from mcap.writer import CompressionType, Writer
 
+from . import mcap_integrity
 from .errors import Defect, printable
 from .layout import RUN_NUMBER, RunFile, parse_run_filename
+from .mcap_integrity import seconds as _seconds
+from .protoblocks import FILE_DESCRIPTOR_SET, BlockError, TopicDecoder, encode_block
 
 SAMPLE_BLOCK = "fingergait.SampleBlock"
 EVENT = "fingergait.Event"
@@ -37,6 +40,7 @@ REQUIRED_METADATA = {
 }
 FORCE_CHANNELS = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+ENCODINGS = ("json", "protobuf")  # of sample blocks
 
 _SAMPLE_BLOCK_SCHEMA = json.dumps({
     "title": SAMPLE_BLOCK, "type": "object",
@@ -154,14 +158,20 @@ class RunWriter:
     wrong types) exactly as a broken recorder would.
     """
 
-    def __init__(self, path: str | Path, compression: str = "zstd", chunk_size: int = 1 << 20, chunked: bool = True):
+    def __init__(self, path: str | Path, compression: str = "zstd", chunk_size: int = 1 << 20, chunked: bool = True,
+                 encoding: str = "json"):
+        if encoding not in ENCODINGS:
+            raise ValueError(f"sample block encoding {encoding!r}: expected one of {ENCODINGS}")
+        self.encoding = encoding
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream = open(self.path, "wb")
+        # The mcap writer leaves the data section's CRC out unless asked: without it, records
+        # outside chunks (the 'recording' metadata) would have no check at all.
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=COMPRESSIONS[compression],
-                              use_chunking=chunked)
+                              use_chunking=chunked, enable_data_crcs=True)
         self._writer.start(profile="", library="fingergait")
-        self._schemas: dict[str, int] = {}
+        self._schemas: dict[tuple[str, str], int] = {}
         self._channels: dict[str, int] = {}
 
     def __enter__(self) -> "RunWriter":
@@ -177,23 +187,31 @@ class RunWriter:
 
     def _channel(self, topic: str, schema_name: str, schema_encoding: str, schema: bytes, message_encoding: str) -> int:
         if topic not in self._channels:
-            if schema_name not in self._schemas:
-                self._schemas[schema_name] = self._writer.register_schema(schema_name, schema_encoding, schema)
-            self._channels[topic] = self._writer.register_channel(topic, message_encoding, self._schemas[schema_name])
+            key = (schema_name, schema_encoding)
+            if key not in self._schemas:
+                self._schemas[key] = self._writer.register_schema(schema_name, schema_encoding, schema)
+            self._channels[topic] = self._writer.register_channel(topic, message_encoding, self._schemas[key])
         return self._channels[topic]
 
     def metadata(self, values: dict[str, str], name: str = "recording") -> None:
         self._writer.add_metadata(name, {str(k): str(v) for k, v in values.items()})
 
-    def raw_message(self, topic: str, payload: bytes, log_time: int, schema_name: str = SAMPLE_BLOCK) -> None:
-        """Write a JSON message with arbitrary payload bytes (for broken-file tests)."""
-        schema = _EVENT_SCHEMA if schema_name == EVENT else _SAMPLE_BLOCK_SCHEMA
-        channel = self._channel(topic, schema_name, "jsonschema", schema, "json")
+    def raw_message(self, topic: str, payload: bytes, log_time: int, schema_name: str = SAMPLE_BLOCK,
+                    encoding: str = "json") -> None:
+        """Write a message with arbitrary payload bytes (broken-file tests; copies of a file's messages)."""
+        if encoding == "protobuf":
+            channel = self._channel(topic, SAMPLE_BLOCK, "protobuf", FILE_DESCRIPTOR_SET, "protobuf")
+        else:
+            schema = _EVENT_SCHEMA if schema_name == EVENT else _SAMPLE_BLOCK_SCHEMA
+            channel = self._channel(topic, schema_name, "jsonschema", schema, "json")
         self._writer.add_message(channel, log_time=log_time, publish_time=log_time, data=payload)
 
     def sample_block(self, topic: str, t0_ns: int, rate_hz: float, channels: Sequence[str],
                      units: Sequence[str], data: np.ndarray) -> None:
-        """One block; ``data`` has shape (samples, channels); NaN/inf are written as null."""
+        """One block; ``data`` has shape (samples, channels); NaN/inf are written as null (json) or kept (protobuf)."""
+        if self.encoding == "protobuf":
+            self.raw_message(topic, encode_block(t0_ns, rate_hz, channels, units, data), int(t0_ns), encoding="protobuf")
+            return
         # orjson writes numpy arrays ~10x faster than json.dumps, the same compact text, NaN/inf as null.
         columns = np.ascontiguousarray(np.asarray(data, dtype=np.float64).T)
         body = {"t0": int(t0_ns), "rate_hz": float(rate_hz), "channels": list(channels),
@@ -235,7 +253,8 @@ class RunWriter:
 # length field must never make the reader allocate what the file does not hold
 # (every length is checked against the bytes that are really there, chunks are
 # decompressed with a bounded output), every record's byte offset is known for
-# the defect message, and the per-message work is a few struct unpacks.
+# the defect message, and the per-message work is a few struct unpacks.  What the
+# file's CRCs and summary say is then checked against what was read (mcap_integrity).
 
 MAGIC = b"\x89MCAP0\r\n"
 # Writers cut chunks of a few MB; a chunk declaring more than this is corrupt.
@@ -244,6 +263,9 @@ MAX_CHUNK_BYTES = 256 << 20
 # received: a corrupt timestamp would otherwise ask for gigabytes of NaN.
 _GRID_SLACK_VALUES = 1 << 24
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA = 1, 2, 3, 4, 5, 6, 12
+_OP_ATTACHMENT, _OP_DATA_END = 9, 15
+_SUMMARY_OPCODES = frozenset((mcap_integrity.OP_CHUNK_INDEX, mcap_integrity.OP_ATTACHMENT_INDEX,
+                              mcap_integrity.OP_STATISTICS, mcap_integrity.OP_METADATA_INDEX))
 _RECORD = struct.Struct("<BQ")
 _MESSAGE = struct.Struct("<HIQQ")
 _OPCODE_NAMES = {1: "header", 2: "footer", 3: "schema", 4: "channel", 5: "message", 6: "chunk", 7: "message index",
@@ -395,10 +417,6 @@ def _where(offset: int, inner_offset: int | None) -> str:
     return f"byte {offset}" if inner_offset is None else f"byte {offset} (chunk) + {inner_offset}"
 
 
-def _seconds(ns: int) -> str:
-    return f"t={ns / 1e9:.6f} s"
-
-
 def _spells_boolean(payload: bytes) -> bool:
     """Whether the JSON text contains ``true`` or ``false`` anywhere (single-byte finds are fast)."""
     for letter, word in ((b"t", b"true"), (b"f", b"false")):
@@ -489,9 +507,12 @@ class _Reader:
         self.handlers: dict = {}  # channel id -> function(payload, log_time)
         self.blocks: dict[str, _Blocks] = {}
         self.wrenches: dict[str, _Wrenches] = {}
+        self.encodings: dict[str, str] = {}  # topic -> message encoding of its sample blocks
+        self.protobuf: dict[str, TopicDecoder] = {}  # payloads of protobuf topics, decoded after the container
         self.events: list[tuple[int, str, str]] = []
         self.ignored: set[str] = set()
         self.bad_messages: dict[str, int] = {}
+        self.seen = mcap_integrity.Seen()
 
     def defect(self, where: str, problem: str, fatal: bool = True) -> None:
         self.defects.append(Defect(self.file, where, problem, fatal))
@@ -513,22 +534,30 @@ class _Reader:
         if bytes(data[:8]) != MAGIC:
             self.defect("byte 0", f"not an MCAP file: expected the magic bytes {MAGIC!r}, found {bytes(data[:8])!r}")
             return
-        footer_end = None
+        footer = None
         try:
             for offset, opcode, body in _records(data, len(MAGIC)):
                 if offset == len(MAGIC) and opcode != _OP_HEADER:
                     self.defect("byte 8", "expected the MCAP header record first")
-                self.top_record(offset, opcode, body)
                 if opcode == _OP_FOOTER:
-                    footer_end = offset + _RECORD.size + len(body)
+                    footer = offset, body
                     break
+                self.top_record(offset, opcode, body)
         except _CorruptRecord as exc:
             self.defect("", f"truncated or corrupt MCAP file: {exc}")
             return
-        if footer_end is None:
+        finally:
+            for opcode, (where, count) in sorted(self.seen.unknown.items()):
+                self.defect(where, f"record of unknown opcode 0x{opcode:02x} skipped"
+                                   + (f" ({count} such records)" if count > 1 else ""), fatal=False)
+        if footer is None:
             self.defect(f"byte {len(data)}", "truncated MCAP file: it ends before the footer record and closing magic")
-        elif bytes(data[footer_end:]) != MAGIC:
+            return
+        footer_end = footer[0] + _RECORD.size + len(footer[1])
+        if bytes(data[footer_end:]) != MAGIC:
             self.defect(f"byte {footer_end}", "truncated or corrupt MCAP file: expected the closing magic bytes after the footer")
+        else:
+            mcap_integrity.check(self.seen, data, *footer, self.defect)
 
     def top_record(self, offset: int, opcode: int, body: memoryview) -> None:
         try:
@@ -537,19 +566,39 @@ class _Reader:
             elif opcode == _OP_METADATA:
                 fields = _Fields(body)
                 name, values = fields.string(), fields.string_map()
+                self.seen.metadata[offset] = name
                 if name == "recording":
                     if self.metadata is not None:
                         self.defect("metadata", "more than one 'recording' metadata record")
                     self.metadata = values
+            elif opcode == _OP_ATTACHMENT:
+                self.attachment(offset, body)
+            elif opcode == _OP_DATA_END:
+                self.seen.data_end = offset, _Fields(body).uint(4)
+            elif opcode in _SUMMARY_OPCODES:
+                self.seen.summary.append((offset, opcode, body))
             else:
                 self.record(offset, opcode, body)
         except (_CorruptRecord, UnicodeDecodeError) as exc:
             name = _OPCODE_NAMES.get(opcode, f"opcode 0x{opcode:02x}")
             self.defect(f"byte {offset}", f"corrupt {name} record ({exc})")
 
+    def attachment(self, offset: int, body: memoryview) -> None:
+        fields = _Fields(body)
+        fields.take(16)  # log and create time
+        name = fields.string()
+        fields.string()  # media type
+        fields.blob(8)
+        covered = fields.pos
+        self.seen.attachments[offset] = name
+        crc = fields.uint(4)
+        if crc and zlib.crc32(body[:covered]) != crc:
+            self.defect(f"byte {offset}", f"attachment {printable(name, 80)!r}: its CRC does not match: it is corrupt")
+
     def chunk(self, offset: int, body: memoryview) -> None:
         fields = _Fields(body)
-        fields.take(16)  # message start and end time: the messages carry their own
+        # the messages carry their own times; these are compared with the summary's chunk index
+        self.seen.chunks[offset] = fields.uint(8), fields.uint(8)
         size, crc = fields.uint(8), fields.uint(4)
         compression = fields.string()
         compressed = fields.blob(8)
@@ -570,6 +619,12 @@ class _Reader:
             if len(body) < _MESSAGE.size:
                 raise _CorruptRecord("message record shorter than its fixed fields")
             channel_id, _, log_time, _ = _MESSAGE.unpack_from(body)
+            seen = self.seen
+            seen.message_counts[channel_id] = seen.message_counts.get(channel_id, 0) + 1
+            if log_time < seen.first_time:
+                seen.first_time = log_time
+            if log_time > seen.last_time:
+                seen.last_time = log_time
             handler = self.handlers.get(channel_id)
             if handler is None:
                 self.bad_message("", _where(offset, inner_offset),
@@ -588,6 +643,9 @@ class _Reader:
                 self.defect(_where(offset, inner_offset), f"channel {topic} refers to schema id {schema_id}, which no schema record defines")
             if channel_id not in self.handlers:
                 self.handlers[channel_id] = self.handler(_Channel(topic, encoding, name, schema))
+                self.seen.topics[channel_id] = topic
+        elif opcode not in _OPCODE_NAMES:
+            self.seen.unknown_record(_where(offset, inner_offset), opcode)
 
     # -- messages
 
@@ -600,12 +658,18 @@ class _Reader:
             if name == EVENT and encoding == "json":
                 return self.event
             expected = f"{EVENT} in json"
-        elif name == SAMPLE_BLOCK and encoding == "json":
-            return functools.partial(self.sample_block, topic)
+        elif name == SAMPLE_BLOCK and encoding in ("json", "protobuf"):
+            if self.encodings.setdefault(topic, encoding) != encoding:
+                self.defect(topic, f"sample blocks in {encoding} after {self.encodings[topic]}: "
+                                   "expected one encoding per topic (the second channel is not read)")
+                return lambda payload, log_time: None
+            if encoding == "json":
+                return functools.partial(self.sample_block, topic)
+            return self.protobuf.setdefault(topic, TopicDecoder()).add
         elif topic == "/force" and name == WRENCH and encoding == "cdr":
             return self.wrenches.setdefault(topic, _Wrenches(channel.schema)).add
         else:
-            expected = f"{SAMPLE_BLOCK} in json" + (f" or {WRENCH} in cdr" if topic == "/force" else "")
+            expected = f"{SAMPLE_BLOCK} in json or protobuf" + (f" or {WRENCH} in cdr" if topic == "/force" else "")
         problem = f"schema {name!r} in {encoding!r}: expected {expected}"
         return lambda payload, log_time: self.bad_message(topic, topic, problem)
 
@@ -632,7 +696,31 @@ class _Reader:
         if problem:
             self.bad_message(topic, f"{topic} {_seconds(log_time)}", problem)
             return
-        t0, rate, channels, units = body["t0"], body["rate_hz"], body["channels"], body["units"]
+        self.add_block(topic, log_time, body["t0"], body["rate_hz"], body["channels"], body["units"], array)
+
+    def protobuf_blocks(self, topic: str, decoder: TopicDecoder) -> None:
+        """A topic's protobuf payloads, decoded together once the container is read."""
+        for log_time, block in zip(decoder.log_times, decoder.decode()):
+            if isinstance(block, BlockError):
+                self.bad_message(topic, f"{topic} {_seconds(log_time)}", f"not a protobuf SampleBlock ({block})")
+                continue
+            t0, rate, channels, units, array = block
+            blocks = self.blocks.get(topic)
+            if (blocks is not None and rate == blocks.rate_hz and channels == blocks.channel_list
+                    and units == blocks.unit_list):
+                blocks.starts.append(t0)  # the usual block: add_block's checks, passed already
+                blocks.arrays.append(array)
+                continue
+            problem = _header_problem({"t0": t0, "rate_hz": rate, "channels": channels, "units": units})
+            if problem:
+                self.bad_message(topic, f"{topic} {_seconds(log_time)}", problem)
+                continue
+            self.add_block(topic, log_time, t0, rate, channels, units, array)
+
+    def add_block(self, topic: str, log_time: int, t0: int, rate: float, channels: list[str], units: list[str],
+                  array: np.ndarray) -> None:
+        """A decoded block whose header is valid: it must repeat its topic's rate, channels and units."""
+        blocks = self.blocks.get(topic)
         if blocks is None:
             blocks = self.blocks[topic] = _Blocks(float(rate), tuple(channels), tuple(units), list(channels), list(units))
         elif rate != blocks.rate_hz:
@@ -712,7 +800,7 @@ def _grid_blocks(reader: _Reader, topic: str, blocks: _Blocks) -> _Gridded | Non
         return None
     if offsets == list(itertools.accumulate(lengths[:-1], initial=0)):
         # the usual case: each block starts where the previous one ended
-        signal = Signal(topic, rate, blocks.channels, blocks.units, 0.0, np.concatenate(arrays))
+        signal = Signal(topic, rate, blocks.channels, blocks.units, 0.0, np.concatenate(arrays, dtype=float))
         return t_first, signal, np.ones(total, dtype=bool)
     data = np.full((total, len(blocks.channels)), np.nan)
     filled = np.zeros(total, dtype=bool)
@@ -817,6 +905,8 @@ def _check_metadata(reader: _Reader, run: RunFile | None) -> dict[str, str]:
 def _read_run(path: Path, run: RunFile | None) -> Recording:
     reader = _Reader(path, run)
     reader.read()
+    for topic, decoder in reader.protobuf.items():
+        reader.protobuf_blocks(topic, decoder)
     metadata = _check_metadata(reader, run)
     task = run.task if run else metadata.get("task", "")
     gridded: dict[str, _Gridded | None] = {}

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.errors import Defect, InputError
+from pipeline.rawio import ENCODINGS
 from pipeline.pattern import ContactPattern
 
 from . import physics_util
@@ -407,6 +408,8 @@ class Params:
     feedback: bool = True
     feedback_gain: float = 2.0
     s_min_n: float = -0.3
+    # Sample block encoding of the simulated fsr.mcap (raw data contract: json or protobuf).
+    log_encoding: str = "json"
 
     def __post_init__(self):
         for name in ("duration_s", "control_dt_s", "object_diameter_mm", "object_mass_kg", "gravity_m_s2",
@@ -426,6 +429,8 @@ class Params:
             raise ValueError(f"fsr_threshold_n must be positive or null (got {self.fsr_threshold_n!r})")
         if self.torsional_friction_m < 0:
             raise ValueError("torsional_friction_m must be >= 0")
+        if self.log_encoding not in ENCODINGS:
+            raise ValueError(f"log_encoding must be one of {', '.join(ENCODINGS)} (got {self.log_encoding!r})")
         self.model_spec()  # validates the physical constants together
         self.gains()  # and the controller's (sweep_fraction)
         self.feedback_law()  # and Eq. 5.4's
@@ -507,7 +512,8 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
     metrics = rotation_metrics(episode, params.drop_distance_m)
     run_file = physics_util.write_contact_log(out / "fsr.mcap", subject, condition, episode.touch,
                                               1.0 / params.control_dt_s, FINGERS, params.object_diameter_mm,
-                                              params.fsr_threshold_n, {"source": "fingergait fingertip simulation"})
+                                              params.fsr_threshold_n, {"source": "fingergait fingertip simulation"},
+                                              encoding=params.log_encoding)
     simulated, reason = analyse_simulated_log(run_file, driver.period_s, contact_params, params.cycle_tolerance)
     error = pattern_error(simulated, human) if simulated is not None and human is not None else None
     if human is None:

@@ -6,6 +6,11 @@ printable line each, naming the file: never an exception, never the reader's
 never a large allocation (the address space is capped while fuzzing, so a
 multi-GB request fails loudly as an internal error instead of passing unseen).
 
+The project writes every CRC (chunk, data section, summary), so any change to a file's bytes
+must come out as an error; mutations aimed at the summary, the footer and the metadata record
+(opcode bytes, CRC fields, counts) then also run with the CRCs recomputed, so that the
+comparison of the summary with the data is what has to find them.
+
 The default run feeds 2000+ inputs in well under a minute; ``-m slow`` runs ten times more.
 """
 from __future__ import annotations
@@ -29,6 +34,8 @@ from pipeline.rawio import RunWriter, read_run
 from pipeline.validate import validate_study
 
 from conftest import FSR_CHANNELS, T0_NS, _write_grasp_run, _write_rotate_run, _write_study_files, rotate_metadata
+from mcap_bytes import (CHUNK, DATA_END, FOOTER_SIZE, MESSAGE, METADATA, STATISTICS, footer_offset, record_spans,
+                        refresh_crcs)
 
 SECONDS_PER_CASE = 10
 ADDRESS_SPACE_HEADROOM = 1 << 30  # a fuzz case may map at most 1 GiB more than the process already has
@@ -88,21 +95,8 @@ def _base_files(root: Path) -> list[bytes]:
     return [path.read_bytes() for path in files]
 
 
-def _record_spans(data: bytes) -> list[tuple[int, int]]:
-    """(start, end) of each top-level record, walked independently of the reader under test."""
-    spans, pos = [], 8
-    while pos + 9 <= len(data):
-        length = struct.unpack_from("<Q", data, pos + 1)[0]
-        end = pos + 9 + length
-        if end > len(data):
-            break
-        spans.append((pos, end))
-        pos = end
-    return spans
-
-
 def mutate(data: bytes, rng: random.Random) -> bytes:
-    spans = _record_spans(data)
+    spans = record_spans(data)
     kind = rng.choice(["truncate", "flip", "overwrite", "insert"]
                       + (["swap", "drop", "duplicate", "length"] if len(spans) >= 2 else []))
     if not data:
@@ -133,6 +127,47 @@ def mutate(data: bytes, rng: random.Random) -> bytes:
     return data[:a0 + 1] + struct.pack("<Q", max(0, length)) + data[a0 + 9:]
 
 
+# Statistics fields the reader compares with the data: (offset in the record's body, size).
+# The schema and channel counts (at 8 and 10) are not compared (writers count unused channels).
+_COMPARED_STATISTICS = [(0, 8), (14, 4), (18, 4), (22, 4), (26, 8), (34, 8)]
+
+
+def mutate_aimed(data: bytes, rng: random.Random) -> tuple[bytes, bool]:
+    """One mutation aimed at an opcode byte, the summary, the data end and footer records, the
+    metadata record or a Statistics count, with the CRCs recomputed half of the time (never for
+    the records holding them); and whether the reader must call the result an error."""
+    spans = record_spans(data)
+    [end] = [start for start, _ in spans if data[start] == DATA_END]
+    footer = footer_offset(data)
+    kind = rng.choice(["opcode", "summary", "footer", "metadata", "count"])
+    mutable = bytearray(data)
+    if kind == "opcode":  # one bit of any record's opcode
+        start, _ = rng.choice(spans)
+        opcode = mutable[start]
+        mutable[start] ^= 1 << rng.randrange(8)
+        found_by_summary = opcode in (CHUNK, MESSAGE, METADATA)  # their loss shows in Statistics and the indexes
+    elif kind == "count":  # a compared Statistics field set to another value
+        [statistics] = [start + 9 for start, _ in spans if data[start] == STATISTICS]
+        counts = struct.unpack_from("<I", data, statistics + 42)[0] // 10  # (u16 channel, u64 count) pairs
+        at, size = rng.choice(_COMPARED_STATISTICS + [(46 + 10 * i + 2, 8) for i in range(counts)])
+        at += statistics
+        old = int.from_bytes(mutable[at:at + size], "little")
+        new = rng.choice([old + 1, old - 1 if old else 1, rng.getrandbits(size * 8)])
+        mutable[at:at + size] = (new if new != old else old ^ 1).to_bytes(size, "little")
+        found_by_summary = True
+    else:  # one bit of the summary, the data end or footer record, or the metadata record
+        lo, hi = {"summary": (end + 13, footer),
+                  "footer": rng.choice([(end, end + 13), (footer, footer + FOOTER_SIZE)]),
+                  "metadata": next((s, e) for s, e in spans if data[s] == METADATA)}[kind]
+        mutable[rng.randrange(lo, hi)] ^= 1 << rng.randrange(8)
+        if kind == "footer":
+            return bytes(mutable), True
+        found_by_summary = False  # a changed value or name can still be valid
+    if rng.random() < 0.5:
+        return bytes(mutable), True  # every byte is under a CRC, or frames the records that are
+    return refresh_crcs(bytes(mutable), end), found_by_summary
+
+
 def check_study(root: Path) -> list[dict]:
     """validate_study on ``root``: only well-formed defects; returns the index of readable runs."""
     with bounded():
@@ -153,19 +188,24 @@ def run_mutations(tmp_path: Path, cases: int, seed: int) -> None:
     _write_study_files(study, ["A"])
     outcomes = {"clean": 0, "defective": 0}
     for case in range(cases):
-        data = rng.choice(bases)
-        for _ in range(rng.choice([1, 1, 1, 2, 3])):
-            data = mutate(data, rng)
+        base = data = rng.choice(bases)
+        if case % 3 == 0:
+            data, must_fail = mutate_aimed(data, rng)
+        else:
+            for _ in range(rng.choice([1, 1, 1, 2, 3])):
+                data = mutate(data, rng)
+            must_fail = True
         path.write_bytes(data)
         try:
             recording = check_recording(path)
             if case % 10 == 0:
                 check_study(study)
+            # a changed byte is an error (with the CRCs standing, or where only the summary can tell)
+            assert recording.fatal_defects or data == base or not must_fail, recording.defects
         except BaseException as exc:
             raise AssertionError(f"case {case} (seed {seed}): {type(exc).__name__}: {exc}") from exc
         outcomes["defective" if recording.fatal_defects else "clean"] += 1
-    # the mutations must really reach the reader's checks
-    assert outcomes["defective"] > cases * 0.8, outcomes
+    assert outcomes["defective"] > cases * 0.9, outcomes
 
 
 def test_mutated_mcap_files_give_only_defects(tmp_path):
