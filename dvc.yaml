@@ -364,6 +364,8 @@ stages:
       - pipeline/rawio.py
       - pipeline/settings.py
       - pipeline/stage.py
+      - sim/contact_sensing.py
+      - sim/grasp_force.py
       - sim/hand_figures.py
       - sim/hand_model.py
       - sim/matsuoka.py

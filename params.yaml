@@ -96,6 +96,9 @@ fingertip:
   figure_window_s: [20.0, 40.0]
   filmstrip_frames: 6
   figures: true
+  feedback: true
+  feedback_gain: 2.0
+  s_min_n: -0.3
   log_encoding: json
 
 disturbance:
@@ -118,10 +121,12 @@ size_sweep:
   duration_s: 48.0
   settle_cycles: 1
   timestep_s: 0.001
-  feedback_gain: 24.0
+  feedback_gain: 28.0
   back_duration_s: 2.5
-  velocity_gain: 0.024
+  velocity_gain: 0.031
   lift_gain: 0.0006
+  min_normal_force_n: 2.0
+  friction_safety: 1.4
   object_mass_kg: 0.05
   rotate_object_length_m: 0.08
   lift_object_length_m: 0.36

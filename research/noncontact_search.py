@@ -3,8 +3,13 @@ contact period falls with object size (thesis Fig. 6.13)?
 
 Reproduces the measurement quoted in sim/size_sweep.py's docstring and
 tests/test_hand.py::test_the_noncontact_period_falls_with_size_as_the_contact_period_does
-(2026-12-13: seed 1, 120 settings, 62 held the object at every size; the 75/50 mm ratios
-of non-contact and contact period correlated 0.89, non-contact − contact −0.04 … +0.08).
+(2026-12-13, the fixed-grip controller: seed 1, 120 settings, 62 held the object at every
+size; the 75/50 mm ratios of non-contact and contact period correlated 0.89, non-contact −
+contact −0.04 … +0.08.  2026-12-17, with the Eqs. 6.5–6.7 grasp forces at sensed contacts and
+their two knobs added: seed 2, 16 settings, 10 held; correlation 0.87, non-contact − contact
+−0.02 … +0.05, non-contact ratio at most 0.94; it fell with the normal-force margin (r = −0.82),
+k_s and k_w (−0.57 each) and rose with the back duration (+0.54) and friction_safety (+0.49);
+the settings nearest 1 were those whose contact ratio also rose to 0.92; the defaults scored best.)
 
     .venv/bin/python research/noncontact_search.py --seed 1 --settings 120 --out search.jsonl
 
@@ -30,7 +35,7 @@ KEYS = ("cycle_period_s", "contact_period_s", "noncontact_period_s", "rotation_r
 # Log-uniform ranges of the knobs the thesis does not give.
 RANGES = {"feedback_gain": (8.0, 60.0), "velocity_gain": (0.01, 0.05), "back_duration_s": (0.8, 4.0),
           "release_clearance_m": (0.003, 0.02), "release_speed_m_s": (0.01, 0.1), "home_radius_m": (0.052, 0.07),
-          "approach_speed_m_s": (0.03, 0.3)}
+          "approach_speed_m_s": (0.03, 0.3), "min_normal_force_n": (0.7, 5.0), "friction_safety": (1.0, 2.0)}
 
 
 def simulate(case: tuple[dict, float]) -> dict:
@@ -68,7 +73,7 @@ def main() -> None:
                              for _ in range(args.settings - 1)]
     with Pool() as pool:
         results = pool.map(simulate, [(s, d) for s in settings for d in DIAMETERS_MM])
-    held = []
+    held, knobs_held = [], []
     with open(args.out, "w") as out:
         for i, knobs in enumerate(settings):
             rows = results[3 * i:3 * i + 3]
@@ -76,11 +81,16 @@ def main() -> None:
             out.write(json.dumps({"knobs": knobs, "rows": rows, "loss": None if math.isinf(score) else score}) + "\n")
             if math.isfinite(score):
                 held.append([rows[2][k] / rows[0][k] for k in ("contact_period_s", "noncontact_period_s")])
+                knobs_held.append([math.log(knobs[k]) for k in RANGES])
     contact, noncontact = np.array(held).T
     print(f"{len(held)} of {len(settings)} settings held the object at every size; 75/50 ratios: "
           f"correlation {np.corrcoef(contact, noncontact)[0, 1]:.2f}, non-contact − contact "
           f"{(noncontact - contact).min():+.3f} … {(noncontact - contact).max():+.3f}, "
           f"non-contact ratio at most {noncontact.max():.3f}")
+    # What moves the non-contact ratio: its correlation with each knob (log scale) over the held settings.
+    logs = np.array(knobs_held)
+    print("correlation of the 75/50 non-contact ratio with each knob: " + ", ".join(
+        f"{k} {np.corrcoef(logs[:, j], noncontact)[0, 1]:+.2f}" for j, k in enumerate(RANGES)))
 
 
 if __name__ == "__main__":

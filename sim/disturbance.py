@@ -5,15 +5,16 @@ object from 25.0 s to 26.5 s; the same run is made with and without the force fe
 Eq. 5.4.  Writes ``derived/sim/disturbance.json`` (results.md: per run ``dropped``, the rotation
 rate before, during and after the push, ``max_displacement_m``; beside them the fingers holding
 the object, which contact fingers kept their command, the verdict on Fig. 5.8, and
-``phase_map``: the same test with the push moved over one CPG cycle) and figures as Figs. 5.8
-and 5.9.
+``phase_map``: the same test with the push moved over one CPG cycle; ``undisturbed``: the run
+with the feedback and no push, Figs. 5.6 and 5.7) and figures as Figs. 5.6–5.9.
 
 The model and controller are the ``fingertip`` stage's except ``sweep_fraction``: each touching
 finger's target reaches the end of its sweep after that fraction of the planned contact and
 stands there ("the fingers motions are stopped at the desired position", line 882).  "Halted"
 compares the push window with the same window one CPG period earlier, since the rotation rate
 changes over the cycle.  The network is the thesis' Table 5.1 constants on
-``sim.matsuoka.CHAPTER5_STRUCTURE`` unless ``network`` names a fitted one.  What the test finds
+``sim.matsuoka.CHAPTER5_STRUCTURE`` (the Fig. 5.1 reconstruction, which breaks the ring>index
+rule: ``sim.fingertip.thesis_chapter5_network``) unless ``network`` names a fitted one.  What the test finds
 and why: docs/disturbance.md (research/disturbance_sweep.py reproduces its numbers).
 """
 from __future__ import annotations
@@ -227,15 +228,23 @@ def phase_map_row(summaries: dict, push: Params, cycle_starts_s: np.ndarray) -> 
 def _simulate(arguments) -> Episode:
     network, feedback, params, fingertip = arguments
     driver = CpgDriver(network, feedback, fingertip.control_dt_s)
+    push = params.disturbance() if params.force_n > 0 else None  # none: no push window on its figures
     return simulate_rotation(driver, params.duration_s, fingertip.model_spec(), fingertip.gains(),
-                             fingertip.control_dt_s, fingertip.settle_s, params.disturbance())
+                             fingertip.control_dt_s, fingertip.settle_s, push)
+
+
+def undisturbed_push(params: Params) -> Params:
+    """The same run without the push (thesis Figs. 5.6, 5.7), the feedback on."""
+    return replace(params, force_n=0.0)
 
 
 def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: FingertipParams, derived: Path,
-                  map_function=map, later_onsets: list[tuple[Params, dict[str, Episode]]] = ()) -> dict:
+                  map_function=map, later_onsets: list[tuple[Params, dict[str, Episode]]] = (),
+                  undisturbed: Episode | None = None) -> dict:
     """derived/sim/disturbance.json (results.md) and the figures under derived/disturbance/figures
     (apart from derived/sim/<subject>_<condition>/, which the fingertip stage owns); returns the JSON content.
-    ``later_onsets``: (push, runs) of ``phase_map_pushes`` after the first, which ``episodes`` is.
+    ``later_onsets``: (push, runs) of ``phase_map_pushes`` after the first, which ``episodes`` is;
+    ``undisturbed``: the run without the push (``undisturbed_push``), as Figs. 5.6 and 5.7.
     ``map_function`` may be a context's parallel map (the figures are drawn side by side)."""
     from pipeline.atomic import write_folder
     from pipeline.stage import draw_figures
@@ -257,6 +266,12 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
                           "sweep_fraction": params.sweep_fraction, "cycle_start_finger": cycle_start_finger,
                           "period_s": round(episodes["with_feedback"].period_s, 9)}
     result["thesis_fig_5_8"] = thesis_fig_5_8(result["with_feedback"])
+    if undisturbed is not None:
+        metrics = rotation_metrics(undisturbed, fingertip.drop_distance_m)
+        result["undisturbed"] = {**{k: round(metrics[k], 9) if isinstance(metrics[k], float) else metrics[k]
+                                    for k in ("rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad")},
+                                 "max_displacement_m": round(float(undisturbed.displacement.max()), 9),
+                                 "force_feedback": True}
     if later_onsets:
         rows = [phase_map_row(summaries(pair, push), push, pair["with_feedback"].cycle_starts_s)
                 for push, pair in [(params, episodes), *later_onsets]]
@@ -275,6 +290,11 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
         for name, episode in episodes.items():
             figures[f"disturbance_neural_{name}.png"] = partial(
                 neural_sensor_figure, episode, params.figure_window_s, f"{label}, {name.replace('_', ' ')}")
+        if undisturbed is not None:
+            figures["undisturbed_rotation_fig_5_6.png"] = partial(
+                rotation_figure, {"with feedback": undisturbed}, f"no push, network {params.network}")
+            figures["undisturbed_neural_fig_5_7.png"] = partial(
+                neural_sensor_figure, undisturbed, params.figure_window_s, f"no push, network {params.network}")
         if "phase_map" in result:
             figures["disturbance_phase_map.png"] = partial(
                 phase_map_figure, result["phase_map"]["rows"], period, cycle_start_finger,
@@ -292,8 +312,12 @@ def run(context, only=None) -> None:
     except ValueError as error:  # e.g. a fitted network that does not oscillate
         raise InputError(Defect(context.params_source, "disturbance.network", f"{params.network}: {error}")) from None
     pushes = phase_map_pushes(params, period)
+    calm = undisturbed_push(params)
+    arguments = [(network, params.feedback(), calm, calm.fingertip_with_sweep(fingertip))]
     episodes, *later = simulate_pairs(network, pushes, fingertip, context.map)
-    result = write_outputs(episodes, params, fingertip, context.derived, context.map, list(zip(pushes[1:], later)))
+    (undisturbed,) = context.map(_simulate, arguments)
+    result = write_outputs(episodes, params, fingertip, context.derived, context.map, list(zip(pushes[1:], later)),
+                           undisturbed)
     for name in RUNS:
         r = result[name]
         print(f"disturbance {name}: rotation rate {r['rotation_rate_before_rad_s']:.3f} / "
@@ -306,4 +330,6 @@ def run(context, only=None) -> None:
         pm = result["phase_map"]
         line += (f"; over {pm['onsets']} push onsets in one cycle: reproduced at {pm['reproduced']}, object lost at "
                  f"{pm['dropped_with_feedback']} with the feedback and {pm['dropped_without_feedback']} without")
-    print(line)
+    calm = result["undisturbed"]
+    print(line + f"; without a push (Figs. 5.6, 5.7): {calm['rotation_rad_per_cycle']:.2f} rad per cycle, "
+                 f"dropped {calm['dropped']}")

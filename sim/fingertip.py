@@ -42,8 +42,12 @@ THESIS_CH5_CONSTANTS = {"5.2": (0.3, 1.5, 7.0, 3.0, 2.2), "5.1": (0.9, 12.0, 7.0
 def thesis_chapter5_network(table: str = "5.1") -> MatsuokaNetwork:
     """The thesis' Ch. 5 network with the constants of Fig. 5.2 or Table 5.1.
 
-    The wiring is the one reconstruction of Fig. 5.1, ``sim.matsuoka.CHAPTER5_STRUCTURE``
-    (its thumb/index/ring sequence follows the three Ch. 4 rules; tests/test_matsuoka.py).
+    The wiring is the one reconstruction of Fig. 5.1, ``sim.matsuoka.CHAPTER5_STRUCTURE``.
+    With either set of constants it keeps two of the three Ch. 4 rules (``check_rules``:
+    thumb>ring, index>thumb) and breaks ring>index: the ring touches 0.10 (Fig. 5.2) or 0.11
+    (Table 5.1) of the cycle after the index lets go, against a tolerance of 0.05.  Networks on
+    the same wiring that keep all three and still rotate the object exist near Table 5.1
+    (research/chapter5_rules_search.py); the stages keep the thesis' constants.
     """
     if table not in THESIS_CH5_CONSTANTS:
         raise ValueError(f"table must be '5.1' or '5.2', got {table!r}")
@@ -402,6 +406,12 @@ class Params(Settings):
     figure_window_s: tuple[float, float] = (20.0, 40.0)
     filmstrip_frames: int = 6
     figures: bool = True
+    # The force feedback of Eq. 5.4 on the fitted networks, as the thesis runs its Ch. 5
+    # simulation (k_s, s_min: the disturbance stage's defaults).  Without a push the fingertips
+    # read about −0.03 N, below the −s_min threshold, so S_i stays 0 save at impacts.
+    feedback: bool = True
+    feedback_gain: float = 2.0
+    s_min_n: float = -0.3
     # Sample block encoding of the simulated fsr.mcap (raw data contract: json or protobuf).
     log_encoding: str = "json"
 
@@ -410,8 +420,13 @@ class Params(Settings):
                    "duration_s": POSITIVE, "control_dt_s": POSITIVE, "drop_distance_m": POSITIVE,
                    "settle_s": NON_NEGATIVE, "fsr_threshold_n": optional(POSITIVE),
                    "cycle_tolerance": Interval(0, 1, "neither"), "figure_window_s": Pair(NON_NEGATIVE),
-                   "filmstrip_frames": NON_NEGATIVE, "log_encoding": Options(ENCODINGS)}
+                   "filmstrip_frames": NON_NEGATIVE, "log_encoding": Options(ENCODINGS),
+                   "feedback_gain": FeedbackLaw.CONSTRAINTS["gain"], "s_min_n": FeedbackLaw.CONSTRAINTS["s_min_n"]}
     RELATIONS = (Relation(("settle_s", "duration_s"), "settle_s < duration_s", lambda settle, duration: settle < duration),)
+
+    def feedback_law(self) -> FeedbackLaw | None:
+        law = FeedbackLaw(self.feedback_gain, self.s_min_n)
+        return law if self.feedback else None
 
     def model_spec(self) -> ModelSpec:
         return ModelSpec(**{name: getattr(self, name) for name in MODEL_KNOBS})
@@ -473,7 +488,7 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
     subject, condition = key.split("_", 1)
     network = read_network(network_path)
     try:
-        driver = CpgDriver(network, None, params.control_dt_s)
+        driver = CpgDriver(network, params.feedback_law(), params.control_dt_s)
     except ValueError as exc:
         raise InputError(Defect(str(network_path), "network", str(exc))) from None
     grabber = FrameGrabber() if params.filmstrip_frames else None
@@ -490,7 +505,7 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
     error = pattern_error(simulated, human) if simulated is not None and human is not None else None
     if human is None:
         reason = reason or "no human typical pattern for this subject and condition"
-    metrics = {**metrics, "pattern_error_vs_human": error}
+    metrics = {**metrics, "pattern_error_vs_human": error, "force_feedback": params.feedback}
     metrics = {k: (round(v, 9) if isinstance(v, float) else v) for k, v in metrics.items()}
     metrics["realtime_factor"] = round(metrics["realtime_factor"], 2)
     frames = [(t, f) for t, f in episode.frames if f is not None]

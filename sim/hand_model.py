@@ -22,9 +22,11 @@ triggers start approach → manipulation (contact command) and release → back
 (return command).  The joint-margin feedback S (Eqs. 6.1–6.4) closes the loop;
 while a set manipulates, the object velocity is set from the neural output of
 the grasping set (ω_oz = k_w·y_g, Eq. 6.9; v_oz = k_v·y_g, Eq. 6.10;
-v_ox = k_v·y_g, Eq. 6.11), turned into fingertip velocities by Eq. 6.8 and
-into joint servo targets by inverse kinematics.  No object model is used:
-the approach stops where the fingertip touch sensor responds.
+v_ox = k_v·y_g, Eq. 6.11), turned into fingertip velocities by Eq. 6.8 at the
+contacts sensed from the force/torque sensors (Appendix B, ``sim.contact_sensing``,
+which also gives the object centre) and into servo targets by inverse kinematics;
+the grasping fingers press with the forces of Eqs. 6.5–6.7 (``sim.grasp_force``).
+The object's size is not used: the first grasp closes until contact is sensed.
 """
 from __future__ import annotations
 
@@ -42,6 +44,8 @@ from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402
 import mujoco  # noqa: E402
 
+from sim.contact_sensing import object_centre, sphere_contact  # noqa: E402
+from sim.grasp_force import distribute  # noqa: E402
 from sim.matsuoka import MatsuokaNetwork, NetworkStepper, motion_triggers, output, thesis_chapter6_network  # noqa: E402
 
 N_FINGERS = 4
@@ -195,8 +199,11 @@ class HandModel:
     fingertip_sites: list
     touch_sensors: list
     force_sensors: list
+    torque_sensors: list
     object_joint: object
+    hold: object  # weld of the object to the world until the first grasp is sensed
     up: float = 1.0  # world up along z: +1 with the hand facing down, −1 facing up
+    table: bool = False  # a table carries the object's weight (sliding)
 
 
 # Which way the palm faces for each motion.  Lifting (Eq. 6.10) moves the object away from the
@@ -217,6 +224,10 @@ NOSLIP_ITERATIONS = 0
 GRASP_HEIGHT_M = 0.25  # object centre height at the start; the floor (z = 0) catches a dropped object
 SERVO_GAIN_NM_PER_RAD = 4.0
 SERVO_FORCE_LIMIT_NM = 3.0  # the actuator's 0.3 N m rating × harmonic gear, derated (Table 6.1)
+# Re-solve the grasp forces once a contact has moved this far or its normal turned this much.
+GRASP_RESOLVE_M = 0.0005
+GRASP_RESOLVE_RAD = 0.01
+TIP_MASS_KG = 0.01  # the fingertip body below the force/torque sensor (its weight is tared off the reading)
 
 
 def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeometry(),
@@ -242,7 +253,7 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
     root.worldbody.add("geom", name="palm", type="cylinder", contype=0, conaffinity=0,
                        size=(geometry.base_radius_m + 0.015, 0.01), pos=(0, 0, palm_z + 0.025),
                        rgba=(0.3, 0.3, 0.35, 1))
-    joints, actuators, sites, touches, forces = [], [], [], [], []
+    joints, actuators, sites, touches, forces, torques = [], [], [], [], [], []
     for finger in range(N_FINGERS):
         name = f"f{finger + 1}"
         base = geometry.base_position(finger, z_grasp)
@@ -263,7 +274,7 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
                fromto=(0, 0, 0, 0, 0, -geometry.distal_m + geometry.fingertip_radius_m),
                contype=0, conaffinity=0, rgba=(0.5, 0.5, 0.6, 1))
         tip = b2.add("body", name=f"{name}_tip", pos=(0, 0, -geometry.distal_m))
-        tip.add("geom", name=f"{name}_tip", type="sphere", size=(geometry.fingertip_radius_m,), mass=0.01,
+        tip.add("geom", name=f"{name}_tip", type="sphere", size=(geometry.fingertip_radius_m,), mass=TIP_MASS_KG,
                 condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.9, 0.5, 0.2, 1))
         site = tip.add("site", name=f"{name}_tip", type="sphere", size=(geometry.fingertip_radius_m * 1.3,),
                        rgba=(0, 0, 0, 0))
@@ -277,7 +288,7 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
                 ctrlrange=geometry.joint_ranges[j], forcerange=(-SERVO_FORCE_LIMIT_NM, SERVO_FORCE_LIMIT_NM)))
         touches.append(root.sensor.add("touch", name=f"{name}_touch", site=site))
         forces.append(root.sensor.add("force", name=f"{name}_force", site=site))
-        root.sensor.add("torque", name=f"{name}_torque", site=site)
+        torques.append(root.sensor.add("torque", name=f"{name}_torque", site=site))
         joints.append(finger_joints)
         sites.append(site)
     object_z = z_grasp - up * obj.grasp_offset_m
@@ -290,8 +301,11 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
     body.add("geom", name="object", type="cylinder", size=(obj.radius_m, obj.length_m / 2), mass=obj.mass_kg,
              condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.2, 0.5, 0.8, 1))
     body.add("site", name="object_mark", pos=(obj.radius_m * 0.8, 0, obj.length_m / 2), size=(0.004,))
+    # The object is handed in: held where it is until the fingertips have closed on it (HandTask).
+    hold = root.equality.add("weld", name="hold", body1="object")
     actuator_grid = [actuators[3 * f:3 * f + 3] for f in range(N_FINGERS)]
-    return HandModel(root, geometry, obj, z_grasp, joints, actuator_grid, sites, touches, forces, object_joint, up)
+    return HandModel(root, geometry, obj, z_grasp, joints, actuator_grid, sites, touches, forces, torques,
+                     object_joint, hold, up, table)
 
 
 def physics_for(model: HandModel) -> mjcf.Physics:
@@ -317,11 +331,11 @@ def set_joint_angles(physics: mjcf.Physics, model: HandModel, q) -> None:
 class ControllerParams:
     """The CPG controller's knobs.  Gains the thesis gives are its values; the rest are ours.
 
-    ``feedback_gain`` (k_s) and ``velocity_gain`` (k_w) are not usable as printed: the thesis
-    gives no k_s, and k_w = 0.0004 converts neural output to velocity in the hardware's
-    own units (per control cycle).  Both are set here so that the 50 mm object turns about
-    π/3 per cycle with a contact period near 4.0 s, the thesis' 50 mm point; the other
-    sizes are then predictions of the model.
+    ``feedback_gain`` (k_s) and ``velocity_gain`` (k_w) are ours: the thesis gives no k_s, and
+    prints k_w = 0.0004 without a unit.  Our k_w = 0.031 rad/s per unit of output is 77.5× the
+    printed number (read as rad/s, the printed one would command a 77.5 times slower turn).  Both are set so that the 50 mm object turns about π/3 per cycle
+    with a contact period near 4.0 s, the thesis' 50 mm point; the other sizes are then
+    predictions of the model.
 
     ``back_duration_s``: the release (≈ 0.3 s) and the back motion together fill the thesis'
     non-contact period (2.8–2.9 s, Fig. 6.13), so the fingers reach the preset initial
@@ -334,8 +348,8 @@ class ControllerParams:
     """
 
     motion: Motion = "rotate"
-    feedback_gain: float = 24.0  # k_s (Eqs. 6.3–6.4), per rad of joint margin
-    velocity_gain: float = 0.024  # k_w (Eq. 6.9), rad/s per unit of neural output
+    feedback_gain: float = 28.0  # k_s (Eqs. 6.3–6.4), per rad of joint margin
+    velocity_gain: float = 0.031  # k_w (Eq. 6.9), rad/s per unit of neural output
     lift_gain: float = 0.0006  # k_v (Eqs. 6.10, 6.11), m/s per unit of neural output
     feedback: bool = True
     # The object-level loop (CPG, Eq. 6.8, inverse kinematics) runs every control period;
@@ -346,7 +360,14 @@ class ControllerParams:
     control_period_s: float = 0.024
     approach_speed_m_s: float = 0.1
     touch_threshold_n: float = 0.05
-    grip_force_n: float = 2.0  # inward fingertip force of a grasping finger, through Jᵀ (Eq. 5.7's f_g)
+    # Eqs. 6.5–6.7 (sim.grasp_force): each grasping fingertip presses with at least this normal
+    # force, inside friction cones of μ / friction_safety (μ: ObjectSpec.friction).  The thesis
+    # gives neither; 1.4 is Johansson and Westling's human grip margin (Ch. 3.3.1).
+    min_normal_force_n: float = 2.0
+    friction_safety: float = 1.4
+    # The first grasp: all four fingertips close from the preset initial position until their
+    # sensors respond; the object is released this long after the last one touched.
+    grasp_settle_s: float = 0.2
     release_clearance_m: float = 0.008
     release_speed_m_s: float = 0.03
     back_duration_s: float = 2.5
@@ -355,12 +376,15 @@ class ControllerParams:
     def __post_init__(self):
         if self.motion not in ("rotate", "lift", "slide"):
             raise ValueError(f"motion must be 'rotate', 'lift' or 'slide', got {self.motion!r}")
-        for name in ("control_period_s", "approach_speed_m_s", "touch_threshold_n", "grip_force_n",
-                     "release_clearance_m", "release_speed_m_s", "back_duration_s", "home_radius_m"):
+        for name in ("control_period_s", "approach_speed_m_s", "touch_threshold_n",
+                     "release_clearance_m", "release_speed_m_s", "back_duration_s", "home_radius_m",
+                     "min_normal_force_n", "grasp_settle_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
         if self.feedback_gain < 0:
             raise ValueError(f"feedback_gain must be >= 0, got {self.feedback_gain!r}")
+        if not self.friction_safety >= 1:
+            raise ValueError(f"friction_safety must be >= 1, got {self.friction_safety!r}")
 
     @property
     def assignment(self) -> tuple:
@@ -441,6 +465,13 @@ class HandTask(control.Task):
         self._dof = np.array(physics.bind(joints).dofadr).reshape(N_FINGERS, 3)
         self._ctrl = np.array(physics.bind([a for finger in self.model.actuators for a in finger]).element_id)
         self._touch = np.array(physics.bind(self.model.touch_sensors).adr)
+        self._force = np.array(physics.bind(self.model.force_sensors).adr)[:, None] + np.arange(3)
+        self._torque = np.array(physics.bind(self.model.torque_sensors).adr)[:, None] + np.arange(3)
+        self._hold = int(physics.bind(self.model.hold).element_id)
+        self._tip_weight = TIP_MASS_KG * np.array(physics.model.opt.gravity)
+        # The external force of Eq. 6.5: the weight, unless a table carries it.
+        self._object_weight = (0.0 if self.model.table else self.model.object.mass_kg) * np.array(
+            physics.model.opt.gravity)
         self._sites = np.array(physics.bind(self.model.fingertip_sites).element_id)
         self._model, self._data = physics.model.ptr, physics.data.ptr
         self._jacp = np.zeros((3, self._model.nv))
@@ -456,27 +487,87 @@ class HandTask(control.Task):
 
     # -- dm_control Task interface
     def initialize_episode(self, physics):
-        """Start in a four-finger grasp at the home direction; the inactive set then releases."""
+        """All four fingertips close from the preset initial position until each senses the object
+        (held in the hand by a weld meanwhile); ``grasp_settle_s`` after the last touch the weld lets
+        go, the CPG starts (N1 leading) and the inactive set releases."""
         geometry = self.model.geometry
         self._bind_addresses(physics)
+        # The object is handed in on the hand's axis: the centre estimate starts there and is
+        # corrected from the sensed contacts (``sensed_contacts``).
         self.center = [0.0, 0.0, self.model.grasp_height_m]
-        contact = self.model.object.radius_m + geometry.fingertip_radius_m
-        self.fingers = []
-        for finger in range(N_FINGERS):
-            _, ux, uy = self._radial(finger, self.home(finger))
-            touching = [self.center[0] + ux * contact, self.center[1] + uy * contact, self.center[2]]
-            self.fingers.append(FingerState("manipulate", list(touching), list(touching), contact))
+        self.fingers = [FingerState("approach", self.home(f), self.home(f)) for f in range(N_FINGERS)]
         q = [inverse_kinematics(geometry, f, state.target, self.model.grasp_height_m)
              for f, state in enumerate(self.fingers)]
         set_joint_angles(physics, self.model, np.clip(q, geometry.limits[:, 0], geometry.limits[:, 1]))
-        # sim.matsuoka's default start: N1 leads.
+        self._data.eq_active[self._hold] = 1
+        self.grasped_for_s = math.nan  # time since all four fingertips sensed the object (NaN: not yet)
         self.cpg = NetworkStepper(self.network, np.array([0.5 * self.network.u0, 0.0]), np.zeros(2))
+        self.y = np.zeros(2)
+        self.contacts = [None] * N_FINGERS
+        self.grasp_forces = np.zeros((N_FINGERS, 3))
+        self._solved_grasp = None  # (grasping fingers, points, normals) the grasp forces were solved for
+        self._steps_since_control = 0
+        self.control_step()
+
+    def _start_cpg(self):
+        """The first grasp is made: let the object go and hand the fingers to the CPG."""
+        self._data.eq_active[self._hold] = 0
         self.y = output(self.cpg.u)
         for finger in range(N_FINGERS):
             if self.y[self.assignment[finger]] <= 0:
                 self._start(finger, "release")
-        self._steps_since_control = 0
-        self.control_step()
+
+    def sensed_contacts(self) -> list:
+        """Per finger: (contact point, unit normal into the object), world frame, from its force/torque
+        sensor by intrinsic contact sensing (Appendix B, ``sim.contact_sensing``); None where the
+        touch sensor does not respond.  The sensor reads the force the finger exerts on the
+        fingertip body: the contact's wrench is its negative less the fingertip's own weight."""
+        data, radius = self._data, self.model.geometry.fingertip_radius_m
+        sensors, threshold = data.sensordata, self.params.touch_threshold_n
+        out = []
+        for finger in range(N_FINGERS):
+            if sensors[self._touch[finger]] <= threshold:
+                out.append(None)
+                continue
+            site = self._sites[finger]
+            rotation = data.site_xmat[site].reshape(3, 3)
+            force = -(rotation @ sensors[self._force[finger]]) - self._tip_weight
+            moment = -(rotation @ sensors[self._torque[finger]])
+            offset = sphere_contact(force, moment, radius)
+            out.append((data.site_xpos[site] + offset, offset / radius))
+        return out
+
+    def _grasp_forces(self, grasping: list) -> np.ndarray:
+        """Eqs. 6.5–6.7 for the grasping fingers at their sensed contacts (the object's weight is the
+        external force; the manipulation fingers touch nothing).  One fingertip alone cannot
+        balance it: it presses with the margin force.  The LP is solved again once the grasping set
+        changes or a contact has moved ``GRASP_RESOLVE_M`` or turned ``GRASP_RESOLVE_RAD`` since
+        the last solution (a solve costs several physics steps); otherwise that solution stands."""
+        p, forces = self.params, np.zeros((N_FINGERS, 3))
+        if not grasping:
+            self._solved_grasp = None
+            return forces
+        points = np.array([self.contacts[f][0] for f in grasping]) - np.asarray(self.center)
+        normals = np.array([self.contacts[f][1] for f in grasping])
+        solved = self._solved_grasp
+        if (solved is not None and solved[0] == grasping
+                and np.abs(points - solved[1]).max() < GRASP_RESOLVE_M
+                and np.abs(normals - solved[2]).max() < GRASP_RESOLVE_RAD):
+            return self.grasp_forces
+        self._solved_grasp = (grasping, points, normals)
+        # Inside the cones of μ / friction_safety where that balances, else of μ itself (two adjacent
+        # fingertips, 90° apart, need μ ≥ 1), else the margin force along each normal.
+        for friction in (self.model.object.friction / p.friction_safety, self.model.object.friction):
+            if len(grasping) < 2:
+                break
+            try:
+                forces[grasping] = distribute(points, normals, self._object_weight, np.zeros(3), friction,
+                                              self.model.object.spin_friction_m, p.min_normal_force_n).forces
+                return forces
+            except ValueError:
+                continue
+        forces[grasping] = p.min_normal_force_n * normals
+        return forces
 
     def before_step(self, action, physics):
         self._steps_since_control += 1
@@ -515,8 +606,16 @@ class HandTask(control.Task):
         p = self.params
         dt = p.control_period_s
         data = self._data
+        self.contacts = self.sensed_contacts()
+        sensed = [c for c in self.contacts if c is not None]
+        if len(sensed) >= 2:  # the object state from the sensed contacts (horizontal position)
+            cx, cy, _ = object_centre([c[0] for c in sensed], [c[1] for c in sensed])
+            self.center = [float(cx), float(cy), self.center[2]]
         margins = finger_margins(self.joint_angles(), self.limits)
         self.feedback = margin_feedback(margins, self.selection, p.feedback_gain) if p.feedback else np.zeros(2)
+        if math.isnan(self.grasped_for_s) or self.grasped_for_s < p.grasp_settle_s:
+            self._first_grasp(dt, len(sensed) == N_FINGERS)
+            return
         y_before = self.y
         self.y = self.cpg.step(dt, self.feedback)
         contact_cmd, return_cmd = motion_triggers(y_before, self.y)
@@ -537,8 +636,10 @@ class HandTask(control.Task):
         else:
             velocity[0] = p.lift_gain * y_g  # Eq. 6.11
         self.object_velocity, self.object_angular_velocity = np.array(velocity), np.array(angular_velocity)
-        # Eq. 6.8 for every finger at once (only the followers use theirs).
-        offsets = np.array([f.target for f in self.fingers]) - self.center
+        # Eq. 6.8 for every finger at once (only the followers use theirs): r_i is the sensed
+        # contact where there is one, else the fingertip target.
+        offsets = np.array([c[0] if c is not None else f.target for c, f in zip(self.contacts, self.fingers)]) \
+            - self.center
         steps = (finger_velocities(velocity, angular_velocity, offsets) * dt).tolist()
         tips = data.site_xpos[self._sites].tolist()
         touch = data.sensordata[self._touch].tolist()
@@ -548,20 +649,38 @@ class HandTask(control.Task):
             held = any(touching[f] for f, k in enumerate(self.assignment) if k != self.assignment[finger])
             self._advance(finger, tips[finger], touch[finger], steps[finger], dt, held)
         self.center = [c + v * dt for c, v in zip(self.center, velocity)]
+        self._command_servos()
+
+    def _first_grasp(self, dt: float, all_touching: bool):
+        """Close every fingertip until it senses the object; count the time all four have."""
+        p = self.params
+        for finger, state in enumerate(self.fingers):
+            if state.phase == "approach":
+                self._advance(finger, self._data.site_xpos[self._sites[finger]].tolist(),
+                              float(self._data.sensordata[self._touch[finger]]), [0.0, 0.0, 0.0], dt)
+        if all_touching:
+            self.grasped_for_s = (0.0 if math.isnan(self.grasped_for_s) else self.grasped_for_s) + dt
+        self._command_servos()
+        if self.grasped_for_s >= p.grasp_settle_s:
+            self._start_cpg()
+
+    def _command_servos(self):
+        """Servo targets: inverse kinematics of each target plus, for the grasping fingers, the joint
+        offset Jᵀ f / K that makes the servo press with the grasp force f (Eqs. 6.5–6.7).  Grip by
+        force, not by a target inside the object: a joint-space squeeze would push along
+        J⁻ᵀ K J⁻¹ Δx, which has a vertical part that works the object down the fingers."""
         geometry, height = self.model.geometry, self.model.grasp_height_m
-        grip = p.grip_force_n / SERVO_GAIN_NM_PER_RAD
+        grasping = [f for f, (state, contact) in enumerate(zip(self.fingers, self.contacts)) if contact is not None
+                    and (state.phase == "manipulate" or (state.phase == "approach"
+                                                         and not math.isnan(state.contact_radius)))]
+        self.grasp_forces = self._grasp_forces(grasping)
         ctrl = []
         for finger, state in enumerate(self.fingers):
-            q = inverse_kinematics(geometry, finger, state.target, height).tolist()
-            if state.phase == "manipulate" or (state.phase == "approach" and not math.isnan(state.contact_radius)):
-                # Grip by force, not by a target inside the object: a joint-space squeeze would push
-                # along J⁻ᵀ K J⁻¹ Δx, which has a vertical part that works the object down the fingers.
-                # The servo target moves by Jᵀ f / K for the inward fingertip force f.
-                _, ux, uy = self._radial(finger, state.target)
-                jx, jy, _ = self._jacobian(finger).tolist()
-                q = [qj - (ax * ux + ay * uy) * grip for qj, ax, ay in zip(q, jx, jy)]
-            ctrl.extend(q)
-        data.ctrl[self._ctrl] = [min(max(c, lo), hi) for c, lo, hi in zip(ctrl, self._ctrl_low, self._ctrl_high)]
+            q = inverse_kinematics(geometry, finger, state.target, height)
+            if finger in grasping:
+                q = q + self._jacobian(finger).T @ self.grasp_forces[finger] / SERVO_GAIN_NM_PER_RAD
+            ctrl.extend(q.tolist())
+        self._data.ctrl[self._ctrl] = [min(max(c, lo), hi) for c, lo, hi in zip(ctrl, self._ctrl_low, self._ctrl_high)]
 
     def _jacobian(self, finger: int) -> np.ndarray:
         """3×3 translational Jacobian of the fingertip centre with respect to this finger's joints."""
@@ -582,8 +701,8 @@ class HandTask(control.Task):
         radius, ux, uy = self._radial(finger, state.target)
         height = state.target[2] - cz
         if state.phase == "approach":
-            # Inward until the fingertip sensor responds (no object model); the grip force then
-            # presses the fingertip on (see control_step).
+            # Inward until the fingertip sensor responds (the object's size is not used); the grasp
+            # force then presses the fingertip on (see _command_servos).
             if math.isnan(state.contact_radius) and touching:
                 state.contact_radius = math.hypot(tip[0] - cx, tip[1] - cy)
             radius -= p.approach_speed_m_s * dt

@@ -267,7 +267,8 @@ def test_simulation_runs_show_filmstrip_on_the_index_and_everything_on_the_subje
     metrics = _rows_with(page(out, "index.html"), ["subject", "condition", "sim_duration_s", "rotation_rad"])
     assert metrics == [["A", "d65", "30", "4.2", "0.11", "no", "0.05", "0.12", "9.5"]]
     disturbance = _rows_with(page(out, "index.html"), ["run", "dropped", "rotation_rate_before_rad_s"])
-    assert [r[:4] for r in disturbance] == [["with feedback", "no", "0.2", "0.01"], ["without feedback", "yes", "0.2", "0.15"]]
+    assert [r[:4] for r in disturbance] == [["with feedback", "no", "0.2", "0.01"], ["without feedback", "yes", "0.2", "0.15"],
+                                            ["undisturbed", "no", "—", "—"]]  # Figs. 5.6/5.7: no push, no rates
     # The phase map is a table of its own (one row per push onset), not part of the JSON view.
     phase_map = _rows_with(page(out, "index.html"), ["start_s", "after_cycle_start_s", "contact_fingers_at_onset"])
     assert [r[:4] for r in phase_map] == [["25", "0.5", "thumb index middle", "no"], ["27", "2.5", "thumb ring", "yes"]]
@@ -487,3 +488,12 @@ def test_a_disturbance_without_a_usable_phase_map_still_reports(tmp_path, phase_
     assert rows["disturbance"][3] == "with feedback: held; without feedback: dropped; Fig. 5.8 reproduced at 25 s"
     assert "The push at" not in index.all_text
     assert ("<th>phase_map</th>" in (out / "reports" / "index.html").read_text(encoding="utf-8")) == (phase_map is not None)
+
+
+def test_methods_state_the_hand_facing_the_grasp_forces_and_the_fingertip_feedback():
+    sweep = " ".join(methods.size_sweep_text({"min_normal_force_n": 2.0, "friction_safety": 1.4,
+                                              "lift_diameters_mm": [50.0]}, {}))
+    assert "facing down to rotate and slide and facing up to lift" in sweep
+    assert "at least 2 N normal force each, friction cones of μ/1.4" in sweep and "Appendix B" in sweep
+    assert "Eq. 5.4 was on" in " ".join(methods.fingertip_text({"feedback": True, "duration_s": 60.0}, {}))
+    assert "Eq. 5.4 was off" in " ".join(methods.fingertip_text({"feedback": False, "duration_s": 60.0}, {}))
