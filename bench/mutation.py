@@ -1,0 +1,492 @@
+"""Mutation testing of the science modules: how many deliberately wrong versions the fast tests catch.
+
+    nice -n 5 .venv/bin/python bench/mutation.py [--module pipeline/emg.py ...] [--jobs 1]
+
+A small AST mutator (issue 21; mutmut and cosmic-ray rewrite or copy the tree and
+rerun whole test files per mutant, too slow on this machine).  Each mutant changes
+one thing inside one function body of a module listed in ``MODULES``:
+arithmetic and bitwise operators swapped (+ −, * /, & |, …), comparisons moved
+across their boundary (< <=, == !=, …), ``and``/``or`` swapped, ``not``/unary
+minus/``~`` dropped, a number changed (int + 1, float × 2, 0.0 → 1.0),
+``True``/``False`` swapped, and a call statement, in-place assignment or
+``raise`` replaced by ``pass``.
+
+Test selection per mutant: the module's candidate test files run once under a
+line tracer (in a forked child), giving for every test the lines of the module it
+executes; a mutant runs only the tests that execute its lines, fastest first,
+stopping at the first failure (``-x``).  A mutant no test executes survives
+without a run.  Each run is a fork of this process (numpy, pandas, scipy,
+statsmodels, dm_control and pytest already imported) that imports the mutated
+module from the compiled mutated tree, so a mutant costs its tests' own time.
+A run over its time limit (4 × the traced baseline + 20 s) counts as killed.
+
+Results go to ``docs/mutation.json`` (per module, merged, with the commit they
+were measured at) and ``docs/mutation.md`` (rendered from it, with every
+survivor and, for those in ``EQUIVALENT``, why it cannot change a result).
+Not part of CI: the whole run takes tens of minutes on two cores.
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import copy
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(variable, "1")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+RESULTS = ROOT / "docs" / "mutation.json"
+REPORT = ROOT / "docs" / "mutation.md"
+
+
+@dataclass(frozen=True)
+class Target:
+    """A module to mutate: its candidate tests, and the functions left out (I/O at the stage's edges)."""
+
+    tests: tuple[str, ...]
+    skip: frozenset[str] = frozenset()
+
+
+_GRASP_IO = frozenset({"methods", "_frame", "_analysed", "_analyse_file", "_part_path", "_run_names",
+                       "_study_problems", "write_parts", "run", "_read_parts", "collect", "_qc_rows", "name",
+                       "_check_recording", "_tolerated"})
+_CONTACT_IO = frozenset({"methods", "_qc_rows", "name", "_write_tables", "_write_pattern", "write_outputs",
+                         "_part_folder", "_pattern_json", "_pattern_of", "_group_of", "_analyse_item", "_items",
+                         "write_parts", "run", "collect", "read_typical_pattern"})
+_CPG_IO = frozenset({"read_typical_patterns", "fit_json", "_fit_one", "read_pattern_files", "_fit_group",
+                     "placeholder_reason", "_note", "_no_network", "run", "_without_pattern", "summary"})
+_STATS_CLI = frozenset({"read_table", "_check_columns", "add_arguments", "command"})
+
+MODULES: dict[str, Target] = {
+    "pipeline/emg.py": Target(("tests/test_emg.py", "tests/test_grasp.py")),
+    "pipeline/force.py": Target(("tests/test_force.py", "tests/test_grasp.py")),
+    "pipeline/stats.py": Target(("tests/test_stats.py", "tests/test_grasp.py"), _STATS_CLI),
+    "pipeline/binarize.py": Target(("tests/test_binarize.py", "tests/test_contact.py")),
+    "pipeline/cycles.py": Target(("tests/test_cycles.py", "tests/test_contact.py")),
+    "pipeline/pattern.py": Target(("tests/test_pattern.py", "tests/test_cycles.py", "tests/test_contact.py")),
+    "pipeline/grasp.py": Target(("tests/test_grasp.py",), _GRASP_IO),
+    "pipeline/contact.py": Target(("tests/test_contact.py",), _CONTACT_IO),
+    "sim/matsuoka.py": Target(("tests/test_matsuoka.py", "tests/test_matsuoka_kernel.py")),
+    "sim/cpg.py": Target(("tests/test_cpg_fit.py",), _CPG_IO),
+}
+
+# Survivors that cannot change any result, keyed by (module, function, mutation, source line): why.
+EQUIVALENT: dict[tuple[str, str, str, str], str] = {}
+
+
+# ---------------------------------------------------------------- mutants
+_BINOP = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
+          ast.Mod: ast.FloorDiv, ast.Pow: ast.Mult, ast.BitAnd: ast.BitOr, ast.BitOr: ast.BitAnd,
+          ast.BitXor: ast.BitOr, ast.LShift: ast.RShift, ast.RShift: ast.LShift}
+_COMPARE = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq,
+            ast.NotEq: ast.Eq, ast.Is: ast.IsNot, ast.IsNot: ast.Is, ast.In: ast.NotIn, ast.NotIn: ast.In}
+_SYMBOL = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.FloorDiv: "//", ast.Mod: "%",
+           ast.Pow: "**", ast.BitAnd: "&", ast.BitOr: "|", ast.BitXor: "^", ast.LShift: "<<", ast.RShift: ">>",
+           ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!=",
+           ast.Is: "is", ast.IsNot: "is not", ast.In: "in", ast.NotIn: "not in", ast.And: "and", ast.Or: "or"}
+
+
+@dataclass(frozen=True)
+class Mutant:
+    index: int          # position in the walk order of ``_sites``
+    function: str       # qualified name of the enclosing function
+    line: int
+    end_line: int
+    description: str
+
+    def key(self, module: str, source_lines: list[str]) -> tuple[str, str, str, str]:
+        return (module, self.function, self.description, source_lines[self.line - 1].strip())
+
+
+def _is_docstring(node: ast.stmt) -> bool:
+    return isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)
+
+
+def _changes(node: ast.AST) -> list[tuple[str, callable]]:
+    """Every mutation of ``node`` itself: (description, function applying it to a copy of the node)."""
+    out = []
+    if isinstance(node, (ast.BinOp, ast.AugAssign)) and type(node.op) in _BINOP:
+        new = _BINOP[type(node.op)]
+        out.append((f"{_SYMBOL[type(node.op)]} -> {_SYMBOL[new]}", lambda n, new=new: setattr(n, "op", new())))
+    if isinstance(node, ast.Compare):
+        for i, op in enumerate(node.ops):
+            if type(op) in _COMPARE:
+                new = _COMPARE[type(op)]
+                out.append((f"{_SYMBOL[type(op)]} -> {_SYMBOL[new]}",
+                            lambda n, i=i, new=new: n.ops.__setitem__(i, new())))
+    if isinstance(node, ast.BoolOp):
+        new = ast.Or if isinstance(node.op, ast.And) else ast.And
+        out.append((f"{_SYMBOL[type(node.op)]} -> {_SYMBOL[new]}", lambda n, new=new: setattr(n, "op", new())))
+    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+        value = node.value
+        new = value + 1 if isinstance(value, int) else (value * 2 if value else 1.0)
+        out.append((f"{value!r} -> {new!r}", lambda n, new=new: setattr(n, "value", new)))
+    if isinstance(node, ast.Constant) and type(node.value) is bool:
+        out.append((f"{node.value} -> {not node.value}", lambda n: setattr(n, "value", not n.value)))
+    return out
+
+
+_DROP_UNARY = {ast.Not: "not", ast.USub: "-", ast.Invert: "~"}
+_DROPPABLE = (ast.AugAssign, ast.Raise)
+
+
+def _statement_drop(node: ast.stmt) -> str | None:
+    if isinstance(node, ast.Expr) and isinstance(node.value, ast.Call):
+        return "call statement -> pass"
+    if isinstance(node, ast.Assign) and all(isinstance(t, (ast.Subscript, ast.Attribute)) for t in node.targets):
+        return "item/attribute assignment -> pass"
+    if isinstance(node, _DROPPABLE):
+        return f"{type(node).__name__.lower()} -> pass"
+    return None
+
+
+def _walk(tree: ast.Module, skip: frozenset[str]):
+    """(function qualname, node, parent, field, index-in-field) for every node inside a mutable function body."""
+    def visit(node, qualname, inside, parent, field, index):
+        if isinstance(node, ast.JoinedStr) or (isinstance(node, ast.stmt) and _is_docstring(node)):
+            return
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            name = f"{qualname}.{node.name}" if qualname else node.name
+            if node.name in skip or any(isinstance(d, ast.Name) and d.id == "njit" for d in node.decorator_list):
+                return
+            for i, statement in enumerate(node.body):
+                visit(statement, name, True, node, "body", i)
+            return
+        if isinstance(node, ast.ClassDef):
+            name = f"{qualname}.{node.name}" if qualname else node.name
+            for i, statement in enumerate(node.body):
+                visit(statement, name, False, node, "body", i)
+            return
+        if inside:
+            yield_here.append((qualname, node, parent, field, index))
+        for child_field, value in ast.iter_fields(node):
+            if child_field in ("annotation", "returns", "decorator_list"):
+                continue
+            if isinstance(value, list):
+                for i, child in enumerate(value):
+                    if isinstance(child, ast.AST):
+                        visit(child, qualname, inside, node, child_field, i)
+            elif isinstance(value, ast.AST):
+                visit(value, qualname, inside, node, child_field, None)
+
+    yield_here: list = []
+    for i, statement in enumerate(tree.body):
+        visit(statement, "", False, tree, "body", i)
+    return yield_here
+
+
+def _sites(tree: ast.Module, skip: frozenset[str]):
+    """(Mutant, apply) for every mutation of the module, in a stable order."""
+    sites = []
+    for qualname, node, parent, field, index in _walk(tree, skip):
+        line, end = getattr(node, "lineno", 0), getattr(node, "end_lineno", 0)
+        for description, apply in _changes(node):
+            sites.append((qualname, line, end, description, node, apply))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _DROP_UNARY:
+            def drop_unary(n, parent=parent, field=field, index=index):
+                _replace(parent, field, index, n, n.operand)
+            sites.append((qualname, line, end, f"drop {_DROP_UNARY[type(node.op)]}", node, drop_unary))
+        if isinstance(node, ast.stmt):
+            description = _statement_drop(node)
+            if description:
+                def drop_statement(n, parent=parent, field=field, index=index):
+                    _replace(parent, field, index, n, ast.copy_location(ast.Pass(), n))
+                sites.append((qualname, line, end, description, node, drop_statement))
+    return [(Mutant(i, q, line, end, d), node, apply) for i, (q, line, end, d, node, apply) in enumerate(sites)]
+
+
+def _replace(parent, field, index, old, new):
+    if index is None:
+        setattr(parent, field, new)
+    else:
+        getattr(parent, field)[index] = new
+
+
+def mutants_of(path: Path, skip: frozenset[str]) -> list[Mutant]:
+    return [mutant for mutant, _, _ in _sites(ast.parse(path.read_text()), skip)]
+
+
+def mutated_code(path: Path, skip: frozenset[str], index: int):
+    tree = ast.parse(path.read_text())
+    mutant, node, apply = _sites(tree, skip)[index]
+    apply(node)
+    return compile(ast.fix_missing_locations(tree), str(path), "exec")
+
+
+# ---------------------------------------------------------------- running tests in forked children
+def _code_objects(code):
+    """Every function code object under a module's code, by (qualified name, first line)."""
+    found = {}
+    for constant in code.co_consts:
+        if hasattr(constant, "co_code"):
+            found[(constant.co_qualname, constant.co_firstlineno)] = constant
+            found.update(_code_objects(constant))
+    return found
+
+
+def apply_mutant(path: Path, skip: frozenset[str], index: int) -> int:
+    """Give every live function of the (imported) module at ``path`` its mutated code; returns how many changed.
+
+    Swapping ``__code__`` reaches every reference to the function (``from … import``,
+    methods, defaults bound elsewhere), so nothing needs re-importing.
+    """
+    import gc
+    mutated = _code_objects(mutated_code(path, skip, index))
+    changed = 0
+    for obj in gc.get_objects():
+        if type(obj).__name__ == "function" and obj.__code__.co_filename == str(path):
+            new = mutated.get((obj.__code__.co_qualname, obj.__code__.co_firstlineno))
+            if new is not None and new != obj.__code__:
+                obj.__code__ = new
+                changed += 1
+    return changed
+
+
+class _LineTracer:
+    """The lines of one file executed while it is active (sys.settrace and threading.settrace)."""
+
+    def __init__(self, filename: str):
+        self.filename, self.lines = filename, set()
+
+    def _global(self, frame, event, arg):
+        return self._local if frame.f_code.co_filename == self.filename else None
+
+    def _local(self, frame, event, arg):
+        if event == "line":
+            self.lines.add(frame.f_lineno)
+        return self._local
+
+    def __enter__(self):
+        import threading
+        self.lines = set()
+        sys.settrace(self._global)
+        threading.settrace(self._global)
+        return self
+
+    def __exit__(self, *exc):
+        import threading
+        sys.settrace(None)
+        threading.settrace(None)
+
+
+def _fork(job, timeout_s: float | None, quiet: bool = True):
+    """``job()`` (returning a JSON-able value) in a forked child: (value, seconds); value None on timeout."""
+    read_end, write_end = os.pipe()
+    start = time.perf_counter()
+    pid = os.fork()
+    if pid == 0:
+        os.close(read_end)
+        os.setpgid(0, 0)
+        status = 3
+        try:
+            if quiet:
+                with open(os.devnull, "w") as null:
+                    os.dup2(null.fileno(), 1)
+                    os.dup2(null.fileno(), 2)
+            value = job()
+            with os.fdopen(write_end, "w") as pipe:
+                json.dump(value, pipe)
+            status = 0
+        finally:
+            os._exit(status)
+    os.close(write_end)
+    os.set_blocking(read_end, False)
+    chunks = []
+    while True:
+        try:
+            while chunk := os.read(read_end, 1 << 16):
+                chunks.append(chunk)
+        except BlockingIOError:
+            pass
+        done, _ = os.waitpid(pid, os.WNOHANG)
+        if done:
+            os.set_blocking(read_end, True)
+            while chunk := os.read(read_end, 1 << 16):
+                chunks.append(chunk)
+            break
+        if timeout_s is not None and time.perf_counter() - start > timeout_s:
+            os.killpg(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            os.close(read_end)
+            return None, time.perf_counter() - start
+        time.sleep(0.01)
+    os.close(read_end)
+    text = b"".join(chunks).decode()
+    return (json.loads(text) if text else "crashed"), time.perf_counter() - start
+
+
+def _run_items(items) -> tuple[bool, float]:
+    """Run pytest items in order, stopping at the first failure: (all passed, seconds)."""
+    from _pytest.runner import runtestprotocol
+    seconds = 0.0
+    for item, nextitem in zip(items, [*items[1:], None]):
+        reports = runtestprotocol(item, nextitem=nextitem, log=False)
+        seconds += sum(report.duration for report in reports)
+        if any(report.failed for report in reports):
+            return False, seconds
+    return True, seconds
+
+
+class _MutationLoop:
+    """pytest plugin replacing the test loop: trace every test once, then run each mutant's tests in a fork."""
+
+    def __init__(self, module: str, log):
+        self.module, self.target, self.log = module, MODULES[module], log
+        self.result: dict = {}
+
+    def pytest_runtestloop(self, session):
+        path = ROOT / self.module
+        source_lines = path.read_text().splitlines()
+        start = time.perf_counter()
+
+        def trace():
+            tests = {}
+            for item in session.items:
+                with _LineTracer(str(path)) as tracer:
+                    passed, seconds = _run_items([item])
+                tests[item.nodeid] = {"lines": sorted(tracer.lines), "seconds": seconds, "passed": passed}
+            return tests
+        traced, _ = _fork(trace, None)
+        if not isinstance(traced, dict) or not all(t["passed"] for t in traced.values()):
+            failed = [k for k, t in traced.items() if not t["passed"]] if isinstance(traced, dict) else traced
+            raise SystemExit(f"{self.module}: the unmutated tests fail: {failed}")
+        self.log(f"{self.module}: {len(traced)} tests traced in {time.perf_counter() - start:.0f} s")
+        items = {item.nodeid: item for item in session.items}
+        results = []
+        mutants = mutants_of(path, self.target.skip)
+        for count, mutant in enumerate(mutants, 1):
+            lines = set(range(mutant.line, mutant.end_line + 1))
+            covering = sorted((info["seconds"], nodeid) for nodeid, info in traced.items() if lines & set(info["lines"]))
+            seconds = 0.0
+            if not covering:
+                outcome = "not executed"
+            else:
+                def job():
+                    if not apply_mutant(path, self.target.skip, mutant.index):
+                        return "no function changed"
+                    return _run_items([items[nodeid] for _, nodeid in covering])[0]
+                value, seconds = _fork(job, 20.0 + 4.0 * sum(s for s, _ in covering))
+                outcome = {None: "timeout", True: "survived", False: "killed", "crashed": "killed"}.get(value, value)
+            results.append({"function": mutant.function, "line": mutant.line, "mutation": mutant.description,
+                            "source": mutant.key(self.module, source_lines)[3], "tests": len(covering),
+                            "outcome": outcome, "seconds": round(seconds, 1)})
+            if outcome not in ("killed", "timeout"):
+                self.log(f"  {count}/{len(mutants)} line {mutant.line} {mutant.function}: "
+                         f"{mutant.description}: {outcome}")
+        killed = sum(r["outcome"] in ("killed", "timeout") for r in results)
+        elapsed = round(time.perf_counter() - start)
+        self.log(f"{self.module}: killed {killed} of {len(results)} in {elapsed} s")
+        self.result = {"killed": killed, "generated": len(results), "seconds": elapsed, "commit": _commit(),
+                       "mutants": results}
+        return True
+
+
+def measure(module: str) -> dict:
+    """Mutation results of one module (collected and run in a forked child, so test modules start fresh)."""
+    log_fd = os.dup(2)
+
+    def log(text):
+        os.write(log_fd, (text + "\n").encode())
+
+    def job():
+        import pytest
+        os.chdir(ROOT)
+        loop = _MutationLoop(module, log)
+        tests = [t for t in MODULES[module].tests if (ROOT / t).exists()]
+        pytest.main(["-qq", "-n", "0", "-p", "no:cacheprovider", *tests], plugins=[loop])
+        return loop.result
+    value, _ = _fork(job, None)
+    if not value:
+        raise SystemExit(f"{module}: the measurement failed (see above)")
+    return value
+
+
+def preload():
+    """Import the heavy libraries and every project module once; each forked child starts with them."""
+    import importlib
+    import numpy, pandas, scipy.signal, scipy.stats, statsmodels.formula.api, matplotlib.pyplot  # noqa: F401,E401
+    import pytest  # noqa: F401
+    from sim import physics_util  # noqa: F401  (selects the GL backend before dm_control loads)
+    import dm_control.mujoco  # noqa: F401
+    for folder in ("pipeline", "sim"):
+        for path in sorted((ROOT / folder).glob("*.py")):
+            importlib.import_module(f"{folder}.{path.stem}")
+
+
+def _commit() -> str:
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                           capture_output=True, text=True).stdout.strip()
+    return head + ("+dirty" if dirty else "")
+
+
+def render(results: dict) -> str:
+    lines = ["# Mutation testing of the science modules", "",
+             "Written by `nice -n 5 .venv/bin/python bench/mutation.py` (see its docstring for the mutations",
+             "and the per-mutant test selection). A mutant is killed when one of the fast tests that execute",
+             "its lines fails or runs over its time limit. Survivors are listed below each module, with the",
+             "reason where the mutation cannot change a result (equivalent).", "",
+             "| module | killed | commit | seconds |", "|---|---|---|---|"]
+    for module in MODULES:
+        entry = results.get(module)
+        if entry is None:
+            lines.append(f"| `{module}` | not measured | | |")
+            continue
+        equivalent = sum(1 for m in entry["mutants"] if _equivalent(module, m))
+        share = 100.0 * entry["killed"] / entry["generated"] if entry["generated"] else 100.0
+        note = f"; {equivalent} of the survivors equivalent" if equivalent else ""
+        lines.append(f"| `{module}` | killed {entry['killed']} of {entry['generated']} ({share:.1f} %){note} "
+                     f"| {entry['commit']} | {entry['seconds']} |")
+    for module in MODULES:
+        entry = results.get(module)
+        survivors = [m for m in entry["mutants"] if m["outcome"] not in ("killed", "timeout")] if entry else []
+        if not survivors:
+            continue
+        lines += ["", f"## `{module}`: survivors", ""]
+        for m in survivors:
+            why = _equivalent(module, m)
+            lines.append(f"- line {m['line']} `{m['function']}`: `{m['mutation']}` in `{m['source']}` — "
+                         f"{m['outcome']}" + (f"; equivalent: {why}" if why else ""))
+    return "\n".join(lines) + "\n"
+
+
+def _equivalent(module: str, m: dict) -> str | None:
+    if m["outcome"] in ("killed", "timeout"):
+        return None
+    return EQUIVALENT.get((module, m["function"], m["mutation"], m["source"]))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--module", action="append", choices=list(MODULES),
+                        help="measure only this module (repeatable); the others keep their stored result")
+    parser.add_argument("--list", action="store_true", help="print the mutants and exit")
+    args = parser.parse_args(argv)
+    modules = args.module or list(MODULES)
+    if args.list:
+        for module in modules:
+            for mutant in mutants_of(ROOT / module, MODULES[module].skip):
+                print(f"{module}:{mutant.line} {mutant.function}: {mutant.description}")
+        return 0
+    preload()
+    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    for module in modules:
+        results[module] = measure(module)
+        RESULTS.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+        REPORT.write_text(render(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
