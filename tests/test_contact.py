@@ -23,8 +23,10 @@ from pipeline.rawio import RunWriter
 from pipeline.stage import StageContext
 
 TAU_S = 0.005
+# The tolerance sits between the designed lags with their edge bias (see ``edge_delays_s``): 0.05 + 0.010 to
+# 0.014 holds, 0.10 + 0.014 does not; at 0.06 the 0.05 lags' verdicts would hang on the bias alone.
 HELD_OUT_PARAMS = {"reference_channel": "index", "min_cycle_s": 0.9, "max_cycle_s": 1.1, "target_period_s": 1.0,
-                   "rules": ["index>ring", "thumb>index"], "rule_tolerance": 0.06}
+                   "rules": ["index>ring", "thumb>index"], "rule_tolerance": 0.08}
 # (onset, release) phases per finger; release < onset: the touch spans the cycle's end.
 SUBJECTS = {
     "P1": {"rate": 100.0, "units": "a.u.", "threshold": None, "condition": "big",
@@ -51,6 +53,7 @@ def write_held_out(root, seed=11):
     truth = {}
     for s_index, (subject, spec) in enumerate(SUBJECTS.items()):
         kept_total = 0
+        levels = []  # (finger, gain, offset) of every run
         for run in (1, 2):
             rng = np.random.default_rng([seed, s_index, run])
             rate, duration_s = spec["rate"], 45.0
@@ -73,6 +76,7 @@ def write_held_out(root, seed=11):
                 gain = rng.uniform(0.05, 40.0) if spec["threshold"] is None else rng.uniform(2.0, 4.0)
                 offset = rng.uniform(-3.0, 30.0) if spec["threshold"] is None else rng.uniform(0.0, 0.1)
                 drift = (0.3 * gain * (1 - np.exp(-time / 15.0))) if spec["threshold"] is None else 0.0
+                levels.append((finger, gain, offset))
                 force = lag_force(time, onsets, releases, rng.uniform(0.85, 1.15, 80))
                 columns[finger] = offset + drift + gain * force + rng.normal(0, 0.03 * gain, time.size)
             data = np.column_stack([columns[f] for f in ORDER])
@@ -98,7 +102,8 @@ def write_held_out(root, seed=11):
         pattern = {}
         for finger, (on, off) in spec["pattern"].items():
             pattern[finger] = ((on, off),) if off > on else ((0.0, off), (on, 1.0))
-        truth[(subject, spec["condition"])] = {"n_kept": kept_total, "pattern": ContactPattern(pattern)}
+        truth[(subject, spec["condition"])] = {"n_kept": kept_total, "pattern": ContactPattern(pattern),
+                                               "levels": levels}
     write_json(root / "dataset_description.json", {"Name": "held-out FSR study"})
     write_text(root / "participants.tsv", "participant_id\tsite\nsub-P1\tx\nsub-P2\ty\n")
     return truth
@@ -129,9 +134,69 @@ def test_held_out_study_kept_cycles_and_typical_patterns_match_its_truth(held_ou
         rows = patterns[(patterns.subject == subject) & (patterns.condition == condition)].to_dict("records")
         measured = pattern_from_rows(rows)
         assert measured.n_cycles == expected["n_kept"]
-        for finger in ORDER:
-            one = ContactPattern({finger: expected["pattern"].intervals[finger]})
-            assert pattern_error(one, ContactPattern({finger: measured.intervals[finger]})) <= 0.06, (subject, finger)
+        assert set(measured.fingers) == set(ORDER)  # the intervals: see the edge-bias test below
+
+
+def edge_delays_s(subject: str, finger: str, levels) -> tuple[float, float]:
+    """Seconds from a designed touch onset / release to where the binarizer sees it, mean over the runs.
+
+    The lag force A(1 - exp(-t/tau)) after an onset and A exp(-t/tau) after a release (A = gain, the
+    mean touch amplitude 1) crosses the rule's thresholds (contact.Params: level_fraction 0.1 and
+    hysteresis 0.05 of the span; the span is A): two-level, on at 0.15 A and off at 0.05 A above the
+    release level; the lab threshold th, on at th + 0.05 A and off at th - 0.05 A above the offset.
+    """
+    threshold = SUBJECTS[subject]["threshold"]
+    delays = []
+    for name, gain, offset in levels:
+        if name != finger:
+            continue
+        if threshold is None:
+            on, off = 0.15, 0.05
+        else:
+            on, off = (threshold + 0.05 * gain - offset) / gain, (threshold - 0.05 * gain - offset) / gain
+        delays.append((-TAU_S * np.log(1 - on), TAU_S * np.log(1 / off)))
+    return tuple(np.mean(delays, axis=0))
+
+
+def biased_truth(subject: str, truth: dict) -> dict[str, tuple[float, float]]:
+    """The designed (onset, release) phases moved by the edge delays (cycles are cut at the index's seen onset;
+    the cycles last 1.0 s on average, so seconds are phases)."""
+    reference_delay = edge_delays_s(subject, "index", truth["levels"])[0]
+    moved = {}
+    for finger, (on, off) in SUBJECTS[subject]["pattern"].items():
+        delay_on, delay_off = edge_delays_s(subject, finger, truth["levels"])
+        moved[finger] = (on + delay_on - reference_delay, off + delay_off - reference_delay)
+    return moved
+
+
+def test_typical_patterns_match_the_truth_moved_by_the_threshold_edge_bias(held_out):
+    context, truth = held_out
+    patterns = pd.read_csv(context.derived / "contact" / "typical_patterns.csv")
+    for (subject, condition), expected in truth.items():
+        rows = patterns[(patterns.subject == subject) & (patterns.condition == condition)].to_dict("records")
+        measured = pattern_from_rows(rows)
+        for finger, (on, off) in biased_truth(subject, expected).items():
+            spans = ((on % 1, off % 1),) if off % 1 > on % 1 else ((0.0, off % 1), (on % 1, 1.0))
+            error = pattern_error(ContactPattern({finger: spans}), ContactPattern({finger: measured.intervals[finger]}))
+            # Measured 0.000-0.004 (0.007-0.015 against the unmoved truth); 0.006 lets no edge drift 6 ms.
+            assert error <= 0.006, (subject, finger, error)
+
+
+def test_rule_verdicts_follow_the_designed_lags_with_their_edge_bias(held_out):
+    import json
+    context, truth = held_out
+    summary = json.loads((context.derived / "contact" / "summary.json").read_text())
+    for (subject, condition), expected in truth.items():
+        moved = biased_truth(subject, expected)
+        group = next(g for g in summary["groups"] if g["subject"] == subject)
+        for rule in group["rules"]:
+            designed = SUBJECTS[subject]["pattern"][rule["release"]][1] - SUBJECTS[subject]["pattern"][rule["touch"]][0]
+            lag = moved[rule["release"]][1] - moved[rule["touch"]][0]
+            assert designed == pytest.approx(0.10 if (subject, rule["rule"]) == ("P1", "index>ring") else 0.05)
+            # Measured within 0.0031 of the moved lag (typical patterns keep 0.001 of the cycle).
+            assert rule["release_lag_phase"] == pytest.approx(lag, abs=0.004), (subject, rule)
+            assert rule["holds"] == (abs(lag) <= HELD_OUT_PARAMS["rule_tolerance"]), (subject, rule)
+        assert [r["holds"] for r in group["rules"]] == ([False, True] if subject == "P1" else [True, True])
 
 
 def test_held_out_outputs_cover_the_summary_and_methods(held_out):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -246,6 +247,53 @@ def test_seniam_chain_and_holm_through_params(study, tmp_path):
     assert (table.significance == table.p_holm.map(lambda p: "**" if p < 0.01 else "*" if p < 0.05 else "NS")).all()
     methods = json.loads((tmp_path / "derived" / "grasp" / "methods.json").read_text())
     assert methods["emg"]["cutoffs_hz"] == [20.0, 450.0, 6.0] and methods["precontact_window_s"] == 0.3
+    # What ran, not only what the methods say: one pre-contact mean recomputed with scipy's own
+    # sosfiltfilt (the stage runs its own forward-backward filter) through the SENIAM chain.
+    from pipeline.rawio import read_run
+
+    precontact = pd.read_csv(tmp_path / "derived" / "grasp" / "precontact.csv")
+    row = precontact[(precontact.subject == "P2") & (precontact.run == 1) & (precontact.trial == 3)
+                     & (precontact.muscle == "AbPB")].iloc[0]
+    emg = read_run(run_path(study["raw"], "P2", "grasp", "slow", 1)).signals["/emg"]
+    x = emg.channel("AbPB")
+    band = sps.butter(4, (20.0, 450.0), "bandpass", fs=emg.rate_hz, output="sos")
+    envelope = sps.butter(4, 6.0, "lowpass", fs=emg.rate_hz, output="sos")
+    processed = sps.sosfiltfilt(envelope, np.abs(sps.sosfiltfilt(band, x - x.mean())))
+    t = emg.start_s + np.arange(x.size) / emg.rate_hz
+    window = (t >= row.contact_onset_s - 0.3 - 1e-9) & (t < row.contact_onset_s - 1e-9)
+    assert window.sum() == 300  # 0.3 s at 1 kHz
+    assert row.precontact_mean == pytest.approx(processed[window].mean(), rel=1e-6)
+
+
+def test_mixed_model_pools_uv_and_mv_in_millivolts(study):
+    """The across-subject model against statsmodels fitted directly on values converted by hand
+    (P1 recorded in uV: 1 uV = 0.001 mV), without the stage's rescaling of the value."""
+    import statsmodels.formula.api as smf
+
+    table = study["precontact"]
+    kept = table[~table.excluded & (table.muscle == "AbPB")].copy()
+    kept["value_mv"] = np.where(kept.emg_unit == "uV", kept.precontact_mean / 1000.0, kept.precontact_mean)
+    kept["mass_kg"] = kept.object_mass_g / 1000.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the subject variance is on its boundary (two subjects)
+        fit = smf.mixedlm("value_mv ~ mass_kg", kept, groups=kept["subject"]).fit(reml=True, method=["bfgs", "powell"])
+    ci = fit.conf_int()
+    mixed = pd.read_csv(study["out"] / "mixed_model.csv").set_index("term")
+    for term, reference in (("Intercept", "Intercept"), ("mass_kg", "mass_kg")):
+        found = mixed.loc[term]
+        # Both optimisers stop within 1e-4 of the optimum: the stage fits the value in SD units.
+        assert found.estimate == pytest.approx(fit.fe_params[reference], rel=1e-4)
+        assert found.se == pytest.approx(fit.bse_fe[reference], rel=1e-3)
+        assert found.ci_low == pytest.approx(ci.loc[reference, 0], rel=1e-3)
+        assert found.ci_high == pytest.approx(ci.loc[reference, 1], rel=1e-3)
+        assert found.z == pytest.approx(fit.tvalues[reference], rel=1e-3)
+    assert mixed.loc["mass_kg", "n_obs"] == len(kept) and mixed.loc["mass_kg", "n_groups"] == 2
+    # Each subject's mean per mass in mV: the designed burst grows with mass in both labs alike.
+    # Both labs carry the same designed envelope; P1's noise, low-passed at 30 Hz, is sampled at
+    # twice P2's rate, so its amplitude is 1/sqrt(2) = 0.71 of P2's (a unit factor 10x off gives 7 or 0.07).
+    means = kept.groupby(["subject", "object_mass_g"]).value_mv.mean().unstack()
+    ratio = means.loc["P1"] / means.loc["P2"]
+    assert ((ratio > 0.5) & (ratio < 1.0)).all(), ratio  # measured 0.69-0.91 (lognormal burst gains)
 
 
 def test_parts_one_subject_at_a_time_then_collect_equal_the_whole_stage(study, tmp_path):

@@ -314,3 +314,40 @@ def test_thesis_chapter5_networks_make_the_chapter4_pattern(parameters):
     assert gap(onset("ring"), offset("index")) < 0.12
     ring_released = ~first.mask("ring")
     assert np.mean(first.mask("middle")[ring_released]) > 0.8
+
+
+# --------------------------------------------------------------------------- the weight convention
+# One-way inhibition a12 > 0, a21 = 0 (row i, column j: how strongly neuron j inhibits neuron i).
+# Neuron 2 then obeys τu' = −u − βv + u0 alone and settles at u2 = v2 = y2 = u0 / (1 + β);
+# neuron 1 settles at u1 = u0 − a12 u0 / (1 + β) (< 0 for a12 > 1 + β: silent, v1 → 0).
+# A transposed matrix gives the mirror image, which these tests tell apart.
+ONE_WAY = MatsuokaNetwork(tau=0.1, tau_prime=0.5, beta=2.0, u0=1.0, weights=np.array([[0.0, 4.0], [0.0, 0.0]]))
+ONE_WAY_STEADY_U = np.array([1.0 - 4.0 / 3.0, 1.0 / 3.0])
+ONE_WAY_STEADY_V = np.array([0.0, 1.0 / 3.0])
+
+
+def test_one_way_inhibition_right_hand_side_by_hand():
+    u, v = np.array([0.5, 2.0]), np.array([0.2, 0.1])
+    du, dv = derivatives(ONE_WAY, u, v, feedback=np.array([0.3, -0.4]))
+    # du1 = (u0 − u1 − β v1 − a12 y2 + S1) / τ; du2 has no inhibition term.
+    np.testing.assert_allclose(du, [(1 - 0.5 - 0.4 - 4.0 * 2.0 + 0.3) / 0.1, (1 - 2.0 - 0.2 - 0.4) / 0.1], rtol=1e-14)
+    np.testing.assert_allclose(dv, [(0.5 - 0.2) / 0.5, (2.0 - 0.1) / 0.5], rtol=1e-14)
+
+
+def test_one_way_inhibition_numpy_kernel_settles_where_the_analysis_says():
+    trajectory = simulate(ONE_WAY, 12.0, 0.002)
+    np.testing.assert_allclose(trajectory.u[-1], ONE_WAY_STEADY_U, atol=1e-6)
+    np.testing.assert_allclose(trajectory.v[-1], ONE_WAY_STEADY_V, atol=1e-6)
+    assert trajectory.y[-1, 0] == 0.0  # neuron 2 suppresses neuron 1, not the reverse
+
+
+def test_one_way_inhibition_compiled_kernel_settles_where_the_analysis_says():
+    stepper = NetworkStepper(ONE_WAY)
+    for _ in range(6000):
+        y = stepper.step(0.002)
+    np.testing.assert_allclose(stepper.u, ONE_WAY_STEADY_U, atol=1e-6)
+    np.testing.assert_allclose(stepper.v, ONE_WAY_STEADY_V, atol=1e-6)
+    assert y[0] == 0.0 and y[1] == pytest.approx(1.0 / 3.0, abs=1e-6)
+    # The batch integrator (the fit's kernel) on the same network: no sign change once settled.
+    result = integrate_batch(NetworkBatch.of([ONE_WAY]), 12.0, 0.002)
+    assert not np.isfinite(result.period_s[0])
