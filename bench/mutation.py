@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import argparse
 import ast
-import copy
+import functools
 import json
 import os
 import signal
@@ -213,12 +213,18 @@ def _replace(parent, field, index, old, new):
         getattr(parent, field)[index] = new
 
 
+@functools.lru_cache(maxsize=None)
+def _source(path: Path) -> str:
+    """The module's text, read once per measurement (so editing the file meanwhile changes nothing)."""
+    return path.read_text()
+
+
 def mutants_of(path: Path, skip: frozenset[str]) -> list[Mutant]:
-    return [mutant for mutant, _, _ in _sites(ast.parse(path.read_text()), skip)]
+    return [mutant for mutant, _, _ in _sites(ast.parse(_source(path)), skip)]
 
 
 def mutated_code(path: Path, skip: frozenset[str], index: int):
-    tree = ast.parse(path.read_text())
+    tree = ast.parse(_source(path))
     mutant, node, apply = _sites(tree, skip)[index]
     apply(node)
     return compile(ast.fix_missing_locations(tree), str(path), "exec")
@@ -347,7 +353,7 @@ class _MutationLoop:
 
     def pytest_runtestloop(self, session):
         path = ROOT / self.module
-        source_lines = path.read_text().splitlines()
+        source_lines = _source(path).splitlines()
         start = time.perf_counter()
 
         def trace():
