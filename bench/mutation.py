@@ -68,13 +68,14 @@ _CPG_IO = frozenset({"read_typical_patterns", "fit_json", "_fit_one", "read_patt
                      "placeholder_reason", "_note", "_no_network", "run", "_without_pattern", "summary"})
 _STATS_CLI = frozenset({"read_table", "_check_columns", "add_arguments", "command"})
 
+# Candidate tests: each module's own unit tests (the stage tests around them take 10-30 s per mutant).
 MODULES: dict[str, Target] = {
-    "pipeline/emg.py": Target(("tests/test_emg.py", "tests/test_grasp.py")),
-    "pipeline/force.py": Target(("tests/test_force.py", "tests/test_grasp.py")),
-    "pipeline/stats.py": Target(("tests/test_stats.py", "tests/test_grasp.py"), _STATS_CLI),
-    "pipeline/binarize.py": Target(("tests/test_binarize.py", "tests/test_contact.py")),
-    "pipeline/cycles.py": Target(("tests/test_cycles.py", "tests/test_contact.py")),
-    "pipeline/pattern.py": Target(("tests/test_pattern.py", "tests/test_cycles.py", "tests/test_contact.py")),
+    "pipeline/emg.py": Target(("tests/test_emg.py",)),
+    "pipeline/force.py": Target(("tests/test_force.py",)),
+    "pipeline/stats.py": Target(("tests/test_stats.py",), _STATS_CLI),
+    "pipeline/binarize.py": Target(("tests/test_binarize.py",)),
+    "pipeline/cycles.py": Target(("tests/test_cycles.py",)),
+    "pipeline/pattern.py": Target(("tests/test_pattern.py",)),
     "pipeline/grasp.py": Target(("tests/test_grasp.py",), _GRASP_IO),
     "pipeline/contact.py": Target(("tests/test_contact.py",), _CONTACT_IO),
     "sim/matsuoka.py": Target(("tests/test_matsuoka.py", "tests/test_matsuoka_kernel.py")),

@@ -83,7 +83,7 @@ def test_closed_loop_pattern_of_a_known_network_is_recovered():
     truth = _steady([known])
     target, period = truth.patterns[0], float(truth.period_s[0])
     result = cpg.fit_network(target, period, FINGERS, cpg.FitSettings(**QUICK))
-    assert result.pattern_error <= 0.15
+    assert result.pattern_error <= 0.11  # measured 0.099 (the seeded fit is deterministic); was 0.15
     assert max(result.start_pattern_errors) <= result.pattern_error + 0.05
     assert result.period_s == pytest.approx(period, rel=1e-3)
     again, again_period = _resimulated_pattern(result.network)
