@@ -35,10 +35,11 @@ import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+import pytest
 
 for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(variable, "1")
@@ -261,22 +262,21 @@ def apply_mutant(path: Path, skip: frozenset[str], index: int) -> int:
 
 
 class _LineTracer:
-    """The lines of one file executed while it is active (sys.settrace and threading.settrace)."""
+    """The lines of one file executed while it is active (sys.settrace and threading.settrace), into ``current``."""
 
     def __init__(self, filename: str):
-        self.filename, self.lines = filename, set()
+        self.filename, self.current = filename, set()
 
     def _global(self, frame, event, arg):
         return self._local if frame.f_code.co_filename == self.filename else None
 
     def _local(self, frame, event, arg):
         if event == "line":
-            self.lines.add(frame.f_lineno)
+            self.current.add(frame.f_lineno)
         return self._local
 
     def __enter__(self):
         import threading
-        self.lines = set()
         sys.settrace(self._global)
         threading.settrace(self._global)
         return self
@@ -333,6 +333,13 @@ def _fork(job, timeout_s: float | None, quiet: bool = True):
     return (json.loads(text) if text else "crashed"), time.perf_counter() - start
 
 
+def _shared_fixtures(item) -> list[tuple[str, str]]:
+    """(name, where defined) of the module- and session-scoped fixtures a test uses."""
+    info = getattr(item, "_fixtureinfo", None)
+    defs = [d[-1] for d in info.name2fixturedefs.values() if d] if info else []
+    return [(d.argname, d.baseid) for d in defs if d.scope != "function"]
+
+
 def _run_items(items) -> tuple[bool, float]:
     """Run pytest items in order, stopping at the first failure: (all passed, seconds)."""
     from _pytest.runner import runtestprotocol
@@ -351,6 +358,19 @@ class _MutationLoop:
     def __init__(self, module: str, log):
         self.module, self.target, self.log = module, MODULES[module], log
         self.result: dict = {}
+        self.tracer: _LineTracer | None = None
+        self.fixture_lines: dict[tuple[str, str], set[int]] = {}
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_fixture_setup(self, fixturedef, request):
+        """While tracing, the lines a shared (module or session) fixture's setup runs go to that fixture."""
+        if self.tracer is None or fixturedef.scope == "function":
+            yield
+            return
+        outer = self.tracer.current
+        self.tracer.current = self.fixture_lines.setdefault((fixturedef.argname, fixturedef.baseid), set())
+        yield
+        self.tracer.current = outer
 
     def pytest_runtestloop(self, session):
         path = ROOT / self.module
@@ -358,11 +378,26 @@ class _MutationLoop:
         start = time.perf_counter()
 
         def trace():
+            # Lines run while a module- or session-scoped fixture is set up count for every test using it,
+            # and the module's caches (functools.lru_cache) are emptied before each test, so that a test
+            # reaching a line only through a fixture or a cache another test filled is still selected.
+            tracer = self.tracer = _LineTracer(str(path))
+            caches = [f for f in vars(sys.modules[self.module[:-3].replace("/", ".")]).values()
+                      if hasattr(f, "cache_clear")]
+            own, passed = {}, {}
+            with tracer:
+                for item in session.items:
+                    for cache in caches:
+                        cache.cache_clear()
+                    tracer.current = own.setdefault(item.nodeid, set())
+                    passed[item.nodeid] = _run_items([item])
             tests = {}
             for item in session.items:
-                with _LineTracer(str(path)) as tracer:
-                    passed, seconds = _run_items([item])
-                tests[item.nodeid] = {"lines": sorted(tracer.lines), "seconds": seconds, "passed": passed}
+                lines = set(own[item.nodeid])
+                for key in _shared_fixtures(item):
+                    lines |= self.fixture_lines.get(key, set())
+                tests[item.nodeid] = {"lines": sorted(lines), "seconds": passed[item.nodeid][1],
+                                      "passed": passed[item.nodeid][0]}
             return tests
         traced, _ = _fork(trace, None)
         if not isinstance(traced, dict) or not all(t["passed"] for t in traced.values()):

@@ -144,10 +144,31 @@ def test_too_short_signal_is_an_input_error_saying_what_was_expected():
 
 
 @pytest.mark.parametrize("bad", [dict(name="rms"), dict(filter_order=0), dict(seniam_band_hz=(450.0, 20.0)),
-                                 dict(thesis_lowpass_hz=0.0)])
+                                 dict(seniam_band_hz=(20.0, 20.0)), dict(seniam_band_hz=(0.0, 450.0)),
+                                 dict(thesis_lowpass_hz=0.0), dict(seniam_envelope_hz=0.0)])
 def test_invalid_chain_settings_are_refused(bad):
     with pytest.raises(ValueError):
         EmgChain(**bad)
+
+
+@pytest.mark.parametrize("edge", [dict(filter_order=1), dict(seniam_band_hz=(1e-3, 2e-3)),
+                                  dict(thesis_lowpass_hz=1e-3, seniam_envelope_hz=1e-3)])
+def test_chain_settings_just_inside_their_limits_are_accepted(edge):
+    assert EmgChain(**edge)
+
+
+def test_describe_states_each_chains_steps_order_and_cutoffs():
+    """The ISEK items, written out by hand for both chains (what the Methods paragraph prints)."""
+    thesis = EmgChain("thesis").describe()
+    assert thesis["steps"] == ["DC offset removal (segment mean)", "Butterworth low-pass 30 Hz",
+                               "full-wave rectification"]
+    assert (thesis["chain"], thesis["design_order"], thesis["effective_order"]) == ("thesis", 4, 8)
+    assert thesis["cutoffs_hz"] == [30.0] and thesis["remove_dc"] is True
+    seniam = EmgChain("seniam", filter_order=2, remove_dc=False).describe()
+    assert seniam["steps"] == ["Butterworth band-pass 20-450 Hz", "full-wave rectification",
+                               "Butterworth low-pass envelope 6 Hz"]
+    assert (seniam["design_order"], seniam["effective_order"], seniam["cutoffs_hz"]) == (2, 4, [20.0, 450.0, 6.0])
+    assert "sosfiltfilt" in seniam["filter"] and seniam["remove_dc"] is False
 
 
 def test_any_rate_works():
@@ -181,8 +202,10 @@ def _sosfiltfilt_reference(data: np.ndarray, rate: float, chain: EmgChain) -> np
     return out
 
 
-@pytest.mark.parametrize("chain", [EmgChain("thesis"), EmgChain("seniam"), EmgChain("seniam", filter_order=2)],
-                         ids=["thesis", "seniam", "seniam-order2"])
+# Order 3: an odd design has a first-order section, which changes sosfiltfilt's padding length.
+@pytest.mark.parametrize("chain", [EmgChain("thesis"), EmgChain("seniam"), EmgChain("seniam", filter_order=2),
+                                   EmgChain("thesis", filter_order=3)],
+                         ids=["thesis", "seniam", "seniam-order2", "thesis-order3"])
 def test_chain_equals_scipy_sosfiltfilt_per_channel_and_stretch(chain):
     """Our zero-phase filter (design and initial states cached) against scipy.signal.sosfiltfilt itself,
     on the UCI recording with NaN stretches of several lengths cut into two of its channels."""

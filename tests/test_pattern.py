@@ -74,8 +74,8 @@ def test_masks_round_trip_to_the_intervals_they_sample():
     assert pattern.intervals == {"thumb": ((0.125, 0.375), (0.875, 1.0)), "index": ()}
     assert pattern.period_s == 0.8 and pattern.n_cycles == 3 and pattern.fingers == ("thumb", "index")
     # Rounded to 6 decimals, the precision typical_patterns.csv keeps: 1/3 -> 0.333333.
-    third = pattern_from_masks({"thumb": np.array([1, 0, 0], bool)})
-    assert third.intervals["thumb"] == ((0.0, 0.333333),)
+    third = pattern_from_masks({"thumb": np.array([1, 0, 0], bool), "index": np.array([0, 1, 1], bool)})
+    assert third.intervals == {"thumb": ((0.0, 0.333333),), "index": ((0.333333, 1.0),)}
 
 
 def test_rows_round_trip():
