@@ -522,9 +522,11 @@ def main(argv=None) -> int:
                 print(f"{module}:{mutant.line} {mutant.function}: {mutant.description}")
         return 0
     preload()
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     for module in modules:
-        results[module] = measure(module)
+        measured = measure(module)
+        # Read again just before writing: another run may have stored other modules meanwhile.
+        results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+        results[module] = measured
         RESULTS.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
         REPORT.write_text(render(results))
     return 0
