@@ -157,8 +157,9 @@ def check_rules(pattern: ContactPattern, rules: Sequence[str], tolerance: float)
             results.append(row)
             continue
         lags = [_circular_difference(on, off) for on in onsets for off in offsets]
-        lag = min(lags, key=abs)
-        row.update(release_lag_phase=round(lag, 6), holds=bool(abs(lag) <= tolerance))
+        # Judged on the lag as reported: a lag of 0.45 - 0.40 is 0.05000000000000002 in floating point.
+        lag = round(min(lags, key=abs), 6)
+        row.update(release_lag_phase=lag, holds=bool(abs(lag) <= tolerance))
         results.append(row)
     return results
 

@@ -29,7 +29,7 @@ ERRORS = {
          "np.ascontiguousarray(network.weights.T, dtype=float))"),
         ("sim/matsuoka.py", "            as_float(batch.weights))", "            as_float(batch.weights.swapaxes(-1, -2)))")],
     "touch/release rule holds at ten times its tolerance": [
-        ("pipeline/cycles.py", "holds=bool(abs(lag) <= tolerance)", "holds=bool(abs(lag) <= 10 * tolerance)")],
+        ("pipeline/cycles.py", "holds=bool(abs(lag) <= tolerance))", "holds=bool(abs(lag) <= 10 * tolerance))")],
     "EMG in uV converted to mV ten times too large": [
         ("pipeline/grasp.py", '"uV": 1e-3, "µV": 1e-3, "μV": 1e-3', '"uV": 1e-2, "µV": 1e-2, "μV": 1e-2')],
     "pattern_error halved": [

@@ -4,7 +4,7 @@ import pytest
 from scipy import stats
 
 from pipeline.cycles import (check_rules, circular_stats, cut_cycles, cycle_edges, pattern_edges, resample_cycle,
-                             switching_pattern, typical_pattern)
+                             switching_pattern, touch_offsets, touch_onsets, typical_pattern)
 from pipeline.pattern import ContactPattern, pattern_error
 
 
@@ -123,3 +123,71 @@ def test_switching_sequence_and_time_in_grasps():
     assert time_in["4"]["fraction"] == pytest.approx(0.02)
     assert sum(v["fraction"] for v in time_in.values()) == pytest.approx(1.0)
     assert time_in["2"]["seconds"] == pytest.approx(0.56 * 0.8)
+
+
+# --------------------------------------------------------------------------- rule verdicts on designed patterns
+def test_rule_lag_is_the_nearest_release_minus_the_touch_with_its_sign():
+    # thumb lands at 0.40; the index lets go at 0.45 (after) and at 0.90; the ring at 0.37 (before).
+    pattern = ContactPattern({"thumb": ((0.40, 0.80),), "index": ((0.0, 0.45), (0.60, 0.90)),
+                              "ring": ((0.0, 0.37),)})
+    index, ring = check_rules(pattern, ("thumb>index", "thumb>ring"), tolerance=0.05)
+    assert index["release_lag_phase"] == pytest.approx(0.05) and index["holds"] is True
+    assert ring["release_lag_phase"] == pytest.approx(-0.03) and ring["holds"] is True
+    assert (index["touch"], index["release"]) == ("thumb", "index")
+    # The verdict is |lag| <= tolerance for the lag as reported (6 decimals), at the boundary included.
+    assert check_rules(pattern, ("thumb>ring",), tolerance=0.03)[0]["holds"] is True
+    assert check_rules(pattern, ("thumb>ring",), tolerance=0.029)[0]["holds"] is False
+    assert check_rules(pattern, ("thumb>index",), tolerance=0.049)[0]["holds"] is False
+
+
+def test_rule_lag_wraps_around_the_cycle_end():
+    # The ring lands at 0.95; the index releases at 0.02 of the next cycle: 0.07 later, not 0.93 earlier.
+    pattern = ContactPattern({"ring": ((0.0, 0.30), (0.95, 1.0)), "index": ((0.0, 0.02), (0.50, 1.0))})
+    (rule,) = check_rules(pattern, ("ring>index",), tolerance=0.1)
+    assert rule["release_lag_phase"] == pytest.approx(0.07) and rule["holds"] is True
+    (rule,) = check_rules(pattern, ("ring>index",), tolerance=0.06)
+    assert rule["holds"] is False
+
+
+def test_a_finger_that_never_releases_breaks_its_rule():
+    pattern = ContactPattern({"thumb": ((0.2, 0.6),), "index": ((0.0, 1.0),)})
+    (rule,) = check_rules(pattern, ("thumb>index",), tolerance=0.4)
+    assert rule["holds"] is False and rule["release_lag_phase"] is None and "no release" in rule["note"]
+
+
+# --------------------------------------------------------------------------- edges and circular statistics
+def test_onsets_offsets_and_cycle_edges_by_hand():
+    touch = touch_from_runs(12, [(0, 2), (4, 7), (9, 12)])
+    assert touch_onsets(touch).tolist() == [4, 9]  # a touch at sample 0 has no onset
+    assert touch_offsets(touch).tolist() == [2, 7]  # nor has one lasting to the end an offset
+    cycle = cut_cycles(touch, np.ones(12, bool), 10.0, 0.0, 0.1, 1.0)[0]
+    assert (cycle.first, cycle.end, cycle.duration_s) == (4, 9, pytest.approx(0.5))
+    onsets, offsets = cycle_edges(touch, cycle)
+    assert onsets.tolist() == [0.0] and offsets.tolist() == [pytest.approx(3 / 5)]
+    # Durations exactly at the range's ends are kept.
+    assert [c.kept for c in cut_cycles(touch, np.ones(12, bool), 10.0, 0.0, 0.5, 0.6)] == [True]
+    assert [c.kept for c in cut_cycles(touch, np.ones(12, bool), 10.0, 0.0, 0.3, 0.5)] == [True]
+    assert [c.kept for c in cut_cycles(touch, np.ones(12, bool), 10.0, 0.0, 0.51, 0.6)] == [False]
+    assert cut_cycles(touch, np.ones(12, bool), 10.0, 2.0, 0.1, 1.0)[0].start_s == pytest.approx(2.35)
+
+
+def test_circular_statistics_by_hand():
+    # Two phases a quarter cycle apart: mean halfway, R = cos(pi / 4), SD sqrt(-2 ln R) / 2 pi.
+    result = circular_stats([0.1, 0.35])
+    assert result["n"] == 2 and result["mean_phase"] == pytest.approx(0.225)
+    assert result["resultant_length"] == pytest.approx(np.cos(np.pi / 4), abs=1e-6)
+    assert result["circular_sd_phase"] == pytest.approx(np.sqrt(-2 * np.log(np.cos(np.pi / 4))) / (2 * np.pi), abs=1e-6)
+    same = circular_stats([0.3, 0.3, 0.3])
+    assert same["resultant_length"] == 1.0 and same["circular_sd_phase"] == 0.0 and same["mean_phase"] == 0.3
+    assert circular_stats([0.0, 0.5])["resultant_length"] == pytest.approx(0.0, abs=1e-12)  # no preferred phase
+    assert circular_stats([0.9])["mean_phase"] == pytest.approx(0.9)  # in [0, 1), not -0.1
+
+
+def test_switching_pattern_seconds_need_a_period():
+    pattern = ContactPattern({"thumb": ((0.0, 0.5),), "index": ((0.25, 1.0),)})
+    result = switching_pattern(pattern, resolution=4)
+    assert [(s["fingers"], s["onset_phase"], s["offset_phase"]) for s in result["sequence"]] == [
+        (["thumb"], 0.0, 0.25), (["thumb", "index"], 0.25, 0.5), (["index"], 0.5, 1.0)]
+    assert result["time_in_grasp"]["1"] == {"fraction": 0.75, "seconds": None}
+    assert result["time_in_grasp"]["0"]["fraction"] == 0.0
+    assert switching_pattern(ContactPattern({}))["time_in_grasp"] == {"0": {"fraction": 1.0, "seconds": None}}
