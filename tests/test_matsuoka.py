@@ -351,3 +351,68 @@ def test_one_way_inhibition_compiled_kernel_settles_where_the_analysis_says():
     # The batch integrator (the fit's kernel) on the same network: no sign change once settled.
     result = integrate_batch(NetworkBatch.of([ONE_WAY]), 12.0, 0.002)
     assert not np.isfinite(result.period_s[0])
+
+
+# --------------------------------------------------------------------------- the network record, by hand
+def test_network_validation_limits():
+    square = np.zeros((2, 2))
+    MatsuokaNetwork(0.1, 0.2, 0.0, -1.0, square)  # beta = 0 (no adaptation) and a negative u0 are allowed
+    for bad in (dict(weights=np.zeros((2, 3))), dict(weights=np.zeros(2)), dict(weights=[[0, -0.1], [0, 0]]),
+                dict(weights=[[0, np.inf], [0, 0]]), dict(tau=0.0), dict(tau_prime=-1.0), dict(tau=np.nan),
+                dict(beta=-0.1), dict(beta=np.inf), dict(u0=np.nan), dict(neuron_fingers=("a",))):
+        with pytest.raises(ValueError):
+            MatsuokaNetwork(**{"tau": 0.1, "tau_prime": 0.2, "beta": 1.0, "u0": 1.0, "weights": square, **bad})
+    net = MatsuokaNetwork(1, 2, 3, 4, [[0, 1], [2, 0]])
+    assert net.neuron_fingers == ("n1", "n2") and net.n_neurons == 2 and isinstance(net.tau, float)
+    assert not net.weights.flags.writeable
+
+
+def test_network_equality_compares_every_field():
+    base = dict(tau=0.1, tau_prime=0.2, beta=1.0, u0=1.0, weights=np.array([[0, 1.0], [2.0, 0]]),
+                neuron_fingers=("a", "b"))
+    net = MatsuokaNetwork(**base)
+    assert net == MatsuokaNetwork(**base)
+    for change in (dict(tau=0.11), dict(tau_prime=0.21), dict(beta=1.1), dict(u0=1.1),
+                   dict(weights=np.array([[0, 1.0], [2.5, 0]])), dict(neuron_fingers=("a", "c"))):
+        assert net != MatsuokaNetwork(**{**base, **change}), change
+    assert net != "not a network"
+
+
+def test_time_scaling_json_and_the_thesis_networks_by_hand():
+    net = MatsuokaNetwork(0.3, 1.5, 3.0, 7.0, [[0, 2.2], [1.0, 0]], ("thumb", "ring"))
+    scaled = net.time_scaled(2.0)
+    assert (scaled.tau, scaled.tau_prime, scaled.beta, scaled.u0) == (0.6, 3.0, 3.0, 7.0)
+    assert np.array_equal(scaled.weights, net.weights) and scaled.neuron_fingers == net.neuron_fingers
+    data = net.to_json()
+    assert data == {"tau": 0.3, "tau_prime": 1.5, "beta": 3.0, "u0": 7.0, "weights": [[0.0, 2.2], [1.0, 0.0]],
+                    "neuron_fingers": ["thumb", "ring"]}
+    assert MatsuokaNetwork.from_json({**data, "period_s": 0.8}) == net
+    with pytest.raises(ValueError, match="missing network keys: beta"):
+        MatsuokaNetwork.from_json({k: v for k, v in data.items() if k != "beta"})
+    # Table 6.2 / Fig. 6.1 and the Ch. 5 defaults of Fig. 5.1/5.2.
+    six = thesis_chapter6_network()
+    assert (six.tau, six.tau_prime, six.beta, six.u0, six.neuron_fingers) == (1.0, 9.0, 6.0, 10.0, ("N1", "N2"))
+    assert six.weights.tolist() == [[0.0, 1.8], [1.8, 0.0]]
+    five = thesis_chapter5_network()
+    assert (five.tau, five.tau_prime, five.beta, five.u0) == (0.3, 1.5, 3.0, 7.0)
+    assert five.weights.tolist() == (2.2 * np.array([[0, 0, 0, 1], [1, 0, 0, 0], [1, 0, 0, 1], [0, 1, 1, 0]])).tolist()
+
+
+def test_default_start_and_batches_by_hand():
+    from sim.matsuoka import default_initial_u
+
+    four = thesis_chapter5_network(u0=-8.0)
+    assert default_initial_u(four).tolist() == [4.0, 3.0, 2.0, 1.0]  # |u0| x (0.5, 0.375, 0.25, 0.125)
+    one = MatsuokaNetwork(0.1, 0.2, 1.0, 3.0, [[0.0]])
+    assert default_initial_u(one).tolist() == [3.0]
+    nets = [thesis_chapter5_network(tau=0.3), thesis_chapter5_network(tau=0.4, weight=2.0)]
+    batch = NetworkBatch.of(nets)
+    assert batch.size == 2 and batch.network(1) == nets[1] and batch.network(0) == nets[0]
+    twice = batch.repeated(2)
+    assert twice.size == 4 and twice.network(2) == nets[0] and twice.network(3) == nets[1]
+    with pytest.raises(ValueError, match="empty"):
+        NetworkBatch.of([])
+    with pytest.raises(ValueError, match="shorter than one step"):
+        simulate(nets[0], 0.001, 0.01)
+    with pytest.raises(ValueError, match="feedback array"):
+        simulate(nets[0], 0.1, 0.01, feedback=np.zeros((10, 3)))
