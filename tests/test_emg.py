@@ -220,3 +220,29 @@ def test_chain_equals_scipy_sosfiltfilt_per_channel_and_stretch(chain):
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
     # repeated calls reuse the cached design and must not change it
     np.testing.assert_allclose(process(emg, 1000.0, chain), expected, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("chain", [EmgChain("thesis"), EmgChain("seniam", filter_order=3)], ids=["thesis", "seniam3"])
+def test_shortest_filterable_stretch_is_scipys(chain):
+    """A stretch is filtered exactly when scipy's sosfiltfilt accepts its length (longer than its padding)."""
+    from scipy import signal as sps
+
+    design = (sps.butter(chain.filter_order, chain.thesis_lowpass_hz, "lowpass", fs=1000.0, output="sos")
+              if chain.name == "thesis" else
+              sps.butter(chain.filter_order, chain.seniam_band_hz, "bandpass", fs=1000.0, output="sos"))
+    accepted = []
+    for length in range(5, 60):
+        try:
+            sps.sosfiltfilt(design, np.ones(length))
+            accepted.append(length)
+        except ValueError:
+            pass
+    shortest = accepted[0]
+    x = np.random.default_rng(0).normal(size=400)
+    x[100 + shortest:110 + shortest] = np.nan  # stretch 100 .. 100 + shortest - 1 is exactly the shortest
+    x[99] = np.nan
+    x[200 + shortest - 1:210 + shortest] = np.nan  # and one sample shorter
+    x[199] = np.nan
+    out = process(x, 1000.0, chain)
+    assert np.isfinite(out[100:100 + shortest]).all()
+    assert np.isnan(out[200:200 + shortest - 1]).all()

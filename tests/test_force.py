@@ -125,3 +125,26 @@ def test_grasp_forces_of_an_episode_without_load_are_nan():
 def test_contact_rule_is_validated(bad):
     with pytest.raises(ValueError):
         ContactRule(**bad)
+
+
+def test_detect_contacts_sample_by_sample_at_every_limit():
+    """Hand-built grip at 100 Hz: on 0.2 N, off 0.1 N, contacts >= 5 samples, releases < 3 samples bridged,
+    stretches < 2 samples glitches; each limit met exactly once and missed by one sample once."""
+    from pipeline.force import ContactRule, Episode, detect_contacts
+
+    grip = np.zeros(150)
+    grip[10:20] = 1.0          # a contact
+    grip[23:31] = 1.0          # after a release of exactly 3 samples: a new contact
+    grip[33:41] = 1.0          # after 2 samples: bridged, one contact 23-41
+    grip[43] = 1.0             # a one-sample glitch 2 samples later: not a touch, not bridged in
+    grip[60:62] = 1.0          # a two-sample touch, bridged into the contact from 63
+    grip[63:71] = 1.0
+    grip[80:85] = 1.0          # exactly 5 samples: kept
+    grip[90:94] = 1.0          # 4 samples: dropped
+    grip[100:111] = 0.2        # at the on threshold, never above it: no contact
+    grip[120:125] = 0.15       # above off, below on: the contact starts at the on-crossing, 125
+    grip[125:135] = 1.0
+    grip[135] = 0.1            # at the off threshold: already released
+    rule = ContactRule(0.2, 0.1, min_contact_s=0.05, min_release_s=0.03, min_touch_s=0.02)
+    found = detect_contacts(grip, 100.0, rule)
+    assert found == [Episode(10, 20), Episode(23, 41), Episode(60, 71), Episode(80, 85), Episode(125, 135)]
