@@ -202,10 +202,10 @@ def _sosfiltfilt_reference(data: np.ndarray, rate: float, chain: EmgChain) -> np
     return out
 
 
-# Order 3: an odd design has a first-order section, which changes sosfiltfilt's padding length.
+# Orders 1 and 3: an odd design has a first-order section, which changes sosfiltfilt's padding length.
 @pytest.mark.parametrize("chain", [EmgChain("thesis"), EmgChain("seniam"), EmgChain("seniam", filter_order=2),
-                                   EmgChain("thesis", filter_order=3)],
-                         ids=["thesis", "seniam", "seniam-order2", "thesis-order3"])
+                                   EmgChain("thesis", filter_order=3), EmgChain("thesis", filter_order=1)],
+                         ids=["thesis", "seniam", "seniam-order2", "thesis-order3", "thesis-order1"])
 def test_chain_equals_scipy_sosfiltfilt_per_channel_and_stretch(chain):
     """Our zero-phase filter (design and initial states cached) against scipy.signal.sosfiltfilt itself,
     on the UCI recording with NaN stretches of several lengths cut into two of its channels."""
