@@ -212,11 +212,13 @@ def test_chain_equals_scipy_sosfiltfilt_per_channel_and_stretch(chain):
     emg = uci("5Nmar.txt")[:6000].copy()
     emg[1000:1010, 1] = np.nan          # a short gap
     emg[2000:2040, 2] = np.inf          # a non-finite stretch
-    emg[2050:2070, 2] = np.nan          # leaves 10 finite samples between: too short for every chain here
+    emg[2050:2070, 2] = np.nan          # leaves 10 finite samples between
     expected = _sosfiltfilt_reference(emg, 1000.0, chain)
     got = process(emg, 1000.0, chain)
     assert np.array_equal(np.isnan(got), np.isnan(expected))
-    assert np.isnan(got[2040:2050, 2]).all() and np.isfinite(got[:2000, 2]).all()
+    assert np.isfinite(got[:2000, 2]).all()
+    # 10 samples: too short for every design here but order 1's (its padding is 6 samples).
+    assert np.isnan(got[2040:2050, 2]).all() == (chain.filter_order > 1)
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
     # repeated calls reuse the cached design and must not change it
     np.testing.assert_allclose(process(emg, 1000.0, chain), expected, rtol=0, atol=1e-12)
