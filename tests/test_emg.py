@@ -248,3 +248,14 @@ def test_shortest_filterable_stretch_is_scipys(chain):
     out = process(x, 1000.0, chain)
     assert np.isfinite(out[100:100 + shortest]).all()
     assert np.isnan(out[200:200 + shortest - 1]).all()
+
+
+@pytest.mark.parametrize("rate", [0.0, -1000.0, np.nan, np.inf])
+def test_a_rate_that_is_not_a_positive_number_is_an_input_error(rate):
+    with pytest.raises(InputError, match="sampling rate"):
+        process(np.zeros(1000), rate, source="x.mcap: /emg")
+
+
+def test_data_of_more_than_two_dimensions_is_an_input_error():
+    with pytest.raises(InputError, match="expected samples or samples x channels"):
+        process(np.zeros((100, 2, 2)), 1000.0)
