@@ -191,3 +191,38 @@ def test_switching_pattern_seconds_need_a_period():
     assert result["time_in_grasp"]["1"] == {"fraction": 0.75, "seconds": None}
     assert result["time_in_grasp"]["0"]["fraction"] == 0.0
     assert switching_pattern(ContactPattern({}))["time_in_grasp"] == {"0": {"fraction": 1.0, "seconds": None}}
+
+
+def test_gap_guard_covers_exactly_the_sample_before_the_onset_through_the_next_onset():
+    touch = touch_from_runs(60, [(10, 15), (20, 25), (30, 35), (40, 45)])
+    for bad in (8, 31):  # two samples before an onset; just after the next onset: no gap of those cycles
+        valid = np.ones(60, bool)
+        valid[bad] = False
+        kept = [c.kept for c in cut_cycles(touch, valid, 10.0, 0.0, 0.5, 1.5)]
+        assert kept == ([True, True, True] if bad == 8 else [True, True, False]), bad
+    valid = np.ones(60, bool)
+    valid[20] = False  # the onset of cycle 2 ends cycle 1 too
+    assert [c.kept for c in cut_cycles(touch, valid, 10.0, 0.0, 0.5, 1.5)] == [False, False, True]
+
+
+def test_resampling_interpolates_half_a_sample_beyond_both_ends():
+    # Cycle samples 20..59 (n = 40) on an 80-point grid: the first grid phase 1/160 lies a quarter of
+    # the way from sample 19 (phase -1/80, released) to sample 20 (phase 1/80, touching): 0.75;
+    # the last, 159/160, a quarter of the way from sample 59 (released) to 60 (touching): 0.25.
+    thumb = touch_from_runs(120, [(20, 30), (60, 70), (100, 110)])
+    cycle = cut_cycles(thumb, np.ones(120, bool), 40.0, 0.0, 0.5, 2.0)[0]
+    resampled = resample_cycle(thumb, cycle, resolution=80)
+    assert resampled[0] == pytest.approx(0.75) and resampled[-1] == pytest.approx(0.25)
+    assert resampled[1:19].tolist() == [1.0] * 18 and resampled[21:78].tolist() == [0.0] * 57
+
+
+def test_cycle_edges_keep_phases_in_zero_to_one():
+    thumb = touch_from_runs(40, [(10, 12), (20, 22)])
+    cycle = cut_cycles(thumb, np.ones(40, bool), 10.0, 0.0, 0.5, 1.5)[0]
+    assert (cycle.first, cycle.end) == (10, 20)
+    ring = touch_from_runs(40, [(10, 15), (19, 25)])  # lands at 0 and at 0.9, releases at 0.5
+    onsets, offsets = cycle_edges(ring, cycle)
+    assert onsets.tolist() == [0.0, 0.9] and offsets.tolist() == [0.5]
+    index = touch_from_runs(40, [(9, 20)])  # landed before the cycle, releases at its end (phase 1 = next 0)
+    onsets, offsets = cycle_edges(index, cycle)
+    assert onsets.tolist() == [] and offsets.tolist() == []

@@ -259,3 +259,20 @@ def test_a_rate_that_is_not_a_positive_number_is_an_input_error(rate):
 def test_data_of_more_than_two_dimensions_is_an_input_error():
     with pytest.raises(InputError, match="expected samples or samples x channels"):
         process(np.zeros((100, 2, 2)), 1000.0)
+
+
+def test_the_longest_stretch_exactly_long_enough_is_filtered_and_none_is_reported_as_zero():
+    from scipy import signal as sps
+
+    design = sps.butter(4, 30.0, "lowpass", fs=1000.0, output="sos")
+    needed = 3 * (2 * len(design) + 1) + 1  # sosfiltfilt's padlen + 1 (no first-order section)
+    x = np.full(needed + 20, np.nan)
+    x[5:5 + needed] = np.random.default_rng(1).normal(size=needed)
+    assert np.isfinite(process(x, 1000.0)[5:5 + needed]).all()
+    with pytest.raises(InputError, match="has 0 samples"):
+        process(np.full(100, np.nan), 1000.0)
+
+
+def test_a_rate_below_one_hertz_works_with_cutoffs_below_its_nyquist():
+    out = process(np.sin(np.arange(200) * 0.01), 0.9, EmgChain("thesis", thesis_lowpass_hz=0.1))
+    assert np.isfinite(out).all()

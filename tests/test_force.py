@@ -148,3 +148,11 @@ def test_detect_contacts_sample_by_sample_at_every_limit():
     rule = ContactRule(0.2, 0.1, min_contact_s=0.05, min_release_s=0.03, min_touch_s=0.02)
     found = detect_contacts(grip, 100.0, rule)
     assert found == [Episode(10, 20), Episode(23, 41), Episode(60, 71), Episode(80, 85), Episode(125, 135)]
+
+
+def test_contact_rule_limits_are_inclusive():
+    ContactRule(0.2, 0.2, 0.0, 0.0, 0.0)  # off = on, and no minimum durations, are allowed
+    for bad in (dict(off_threshold_n=0.0), dict(off_threshold_n=0.3), dict(min_contact_s=-0.01),
+                dict(min_release_s=-0.01), dict(min_touch_s=-0.01)):
+        with pytest.raises(ValueError):
+            ContactRule(**{"on_threshold_n": 0.2, "off_threshold_n": 0.1, **bad})
