@@ -26,8 +26,10 @@ def ramp_lift(t: np.ndarray, onset: float, hold_grip: float = 6.0, hold_load: fl
 
 def test_noise_sd_from_successive_differences():
     rng = np.random.default_rng(0)
-    x = np.linspace(0, 50, 20000) + rng.normal(0, 0.05, 20000)  # a slow ramp does not count as noise
+    # A ramp whose steps (0.25) are larger than the noise does not count as noise.
+    x = np.linspace(0, 5000, 20000) + rng.normal(0, 0.05, 20000)
     assert robust_noise_sd(x) == pytest.approx(0.05, rel=0.05)
+    assert robust_noise_sd(np.array([1.0, np.nan])) == 0.0
 
 
 @pytest.mark.parametrize("sign", [1, -1])
@@ -156,3 +158,12 @@ def test_contact_rule_limits_are_inclusive():
                 dict(min_release_s=-0.01), dict(min_touch_s=-0.01)):
         with pytest.raises(ValueError):
             ContactRule(**{"on_threshold_n": 0.2, "off_threshold_n": 0.1, **bad})
+
+
+def test_baseline_is_the_median_of_the_band_near_the_denser_end():
+    """A noise-free unloaded level spread over 0-3 N and a short contact at 10 N: P1 = 0.036, P99 = 10,
+    the band is a tenth of that span (0.996 N), so the unloaded cluster is 0 .. 1.032 N, median 0.515 N."""
+    values = np.concatenate([np.linspace(0.0, 3.0, 1000), np.full(200, 10.0)])
+    assert unloaded_baseline(values) == pytest.approx(0.515, abs=0.003)
+    assert unloaded_baseline(-values) == pytest.approx(-0.515, abs=0.003)  # mounted the other way
+    assert unloaded_baseline(np.full(10, np.nan)) == 0.0
