@@ -6,8 +6,8 @@ Each error is a small source edit (file, text, replacement) applied to the worki
 the fast suite run (``-x``: stopping at the first failure), and the file restored
 (also on Ctrl-C).  Prints per error the outcome and the first failing test; exit 0
 only when the suite fails on every error.  Run on a clean tree: it refuses a file
-with uncommitted changes, so restoring it cannot lose work.  Results of the run at
-the issue's last commit are in docs/mutation.md.
+with uncommitted changes, so restoring it cannot lose work.  The whole fast suite
+serially takes ~10 minutes per error on two idle cores; ``--tests`` narrows it.
 """
 from __future__ import annotations
 

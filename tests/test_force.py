@@ -167,3 +167,14 @@ def test_baseline_is_the_median_of_the_band_near_the_denser_end():
     assert unloaded_baseline(values) == pytest.approx(0.515, abs=0.003)
     assert unloaded_baseline(-values) == pytest.approx(-0.515, abs=0.003)  # mounted the other way
     assert unloaded_baseline(np.full(10, np.nan)) == 0.0
+
+
+def test_load_baseline_is_the_median_outside_contacts_and_their_margins():
+    """300 samples at 100 Hz, one contact 100-200 with 0.2 s margins (80-220 left out): the quiet samples
+    are 80 at 0.4 and 80 at 0.6, median 0.5; a margin or contact sample counted in moves it."""
+    load = np.concatenate([np.full(80, 0.4), np.full(20, 1.0), np.full(100, 5.0), np.full(20, 1.0),
+                           np.full(80, 0.6)])
+    result = load_force(load, [Episode(100, 200)], 100.0, margin_s=0.2)
+    assert result[0] == pytest.approx(0.1) and result[150] == pytest.approx(4.5) and result[-1] == pytest.approx(0.1)
+    shifted = load_force(load, [Episode(100, 200)], 100.0, margin_s=0.1)  # margins now counted: median 0.6
+    assert shifted[150] == pytest.approx(4.4)
