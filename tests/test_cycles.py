@@ -181,6 +181,12 @@ def test_circular_statistics_by_hand():
     assert same["resultant_length"] == 1.0 and same["circular_sd_phase"] == 0.0 and same["mean_phase"] == 0.3
     assert circular_stats([0.0, 0.5])["resultant_length"] == pytest.approx(0.0, abs=1e-12)  # no preferred phase
     assert circular_stats([0.9])["mean_phase"] == pytest.approx(0.9)  # in [0, 1), not -0.1
+    # Rounded to 6 decimals (cos(pi/4) = 0.70710678...); eleven equal phases sum to a length of 1 + 2e-16,
+    # clamped to 1 so the SD is 0, not NaN.
+    assert result["resultant_length"] == 0.707107 and circular_stats([0.1234567])["mean_phase"] == 0.123457
+    assert result["circular_sd_phase"] == round(np.sqrt(-2 * np.log(np.cos(np.pi / 4))) / (2 * np.pi), 6)
+    eleven = circular_stats([0.1] * 11)
+    assert eleven["resultant_length"] == 1.0 and eleven["circular_sd_phase"] == 0.0
 
 
 def test_switching_pattern_seconds_need_a_period():

@@ -178,3 +178,9 @@ def test_load_baseline_is_the_median_outside_contacts_and_their_margins():
     assert result[0] == pytest.approx(0.1) and result[150] == pytest.approx(4.5) and result[-1] == pytest.approx(0.1)
     shifted = load_force(load, [Episode(100, 200)], 100.0, margin_s=0.1)  # margins now counted: median 0.6
     assert shifted[150] == pytest.approx(4.4)
+
+
+def test_samples_lost_outside_a_contact_never_make_one():
+    grip = np.zeros(500)
+    grip[100:200] = np.nan  # a dropped second of a quiet sensor
+    assert detect_contacts(grip, 100.0) == []
