@@ -84,7 +84,19 @@ MODULES: dict[str, Target] = {
 }
 
 # Survivors that cannot change any result, keyed by (module, function, mutation, source line): why.
-EQUIVALENT: dict[tuple[str, str, str, str], str] = {}
+EQUIVALENT: dict[tuple[str, str, str, str], str] = {
+    ("pipeline/emg.py", "process", "0 -> 1",
+     "needed = max(first.min_samples, envelope.min_samples if envelope is not None else 0)"):
+        "first.min_samples is at least 4 (3 x the taps of a first-order section + 1), so max(x, 0) = max(x, 1)",
+    ("pipeline/emg.py", "process", "1 -> 2", "columns = data.reshape(data.shape[0], -1)"):
+        "numpy reads any negative size in reshape as 'the rest' (-2 works as -1)",
+    ("pipeline/cycles.py", "circular_stats", "> -> >=",
+     'sd = float(np.sqrt(-2.0 * np.log(length)) / (2 * np.pi)) if length > 0 else float("inf")'):
+        "at length 0 the mutant computes sqrt(-2 ln 0) = inf, the value the else branch gives",
+    ("pipeline/cycles.py", "pattern_edges", "> -> >=",
+     "wraps = spans[0][0] == 0.0 and spans[-1][1] == 1.0 and len(spans) > 1"):
+        "one span starting at 0 and ending at 1 is (0, 1), returned before this line",
+}
 
 
 # ---------------------------------------------------------------- mutants
@@ -487,7 +499,9 @@ def render(results: dict) -> str:
             continue
         equivalent = sum(1 for m in entry["mutants"] if _equivalent(module, m))
         share = 100.0 * entry["killed"] / entry["generated"] if entry["generated"] else 100.0
-        note = f"; {equivalent} of the survivors equivalent" if equivalent else ""
+        others = entry["generated"] - equivalent
+        note = (f"; {equivalent} survivors equivalent: {entry['killed']} of the other {others} "
+                f"({100.0 * entry['killed'] / others:.1f} %)") if equivalent else ""
         lines.append(f"| `{module}` | killed {entry['killed']} of {entry['generated']} ({share:.1f} %){note} "
                      f"| {entry['commit']} | {entry['seconds']} |")
     for module in MODULES:
