@@ -93,6 +93,8 @@ EQUIVALENT: dict[tuple[str, str, str, str], str] = {
     ("pipeline/cycles.py", "circular_stats", "> -> >=",
      'sd = float(np.sqrt(-2.0 * np.log(length)) / (2 * np.pi)) if length > 0 else float("inf")'):
         "at length 0 the mutant computes sqrt(-2 ln 0) = inf, the value the else branch gives",
+    ("pipeline/cycles.py", "_circular_difference", "+ -> -", "return (b - a + 0.5) % 1.0 - 0.5"):
+        "(x + 0.5) mod 1 = (x - 0.5) mod 1: the same wrap",
     ("pipeline/cycles.py", "pattern_edges", "> -> >=",
      "wraps = spans[0][0] == 0.0 and spans[-1][1] == 1.0 and len(spans) > 1"):
         "one span starting at 0 and ending at 1 is (0, 1), returned before this line",
