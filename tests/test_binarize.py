@@ -95,8 +95,12 @@ def test_fsr_threshold_is_used_when_given():
     x = 10 + 90 * np.clip(np.sin(2 * np.pi * t / 0.8), 0, None)     # kPa, half-sine touches
     contact = binarize_channel(x, rate, "thumb", threshold=55.0)
     assert contact.rule == "fsr_threshold"
-    half_band = BinarizeSettings().hysteresis * (contact.touch_level - contact.release_level)
-    assert contact.on_threshold == pytest.approx(55.0 + half_band)
+    # Levels by hand: over half the cycle the force is at 10 (release level, the median of the rest);
+    # the provisional touch samples (above 55) are 10 + 90 sin(9k deg), k = 4 ... 16, median at k = 7.
+    assert contact.release_level == 10.0
+    assert contact.touch_level == pytest.approx(10 + 90 * np.sin(np.radians(63)), abs=1e-9)
+    half_band = 0.05 * 90 * np.sin(np.radians(63))  # hysteresis 0.05 of the span
+    assert (contact.on_threshold, contact.off_threshold) == (pytest.approx(55.0 + half_band), pytest.approx(55.0 - half_band))
     # Reference: the sample-loop Schmitt trigger at the same thresholds (nothing here is short enough to debounce).
     assert np.array_equal(contact.touch, schmitt_loop(x, 55.0 + half_band, 55.0 - half_band))
 
