@@ -190,13 +190,13 @@ def test_hold_phase_by_hand():
     """Load 0, 1, ..., 100 N over an episode at 100 Hz and grip twice the load: the plateau (P95) is 95 N,
     so with the fraction 1.0 the hold is the samples at 95-100 N; a lost sample (98 N) is left out
     (P95 of the other 100 values is 94.05 N: the hold is 95, 96, 97, 99, 100 N)."""
-    load = np.arange(101.0)
-    result = grasp_forces(2 * load, load, Episode(0, 101), 100.0, start_s=1.0, hold_load_fraction=1.0,
+    load = np.concatenate([np.zeros(10), np.arange(101.0)])  # the episode is samples 10-110
+    result = grasp_forces(2 * load, load, Episode(10, 111), 100.0, start_s=1.0, hold_load_fraction=1.0,
                           friction_coefficient=0.5)
-    assert (result.contact_onset_s, result.release_s) == (1.0, 2.0)
+    assert (result.contact_onset_s, result.release_s) == (pytest.approx(1.1), pytest.approx(2.1))
     assert (result.peak_grip_n, result.hold_load_n, result.hold_grip_n) == (200.0, 97.5, 195.0)
     assert result.grip_load_ratio == 2.0 and result.safety_margin == 1.0
-    load[98] = np.nan
-    lost = grasp_forces(2 * load, load, Episode(0, 101), 100.0, hold_load_fraction=1.0)
+    load[108] = np.nan
+    lost = grasp_forces(2 * load, load, Episode(10, 111), 100.0, hold_load_fraction=1.0)
     assert lost.hold_load_n == pytest.approx(97.4) and lost.hold_grip_n == pytest.approx(194.8)
     assert np.isnan(lost.safety_margin)
