@@ -95,6 +95,9 @@ EQUIVALENT: dict[tuple[str, str, str, str], str] = {
         "at length 0 the mutant computes sqrt(-2 ln 0) = inf, the value the else branch gives",
     ("pipeline/cycles.py", "_circular_difference", "+ -> -", "return (b - a + 0.5) % 1.0 - 0.5"):
         "(x + 0.5) mod 1 = (x - 0.5) mod 1: the same wrap",
+    ("pipeline/cycles.py", "switching_pattern", "0 -> 1",
+     "masks = np.array([pattern.mask(f, resolution) for f in fingers]) if fingers else np.zeros((0, resolution), bool)"):
+        "without fingers, one row of False gives the same empty contact sets and zero counts as none",
     ("pipeline/cycles.py", "pattern_edges", "> -> >=",
      "wraps = spans[0][0] == 0.0 and spans[-1][1] == 1.0 and len(spans) > 1"):
         "one span starting at 0 and ending at 1 is (0, 1), returned before this line",

@@ -138,6 +138,9 @@ def test_rule_lag_is_the_nearest_release_minus_the_touch_with_its_sign():
     assert check_rules(pattern, ("thumb>ring",), tolerance=0.03)[0]["holds"] is True
     assert check_rules(pattern, ("thumb>ring",), tolerance=0.029)[0]["holds"] is False
     assert check_rules(pattern, ("thumb>index",), tolerance=0.049)[0]["holds"] is False
+    # Reported to 6 decimals: a lag of 0.0499996 is 0.05.
+    later = ContactPattern({"thumb": ((0.4000004, 0.8),), "index": ((0.0, 0.45),)})
+    assert check_rules(later, ("thumb>index",), tolerance=0.05)[0]["release_lag_phase"] == 0.05
 
 
 def test_rule_lag_wraps_around_the_cycle_end():
