@@ -200,6 +200,10 @@ def test_switching_pattern_seconds_need_a_period():
     assert result["time_in_grasp"]["1"] == {"fraction": 0.75, "seconds": None}
     assert result["time_in_grasp"]["0"]["fraction"] == 0.0
     assert switching_pattern(ContactPattern({}))["time_in_grasp"] == {"0": {"fraction": 1.0, "seconds": None}}
+    # Thirds, rounded to 6 decimals: phases, fractions and seconds alike.
+    thirds = switching_pattern(ContactPattern({"thumb": ((0.0, 0.5),)}, period_s=0.7), resolution=3)
+    assert [(s["onset_phase"], s["offset_phase"]) for s in thirds["sequence"]] == [(0.0, 0.333333), (0.333333, 1.0)]
+    assert thirds["time_in_grasp"]["1"] == {"fraction": 0.333333, "seconds": 0.233333}
 
 
 def test_gap_guard_covers_exactly_the_sample_before_the_onset_through_the_next_onset():

@@ -223,3 +223,22 @@ def test_groups_constant_inside_have_no_within_variance():
     # A real spread inside the groups, however small against the means, is kept.
     spread = values + np.tile([-1e-9, 0.0, 1e-9], 3)
     assert one_way_anova(spread, groups)["mse"] == pytest.approx(2e-18 / 6 * 3, rel=1e-6)
+
+
+def test_anova_needs_two_groups_and_an_error_degree_of_freedom():
+    from pipeline.stats import one_way_anova
+
+    # Hand: groups a = {1}, b = {2, 4}; within SS 2 (df 1), between SS 3 * (1 - 7/3)^2 ... = 4/3 (df 1).
+    result = one_way_anova(np.array([1.0, 2.0, 4.0]), np.array(["a", "b", "b"]))
+    assert (result["mse"], result["df"]) == (2.0, 1) and result["f"] == pytest.approx(4 / 3)
+    for values, groups, df in (([1.0, 2.0], ["a", "b"], 0), ([1.0, 2.0, 3.0], ["a", "a", "a"], 2)):
+        empty = one_way_anova(np.array(values), np.array(groups))
+        assert np.isnan(empty["f"]) and np.isnan(empty["mse"]) and empty["df"] == df
+
+
+def test_groups_constant_inside_at_a_large_level_have_no_within_variance():
+    from pipeline.stats import one_way_anova
+
+    # Means of 1e6 + 0.3 leave a residue of 1e-10 (below 8 eps x 1e6): no within variance, no F.
+    result = one_way_anova(np.array([1e6 + 0.1] * 3 + [1e6 + 0.3] * 3), np.array(["a"] * 3 + ["b"] * 3))
+    assert result["mse"] == 0.0 and np.isnan(result["f"]) and result["df"] == 4
