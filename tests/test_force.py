@@ -200,3 +200,20 @@ def test_hold_phase_by_hand():
     lost = grasp_forces(2 * load, load, Episode(10, 111), 100.0, hold_load_fraction=1.0)
     assert lost.hold_load_n == pytest.approx(97.4) and lost.hold_grip_n == pytest.approx(194.8)
     assert np.isnan(lost.safety_margin)
+
+
+def test_edges_at_the_record_ends():
+    # A contact still on at the record's end ends there; one at the start begins there.
+    grip = np.zeros(100)
+    grip[70:] = 1.0
+    grip[:20] = 1.0
+    assert detect_contacts(grip, 100.0, ContactRule(min_contact_s=0.1, min_release_s=0.1)) == [
+        Episode(0, 20), Episode(70, 100)]
+    # Margins are clipped at the start: sample 0 is in contact's margin, only samples 70 and 71 are quiet.
+    load = np.concatenate([[10.0], np.full(69, 3.0), [0.4, 0.6]])
+    assert load_force(load, [Episode(5, 50)], 100.0, margin_s=0.2)[-1] == pytest.approx(0.1)
+
+
+def test_baseline_ties_go_to_the_low_end():
+    # As many samples at each end: the low one is taken as unloaded.
+    assert unloaded_baseline(np.array([0.0] * 50 + [10.0] * 50)) == 0.0
