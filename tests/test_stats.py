@@ -242,3 +242,15 @@ def test_groups_constant_inside_at_a_large_level_have_no_within_variance():
     # Means of 1e6 + 0.3 leave a residue of 1e-10 (below 8 eps x 1e6): no within variance, no F.
     result = one_way_anova(np.array([1e6 + 0.1] * 3 + [1e6 + 0.3] * 3), np.array(["a"] * 3 + ["b"] * 3))
     assert result["mse"] == 0.0 and np.isnan(result["f"]) and result["df"] == 4
+
+
+def test_pairwise_family_by_hand():
+    from pipeline.stats import pairwise_family
+
+    # a = {0.1}, b = {0.2, 0.4}: MSe 0.02 on 1 df; t = (0.1 - 0.3) / sqrt(0.02 (1 + 1/2)) = -1.1547.
+    (row,) = pairwise_family(np.array([0.1, 0.2, 0.4]), np.array(["a", "b", "b"])).to_dict("records")
+    assert (row["level_a"], row["level_b"], row["n_a"], row["n_b"]) == ("a", "b", 1, 2)
+    assert np.isnan(row["sd_a"]) and row["sd_b"] == pytest.approx(np.sqrt(0.02))  # SD of one value: undefined
+    assert row["t"] == pytest.approx(-0.2 / np.sqrt(0.03)) and row["df"] == 1
+    assert row["p"] == pytest.approx(2 * sps.t.sf(0.2 / np.sqrt(0.03), 1))
+    assert row["p_bonferroni"] == row["p_holm"] == row["p"]  # a family of one pair
