@@ -254,3 +254,12 @@ def test_pairwise_family_by_hand():
     assert row["t"] == pytest.approx(-0.2 / np.sqrt(0.03)) and row["df"] == 1
     assert row["p"] == pytest.approx(2 * sps.t.sf(0.2 / np.sqrt(0.03), 1))
     assert row["p_bonferroni"] == row["p_holm"] == row["p"]  # a family of one pair
+
+
+def test_an_unknown_adjustment_is_refused():
+    from pipeline.stats import pairwise_tests
+
+    table = pd.DataFrame({"v": [0.1, 0.2, 0.4], "g": ["a", "b", "b"]})
+    with pytest.raises(ValueError, match="adjust must be one of bonferroni, holm"):
+        pairwise_tests(table, "v", "g", adjust="sidak")
+    assert pairwise_tests(table, "v", "g", adjust="holm")["significance"].tolist() == ["NS"]
