@@ -146,3 +146,33 @@ def test_a_touch_cut_by_a_gap_is_incomplete_not_short():
     contact = binarize_channel(x, 100.0, "index", BinarizeSettings(min_touch_s=0.08))
     assert contact.touch[on:on + 5].all()
     assert np.array_equal(edges(contact.touch)[0], edges(force > 0.5)[0])
+
+
+def test_settings_at_their_limits():
+    BinarizeSettings(level_fraction=0.1, hysteresis=0.0, min_touch_s=0.0, min_release_s=0.0)
+    for bad in (dict(hysteresis=0.1), dict(level_fraction=0.95), dict(hysteresis=-0.01), dict(min_contrast=0.0),
+                dict(level_window_s=-1.0), dict(min_release_s=-0.01)):
+        with pytest.raises(ValueError):
+            BinarizeSettings(**{"level_fraction": 0.1, "hysteresis": 0.05, **bad})
+
+
+def test_debounce_limits_by_hand():
+    # Inner release of exactly min_release samples is kept, one shorter is bridged; likewise touches.
+    touch = np.array([1, 1, 0, 0, 1, 1, 0, 1, 1, 1, 0, 0, 0, 1, 0, 0, 0, 1, 1], bool)
+    out = debounce(touch, min_touch=2, min_release=2)
+    assert out.astype(int).tolist() == [1, 1, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 1, 1]
+    assert debounce(touch, 0, 0).tolist() == touch.tolist()
+
+
+def test_hysteresis_state_by_hand():
+    values = np.array([0.0, 0.6, 0.5, 0.45, 0.3, 0.2, 0.5, 0.7, 0.4, 0.5])
+    # on above 0.55, off below 0.35 (at a threshold: no change).
+    assert hysteresis_state(values, 0.55, 0.35).astype(int).tolist() == [0, 1, 1, 1, 0, 0, 0, 1, 1, 1]
+    assert hysteresis_state(np.array([0.55, 0.35]), 0.55, 0.35).tolist() == [False, False]
+
+
+def test_level_and_noise_of_degenerate_input():
+    from pipeline.binarize import _level
+
+    assert sample_noise(np.array([1.0])) == 0.0 and np.isnan(_level(np.full(3, np.nan)))
+    assert _level(np.array([np.nan, 1.0, 3.0, 2.0])) == 2.0
