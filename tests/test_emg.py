@@ -276,3 +276,10 @@ def test_the_longest_stretch_exactly_long_enough_is_filtered_and_none_is_reporte
 def test_a_rate_below_one_hertz_works_with_cutoffs_below_its_nyquist():
     out = process(np.sin(np.arange(200) * 0.01), 0.9, EmgChain("thesis", thesis_lowpass_hz=0.1))
     assert np.isfinite(out).all()
+
+
+def test_too_short_is_judged_on_the_stretch_not_on_where_it_lies():
+    x = np.full(300, np.nan)
+    x[200:210] = 1.0  # ten finite samples late in the record
+    with pytest.raises(InputError, match="the longest finite stretch has 10 samples"):
+        process(x, 1000.0)
