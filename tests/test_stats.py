@@ -263,3 +263,53 @@ def test_an_unknown_adjustment_is_refused():
     with pytest.raises(ValueError, match="adjust must be one of bonferroni, holm"):
         pairwise_tests(table, "v", "g", adjust="sidak")
     assert pairwise_tests(table, "v", "g", adjust="holm")["significance"].tolist() == ["NS"]
+
+
+def _mixed_data(scale: float) -> pd.DataFrame:
+    rng = np.random.default_rng(5)
+    return pd.DataFrame([{"subject": s, "mass": m, "value": scale * (1.0 + 0.3 * rng.normal() + 0.8 * m
+                                                                      + rng.normal(0, 0.4))}
+                         for s in range(5) for m in (0.3, 0.6, 0.9) for _ in range(4)])
+
+
+def test_mixed_model_equals_statsmodels_on_the_same_data_at_unit_scale():
+    """Every column against statsmodels' MixedLM fitted directly (REML) on values of SD ~0.5, where
+    its optimiser needs no rescaling; then the same data in units of 1/1000 give the same fit scaled."""
+    import warnings
+
+    data = _mixed_data(1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        direct = smf.mixedlm("value ~ mass", data, groups=data["subject"]).fit(reml=True, method=["bfgs", "powell"])
+    ci = direct.conf_int()
+    fit = mixed_model(data, "value", "mass", "subject").set_index("term")
+    for term in ("Intercept", "mass"):
+        row = fit.loc[term]
+        assert row.estimate == pytest.approx(direct.fe_params[term], rel=1e-4)
+        assert row.se == pytest.approx(direct.bse_fe[term], rel=1e-3)
+        assert row.z == pytest.approx(direct.tvalues[term], rel=1e-3)
+        assert row.p == pytest.approx(direct.pvalues[term], rel=1e-2)
+        assert (row.ci_low, row.ci_high) == (pytest.approx(ci.loc[term, 0], rel=1e-3), pytest.approx(ci.loc[term, 1], rel=1e-3))
+        assert row.converged and row.n_obs == 60 and row.n_groups == 5
+    small = mixed_model(_mixed_data(1e-3), "value", "mass", "subject").set_index("term")
+    for column in ("estimate", "se", "ci_low", "ci_high"):
+        np.testing.assert_allclose(small[column], 1e-3 * fit[column], rtol=1e-3)
+    np.testing.assert_allclose(small["z"], fit["z"], rtol=1e-3)
+
+
+def test_mixed_model_needs_two_groups_and_more_rows_than_groups_plus_two():
+    data = pd.DataFrame({"subject": [0, 0, 1, 1, 1], "mass": [0.3, 0.6, 0.3, 0.6, 0.9],
+                         "value": [1.0, 1.5, 1.2, 1.6, 2.1]})
+    assert not mixed_model(data, "value", "mass", "subject").empty  # 5 rows, 2 groups
+    assert mixed_model(data.iloc[:4], "value", "mass", "subject").empty  # 4 rows: not more than 2 + 2
+    assert mixed_model(data.assign(subject=0), "value", "mass", "subject").empty  # one group
+
+
+def test_families_keep_their_sorted_order_and_a_missing_label():
+    from pipeline.stats import pairwise_tests
+
+    table = pd.DataFrame({"v": [1.0, 2.0, 1.5, 2.5, 1.1, 2.2, 1.6, 2.4, 1.0, 2.0, 1.4, 2.6],
+                          "g": ["x", "y"] * 6, "site": ["b"] * 4 + ["a"] * 4 + [None] * 4})
+    result = pairwise_tests(table, "v", "g", by=["site"])
+    assert result["site"].tolist()[:2] == ["a", "b"] and result["site"].isna().tolist() == [False, False, True]
+    assert result.index.tolist() == [0, 1, 2]
