@@ -93,6 +93,8 @@ EQUIVALENT: dict[tuple[str, str, str, str], str] = {
     ("pipeline/cycles.py", "circular_stats", "> -> >=",
      'sd = float(np.sqrt(-2.0 * np.log(length)) / (2 * np.pi)) if length > 0 else float("inf")'):
         "at length 0 the mutant computes sqrt(-2 ln 0) = inf, the value the else branch gives",
+    ("pipeline/stats.py", "mixed_model", "call statement -> pass", 'warnings.simplefilter("ignore")'):
+        "only whether statsmodels' convergence warnings are shown; the fit is the same",
     ("pipeline/cycles.py", "_circular_difference", "+ -> -", "return (b - a + 0.5) % 1.0 - 0.5"):
         "(x + 0.5) mod 1 = (x - 0.5) mod 1: the same wrap",
     ("pipeline/cycles.py", "switching_pattern", "0 -> 1",
