@@ -217,3 +217,18 @@ def test_edges_at_the_record_ends():
 def test_baseline_ties_go_to_the_low_end():
     # As many samples at each end: the low one is taken as unloaded.
     assert unloaded_baseline(np.array([0.0] * 50 + [10.0] * 50)) == 0.0
+
+
+def test_hold_phase_of_a_light_object_and_a_lost_grip_sample():
+    # The same ramp at 1/200 of the force (plateau 0.475 N): the measures scale, the ratio stays 2.
+    load = np.arange(101.0) / 200
+    light = grasp_forces(2 * load, load, Episode(0, 101), 100.0, hold_load_fraction=1.0)
+    assert light.hold_load_n == pytest.approx(97.5 / 200) and light.grip_load_ratio == pytest.approx(2.0)
+    grip = 2 * load
+    grip[99] = np.nan  # a lost grip sample inside the hold is left out of both means
+    lost = grasp_forces(grip, load, Episode(0, 101), 100.0, hold_load_fraction=1.0)
+    # (hold: 95, 96, 97, 98 and 100, over 200)
+    assert lost.hold_grip_n == pytest.approx(2 * 97.2 / 200) and lost.hold_load_n == pytest.approx(97.2 / 200)
+    # No load at all: no plateau, no hold phase.
+    empty = grasp_forces(grip, np.zeros(101), Episode(0, 101), 100.0)
+    assert np.isnan(empty.hold_grip_n) and np.isnan(empty.hold_load_n) and np.isnan(empty.grip_load_ratio)
