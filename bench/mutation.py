@@ -95,6 +95,10 @@ EQUIVALENT: dict[tuple[str, str, str, str], str] = {
         "at length 0 the mutant computes sqrt(-2 ln 0) = inf, the value the else branch gives",
     ("pipeline/stats.py", "mixed_model", "call statement -> pass", 'warnings.simplefilter("ignore")'):
         "only whether statsmodels' convergence warnings are shown; the fit is the same",
+    ("pipeline/cycles.py", "resample_cycle", "1 -> 2", "index = np.arange(cycle.first - 1, cycle.end + 1)"):
+        "one more sample beyond either end lies outside the phase grid (0, 1): np.interp inside is unchanged",
+    ("pipeline/cycles.py", "cycle_edges", "1 -> 2", "window = touch[cycle.first - 1:cycle.end + 1]"):
+        "(surviving as end + 2) an edge one sample past the cycle's end has phase > 1 and is dropped anyway",
     ("pipeline/cycles.py", "_circular_difference", "+ -> -", "return (b - a + 0.5) % 1.0 - 0.5"):
         "(x + 0.5) mod 1 = (x - 0.5) mod 1: the same wrap",
     ("pipeline/cycles.py", "switching_pattern", "0 -> 1",
