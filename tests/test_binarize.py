@@ -150,6 +150,7 @@ def test_a_touch_cut_by_a_gap_is_incomplete_not_short():
 
 def test_settings_at_their_limits():
     BinarizeSettings(level_fraction=0.1, hysteresis=0.0, min_touch_s=0.0, min_release_s=0.0)
+    BinarizeSettings(level_window_s=0.5, min_contrast=0.5)  # positive, not at least 1
     for bad in (dict(hysteresis=0.1), dict(level_fraction=0.95), dict(hysteresis=-0.01), dict(min_contrast=0.0),
                 dict(level_window_s=-1.0), dict(min_release_s=-0.01)):
         with pytest.raises(ValueError):
