@@ -506,7 +506,7 @@ def render(results: dict) -> str:
     for module in MODULES:
         entry = results.get(module)
         if entry is None:
-            lines.append(f"| `{module}` | not measured | | |")
+            lines.append(f"| `{module}` | not measured (`--module {module}`) | | |")
             continue
         equivalent = sum(1 for m in entry["mutants"] if _equivalent(module, m))
         share = 100.0 * entry["killed"] / entry["generated"] if entry["generated"] else 100.0
