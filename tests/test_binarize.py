@@ -128,6 +128,9 @@ def test_nan_samples_are_invalid_release():
 def test_sample_noise_matches_the_white_noise_sd():
     rng = np.random.default_rng(3)
     assert sample_noise(rng.normal(0, 0.5, 20000)) == pytest.approx(0.5, rel=0.05)
+    # A ramp steeper than the noise (steps of 0.25) does not count as noise.
+    ramp = np.linspace(0, 5000, 20000) + rng.normal(0, 0.05, 20000)
+    assert sample_noise(ramp) == pytest.approx(0.05, rel=0.05)
 
 
 @pytest.mark.parametrize("kwargs", [dict(level_fraction=0.02, hysteresis=0.05), dict(level_window_s=0),

@@ -239,3 +239,10 @@ def test_cycle_edges_keep_phases_in_zero_to_one():
     index = touch_from_runs(40, [(9, 20)])  # landed before the cycle, releases at its end (phase 1 = next 0)
     onsets, offsets = cycle_edges(index, cycle)
     assert onsets.tolist() == [] and offsets.tolist() == []
+    middle = touch_from_runs(40, [(5, 10)])  # releases at the cycle's first sample: phase 0
+    assert cycle_edges(middle, cycle)[1].tolist() == [0.0]
+
+
+def test_typical_pattern_counts_an_even_vote_as_touch():
+    pattern = typical_pattern({"x": np.array([0.5, 0.49, 0.51])}, 0.8, 2)
+    assert pattern.intervals["x"] == ((0.0, 0.333333), (0.666667, 1.0)) and pattern.n_cycles == 2
