@@ -166,6 +166,9 @@ def test_debounce_limits_by_hand():
     out = debounce(touch, min_touch=2, min_release=2)
     assert out.astype(int).tolist() == [1, 1, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 1, 1]
     assert debounce(touch, 0, 0).tolist() == touch.tolist()
+    # Short runs second from either end are inner too: bridged / dropped.
+    touch = np.array([1, 1, 0, 1, 1, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1], bool)
+    assert debounce(touch, 2, 2).astype(int).tolist() == [1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1]
 
 
 def test_hysteresis_state_by_hand():
