@@ -231,6 +231,7 @@ def test_anova_needs_two_groups_and_an_error_degree_of_freedom():
     # Hand: groups a = {0.1}, b = {0.2, 0.4}: within SS 0.02 (df 1), between SS 0.08/3 (df 1), F = 4/3.
     result = one_way_anova(np.array([0.1, 0.2, 0.4]), np.array(["a", "b", "b"]))
     assert result["mse"] == pytest.approx(0.02) and result["df"] == 1 and result["f"] == pytest.approx(4 / 3)
+    assert result["p"] == pytest.approx(sps.f.sf(4 / 3, 1, 1))  # F(1, 1)
     for values, groups, df in (([1.0, 2.0], ["a", "b"], 0), ([1.0, 2.0, 3.0], ["a", "a", "a"], 2)):
         empty = one_way_anova(np.array(values), np.array(groups))
         assert np.isnan(empty["f"]) and np.isnan(empty["mse"]) and empty["df"] == df
