@@ -183,3 +183,25 @@ def test_level_and_noise_of_degenerate_input():
 
     assert sample_noise(np.array([1.0])) == 0.0 and np.isnan(_level(np.full(3, np.nan)))
     assert _level(np.array([np.nan, 1.0, 3.0, 2.0])) == 2.0
+
+
+def test_two_level_hysteresis_holds_a_touch_through_a_dip_and_drops_a_blip():
+    # Release 0, touch 1 at 100 Hz: off at 0.05, on at 0.15 of the span. A dip to 0.1 inside a touch
+    # (between the thresholds) does not release; a 3-sample blip to 1 inside a release (< 8 samples) is no touch.
+    rng = np.random.default_rng(4)
+    x = np.tile(np.r_[np.zeros(40), np.ones(40)], 10)
+    x[40 * 3 + 55:40 * 3 + 75] = 0.1          # a dip inside the second touch
+    x[40 * 6 + 10:40 * 6 + 13] = 1.0          # a blip inside the fourth release
+    x = x + rng.normal(0, 0.005, x.size)
+    contact = binarize_channel(x, 100.0, "thumb")
+    on, off = edges(contact.touch)
+    assert on.tolist() == [40 + 80 * k for k in range(10)] and off.tolist() == [80 + 80 * k for k in range(9)]
+    assert contact.noise == pytest.approx(0.005, rel=0.2)
+
+
+def test_constant_and_nearly_empty_channels():
+    constant = binarize_channel(np.full(50, 2.0), 50.0, "x")
+    assert constant.noise == 0.0 and constant.release_level == 2.0 and "constant at 2" in constant.problem
+    two = binarize_channel(np.array([np.nan, 1.0, 2.0, np.nan]), 50.0, "x")
+    assert two.problem != "no finite samples" and two.valid.tolist() == [False, True, True, False]
+    assert binarize_channel(np.array([np.nan, 1.0, np.nan]), 50.0, "x").problem == "no finite samples"
