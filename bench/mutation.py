@@ -511,7 +511,7 @@ def render(results: dict) -> str:
         equivalent = sum(1 for m in entry["mutants"] if _equivalent(module, m))
         share = 100.0 * entry["killed"] / entry["generated"] if entry["generated"] else 100.0
         others = entry["generated"] - equivalent
-        note = (f"; {equivalent} survivors equivalent: {entry['killed']} of the other {others} "
+        note = (f"; equivalent survivors: {equivalent}; {entry['killed']} of the other {others} "
                 f"({100.0 * entry['killed'] / others:.1f} %)") if equivalent else ""
         lines.append(f"| `{module}` | killed {entry['killed']} of {entry['generated']} ({share:.1f} %){note} "
                      f"| {entry['commit']} | {entry['seconds']} |")
