@@ -24,7 +24,9 @@ stages:
       - pipeline/demo_rotate.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/pattern.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
     params:
       - study.demo_seed
@@ -48,9 +50,11 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - pipeline/validate.py
@@ -74,9 +78,11 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
       - pipeline/validate.py
@@ -109,9 +115,11 @@ stages:
         - pipeline/grasp.py
         - pipeline/grasp_figures.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - pipeline/stats.py
@@ -141,9 +149,11 @@ stages:
       - pipeline/grasp.py
       - pipeline/grasp_figures.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
       - pipeline/stats.py
@@ -187,9 +197,11 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
       params:
@@ -214,9 +226,11 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
     params:
@@ -251,9 +265,11 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - sim/cpg.py
@@ -284,9 +300,11 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - sim/fingertip.py
@@ -318,9 +336,11 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
       - sim/disturbance.py
