@@ -95,8 +95,12 @@ def test_fsr_threshold_is_used_when_given():
     x = 10 + 90 * np.clip(np.sin(2 * np.pi * t / 0.8), 0, None)     # kPa, half-sine touches
     contact = binarize_channel(x, rate, "thumb", threshold=55.0)
     assert contact.rule == "fsr_threshold"
-    half_band = BinarizeSettings().hysteresis * (contact.touch_level - contact.release_level)
-    assert contact.on_threshold == pytest.approx(55.0 + half_band)
+    # Levels by hand: over half the cycle the force is at 10 (release level, the median of the rest);
+    # the provisional touch samples (above 55) are 10 + 90 sin(9k deg), k = 4 ... 16, median at k = 7.
+    assert contact.release_level == 10.0
+    assert contact.touch_level == pytest.approx(10 + 90 * np.sin(np.radians(63)), abs=1e-9)
+    half_band = 0.05 * 90 * np.sin(np.radians(63))  # hysteresis 0.05 of the span
+    assert (contact.on_threshold, contact.off_threshold) == (pytest.approx(55.0 + half_band), pytest.approx(55.0 - half_band))
     # Reference: the sample-loop Schmitt trigger at the same thresholds (nothing here is short enough to debounce).
     assert np.array_equal(contact.touch, schmitt_loop(x, 55.0 + half_band, 55.0 - half_band))
 
@@ -124,6 +128,9 @@ def test_nan_samples_are_invalid_release():
 def test_sample_noise_matches_the_white_noise_sd():
     rng = np.random.default_rng(3)
     assert sample_noise(rng.normal(0, 0.5, 20000)) == pytest.approx(0.5, rel=0.05)
+    # A ramp steeper than the noise (steps of 0.25) does not count as noise.
+    ramp = np.linspace(0, 5000, 20000) + rng.normal(0, 0.05, 20000)
+    assert sample_noise(ramp) == pytest.approx(0.05, rel=0.05)
 
 
 @pytest.mark.parametrize("kwargs", [dict(level_fraction=0.02, hysteresis=0.05), dict(level_window_s=0),
@@ -142,3 +149,59 @@ def test_a_touch_cut_by_a_gap_is_incomplete_not_short():
     contact = binarize_channel(x, 100.0, "index", BinarizeSettings(min_touch_s=0.08))
     assert contact.touch[on:on + 5].all()
     assert np.array_equal(edges(contact.touch)[0], edges(force > 0.5)[0])
+
+
+def test_settings_at_their_limits():
+    BinarizeSettings(level_fraction=0.1, hysteresis=0.0, min_touch_s=0.0, min_release_s=0.0)
+    BinarizeSettings(level_window_s=0.5, min_contrast=0.5)  # positive, not at least 1
+    for bad in (dict(hysteresis=0.1), dict(level_fraction=0.95), dict(hysteresis=-0.01), dict(min_contrast=0.0),
+                dict(level_window_s=-1.0), dict(min_release_s=-0.01)):
+        with pytest.raises(ValueError):
+            BinarizeSettings(**{"level_fraction": 0.1, "hysteresis": 0.05, **bad})
+
+
+def test_debounce_limits_by_hand():
+    # Inner release of exactly min_release samples is kept, one shorter is bridged; likewise touches.
+    touch = np.array([1, 1, 0, 0, 1, 1, 0, 1, 1, 1, 0, 0, 0, 1, 0, 0, 0, 1, 1], bool)
+    out = debounce(touch, min_touch=2, min_release=2)
+    assert out.astype(int).tolist() == [1, 1, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 1, 1]
+    assert debounce(touch, 0, 0).tolist() == touch.tolist()
+    # Short runs second from either end are inner too: bridged / dropped.
+    touch = np.array([1, 1, 0, 1, 1, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1], bool)
+    assert debounce(touch, 2, 2).astype(int).tolist() == [1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1]
+
+
+def test_hysteresis_state_by_hand():
+    values = np.array([0.0, 0.6, 0.5, 0.45, 0.3, 0.2, 0.5, 0.7, 0.4, 0.5])
+    # on above 0.55, off below 0.35 (at a threshold: no change).
+    assert hysteresis_state(values, 0.55, 0.35).astype(int).tolist() == [0, 1, 1, 1, 0, 0, 0, 1, 1, 1]
+    assert hysteresis_state(np.array([0.55, 0.35]), 0.55, 0.35).tolist() == [False, False]
+
+
+def test_level_and_noise_of_degenerate_input():
+    from pipeline.binarize import _level
+
+    assert sample_noise(np.array([1.0])) == 0.0 and np.isnan(_level(np.full(3, np.nan)))
+    assert _level(np.array([np.nan, 1.0, 3.0, 2.0])) == 2.0
+
+
+def test_two_level_hysteresis_holds_a_touch_through_a_dip_and_drops_a_blip():
+    # Release 0, touch 1 at 100 Hz: off at 0.05, on at 0.15 of the span. A dip to 0.1 inside a touch
+    # (between the thresholds) does not release; a 3-sample blip to 1 inside a release (< 8 samples) is no touch.
+    rng = np.random.default_rng(4)
+    x = np.tile(np.r_[np.zeros(40), np.ones(40)], 10)
+    x[40 * 3 + 55:40 * 3 + 75] = 0.1          # a dip inside the second touch
+    x[40 * 6 + 10:40 * 6 + 13] = 1.0          # a blip inside the fourth release
+    x = x + rng.normal(0, 0.005, x.size)
+    contact = binarize_channel(x, 100.0, "thumb")
+    on, off = edges(contact.touch)
+    assert on.tolist() == [40 + 80 * k for k in range(10)] and off.tolist() == [80 + 80 * k for k in range(9)]
+    assert contact.noise == pytest.approx(0.005, rel=0.2)
+
+
+def test_constant_and_nearly_empty_channels():
+    constant = binarize_channel(np.full(50, 2.0), 50.0, "x")
+    assert constant.noise == 0.0 and constant.release_level == 2.0 and "constant at 2" in constant.problem
+    two = binarize_channel(np.array([np.nan, 1.0, 2.0, np.nan]), 50.0, "x")
+    assert two.problem != "no finite samples" and two.valid.tolist() == [False, True, True, False]
+    assert binarize_channel(np.array([np.nan, 1.0, np.nan]), 50.0, "x").problem == "no finite samples"

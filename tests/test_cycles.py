@@ -4,7 +4,7 @@ import pytest
 from scipy import stats
 
 from pipeline.cycles import (check_rules, circular_stats, cut_cycles, cycle_edges, pattern_edges, resample_cycle,
-                             switching_pattern, typical_pattern)
+                             switching_pattern, touch_offsets, touch_onsets, typical_pattern)
 from pipeline.pattern import ContactPattern, pattern_error
 
 
@@ -123,3 +123,126 @@ def test_switching_sequence_and_time_in_grasps():
     assert time_in["4"]["fraction"] == pytest.approx(0.02)
     assert sum(v["fraction"] for v in time_in.values()) == pytest.approx(1.0)
     assert time_in["2"]["seconds"] == pytest.approx(0.56 * 0.8)
+
+
+# --------------------------------------------------------------------------- rule verdicts on designed patterns
+def test_rule_lag_is_the_nearest_release_minus_the_touch_with_its_sign():
+    # thumb lands at 0.40; the index lets go at 0.45 (after) and at 0.90; the ring at 0.37 (before).
+    pattern = ContactPattern({"thumb": ((0.40, 0.80),), "index": ((0.0, 0.45), (0.60, 0.90)),
+                              "ring": ((0.0, 0.37),)})
+    index, ring = check_rules(pattern, ("thumb>index", "thumb>ring"), tolerance=0.05)
+    assert index["release_lag_phase"] == pytest.approx(0.05) and index["holds"] is True
+    assert ring["release_lag_phase"] == pytest.approx(-0.03) and ring["holds"] is True
+    assert (index["touch"], index["release"]) == ("thumb", "index")
+    # The verdict is |lag| <= tolerance for the lag as reported (6 decimals), at the boundary included.
+    assert check_rules(pattern, ("thumb>ring",), tolerance=0.03)[0]["holds"] is True
+    assert check_rules(pattern, ("thumb>ring",), tolerance=0.029)[0]["holds"] is False
+    assert check_rules(pattern, ("thumb>index",), tolerance=0.049)[0]["holds"] is False
+    # Reported to 6 decimals: a lag of 0.0499996 is 0.05.
+    later = ContactPattern({"thumb": ((0.4000004, 0.8),), "index": ((0.0, 0.45),)})
+    assert check_rules(later, ("thumb>index",), tolerance=0.05)[0]["release_lag_phase"] == 0.05
+
+
+def test_rule_lag_wraps_around_the_cycle_end():
+    # The ring lands at 0.95; the index releases at 0.02 of the next cycle: 0.07 later, not 0.93 earlier.
+    pattern = ContactPattern({"ring": ((0.0, 0.30), (0.95, 1.0)), "index": ((0.0, 0.02), (0.50, 1.0))})
+    (rule,) = check_rules(pattern, ("ring>index",), tolerance=0.1)
+    assert rule["release_lag_phase"] == pytest.approx(0.07) and rule["holds"] is True
+    (rule,) = check_rules(pattern, ("ring>index",), tolerance=0.06)
+    assert rule["holds"] is False
+
+
+def test_a_finger_that_never_releases_breaks_its_rule():
+    pattern = ContactPattern({"thumb": ((0.2, 0.6),), "index": ((0.0, 1.0),)})
+    (rule,) = check_rules(pattern, ("thumb>index",), tolerance=0.4)
+    assert rule["holds"] is False and rule["release_lag_phase"] is None and "no release" in rule["note"]
+
+
+# --------------------------------------------------------------------------- edges and circular statistics
+def test_onsets_offsets_and_cycle_edges_by_hand():
+    touch = touch_from_runs(12, [(0, 2), (4, 7), (9, 12)])
+    assert touch_onsets(touch).tolist() == [4, 9]  # a touch at sample 0 has no onset
+    assert touch_offsets(touch).tolist() == [2, 7]  # nor has one lasting to the end an offset
+    cycle = cut_cycles(touch, np.ones(12, bool), 10.0, 0.0, 0.1, 1.0)[0]
+    assert (cycle.first, cycle.end, cycle.duration_s) == (4, 9, pytest.approx(0.5))
+    onsets, offsets = cycle_edges(touch, cycle)
+    assert onsets.tolist() == [0.0] and offsets.tolist() == [pytest.approx(3 / 5)]
+    # Durations exactly at the range's ends are kept.
+    assert [c.kept for c in cut_cycles(touch, np.ones(12, bool), 10.0, 0.0, 0.5, 0.6)] == [True]
+    assert [c.kept for c in cut_cycles(touch, np.ones(12, bool), 10.0, 0.0, 0.3, 0.5)] == [True]
+    assert [c.kept for c in cut_cycles(touch, np.ones(12, bool), 10.0, 0.0, 0.51, 0.6)] == [False]
+    assert cut_cycles(touch, np.ones(12, bool), 10.0, 2.0, 0.1, 1.0)[0].start_s == pytest.approx(2.35)
+
+
+def test_circular_statistics_by_hand():
+    # Two phases a quarter cycle apart: mean halfway, R = cos(pi / 4), SD sqrt(-2 ln R) / 2 pi.
+    result = circular_stats([0.1, 0.35])
+    assert result["n"] == 2 and result["mean_phase"] == pytest.approx(0.225)
+    assert result["resultant_length"] == pytest.approx(np.cos(np.pi / 4), abs=1e-6)
+    assert result["circular_sd_phase"] == pytest.approx(np.sqrt(-2 * np.log(np.cos(np.pi / 4))) / (2 * np.pi), abs=1e-6)
+    same = circular_stats([0.3, 0.3, 0.3])
+    assert same["resultant_length"] == 1.0 and same["circular_sd_phase"] == 0.0 and same["mean_phase"] == 0.3
+    assert circular_stats([0.0, 0.5])["resultant_length"] == pytest.approx(0.0, abs=1e-12)  # no preferred phase
+    assert circular_stats([0.9])["mean_phase"] == pytest.approx(0.9)  # in [0, 1), not -0.1
+    # Rounded to 6 decimals (cos(pi/4) = 0.70710678...); eleven equal phases sum to a length of 1 + 2e-16,
+    # clamped to 1 so the SD is 0, not NaN.
+    assert result["resultant_length"] == 0.707107 and circular_stats([0.1234567])["mean_phase"] == 0.123457
+    assert result["circular_sd_phase"] == round(np.sqrt(-2 * np.log(np.cos(np.pi / 4))) / (2 * np.pi), 6)
+    eleven = circular_stats([0.1] * 11)
+    assert eleven["resultant_length"] == 1.0 and eleven["circular_sd_phase"] == 0.0
+
+
+def test_switching_pattern_seconds_need_a_period():
+    pattern = ContactPattern({"thumb": ((0.0, 0.5),), "index": ((0.25, 1.0),)})
+    result = switching_pattern(pattern, resolution=4)
+    assert [(s["fingers"], s["onset_phase"], s["offset_phase"]) for s in result["sequence"]] == [
+        (["thumb"], 0.0, 0.25), (["thumb", "index"], 0.25, 0.5), (["index"], 0.5, 1.0)]
+    assert result["time_in_grasp"]["1"] == {"fraction": 0.75, "seconds": None}
+    assert result["time_in_grasp"]["0"]["fraction"] == 0.0
+    assert switching_pattern(ContactPattern({}))["time_in_grasp"] == {"0": {"fraction": 1.0, "seconds": None}}
+    # Thirds, rounded to 6 decimals: phases, fractions and seconds alike.
+    thirds = switching_pattern(ContactPattern({"thumb": ((0.0, 0.5),)}, period_s=0.7), resolution=3)
+    assert [(s["onset_phase"], s["offset_phase"]) for s in thirds["sequence"]] == [(0.0, 0.333333), (0.333333, 1.0)]
+    assert thirds["time_in_grasp"]["1"] == {"fraction": 0.333333, "seconds": 0.233333}
+
+
+def test_gap_guard_covers_exactly_the_sample_before_the_onset_through_the_next_onset():
+    touch = touch_from_runs(60, [(10, 15), (20, 25), (30, 35), (40, 45)])
+    for bad in (8, 31):  # two samples before an onset; just after the next onset: no gap of those cycles
+        valid = np.ones(60, bool)
+        valid[bad] = False
+        kept = [c.kept for c in cut_cycles(touch, valid, 10.0, 0.0, 0.5, 1.5)]
+        assert kept == ([True, True, True] if bad == 8 else [True, True, False]), bad
+    valid = np.ones(60, bool)
+    valid[20] = False  # the onset of cycle 2 ends cycle 1 too
+    assert [c.kept for c in cut_cycles(touch, valid, 10.0, 0.0, 0.5, 1.5)] == [False, False, True]
+
+
+def test_resampling_interpolates_half_a_sample_beyond_both_ends():
+    # Cycle samples 20..59 (n = 40) on an 80-point grid: the first grid phase 1/160 lies a quarter of
+    # the way from sample 19 (phase -1/80, released) to sample 20 (phase 1/80, touching): 0.75;
+    # the last, 159/160, a quarter of the way from sample 59 (released) to 60 (touching): 0.25.
+    thumb = touch_from_runs(120, [(20, 30), (60, 70), (100, 110)])
+    cycle = cut_cycles(thumb, np.ones(120, bool), 40.0, 0.0, 0.5, 2.0)[0]
+    resampled = resample_cycle(thumb, cycle, resolution=80)
+    assert resampled[0] == pytest.approx(0.75) and resampled[-1] == pytest.approx(0.25)
+    assert resampled[1:19].tolist() == [1.0] * 18 and resampled[21:78].tolist() == [0.0] * 57
+
+
+def test_cycle_edges_keep_phases_in_zero_to_one():
+    thumb = touch_from_runs(40, [(10, 12), (20, 22)])
+    cycle = cut_cycles(thumb, np.ones(40, bool), 10.0, 0.0, 0.5, 1.5)[0]
+    assert (cycle.first, cycle.end) == (10, 20)
+    ring = touch_from_runs(40, [(10, 15), (19, 25)])  # lands at 0 and at 0.9, releases at 0.5
+    onsets, offsets = cycle_edges(ring, cycle)
+    assert onsets.tolist() == [0.0, 0.9] and offsets.tolist() == [0.5]
+    index = touch_from_runs(40, [(9, 20)])  # landed before the cycle, releases at its end (phase 1 = next 0)
+    onsets, offsets = cycle_edges(index, cycle)
+    assert onsets.tolist() == [] and offsets.tolist() == []
+    middle = touch_from_runs(40, [(5, 10)])  # releases at the cycle's first sample: phase 0
+    assert cycle_edges(middle, cycle)[1].tolist() == [0.0]
+
+
+def test_typical_pattern_counts_an_even_vote_as_touch():
+    pattern = typical_pattern({"x": np.array([0.5, 0.49, 0.51])}, 0.8, 2)
+    assert pattern.intervals["x"] == ((0.0, 0.333333), (0.666667, 1.0)) and pattern.n_cycles == 2

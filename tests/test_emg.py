@@ -144,10 +144,31 @@ def test_too_short_signal_is_an_input_error_saying_what_was_expected():
 
 
 @pytest.mark.parametrize("bad", [dict(emg_chain="rms"), dict(filter_order=0), dict(seniam_band_hz=(450.0, 20.0)),
-                                 dict(thesis_lowpass_hz=0.0)])
+                                 dict(seniam_band_hz=(20.0, 20.0)), dict(seniam_band_hz=(0.0, 450.0)),
+                                 dict(thesis_lowpass_hz=0.0), dict(seniam_envelope_hz=0.0)])
 def test_invalid_chain_settings_are_refused(bad):
     with pytest.raises(ValueError):
         EmgChain(**bad)
+
+
+@pytest.mark.parametrize("edge", [dict(filter_order=1), dict(seniam_band_hz=(1e-3, 2e-3)),
+                                  dict(thesis_lowpass_hz=1e-3, seniam_envelope_hz=1e-3)])
+def test_chain_settings_just_inside_their_limits_are_accepted(edge):
+    assert EmgChain(**edge)
+
+
+def test_describe_states_each_chains_steps_order_and_cutoffs():
+    """The ISEK items, written out by hand for both chains (what the Methods paragraph prints)."""
+    thesis = EmgChain("thesis").describe()
+    assert thesis["steps"] == ["DC offset removal (segment mean)", "Butterworth low-pass 30 Hz",
+                               "full-wave rectification"]
+    assert (thesis["chain"], thesis["design_order"], thesis["effective_order"]) == ("thesis", 4, 8)
+    assert thesis["cutoffs_hz"] == [30.0] and thesis["remove_dc"] is True
+    seniam = EmgChain("seniam", filter_order=2, remove_dc=False).describe()
+    assert seniam["steps"] == ["Butterworth band-pass 20-450 Hz", "full-wave rectification",
+                               "Butterworth low-pass envelope 6 Hz"]
+    assert (seniam["design_order"], seniam["effective_order"], seniam["cutoffs_hz"]) == (2, 4, [20.0, 450.0, 6.0])
+    assert "sosfiltfilt" in seniam["filter"] and seniam["remove_dc"] is False
 
 
 def test_any_rate_works():
@@ -181,19 +202,84 @@ def _sosfiltfilt_reference(data: np.ndarray, rate: float, chain: EmgChain) -> np
     return out
 
 
-@pytest.mark.parametrize("chain", [EmgChain("thesis"), EmgChain("seniam"), EmgChain("seniam", filter_order=2)],
-                         ids=["thesis", "seniam", "seniam-order2"])
+# Orders 1 and 3: an odd design has a first-order section, which changes sosfiltfilt's padding length.
+@pytest.mark.parametrize("chain", [EmgChain("thesis"), EmgChain("seniam"), EmgChain("seniam", filter_order=2),
+                                   EmgChain("thesis", filter_order=3), EmgChain("thesis", filter_order=1)],
+                         ids=["thesis", "seniam", "seniam-order2", "thesis-order3", "thesis-order1"])
 def test_chain_equals_scipy_sosfiltfilt_per_channel_and_stretch(chain):
     """Our zero-phase filter (design and initial states cached) against scipy.signal.sosfiltfilt itself,
     on the UCI recording with NaN stretches of several lengths cut into two of its channels."""
     emg = uci("5Nmar.txt")[:6000].copy()
     emg[1000:1010, 1] = np.nan          # a short gap
     emg[2000:2040, 2] = np.inf          # a non-finite stretch
-    emg[2050:2070, 2] = np.nan          # leaves 10 finite samples between: too short for every chain here
+    emg[2050:2070, 2] = np.nan          # leaves 10 finite samples between
     expected = _sosfiltfilt_reference(emg, 1000.0, chain)
     got = process(emg, 1000.0, chain)
     assert np.array_equal(np.isnan(got), np.isnan(expected))
-    assert np.isnan(got[2040:2050, 2]).all() and np.isfinite(got[:2000, 2]).all()
+    assert np.isfinite(got[:2000, 2]).all()
+    # 10 samples: too short for every design here but order 1's (its padding is 6 samples).
+    assert np.isnan(got[2040:2050, 2]).all() == (chain.filter_order > 1)
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
     # repeated calls reuse the cached design and must not change it
     np.testing.assert_allclose(process(emg, 1000.0, chain), expected, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("chain", [EmgChain("thesis"), EmgChain("seniam", filter_order=3)], ids=["thesis", "seniam3"])
+def test_shortest_filterable_stretch_is_scipys(chain):
+    """A stretch is filtered exactly when scipy's sosfiltfilt accepts its length (longer than its padding)."""
+    from scipy import signal as sps
+
+    design = (sps.butter(chain.filter_order, chain.thesis_lowpass_hz, "lowpass", fs=1000.0, output="sos")
+              if chain.name == "thesis" else
+              sps.butter(chain.filter_order, chain.seniam_band_hz, "bandpass", fs=1000.0, output="sos"))
+    accepted = []
+    for length in range(5, 60):
+        try:
+            sps.sosfiltfilt(design, np.ones(length))
+            accepted.append(length)
+        except ValueError:
+            pass
+    shortest = accepted[0]
+    x = np.random.default_rng(0).normal(size=400)
+    x[100 + shortest:110 + shortest] = np.nan  # stretch 100 .. 100 + shortest - 1 is exactly the shortest
+    x[99] = np.nan
+    x[200 + shortest - 1:210 + shortest] = np.nan  # and one sample shorter
+    x[199] = np.nan
+    out = process(x, 1000.0, chain)
+    assert np.isfinite(out[100:100 + shortest]).all()
+    assert np.isnan(out[200:200 + shortest - 1]).all()
+
+
+@pytest.mark.parametrize("rate", [0.0, -1000.0, np.nan, np.inf])
+def test_a_rate_that_is_not_a_positive_number_is_an_input_error(rate):
+    with pytest.raises(InputError, match="sampling rate"):
+        process(np.zeros(1000), rate, source="x.mcap: /emg")
+
+
+def test_data_of_more_than_two_dimensions_is_an_input_error():
+    with pytest.raises(InputError, match="expected samples or samples x channels"):
+        process(np.zeros((100, 2, 2)), 1000.0)
+
+
+def test_the_longest_stretch_exactly_long_enough_is_filtered_and_none_is_reported_as_zero():
+    from scipy import signal as sps
+
+    design = sps.butter(4, 30.0, "lowpass", fs=1000.0, output="sos")
+    needed = 3 * (2 * len(design) + 1) + 1  # sosfiltfilt's padlen + 1 (no first-order section)
+    x = np.full(needed + 20, np.nan)
+    x[5:5 + needed] = np.random.default_rng(1).normal(size=needed)
+    assert np.isfinite(process(x, 1000.0)[5:5 + needed]).all()
+    with pytest.raises(InputError, match="has 0 samples"):
+        process(np.full(100, np.nan), 1000.0)
+
+
+def test_a_rate_below_one_hertz_works_with_cutoffs_below_its_nyquist():
+    out = process(np.sin(np.arange(200) * 0.01), 0.9, EmgChain("thesis", thesis_lowpass_hz=0.1))
+    assert np.isfinite(out).all()
+
+
+def test_too_short_is_judged_on_the_stretch_not_on_where_it_lies():
+    x = np.full(300, np.nan)
+    x[200:210] = 1.0  # ten finite samples late in the record
+    with pytest.raises(InputError, match="the longest finite stretch has 10 samples"):
+        process(x, 1000.0)
