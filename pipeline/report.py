@@ -40,7 +40,7 @@ NUMBER_COLUMNS = ("object_mass_g", "precontact_mean", "mass_a_g", "mass_b_g", "p
                   "start_s", "onset_phase", "offset_phase", "n_cycles", "diameter_mm", "run", "trial", "cycle")
 CPG_KEYS = ("tau", "tau_prime", "beta", "u0", "weights", "neuron_fingers", "period_s", "pattern", "pattern_error")
 SIM_KEYS = ("sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
-            "pattern_error_vs_human", "realtime_factor")
+            "pattern_error_vs_human")
 DISTURBANCE_KEYS = ("dropped", "rotation_rate_before_rad_s", "rotation_rate_during_rad_s",
                     "rotation_rate_same_window_a_cycle_before_rad_s", "rotation_rate_after_rad_s", "max_displacement_m")
 # disturbance.json's phase_map counts, as the report's sentence names them, and its rows' columns in

@@ -8,7 +8,8 @@ Library API:
   rises and falls of that output are the motion triggers.
 - ``simulate_rotation(driver, duration_s, …) -> Episode`` runs the closed loop
   in dm_control: sensors → feedback → CPG → triggers → motions → forces → physics.
-- ``rotation_metrics(episode)`` gives the metrics.json keys of results.md.
+- ``rotation_metrics(episode)`` gives the metrics.json keys of results.md but ``realtime_factor``,
+  a wall-clock measurement written apart (``timing``, ``TIMINGS``).
 
 The stage, per ``derived/cpg/<subject>_<condition>.json``: simulate, write the
 fingertip contacts as a ``/fsr`` run in the raw data contract
@@ -345,10 +346,8 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
 def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
     """The simulation keys of metrics.json except pattern_error_vs_human.
 
-    Every value is a pure function of the simulated episode, so reruns give the same
-    bytes — except ``realtime_factor`` (simulated seconds per wall-clock second of the
-    closed loop), which results.md requires and which is a measurement of the machine
-    and its load, not a result: the one key the determinism checks leave out.
+    Every value is a pure function of the simulated episode, so reruns give the same bytes;
+    how fast the machine ran it is in ``timing`` (a measurement, not a result).
     """
     rotation = float(episode.yaw[-1] - episode.yaw[0])
     cycles = (episode.duration_s - episode.settle_s) / episode.period_s
@@ -358,8 +357,20 @@ def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
         "rotation_rad_per_cycle": rotation / cycles if cycles > 0 else float("nan"),
         "dropped": bool(episode.displacement.max() > drop_distance_m),
         "max_tilt_rad": float(episode.tilt.max()),
-        "realtime_factor": episode.duration_s / episode.wall_s if episode.wall_s > 0 else float("inf"),
     }
+
+
+def timing(episode: Episode) -> dict:
+    """How long the closed loop took on this machine: wall and CPU seconds, and ``realtime_factor``
+    (simulated seconds per wall-clock second).  It changes with the machine and its load, so it
+    is kept out of the results (``TIMINGS``), which are the same bytes on every run."""
+    return {"sim_duration_s": episode.duration_s, "wall_s": round(episode.wall_s, 3), "cpu_s": round(episode.cpu_s, 3),
+            "realtime_factor": round(episode.duration_s / episode.wall_s, 2) if episode.wall_s > 0 else None}
+
+
+# Where the stage writes each simulation's ``timing``: beside derived/ (DIR/timings/fingertip/<key>.json),
+# never under it, so no DVC output and no result holds a wall-clock number (git ignores the folder).
+TIMINGS = Path("timings") / "fingertip"
 
 
 # --------------------------------------------------------------------------- stage
@@ -472,8 +483,9 @@ def _filmstrip_times(params: Params, period_s: float) -> list[float]:
 
 
 def validate_subject(key: str, network_path: Path, human: ContactPattern | None, params: Params,
-                     contact_params, out: Path) -> dict:
-    """Simulate one fitted network and write everything under ``out``; return metrics.json's content."""
+                     contact_params, out: Path, timing_path: Path) -> dict:
+    """Simulate one fitted network and write everything under ``out`` (its ``timing`` to
+    ``timing_path``); return metrics.json's content."""
     from pipeline.atomic import write_bytes, write_json
     from pipeline.pattern import pattern_error
 
@@ -499,7 +511,7 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
         reason = reason or "no human typical pattern for this subject and condition"
     metrics = {**metrics, "pattern_error_vs_human": error}
     metrics = {k: (round(v, 9) if isinstance(v, float) else v) for k, v in metrics.items()}
-    metrics["realtime_factor"] = round(metrics["realtime_factor"], 2)
+    write_json(timing_path, timing(episode))
     frames = [(t, f) for t, f in episode.frames if f is not None]
     if frames:
         write_bytes(out / "figures" / "filmstrip.png", filmstrip_png(frames, f"{key}: one CPG cycle"))
@@ -563,7 +575,7 @@ def run(context, only=None) -> None:
             _no_network(context.derived / "sim" / key, key, placeholder)
     patterns = context.derived / "contact" / "patterns"
     jobs = [(key, path, read_typical_pattern(patterns / f"{key}.csv"), params, contact_params,
-             context.derived / "sim" / key) for key, path in fitted.items()]
+             context.derived / "sim" / key, context.out / TIMINGS / f"{key}.json") for key, path in fitted.items()]
     context.map(_validate_job, jobs, desc="fingertip")
 
 

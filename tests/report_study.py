@@ -186,8 +186,7 @@ def write_cpg(derived: Path) -> None:
 def write_sim(derived: Path) -> None:
     base = derived / "sim"
     _json(base / "A_d65" / "metrics.json", {"sim_duration_s": 30.0, "rotation_rad": 4.2, "rotation_rad_per_cycle": 0.11,
-                                            "dropped": False, "max_tilt_rad": 0.05, "pattern_error_vs_human": 0.12,
-                                            "realtime_factor": 9.5})
+                                            "dropped": False, "max_tilt_rad": 0.05, "pattern_error_vs_human": 0.12})
     # The layout of sim/fingertip.py: figures/ and details.json beside metrics.json.
     (base / "A_d65" / "figures").mkdir(parents=True, exist_ok=True)
     (base / "A_d65" / "figures" / "filmstrip.png").write_bytes(_png(5, 1200, 240))

@@ -23,7 +23,7 @@ from pipeline.pattern import pattern_error
 from pipeline.rawio import read_run
 from pipeline.stage import StageContext
 from sim import fingertip, matsuoka
-from sim.fingertip import (CpgDriver, PatternDriver, analyse_simulated_log, rotation_metrics, simulate_rotation,
+from sim.fingertip import (CpgDriver, PatternDriver, analyse_simulated_log, rotation_metrics, simulate_rotation, timing,
                            thesis_chapter5_network)
 from sim.fingertip_model import FINGERS, FingertipPhysics, FingertipTask, ControlGains, ModelSpec
 from sim.matsuoka import NetworkBatch, integrate_batch
@@ -208,7 +208,10 @@ def test_stage_writes_metrics_log_figures_and_filmstrip(tmp_path, capsys):
     out = tmp_path / "derived" / "sim" / "B_d65"
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics) == {"sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
-                            "pattern_error_vs_human", "realtime_factor"}
+                            "pattern_error_vs_human"}
+    # How fast it ran is a measurement, kept out of derived/ (results are the same bytes every run).
+    timing = json.loads((tmp_path / "timings" / "fingertip" / "B_d65.json").read_text())
+    assert timing["realtime_factor"] == pytest.approx(timing["sim_duration_s"] / timing["wall_s"], rel=0.01)
     assert metrics["sim_duration_s"] == pytest.approx(8.0)
     assert metrics["dropped"] is False
     assert abs(metrics["rotation_rad"]) > 3.0
@@ -234,13 +237,13 @@ def test_stage_writes_metrics_log_figures_and_filmstrip(tmp_path, capsys):
     assert "B_d65" in capsys.readouterr().out
 
 
-def test_reruns_agree_in_every_metric_but_the_measured_realtime_factor():
-    """Determinism (results.md: byte-identical reruns); realtime_factor is wall-clock, a measurement."""
-    runs = [rotation_metrics(simulate_rotation(CpgDriver(thesis_chapter5_network("5.2"), None, 0.01), 3.0))
-            for _ in range(2)]
-    factors = [run.pop("realtime_factor") for run in runs]
+def test_reruns_agree_in_every_metric_and_the_timing_is_kept_apart():
+    """Determinism (results.md: byte-identical reruns); the wall-clock realtime factor is in ``timing``."""
+    episodes = [simulate_rotation(CpgDriver(thesis_chapter5_network("5.2"), None, 0.01), 3.0) for _ in range(2)]
+    runs = [rotation_metrics(episode) for episode in episodes]
     assert runs[0] == runs[1]
-    assert all(f > 1.0 for f in factors)  # faster than real time on any machine this runs on
+    assert "realtime_factor" not in runs[0]
+    assert all(timing(e)["realtime_factor"] > 1.0 for e in episodes)  # faster than real time on any machine here
 
 
 def test_stage_refuses_unknown_subject_and_broken_network(tmp_path):

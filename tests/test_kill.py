@@ -48,10 +48,7 @@ def _tables(out: Path) -> dict[str, object]:
     tables = {}
     for path in sorted((out / "derived").rglob("*")):
         if path.is_file():
-            content = path.read_bytes()
-            if path.name == "metrics.json":  # realtime_factor is wall-clock by definition
-                content = {k: v for k, v in json.loads(content).items() if k != "realtime_factor"}
-            tables[path.relative_to(out).as_posix()] = content
+            tables[path.relative_to(out).as_posix()] = path.read_bytes()
     return tables
 
 

@@ -20,7 +20,7 @@ CYCLES = ["subject", "condition", "run", "cycle", "start_s", "duration_s", "kept
 PATTERNS = ["subject", "condition", "finger", "onset_phase", "offset_phase", "n_cycles"]
 CPG_KEYS = {"tau", "tau_prime", "beta", "u0", "weights", "neuron_fingers", "period_s", "pattern", "pattern_error"}
 METRICS = {"sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
-           "pattern_error_vs_human", "realtime_factor"}
+           "pattern_error_vs_human"}
 DISTURBANCE = {"dropped", "rotation_rate_before_rad_s", "rotation_rate_during_rad_s", "rotation_rate_after_rad_s",
                "max_displacement_m"}
 SWEEP = ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncontact_period_s", "n_cycles", "dropped"]
@@ -52,7 +52,9 @@ def _run(study, params, out, jobs):
 
 
 def _derived_files(out: Path) -> dict[str, bytes]:
-    return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted((out / "derived").rglob("*")) if p.is_file()}
+    """Every result file: derived/ and reports/ (not timings/, the machine's speed)."""
+    return {p.relative_to(out).as_posix(): p.read_bytes()
+            for folder in ("derived", "reports") for p in sorted((out / folder).rglob("*")) if p.is_file()}
 
 
 @pytest.fixture(scope="module")
@@ -103,18 +105,8 @@ def test_second_run_with_two_workers_gives_the_same_bytes(two_runs):
     first, second, _ = two_runs
     a, b = _derived_files(first), _derived_files(second)
     assert a.keys() == b.keys()
-    differing = []
-    for name in a:
-        if a[name] == b[name]:
-            continue
-        if name.endswith("/metrics.json"):
-            # realtime_factor is wall-clock by its definition (results.md); every other value must agree.
-            ja, jb = json.loads(a[name]), json.loads(b[name])
-            ja.pop("realtime_factor"), jb.pop("realtime_factor")
-            if ja == jb:
-                continue
-        differing.append(name)
-    assert differing == []
+    # Every file, the simulation metrics included (their wall-clock timing is written apart, in timings/).
+    assert [name for name in a if a[name] != b[name]] == []
 
 
 def test_concurrent_run_raises_the_first_failure_names_the_others_and_skips_their_dependents(tmp_path, monkeypatch):
