@@ -24,6 +24,7 @@ from .stages import STAGES
 MODULE_COMMANDS = {
     "import": ("pipeline.importers", "convert lab exports (CSV/TSV, PhysioNet WFDB, gaitpdb) into the raw data contract"),
     "stats": ("pipeline.stats", "one-way ANOVA and pooled-MSe Bonferroni pairwise t tests on any per-trial table"),
+    "study": ("pipeline.study_section", "write params.yaml's study section (the items DVC fans out over) from a study folder"),
 }
 
 

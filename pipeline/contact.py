@@ -473,7 +473,7 @@ def write_parts(context, only=None) -> None:
         unknown = sorted(set(only) - set(items))
         if unknown:
             raise InputError([Defect(str(context.raw), item, f"no rotate runs for {item} (have: {', '.join(items) or 'none'}; "
-                                                             "check study.items in params.yaml)") for item in unknown])
+                                                             "study.items in params.yaml is stale: run `fingergait study`)") for item in unknown])
         items = {item: runs for item, runs in items.items() if item in set(only)}
     results = context.map(functools.partial(_analyse_item, params=params), items.values(), desc="contact items")
     out = context.derived / "contact"

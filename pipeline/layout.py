@@ -193,6 +193,6 @@ def runs_of_subjects(runs: list[RunFile], subjects, root: Path, which: str, para
     wanted = set(subjects)
     unknown = sorted(wanted - {r.subject for r in runs})
     if unknown:
-        raise InputError([Defect(str(root), f"sub-{s}", f"no {which} for this subject (check {params_list} in "
-                                                        "params.yaml)") for s in unknown])
+        raise InputError([Defect(str(root), f"sub-{s}", f"no {which} for this subject ({params_list} in params.yaml "
+                                                        "is stale: run `fingergait study`)") for s in unknown])
     return [r for r in runs if r.subject in wanted]

@@ -178,7 +178,7 @@ def read_part(path: Path, stage: str, item: str):
         return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputError(Defect(str(path), item, f"no {stage} part for {item}: run `fingergait stage {stage} --only {item}` "
-                                                 f"(under DVC: add {item} to the study section of params.yaml)")) from None
+                                                 f"(under DVC: run `fingergait study` to list it in params.yaml's study section, then `dvc repro`)")) from None
 
 
 def defects_to_part(defects: Iterable[Defect]) -> list[list]:

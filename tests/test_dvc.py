@@ -15,7 +15,7 @@ import yaml
 from fingergait.stages import AFTER, SPLIT, STAGES, waits_for
 from pipeline.demo import write_demo_study
 from pipeline.demo_rotate import write as write_rotate
-from pipeline.layout import scan_study
+from pipeline.study_section import LISTS, study_lists
 from small_study import TINY_PARAMS, cut_study
 
 REPO = Path(__file__).resolve().parents[1]
@@ -116,10 +116,7 @@ def test_foreach_items_are_the_demo_study(tmp_path):
     study that `dvc repro` writes."""
     study = yaml.safe_load((REPO / "params.yaml").read_text())["study"]
     write_demo_study(tmp_path, seed=study["demo_seed"])
-    demo = scan_study(tmp_path)
-    assert study["subjects"] == sorted({r.subject for r in demo.runs})
-    assert study["grasp_subjects"] == sorted({r.subject for r in demo.runs_of("grasp")})
-    assert study["items"] == {f"{r.subject}_{r.condition}": r.subject for r in demo.runs_of("rotate")}
+    assert {key: study[key] for key in LISTS} == study_lists(tmp_path)
 
 
 def test_demo_stage_code_deps():
