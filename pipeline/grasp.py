@@ -428,8 +428,23 @@ def _summary(precontact: pd.DataFrame, grasps: pd.DataFrame, bonferroni: pd.Data
         "tests": int(len(bonferroni)),
         "significant_pairs": int(len(significant)),
         "significant": {k: sorted(v) for k, v in sorted(pairs.items())},
+        # Numbers per condition/muscle (DVC metrics keep numbers, not lists), what two settings are
+        # compared by (`dvc metrics diff`): the significant pairs of each tested family, and the
+        # median pre-contact EMG of the kept trials per mass.
+        "significant_pairs_per_condition": {
+            f"{condition}/{muscle}": int((rows["significance"] != "NS").sum())
+            for (condition, muscle), rows in bonferroni.groupby(["condition", "muscle"], sort=True)},
+        "precontact_median": _precontact_medians(precontact),
         "force": _force_summary(grasps),
     }
+
+
+def _precontact_medians(precontact: pd.DataFrame) -> dict:
+    kept = precontact[~precontact["excluded"]] if len(precontact) else precontact
+    out: dict[str, dict[str, float]] = {}
+    for (condition, muscle, mass), rows in kept.groupby(["condition", "muscle", "object_mass_g"], sort=True):
+        out.setdefault(f"{condition}/{muscle}", {})[f"{mass:g}"] = round(float(rows["precontact_mean"].median()), 9)
+    return out
 
 
 def _force_summary(grasps: pd.DataFrame) -> dict:

@@ -223,6 +223,15 @@ def test_summary_methods_and_figures_are_written(study):
     assert set(mixed.data) == {"condition=slow"} and set(mixed.muscle) == {"AbPB"} and set(mixed.unit) == {"mV"}
     slope = mixed.set_index("term").loc["mass_kg"]
     assert slope.estimate > 0 and slope.p < 1e-6
+    # The numbers DVC compares: significant pairs per tested family and median pre-contact EMG,
+    # recomputed here from the two contract tables.
+    bonferroni = pd.read_csv(out / "bonferroni.csv")
+    assert summary["significant_pairs_per_condition"] == {
+        f"{c}/{m}": int((rows.significance != "NS").sum()) for (c, m), rows in bonferroni.groupby(["condition", "muscle"])}
+    assert sum(summary["significant_pairs_per_condition"].values()) == summary["significant_pairs"]
+    kept = pd.read_csv(out / "precontact.csv").query("not excluded")
+    for (c, m, mass), rows in kept.groupby(["condition", "muscle", "object_mass_g"]):
+        assert summary["precontact_median"][f"{c}/{m}"][f"{mass:g}"] == pytest.approx(rows.precontact_mean.median(), rel=1e-6)
 
 
 def test_rerun_is_byte_identical(study, tmp_path):
