@@ -384,6 +384,9 @@ def _write_tables(cycles: pd.DataFrame, groups: dict[tuple[str, str], GroupResul
     write_csv(out / "typical_patterns.csv", analysis.typical_rows())
     write_json(out / "summary.json", {
         "groups": [g.summary for _, g in sorted(groups.items())],
+        # Per SUBJECT_CONDITION, as numbers (DVC metrics keep numbers, not lists): what `dvc metrics
+        # diff` compares between two settings.
+        "cycles_kept": {f"{s}_{c}": {"kept": g.n_kept, "cut": g.n_cycles} for (s, c), g in sorted(groups.items())},
         "qc": _qc_rows(qc, raw_root or Path("/nonexistent")),
     })
     write_json(out / "methods.json", methods(params))

@@ -149,6 +149,10 @@ def test_held_out_outputs_cover_the_summary_and_methods(held_out):
     assert group["onset_phase"]["thumb"]["resultant_length"] > 0.95
     assert {r["rule"] for r in group["rules"]} == {"index>ring", "thumb>index"}
     assert group["switching"]["time_in_grasp"]["3"]["fraction"] > 0
+    # The metric DVC compares: kept and cut cycles per item, counted again from cycles.csv.
+    cycles = pd.read_csv(out / "cycles.csv", dtype={"subject": str, "condition": str})
+    assert summary["cycles_kept"] == {f"{s}_{c}": {"kept": int(rows.kept.sum()), "cut": len(rows)}
+                                      for (s, c), rows in cycles.groupby(["subject", "condition"])}
     # The gap of P2 run 2 is no crash but QC-visible as excluded cycles.
     methods = json.loads((out / "methods.json").read_text())
     assert methods["settings"]["reference_channel"] == "index" and "0.9-1.1 s" in methods["text"]
