@@ -1,21 +1,26 @@
 # The pipeline as DVC sees it: one stage per module, the same names as `fingergait stage NAME`
 # and the params.yaml sections. Each stage lists exactly the code it imports (tests/test_dvc.py
 # checks this against the import graph), the data it reads and the params it uses.
-# Outputs are not cached (cache: false): DVC records their hashes in dvc.lock and skips
-# unchanged stages; the files themselves stay plain files under derived/ and reports/.
+# Every output is cached: `dvc checkout` after a `git checkout` restores that commit's study,
+# derived files and report, `dvc push`/`dvc pull` share them through a remote, and `dvc exp`
+# keeps each experiment's. The stages' summaries are DVC metrics and the key figures and tables
+# DVC plots (end of file), so `dvc metrics diff`, `dvc exp show` and `dvc plots diff` compare runs.
 #
 # Per subject: validate, grasp and contact are split. `<stage>@<item>` runs
 # `fingergait stage <stage> --only <item>` (the expensive part: read and analyse that subject's
 # runs) and writes derived/<stage>/parts/<item>...; `<stage>-collect` runs
 # `fingergait stage <stage> --collect` (cheap: the stage's tables, statistics across subjects
 # and figures, from the parts). A part rewritten with the same bytes leaves its collect alone.
-# cpg and fingertip run per SUBJECT_CONDITION. The items are listed in params.yaml's study section.
+# cpg and fingertip run per SUBJECT_CONDITION. The items are listed in params.yaml's study
+# section, which `fingergait study` writes from the study folder.
 stages:
-  demo-data:
-    # Writes the embedded demo study only when ${study.raw} holds no study yet, so a user's own
-    # data (or an edited demo file) is never overwritten. Only the study's description is declared
-    # (persist: DVC never deletes it): an edited raw file then reruns the stages that read it,
-    # not this one. Every stage that reads raw data depends on that file, so it runs first.
+  raw:
+    # The study's recordings, tracked the way a lab tracks its raw data: DVC caches what
+    # ${study.raw} holds as this stage's output (`dvc push`/`pull` share it, `dvc checkout` restores
+    # it) and never deletes it (persist). The command writes the embedded demo study only into a
+    # folder without one, so a lab's own data is never overwritten. New or changed files there
+    # rerun this stage, a no-op that records the study's new state in dvc.lock (what `dvc add`
+    # would do), and then the stages that read them.
     cmd: fingergait demo-data ${study.raw} --seed ${study.demo_seed} --if-missing
     deps:
       - pipeline/atomic.py
@@ -29,9 +34,8 @@ stages:
     params:
       - study.demo_seed
     outs:
-      - ${study.raw}/dataset_description.json:
+      - ${study.raw}:
           persist: true
-          cache: false
 
   validate:
     # Every run of one subject read and checked against the raw data contract.
@@ -58,8 +62,7 @@ stages:
         - validate
         - contact.reference_channel
       outs:
-        - derived/validate/parts/${item}.json:
-            cache: false
+        - derived/validate/parts/${item}.json
 
   validate-collect:
     # The study's own defects (names, participants.tsv) and the subjects' parts: the run index and QC.
@@ -85,10 +88,8 @@ stages:
       - contact.reference_channel
       - study.subjects
     outs:
-      - derived/validate/recordings.csv:
-          cache: false
-      - derived/validate/qc.json:
-          cache: false
+      - derived/validate/recordings.csv
+      - derived/validate/qc.json
 
   grasp:
     # Force, EMG and pre-contact windows of one subject's grasp runs.
@@ -120,8 +121,7 @@ stages:
         - grasp
         - validate
       outs:
-        - derived/grasp/parts/${item}.json:
-            cache: false
+        - derived/grasp/parts/${item}.json
 
   grasp-collect:
     # The contract tables, ANOVA + Bonferroni, the mixed model across subjects and the figures.
@@ -154,23 +154,15 @@ stages:
       - study.grasp_subjects
     # Listed one by one: DVC metrics may not sit inside a tracked output folder.
     outs:
-      - derived/grasp/precontact.csv:
-          cache: false
-      - derived/grasp/bonferroni.csv:
-          cache: false
-      - derived/grasp/grasps.csv:
-          cache: false
-      - derived/grasp/mixed_model.csv:
-          cache: false
-      - derived/grasp/significance_grid.csv:
-          cache: false
-      - derived/grasp/methods.json:
-          cache: false
-      - derived/grasp/figures:
-          cache: false
+      - derived/grasp/precontact.csv
+      - derived/grasp/bonferroni.csv
+      - derived/grasp/grasps.csv
+      - derived/grasp/mixed_model.csv
+      - derived/grasp/significance_grid.csv
+      - derived/grasp/methods.json
+      - derived/grasp/figures
     metrics:
-      - derived/grasp/summary.json:
-          cache: false
+      - derived/grasp/summary.json
 
   contact:
     # One subject and condition (key) of subject (item): cycles, typical pattern, raster figures.
@@ -195,10 +187,8 @@ stages:
       params:
         - contact
       outs:
-        - derived/contact/parts/${key}:
-            cache: false
-        - derived/contact/patterns/${key}.csv:
-            cache: false
+        - derived/contact/parts/${key}
+        - derived/contact/patterns/${key}.csv
 
   contact-collect:
     # cycles.csv, typical_patterns.csv, summary and the figures across subjects.
@@ -223,17 +213,12 @@ stages:
       - contact
       - study.items
     outs:
-      - derived/contact/cycles.csv:
-          cache: false
-      - derived/contact/typical_patterns.csv:
-          cache: false
-      - derived/contact/methods.json:
-          cache: false
-      - derived/contact/figures:
-          cache: false
+      - derived/contact/cycles.csv
+      - derived/contact/typical_patterns.csv
+      - derived/contact/methods.json
+      - derived/contact/figures
     metrics:
-      - derived/contact/summary.json:
-          cache: false
+      - derived/contact/summary.json
 
   cpg:
     # One fit per subject and condition; each depends on its own typical pattern only. A subject
@@ -263,9 +248,9 @@ stages:
       params:
         - cpg
         - contact.reference_channel
-      outs:
-        - derived/cpg/${key}.json:
-            cache: false
+      # The fit's numbers (pattern_error, period_s, tau, beta, ...) are its metrics.
+      metrics:
+        - derived/cpg/${key}.json
 
   fingertip:
     # The dm_control validation run of each fitted network against its human pattern. For a subject
@@ -302,11 +287,9 @@ stages:
       # fsr.mcap and figures/ exist only where a network was simulated (a subject the cpg stage
       # gave a placeholder has none), so only the two JSON files are declared.
       outs:
-        - derived/sim/${key}/details.json:
-            cache: false
+        - derived/sim/${key}/details.json
       metrics:
-        - derived/sim/${key}/metrics.json:
-            cache: false
+        - derived/sim/${key}/metrics.json
 
   disturbance:
     cmd: fingergait stage disturbance --out . --params params.yaml
@@ -335,11 +318,9 @@ stages:
       - disturbance
       - fingertip
     outs:
-      - derived/disturbance:
-          cache: false
+      - derived/disturbance
     metrics:
-      - derived/sim/disturbance.json:
-          cache: false
+      - derived/sim/disturbance.json
 
   size_sweep:
     cmd: fingergait stage size_sweep --out . --params params.yaml
@@ -358,13 +339,10 @@ stages:
     params:
       - size_sweep
     outs:
-      - derived/size_sweep:
-          cache: false
-      - derived/sim/size_sweep.csv:
-          cache: false
+      - derived/size_sweep
+      - derived/sim/size_sweep.csv
     metrics:
-      - derived/sim/size_sweep.json:
-          cache: false
+      - derived/sim/size_sweep.json
 
   report:
     cmd: fingergait stage report --raw ${study.raw} --out . --params params.yaml
@@ -398,5 +376,22 @@ stages:
       - size_sweep
       - report
     outs:
-      - reports:
-          cache: false
+      - reports
+
+# What `dvc plots show` / `dvc plots diff` draw for each revision or experiment: the key figures
+# side by side, and the tables a comparison reads as curves.
+plots:
+  - derived/grasp/figures
+  - derived/contact/figures/typical_patterns.png
+  - derived/contact/figures/cycle_durations.png
+  - derived/disturbance/figures/disturbance_phase_map.png
+  - derived/size_sweep/figures/size_rotation_period.png
+  - cycle durations (kept 0.7-0.8 s):
+      template: scatter
+      x: cycle
+      y:
+        derived/contact/cycles.csv: duration_s
+  - periods against object size (Fig. 6.13):
+      x: diameter_mm
+      y:
+        derived/sim/size_sweep.csv: [cycle_period_s, contact_period_s, noncontact_period_s]

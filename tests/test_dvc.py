@@ -2,6 +2,7 @@
 copy of the repository runs everything once, nothing the second time, and after one subject's
 raw file changes only the stages that depend on it."""
 import ast
+import json
 import os
 import re
 import shutil
@@ -119,50 +120,91 @@ def test_foreach_items_are_the_demo_study(tmp_path):
     assert {key: study[key] for key in LISTS} == study_lists(tmp_path)
 
 
-def test_demo_stage_code_deps():
-    body = _stages()["demo-data"]
+def test_raw_stage_code_deps():
+    body = _stages()["raw"]
     code = {d for d in body["deps"] if d.endswith(".py")}
     assert code == code_closure("pipeline.demo")
 
 
 # ----------------------------------------------------------------------------- real dvc repro
 
+GIT = ["git", "-c", "user.name=t", "-c", "user.email=t@t"]
+
+
 def _ran(output: str) -> set[str]:
     return set(re.findall(r"Running stage '([^']+)'", output))
 
 
-def _repro(copy: Path) -> str:
+def _dvc(cwd: Path, *args: str) -> str:
     env = {**os.environ, "PATH": f"{DVC.parent}{os.pathsep}{os.environ['PATH']}"}
-    result = subprocess.run([str(DVC), "repro"], cwd=copy, capture_output=True, text=True, env=env)
-    assert result.returncode == 0, (result.stdout + result.stderr)[-4000:]
+    result = subprocess.run([str(DVC), *args], cwd=cwd, capture_output=True, text=True, env=env)
+    assert result.returncode == 0, (" ".join(args) + "\n" + result.stdout + result.stderr)[-4000:]
     return result.stdout + result.stderr
 
 
+def _repro(copy: Path) -> str:
+    return _dvc(copy, "repro")
+
+
+def _git(cwd: Path, *args: str) -> str:
+    return subprocess.run(GIT + list(args), cwd=cwd, check=True, capture_output=True, text=True).stdout
+
+
+def _study(cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "fingergait.cli", "study", *args], cwd=cwd, capture_output=True, text=True)
+
+
+def _outputs(repo: Path) -> dict[str, bytes]:
+    """Every file under the study, derived/ and reports/ (what DVC tracks), by path."""
+    return {p.relative_to(repo).as_posix(): p.read_bytes() for folder in ("raw", "derived", "reports")
+            for p in sorted((repo / folder).rglob("*")) if p.is_file()}
+
+
+# Files no stage declares, so DVC neither caches nor restores them (see README, DVC).
+UNDECLARED = re.compile(r"derived/(cpg/summary\.json|cpg/figures/.*|sim/[^/]+/(fsr\.mcap|figures/.*))")
+
+
+def _declared(files: dict[str, bytes]) -> dict[str, bytes]:
+    return {name: data for name, data in files.items() if not UNDECLARED.fullmatch(name)}
+
+
+def _clone(source: Path, dest: Path) -> Path:
+    """A git clone of ``source`` sharing its DVC cache, its outputs checked out (nothing run)."""
+    subprocess.run(["git", "clone", "-q", str(source), str(dest)], check=True)
+    _dvc(dest, "cache", "dir", "--local", str(source / ".dvc" / "cache"))
+    _dvc(dest, "checkout")
+    return dest
+
+
 @pytest.fixture(scope="module")
-def repo_copy(tmp_path_factory):
-    """The tracked files in a fresh git repository, with a two-subject study and tiny settings."""
+def reproduced(tmp_path_factory):
+    """The tracked files in a fresh git repository with a two-subject study (A: rotate and grasp,
+    B: rotate) and tiny settings; ``dvc repro`` run once and its dvc.lock committed.
+    Returns the repository and the stages that first repro ran."""
     copy = tmp_path_factory.mktemp("repo")
     tracked = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
     for name in tracked:
         if (REPO / name).is_file():
             (copy / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(REPO / name, copy / name)
-    cut_study(copy / "raw", seed=5, grasp_runs="*run-01")
+    cut_study(copy / "raw", seed=5, grasp_runs="*run-01", demo=tmp_path_factory.mktemp("demo") / "demo")
     params = yaml.safe_load((copy / "params.yaml").read_text())
-    params["study"].update(subjects=["A", "B"], grasp_subjects=["A"], items={"A_d65": "A", "B_d65": "B"})
     for section, values in TINY_PARAMS.items():
         params[section].update(values)
     (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t"]
+    assert _study(copy).returncode == 0  # the lists: A and B
     subprocess.run(["git", "init", "-q"], cwd=copy, check=True)
-    subprocess.run(git + ["add", "-A"], cwd=copy, check=True)
-    subprocess.run(git + ["commit", "-qm", "copy"], cwd=copy, check=True)
-    return copy
+    _git(copy, "add", "-A")
+    _git(copy, "commit", "-qm", "copy")
+    first = _ran(_repro(copy))
+    _git(copy, "add", "-A")
+    _git(copy, "commit", "-qm", "first results")
+    return copy, first
 
 
-def test_repro_runs_all_then_nothing_then_only_the_changed_subject(repo_copy, tmp_path):
-    first = _ran(_repro(repo_copy))
-    assert {"validate@A", "validate@B", "validate-collect", "grasp@A", "grasp-collect", "contact@A_d65",
+def test_repro_runs_all_then_nothing_then_only_the_changed_or_new_subject(reproduced, tmp_path):
+    repo_copy, first = reproduced
+    assert {"raw", "validate@A", "validate@B", "validate-collect", "grasp@A", "grasp-collect", "contact@A_d65",
             "contact@B_d65", "contact-collect", "cpg@A_d65", "cpg@B_d65", "fingertip@A_d65", "fingertip@B_d65",
             "disturbance", "size_sweep", "report"} <= first
     assert (repo_copy / "reports" / "index.html").is_file()
@@ -180,8 +222,76 @@ def test_repro_runs_all_then_nothing_then_only_the_changed_subject(repo_copy, tm
     target = next((repo_copy / "raw" / "sub-B").glob("*_task-rotate_*.mcap"))
     shutil.copy(next((other / "sub-B").glob("*_task-rotate_*.mcap")), target)
     third = _ran(_repro(repo_copy))
-    assert {"validate@B", "validate-collect", "contact@B_d65", "contact-collect", "cpg@B_d65", "fingertip@B_d65",
-            "report"} <= third
-    # Subject A's parts, fits and simulation, and grasp (B has no grasp runs here), are left alone.
-    assert not third & {"validate@A", "grasp@A", "grasp-collect", "contact@A_d65", "cpg@A_d65", "fingertip@A_d65",
-                        "disturbance", "size_sweep", "demo-data"}
+    # raw: DVC records the study's new state (its command leaves an existing study alone).
+    assert third == {"raw", "validate@B", "validate-collect", "contact@B_d65", "contact-collect", "cpg@B_d65",
+                     "fingertip@B_d65", "report"}
+    # A new subject C (rotate runs only) dropped into raw/: --check fails until `fingergait study`.
+    shutil.copytree(other / "sub-C", repo_copy / "raw" / "sub-C")
+    with (repo_copy / "raw" / "participants.tsv").open("a") as participants:
+        participants.write("sub-C\n")
+    check = _study(repo_copy, "--check")
+    assert check.returncode == 1 and "study.subjects" in check.stderr and "study.items" in check.stderr
+    assert _study(repo_copy).returncode == 0
+    assert _study(repo_copy, "--check").returncode == 0
+    fourth = _ran(_repro(repo_copy))
+    # C's items, then the collects (grasp-collect too: it reads participants.tsv, which lists C now).
+    assert fourth == {"raw", "validate@C", "validate-collect", "contact@C_d65", "contact-collect", "cpg@C_d65",
+                      "fingertip@C_d65", "grasp-collect", "report"}
+    assert (repo_copy / "derived" / "sim" / "C_d65" / "metrics.json").is_file()
+
+
+def test_checkout_push_pull_and_an_experiment(reproduced, tmp_path):
+    """An experiment on one parameter reruns only what reads it and is compared by dvc exp show,
+    dvc metrics diff and dvc plots; git checkout of the earlier commit + dvc checkout restores its
+    files byte for byte; dvc push then dvc pull gives a second clone the same files, running nothing."""
+    work = _clone(reproduced[0], tmp_path / "work")
+    v1 = _outputs(work)
+    ran = _ran(_dvc(work, "exp", "run", "-S", "grasp.thesis_lowpass_hz=20"))
+    assert ran == {"grasp@A", "grasp-collect", "report"}
+    shown = json.loads(_dvc(work, "exp", "show", "--json"))
+    workspace = shown[0]
+    assert workspace["rev"] == "workspace"
+    experiments = [e for branch in shown[1:] for e in branch.get("experiments") or []]
+    params = experiments[0]["revs"][0]["data"]["params"]["params.yaml"]["data"]
+    assert params["grasp"]["thesis_lowpass_hz"] == 20
+    diff = json.loads(_dvc(work, "metrics", "diff", "--json"))
+    # The median pre-contact EMG moves with the low-pass; nothing of contact, cpg or the simulations.
+    assert set(diff) == {"derived/grasp/summary.json"}
+    changed = diff["derived/grasp/summary.json"]
+    assert any(key.startswith("precontact_median.") for key in changed), changed
+    plots = tmp_path / "plots"
+    _dvc(work, "plots", "diff", "HEAD", "-o", str(plots))
+    html = (plots / "index.html").read_text()
+    assert "precontact_rhythm.png" in html and "cycle_durations.png" in html and "Fig. 6.13" in html
+    assert len(list((plots / "static").glob("*.png"))) >= 2 * 5  # every key figure, of both revisions
+
+    _git(work, "add", "-A")
+    _git(work, "commit", "-qm", "low-pass 20 Hz")
+    v2 = _outputs(work)
+    assert v2["derived/grasp/summary.json"] != v1["derived/grasp/summary.json"]
+    _git(work, "checkout", "-q", "HEAD~1")
+    _dvc(work, "checkout")
+    assert _declared(_outputs(work)) == _declared(v1)
+    _git(work, "checkout", "-q", "-")
+    _dvc(work, "checkout")
+    assert _outputs(work) == v2
+
+    remote = tmp_path / "remote"
+    _dvc(work, "remote", "add", "-d", "lab", str(remote))
+    _git(work, "commit", "-qam", "a remote")
+    _dvc(work, "push")
+    colleague = tmp_path / "colleague"
+    subprocess.run(["git", "clone", "-q", str(work), str(colleague)], check=True)
+    pulled = _dvc(colleague, "pull")
+    assert _ran(pulled) == set()
+    assert _outputs(colleague) == _declared(v2)
+
+
+@pytest.mark.slow  # a near-full rerun while it fails; in the fast suite once it holds
+@pytest.mark.xfail(strict=True, reason="every stage imports pipeline/contact.py, which draws its figures with "
+                                       "contact_figures (the settings split of issue 19)")
+def test_touching_a_figure_module_reruns_only_the_stage_that_draws_it(reproduced, tmp_path):
+    work = _clone(reproduced[0], tmp_path / "work")
+    with (work / "pipeline" / "contact_figures.py").open("a") as module:
+        module.write("\n# touched\n")
+    assert _ran(_repro(work)) == {"contact-collect", "report"}
