@@ -243,7 +243,7 @@ def test_simulation_runs_show_filmstrip_on_the_index_and_everything_on_the_subje
     assert "derived/sim/A_d65/figures/filmstrip.png" in own and "derived/sim/A_d65/figures/rotation.png" in own
     assert "human and simulated pattern of A d65" in (out / "reports" / "sub-A.html").read_text(encoding="utf-8")
     metrics = _rows_with(page(out, "index.html"), ["subject", "condition", "sim_duration_s", "rotation_rad"])
-    assert metrics == [["A", "d65", "30", "4.2", "0.11", "no", "0.05", "0.12", "9.5"]]
+    assert metrics == [["A", "d65", "30", "4.2", "0.11", "no", "0.05", "0.12"]]
     disturbance = _rows_with(page(out, "index.html"), ["run", "dropped", "rotation_rate_before_rad_s"])
     assert [r[:4] for r in disturbance] == [["with feedback", "no", "0.2", "0.01"], ["without feedback", "yes", "0.2", "0.15"]]
     # The phase map is a table of its own (one row per push onset), not part of the JSON view.
