@@ -29,7 +29,9 @@ stages:
       - pipeline/demo_rotate.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/pattern.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
     params:
       - study.demo_seed
@@ -52,9 +54,11 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - pipeline/validate.py
@@ -77,9 +81,11 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
       - pipeline/validate.py
@@ -110,9 +116,11 @@ stages:
         - pipeline/grasp.py
         - pipeline/grasp_figures.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - pipeline/stats.py
@@ -141,9 +149,11 @@ stages:
       - pipeline/grasp.py
       - pipeline/grasp_figures.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
       - pipeline/stats.py
@@ -179,9 +189,11 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
       params:
@@ -204,9 +216,11 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
     params:
@@ -236,9 +250,11 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - sim/cpg.py
@@ -269,9 +285,11 @@ stages:
         - pipeline/cycles.py
         - pipeline/errors.py
         - pipeline/layout.py
+        - pipeline/mcap_integrity.py
         - pipeline/params.py
         - pipeline/pattern.py
         - pipeline/progress.py
+        - pipeline/protoblocks.py
         - pipeline/rawio.py
         - pipeline/stage.py
         - sim/fingertip.py
@@ -301,9 +319,11 @@ stages:
       - pipeline/cycles.py
       - pipeline/errors.py
       - pipeline/layout.py
+      - pipeline/mcap_integrity.py
       - pipeline/params.py
       - pipeline/pattern.py
       - pipeline/progress.py
+      - pipeline/protoblocks.py
       - pipeline/rawio.py
       - pipeline/stage.py
       - sim/disturbance.py
