@@ -320,6 +320,9 @@ def _write_tables(cycles: pd.DataFrame, groups: dict[tuple[str, str], GroupResul
     write_table(files.contact("typical_patterns.csv"), analysis.typical_rows(), TYPICAL_PATTERNS)
     write_json(files.contact("summary.json"), {
         "groups": [g.summary for _, g in sorted(groups.items())],
+        # Per SUBJECT_CONDITION, as numbers (DVC metrics keep numbers, not lists): what `dvc metrics
+        # diff` compares between two settings.
+        "cycles_kept": {f"{s}_{c}": {"kept": g.n_kept, "cut": g.n_cycles} for (s, c), g in sorted(groups.items())},
         "qc": qc_rows(qc, raw_root),
     })
     write_json(files.contact("methods.json"), methods(params))
@@ -406,7 +409,7 @@ def write_parts(context, only=None) -> None:
         unknown = sorted(set(only) - set(items))
         if unknown:
             raise InputError([Defect(str(context.raw), item, f"no rotate runs for {item} (have: {', '.join(items) or 'none'}; "
-                                                             "check study.items in params.yaml)") for item in unknown])
+                                                             "study.items in params.yaml is stale: run `fingergait study`)") for item in unknown])
         items = {item: runs for item, runs in items.items() if item in set(only)}
     results = context.map(functools.partial(_analyse_item, params=params), items.values(), desc="contact items")
     for (item, runs), (part, figures) in zip(items.items(), results):

@@ -8,7 +8,8 @@ Library API:
   rises and falls of that output are the motion triggers.
 - ``simulate_rotation(driver, duration_s, …) -> Episode`` runs the closed loop
   in dm_control: sensors → feedback → CPG → triggers → motions → forces → physics.
-- ``rotation_metrics(episode)`` gives the metrics.json keys of results.md.
+- ``rotation_metrics(episode)`` gives the metrics.json keys of results.md but ``realtime_factor``,
+  a wall-clock measurement written apart (``timing``, ``TIMINGS``).
 
 The stage, per ``derived/cpg/<subject>_<condition>.json``: simulate, write the
 fingertip contacts as a ``/fsr`` run in the raw data contract
@@ -350,10 +351,8 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
 def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
     """The simulation keys of metrics.json except pattern_error_vs_human.
 
-    Every value is a pure function of the simulated episode, so reruns give the same
-    bytes — except ``realtime_factor`` (simulated seconds per wall-clock second of the
-    closed loop), which results.md requires and which is a measurement of the machine
-    and its load, not a result: the one key the determinism checks leave out.
+    Every value is a pure function of the simulated episode, so reruns give the same bytes;
+    how fast the machine ran it is in ``timing`` (a measurement, not a result).
     """
     rotation = float(episode.yaw[-1] - episode.yaw[0])
     cycles = (episode.duration_s - episode.settle_s) / episode.period_s
@@ -363,8 +362,20 @@ def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
         "rotation_rad_per_cycle": rotation / cycles if cycles > 0 else float("nan"),
         "dropped": bool(episode.displacement.max() > drop_distance_m),
         "max_tilt_rad": float(episode.tilt.max()),
-        "realtime_factor": episode.duration_s / episode.wall_s if episode.wall_s > 0 else float("inf"),
     }
+
+
+def timing(episode: Episode) -> dict:
+    """How long the closed loop took on this machine: wall and CPU seconds, and ``realtime_factor``
+    (simulated seconds per wall-clock second).  It changes with the machine and its load, so it
+    is kept out of the results (``TIMINGS``), which are the same bytes on every run."""
+    return {"sim_duration_s": episode.duration_s, "wall_s": round(episode.wall_s, 3), "cpu_s": round(episode.cpu_s, 3),
+            "realtime_factor": round(episode.duration_s / episode.wall_s, 2) if episode.wall_s > 0 else None}
+
+
+# Where the stage writes each simulation's ``timing``: beside derived/ (DIR/timings/fingertip/<key>.json),
+# never under it, so no DVC output and no result holds a wall-clock number (git ignores the folder).
+TIMINGS = Path("timings") / "fingertip"
 
 
 # --------------------------------------------------------------------------- stage
@@ -477,9 +488,9 @@ def _filmstrip_times(params: Params, period_s: float) -> list[float]:
 
 
 def validate_subject(key: str, network_path: Path, human: ContactPattern | None, params: Params,
-                     contact_params, files) -> dict:
+                     contact_params, files, timing_path: Path) -> dict:
     """Simulate one fitted network and write its simulation folder (``files``: the run's
-    contract.Files); return metrics.json's content."""
+    contract.Files; its ``timing`` to ``timing_path``); return metrics.json's content."""
     from pipeline.atomic import write_bytes, write_json
     from pipeline.pattern import pattern_error
 
@@ -507,7 +518,7 @@ def validate_subject(key: str, network_path: Path, human: ContactPattern | None,
         reason = reason or "no human typical pattern for this subject and condition"
     metrics = {**metrics, "pattern_error_vs_human": error, "force_feedback": params.feedback}
     metrics = {k: (round(v, 9) if isinstance(v, float) else v) for k, v in metrics.items()}
-    metrics["realtime_factor"] = round(metrics["realtime_factor"], 2)
+    write_json(timing_path, timing(episode))
     frames = [(t, f) for t, f in episode.frames if f is not None]
     if frames:
         write_bytes(figures / "filmstrip.png", filmstrip_png(frames, f"{key}: one CPG cycle"))
@@ -573,7 +584,7 @@ def run(context, only=None) -> None:
         else:
             _no_network(files, key, reason)
     jobs = [(key, path, pattern_from_rows(read_pattern_rows(files.pattern(key)).to_dict("records")), params,
-             contact_params, files) for key, path in fitted.items()]
+             contact_params, files, context.out / TIMINGS / f"{key}.json") for key, path in fitted.items()]
     context.map(_validate_job, jobs, desc="fingertip")
 
 
