@@ -295,7 +295,7 @@ def fingertip_text(s: dict, facts: dict) -> list[str]:
             + (" (" + ", ".join(parts) + ")" if parts else ""))
     out = [text + ", with the approach, rotation, release and return motions of Kurita's Eqs. 5.5–5.8 started by "
                   "the neurons' outputs (contact command where y_i rises above 0, return where it falls back to 0)."]
-    feedback = find(s, "force_feedback", "feedback")
+    feedback = find(s, "feedback")
     if feedback is not None:
         out.append("The fingertip force feedback of Eq. 5.4 was " + ("on" if feedback else "off") + ".")
     timing = _setting_list([(find(s, "control_dt_s"), "sensors, CPG and force laws were updated every {} s"),

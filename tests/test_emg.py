@@ -230,7 +230,7 @@ def test_shortest_filterable_stretch_is_scipys(chain):
     from scipy import signal as sps
 
     design = (sps.butter(chain.filter_order, chain.thesis_lowpass_hz, "lowpass", fs=1000.0, output="sos")
-              if chain.name == "thesis" else
+              if chain.emg_chain == "thesis" else
               sps.butter(chain.filter_order, chain.seniam_band_hz, "bandpass", fs=1000.0, output="sos"))
     accepted = []
     for length in range(5, 60):

@@ -154,10 +154,10 @@ def test_detect_contacts_sample_by_sample_at_every_limit():
 
 def test_contact_rule_limits_are_inclusive():
     ContactRule(0.2, 0.2, 0.0, 0.0, 0.0)  # off = on, and no minimum durations, are allowed
-    for bad in (dict(off_threshold_n=0.0), dict(off_threshold_n=0.3), dict(min_contact_s=-0.01),
+    for bad in (dict(release_threshold_n=0.0), dict(release_threshold_n=0.3), dict(min_contact_s=-0.01),
                 dict(min_release_s=-0.01), dict(min_touch_s=-0.01)):
         with pytest.raises(ValueError):
-            ContactRule(**{"on_threshold_n": 0.2, "off_threshold_n": 0.1, **bad})
+            ContactRule(**{"contact_threshold_n": 0.2, "release_threshold_n": 0.1, **bad})
 
 
 def test_baseline_is_the_median_of_the_band_near_the_denser_end():

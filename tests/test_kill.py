@@ -97,12 +97,16 @@ def test_ctrl_c_or_sigterm_stops_a_run_with_one_line_and_no_traceback(small, tmp
     worker; no worker left running and no temporary file left behind."""
     raw, params = small
     command = _command(raw, params, tmp_path / "clean") + ["--jobs", str(jobs)]
+    # The first run also fills numba's and matplotlib's caches; the moments are fractions of a
+    # run that finds them filled, as every interrupted run below does (else the last signal can
+    # land after the run has ended).
+    subprocess.run(command, check=True, capture_output=True)
     started = time.perf_counter()
     subprocess.run(command, check=True, capture_output=True)
     full_s = time.perf_counter() - started
     # Within the run (a SIGINT during the interpreter's own shutdown, after the report, is Python's).
     cases = [(0.15, "group", signal.SIGINT), (0.35, "run", signal.SIGTERM), (0.55, "group", signal.SIGINT),
-             (0.75, "run", signal.SIGTERM)]
+             (0.7, "run", signal.SIGTERM)]
     for number, (fraction, target, signum) in enumerate(cases):
         out = tmp_path / f"out{number}"
         process = subprocess.Popen(_command(raw, params, out) + ["--jobs", str(jobs)],

@@ -42,7 +42,9 @@ def previous(tmp_path_factory):
 
 
 def _command(raw: Path, params: Path, out: Path) -> list[str]:
-    return [sys.executable, "-m", "fingergait.cli", "run", str(raw), "--out", str(out), "--params", str(params)]
+    # One job: the stages run in a fixed order, so the disk fills after the grasp stage's rewrite.
+    return [sys.executable, "-m", "fingergait.cli", "run", str(raw), "--out", str(out), "--params", str(params),
+            "--jobs", "1"]
 
 
 def _files(out: Path) -> dict[str, bytes]:

@@ -181,5 +181,5 @@ def test_simulated_contact_logs_in_protobuf(tmp_path):
     assert recording.errors == []
     np.testing.assert_array_equal(recording.signals["/fsr"].data, touch.astype(np.float32).astype(float))
     assert Params(log_encoding="protobuf").log_encoding == "protobuf"
-    with pytest.raises(ValueError, match="log_encoding must be one of json, protobuf"):
+    with pytest.raises(ValueError, match="log_encoding must be one of 'json', 'protobuf'"):
         Params(log_encoding="xml")

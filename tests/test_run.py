@@ -259,14 +259,14 @@ def test_report_shows_each_fit_and_simulation_as_written(two_runs):
         assert all(_shows_value(c, written[k]) for c, k in zip(row[2:], SIM_COLUMNS)), (row, written)
     disturbance = json.loads((derived / "sim" / "disturbance.json").read_text())
     (table,) = [t["rows"] for t in index.tables if t["rows"] and t["rows"][0][:2] == ["run", "dropped"]]
-    assert [row[0] for row in table[1:]] == ["with feedback", "without feedback"]
+    assert [row[0] for row in table[1:]] == ["with feedback", "without feedback", "undisturbed"]
     for row in table[1:]:
         written = disturbance[row[0].replace(" ", "_")]
         assert all(_shows_value(c, written[k]) for c, k in zip(row[1:], table[0][1:]) if k in written), row
 
 
 SIM_COLUMNS = ["sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
-               "pattern_error_vs_human", "realtime_factor"]
+               "pattern_error_vs_human", "force_feedback"]
 
 
 def test_report_embeds_every_figure_and_a_rendered_filmstrip(two_runs):
