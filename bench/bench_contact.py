@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import demo_rotate
-from pipeline.contact import Params, analyse_recordings, recording_from_arrays
+from pipeline.contact_analysis import Params, analyse_recordings, recording_from_arrays
 from pipeline.rawio import read_run
 from timing import timed
 

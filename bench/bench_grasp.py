@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from scipy import signal as sps
 
-from pipeline import demo_grasp, grasp
+from pipeline import demo_grasp, grasp, grasp_trials
 from pipeline.emg import EmgChain, process
 from pipeline.rawio import read_run
 from timing import timed
@@ -28,7 +28,7 @@ def main() -> None:
         paths = sorted((root / "raw").rglob("*.mcap"))
         read_s, recordings = timed(lambda: [read_run(p) for p in paths])
         grid = np.arange(-1.0, 1.5, 0.01)
-        analyse_s, _ = timed(lambda: [grasp.analyse_run(r, grasp.Params(), grid) for r in recordings])
+        analyse_s, _ = timed(lambda: [grasp_trials.analyse_run(r, grasp_trials.Params(), grid) for r in recordings])
         emg = recordings[0].signals["/emg"]
         del recordings
         stage_s, _ = timed(lambda: grasp.run(StageContext(raw=root / "raw", out=root)))

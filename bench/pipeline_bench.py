@@ -309,7 +309,7 @@ def _read_breakdown(paths: list[Path]) -> str:
 def _stage_breakdown(study: Path, out: Path) -> str:
     """Shares of the grasp stage's time (in this process, profiled) by part."""
     return _profiled_shares(lambda: grasp.run(StageContext(raw=study, out=out)), {
-        "reading": "rawio.read_run", "analysis": "grasp.analyse_run", "mixed models": "grasp.mixed_models",
+        "reading": "rawio.read_run", "analysis": "grasp_trials.analyse_run", "mixed models": "grasp_statistics.mixed_models",
         "figures": "grasp_figures.all_figures"})
 
 

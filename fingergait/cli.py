@@ -140,14 +140,14 @@ def _stage(args) -> int:
     if args.collect:
         if args.only:
             raise InputError(Defect("command line", "--collect", "reads every part: it does not take --only"))
-        if not hasattr(module, "collect"):
+        if not hasattr(module, "PARTS"):
             raise InputError(Defect("command line", "--collect", f"stage {args.name} has no parts to collect "
                                                                   f"(split stages: {', '.join(SPLIT)})"))
     if args.name == "report":
         _resolve_all(context)
     with output_lock.hold(context.out):
         try:
-            module.collect(context) if args.collect else module.run(context, only=args.only)
+            module.PARTS.collect(context) if args.collect else module.run(context, only=args.only)
         except BaseException:
             context.close(wait=False)  # failed or interrupted: the queued items are dropped
             raise

@@ -2,8 +2,9 @@
 
 Each module exposes ``Params`` (a dataclass of its knobs, the ``params.yaml``
 section of the same name) and ``run(context, only=None)``.  The split stages
-(``SPLIT``) also expose ``collect(context)``: ``run(context, only=[...])`` writes
-per-subject parts and ``collect`` the stage's tables from them (see pipeline.stage).
+(``SPLIT``) also expose ``PARTS`` (pipeline.stage.Parts): ``run(context, only=[...])`` writes
+per-item parts and ``PARTS.collect`` the stage's tables from them, in the module
+``PARTS.collect_module`` (``<module>_collect``, dvc.yaml's ``<name>-collect``).
 """
 from __future__ import annotations
 
@@ -49,7 +50,7 @@ def waits_for(name: str, context) -> tuple[str, ...]:
 
 
 # Stages whose per-subject part and collect are separate DVC stages (``<name>`` and ``<name>-collect``).
-SPLIT = ("validate", "grasp", "contact")
+SPLIT = ("validate", "grasp", "contact", "cpg")
 
 
 def stage_module(name: str):

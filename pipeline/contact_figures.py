@@ -7,7 +7,7 @@
 """
 from __future__ import annotations
 
-from pathlib import Path
+from functools import partial
 
 import matplotlib
 
@@ -15,7 +15,6 @@ matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .atomic import write_bytes  # noqa: E402
 from .pattern import ContactPattern  # noqa: E402
 from .stage import figure_png  # noqa: E402
 
@@ -29,15 +28,14 @@ def _png(figure, hspace: float = 0.35, bottom: float = 0.12) -> bytes:
 
 
 def raster_figure(run) -> bytes:
-    """FSR output (a) and contact condition (b) over the run's first kept cycles."""
-    n = run.excerpt.shape[0]
-    time = run.excerpt_start_s + np.arange(n) / run.rate_hz
-    first = int(round((run.excerpt_start_s - run.start_s) * run.rate_hz))
-    touch = run.touch[first:first + n]
+    """FSR output (a) and contact condition (b) over the run's first kept cycles (a contact_analysis.Raster)."""
+    n = run.output.shape[0]
+    time = run.start_s + np.arange(n) / run.rate_hz
+    touch = run.touch
     figure = Figure(figsize=(8, 5))
     top, bottom = figure.subplots(2, 1, sharex=True, height_ratios=(3, 2))
     for k, channel in enumerate(run.channels):
-        top.plot(time, run.excerpt[:, k], color=_COLOURS(k), lw=1, label=f"{channel} [{run.units[k]}]")
+        top.plot(time, run.output[:, k], color=_COLOURS(k), lw=1, label=f"{channel} [{run.units[k]}]")
         edges = np.flatnonzero(np.diff(np.concatenate([[0], touch[:, k].astype(int), [0]])))
         for on, off in zip(edges[::2], edges[1::2]):
             bottom.broken_barh([(time[0] + (on - 0.5) / run.rate_hz, (off - on) / run.rate_hz)], (k - 0.4, 0.8),
@@ -119,19 +117,19 @@ def durations_figure(durations: np.ndarray, kept: np.ndarray, kept_range: tuple[
     return _png(figure, bottom=0.16)
 
 
-def write_figures(analysis, folder: Path) -> None:
-    params = analysis.params
-    for run in analysis.runs:
-        if run.excerpt.size:
-            write_bytes(folder / f"raster_{run.subject}_{run.condition}_run-{run.run:02d}.png", raster_figure(run))
-    patterns = {key: g.pattern for key, g in analysis.groups.items() if g.pattern is not None}
+def stage_figures(rasters, groups: dict, cycles, kept_range: tuple[float, float]) -> dict:
+    """Every figure of the contact stage by file name, each a no-argument callable
+    (``stage.draw_figures`` draws them): a raster per run, the typical patterns, a switching
+    figure per subject and condition with a pattern, the cycle durations."""
+    figures = {f"raster_{r.subject}_{r.condition}_run-{r.run:02d}.png": partial(raster_figure, r) for r in rasters}
+    patterns = {key: g.pattern for key, g in groups.items() if g.pattern is not None}
     if patterns:
-        write_bytes(folder / "typical_patterns.png", typical_patterns_figure(patterns))
-    for (subject, condition), group in sorted(analysis.groups.items()):
+        figures["typical_patterns.png"] = partial(typical_patterns_figure, patterns)
+    for (subject, condition), group in sorted(groups.items()):
         if group.pattern is not None:
-            write_bytes(folder / f"switching_{subject}_{condition}.png",
-                        switching_figure(group.pattern, group.summary["switching"], f"sub-{subject} {condition}"))
-    durations = analysis.cycles["duration_s"].to_numpy(dtype=float) if len(analysis.cycles) else np.zeros(0)
-    kept = analysis.cycles["kept"].to_numpy(dtype=bool) if len(analysis.cycles) else np.zeros(0, bool)
-    write_bytes(folder / "cycle_durations.png",
-                durations_figure(durations, kept, (params.min_cycle_s, params.max_cycle_s)))
+            figures[f"switching_{subject}_{condition}.png"] = partial(
+                switching_figure, group.pattern, group.summary["switching"], f"sub-{subject} {condition}")
+    durations = cycles["duration_s"].to_numpy(dtype=float) if len(cycles) else np.zeros(0)
+    kept = cycles["kept"].to_numpy(dtype=bool) if len(cycles) else np.zeros(0, bool)
+    figures["cycle_durations.png"] = partial(durations_figure, durations, kept, kept_range)
+    return figures

@@ -175,7 +175,7 @@ GRASPS = Table(("subject", "condition", "object_mass_g", "run", "trial", "contac
                 "safety_margin", "excluded", "exclusion_reason"), text=(*_KEYS, "exclusion_reason"), flags=("excluded",))
 MIXED_MODEL = Table(("muscle", "model", "data", "unit", "term", "estimate", "se", "z", "p", "ci_low", "ci_high",
                      "converged", "n_obs", "n_groups"), text=("muscle", "model", "data", "unit", "term"))
-SIGNIFICANCE_GRID = Table(("condition", "muscle", "pair", "subject", "significance"),
+SIGNIFICANCE_GRID = Table(("condition", "muscle", "pair", "subject", "significance", "p_bonferroni"),
                           text=("condition", "muscle", "pair", "subject", "significance"))
 CYCLES = Table(("subject", "condition", "run", "cycle", "start_s", "duration_s", "kept", "exclusion_reason"),
                text=(*_KEYS, "exclusion_reason"), flags=("kept",))

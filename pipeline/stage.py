@@ -1,23 +1,26 @@
-"""What every stage is handed: where the raw data is, where outputs go, the parameters.
+"""What every stage is handed (``StageContext``: the raw data, where outputs go, the parameters)
+and how a stage done item by item runs (``Parts``).
 
-Stages are plain functions ``run(context, only=None)`` in their own module; this
-object is the only thing they share, so a notebook can build one and call a
-stage directly.
+Stages are plain functions ``run(context, only=None)`` in their own module; the context is the
+only thing they share, so a notebook can build one and call a stage directly.
 
-Split stages (validate, grasp, contact) do their expensive work per subject:
-``run(context, only=[...])`` writes one *part* per subject (or subject and
-condition) under ``derived/<stage>/parts/``, and ``collect(context)`` builds the
-stage's tables and figures from the parts, so under DVC a changed subject
-reruns its own part and the cheap collect only.  ``run(context)`` does both.
+Split stages (validate, grasp, contact, cpg) do their expensive work per item (a subject, or a
+subject and condition): ``PARTS.run(context, only=[...])`` writes those items' parts and
+``PARTS.collect(context)`` builds the stage's tables and figures from every part, so under DVC a
+changed subject reruns its own part and the cheap collect only.  ``PARTS.run(context)`` does both.
+The collect lives in a module of its own, imported only when it runs: the code that draws a
+stage's figures is then no dependency of its per-item entries in dvc.yaml.
 """
 from __future__ import annotations
 
+import importlib
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, TypeVar
+from typing import Callable, Iterable, Iterator, TypeVar
 
-from .contract import Files
+from .contract import Files, check_part_runs, read_part, write_part
+from .errors import Defect, InputError
 from .params import from_mapping, read_params_file
 
 T = TypeVar("T")
@@ -128,6 +131,61 @@ class StageContext:
     def stage_params(self, section: str, cls):
         """The validated parameters of one stage (defaults where the file is silent)."""
         return from_mapping(cls, self.params.get(section), self.params_source, section)
+
+
+@dataclass(frozen=True)
+class Parts:
+    """A stage done item by item: what its items are, how a set of them is analysed and where an
+    item's part is; ``collect`` names the module whose ``collect(context)`` builds the stage's
+    outputs from every part (imported by name, only when the collect runs)."""
+
+    stage: str
+    # What an item is made from, and the params.yaml list that names the items (for messages).
+    inputs: str
+    listed_in: str
+    # Every item of the study -> what it is made from (the runs of the study: layout.RunFile), in
+    # study order.
+    items: Callable[["StageContext"], dict[str, list]]
+    # Analyse these items and write their parts; ``whole``: every item of the study, as one run.
+    write: Callable[["StageContext", dict[str, list], bool], None]
+    collect_module: str
+    # Where an item's part is (None: the stage's per-item outputs are the parts, none is read back).
+    part: Callable[[Files, str], Path] | None = None
+
+    def select(self, context: "StageContext", only=None) -> dict[str, list]:
+        """The items of ``only`` (None: all), refusing one the study does not have."""
+        items = self.items(context)
+        if only is None:
+            return items
+        unknown = sorted(set(only) - set(items))
+        if unknown:
+            have = ", ".join(items) or "none"
+            raise InputError([Defect(str(context.raw), item, f"no {self.inputs} for {item} (have: {have}; "
+                                                             f"{self.listed_in} in params.yaml is stale: run `fingergait study`)")
+                              for item in unknown])
+        return {item: inputs for item, inputs in items.items() if item in set(only)}
+
+    def run(self, context: "StageContext", only=None) -> None:
+        """The parts of the items in ``only``; with None, every item's and then the collect."""
+        self.write(context, self.select(context, only), only is None)
+        if only is None:
+            self.collect(context)
+
+    def collect(self, context: "StageContext") -> None:
+        importlib.import_module(self.collect_module).collect(context)
+
+    def save(self, context: "StageContext", item: str, runs: list, part: dict) -> None:
+        """An item's part, with the names of the run files it was made from (``read`` checks them)."""
+        write_part(self.part(context.files, item), {"files": [r.path.name for r in runs], **part})
+
+    def read(self, context: "StageContext") -> Iterator[tuple[str, list, dict]]:
+        """(item, its inputs, its part) of every item in study order; a missing part, or one made
+        from other files than the study now has, is an InputError naming the command to rerun."""
+        for item, inputs in self.items(context).items():
+            path = self.part(context.files, item)
+            part = read_part(path, self.stage, item)
+            check_part_runs(path, self.stage, item, part["files"], [r.path.name for r in inputs])
+            yield item, inputs, part
 
 
 def figure_png(figure, dpi: int = 100) -> bytes:

@@ -12,12 +12,12 @@ from typing import Iterator
 
 import pandas as pd
 
-from .contract import (RECORDINGS, check_part_runs, defects_from_part, defects_to_part, qc_rows, read_part,
-                       write_json, write_part, write_table)
+from .contract import RECORDINGS, Files, defects_from_part, defects_to_part, qc_rows, write_json, write_table
 from .errors import Defect, InputError, count_severities
-from .layout import RunFile, Study, runs_of_subjects, scan_study
+from .layout import RunFile, Study, scan_study
 from .rawio import Recording, read_run
 from .settings import ContactParams, ValidateParams as Params
+from .stage import Parts
 
 
 def iter_recordings(study: Study, task: str | None = None) -> Iterator[Recording]:
@@ -72,37 +72,37 @@ def validate_study(root: str | Path, reference_channel: str = ContactParams.refe
 # --------------------------------------------------------------------------- the stage: a part per subject
 
 
-def write_parts(context, subjects=None) -> None:
-    """Read and check every run of ``subjects`` (None: all) and write one part per subject,
-    ``derived/validate/parts/<subject>.json`` (its runs' defects and index rows); runs fan out
-    through ``context.map``.  With ``strict``, any error or warning refuses them all."""
+def _subjects(context) -> dict[str, list[RunFile]]:
+    runs: dict[str, list[RunFile]] = {}
+    for run in scan_study(context.raw).runs:
+        runs.setdefault(run.subject, []).append(run)
+    return runs
+
+
+def write_parts(context, subjects: dict[str, list[RunFile]], whole: bool) -> None:
+    """Read and check every run of ``subjects`` and write one part per subject (its runs' defects
+    and index rows); runs fan out through ``context.map``.  With ``strict``, any error or warning
+    refuses them all (and, for the ``whole`` study, the study's own defects)."""
     params = context.stage_params("validate", Params)
     study = scan_study(context.raw)
-    runs = runs_of_subjects(study.runs, subjects, context.raw, "runs", "study.subjects")
+    runs = [run for group in subjects.values() for run in group]
     reference = context.stage_params("contact", ContactParams).reference_channel
     checked = context.map(functools.partial(_check_run, root=study.root, reference_channel=reference), runs,
                           desc="validate runs")
-    # strict: refused before any part is written (the study's own defects count for the whole study).
-    refused = [d for d in (study.defects if subjects is None else []) if d.refuses(params.strict)]
+    # strict: refused before any part is written.
+    refused = [d for d in (study.defects if whole else []) if d.refuses(params.strict)]
     refused += [d for found, _ in checked for d in found if d.refuses(params.strict)]
     if params.strict and refused:
         raise InputError(refused)
-    parts: dict[str, dict] = {}
-    for run, (found, row) in zip(runs, checked):
-        part = parts.setdefault(run.subject, {"subject": run.subject, "files": [], "defects": [], "index": []})
-        part["files"].append(run.path.name)
-        part["defects"].extend(defects_to_part(found))
-        part["index"].append(row)
-    for subject, part in parts.items():
-        write_part(context.files.validate_part(subject), part)
+    results = iter(checked)
+    for subject, group in subjects.items():
+        found = [next(results) for _ in group]
+        PARTS.save(context, subject, group, {"subject": subject, "defects": [d for f, _ in found for d in defects_to_part(f)],
+                                             "index": [row for _, row in found]})
 
 
-def run(context, only=None) -> None:
-    """The whole stage (every subject's part, then the index and QC); with ``only`` (subject
-    labels), just those subjects' parts: ``collect`` writes the index and QC."""
-    write_parts(context, only)
-    if not only:
-        collect(context)
+PARTS = Parts("validate", "runs", "study.subjects", _subjects, write_parts, "pipeline.validate", part=Files.validate_part)
+run = PARTS.run
 
 
 def collect(context) -> None:
@@ -110,10 +110,7 @@ def collect(context) -> None:
     params = context.stage_params("validate", Params)
     study = scan_study(context.raw)
     defects, index = list(study.defects), []
-    for subject in dict.fromkeys(r.subject for r in study.runs):
-        path = context.files.validate_part(subject)
-        part = read_part(path, "validate", subject)
-        check_part_runs(path, "validate", subject, part["files"], [r.path.name for r in study.runs if r.subject == subject])
+    for _, _, part in PARTS.read(context):
         defects.extend(defects_from_part(part["defects"]))
         index.extend(part["index"])
     refused = [d for d in defects if d.refuses(params.strict)]

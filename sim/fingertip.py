@@ -464,7 +464,7 @@ def analyse_simulated_log(run_file, period_s: float, contact_params, tolerance: 
     """The simulated log's typical pattern by the contact stage's own analysis, or (None, reason)."""
     import dataclasses
 
-    from pipeline.contact import typical_pattern_of
+    from pipeline.contact_analysis import typical_pattern_of
     from pipeline.rawio import read_run
 
     recording = read_run(run_file.path, run_file)

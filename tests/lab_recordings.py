@@ -12,7 +12,7 @@ from pathlib import Path
 import edfio
 import numpy as np
 
-from pipeline import demo_grasp, grasp
+from pipeline import demo_grasp, grasp, grasp_trials
 from pipeline.rawio import FORCE_CHANNELS, Recording, read_run
 from pipeline.stage import StageContext
 
@@ -45,7 +45,7 @@ def assert_within(actual: np.ndarray, expected: np.ndarray, resolution) -> None:
 
 def grasp_results(recording: Recording) -> list[dict]:
     params = grasp.Params()
-    return grasp.analyse_run(recording, params, grasp.timelock_grid(params)).precontact
+    return grasp_trials.analyse_run(recording, params, grasp_trials.timelock_grid(params)).precontact
 
 
 def assert_same_grasp_analysis(imported: Recording, original: Recording, rtol: float = 1e-3) -> None:

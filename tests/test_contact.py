@@ -13,9 +13,9 @@ import pandas as pd
 import pytest
 import yaml
 
-from pipeline import contact
+from pipeline import contact, contact_collect
 from pipeline.atomic import write_json, write_text
-from pipeline.contact import Params, analyse_recordings, recording_from_arrays, typical_pattern_of
+from pipeline.contact_analysis import Params, analyse_recordings, recording_from_arrays, typical_pattern_of
 from pipeline.contract import Files
 from pipeline.errors import InputError
 from pipeline.layout import run_path
@@ -221,7 +221,10 @@ def test_held_out_outputs_cover_the_summary_and_methods(held_out):
                                       for (s, c), rows in cycles.groupby(["subject", "condition"])}
     # The gap of P2 run 2 is no crash but QC-visible as excluded cycles.
     methods = json.loads((out / "methods.json").read_text())
-    assert methods["settings"]["reference_channel"] == "index" and "0.9-1.1 s" in methods["text"]
+    # The settings applied, which the report's Methods paragraph is written from (pipeline.methods).
+    from pipeline.methods import contact_text
+    assert methods["settings"]["reference_channel"] == "index"
+    assert "cycles lasting 0.9–1.1 s were kept" in " ".join(contact_text(methods["settings"], {}))
     figures = sorted(p.name for p in (out / "figures").iterdir())
     assert "typical_patterns.png" in figures and "cycle_durations.png" in figures
     assert "switching_P1_big.png" in figures and "raster_P2_small_run-02.png" in figures
@@ -264,7 +267,7 @@ def test_every_cycle_rejected_gives_qc_and_empty_pattern_tables(tmp_path):
     analysis = analyse_recordings([recording], Params())
     assert any("every cycle rejected" in d.problem and "1.500" in d.problem for d in analysis.qc)
     assert analysis.groups[("S1", "c1")].pattern is None
-    contact.write_outputs(analysis, tmp_path)
+    contact_collect.write_outputs(analysis, tmp_path)
     files = Files(tmp_path)
     assert files.contact("typical_patterns.csv").read_text().strip() == \
         "subject,condition,finger,onset_phase,offset_phase,n_cycles"
@@ -339,7 +342,7 @@ def test_parts_per_subject_and_condition_then_collect_equal_the_whole_stage(held
     assert (out / "patterns" / f"{items[0]}.csv").read_bytes() == (whole / "patterns" / f"{items[0]}.csv").read_bytes()
     for item in items[1:]:
         contact.run(subset, only=[item])
-    contact.collect(subset)
+    contact.PARTS.collect(subset)
     for path in sorted(p.relative_to(whole) for p in whole.rglob("*") if p.is_file() and "parts" not in p.parts):
         assert (out / path).read_bytes() == (whole / path).read_bytes(), path
     with pytest.raises(InputError, match="no rotate runs for P9_big"):

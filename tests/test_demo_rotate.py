@@ -6,7 +6,7 @@ import pytest
 
 from pipeline import demo_rotate
 from pipeline.atomic import write_json, write_text
-from pipeline.contact import analyse_recordings
+from pipeline.contact_analysis import analyse_recordings
 from pipeline.cycles import THESIS_RULES, check_rules
 from pipeline.layout import scan_study
 from pipeline.pattern import ContactPattern, pattern_error

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import wfdb
 
-from pipeline.contact import Params, analyse_recordings, recording_from_arrays
+from pipeline.contact_analysis import Params, analyse_recordings, recording_from_arrays
 from pipeline.rawio import RunWriter, read_run
 
 DATA = Path(__file__).parent / "data"  # copies of ../shared/data (tests/data/*/SOURCE.md)

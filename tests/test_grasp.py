@@ -25,7 +25,7 @@ import scikit_posthocs
 from scipy import signal as sps
 
 from fingergait.cli import main
-from pipeline import grasp
+from pipeline import grasp, grasp_statistics
 from pipeline.errors import InputError
 from pipeline.layout import run_path
 from pipeline.params import from_mapping
@@ -316,10 +316,10 @@ def test_parts_one_subject_at_a_time_then_collect_equal_the_whole_stage(study, t
     assert [p.stem for p in (out / "parts").iterdir()] == subjects[:1]
     for subject in subjects[1:]:
         grasp.run(context, only=[subject])
-    grasp.collect(context)
+    grasp.PARTS.collect(context)
     for name in ("precontact.csv", "bonferroni.csv", "grasps.csv", "mixed_model.csv", "summary.json"):
         assert (out / name).read_bytes() == (study["out"] / name).read_bytes(), name
-    with pytest.raises(InputError, match="no grasp runs for this subject"):
+    with pytest.raises(InputError, match="no grasp runs for Nobody .*study.grasp_subjects in params.yaml is stale"):
         grasp.run(context, only=["Nobody"])
 
 
@@ -328,13 +328,13 @@ def test_collect_refuses_a_missing_or_stale_part(study, tmp_path):
     subjects = sorted({lab.subject for lab in LABS})
     grasp.run(context, only=subjects[1:])
     with pytest.raises(InputError, match=f"no grasp part for {subjects[0]}"):
-        grasp.collect(context)
+        grasp.PARTS.collect(context)
     grasp.run(context, only=subjects[:1])
     raw = tmp_path / "raw"
     shutil.copytree(study["raw"], raw)
     next((raw / f"sub-{subjects[1]}").glob("*.mcap")).unlink()
     with pytest.raises(InputError, match="but the study now has"):
-        grasp.collect(StageContext(raw=raw, out=tmp_path))
+        grasp.PARTS.collect(StageContext(raw=raw, out=tmp_path))
 
 
 # --------------------------------------------------------------------------- errors
@@ -417,7 +417,8 @@ def test_significance_grid_rows_follow_the_thesis_table_3_2_order():
     # statistics write the pairs in itertools order (300-600, 300-900, 600-900).
     bonferroni = pd.DataFrame({"condition": "rhythm", "muscle": "AbPB", "subject": "A",
                                "mass_a_g": [300.0, 300.0, 600.0], "mass_b_g": [600.0, 900.0, 900.0],
-                               "significance": ["NS", "**", "*"]})
-    grid = grasp.significance_grid(bonferroni)
+                               "significance": ["NS", "**", "*"], "p_bonferroni": [0.4, 0.001, 0.02]})
+    grid = grasp_statistics.significance_grid(bonferroni)
     assert grid["pair"].tolist() == ["300-600", "600-900", "300-900"]
     assert grid["significance"].tolist() == ["NS", "*", "**"]
+    assert grid["p_bonferroni"].tolist() == [0.4, 0.02, 0.001]

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from pipeline import grasp_figures
-from pipeline.grasp import TimeLocked
+from pipeline.grasp_trials import TimeLocked
 from pipeline.report import figure_subjects
 
 MASSES = (300.0, 600.0, 900.0)
