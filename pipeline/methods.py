@@ -3,10 +3,9 @@
 Sources, later ones winning: each stage's parameters as the run saw them
 (params file over defaults, from provenance) and the settings the stage itself
 recorded (``contract.Files.recorded_settings``: what it really applied, e.g. the
-EMG filter's design), a JSON object, nested or flat; a key ``text`` (a string or a
-list of strings) is the stage's own paragraph and is used instead of the generated one
-(the sentences about the recorded data are kept).  Each setting is read by the one key
-its stage writes, found at any depth, so a stage may group them.
+EMG filter's design), a JSON object, nested or flat.  The stages record settings, never
+prose: every paragraph is written here.  Each setting is read by the one key its stage
+writes, found at any depth, so a stage may group them.
 
 EMG filtering is described as the ISEK reporting list asks (Merletti & Di
 Torino 1999; Stegeman & Hermens): filter type, order, cut-offs and direction
@@ -379,7 +378,7 @@ def size_sweep_text(s: dict, facts: dict) -> list[str]:
 
 WRITERS = {"validate": validate_text, "grasp": grasp_text, "contact": contact_text, "cpg": cpg_text,
            "fingertip": fingertip_text, "disturbance": disturbance_text, "size_sweep": size_sweep_text}
-# Sentences about the data itself (what was recorded), kept even where a stage writes its own Methods text.
+# Sentences about the data itself (what was recorded), before those about the settings.
 FACTS = {"grasp": grasp_facts, "contact": contact_facts}
 
 
@@ -391,12 +390,7 @@ def methods_sections(derived: Path, params_used: dict, facts: dict, ran: set[str
             continue
         recorded = read_stage_settings(Path(derived), stage)
         settings = {**params_used.get(stage, {}), **recorded}
-        own = settings.pop("text", None)
-        if isinstance(own, list):
-            own = " ".join(str(t) for t in own)
-        # A stage's own paragraph knows its algorithm best; generated sentences stand in where it wrote none.
-        sentences = FACTS.get(stage, lambda f: [])(facts)
-        sentences += [own] if isinstance(own, str) and own.strip() else writer(settings, facts)
+        sentences = FACTS.get(stage, lambda f: [])(facts) + writer(settings, facts)
         if not sentences:
             continue
         sections.append({"stage": stage, "title": TITLES[stage], "text": " ".join(sentences),

@@ -158,6 +158,7 @@ def _load_grasp(read: Reader):
         elif path.suffix == ".csv":
             mixed[read.rel(path)] = read.csv("grasp", path)
     return {"precontact": precontact, "bonferroni": bonferroni, "mixed": mixed,
+            "grid": read.csv("grasp", read.files.grasp("significance_grid.csv")),
             "figures": _figures(read.files.figures("grasp")),
             "other": _other_files(read, base, {"precontact.csv", "bonferroni.csv", "significance_grid.csv"})}
 
@@ -338,10 +339,6 @@ def figure_subjects(path: Path, subjects: set[str]) -> set[str]:
 # --------------------------------------------------------------------------- views
 
 
-def _fmt_mass(value) -> str:
-    return f"{float(value):g}"
-
-
 def table(frame: pd.DataFrame | None, max_rows: int, columns: list[str] | None = None) -> dict | None:
     if frame is None:
         return None
@@ -357,18 +354,15 @@ def _subset(frame: pd.DataFrame | None, subject: str | None) -> pd.DataFrame | N
     return frame[frame["subject"] == subject]
 
 
-def significance_grid(bonferroni: pd.DataFrame) -> list[dict]:
-    """Table 3.2: per condition and muscle, mass pairs × subjects with **, * or NS (p_bonferroni in the tooltip)."""
+def significance_grid(grid: pd.DataFrame) -> list[dict]:
+    """Table 3.2 as the grasp stage wrote it (significance_grid.csv, its rows in the thesis' order):
+    per condition and muscle, mass pairs × subjects with **, * or NS (p_bonferroni in the tooltip)."""
     grids = []
-    frame = bonferroni.copy()
-    frame["pair"] = frame["mass_a_g"].map(_fmt_mass) + "–" + frame["mass_b_g"].map(_fmt_mass)
-    # The thesis orders adjacent pairs first (300–600, 600–900) and the widest last (300–900).
-    frame["span"] = frame["mass_b_g"].astype(float) - frame["mass_a_g"].astype(float)
-    subjects = sorted(frame["subject"].unique())
-    for (condition, muscle), group in frame.groupby(["condition", "muscle"], sort=True):
-        pairs = group.sort_values(["span", "mass_a_g"]).drop_duplicates("pair")["pair"].tolist()
+    subjects = sorted(grid["subject"].unique())
+    for (condition, muscle), group in grid.groupby(["condition", "muscle"], sort=True):
+        pairs = list(dict.fromkeys(group["pair"]))
         cells = {(r.pair, r.subject): (r.significance, r.p_bonferroni) for r in group.itertuples()}
-        rows = [{"pair": pair, "cells": [cells.get((pair, s)) for s in subjects]} for pair in pairs]
+        rows = [{"pair": pair.replace("-", "–"), "cells": [cells.get((pair, s)) for s in subjects]} for pair in pairs]
         grids.append({"condition": condition, "muscle": muscle, "subjects": subjects, "rows": rows})
     return grids
 
@@ -578,8 +572,9 @@ class Pages:
             return None
         precontact = _subset(grasp["precontact"], subject)
         bonferroni = _subset(grasp["bonferroni"], subject)
+        grid = _subset(grasp["grid"], subject)
         return {
-            "grids": significance_grid(bonferroni) if bonferroni is not None and len(bonferroni) else [],
+            "grids": significance_grid(grid) if grid is not None and len(grid) else [],
             "summary": self.tab(precontact_grid(precontact_summary(precontact))) if precontact is not None else None,
             "trials": self.tab(precontact) if precontact is not None and subject is not None else None,
             "bonferroni": self.tab(bonferroni),

@@ -14,8 +14,11 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from fingergait.cli import main as fingergait
+from pipeline import grasp_statistics
+from pipeline.contract import BONFERRONI, SIGNIFICANCE_GRID, write_table
 from pipeline.rawio import RunWriter
 
 HOSTILE_NAME = "<script>alert(1)</script>"
@@ -125,9 +128,10 @@ def write_grasp(derived: Path) -> None:
         for muscle in ("AbPB", HOSTILE_MUSCLE):
             rows.append([subject, "rhythm", muscle, a, b, 2, 2, 0.01, 0.02, 0.001, 0.001, 1e-6, 3, 2.5, p / 3, p, mark,
                          p, 9.0, 0.004, "mV"])
-    _csv(base / "bonferroni.csv", ["subject", "condition", "muscle", "mass_a_g", "mass_b_g", "n_a", "n_b", "mean_a",
-                                   "mean_b", "sd_a", "sd_b", "mse", "df", "t", "p", "p_bonferroni", "significance",
-                                   "p_holm", "anova_f", "anova_p", "emg_unit"], rows)
+    _csv(base / "bonferroni.csv", list(BONFERRONI.columns), rows)
+    # Table 3.2 as the grasp stage makes it from those rows (its order is the stage's, tested in test_grasp).
+    bonferroni = pd.DataFrame(rows, columns=list(BONFERRONI.columns))
+    write_table(base / "significance_grid.csv", grasp_statistics.significance_grid(bonferroni), SIGNIFICANCE_GRID)
     # grasp/grasps.csv (force measures per grasp, beyond the results contract): one excluded grasp.
     _csv(base / "grasps.csv", ["subject", "condition", "object_mass_g", "run", "trial", "contact_onset_s", "release_s",
                                "contact_duration_s", "peak_grip_n", "hold_grip_n", "hold_load_n", "grip_load_ratio",
@@ -173,8 +177,7 @@ def write_contact(derived: Path) -> None:
         "qc": [{"file": "sub-A/sub-A_task-rotate_acq-d65_run-01.mcap", "where": "/fsr middle",
                 "problem": "QC-NOTE-A channel flat"}]})
     _json(base / "methods.json", {"settings": {"reference_channel": "thumb", "min_cycle_s": 0.7, "max_cycle_s": 0.8,
-                                               "target_period_s": 0.8},
-                                  "text": "CONTACT-OWN-TEXT cycles were cut at thumb onsets."})
+                                               "target_period_s": 0.8}})
     (base / "figures").mkdir(parents=True, exist_ok=True)
     (base / "figures" / "raster_A_d65.png").write_bytes(_png(4, 800, 300))
 

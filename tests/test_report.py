@@ -151,8 +151,9 @@ def test_methods_text_comes_from_the_settings_used(built):
     assert "0.4 s before contact onset" in text
     assert "Bonferroni-adjusted" in text
     assert "recorded at 2000 Hz" in text  # the EMG rate from recordings.csv
-    # A stage's own paragraph replaces the generated one; the sentence about the recorded data stays.
-    assert "CONTACT-OWN-TEXT" in text and "at 50 Hz" in text
+    # contact: the sentence about the recorded data, then those from the settings its methods.json records.
+    assert "at 50 Hz" in text and "Cycles were cut at the touch onsets of the thumb" in text
+    assert "cycles lasting 0.7–0.8 s were kept" in text
     assert "Each typical pattern was fitted by a Matsuoka oscillator network" in text
     assert "found with CMA-ES (the cma package)" in text  # the optimizer the fit files name
     # The simulation stages' parameters (the results contract's defaults: 3.0 N from 25.0 to 26.5 s).
