@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 from pipeline.demo_rotate import PATTERNS, pattern_of  # noqa: E402
-from sim import cpg  # noqa: E402
+from sim import cpg, cpg_fit  # noqa: E402
 from sim.matsuoka import NetworkBatch, derivatives, integrate_batch  # noqa: E402
 
 FINGERS = ("thumb", "index", "middle", "ring")
@@ -43,7 +43,7 @@ def candidates(count: int, seed: int = 0) -> NetworkBatch:
     settings = cpg.Params()
     rng = np.random.default_rng(seed)
     points = rng.uniform(0.0, 1.0, (count * 4, 2 + 16))
-    batch = cpg._decode(points, FINGERS, settings)
+    batch = cpg_fit._decode(points, FINGERS, settings)
     run = integrate_batch(batch, settings.horizon_tau, 1.0 / settings.steps_per_tau, record_s=settings.record_tau)
     keep = np.flatnonzero(run.steady & np.isfinite(run.period_s))[:count]
     return NetworkBatch(batch.tau[keep], batch.tau_prime[keep], batch.beta[keep], batch.u0[keep],
@@ -119,7 +119,7 @@ def measure(quick: bool = False) -> list[dict]:
     human = pattern_of(PATTERNS["A"])
     load = os.getloadavg()[0]
     wall, cpu = time.perf_counter(), time.process_time()
-    fit = cpg.fit_network(human, 0.8, FINGERS, settings)
+    fit = cpg_fit.fit_network(human, 0.8, FINGERS, settings)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     print(f"demo fit (subject A): wall {wall:.1f} s, CPU {cpu:.1f} s, pattern_error {fit.pattern_error:.3f}, "
           f"{fit.generations} generations, {fit.evaluations} evaluations; load average before {load:.1f} on "

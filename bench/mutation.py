@@ -59,14 +59,9 @@ class Target:
     skip: frozenset[str] = frozenset()
 
 
-_GRASP_IO = frozenset({"methods", "_frame", "_analysed", "_analyse_file", "_part_path", "_run_names",
-                       "_study_problems", "write_parts", "run", "_read_parts", "collect", "_qc_rows", "name",
-                       "_check_recording", "_tolerated"})
-_CONTACT_IO = frozenset({"methods", "_qc_rows", "name", "_write_tables", "_write_pattern", "write_outputs",
-                         "_part_folder", "_pattern_json", "_pattern_of", "_group_of", "_analyse_item", "_items",
-                         "write_parts", "run", "collect", "read_typical_pattern"})
-_CPG_IO = frozenset({"read_typical_patterns", "fit_json", "_fit_one", "read_pattern_files", "_fit_group",
-                     "placeholder_reason", "_note", "_no_network", "run", "_without_pattern", "summary"})
+# The stages' libraries hold no file I/O (the stage adapters do): every function is a target but the
+# cpg file's layout.
+_CPG_IO = frozenset({"fit_json"})
 _STATS_CLI = frozenset({"read_table", "_check_columns", "add_arguments", "command"})
 
 # Candidate tests: each module's own unit tests (the stage tests around them take 10-30 s per mutant).
@@ -77,10 +72,11 @@ MODULES: dict[str, Target] = {
     "pipeline/binarize.py": Target(("tests/test_binarize.py",)),
     "pipeline/cycles.py": Target(("tests/test_cycles.py",)),
     "pipeline/pattern.py": Target(("tests/test_pattern.py",)),
-    "pipeline/grasp.py": Target(("tests/test_grasp.py",), _GRASP_IO),
-    "pipeline/contact.py": Target(("tests/test_contact.py",), _CONTACT_IO),
+    "pipeline/grasp_trials.py": Target(("tests/test_grasp.py",)),
+    "pipeline/grasp_statistics.py": Target(("tests/test_grasp.py",)),
+    "pipeline/contact_analysis.py": Target(("tests/test_contact.py",)),
     "sim/matsuoka.py": Target(("tests/test_matsuoka.py", "tests/test_matsuoka_kernel.py")),
-    "sim/cpg.py": Target(("tests/test_cpg_fit.py",), _CPG_IO),
+    "sim/cpg_fit.py": Target(("tests/test_cpg_fit.py",), _CPG_IO),
 }
 
 # Survivors that cannot change any result, keyed by (module, function, mutation, source line): why.

@@ -86,12 +86,16 @@ class Files:
         folder = self.root / "cpg"
         return {p.stem: p for p in sorted(folder.glob("*_*.json"))} if folder.is_dir() else {}
 
+    # The fits across subjects (cpg-collect) sit beside cpg/: under DVC that stage reads the whole
+    # cpg/ folder, and a stage's outputs may not lie inside what it reads.
     @property
     def cpg_summary(self) -> Path:
-        return self.root / "cpg" / "summary.json"
+        return self.root / "cpg_fits" / "summary.json"
 
-    def network_figure(self, item: str) -> Path:
-        return self.figures("cpg") / f"{item}.png"
+    @property
+    def cpg_figures(self) -> Path:
+        """One figure per fitted network, ``<subject>_<condition>.png``."""
+        return self.root / "cpg_fits" / "figures"
 
     # fingertip
     def simulation(self, item: str) -> Path:
@@ -140,7 +144,8 @@ class Files:
                 "size_sweep": (self.size_sweep_summary, "params")}.get(stage)
 
     def figures(self, stage: str) -> Path:
-        """A stage's figure folder (fingertip's are in each subject's simulation folder)."""
+        """A stage's figure folder (fingertip's are in each subject's simulation folder, cpg's in
+        ``cpg_figures``)."""
         return self.root / stage / "figures"
 
     def stage_folder(self, stage: str) -> Path:

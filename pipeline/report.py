@@ -191,7 +191,7 @@ def _load_cpg(read: Reader):
         if missing:
             read.note("cpg", path, f"missing keys {', '.join(missing)}")
         fits.append({"subject": names[0], "condition": names[1], "fit": fit, "file": read.rel(path)})
-    figures = _figures(read.files.figures("cpg"))
+    figures = _figures(read.files.cpg_figures)
     summary = read.json("cpg", read.files.cpg_summary)
     if not fits and not figures and summary is None:
         return None

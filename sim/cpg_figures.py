@@ -2,15 +2,12 @@
 generated contact pattern against the human one."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import matplotlib
 
 matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pipeline.atomic import write_bytes  # noqa: E402
 from pipeline.pattern import ContactPattern  # noqa: E402
 from pipeline.stage import figure_png  # noqa: E402
 
@@ -33,8 +30,8 @@ def steady_outputs(network: MatsuokaNetwork, cycles: int):
     return trajectory.t[first_onset:last] - trajectory.t[first_onset], trajectory.y[first_onset:last], period
 
 
-def write_fit_figure(path: Path, network: MatsuokaNetwork, generated: ContactPattern, human: ContactPattern,
-                     cycles: int, title: str) -> None:
+def fit_figure(network: MatsuokaNetwork, generated: ContactPattern, human: ContactPattern, cycles: int,
+               title: str) -> bytes:
     t, y, period = steady_outputs(network, cycles)
     fingers = network.neuron_fingers
     fig = Figure(figsize=(7.5, 6.0))
@@ -59,4 +56,4 @@ def write_fit_figure(path: Path, network: MatsuokaNetwork, generated: ContactPat
     bottom.legend(loc="upper right", fontsize=8, ncol=2)
     bottom.set_title("contact pattern in one cycle (touch = y > 0)", fontsize=9)
     fig.tight_layout()
-    write_bytes(path, figure_png(fig, dpi=110))
+    return figure_png(fig, dpi=110)

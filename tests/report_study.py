@@ -193,7 +193,7 @@ def write_cpg(derived: Path) -> None:
         "pattern_error": 0.05, "start_pattern_errors": [0.05, 0.06], "reached_from_all_starts": True,
         "fit": {"optimizer": "cma-es", "seed": 0, "generations": 12, "evaluations": 480}})
     # The layout of sim/cpg.py's summary.json: a failed fit is a QC note.
-    _json(derived / "cpg" / "summary.json", {"fits": [{"key": "A_d65", "pattern_error": 0.05, "period_s": 0.81}],
+    _json(derived / "cpg_fits" / "summary.json", {"fits": [{"key": "A_d65", "pattern_error": 0.05, "period_s": 0.81}],
                                              "n_fits": 1, "qc": [{"subject": "07", "text": "07_d65: fit failed: "
                                                                   "CPG-FAILED no oscillation: no network fitted"}]})
 

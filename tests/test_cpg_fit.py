@@ -20,7 +20,7 @@ from pipeline.errors import InputError
 from pipeline.params import from_mapping
 from pipeline.pattern import ContactPattern, pattern_error, pattern_from_masks, pattern_from_rows
 from pipeline.stage import StageContext
-from sim import cpg
+from sim import cpg, cpg_fit
 from sim.matsuoka import MatsuokaNetwork, NetworkBatch, integrate_batch, simulate, thesis_chapter5_network
 
 FINGERS = ("thumb", "index", "middle", "ring")
@@ -83,7 +83,7 @@ def test_closed_loop_pattern_of_a_known_network_is_recovered():
     known = thesis_chapter5_network()
     truth = _steady([known])
     target, period = truth.patterns[0], float(truth.period_s[0])
-    result = cpg.fit_network(target, period, FINGERS, cpg.FitSettings(**QUICK))
+    result = cpg_fit.fit_network(target, period, FINGERS, cpg_fit.FitSettings(**QUICK))
     assert result.pattern_error <= 0.11  # measured 0.099 (the seeded fit is deterministic); was 0.15
     assert max(result.start_pattern_errors) <= result.pattern_error + 0.05
     assert result.period_s == pytest.approx(period, rel=1e-3)
@@ -94,9 +94,9 @@ def test_closed_loop_pattern_of_a_known_network_is_recovered():
 
 
 def test_fit_is_deterministic_given_the_seed():
-    tiny = cpg.FitSettings(population=8, generations=3, initial_samples=40, check_starts=2)
-    first = cpg.fit_network(RULE_PATTERN, 0.8, FINGERS, tiny)
-    second = cpg.fit_network(RULE_PATTERN, 0.8, FINGERS, tiny)
+    tiny = cpg_fit.FitSettings(population=8, generations=3, initial_samples=40, check_starts=2)
+    first = cpg_fit.fit_network(RULE_PATTERN, 0.8, FINGERS, tiny)
+    second = cpg_fit.fit_network(RULE_PATTERN, 0.8, FINGERS, tiny)
     assert first.network == second.network and first.pattern == second.pattern
 
 
@@ -129,9 +129,11 @@ def test_stage_writes_the_results_contract(tmp_path):
     again, period = _resimulated_pattern(network)
     assert data["period_s"] == pytest.approx(0.8, rel=1e-3) and period == pytest.approx(0.8, rel=2e-3)
     assert pattern_error(again, fitted) < 0.02
-    summary = json.loads((out / "summary.json").read_text())
+    # cpg-collect: the summary and figures of the fits written so far.
+    cpg.PARTS.collect(context)
+    summary = json.loads(context.files.cpg_summary.read_text())
     assert summary["n_fits"] == 1 and summary["max_pattern_error"] == data["pattern_error"]
-    assert (out / "figures" / "A_d65.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (context.files.cpg_figures / "A_d65.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # Reruns are byte-identical.
     before = (out / "A_d65.json").read_bytes()
     cpg.run(context, only=["A_d65"])
@@ -171,14 +173,14 @@ def test_params_are_validated(bad):
 def test_closed_loop_recovery_with_default_settings():
     known = thesis_chapter5_network()
     truth = _steady([known])
-    result = cpg.fit_network(truth.patterns[0], float(truth.period_s[0]), FINGERS, cpg.Params())
+    result = cpg_fit.fit_network(truth.patterns[0], float(truth.period_s[0]), FINGERS, cpg.Params())
     assert result.pattern_error <= 0.06
     assert max(result.start_pattern_errors) <= result.pattern_error + 0.05
 
 
 @pytest.mark.slow
 def test_fits_the_thesis_rule_pattern():
-    result = cpg.fit_network(RULE_PATTERN, 0.8, FINGERS, cpg.Params())
+    result = cpg_fit.fit_network(RULE_PATTERN, 0.8, FINGERS, cpg.Params())
     assert result.pattern_error <= 0.1
     assert max(result.start_pattern_errors) <= result.pattern_error + 0.05
     assert result.period_s == pytest.approx(0.8, rel=1e-3)
@@ -194,7 +196,7 @@ def test_fits_every_demo_subject_from_the_contact_stage(tmp_path):
     context = StageContext(raw=raw, out=tmp_path, jobs=2)
     contact.run(context)
     cpg.run(context)
-    summary = json.loads((tmp_path / "derived" / "cpg" / "summary.json").read_text())
+    summary = json.loads((tmp_path / "derived" / "cpg_fits" / "summary.json").read_text())
     assert summary["n_fits"] == len(truth["rotate"]["subjects"])
     for fit in summary["fits"]:
         assert fit["pattern_error"] <= 0.2, fit

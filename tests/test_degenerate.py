@@ -248,17 +248,20 @@ def test_every_cycle_rejected_is_reported_and_cpg_skips_the_subject(study):
     d = cycles[cycles.subject == "D"]
     assert len(d) > 20 and not d.kept.any()
     assert np.allclose(d.duration_s, DEGENERATE_CYCLE_S, atol=1.5 / demo_rotate.RATE_HZ)
-    cpg = json.loads((derived / "cpg" / "summary.json").read_text())
+    cpg = json.loads((derived / "cpg_fits" / "summary.json").read_text())
     skipped = [n["text"] for n in cpg["qc"] if n["subject"] == "D"]
     assert len(skipped) == 1 and "no typical pattern" in skipped[0], cpg
-    assert not (derived / "cpg" / "D_d65.json").exists() and not (derived / "cpg" / "figures" / "D_d65.png").exists()
+    # D's cpg file says why it has no network (the same file under DVC, one item at a time).
+    assert json.loads((derived / "cpg" / "D_d65.json").read_text()) == {
+        "no_network": "no typical pattern (the contact stage kept no cycle)", "subject": "D", "condition": "d65"}
+    assert not (derived / "cpg_fits" / "figures" / "D_d65.png").exists()
     assert (derived / "cpg" / "A_d65.json").is_file() and (derived / "cpg" / "B_d65.json").is_file()
     assert _in_qc(study["out"], notes[0]) and _in_qc(study["out"], skipped[0]), _qc_lines(study["out"])
 
 
 def test_cpg_of_a_subject_without_pattern_alone_as_dvc_runs_it(study, tmp_path):
     """cpg@D_d65 (`--only D_d65`) exits 0 with its declared output, a placeholder that says why,
-    and the summary is the whole stage's, byte for byte."""
+    and cpg-collect's summary is the whole stage's, byte for byte."""
     _completed(study, "cpg")
     out = tmp_path / "out"
     shutil.copytree(study["out"] / "derived", out / "derived")
@@ -267,7 +270,9 @@ def test_cpg_of_a_subject_without_pattern_alone_as_dvc_runs_it(study, tmp_path):
     assert result.returncode == 0, result.stderr
     assert json.loads((out / "derived" / "cpg" / "D_d65.json").read_text()) == {
         "no_network": "no typical pattern (the contact stage kept no cycle)", "subject": "D", "condition": "d65"}
-    summary = "derived/cpg/summary.json"
+    result = run_cli("stage", "cpg", "--out", out, "--params", study["raw"].parent / "params.yaml", "--collect")
+    assert result.returncode == 0, result.stderr
+    summary = "derived/cpg_fits/summary.json"
     assert (out / summary).read_bytes() == (study["out"] / summary).read_bytes()
 
     # fingertip@D_d65 next, as DVC runs it: its two declared files say why, nothing is simulated,
@@ -308,7 +313,8 @@ def test_clean_subjects_are_analysed_in_full(study):
     derived = study["out"] / "derived"
     patterns = pd.read_csv(derived / "contact" / "typical_patterns.csv", dtype={"subject": str})
     assert set(patterns.subject) == {"A", "B", "E"}
-    assert {p.stem for p in (derived / "cpg").glob("*_d65.json")} == {"A_d65", "B_d65", "E_d65"}
+    fitted = {p.stem for p in (derived / "cpg").glob("*_d65.json") if "no_network" not in json.loads(p.read_text())}
+    assert fitted == {"A_d65", "B_d65", "E_d65"}
     table = _bonferroni(study)
     assert (table[table.subject == "A"].groupby("muscle").size() == 3).all()
 
@@ -335,6 +341,6 @@ def test_single_run_study(tmp_path, task):
         assert _in_qc(out, "mixed model not fitted: 1 subject(s) with kept trials"), _qc_lines(out)
     else:
         assert (derived / "cpg" / "A_d65.json").is_file()
-        cpg = json.loads((derived / "cpg" / "summary.json").read_text())
+        cpg = json.loads((derived / "cpg_fits" / "summary.json").read_text())
         assert cpg["n_fits"] == 1
         assert _in_qc(out, "no grasp runs: nothing to analyse"), _qc_lines(out)

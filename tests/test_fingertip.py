@@ -195,7 +195,6 @@ def _study(tmp_path, subjects=("B",)):
             {**network.to_json(), "period_s": 0.92, "pattern": {}, "pattern_error": 0.0}))
         pd.DataFrame(human.rows(subject=subject, condition="d65")).to_csv(
             derived / "contact" / "patterns" / f"{subject}_d65.csv", index=False)
-    (derived / "cpg" / "summary.json").write_text("{}")
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"fingertip": {"duration_s": 8.0, "control_dt_s": 0.01, "filmstrip_frames": 3,
                                                     "figure_window_s": [2.0, 8.0]}}))

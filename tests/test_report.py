@@ -313,8 +313,8 @@ def test_degenerate_outputs_render_with_their_qc(tmp_path):
          "onset_phase": None, "switching": None, "rules": None, "rules_hold": None}],
         "qc": [{"file": "sub-A/x.mcap", "where": "/fsr", "problem": "every cycle rejected: 2 cycles"}]}),
         encoding="utf-8")
-    (derived / "cpg").mkdir()
-    (derived / "cpg" / "summary.json").write_text(json.dumps(
+    (derived / "cpg_fits").mkdir()
+    (derived / "cpg_fits" / "summary.json").write_text(json.dumps(
         {"fits": [], "n_fits": 0, "qc": [{"subject": "A", "text": "A_d65: fit failed: no typical pattern"}]}),
         encoding="utf-8")
     # A palette PNG wider than the limit (the resize must convert it first).
