@@ -11,7 +11,8 @@
 # runs) and writes derived/<stage>/parts/<item>...; `<stage>-collect` runs
 # `fingergait stage <stage> --collect` (cheap: the stage's tables, statistics across subjects
 # and figures, from the parts). A part rewritten with the same bytes leaves its collect alone.
-# cpg and fingertip run per SUBJECT_CONDITION. The items are listed in params.yaml's study
+# cpg is split the same way (cpg@<key> fits, cpg-collect summarises and draws); fingertip runs per
+# SUBJECT_CONDITION. The items are listed in params.yaml's study
 # section, which `fingergait study` writes from the study folder.
 stages:
   raw:
@@ -105,7 +106,7 @@ stages:
         - pipeline/errors.py
         - pipeline/force.py
         - pipeline/grasp.py
-        - pipeline/grasp_figures.py
+        - pipeline/grasp_trials.py
         - pipeline/layout.py
         - pipeline/mcap_integrity.py
         - pipeline/params.py
@@ -114,7 +115,6 @@ stages:
         - pipeline/rawio.py
         - pipeline/settings.py
         - pipeline/stage.py
-        - pipeline/stats.py
       params:
         - grasp
         - validate
@@ -134,7 +134,10 @@ stages:
       - pipeline/errors.py
       - pipeline/force.py
       - pipeline/grasp.py
+      - pipeline/grasp_collect.py
       - pipeline/grasp_figures.py
+      - pipeline/grasp_statistics.py
+      - pipeline/grasp_trials.py
       - pipeline/layout.py
       - pipeline/mcap_integrity.py
       - pipeline/params.py
@@ -171,7 +174,7 @@ stages:
         - pipeline/atomic.py
         - pipeline/binarize.py
         - pipeline/contact.py
-        - pipeline/contact_figures.py
+        - pipeline/contact_analysis.py
         - pipeline/contract.py
         - pipeline/cycles.py
         - pipeline/errors.py
@@ -200,6 +203,8 @@ stages:
       - pipeline/atomic.py
       - pipeline/binarize.py
       - pipeline/contact.py
+      - pipeline/contact_analysis.py
+      - pipeline/contact_collect.py
       - pipeline/contact_figures.py
       - pipeline/contract.py
       - pipeline/cycles.py
@@ -226,8 +231,7 @@ stages:
 
   cpg:
     # One fit per subject and condition; each depends on its own typical pattern only. A subject
-    # without a network (no kept cycle, or a failed fit) gets a placeholder {"no_network": why};
-    # its figure exists only with a fit, so it is not declared.
+    # without a network (no kept cycle, or a failed fit) gets a placeholder {"no_network": why}.
     foreach: ${study.items}
     do:
       cmd: fingergait stage cpg --out . --params params.yaml --only ${key}
@@ -242,7 +246,7 @@ stages:
         - pipeline/settings.py
         - pipeline/stage.py
         - sim/cpg.py
-        - sim/cpg_figures.py
+        - sim/cpg_fit.py
         - sim/matsuoka.py
         - sim/matsuoka_kernel.py
       params:
@@ -252,10 +256,40 @@ stages:
       metrics:
         - derived/cpg/${key}.json
 
+  cpg-collect:
+    # The fits' summary (quality, a QC note per subject without a network) and a figure per fitted
+    # network (Fig. 5.2), from every item's cpg file: in derived/cpg_fits, since a stage's outputs
+    # may not lie inside the folder it reads.
+    cmd: fingergait stage cpg --out . --params params.yaml --collect
+    deps:
+      - derived/contact/patterns
+      - derived/cpg
+      - pipeline/atomic.py
+      - pipeline/contract.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/pattern.py
+      - pipeline/progress.py
+      - pipeline/settings.py
+      - pipeline/stage.py
+      - sim/cpg.py
+      - sim/cpg_collect.py
+      - sim/cpg_figures.py
+      - sim/cpg_fit.py
+      - sim/matsuoka.py
+      - sim/matsuoka_kernel.py
+    params:
+      - cpg
+      - study.items
+    outs:
+      - derived/cpg_fits/figures
+    metrics:
+      - derived/cpg_fits/summary.json
+
   fingertip:
     # The dm_control validation run of each fitted network against its human pattern. For a subject
-    # with a cpg placeholder ({"no_network": why}) the two declared files say the same and nothing
-    # is simulated (fsr.mcap and figures exist only where a network was simulated: not declared).
+    # with a cpg placeholder ({"no_network": why}) the JSON files say the same, nothing is simulated
+    # and figures/ is empty.
     foreach: ${study.items}
     do:
       cmd: fingergait stage fingertip --out . --params params.yaml --only ${key}
@@ -264,8 +298,7 @@ stages:
         - derived/contact/patterns/${key}.csv
         - pipeline/atomic.py
         - pipeline/binarize.py
-        - pipeline/contact.py
-        - pipeline/contact_figures.py
+        - pipeline/contact_analysis.py
         - pipeline/contract.py
         - pipeline/cycles.py
         - pipeline/errors.py
@@ -288,10 +321,11 @@ stages:
       params:
         - fingertip
         - contact
-      # fsr.mcap and figures/ exist only where a network was simulated (a subject the cpg stage
-      # gave a placeholder has none), so only the two JSON files are declared.
+      # fsr.mcap, the simulated contact log, exists only where a network was simulated (a subject
+      # the cpg stage gave a placeholder has none): DVC cannot declare a file a run may not write.
       outs:
         - derived/sim/${key}/details.json
+        - derived/sim/${key}/figures
       metrics:
         - derived/sim/${key}/metrics.json
 
@@ -300,8 +334,7 @@ stages:
     deps:
       - pipeline/atomic.py
       - pipeline/binarize.py
-      - pipeline/contact.py
-      - pipeline/contact_figures.py
+      - pipeline/contact_analysis.py
       - pipeline/contract.py
       - pipeline/cycles.py
       - pipeline/errors.py
@@ -369,6 +402,7 @@ stages:
       - derived/grasp
       - derived/contact
       - derived/cpg
+      - derived/cpg_fits
       - derived/sim
       - derived/disturbance
       - derived/size_sweep

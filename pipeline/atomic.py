@@ -203,6 +203,7 @@ def write_folder(folder: str | Path, files: dict[str, bytes], pattern: str = "*.
     atomically, then the others removed — figures of subjects or pages an earlier run drew and
     this one did not would otherwise stay beside the new ones, and the report would show them."""
     folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)  # even empty: a declared DVC output folder must exist
     for name, data in files.items():
         write_bytes(folder / name, data)
     for stale in sorted(folder.glob(pattern)) if folder.is_dir() else ():

@@ -578,6 +578,7 @@ def run(context, only=None) -> None:
         return
     fitted = {}
     for key, path in networks.items():
+        files.simulation_figures(key).mkdir(parents=True, exist_ok=True)  # a declared DVC output, even empty
         reason = _placeholder_reason(path)
         if reason is None:
             fitted[key] = path

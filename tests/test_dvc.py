@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fingergait.stages import AFTER, SPLIT, STAGES, waits_for
+from fingergait.stages import AFTER, SPLIT, STAGES, stage_module, waits_for
 from pipeline.demo import write_demo_study
 from pipeline.demo_rotate import write as write_rotate
 from pipeline.study_section import LISTS, study_lists
@@ -70,8 +70,10 @@ def test_stage_code_deps_are_exactly_what_it_imports(dvc_name, name):
         assert ("--collect" in body["cmd"]) == dvc_name.endswith("-collect")
         assert ("--only" in body["cmd"]) == ("foreach" in stage)
     code = {d for d in body["deps"] if re.fullmatch(r"(pipeline|sim)/[a-z_0-9]+\.py", d)}
+    # A collect runs its own module (the figures, say), not the per-item code alone.
+    module = stage_module(name).PARTS.collect_module if dvc_name.endswith("-collect") else STAGES[name]
     # Every stage also runs inside the stage framework (its context, params and fan-out).
-    assert code == code_closure(STAGES[name]) | code_closure("pipeline.stage")
+    assert code == code_closure(module) | code_closure("pipeline.stage")
     sections = {p.split(".")[0] for p in body["params"]}
     assert name in sections
 
@@ -81,7 +83,8 @@ def test_run_waits_for_every_stage_whose_outputs_a_stage_reads():
     include every stage that writes what the stage reads under DVC (its deps on derived/), which
     must also come before it in pipeline order (the one-job run's order); every stage waits for
     validate, and the waits have no cycle."""
-    writers = {"sim": {"fingertip", "disturbance", "size_sweep"}}  # derived/sim/ holds all three stages' results
+    # derived/sim/ holds all three stages' results; derived/cpg_fits/ is the cpg collect's.
+    writers = {"sim": {"fingertip", "disturbance", "size_sweep"}, "cpg_fits": {"cpg"}}
     order = list(STAGES)
     for dvc_name, name in DVC_STAGES:
         stage = _stages()[dvc_name]
@@ -161,7 +164,7 @@ def _outputs(repo: Path) -> dict[str, bytes]:
 
 
 # Files no stage declares, so DVC neither caches nor restores them (see README, DVC).
-UNDECLARED = re.compile(r"derived/(cpg/summary\.json|cpg/figures/.*|sim/[^/]+/(fsr\.mcap|figures/.*))")
+UNDECLARED = re.compile(r"derived/sim/[^/]+/fsr\.mcap")
 
 
 def _declared(files: dict[str, bytes]) -> dict[str, bytes]:
@@ -205,7 +208,7 @@ def reproduced(tmp_path_factory):
 def test_repro_runs_all_then_nothing_then_only_the_changed_or_new_subject(reproduced, tmp_path):
     repo_copy, first = reproduced
     assert {"raw", "validate@A", "validate@B", "validate-collect", "grasp@A", "grasp-collect", "contact@A_d65",
-            "contact@B_d65", "contact-collect", "cpg@A_d65", "cpg@B_d65", "fingertip@A_d65", "fingertip@B_d65",
+            "contact@B_d65", "contact-collect", "cpg@A_d65", "cpg@B_d65", "cpg-collect", "fingertip@A_d65", "fingertip@B_d65",
             "disturbance", "size_sweep", "report"} <= first
     assert (repo_copy / "reports" / "index.html").is_file()
     # The per-subject parts and their collect give the bytes of the whole stage in one process.
@@ -224,7 +227,7 @@ def test_repro_runs_all_then_nothing_then_only_the_changed_or_new_subject(reprod
     third = _ran(_repro(repo_copy))
     # raw: DVC records the study's new state (its command leaves an existing study alone).
     assert third == {"raw", "validate@B", "validate-collect", "contact@B_d65", "contact-collect", "cpg@B_d65",
-                     "fingertip@B_d65", "report"}
+                     "cpg-collect", "fingertip@B_d65", "report"}
     # A new subject C (rotate runs only) dropped into raw/: --check fails until `fingergait study`.
     shutil.copytree(other / "sub-C", repo_copy / "raw" / "sub-C")
     with (repo_copy / "raw" / "participants.tsv").open("a") as participants:
@@ -236,7 +239,7 @@ def test_repro_runs_all_then_nothing_then_only_the_changed_or_new_subject(reprod
     fourth = _ran(_repro(repo_copy))
     # C's items, then the collects (grasp-collect too: it reads participants.tsv, which lists C now).
     assert fourth == {"raw", "validate@C", "validate-collect", "contact@C_d65", "contact-collect", "cpg@C_d65",
-                      "fingertip@C_d65", "grasp-collect", "report"}
+                      "cpg-collect", "fingertip@C_d65", "grasp-collect", "report"}
     assert (repo_copy / "derived" / "sim" / "C_d65" / "metrics.json").is_file()
 
 
@@ -287,10 +290,8 @@ def test_checkout_push_pull_and_an_experiment(reproduced, tmp_path):
     assert _outputs(colleague) == _declared(v2)
 
 
-@pytest.mark.slow  # a near-full rerun while it fails; in the fast suite once it holds
-@pytest.mark.xfail(strict=True, reason="every stage imports pipeline/contact.py, which draws its figures with "
-                                       "contact_figures (the settings split of issue 19)")
 def test_touching_a_figure_module_reruns_only_the_stage_that_draws_it(reproduced, tmp_path):
+    """Only the contact collect draws the contact figures: no per-subject entry, no simulation reruns."""
     work = _clone(reproduced[0], tmp_path / "work")
     with (work / "pipeline" / "contact_figures.py").open("a") as module:
         module.write("\n# touched\n")
