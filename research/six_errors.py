@@ -31,7 +31,7 @@ ERRORS = {
     "touch/release rule holds at ten times its tolerance": [
         ("pipeline/cycles.py", "holds=bool(abs(lag) <= tolerance))", "holds=bool(abs(lag) <= 10 * tolerance))")],
     "EMG in uV converted to mV ten times too large": [
-        ("pipeline/grasp.py", '"uV": 1e-3, "µV": 1e-3, "μV": 1e-3', '"uV": 1e-2, "µV": 1e-2, "μV": 1e-2')],
+        ("pipeline/grasp_statistics.py", '"uV": 1e-3, "µV": 1e-3, "μV": 1e-3', '"uV": 1e-2, "µV": 1e-2, "μV": 1e-2')],
     "pattern_error halved": [
         ("pipeline/pattern.py", "return float(sum(np.mean(a.mask(f, resolution) != b.mask(f, resolution)) for f in fingers))",
          "return float(sum(np.mean(a.mask(f, resolution) != b.mask(f, resolution)) for f in fingers)) / 2")],

@@ -296,3 +296,14 @@ def test_touching_a_figure_module_reruns_only_the_stage_that_draws_it(reproduced
     with (work / "pipeline" / "contact_figures.py").open("a") as module:
         module.write("\n# touched\n")
     assert _ran(_repro(work)) == {"contact-collect", "report"}
+
+
+def test_the_study_stages_are_peers():
+    """validate, grasp and contact share settings (pipeline.settings), never each other's code, so a
+    change to one reruns none of the others; their collects alone draw the figures."""
+    stages = ("validate", "grasp", "contact")
+    for name in stages:
+        code = code_closure(STAGES[name])
+        assert not {f"pipeline/{other}.py" for other in stages if other != name} & code, name
+        assert not {d for d in code if "figures" in d}, name
+    assert not {d for d in code_closure("pipeline.grasp") | code_closure("pipeline.validate") if "contact" in d}
