@@ -136,8 +136,8 @@ class StageContext:
 @dataclass(frozen=True)
 class Parts:
     """A stage done item by item: what its items are, how a set of them is analysed and where an
-    item's part is; ``collect`` names the module whose ``collect(context)`` builds the stage's
-    outputs from every part (imported by name, only when the collect runs)."""
+    item's part is; ``collect_module`` names the module whose ``collect(context)`` builds the
+    stage's outputs from every part (imported by name, only when the collect runs)."""
 
     stage: str
     # What an item is made from, and the params.yaml list that names the items (for messages).
@@ -151,6 +151,8 @@ class Parts:
     collect_module: str
     # Where an item's part is (None: the stage's per-item outputs are the parts, none is read back).
     part: Callable[[Files, str], Path] | None = None
+    # Where the items come from, for messages: the study folder unless said otherwise.
+    source: Callable[["StageContext"], Path] = lambda context: context.raw
 
     def select(self, context: "StageContext", only=None) -> dict[str, list]:
         """The items of ``only`` (None: all), refusing one the study does not have."""
@@ -160,9 +162,9 @@ class Parts:
         unknown = sorted(set(only) - set(items))
         if unknown:
             have = ", ".join(items) or "none"
-            raise InputError([Defect(str(context.raw), item, f"no {self.inputs} for {item} (have: {have}; "
-                                                             f"{self.listed_in} in params.yaml is stale: run `fingergait study`)")
-                              for item in unknown])
+            raise InputError([Defect(str(self.source(context)), item,
+                                     f"no {self.inputs} for {item} (have: {have}; {self.listed_in} in params.yaml "
+                                     "is stale: run `fingergait study`)") for item in unknown])
         return {item: inputs for item, inputs in items.items() if item in set(only)}
 
     def run(self, context: "StageContext", only=None) -> None:

@@ -88,5 +88,6 @@ def write_fits(context, items: dict[str, list[Path]], whole: bool) -> None:
             write_json(files.network(key), fit_json(result, groups[key][1], params))
 
 
-PARTS = Parts("cpg", "typical pattern", "study.items", _items, write_fits, "sim.cpg_collect")
+PARTS = Parts("cpg", "typical pattern", "study.items", _items, write_fits, "sim.cpg_collect",
+              source=lambda context: context.files.patterns)
 run = PARTS.run

@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -51,7 +52,8 @@ def _json_difference(old, new, where: str = "") -> str | None:
             if found:
                 return found
         return None
-    return None if old == new else f"{where.rstrip('.') or 'value'} differs"
+    same = old == new or (isinstance(old, float) and isinstance(new, float) and math.isnan(old) and math.isnan(new))
+    return None if same else f"{where.rstrip('.') or 'value'} differs"
 
 
 def compare(reference: Path, new: Path) -> list[str]:
