@@ -132,10 +132,26 @@ def test_contact_log_analysed_by_the_contact_stage_gives_back_the_cpg_pattern(th
     simulated, reason = analyse_simulated_log(run_file, driver.period_s, ContactParams(), 0.15)
     assert simulated is not None, reason
     own = integrate_batch(NetworkBatch.of([driver.network]), 45.0, 0.005).patterns[0]
-    # The fingertips touch an approach time after the contact command and let go a release
-    # time after the return command: the simulated pattern is the CPG's, shifted by a few
-    # hundredths of a cycle per edge (8 edges).
-    assert pattern_error(simulated, own) < 0.3
+    # Edge by edge against the CPG's own pattern (the network integrated alone, an independent
+    # run of the same equations).  Measured at 10 ms control steps: every touch onset within
+    # 0.004 of the cycle of its contact command, every release 0.038 +- 0.001 of the cycle
+    # (45 ms) before its return command, on all four fingers alike (the fingertip's normal force
+    # falls under the FSR threshold while the finger lifts off at the end of its sweep).  The
+    # bounds leave 0.006 of the cycle (7 ms, under one control step) around what is measured:
+    # one edge moved by a control step, or one finger's lead unlike the others', fails.
+    assert simulated.fingers == own.fingers
+    leads = []
+    for finger in own.fingers:
+        ours, theirs = simulated.intervals[finger], own.intervals[finger]
+        assert len(ours) == len(theirs), finger
+        for (on, off), (cpg_on, cpg_off) in zip(ours, theirs):
+            if cpg_on > 0:  # an interval starting at phase 0 continues one that ends at 1
+                assert on == pytest.approx(cpg_on, abs=0.01), (finger, on, cpg_on)
+            if cpg_off < 1:
+                leads.append(cpg_off - off)
+    assert len(leads) == 4 and 0.03 < min(leads) and max(leads) < 0.046, leads
+    assert max(leads) - min(leads) < 0.006, leads
+    assert pattern_error(simulated, own) == pytest.approx(0.161, abs=0.01)
     # ... and much closer to its own CPG's pattern than to another subject's.
     assert pattern_error(simulated, own) < 0.5 * pattern_error(simulated, pattern_of(PATTERNS["A"]))
 
