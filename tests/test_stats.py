@@ -62,6 +62,23 @@ def test_anova_mse_f_and_df_equal_r(ozone):
     assert ozone["anova_f"].iloc[0] == pytest.approx(8.535606588613847, rel=1e-12)
     assert (ozone["df"] == 111).all()  # N - k = 116 - 5, NAs dropped per group
     assert ozone.set_index(["level_a", "level_b"]).loc[(5, 6), ["n_a", "n_b"]].tolist() == [26, 9]
+    # R's printed Pr(>F) of summary(aov(...)) to its three significant digits (SOURCE.md).
+    assert (ozone["anova_p"].round(8) == 4.83e-06).all()
+
+
+def test_group_sds_equal_r_tapply(ozone):
+    # tapply(Ozone, Month, sd, na.rm = TRUE) as R prints it (SOURCE.md): the n - 1 SD.
+    r_sd = {5: 22.22445, 6: 18.20790, 7: 31.63584, 8: 39.68121, 9: 24.14182}
+    for _, row in ozone.iterrows():
+        assert round(row["sd_a"], 5) == r_sd[row["level_a"]]
+        assert round(row["sd_b"], 5) == r_sd[row["level_b"]]
+
+
+def test_a_group_of_one_has_no_sd_and_a_group_of_two_has_one():
+    frame = pairwise_family(np.array([1.0, 2.0, 4.0, 7.0]), np.array(["a", "b", "b", "c"]))
+    sd = dict(zip(frame["level_a"], frame["sd_a"])) | dict(zip(frame["level_b"], frame["sd_b"]))
+    assert np.isnan(sd["a"]) and np.isnan(sd["c"])
+    assert sd["b"] == pytest.approx(np.sqrt(2.0))  # |4 - 2| / sqrt(2)
 
 
 def test_aug_jun_uses_the_pooled_mse_not_a_welch_test(airquality, ozone):
