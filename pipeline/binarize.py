@@ -98,8 +98,8 @@ def debounce(touch: np.ndarray, min_touch: int, min_release: int) -> np.ndarray:
     for value, shortest in ((False, min_release), (True, min_touch)):
         starts, lengths, values = _runs(touch)
         inner = (np.arange(starts.size) > 0) & (np.arange(starts.size) < starts.size - 1)
-        for start, length in zip(starts[inner & (values == value) & (lengths < shortest)],
-                                 lengths[inner & (values == value) & (lengths < shortest)]):
+        short = inner & (values == value) & (lengths < shortest)
+        for start, length in zip(starts[short], lengths[short]):
             touch[start:start + length] = not value
     return touch
 

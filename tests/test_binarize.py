@@ -190,7 +190,7 @@ def test_two_level_hysteresis_holds_a_touch_through_a_dip_and_drops_a_blip():
     # (between the thresholds) does not release; a 3-sample blip to 1 inside a release (< 8 samples) is no touch.
     rng = np.random.default_rng(4)
     x = np.tile(np.r_[np.zeros(40), np.ones(40)], 10)
-    x[40 * 3 + 55:40 * 3 + 75] = 0.1          # a dip inside the second touch
+    x[80 + 40 + 10:80 + 40 + 30] = 0.1        # a 20-sample dip inside the second touch (120-160)
     x[40 * 6 + 10:40 * 6 + 13] = 1.0          # a blip inside the fourth release
     x = x + rng.normal(0, 0.005, x.size)
     contact = binarize_channel(x, 100.0, "thumb")
