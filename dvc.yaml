@@ -6,14 +6,14 @@
 # keeps each experiment's. The stages' summaries are DVC metrics and the key figures and tables
 # DVC plots (end of file), so `dvc metrics diff`, `dvc exp show` and `dvc plots diff` compare runs.
 #
-# Per subject: validate, grasp and contact are split. `<stage>@<item>` runs
+# Per subject: validate, grasp, contact and cpg are split. `<stage>@<item>` runs
 # `fingergait stage <stage> --only <item>` (the expensive part: read and analyse that subject's
-# runs) and writes derived/<stage>/parts/<item>...; `<stage>-collect` runs
-# `fingergait stage <stage> --collect` (cheap: the stage's tables, statistics across subjects
-# and figures, from the parts). A part rewritten with the same bytes leaves its collect alone.
-# cpg is split the same way (cpg@<key> fits, cpg-collect summarises and draws); fingertip runs per
-# SUBJECT_CONDITION. The items are listed in params.yaml's study
-# section, which `fingergait study` writes from the study folder.
+# runs, or fit its network) and writes derived/<stage>/parts/<item>... (cpg: derived/cpg/<item>.json);
+# `<stage>-collect` runs `fingergait stage <stage> --collect` (cheap: the stage's tables,
+# statistics across subjects and figures, from the parts), whose code is its own module
+# (<module>_collect), so a figure module is a dependency of its collect only. A part rewritten
+# with the same bytes leaves its collect alone. fingertip runs per SUBJECT_CONDITION. The items
+# are listed in params.yaml's study section, which `fingergait study` writes from the study folder.
 stages:
   raw:
     # The study's recordings, tracked the way a lab tracks its raw data: DVC caches what

@@ -71,7 +71,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                        help="only this subject's part (validate, grasp: SUBJECT) or fit/simulation "
                             "(contact, cpg, fingertip: SUBJECT_CONDITION); repeatable")
     stage.add_argument("--collect", action="store_true",
-                       help="validate, grasp, contact: only the tables and figures, from the parts written with --only")
+                       help="validate, grasp, contact, cpg: only the tables, summaries and figures, from the "
+                            "parts written with --only")
     _common(stage)
 
     for name, (module, help_text) in MODULE_COMMANDS.items():

@@ -49,8 +49,8 @@ def test_misspelt_section_is_refused(tmp_path):
 
 
 def test_collect_is_refused_for_unsplit_stages_and_with_only(tmp_path):
-    result = _fingergait("stage", "cpg", "--out", str(tmp_path), "--collect")
-    assert result.returncode == 2 and "stage cpg has no parts to collect" in result.stderr
+    result = _fingergait("stage", "fingertip", "--out", str(tmp_path), "--collect")
+    assert result.returncode == 2 and "stage fingertip has no parts to collect" in result.stderr
     result = _fingergait("stage", "grasp", "--raw", str(tmp_path), "--out", str(tmp_path), "--collect", "--only", "A")
     assert result.returncode == 2 and "does not take --only" in result.stderr
     assert "Traceback" not in result.stderr
