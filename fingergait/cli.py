@@ -141,7 +141,7 @@ def _stage(args) -> int:
     if args.collect:
         if args.only:
             raise InputError(Defect("command line", "--collect", "reads every part: it does not take --only"))
-        if not hasattr(module, "PARTS"):
+        if getattr(getattr(module, "PARTS", None), "collect_module", None) is None:
             raise InputError(Defect("command line", "--collect", f"stage {args.name} has no parts to collect "
                                                                   f"(split stages: {', '.join(SPLIT)})"))
     if args.name == "report":

@@ -137,7 +137,8 @@ class StageContext:
 class Parts:
     """A stage done item by item: what its items are, how a set of them is analysed and where an
     item's part is; ``collect_module`` names the module whose ``collect(context)`` builds the
-    stage's outputs from every part (imported by name, only when the collect runs)."""
+    stage's outputs from every part (imported by name, only when the collect runs; None for a
+    stage whose per-item outputs are all it writes, e.g. the fingertip simulations)."""
 
     stage: str
     # What an item is made from, and the params.yaml list that names the items (for messages).
@@ -148,7 +149,7 @@ class Parts:
     items: Callable[["StageContext"], dict[str, list]]
     # Analyse these items and write their parts; ``whole``: every item of the study, as one run.
     write: Callable[["StageContext", dict[str, list], bool], None]
-    collect_module: str
+    collect_module: str | None = None
     # Where an item's part is (None: the stage's per-item outputs are the parts, none is read back).
     part: Callable[[Files, str], Path] | None = None
     # Where the items come from, for messages: the study folder unless said otherwise.
@@ -170,7 +171,7 @@ class Parts:
     def run(self, context: "StageContext", only=None) -> None:
         """The parts of the items in ``only``; with None, every item's and then the collect."""
         self.write(context, self.select(context, only), only is None)
-        if only is None:
+        if only is None and self.collect_module is not None:
             self.collect(context)
 
     def collect(self, context: "StageContext") -> None:
