@@ -14,8 +14,8 @@ Row i, column j: how strongly neuron j inhibits neuron i.
 
 Time constants are in seconds.  Everything here is a pure function of numpy
 arrays.  ``_derivatives`` states the right-hand side; ``_rk4`` is classical RK4
-over it, broadcasting over any leading batch axes (``rk4_step``, ``simulate``), the
-readable statement of the method.  The hot loops — the batch integrator
+over it for a batch of networks (one network is a batch of one: ``rk4_step``, ``simulate``), the
+readable statement of the method; both read the parameters in one layout, ``KernelParams``.  The hot loops — the batch integrator
 (``integrate_batch``, the CPG fit's inner loop) and ``NetworkStepper`` (a physics
 control loop) — run the same RK4 compiled (``sim/matsuoka_kernel.py``), because a
 numpy step over tiny networks costs ~25 array operations whatever their number;
@@ -24,19 +24,26 @@ tests/test_matsuoka.py and tests/test_matsuoka_kernel.py hold the two to 1e-12.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
 from pipeline.pattern import ContactPattern
+from pipeline.settings import NON_NEGATIVE, POSITIVE, Interval, Matches, Relation, Settings, check
 
 from . import matsuoka_kernel
 
 Feedback = "np.ndarray | Callable[[float, np.ndarray], np.ndarray] | None"
 
 
+def _is_inhibition_matrix(weights) -> bool:
+    weights = np.asarray(weights)
+    return weights.ndim == 2 and weights.shape[0] == weights.shape[1] and bool(
+        np.all(np.isfinite(weights)) and np.all(weights >= 0))
+
+
 @dataclass(frozen=True, eq=False)
-class MatsuokaNetwork:
+class MatsuokaNetwork(Settings):
     """One network: shared τ, τ′, β, u0 and an N×N non-negative inhibition matrix."""
 
     tau: float
@@ -46,27 +53,21 @@ class MatsuokaNetwork:
     weights: np.ndarray
     neuron_fingers: tuple[str, ...] = field(default=())
 
+    # Time constants in seconds; β the adaptation gain.
+    CONSTRAINTS = {"tau": POSITIVE, "tau_prime": POSITIVE, "beta": NON_NEGATIVE, "u0": Interval(),
+                   "weights": Matches("a square N×N matrix of finite, non-negative inhibition strengths a_ij "
+                                      "(entering as −a_ij y_j)", _is_inhibition_matrix)}
+    RELATIONS = (Relation(("neuron_fingers", "weights"), "one neuron_fingers name per neuron (or none)",
+                          lambda fingers, weights: len(fingers) in (0, len(weights))),)
+
     def __post_init__(self):
-        weights = np.array(self.weights, dtype=float)
-        if weights.ndim != 2 or weights.shape[0] != weights.shape[1]:
-            raise ValueError(f"weights must be a square N×N matrix, got shape {weights.shape}")
-        if not np.all(np.isfinite(weights)) or np.any(weights < 0):
-            raise ValueError("weights must be finite and non-negative (inhibition strengths a_ij, entering as −a_ij y_j)")
-        for name in ("tau", "tau_prime"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive time constant in seconds, got {value!r}")
-        if not (np.isfinite(self.beta) and self.beta >= 0):
-            raise ValueError(f"beta (adaptation gain) must be >= 0, got {self.beta!r}")
-        if not np.isfinite(self.u0):
-            raise ValueError(f"u0 must be finite, got {self.u0!r}")
-        weights.setflags(write=False)
-        object.__setattr__(self, "weights", weights)
+        object.__setattr__(self, "weights", np.array(self.weights, dtype=float))
         for name in ("tau", "tau_prime", "beta", "u0"):
-            object.__setattr__(self, name, float(getattr(self, name)))
-        fingers = tuple(str(f) for f in self.neuron_fingers) or tuple(f"n{i + 1}" for i in range(weights.shape[0]))
-        if len(fingers) != weights.shape[0]:
-            raise ValueError(f"{len(fingers)} neuron_fingers for {weights.shape[0]} neurons")
+            value = getattr(self, name)
+            object.__setattr__(self, name, float(value) if isinstance(value, (int, float, np.number)) else value)
+        check(self)
+        self.weights.setflags(write=False)
+        fingers = tuple(str(f) for f in self.neuron_fingers) or tuple(f"n{i + 1}" for i in range(self.weights.shape[0]))
         object.__setattr__(self, "neuron_fingers", fingers)
 
     @property
@@ -81,6 +82,10 @@ class MatsuokaNetwork:
             self.weights, other.weights)
 
     __hash__ = None
+
+    def kernel_params(self) -> "KernelParams":
+        """The network as a batch of one in the kernels' layout."""
+        return KernelParams.of(self.tau, self.tau_prime, self.beta, self.u0, self.weights)
 
     def time_scaled(self, factor: float) -> "MatsuokaNetwork":
         """The same network with τ and τ′ multiplied by ``factor``: every period scales by it exactly."""
@@ -117,7 +122,7 @@ def thesis_chapter6_network() -> MatsuokaNetwork:
 # Fig. 5.1's wiring is not in the thesis text, only its parameters and the pattern it makes (Fig. 5.2).
 # This one was reconstructed by scanning all 4096 off-diagonal 0/1 structures with the uniform weight:
 # it comes closest to the Ch. 4 rules for both Ch. 5 parameter sets, from several starts alike,
-# and still breaks one of them with the uniform weight (ring>index, sim.fingertip.thesis_chapter5_network).
+# and still breaks one of them with the uniform weight (ring>index, sim.fingertip_rotation.thesis_chapter5_network).
 # Row = inhibited neuron, column = inhibitor: a directed ring thumb → index → ring → thumb over the
 # principal fingers, the middle finger inhibited by thumb and ring and itself inhibiting the ring.
 CHAPTER5_STRUCTURE = np.array([[0, 0, 0, 1],   # thumb  ← ring
@@ -144,45 +149,57 @@ def output(u):
 
 
 # ---------------------------------------------------------------- kernel
-def _derivatives(u, v, u0, beta, inv_tau, inv_tau_prime, weights, feedback):
-    """du/dt, dv/dt for states of shape (..., N).
+class KernelParams(NamedTuple):
+    """The one layout of the parameters that both kernels read (numpy ``_derivatives`` and the
+    compiled ``matsuoka_kernel``): per network of a batch of P, (P,) u0, β, 1/τ, 1/τ′ and (P, N, N)
+    weights, contiguous float64.  One network is a batch of one."""
 
-    Scalars come shaped (..., 1) so they broadcast over neurons; weights (..., N, N).
-    """
+    u0: np.ndarray
+    beta: np.ndarray
+    inv_tau: np.ndarray
+    inv_tau_prime: np.ndarray
+    weights: np.ndarray
+
+    @classmethod
+    def of(cls, tau, tau_prime, beta, u0, weights) -> "KernelParams":
+        """From (P,) or scalar τ, τ′, β, u0 and (P, N, N) or (N, N) weights."""
+        column = lambda a: np.ascontiguousarray(np.atleast_1d(np.asarray(a, dtype=float)))  # noqa: E731
+        weights = np.asarray(weights, dtype=float)
+        return cls(column(u0), column(beta), 1.0 / column(tau), 1.0 / column(tau_prime),
+                   np.ascontiguousarray(weights if weights.ndim == 3 else weights[None]))
+
+    def rows(self, index) -> "KernelParams":
+        """The networks at ``index`` (an index array), in the same layout."""
+        return KernelParams(*(a[index] for a in self))
+
+
+def _derivatives(u, v, params: KernelParams, feedback):
+    """du/dt, dv/dt for states (P, N) of the P networks of ``params`` (feedback (P, N) or (N,))."""
     y = np.maximum(u, 0.0)
-    inhibition = np.einsum("...ij,...j->...i", weights, y)
-    du = (u0 - u - beta * v - inhibition + feedback) * inv_tau
-    dv = (y - v) * inv_tau_prime
+    inhibition = np.einsum("pij,pj->pi", params.weights, y)
+    du = (params.u0[:, None] - u - params.beta[:, None] * v - inhibition + feedback) * params.inv_tau[:, None]
+    dv = (y - v) * params.inv_tau_prime[:, None]
     return du, dv
 
 
-def _rk4(u, v, dt, params, feedback):
-    """One classical RK4 step of size dt; feedback held constant over the step."""
+def _rk4(u, v, dt, params: KernelParams, feedback):
+    """One classical RK4 step of size dt for states (P, N); feedback held constant over the step."""
     half = 0.5 * dt
-    k1u, k1v = _derivatives(u, v, *params, feedback)
-    k2u, k2v = _derivatives(u + half * k1u, v + half * k1v, *params, feedback)
-    k3u, k3v = _derivatives(u + half * k2u, v + half * k2v, *params, feedback)
-    k4u, k4v = _derivatives(u + dt * k3u, v + dt * k3v, *params, feedback)
+    k1u, k1v = _derivatives(u, v, params, feedback)
+    k2u, k2v = _derivatives(u + half * k1u, v + half * k1v, params, feedback)
+    k3u, k3v = _derivatives(u + half * k2u, v + half * k2v, params, feedback)
+    k4u, k4v = _derivatives(u + dt * k3u, v + dt * k3v, params, feedback)
     sixth = dt / 6.0
     return (u + sixth * (k1u + 2.0 * (k2u + k3u) + k4u),
             v + sixth * (k1v + 2.0 * (k2v + k3v) + k4v))
-
-
-def _kernel_params(tau, tau_prime, beta, u0, weights):
-    """Parameters in the kernel's layout: (u0, β, 1/τ, 1/τ′) each with a trailing axis, then weights."""
-    column = lambda a: np.asarray(a, dtype=float)[..., None]  # noqa: E731
-    return column(u0), column(beta), 1.0 / column(tau), 1.0 / column(tau_prime), weights
-
-
-def _network_params(network: MatsuokaNetwork):
-    return _kernel_params(network.tau, network.tau_prime, network.beta, network.u0, network.weights)
 
 
 def derivatives(network: MatsuokaNetwork, u, v, feedback=None):
     """Right-hand side (du/dt, dv/dt) of one network at state (u, v) — e.g. for scipy solve_ivp."""
     u = np.asarray(u, dtype=float)
     s = np.zeros_like(u) if feedback is None else np.asarray(feedback, dtype=float)
-    return _derivatives(u, np.asarray(v, dtype=float), *_network_params(network), s)
+    du, dv = _derivatives(u[None], np.asarray(v, dtype=float)[None], network.kernel_params(), s)
+    return du[0], dv[0]
 
 
 def rk4_step(network: MatsuokaNetwork, u, v, dt: float, feedback=None):
@@ -193,7 +210,8 @@ def rk4_step(network: MatsuokaNetwork, u, v, dt: float, feedback=None):
     """
     u = np.asarray(u, dtype=float)
     s = np.zeros_like(u) if feedback is None else np.broadcast_to(np.asarray(feedback, dtype=float), u.shape)
-    return _rk4(u, np.asarray(v, dtype=float), float(dt), _network_params(network), s)
+    u, v = _rk4(u[None], np.asarray(v, dtype=float)[None], float(dt), network.kernel_params(), s)
+    return u[0], v[0]
 
 
 class NetworkStepper:
@@ -213,8 +231,7 @@ class NetworkStepper:
         self.network = network
         self._u = np.array(default_initial_u(network) if u is None else u, dtype=float).reshape(n)
         self._v = np.zeros(n) if v is None else np.array(v, dtype=float).reshape(n)
-        self._constants = (float(network.u0), float(network.beta), 1.0 / float(network.tau),
-                           1.0 / float(network.tau_prime), np.ascontiguousarray(network.weights, dtype=float))
+        self._params = network.kernel_params()
         self._zero, self._work = np.zeros(n), np.empty((10, n))
 
     @property
@@ -228,7 +245,7 @@ class NetworkStepper:
     def step(self, dt: float, feedback=None) -> np.ndarray:
         """Advance by one RK4 step of size dt with the feedback S (None: 0) held over it; return y."""
         s = self._zero if feedback is None else np.ascontiguousarray(feedback, dtype=float)
-        matsuoka_kernel.step(self._u, self._v, float(dt), *self._constants, s, self._work)
+        matsuoka_kernel.step(self._u, self._v, float(dt), *self._params, 0, s, self._work)
         return np.maximum(self._u, 0.0)
 
 
@@ -285,13 +302,13 @@ def simulate(network: MatsuokaNetwork, duration_s: float, dt: float, initial_u=N
     else:
         zero = np.zeros(n)
         feedback_at = lambda k, t, y: zero  # noqa: E731
-    params = _network_params(network)
+    params = network.kernel_params()
     us = np.empty((n_steps + 1, n))
     vs = np.empty((n_steps + 1, n))
     us[0], vs[0] = u, v
     for k in range(n_steps):
         s = np.broadcast_to(np.asarray(feedback_at(k, k * dt, output(u)), dtype=float), (n,))
-        u, v = _rk4(u, v, dt, params, s)
+        u, v = (a[0] for a in _rk4(u[None], v[None], dt, params, s))
         us[k + 1], vs[k + 1] = u, v
     return Trajectory(np.arange(n_steps + 1) * dt, us, vs, output(us))
 
@@ -325,9 +342,8 @@ class NetworkBatch:
         return MatsuokaNetwork(float(self.tau[index]), float(self.tau_prime[index]), float(self.beta[index]),
                                float(self.u0[index]), self.weights[index], self.neuron_fingers)
 
-    def params(self):
-        """Kernel layout (see ``_kernel_params``)."""
-        return _kernel_params(self.tau, self.tau_prime, self.beta, self.u0, self.weights)
+    def kernel_params(self) -> KernelParams:
+        return KernelParams.of(self.tau, self.tau_prime, self.beta, self.u0, self.weights)
 
     def repeated(self, times: int) -> "NetworkBatch":
         """The batch stacked ``times`` over (network p of copy k at index k·P + p), e.g. for several starts."""
@@ -376,17 +392,10 @@ def integrate_batch(batch: NetworkBatch, duration_s: float, dt: float, record_s:
     # The compiled kernel steps every network in place and keeps the steps (of the recorded
     # stretch) in which some u_i changes sign, with the states at both ends.
     events = matsuoka_kernel.rk4_steps_recording(
-        u, v, float(dt), n_steps, n_steps - record_steps, *_compiled_params(batch))
+        u, v, float(dt), n_steps, n_steps - record_steps, *batch.kernel_params())
     crossings = _crossing_times(events, batch, dt, n)
     return _steady_oscillation(crossings, u, v, p, n, batch.neuron_fingers, reference, cycles_averaged,
                                steady_tolerance)
-
-
-def _compiled_params(batch: NetworkBatch):
-    """The batch's parameters as the compiled kernel takes them: (P,) u0, β, 1/τ, 1/τ′ and (P, N, N) weights."""
-    as_float = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
-    return (as_float(batch.u0), as_float(batch.beta), 1.0 / as_float(batch.tau), 1.0 / as_float(batch.tau_prime),
-            as_float(batch.weights))
 
 
 def _crossing_times(events, batch, dt, n):
@@ -399,10 +408,10 @@ def _crossing_times(events, batch, dt, n):
     steps, rows, u0_, v0_, u1_, v1_ = events
     if not len(steps):
         return per
-    params = tuple(a[rows] for a in batch.params())
+    params = batch.kernel_params().rows(rows)
     zero = np.zeros_like(u0_)
-    du0, _ = _derivatives(u0_, v0_, *params, zero)
-    du1, _ = _derivatives(u1_, v1_, *params, zero)
+    du0, _ = _derivatives(u0_, v0_, params, zero)
+    du1, _ = _derivatives(u1_, v1_, params, zero)
     hit_rows, hit_neurons = np.nonzero((u0_ > 0) != (u1_ > 0))
     a, b = u0_[hit_rows, hit_neurons], u1_[hit_rows, hit_neurons]
     da, db = du0[hit_rows, hit_neurons] * dt, du1[hit_rows, hit_neurons] * dt

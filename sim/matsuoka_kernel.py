@@ -18,7 +18,8 @@ from numba import njit
 
 @njit(cache=True, nogil=True)
 def _rhs(u, v, u0, beta, inv_tau, inv_tau_prime, weights, feedback, du, dv):
-    """du/dt, dv/dt of one network into ``du``, ``dv`` (Eqs. 5.1–5.3; inhibition enters as −Σ a_ij y_j)."""
+    """du/dt, dv/dt of one network into ``du``, ``dv`` (Eqs. 5.1–5.3; inhibition enters as −Σ a_ij y_j);
+    u0, β, 1/τ, 1/τ′ scalars, weights (N, N)."""
     n = u.shape[0]
     for i in range(n):
         inhibition = 0.0
@@ -31,10 +32,12 @@ def _rhs(u, v, u0, beta, inv_tau, inv_tau_prime, weights, feedback, du, dv):
 
 
 @njit(cache=True, nogil=True)
-def step(u, v, dt, u0, beta, inv_tau, inv_tau_prime, weights, feedback, work):
-    """One classical RK4 step of one network, in place: u, v, feedback (N,); u0, β, 1/τ, 1/τ′
-    scalars; weights (N, N); ``work`` (10, N) scratch."""
+def step(u, v, dt, u0s, betas, inv_taus, inv_tau_primes, weights_all, row, feedback, work):
+    """One classical RK4 step of network ``row`` of a batch, in place: u, v, feedback (N,); the
+    parameters in ``sim.matsuoka.KernelParams``' layout ((P,) u0, β, 1/τ, 1/τ′, (P, N, N) weights);
+    ``work`` (10, N) scratch."""
     n = u.shape[0]
+    u0, beta, inv_tau, inv_tau_prime, weights = u0s[row], betas[row], inv_taus[row], inv_tau_primes[row], weights_all[row]
     k1u, k1v, k2u, k2v, k3u, k3v, k4u, k4v, pu, pv = (work[0], work[1], work[2], work[3], work[4],
                                                       work[5], work[6], work[7], work[8], work[9])
     half = 0.5 * dt
@@ -61,14 +64,13 @@ def step(u, v, dt, u0, beta, inv_tau, inv_tau_prime, weights, feedback, work):
 def rk4_steps(u, v, dt, n_steps, u0, beta, inv_tau, inv_tau_prime, weights, feedback):
     """Advance every network of a batch by ``n_steps`` RK4 steps in place, feedback held.
 
-    u, v, feedback: (P, N); u0, beta, inv_tau, inv_tau_prime: (P,); weights: (P, N, N).
+    u, v, feedback: (P, N); the parameters as ``sim.matsuoka.KernelParams`` lays them out.
     """
     p, n = u.shape
     work = np.empty((10, n))
     for _ in range(n_steps):
         for row in range(p):
-            step(u[row], v[row], dt, u0[row], beta[row], inv_tau[row], inv_tau_prime[row], weights[row],
-                  feedback[row], work)
+            step(u[row], v[row], dt, u0, beta, inv_tau, inv_tau_prime, weights, row, feedback[row], work)
 
 
 @njit(cache=True, nogil=True)
@@ -95,7 +97,7 @@ def rk4_steps_recording(u, v, dt, n_steps, first_recorded, u0, beta, inv_tau, in
             if recording:
                 left_u[:] = u_row
                 left_v[:] = v_row
-            step(u_row, v_row, dt, u0[row], beta[row], inv_tau[row], inv_tau_prime[row], weights[row], zero, work)
+            step(u_row, v_row, dt, u0, beta, inv_tau, inv_tau_prime, weights, row, zero, work)
             if recording:
                 crossed = False
                 for i in range(n):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from sim import matsuoka_kernel
-from sim.matsuoka import NetworkBatch, _compiled_params, _rk4, integrate_batch, thesis_chapter6_network
+from sim.matsuoka import NetworkBatch, _rk4, integrate_batch, thesis_chapter6_network
 
 
 def _random_batch(p: int, n: int, seed: int) -> NetworkBatch:
@@ -27,9 +27,9 @@ def test_compiled_steps_equal_numpy_rk4_with_feedback(n):
     feedback = rng.normal(0, 0.5, (16, n))
     u_ref, v_ref = u.copy(), v.copy()
     for _ in range(400):
-        u_ref, v_ref = _rk4(u_ref, v_ref, 0.02, batch.params(), feedback)
+        u_ref, v_ref = _rk4(u_ref, v_ref, 0.02, batch.kernel_params(), feedback)
     u_new, v_new = u.copy(), v.copy()
-    matsuoka_kernel.rk4_steps(u_new, v_new, 0.02, 400, *_compiled_params(batch)[:4], _compiled_params(batch)[4],
+    matsuoka_kernel.rk4_steps(u_new, v_new, 0.02, 400, *batch.kernel_params(),
                               feedback)
     assert np.abs(u_new - u_ref).max() < 1e-12 and np.abs(v_new - v_ref).max() < 1e-12
     assert np.abs(u_ref).max() > 0.1  # the states moved: the comparison is not between two zeros
@@ -42,13 +42,13 @@ def test_recorded_steps_are_exactly_the_sign_changes_numpy_sees():
     dt, n_steps, first = 0.05, 1200, 500
     expected, u_ref, v_ref = [], u.copy(), v.copy()
     for k in range(n_steps):
-        u_next, v_next = _rk4(u_ref, v_ref, dt, batch.params(), np.zeros_like(u_ref))
+        u_next, v_next = _rk4(u_ref, v_ref, dt, batch.kernel_params(), np.zeros_like(u_ref))
         if k >= first:
             for row in np.flatnonzero(((u_ref > 0) != (u_next > 0)).any(axis=1)):
                 expected.append((k, row))
         u_ref, v_ref = u_next, v_next
     steps, rows, u_left, _, u_right, _ = matsuoka_kernel.rk4_steps_recording(
-        u, v, dt, n_steps, first, *_compiled_params(batch))
+        u, v, dt, n_steps, first, *batch.kernel_params())
     assert len(expected) > 50  # the networks oscillate: there is something to record
     assert list(zip(steps.tolist(), rows.tolist())) == expected
     assert ((u_left > 0) != (u_right > 0)).any(axis=1).all()
