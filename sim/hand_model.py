@@ -38,12 +38,13 @@ from typing import Literal
 
 import numpy as np
 
-from sim import physics_util  # noqa: F401  (chooses the GL backend before dm_control loads)
+from sim.physics_util import yaw_and_tilt  # (chooses the GL backend before dm_control loads)
 from dm_control import mjcf  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402
 import mujoco  # noqa: E402
 
+from pipeline.settings import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, Each, Interval, Options, Pair, Relation, Settings  # noqa: E402
 from sim.contact_sensing import object_centre, sphere_contact  # noqa: E402
 from sim.grasp_force import distribute  # noqa: E402
 from sim.matsuoka import MatsuokaNetwork, NetworkStepper, motion_triggers, output, thesis_chapter6_network  # noqa: E402
@@ -61,7 +62,7 @@ Motion = Literal["rotate", "lift", "slide"]
 
 # ---------------------------------------------------------------- geometry and kinematics
 @dataclass(frozen=True)
-class HandGeometry:
+class HandGeometry(Settings):
     """Dimensions of the hand (m).  The thesis gives no link lengths; these are chosen so that
     every object of 50–80 mm is reachable with all joints inside Table 6.2's ranges."""
 
@@ -70,15 +71,11 @@ class HandGeometry:
     proximal_m: float = 0.06
     distal_m: float = 0.06  # joint 3 → fingertip centre
     fingertip_radius_m: float = 0.01
-    joint_ranges: tuple = THESIS_JOINT_RANGES
+    joint_ranges: tuple = THESIS_JOINT_RANGES  # (min, max) of joints 1, 2, 3
 
-    def __post_init__(self):
-        for name in ("base_radius_m", "finger_depth_m", "proximal_m", "distal_m", "fingertip_radius_m"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        ranges = np.asarray(self.joint_ranges, dtype=float)
-        if ranges.shape != (3, 2) or np.any(ranges[:, 0] >= ranges[:, 1]):
-            raise ValueError(f"joint_ranges must be three (min, max) pairs with min < max, got {self.joint_ranges!r}")
+    CONSTRAINTS = {**{name: POSITIVE for name in ("base_radius_m", "finger_depth_m", "proximal_m", "distal_m",
+                                                  "fingertip_radius_m")},
+                   "joint_ranges": Each(Pair(), 3)}
 
     @property
     def limits(self) -> np.ndarray:
@@ -161,7 +158,7 @@ def finger_velocities(object_velocity, object_angular_velocity, contact_offsets)
 
 # ---------------------------------------------------------------- the MuJoCo model
 @dataclass(frozen=True)
-class ObjectSpec:
+class ObjectSpec(Settings):
     diameter_mm: float = 50.0
     length_m: float = 0.08
     mass_kg: float = 0.05
@@ -172,14 +169,10 @@ class ObjectSpec:
     # below the contacts, where a two-finger grasp about one contact axis is stable.
     grasp_offset_m: float = 0.0
 
-    def __post_init__(self):
-        if not (10.0 <= self.diameter_mm <= 150.0):
-            raise ValueError(f"diameter_mm must be within 10–150 mm, got {self.diameter_mm!r}")
-        if abs(self.grasp_offset_m) > self.length_m / 2:
-            raise ValueError(f"grasp_offset_m {self.grasp_offset_m!r} is off the object (length {self.length_m!r} m)")
-        for name in ("length_m", "mass_kg", "friction"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+    CONSTRAINTS = {"diameter_mm": Interval(10.0, 150.0), "length_m": POSITIVE, "mass_kg": POSITIVE,
+                   "friction": POSITIVE, "spin_friction_m": NON_NEGATIVE, "grasp_offset_m": Interval()}
+    RELATIONS = (Relation(("grasp_offset_m", "length_m"), "|grasp_offset_m| <= length_m / 2 (on the object)",
+                          lambda offset, length: abs(offset) <= length / 2),)
 
     @property
     def radius_m(self) -> float:
@@ -328,7 +321,7 @@ def set_joint_angles(physics: mjcf.Physics, model: HandModel, q) -> None:
 
 # ---------------------------------------------------------------- the controller
 @dataclass(frozen=True)
-class ControllerParams:
+class ControllerParams(Settings):
     """The CPG controller's knobs.  Gains the thesis gives are its values; the rest are ours.
 
     ``feedback_gain`` (k_s) and ``velocity_gain`` (k_w) are ours: the thesis gives no k_s, and
@@ -373,18 +366,11 @@ class ControllerParams:
     back_duration_s: float = 2.5
     home_radius_m: float = 0.058  # preset initial position, outside every object up to 80 mm
 
-    def __post_init__(self):
-        if self.motion not in ("rotate", "lift", "slide"):
-            raise ValueError(f"motion must be 'rotate', 'lift' or 'slide', got {self.motion!r}")
-        for name in ("control_period_s", "approach_speed_m_s", "touch_threshold_n",
-                     "release_clearance_m", "release_speed_m_s", "back_duration_s", "home_radius_m",
-                     "min_normal_force_n", "grasp_settle_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        if self.feedback_gain < 0:
-            raise ValueError(f"feedback_gain must be >= 0, got {self.feedback_gain!r}")
-        if not self.friction_safety >= 1:
-            raise ValueError(f"friction_safety must be >= 1, got {self.friction_safety!r}")
+    CONSTRAINTS = {"motion": Options(("rotate", "lift", "slide")), "feedback_gain": NON_NEGATIVE,
+                   "friction_safety": AT_LEAST_ONE,
+                   **{name: POSITIVE for name in ("control_period_s", "approach_speed_m_s", "touch_threshold_n",
+                                                  "release_clearance_m", "release_speed_m_s", "back_duration_s",
+                                                  "home_radius_m", "min_normal_force_n", "grasp_settle_s")}}
 
     @property
     def assignment(self) -> tuple:
@@ -759,15 +745,6 @@ class HandRun:
         return self.up * self.object_position[:, 2]
 
 
-def _yaw_and_tilt(quats) -> tuple[np.ndarray, np.ndarray]:
-    """Yaw (wrapped) and tilt of the object axis from the vertical, for quaternions (samples, 4)."""
-    w, x, y, z = np.asarray(quats, dtype=float).T
-    r00 = 1 - 2 * (y * y + z * z)
-    r10 = 2 * (x * y + w * z)
-    r22 = 1 - 2 * (x * x + y * y)
-    return np.arctan2(r10, r00), np.arccos(np.clip(r22, -1.0, 1.0))
-
-
 def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
                   geometry: HandGeometry = HandGeometry(), timestep_s: float = 0.001,
                   table: bool | None = None) -> HandRun:
@@ -809,9 +786,7 @@ def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
         phase[i] = [phase_index[f.phase] for f in task.fingers]
     wall = time.perf_counter() - wall
     pose = qpos[:, object_qpos]
-    yaw, tilt = _yaw_and_tilt(pose[:, 3:])
-    # Unwrap the yaw sample to sample (the object turns far less than π per control period).
-    yaw = np.concatenate([[0.0], np.cumsum(np.angle(np.exp(1j * np.diff(yaw))))]) if n else yaw
+    yaw, tilt = yaw_and_tilt(pose[:, 3:])  # the object turns far less than π per control period
     joint_angles = qpos[:, task._qpos].reshape(n, N_FINGERS, 3)
     joint_targets = ctrl[:, task._ctrl].reshape(n, N_FINGERS, 3)
     return HandRun(t=t, y=y, feedback=feedback, angular_velocity_cmd=angular_velocity_cmd[:, 2],

@@ -91,10 +91,11 @@ select_gl_backend()
 
 
 def yaw_and_tilt(quaternions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation about the world vertical axis (unwrapped over time) and tilt of the body's z axis.
+    """Rotation about the world vertical axis since the first sample, and tilt of the body's z axis.
 
     ``quaternions``: (T, 4) MuJoCo (w, x, y, z) orientations of one body over time.
-    Yaw is the heading of the body's x axis projected on the horizontal plane;
+    Yaw is the heading of the body's x axis projected on the horizontal plane, unwrapped sample
+    to sample (the body turns less than π between samples) and counted from 0 at the first;
     tilt is the angle between the body's z axis and the world's.
     """
     q = np.atleast_2d(np.asarray(quaternions, dtype=float))
@@ -102,7 +103,8 @@ def yaw_and_tilt(quaternions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     r00 = 1 - 2 * (y * y + z * z)
     r10 = 2 * (x * y + w * z)
     r22 = 1 - 2 * (x * x + y * y)
-    yaw = np.unwrap(np.arctan2(r10, r00))
+    heading = np.arctan2(r10, r00)
+    yaw = np.concatenate([[0.0], np.cumsum(np.angle(np.exp(1j * np.diff(heading))))]) if len(heading) else heading
     tilt = np.arccos(np.clip(r22, -1.0, 1.0))
     return yaw, tilt
 

@@ -82,7 +82,11 @@ class Params(Settings):
                    "timestep_s": Interval(0, 0.003, "right"),
                    **{name: POSITIVE for name in ("duration_s", "object_mass_kg", "rotate_object_length_m",
                                                   "lift_object_length_m", "lift_grasp_depth_m", "back_duration_s",
-                                                  "lift_back_duration_s", "drop_distance_m", "max_tilt_rad")}}
+                                                  "lift_back_duration_s", "drop_distance_m", "max_tilt_rad")},
+                   # The controller's own constraints on the knobs it takes from here.
+                   **{name: ControllerParams.CONSTRAINTS[name] for name in ("feedback_gain", "min_normal_force_n",
+                                                                           "friction_safety")},
+                   "lift_feedback_gain": ControllerParams.CONSTRAINTS["feedback_gain"]}
 
     def cases(self) -> list[tuple[str, float]]:
         """The results.md rows: rotation, then lifting."""

@@ -25,7 +25,7 @@ def test_yaw_and_tilt_of_a_designed_motion():
     found_yaw, found_tilt = physics_util.yaw_and_tilt(_mujoco(rotation))
     # Rz(yaw) Ry(tilt) turns the body z axis by exactly tilt from the vertical and heads its x axis at yaw.
     np.testing.assert_allclose(found_tilt, tilt, atol=1e-7)
-    np.testing.assert_allclose(found_yaw, yaw, atol=1e-9)
+    np.testing.assert_allclose(found_yaw, yaw - yaw[0], atol=1e-9)  # counted from the first sample
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
@@ -36,7 +36,7 @@ def test_yaw_and_tilt_equal_scipy_on_random_orientations(sign):
     z_axis, x_axis = rotation.apply([0.0, 0.0, 1.0]), rotation.apply([1.0, 0.0, 0.0])
     np.testing.assert_allclose(found_tilt, np.arccos(np.clip(z_axis[:, 2], -1, 1)), atol=1e-7)
     heading = np.arctan2(x_axis[:, 1], x_axis[:, 0])
-    np.testing.assert_allclose(np.angle(np.exp(1j * (found_yaw - heading))), 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (found_yaw - (heading - heading[0])))), 0.0, atol=1e-9)
 
 
 def test_euler_zyx_equals_scipy():
@@ -44,15 +44,6 @@ def test_euler_zyx_equals_scipy():
                                                            np.linspace(2.5, -2.5, 50)]))
     expected = rotation.as_euler("ZYX")  # columns z, y, x
     np.testing.assert_allclose(physics_util.euler_zyx(_mujoco(rotation)), expected[:, ::-1], atol=1e-9)
-
-
-def test_hand_model_yaw_and_tilt_equal_scipy():
-    from sim.hand_model import _yaw_and_tilt  # the hand's own copy (object yaw wrapped)
-
-    yaw, tilt, rotation = _designed()
-    found_yaw, found_tilt = _yaw_and_tilt(_mujoco(rotation))
-    np.testing.assert_allclose(found_tilt, tilt, atol=1e-7)
-    np.testing.assert_allclose(np.angle(np.exp(1j * (found_yaw - yaw))), 0.0, atol=1e-9)
 
 
 def test_mean_rate_is_the_least_squares_slope_inside_the_window():
