@@ -281,6 +281,7 @@ stages:
         - sim/fingertip.py
         - sim/fingertip_figures.py
         - sim/fingertip_model.py
+        - sim/fingertip_rotation.py
         - sim/matsuoka.py
         - sim/matsuoka_kernel.py
         - sim/physics_util.py
@@ -318,6 +319,7 @@ stages:
       - sim/fingertip.py
       - sim/fingertip_figures.py
       - sim/fingertip_model.py
+      - sim/fingertip_rotation.py
       - sim/matsuoka.py
       - sim/matsuoka_kernel.py
       - sim/physics_util.py

@@ -29,23 +29,23 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sim.fingertip import CpgDriver, simulate_rotation, thesis_chapter5_network  # noqa: E402
+from pipeline.demo_rotate import PATTERNS, pattern_of  # noqa: E402
+from sim.fingertip_rotation import CpgDriver, PatternDriver, simulate_rotation, thesis_chapter5_network  # noqa: E402
 from sim.fingertip_model import ControlGains, FeedbackLaw, FingertipPhysics, FingertipTask  # noqa: E402
 from sim.matsuoka import NetworkStepper, rk4_step  # noqa: E402
 
 
 def grasping_state(seconds: float = 2.0):
-    """A FingertipPhysics holding the object with all four fingers, and its state vector."""
-    sim = FingertipPhysics()
-    task = FingertipTask(sim, ControlGains(), 1.0, np.full(4, 0.6))
-    task.hold_until_s = 1e9
-    task.command(0.0, np.ones(4, dtype=bool), np.zeros(4, dtype=bool))
-    for k in range(int(seconds / 0.005)):
-        sim.set_tip_forces(task.control(k * 0.005))
-        sim.step(5)
+    """A FingertipPhysics holding the object with all four fingers, its task and its state vector."""
+    sim = FingertipPhysics.of()
+    task = FingertipTask(PatternDriver(pattern_of(PATTERNS["A"]), 0.8), ControlGains(), 0.005, settle_s=1e9)
+    task.initialize_episode(sim)
+    for _ in range(int(seconds / 0.005)):
+        task.control_step()
+        mujoco.mj_step(sim.model.ptr, sim.data.ptr, 5)
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    state = np.empty(mujoco.mj_stateSize(sim._model, spec))
-    mujoco.mj_getState(sim._model, sim._data, state, spec)
+    state = np.empty(mujoco.mj_stateSize(sim.model.ptr, spec))
+    mujoco.mj_getState(sim.model.ptr, sim.data.ptr, state, spec)
     return sim, task, state, spec
 
 
@@ -61,32 +61,32 @@ def best(function, repeats: int) -> float:
 def closed_loop_cost(seconds: float, repeats: int, control_dt: float) -> dict:
     """CPU time of ``simulate_rotation`` and of raw ``mj_step`` replaying its motor forces."""
     network, law = thesis_chapter5_network("5.2"), FeedbackLaw()
-    replay_sim = FingertipPhysics()
+    replay_sim = FingertipPhysics.of()
     steps = int(round(seconds / replay_sim.spec.timestep_s))
     substeps = int(round(control_dt / replay_sim.spec.timestep_s))
     cpu_times, commands = [], []
-    original = FingertipPhysics.set_tip_forces
+    original = FingertipTask.control
     for repeat in range(repeats + 1):
         log = []
         if repeat == 0:
-            FingertipPhysics.set_tip_forces = lambda self, forces: (log.append(list(forces)), original(self, forces))
+            FingertipTask.control = lambda self, t: log.append(original(self, t)) or log[-1]
         try:
             episode = simulate_rotation(CpgDriver(network, law, control_dt), seconds, control_dt=control_dt)
         finally:
-            FingertipPhysics.set_tip_forces = original
+            FingertipTask.control = original
         if repeat == 0:
             commands = log  # the first run carried the logging hook: not timed
         else:
             cpu_times.append(episode.cpu_s)
+    model, data = replay_sim.model.ptr, replay_sim.data.ptr
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    replay_state = np.empty(mujoco.mj_stateSize(replay_sim._model, spec))
-    mujoco.mj_getState(replay_sim._model, replay_sim._data, replay_state, spec)
+    replay_state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, replay_state, spec)
 
     def replay():
-        mujoco.mj_setState(replay_sim._model, replay_sim._data, replay_state, spec)
-        ctrl, model, data = replay_sim._data.ctrl, replay_sim._model, replay_sim._data
+        mujoco.mj_setState(model, data, replay_state, spec)
         for forces in commands:
-            ctrl[:12] = forces
+            data.ctrl[:12] = forces
             mujoco.mj_step(model, data, substeps)
 
     replay_s = best(replay, repeats)
@@ -117,11 +117,11 @@ def main(argv=None) -> int:
 
     sim, task, state, spec = grasping_state()
     steps = int(round(args.seconds / sim.spec.timestep_s))
-    print(f"model: {sim._model.nbody} bodies, {sim._model.nv} dofs; contacts in the grasping state: {sim._data.ncon}")
+    print(f"model: {sim.model.ptr.nbody} bodies, {sim.model.ptr.nv} dofs; contacts in the grasping state: {sim.data.ptr.ncon}")
 
     def held():
-        mujoco.mj_setState(sim._model, sim._data, state, spec)
-        mujoco.mj_step(sim._model, sim._data, steps)
+        mujoco.mj_setState(sim.model.ptr, sim.data.ptr, state, spec)
+        mujoco.mj_step(sim.model.ptr, sim.data.ptr, steps)
 
     held_s = best(held, args.repeats)
     print(f"raw mujoco.mj_step, four-finger grasp, controls held: {held_s / steps * 1e6:.1f} us/step")
@@ -135,8 +135,8 @@ def main(argv=None) -> int:
     stepper = NetworkStepper(network, u, v)
     stepper.step(0.005)  # load the compiled kernel (numba's disk cache) before timing
     cpg_s = best(lambda: [stepper.step(0.005, law(np.zeros(4))) for _ in range(calls)], 1) / calls
-    mujoco.mj_setState(sim._model, sim._data, state, spec)
-    mujoco.mj_forward(sim._model, sim._data)
+    mujoco.mj_setState(sim.model.ptr, sim.data.ptr, state, spec)
+    mujoco.mj_forward(sim.model.ptr, sim.data.ptr)
     control_s = best(lambda: [task.control(1.0) for _ in range(calls)], 1) / calls
     print(f"per control step: CPG NetworkStepper.step + feedback {cpg_s * 1e6:.1f} us (rk4_step: "
           f"{rk4_s * 1e6:.1f} us), force laws {control_s * 1e6:.1f} us")

@@ -6,7 +6,7 @@ weight (1.2–3.6, Table 5.1: 2.3), τ 0.6–1.3 (0.9), τ′ 6–18 (12.0), β 
 output's scale only).  Stage one integrates all of them (RK4, ``integrate_batch``) from two
 starts and scores the steady pattern with the project's ``pipeline.cycles.check_rules`` (the
 contact stage's rules and tolerance from params.yaml); stage two runs the best
-``--physics`` networks in the fingertip simulator (``sim.fingertip.simulate_rotation``, the
+``--physics`` networks in the fingertip simulator (``sim.fingertip_rotation.simulate_rotation``, the
 stage's defaults, Eq. 5.4 feedback off, 30 s) and reports whether they rotate the object
 (|rotation per cycle| > 0.05 rad without a drop).
 
@@ -29,7 +29,8 @@ import numpy as np
 
 from pipeline.cycles import check_rules
 from pipeline.params import read_params_file
-from sim.fingertip import CpgDriver, Params as FingertipParams, rotation_metrics, simulate_rotation
+from sim.fingertip import Params as FingertipParams
+from sim.fingertip_rotation import CpgDriver, rotation_metrics, simulate_rotation
 from sim.matsuoka import CHAPTER5_STRUCTURE, FINGERS, MatsuokaNetwork, NetworkBatch, integrate_batch
 
 RANGES = {"tau": (0.6, 1.3), "tau_prime": (6.0, 18.0), "beta": (2.0, 4.5), "weight": (1.2, 3.6)}

@@ -17,8 +17,8 @@ import dataclasses
 from pathlib import Path
 
 from sim import disturbance
-from sim.fingertip import (CpgDriver, Params as FingertipParams, read_network, rotation_metrics, simulate_rotation,
-                           thesis_chapter5_network)
+from sim.fingertip import Params as FingertipParams, read_network
+from sim.fingertip_rotation import CpgDriver, rotation_metrics, simulate_rotation, thesis_chapter5_network
 
 FRACTIONS = (1.0, 0.5, 0.25)
 

@@ -14,7 +14,7 @@ stands there ("the fingers motions are stopped at the desired position", line 88
 compares the push window with the same window one CPG period earlier, since the rotation rate
 changes over the cycle.  The network is the thesis' Table 5.1 constants on
 ``sim.matsuoka.CHAPTER5_STRUCTURE`` (the Fig. 5.1 reconstruction, which breaks the ring>index
-rule: ``sim.fingertip.thesis_chapter5_network``) unless ``network`` names a fitted one.  What the test finds
+rule: ``sim.fingertip_rotation.thesis_chapter5_network``) unless ``network`` names a fitted one.  What the test finds
 and why: docs/disturbance.md (research/disturbance_sweep.py reproduces its numbers).
 """
 from __future__ import annotations
@@ -30,8 +30,9 @@ from pipeline.contract import Files, write_json
 from pipeline.errors import Defect, InputError
 from pipeline.settings import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, Pair, Relation, Settings
 
-from .fingertip import (CpgDriver, Disturbance, Episode, Params as FingertipParams, read_network, rotation_metrics,
-                        simulate_rotation, thesis_chapter5_network)
+from .fingertip import Params as FingertipParams, read_network
+from .fingertip_rotation import (CpgDriver, Disturbance, Episode, rotation_metrics, simulate_rotation,
+                                 thesis_chapter5_network)
 from .fingertip_model import FINGERS, FeedbackLaw
 from .physics_util import mean_rate
 

@@ -10,12 +10,13 @@ contact and torsional friction (condim 6), since a two-finger grasp can only
 resist pivoting about the line through its contacts through torsional friction.
 Each fingertip carries a touch sensor (the contact log's FSR) and a 3-axis force
 sensor (the thesis' fingertip force sensor, whose vertical value s_z feeds Eq. 5.4).
+``FingertipPhysics`` is the compiled model (a dm_control ``mjcf.Physics``).
 
-Controller (``FingertipTask``): the four motions of Fig. 5.4 per finger —
-approach, rotate, release, back — started by the CPG's motion triggers (a
-contact command starts approach → rotate, a return command release → back),
-with the force laws of Eqs. 5.5–5.8 and the object-position PD compensation
-the thesis adds to the rotating fingers.  ``feedback_input`` is Eq. 5.4.
+Controller (``FingertipTask``, a dm_control ``control.Task``): the four motions of Fig. 5.4
+per finger — approach, rotate, release, back — started by the driver's motion triggers (a
+contact command starts approach → rotate, a return command release → back), with the force
+laws of Eqs. 5.5–5.8 and the object-position PD compensation the thesis adds to the rotating
+fingers.  ``FeedbackLaw`` is Eq. 5.4.
 
 Where the force laws go beyond the thesis' text (which gives their form, not their targets
 or gains) is listed, with the measurements behind each choice, in docs/fingertip_model.md.
@@ -24,6 +25,7 @@ All positions are in metres, forces in newtons, angles in radians.
 """
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 
@@ -32,7 +34,10 @@ from . import physics_util  # noqa: F401  (selects the GL backend before dm_cont
 import mujoco
 import numpy as np
 from dm_control import mjcf
+from dm_control.rl import control
+from dm_env import specs
 
+from .matsuoka import motion_triggers
 from pipeline.settings import FRACTION, NON_NEGATIVE, POSITIVE, Each, Interval, Relation, Settings
 
 FINGERS = ("thumb", "index", "middle", "ring")
@@ -153,104 +158,52 @@ def build_model(spec: ModelSpec = ModelSpec()) -> mjcf.RootElement:
     return root
 
 
-class FingertipPhysics:
-    """The compiled model plus index arrays into MuJoCo's state, resolved once by name.
+class FingertipPhysics(mjcf.Physics):
+    """The compiled rig (dm_control's ``mjcf.Physics``), its named elements read through ``bind``.
 
-    Named elements are looked up through ``physics.bind`` when the object is
-    built; the per-step reads use the resulting addresses into the flat mjData
-    arrays because a bind call costs microseconds and the control loop runs
-    thousands of times per simulated second.
+    Built with ``FingertipPhysics.of(spec)``.  These readers are for tests and analysis; the
+    control loop (``FingertipTask``) resolves the same elements' addresses once, since a bind
+    per element and step would cost more than the physics step.
     """
 
-    def __init__(self, spec: ModelSpec = ModelSpec()):
-        self.spec = spec
-        self.mjcf_model = build_model(spec)
-        self.physics = mjcf.Physics.from_mjcf_model(self.mjcf_model)
-        find = self.mjcf_model.find
-        joints = [find("joint", f"{f}_{a}") for f in FINGERS for a in "xyz"]
-        self.tip_qpos = np.asarray(self.physics.bind(joints).qposadr, dtype=int).reshape(4, 3)
-        self.tip_qvel = np.asarray(self.physics.bind(joints).dofadr, dtype=int).reshape(4, 3)
-        actuators = [find("actuator", f"{f}_{a}") for f in FINGERS for a in "xyz"]
-        self.tip_ctrl = np.asarray([self.physics.model.name2id(a.full_identifier, "actuator") for a in actuators])
-        if not np.array_equal(self.tip_ctrl, np.arange(self.tip_ctrl[0], self.tip_ctrl[0] + 12)):
-            raise RuntimeError("fingertip actuators are expected to be consecutive")
-        self._ctrl_slice = slice(int(self.tip_ctrl[0]), int(self.tip_ctrl[0]) + 12)
-        touch = [find("sensor", f"{f}_touch") for f in FINGERS]
-        self.touch_adr = np.asarray(self.physics.bind(touch).adr, dtype=int)
-        force = [find("sensor", f"{f}_force") for f in FINGERS]
-        self.force_adr = np.asarray(self.physics.bind(force).adr, dtype=int)[:, None] + np.arange(3)
-        free = find("joint", "object")
-        self.object_qpos = int(self.physics.bind(free).qposadr)
-        self.object_qvel = int(self.physics.bind(free).dofadr)
-        self.object_body = int(self.physics.bind(find("body", "object")).element_id)
-        self.tip_geoms = np.asarray(self.physics.bind([find("geom", f) for f in FINGERS]).element_id, dtype=int)
-        self.object_geom = int(self.physics.bind(find("geom", "object")).element_id)
-        self.home = spec.home_points()
-        self._contact_force = np.zeros(6)
-        self._model, self._data = self.physics.model.ptr, self.physics.data.ptr
+    spec: ModelSpec
+    mjcf_model: mjcf.RootElement
 
-    # ---- state
-    def reset(self) -> None:
-        with self.physics.reset_context():
-            pass
+    @classmethod
+    def of(cls, spec: ModelSpec = ModelSpec()) -> "FingertipPhysics":
+        model = build_model(spec)
+        physics = cls.from_mjcf_model(model)
+        physics.spec, physics.mjcf_model = spec, model
+        return physics
 
-    def step(self, n_steps: int = 1) -> None:
-        """Advance the physics by ``n_steps`` MuJoCo steps (raw mj_step; controls held)."""
-        mujoco.mj_step(self._model, self._data, n_steps)
+    def elements(self, kind: str, names) -> list:
+        """The model's elements of ``kind`` with these names, in their order."""
+        return [self.mjcf_model.find(kind, name) for name in names]
 
-    @property
-    def time(self) -> float:
-        return float(self._data.time)
+    def tip_joints(self) -> list:
+        """The 12 fingertip slide joints (x, y, z per finger, in FINGERS order); motors alike."""
+        return self.elements("joint", [f"{f}_{a}" for f in FINGERS for a in "xyz"])
 
     def tip_positions(self) -> np.ndarray:
         """(4, 3) world positions of the fingertip centres."""
-        return self.home + self._data.qpos[self.tip_qpos]
+        return np.array(self.bind(self.elements("body", FINGERS)).xpos)
 
     def tip_velocities(self) -> np.ndarray:
-        return self._data.qvel[self.tip_qvel]
+        return np.array(self.bind(self.tip_joints()).qvel).reshape(4, 3)
 
     def object_position(self) -> np.ndarray:
-        return self._data.qpos[self.object_qpos:self.object_qpos + 3].copy()
+        return np.array(self.bind(self.mjcf_model.find("joint", "object")).qpos[:3])
 
     def object_quaternion(self) -> np.ndarray:
-        return self._data.qpos[self.object_qpos + 3:self.object_qpos + 7].copy()
+        return np.array(self.bind(self.mjcf_model.find("joint", "object")).qpos[3:])
 
     def object_velocity(self) -> np.ndarray:
         """Linear velocity of the object centre (world frame)."""
-        return self._data.qvel[self.object_qvel:self.object_qvel + 3].copy()
+        return np.array(self.bind(self.mjcf_model.find("joint", "object")).qvel[:3])
 
     def touch(self) -> np.ndarray:
         """(4,) normal contact force on each fingertip [N] (the simulated FSR)."""
-        return self._data.sensordata[self.touch_adr]
-
-    def tip_contact_forces(self) -> np.ndarray:
-        """(4, 3) force the object exerts on each fingertip, world frame (the fingertip force sensor).
-
-        Summed over the fingertip's contacts with ``mj_contactForce``, which
-        returns the force in the contact frame acting on the contact's second geom.
-        """
-        forces = np.zeros((4, 3))
-        data = self._data
-        for k in range(data.ncon):
-            contact = data.contact[k]
-            g1, g2 = contact.geom1, contact.geom2
-            if self.object_geom not in (g1, g2):
-                continue
-            tip = np.flatnonzero(self.tip_geoms == (g2 if g1 == self.object_geom else g1))
-            if tip.size == 0:
-                continue
-            mujoco.mj_contactForce(self._model, data, k, self._contact_force)
-            world = contact.frame.reshape(3, 3).T @ self._contact_force[:3]
-            # contact.frame's normal points from geom1 to geom2; the force acts on geom2.
-            forces[tip[0]] += world if g2 != self.object_geom else -world
-        return forces
-
-    def set_tip_forces(self, forces) -> None:
-        """Set the 12 fingertip motor forces (x, y, z per finger, in FINGERS order)."""
-        self._data.ctrl[self._ctrl_slice] = forces
-
-    def set_object_force(self, force) -> None:
-        self._data.xfrc_applied[self.object_body, :3] = force
+        return np.array(self.bind(self.elements("sensor", [f"{f}_touch" for f in FINGERS])).sensordata)
 
     def tip_sensor_forces(self) -> np.ndarray:
         """(4, 3) fingertip force sensor readings: the force the object exerts on each fingertip.
@@ -259,7 +212,29 @@ class FingertipPhysics:
         i.e. minus the contact force on the pad; the sign is flipped so that a
         fingertip pressed upward by the object reads +z, as in the thesis' Fig. 5.9.
         """
-        return -self._data.sensordata[self.force_adr]
+        return -np.array(self.bind(self.elements("sensor", [f"{f}_force" for f in FINGERS])).sensordata).reshape(4, 3)
+
+    def tip_contact_forces(self) -> np.ndarray:
+        """(4, 3) force the object exerts on each fingertip, world frame, summed over the fingertip's
+        contacts with ``mj_contactForce`` (which returns the force in the contact frame acting on
+        the contact's second geom): the independent reference for the force sensors."""
+        tip_geoms = np.array(self.bind(self.elements("geom", FINGERS)).element_id)
+        object_geom = int(self.bind(self.mjcf_model.find("geom", "object")).element_id)
+        forces, wrench = np.zeros((4, 3)), np.zeros(6)
+        for k, contact in enumerate(self.data.contact):
+            g1, g2 = contact.geom1, contact.geom2
+            tip = np.flatnonzero(tip_geoms == (g2 if g1 == object_geom else g1))
+            if object_geom not in (g1, g2) or tip.size == 0:
+                continue
+            mujoco.mj_contactForce(self.model.ptr, self.data.ptr, k, wrench)
+            world = contact.frame.reshape(3, 3).T @ wrench[:3]
+            # contact.frame's normal points from geom1 to geom2; the force acts on geom2.
+            forces[tip[0]] += world if g2 != object_geom else -world
+        return forces
+
+    def set_tip_forces(self, forces) -> None:
+        """Set the 12 fingertip motor forces (x, y, z per finger, in FINGERS order)."""
+        self.bind(self.elements("actuator", [f"{f}_{a}" for f in FINGERS for a in "xyz"])).ctrl = forces
 
 
 # --------------------------------------------------------------------------- controller
@@ -342,25 +317,33 @@ class FeedbackLaw(Settings):
         return -self.gain * np.maximum(0.0, np.asarray(s_z, dtype=float) + self.s_min_n)
 
 
-class FingertipTask:
-    """The four motions of each finger and their force laws, started by motion triggers.
+class FingertipTask(control.Task):
+    """dm_control task: the driver's motion triggers start the four motions of each finger, whose
+    force laws drive the fingertip motors, every ``control_dt`` (``control_step``).
 
-    ``contact_durations_s`` (per finger, NaN for a finger its driver never
-    moves) and ``period_s`` come from the driver's steady rhythm; they set the
-    common angular rate of the object (``rotation_rate``) and each finger's sweep.
-    Every touching finger sweeps in ``direction`` (+1 counter-clockwise seen
-    from above), ``1 / sweep_fraction`` times faster than the object's mean rate,
-    and holds still at the end of its planned sweep until its return command, so a
-    contact held longer than the rhythm planned stops the finger (thesis line 882).
+    The ``driver`` (``sim.fingertip_rotation.CpgDriver`` or ``PatternDriver``) gives each finger's
+    neural output; ``contact_durations_s`` (per finger, NaN for a finger it never moves)
+    and ``period_s`` come from its steady rhythm and set the common angular rate of the
+    object (``rotation_rate``) and each finger's sweep.  Every touching finger sweeps in
+    ``direction`` (+1 counter-clockwise seen from above), ``1 / sweep_fraction`` times faster
+    than the object's mean rate, and holds still at the end of its planned sweep until its
+    return command, so a contact held longer than the rhythm planned stops the finger
+    (thesis line 882).  The fingertips first grasp the object together for ``settle_s``; the
+    driver is stepped from the control step that ends then.  ``disturbance`` (an object with
+    ``force_n``, ``start_s``, ``end_s``) pushes the object.
+
+    ``before_step`` (dm_control's hook, once per physics step) runs ``control_step`` every
+    ``control_dt``; ``sim.fingertip_rotation.simulate_rotation`` calls ``control_step`` itself and
+    advances MuJoCo the whole control period in one ``mujoco.mj_step(..., nstep)``.
     """
 
-    def __init__(self, physics: FingertipPhysics, gains: ControlGains, period_s: float,
-                 contact_durations_s: np.ndarray, direction: int = 1):
-        self.physics = physics
-        self.spec = physics.spec
-        self.gains = gains
-        self.period_s = float(period_s)
-        durations = np.asarray(contact_durations_s, dtype=float)
+    def __init__(self, driver, gains: ControlGains = ControlGains(), control_dt: float = 0.01,
+                 settle_s: float = 0.5, direction: int = 1, disturbance=None):
+        super().__init__()
+        self.driver, self.gains, self.control_dt, self.settle_s = driver, gains, float(control_dt), float(settle_s)
+        self.disturbance = disturbance
+        self.period_s = float(driver.period_s)
+        durations = np.asarray(driver.contact_durations_s, dtype=float)
         longest = np.nanmax(durations) if np.isfinite(durations).any() else self.period_s
         self.rotation_rate = gains.finger_sweep_rad / longest
         # The target moves faster than the mean rate so it arrives after sweep_fraction of the contact.
@@ -371,20 +354,110 @@ class FingertipTask:
         if direction not in (1, -1):
             raise ValueError("direction must be +1 (counter-clockwise seen from above) or -1")
         self.direction = direction
+        self.driven = np.zeros(4, dtype=bool)
+        self.driven[driver.finger_of_neuron] = True
+        # The control step that ends at settle_s (an index, not a float comparison of times).
+        self.handover_step = max(0, int(round(settle_s / control_dt)) - 1)
+        # Before this time rotating fingers only hold (the initial grasp).
+        self.hold_until_s = self.settle_s
+
+    def initialize_episode(self, physics: FingertipPhysics):
+        """Resolve the named elements' addresses once (``_bind_addresses``); every driven finger
+        approaches the object (the initial grasp), the rest stay back."""
+        self._bind_addresses(physics)
         self.home_angle = list(HOME_ANGLES)
         self.mode = [BACK] * 4
         self.mode_start = [0.0] * 4
         self.touch_angle = list(HOME_ANGLES)
         self.hold_angle = list(HOME_ANGLES)
-        self.o_d = np.array([0.0, 0.0, self.spec.center_height_m])
-        # Addresses into MuJoCo's flat state and constants, as Python numbers for ``control``.
-        self._tip_qpos, self._tip_qvel = physics.tip_qpos.tolist(), physics.tip_qvel.tolist()
-        self._touch_adr, self._home_xyz = physics.touch_adr.tolist(), physics.home.tolist()
-        self._object_qpos, self._object_qvel = physics.object_qpos, physics.object_qvel
-        self._o_z, self._contact_radius = float(self.o_d[2]), self.spec.contact_radius
-        self._home_radius, self._clearance = self.spec.home_radius, self.spec.home_clearance_mm / 1000.0
-        # Before this time rotating fingers only hold (the initial grasp).
-        self.hold_until_s = 0.0
+        self.o_d = np.array([0.0, 0.0, physics.spec.center_height_m])
+        self._o_z, self._contact_radius = float(self.o_d[2]), physics.spec.contact_radius
+        self._home_radius, self._clearance = physics.spec.home_radius, physics.spec.home_clearance_mm / 1000.0
+        self.y, self.s = self.driver.output, self.driver.s
+        self._finger_y = np.zeros(4)
+        self._was_active = b""  # which outputs were > 0 at the last step, as bytes (cheap to compare)
+        self._started, self._push_on = False, False
+        self._step, self._steps_since_control = 0, 0
+        self.command(0.0, self.driven, np.zeros(4, dtype=bool))
+
+    def _bind_addresses(self, physics: FingertipPhysics):
+        """Addresses into MuJoCo's flat arrays through ``physics.bind``, as Python numbers for ``control``."""
+        self.spec = spec = physics.spec
+        joints = physics.bind(physics.tip_joints())
+        self._tip_qpos = np.asarray(joints.qposadr, dtype=int).reshape(4, 3).tolist()
+        self._tip_qvel = np.asarray(joints.dofadr, dtype=int).reshape(4, 3).tolist()
+        self._ctrl = np.asarray(physics.bind(physics.elements(
+            "actuator", [f"{f}_{a}" for f in FINGERS for a in "xyz"])).element_id, dtype=int)
+        self._touch_adr = np.asarray(physics.bind(physics.elements(
+            "sensor", [f"{f}_touch" for f in FINGERS])).adr, dtype=int).tolist()
+        force = np.asarray(physics.bind(physics.elements("sensor", [f"{f}_force" for f in FINGERS])).adr, dtype=int)
+        self._force_z = force + 2  # the vertical component of each fingertip's force sensor
+        free = physics.bind(physics.mjcf_model.find("joint", "object"))
+        self._object_qpos, self._object_qvel = int(free.qposadr), int(free.dofadr)
+        self._object_body = int(physics.bind(physics.mjcf_model.find("body", "object")).element_id)
+        self._home_xyz = spec.home_points().tolist()
+        self._data = physics.data.ptr
+
+    # ---- dm_control Task interface
+    def before_step(self, action, physics):
+        if self._steps_since_control == 0:
+            self.control_step()
+        self._steps_since_control = (self._steps_since_control + 1) % self.substeps(physics.timestep())
+
+    def substeps(self, timestep_s: float) -> int:
+        """Physics steps per control step (``control_dt`` is a whole number of them)."""
+        substeps = int(round(self.control_dt / timestep_s))
+        if substeps < 1 or abs(substeps * timestep_s - self.control_dt) > 1e-9:
+            raise ValueError(f"control_dt={self.control_dt} must be a whole multiple of the physics timestep {timestep_s}")
+        return substeps
+
+    def action_spec(self, physics):
+        # The driver is the whole controller: the task takes no external action.
+        return specs.BoundedArray((0,), float, (), (), name="none")
+
+    def get_observation(self, physics):
+        return collections.OrderedDict(y=np.array(self.y, dtype=float), feedback=np.array(self.s, dtype=float),
+                                       touch=physics.touch())
+
+    def get_reward(self, physics):
+        return float(self._data.qvel[self._object_qvel + 5])  # the object's rate of turn about the vertical
+
+    # ---- one control step
+    def control_step(self) -> None:
+        """Sensors → driver (from the hand-over on) → motion triggers → force laws → motors; the push."""
+        k, dt, driver, data = self._step, self.control_dt, self.driver, self._data
+        self._step += 1
+        now = k * dt
+        if k >= self.handover_step:
+            # The force on each fingertip, +z up (as FingertipPhysics.tip_sensor_forces).
+            y = driver.step(dt, -data.sensordata[self._force_z])
+        else:
+            y = driver.output
+        self.y, self.s = y, driver.s
+        if np.array_equal(driver.finger_of_neuron, np.arange(4)):
+            finger_y = y
+        else:
+            finger_y = self._finger_y.copy()
+            finger_y[driver.finger_of_neuron] = y
+        if k >= self.handover_step:
+            if not self._started:
+                # Hand over to the driver: fingers whose neuron is silent let go.
+                self.command(now, np.zeros(4, dtype=bool), self.driven & (finger_y <= 0))
+                self._started, self._was_active = True, (finger_y > 0).tobytes()
+            else:
+                active = (finger_y > 0).tobytes()
+                if active != self._was_active:  # some output crossed 0: a motion trigger
+                    contact, release = motion_triggers(self._finger_y, finger_y)
+                    self.command(now, contact & self.driven, release & self.driven)
+                self._was_active = active
+        self._finger_y = finger_y
+        data.ctrl[self._ctrl] = self.control(now)
+        push = self.disturbance
+        if push is not None:
+            pushing = push.start_s <= now < push.end_s
+            if pushing != self._push_on:
+                data.xfrc_applied[self._object_body, :3] = push.force_n if pushing else (0.0, 0.0, 0.0)
+                self._push_on = pushing
 
     # ---- motion triggers
     def command(self, t: float, contact: np.ndarray, release: np.ndarray) -> None:
@@ -402,10 +475,10 @@ class FingertipTask:
         Plain Python floats on purpose: with four fingers, numpy's per-call cost
         would make the controller dearer than the physics it drives.  MuJoCo's
         state is read as three lists (one conversion each) and indexed with the
-        addresses resolved in ``__init__``.
+        addresses resolved in ``_bind_addresses``.
         """
         g = self.gains
-        data = self.physics._data
+        data = self._data
         qpos, qvel, sensors = data.qpos.tolist(), data.qvel.tolist(), data.sensordata.tolist()
         oq, ov = self._object_qpos, self._object_qvel
         cx, cy, cz = qpos[oq], qpos[oq + 1], qpos[oq + 2]

@@ -18,7 +18,8 @@ import yaml
 
 from pipeline.stage import StageContext
 from sim import disturbance
-from sim.fingertip import CpgDriver, Disturbance, Params as FingertipParams, simulate_rotation, thesis_chapter5_network
+from sim.fingertip import Params as FingertipParams
+from sim.fingertip_rotation import CpgDriver, Disturbance, simulate_rotation, thesis_chapter5_network
 from sim.fingertip_model import FeedbackLaw
 
 # The thesis' test (Table 5.1 network, period 4.0 s; 3 N for 1.5 s) moved four cycles

@@ -23,8 +23,9 @@ from pipeline.pattern import pattern_error
 from pipeline.rawio import read_run
 from pipeline.stage import StageContext
 from sim import fingertip, matsuoka
-from sim.fingertip import (CpgDriver, PatternDriver, analyse_simulated_log, rotation_metrics, simulate_rotation, timing,
-                           thesis_chapter5_network)
+from sim.fingertip import analyse_simulated_log
+from sim.fingertip_rotation import (CpgDriver, PatternDriver, rotation_direction, rotation_metrics, simulate_rotation,
+                                    thesis_chapter5_network, timing)
 from sim.fingertip_model import FINGERS, FingertipPhysics, FingertipTask, ControlGains, ModelSpec
 from sim.matsuoka import NetworkBatch, integrate_batch
 from sim.physics_util import write_contact_log
@@ -55,23 +56,52 @@ def test_static_grasp_holds_the_object_at_rest_and_carries_its_weight():
     assert (episode.touch[last_second] > 0.05).all()
 
 
+def _held_grasp(seconds: float = 2.0):
+    """The four fingertips holding the object (the initial grasp, held longer than the run)."""
+    physics = FingertipPhysics.of()
+    task = FingertipTask(PatternDriver(pattern_of(PATTERNS["A"]), 0.8), ControlGains(), CONTROL_DT, settle_s=10.0)
+    task.initialize_episode(physics)
+    for _ in range(int(round(seconds / CONTROL_DT))):
+        task.control_step()
+        physics.step(task.substeps(physics.timestep()))
+    return physics, task
+
+
 def test_force_sensors_agree_with_mujoco_contact_forces():
-    sim = FingertipPhysics()
-    task = FingertipTask(sim, ControlGains(), 1.0, np.full(4, 0.5))
-    task.hold_until_s = 10.0
-    task.command(0.0, np.ones(4, dtype=bool), np.zeros(4, dtype=bool))
-    for k in range(400):
-        sim.set_tip_forces(task.control(k * CONTROL_DT))
-        sim.step(5)
-    sensor, contact = sim.tip_sensor_forces(), sim.tip_contact_forces()
+    physics, _ = _held_grasp()
+    sensor, contact = physics.tip_sensor_forces(), physics.tip_contact_forces()
     assert np.abs(contact).max() > 0.1
     # The pads weigh 1 g and are at rest: the sensor reads the contact force to well under a millinewton.
     np.testing.assert_allclose(sensor, contact, atol=1e-3)
 
 
+def test_the_fast_loop_equals_a_dm_control_environment():
+    # simulate_rotation steps MuJoCo a whole control step per call; dm_control's Environment steps
+    # the same task one physics step at a time through before_step (its split mj_step2/mj_step1),
+    # so the sensors the controller reads are 1 ms newer there: the runs agree within that.
+    from dm_control.rl import control
+
+    driver_args = (pattern_of(PATTERNS["B"]), 0.8)
+    physics = FingertipPhysics.of()
+    task = FingertipTask(PatternDriver(*driver_args), ControlGains(), CONTROL_DT, settle_s=0.5,
+                         direction=rotation_direction(PatternDriver(*driver_args).contact_durations_s,
+                                                                PatternDriver(*driver_args).onset_phases))
+    env = control.Environment(physics, task, time_limit=4.0)
+    step = env.reset()
+    turned = 0.0
+    while not step.last():
+        step = env.step(np.zeros(0))
+        turned += step.reward * physics.timestep()  # the reward: the object's rate of turn
+    episode = simulate_rotation(PatternDriver(*driver_args), 4.0, control_dt=CONTROL_DT)
+    assert abs(episode.yaw[-1]) > 1.0  # it turned: the comparison is not between two objects at rest
+    assert turned == pytest.approx(episode.yaw[-1], abs=0.05)
+    np.testing.assert_allclose(physics.object_position(), episode.object_position[-1], atol=5e-4)
+    np.testing.assert_array_equal(step.observation["touch"] > 0.05, episode.touch[-1] > 0.05)
+
+
 def test_released_object_falls_freely():
     spec = ModelSpec()
-    sim = FingertipPhysics(spec)
+    sim = FingertipPhysics.of(spec)
     z0 = sim.object_position()[2]
     duration = 1.0
     sim.set_tip_forces(np.zeros(12))
@@ -279,7 +309,7 @@ def test_stage_without_fitted_networks_is_a_note_not_a_failure(tmp_path, capsys)
 
 @pytest.mark.parametrize("table, ring_lag", [("5.2", -0.104), ("5.1", -0.113)])
 def test_the_reconstructed_network_breaks_the_ring_index_rule(table, ring_lag):
-    # What sim.fingertip.thesis_chapter5_network's docstring claims, by the contact stage's own
+    # What sim.fingertip_rotation.thesis_chapter5_network's docstring claims, by the contact stage's own
     # check_rules at params.yaml's tolerance (0.05 of the cycle): two rules kept, ring>index broken.
     from pipeline.cycles import check_rules
     from sim.matsuoka import NetworkBatch, integrate_batch

@@ -72,12 +72,11 @@ def test_top_view_draws_the_object_mark_along_its_yaw():
 
     spec = ModelSpec()
     yaw = 2.0  # rad: the mark (a stripe from the centre to the rim along the object's x axis) points here
-    sim = FingertipPhysics(spec)
-    qpos = sim.physics.data.qpos
-    qpos[sim.object_qpos + 3:sim.object_qpos + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
-    sim.physics.forward()
+    sim = FingertipPhysics.of(spec)
+    sim.bind(sim.mjcf_model.find("joint", "object")).qpos[3:] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+    sim.forward()
     width, height, span = 320, 240, 0.08
-    frame = top_view(sim.physics, width, height, span)
+    frame = top_view(sim, width, height, span)
     assert frame.shape == (height, width, 3) and frame.dtype == np.uint8
 
     def pixel(x_m, y_m):
