@@ -90,6 +90,7 @@ fingertip:
   torsional_friction_m: 0.02
   finger_sweep_rad: 1.0471975511965976
   sweep_fraction: 1.0
+  grip_law: eq_5_7
   drop_distance_m: 0.02
   fsr_threshold_n: 0.1
   cycle_tolerance: 0.15
@@ -110,6 +111,7 @@ disturbance:
   feedback_gain: 2.0
   s_min_n: -0.3
   sweep_fraction: 0.25
+  grip_law: eqs_6_5_to_6_7
   before_window_s: 5.0
   figure_window_s: [20.0, 40.0]
   phase_map_onsets: 8

@@ -342,6 +342,15 @@ def disturbance_text(s: dict, facts: dict) -> list[str]:
     if sweep is not None:
         extra.append(f"Each touching fingertip's target reached the end of its sweep after {_num(sweep)} of its "
                      "planned contact and stood there until the return command.")
+    law = find(s, "grip_law")
+    if law == "eqs_6_5_to_6_7":
+        extra.append("The rotating fingertips' forces gave the object the net wrench of their position laws inside "
+                     "linearised friction cones with the least total normal force (Eqs. 6.5–6.7), at contact points "
+                     "sensed from each fingertip's 6-axis force/torque sensor (Appendix B; Kurita's fingertips sense "
+                     "force only).")
+    elif law == "eq_5_7":
+        extra.append("The rotating fingertips gripped with the least force that kept each inside its friction cone "
+                     "(Eq. 5.7).")
     if onsets is not None and onsets > 1:
         extra.append(f"The test was repeated with the push started at {_num(onsets)} onsets spread over one CPG cycle.")
     return [" ".join([text, *extra])]

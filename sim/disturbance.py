@@ -33,7 +33,7 @@ from pipeline.settings import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, Pa
 from .fingertip import Params as FingertipParams, read_network
 from .fingertip_rotation import (CpgDriver, Disturbance, Episode, rotation_metrics, simulate_rotation,
                                  thesis_chapter5_network)
-from .fingertip_model import FINGERS, FeedbackLaw
+from .fingertip_model import FINGERS, ControlGains, FeedbackLaw
 from .physics_util import mean_rate
 
 RUNS = ("with_feedback", "without_feedback")
@@ -58,6 +58,10 @@ class Params(Settings):
     # this replaces for these runs): "the fingers motions are stopped at the desired
     # position" (line 882), so a contact command held through the push halts the rotation.
     sweep_fraction: float = 0.25
+    # How the rotating fingers hold the object (the fingertip stage's grip_law, which this replaces
+    # for these runs): "eqs_6_5_to_6_7", the forces of Eqs. 6.5–6.7 at the contacts each fingertip's
+    # force/torque sensor gives by Appendix B; "eq_5_7", the thesis' Ch. 5 grip.
+    grip_law: str = "eqs_6_5_to_6_7"
     # The rotation rate before the push is measured over this many seconds before it.
     before_window_s: float = 5.0
     figure_window_s: tuple[float, float] = (20.0, 40.0)
@@ -68,6 +72,7 @@ class Params(Settings):
 
     CONSTRAINTS = {"force_n": NON_NEGATIVE, "start_s": POSITIVE, "phase_map_onsets": AT_LEAST_ONE,
                    "before_window_s": POSITIVE, "figure_window_s": Pair(NON_NEGATIVE), "sweep_fraction": FRACTION,
+                   "grip_law": ControlGains.CONSTRAINTS["grip_law"],
                    # Eq. 5.4's k_s and s_min, as FeedbackLaw takes them.
                    "feedback_gain": FeedbackLaw.CONSTRAINTS["gain"], "s_min_n": FeedbackLaw.CONSTRAINTS["s_min_n"]}
     RELATIONS = (Relation(("start_s", "end_s", "duration_s"), "start_s < end_s < duration_s", lambda a, b, c: a < b < c),
@@ -78,9 +83,9 @@ class Params(Settings):
         """Whether ``network`` names one the cpg stage fits (derived/cpg/<network>.json)."""
         return self.network not in THESIS_NETWORKS
 
-    def fingertip_with_sweep(self, fingertip: FingertipParams) -> FingertipParams:
-        """The fingertip stage's model and controller with this stage's sweep_fraction."""
-        return replace(fingertip, sweep_fraction=self.sweep_fraction)
+    def fingertip_for_disturbance(self, fingertip: FingertipParams) -> FingertipParams:
+        """The fingertip stage's model and controller with this stage's sweep_fraction and grip_law."""
+        return replace(fingertip, sweep_fraction=self.sweep_fraction, grip_law=self.grip_law)
 
     def feedback(self) -> FeedbackLaw:
         return FeedbackLaw(self.feedback_gain, self.s_min_n)
@@ -187,9 +192,9 @@ def phase_map_pushes(params: Params, period_s: float) -> list[Params]:
 
 
 def simulate_pairs(network, pushes: list[Params], fingertip: FingertipParams, map_runs=map) -> list[dict[str, Episode]]:
-    """Both runs (with and without the feedback) for each push, on ``push.fingertip_with_sweep(fingertip)``;
+    """Both runs (with and without the feedback) for each push, on ``push.fingertip_for_disturbance(fingertip)``;
     ``map_runs`` may be a context's parallel map (all runs side by side)."""
-    arguments = [(network, push.feedback() if name == "with_feedback" else None, push, push.fingertip_with_sweep(fingertip))
+    arguments = [(network, push.feedback() if name == "with_feedback" else None, push, push.fingertip_for_disturbance(fingertip))
                  for push in pushes for name in RUNS]
     episodes = list(map_runs(_simulate, arguments))
     return [dict(zip(RUNS, episodes[i:i + len(RUNS)])) for i in range(0, len(episodes), len(RUNS))]
@@ -264,7 +269,8 @@ def write_outputs(episodes: dict[str, Episode], params: Params, fingertip: Finge
     result["settings"] = {"network": params.network, "force_n": params.force_n, "start_s": params.start_s,
                           "end_s": params.end_s, "duration_s": params.duration_s,
                           "feedback_gain": params.feedback_gain, "s_min_n": params.s_min_n,
-                          "sweep_fraction": params.sweep_fraction, "cycle_start_finger": cycle_start_finger,
+                          "sweep_fraction": params.sweep_fraction, "grip_law": params.grip_law,
+                          "cycle_start_finger": cycle_start_finger,
                           "period_s": round(episodes["with_feedback"].period_s, 9)}
     result["thesis_fig_5_8"] = thesis_fig_5_8(result["with_feedback"])
     if undisturbed is not None:
@@ -314,7 +320,7 @@ def run(context, only=None) -> None:
         raise InputError(Defect(context.params_source, "disturbance.network", f"{params.network}: {error}")) from None
     pushes = phase_map_pushes(params, period)
     calm = undisturbed_push(params)
-    arguments = [(network, params.feedback(), calm, calm.fingertip_with_sweep(fingertip))]
+    arguments = [(network, params.feedback(), calm, calm.fingertip_for_disturbance(fingertip))]
     episodes, *later = simulate_pairs(network, pushes, fingertip, context.map)
     (undisturbed,) = context.map(_simulate, arguments)
     result = write_outputs(episodes, params, fingertip, context.derived, context.map, list(zip(pushes[1:], later)),

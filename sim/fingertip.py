@@ -31,7 +31,7 @@ TIMINGS = Path("timings") / "fingertip"
 
 
 MODEL_KNOBS = ("object_diameter_mm", "object_mass_kg", "gravity_m_s2", "friction", "torsional_friction_m")
-GAIN_KNOBS = ("finger_sweep_rad", "sweep_fraction")
+GAIN_KNOBS = ("finger_sweep_rad", "sweep_fraction", "grip_law")
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,9 @@ class Params(Settings):
     # target reaches the end of its sweep after sweep_fraction of its planned contact time.
     finger_sweep_rad: float = ControlGains.finger_sweep_rad
     sweep_fraction: float = ControlGains.sweep_fraction
+    # How the rotating fingers hold the object: "eq_5_7" (the thesis' Ch. 5 grip) or
+    # "eqs_6_5_to_6_7" (the Ch. 6 distribution at contacts sensed by Appendix B; ControlGains).
+    grip_law: str = ControlGains.grip_law
     # The object counts as dropped once its centre strays this far from o_d.
     drop_distance_m: float = 0.02
     # Touch threshold written into the simulated log as its fsr_threshold [N] (None: the

@@ -8,15 +8,19 @@ force motors, starting at 0, 2π/3, π and 4π/3 rad around the object (thumb,
 index, middle, ring).  Fingertip–object friction 1.0 with soft, elliptic-cone
 contact and torsional friction (condim 6), since a two-finger grasp can only
 resist pivoting about the line through its contacts through torsional friction.
-Each fingertip carries a touch sensor (the contact log's FSR) and a 3-axis force
-sensor (the thesis' fingertip force sensor, whose vertical value s_z feeds Eq. 5.4).
+Each fingertip carries a touch sensor (the contact log's FSR) and a 6-axis force/torque
+sensor: the thesis' fingertips have 3-axis force sensors (whose vertical value s_z feeds
+Eq. 5.4); the torque is our addition, for Appendix B's contact sensing (``build_model``).
 ``FingertipPhysics`` is the compiled model (a dm_control ``mjcf.Physics``).
 
 Controller (``FingertipTask``, a dm_control ``control.Task``): the four motions of Fig. 5.4
 per finger — approach, rotate, release, back — started by the driver's motion triggers (a
 contact command starts approach → rotate, a return command release → back), with the force
 laws of Eqs. 5.5–5.8 and the object-position PD compensation the thesis adds to the rotating
-fingers.  ``FeedbackLaw`` is Eq. 5.4.
+fingers.  The rotating fingers hold the object by ``ControlGains.grip_law``: the thesis' Ch. 5
+grip (Eq. 5.7, "eq_5_7") or the Ch. 6 force distribution (Eqs. 6.5–6.7, ``sim.grasp_force``)
+at contacts sensed by Appendix B (``sim.contact_sensing``), "eqs_6_5_to_6_7".  ``FeedbackLaw``
+is Eq. 5.4.
 
 Where the force laws go beyond the thesis' text (which gives their form, not their targets
 or gains) is listed, with the measurements behind each choice, in docs/fingertip_model.md.
@@ -37,8 +41,10 @@ from dm_control import mjcf
 from dm_control.rl import control
 from dm_env import specs
 
+from .contact_sensing import sphere_contact
+from .grasp_force import distribute
 from .matsuoka import motion_triggers
-from pipeline.settings import FRACTION, NON_NEGATIVE, POSITIVE, Each, Interval, Relation, Settings
+from pipeline.settings import FRACTION, NON_NEGATIVE, POSITIVE, Each, Interval, Options, Relation, Settings
 
 FINGERS = ("thumb", "index", "middle", "ring")
 HOME_ANGLES = (0.0, 2.0 * math.pi / 3.0, math.pi, 4.0 * math.pi / 3.0)
@@ -154,7 +160,11 @@ def build_model(spec: ModelSpec = ModelSpec()) -> mjcf.RootElement:
             root.actuator.add("motor", name=f"{finger}_{axis}", joint=f"{finger}_{axis}", gear=(1.0,),
                               ctrllimited=True, ctrlrange=(-spec.max_tip_force_n, spec.max_tip_force_n))
         root.sensor.add("touch", name=f"{finger}_touch", site=f"{finger}_touch")
+        # A 6-axis force/torque sensor at the fingertip's centre.  The thesis' rig senses force
+        # only (3 axes); the torque is this simulation's addition, so that the contact point and
+        # normal can be sensed as Appendix B does (sim.contact_sensing.sphere_contact).
         root.sensor.add("force", name=f"{finger}_force", site=f"{finger}_force")
+        root.sensor.add("torque", name=f"{finger}_torque", site=f"{finger}_force")
     return root
 
 
@@ -240,6 +250,7 @@ class FingertipPhysics(mjcf.Physics):
 # --------------------------------------------------------------------------- controller
 
 APPROACH, ROTATE, RELEASE, BACK = 0, 1, 2, 3
+GRIP_LAWS = ("eq_5_7", "eqs_6_5_to_6_7")
 MOTION_NAMES = ("approach", "rotate", "release", "back")
 
 
@@ -265,6 +276,14 @@ class ControlGains(Settings):
     grip_safety: float = 1.3
     grip_min_n: float = 0.3
     grip_max_n: float = 8.0
+    # How the rotating fingers hold the object: "eq_5_7", the thesis' Ch. 5 grip above (one
+    # squeeze f_c for all); or "eqs_6_5_to_6_7", the Ch. 6 distribution (sim.grasp_force): the
+    # touching rotating fingers' forces give the object the net wrench of their Eq. 5.6 PD forces,
+    # inside the friction cones of μ / grip_safety (μ where that has no solution), each normal
+    # force at least grip_min_n, at the contacts sensed by Appendix B; forces only (the slide-joint
+    # fingertips exert no moment, so Eq. 6.6's soft-finger term is 0).  Where fewer than two
+    # fingers touch, or no forces in the cones balance, Eq. 5.7 holds the object.
+    grip_law: str = "eq_5_7"
     # PD compensation of the object position, shared among the rotating fingers.
     kp_object: float = 1000.0
     kv_object: float = 30.0
@@ -289,7 +308,7 @@ class ControlGains(Settings):
         "release_force_n", "grip_safety", "grip_max_n", "finger_sweep_rad", "release_fraction_of_period",
         "touch_threshold_n")},
         **{name: NON_NEGATIVE for name in ("grip_min_n", "kp_object", "kv_object")},
-        "sweep_fraction": FRACTION,
+        "sweep_fraction": FRACTION, "grip_law": Options(GRIP_LAWS),
         # thumb, index, middle, ring
         "max_sweep_rad": Each(POSITIVE, 4)}
 
@@ -377,6 +396,7 @@ class FingertipTask(control.Task):
         self._finger_y = np.zeros(4)
         self._was_active = b""  # which outputs were > 0 at the last step, as bytes (cheap to compare)
         self._started, self._push_on = False, False
+        self.grasp = None  # the last Eqs. 6.5–6.7 solution (GraspSolution), None where Eq. 5.7 held
         self._step, self._steps_since_control = 0, 0
         self.command(0.0, self.driven, np.zeros(4, dtype=bool))
 
@@ -392,11 +412,25 @@ class FingertipTask(control.Task):
             "sensor", [f"{f}_touch" for f in FINGERS])).adr, dtype=int).tolist()
         force = np.asarray(physics.bind(physics.elements("sensor", [f"{f}_force" for f in FINGERS])).adr, dtype=int)
         self._force_z = force + 2  # the vertical component of each fingertip's force sensor
+        torque = np.asarray(physics.bind(physics.elements("sensor", [f"{f}_torque" for f in FINGERS])).adr, dtype=int)
+        self._force_adr, self._torque_adr = force.tolist(), torque.tolist()
+        self._sensor_sites = np.asarray(physics.bind(physics.elements(
+            "site", [f"{f}_force" for f in FINGERS])).element_id, dtype=int).tolist()
         free = physics.bind(physics.mjcf_model.find("joint", "object"))
         self._object_qpos, self._object_qvel = int(free.qposadr), int(free.dofadr)
         self._object_body = int(physics.bind(physics.mjcf_model.find("body", "object")).element_id)
         self._home_xyz = spec.home_points().tolist()
         self._data = physics.data.ptr
+
+    def sensed_contact(self, finger: int) -> tuple[np.ndarray, np.ndarray]:
+        """(contact point, unit normal into the object), world frame, from the fingertip's
+        force/torque sensor by intrinsic contact sensing (Appendix B).  The sensor reads minus the
+        wrench the object exerts on the fingertip, about its centre (FingertipPhysics.tip_sensor_forces)."""
+        data, radius = self._data, self.spec.tip_radius
+        site, f, m = self._sensor_sites[finger], self._force_adr[finger], self._torque_adr[finger]
+        rotation = data.site_xmat[site].reshape(3, 3)
+        offset = sphere_contact(-(rotation @ data.sensordata[f:f + 3]), -(rotation @ data.sensordata[m:m + 3]), radius)
+        return data.site_xpos[site] + offset, offset / radius
 
     # ---- dm_control Task interface
     def before_step(self, action, physics):
@@ -564,6 +598,9 @@ class FingertipTask(control.Task):
             carried.append((i, erx, ery, -f_t * ery + share_x, f_t * erx + share_y, f_z + share_z))
             mean_x += -erx
             mean_y += -ery
+        if g.grip_law == "eqs_6_5_to_6_7" and self._distributed_forces(carried, (cx, cy, cz), forces):
+            return
+        self.grasp = None
         mean_x, mean_y = mean_x / n, mean_y / n
         # Grip directions: squeeze towards the other rotating fingers (inward normals minus
         # their mean, which sum to zero, so the grip forces cancel on the object) — for two
@@ -593,3 +630,52 @@ class FingertipTask(control.Task):
         grip = g.grip_max_n if g.grip_max_n < grip else grip
         for (i, _, _, fx, fy, fz), (sx, sy) in zip(carried, squeeze):
             forces[3 * i:3 * i + 3] = (fx + grip * sx, fy + grip * sy, fz)
+
+    def _distributed_forces(self, carried, centre, forces) -> bool:
+        """Eqs. 6.5–6.7 for the touching rotating fingers (written into ``forces``; False where fewer
+        than two touch or no forces in the cones balance: then Eq. 5.7 holds the object).
+
+        ``carried``: (finger, e_r x, e_r y, force before the grip) per rotating finger; the object
+        is to receive the net wrench of those forces at the sensed contacts.  A rotating finger
+        off the object presses inward with grip_min_n to regain it."""
+        g, spec, sensors = self.gains, self.spec, self._data.sensordata
+        touching = [c for c in carried if sensors[self._touch_adr[c[0]]] > g.touch_threshold_n]
+        if len(touching) < 2:
+            return False
+        contacts = [self.sensed_contact(c[0]) for c in touching]
+        points = np.array([point for point, _ in contacts]) - np.asarray(centre)
+        normals = np.array([normal for _, normal in contacts])
+        motion = np.array([c[3:] for c in touching])
+        required_force, required_moment = motion.sum(axis=0), np.cross(points, motion).sum(axis=0)
+        for friction in (spec.friction / g.grip_safety, spec.friction):
+            try:
+                # No soft-finger moment in the balance (torsion 0): these fingertips, on slide joints,
+                # cannot exert one; their torsional friction still resists a twist of the object.
+                solution = distribute(points, normals, -required_force, -required_moment, friction, 0.0,
+                                      g.grip_min_n)
+                break
+            except ValueError:
+                continue
+        else:
+            return False
+        self.grasp = GraspSolution(tuple(c[0] for c in touching), points, normals, required_force, required_moment,
+                                   solution.forces, solution.torsion)
+        for (i, *_), force in zip(touching, solution.forces.tolist()):
+            forces[3 * i:3 * i + 3] = force
+        for i, erx, ery, fx, fy, fz in carried:
+            if all(i != c[0] for c in touching):
+                forces[3 * i:3 * i + 3] = (fx - g.grip_min_n * erx, fy - g.grip_min_n * ery, fz)
+        return True
+
+
+@dataclass(frozen=True)
+class GraspSolution:
+    """One control step's Eqs. 6.5–6.7 solution: contacts relative to the object centre (world axes)."""
+
+    fingers: tuple[int, ...]
+    points: np.ndarray  # (contacts, 3) sensed contact points − object centre
+    normals: np.ndarray  # (contacts, 3) sensed unit normals into the object
+    required_force: np.ndarray  # net force the fingers are to exert on the object
+    required_moment: np.ndarray  # and moment about its centre
+    forces: np.ndarray  # (contacts, 3) the distributed fingertip forces
+    torsion: np.ndarray  # (contacts,) their soft-finger moments along the normals

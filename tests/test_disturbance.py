@@ -61,7 +61,7 @@ def pair(tmp_path_factory):
     network = thesis_chapter5_network("5.1")
     episodes = disturbance.simulate_pair(network, params, fingertip, context.map)
     calm = disturbance.undisturbed_push(params)
-    undisturbed = disturbance._simulate((network, params.feedback(), calm, calm.fingertip_with_sweep(fingertip)))
+    undisturbed = disturbance._simulate((network, params.feedback(), calm, calm.fingertip_for_disturbance(fingertip)))
     result = disturbance.write_outputs(episodes, params, fingertip, root / "derived", undisturbed=undisturbed)
     return root, {**episodes, "undisturbed": undisturbed}, result
 
@@ -122,7 +122,7 @@ def test_with_feedback_the_contact_fingers_neurons_are_inhibited_by_the_push(pai
     assert holding
     for k in holding:
         assert with_fb.feedback[first, k].min() < 0  # S_i < 0: the sensor has seen the push
-        # Within 0.1 s each loaded finger's output falls below the unpushed run's (by 0.08–0.23 here).
+        # Within 0.1 s each loaded finger's output falls below the unpushed run's (by 0.06–0.24 here).
         # (Touch impacts had already nudged the states apart by < 0.01, never moving a trigger.)
         gap_at_onset = with_fb.y[onset, k] - without.y[onset, k]
         assert with_fb.y[onset + 10, k] - without.y[onset + 10, k] < gap_at_onset - 0.05
@@ -137,7 +137,7 @@ def test_with_feedback_a_three_finger_grasp_keeps_its_contacts_and_fingers_are_a
     # Thesis line 882: the contact fingers' neurons stay positive through the push ...
     assert set(run["contact_fingers_at_onset"]) == {"thumb", "index", "middle"}
     assert set(run["contact_fingers_at_onset"]) <= set(run["contact_command_kept_through_push"])
-    # ... and Sec. 5.2.3: fingers are added while the object is pushed (2.3 before, 3.0 during).
+    # ... and Sec. 5.2.3: fingers are added while the object is pushed (2.4 before, 3.0 during).
     assert run["fingers_in_contact_during"] > run["fingers_in_contact_before"] + 0.5
     assert run["rotation_rate_after_rad_s"] == pytest.approx(run["rotation_rate_before_rad_s"], rel=0.15)
 
@@ -146,7 +146,7 @@ def test_a_push_on_a_two_finger_grasp_silences_both_and_the_object_is_lost():
     """Eq. 5.4 as printed inhibits the loaded fingers' neurons; on a thumb–ring grasp (7.0 s, 2.5 s after
     the thumb's contact command) both fall silent, both fingers let go and nothing holds the pushed
     object (without the feedback it stays held)."""
-    fingertip = disturbance.Params().fingertip_with_sweep(FingertipParams())
+    fingertip = disturbance.Params().fingertip_for_disturbance(FingertipParams())
     push = Disturbance((0.0, 0.0, 3.0), 7.0, 8.5)
     runs = {}
     for name, law in (("with", FeedbackLaw()), ("without", None)):
@@ -157,14 +157,14 @@ def test_a_push_on_a_two_finger_grasp_silences_both_and_the_object_is_lost():
     onset, during = int(np.searchsorted(t, push.start_s)), (t >= push.start_s) & (t < push.end_s)
     held = runs["with"].touch[onset] > 0.01
     assert [f for f, h in zip(runs["with"].neuron_fingers, held) if h] == ["thumb", "ring"]
-    assert (runs["with"].touch[during] > 0.01).sum(axis=1).mean() < 1.0  # measured 0.33 fingers
+    assert (runs["with"].touch[during] > 0.01).sum(axis=1).mean() < 1.0  # measured 0.27 fingers
     assert runs["with"].displacement.max() > fingertip.drop_distance_m
     assert runs["without"].displacement.max() < 0.015
 
 
 def test_thesis_fig_5_8_contact_commands_kept_rotation_halts_during_the_push_and_resumes_after(pair):
     """Thesis line 882: with the feedback the contact fingers keep issuing the contact command, the
-    rotation halts during the push (here: below 0.2 of the same window a cycle before; measured 0.15)
+    rotation halts during the push (here: below 0.2 of the same window a cycle before; measured 0.19)
     and resumes after it (within 30 % of the rate before), and the object is not dropped."""
     _, _, result = pair
     run = result["with_feedback"]
@@ -295,21 +295,24 @@ def test_thesis_setting_end_to_end(tmp_path):
     assert not without["dropped"]
     assert without["rotation_rate_after_rad_s"] == pytest.approx(without["rotation_rate_before_rad_s"], rel=0.1)
     assert result["settings"]["sweep_fraction"] == 0.25
+    # The grasp forces of Eqs. 6.5–6.7 at contacts sensed by Appendix B, by default.
+    assert result["settings"]["grip_law"] == "eqs_6_5_to_6_7"
     # At 25.0 s (0.5 s after the thumb's contact command) the push meets a thumb–index–middle grasp.
     assert with_fb["contact_fingers_at_onset"] == ["thumb", "index", "middle"]
     assert result["thesis_fig_5_8"]["reproduced"]
     # The phase map: the same push at 8 onsets over one cycle.  Without the feedback the object
     # is never lost and the push leaves the rotation as it was; the printed Eq. 5.4 silences the
-    # loaded neurons of some two-finger grasps, which lose it (measured: 3 of 8), and the halt holds
-    # near the thesis' onset only (measured: 1 of 8, the onset 25.0 s itself).
+    # loaded neurons of some grasps, which lose it (measured: 4 of 8, three of them two-finger grasps,
+    # the fourth thumb–index–middle 1.0 s into the cycle), and the halt holds near the thesis' onset
+    # only (measured: 1 of 8, the onset 25.0 s itself).
     phase_map = result["phase_map"]
     rows = phase_map["rows"]
     assert phase_map["onsets"] == len(rows) == 8
     assert rows[0]["start_s"] == 25.0 and rows[0]["reproduced"]
     assert phase_map["dropped_without_feedback"] == 0
     assert all(0.8 < r["without_feedback_rate_during_over_undisturbed"] < 1.25 for r in rows)
-    assert phase_map["dropped_with_feedback"] == 3
-    assert all(len(r["contact_fingers_at_onset"].split()) <= 2 for r in rows if r["with_feedback_dropped"])
+    assert phase_map["dropped_with_feedback"] == 4
+    assert sum(len(r["contact_fingers_at_onset"].split()) <= 2 for r in rows if r["with_feedback_dropped"]) == 3
     assert phase_map["reproduced"] == 1
     assert rows[0]["after_cycle_start_s"] == pytest.approx(0.53, abs=0.02)  # the cycle start measured in the run
     assert (tmp_path / "derived" / "disturbance" / "figures" / "disturbance_phase_map.png").read_bytes()[:4] == b"\x89PNG"

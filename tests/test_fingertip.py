@@ -56,10 +56,11 @@ def test_static_grasp_holds_the_object_at_rest_and_carries_its_weight():
     assert (episode.touch[last_second] > 0.05).all()
 
 
-def _held_grasp(seconds: float = 2.0):
+def _held_grasp(seconds: float = 2.0, grip_law: str = "eq_5_7"):
     """The four fingertips holding the object (the initial grasp, held longer than the run)."""
     physics = FingertipPhysics.of()
-    task = FingertipTask(PatternDriver(pattern_of(PATTERNS["A"]), 0.8), ControlGains(), CONTROL_DT, settle_s=10.0)
+    task = FingertipTask(PatternDriver(pattern_of(PATTERNS["A"]), 0.8), ControlGains(grip_law=grip_law), CONTROL_DT,
+                         settle_s=10.0)
     task.initialize_episode(physics)
     for _ in range(int(round(seconds / CONTROL_DT))):
         task.control_step()
@@ -73,6 +74,64 @@ def test_force_sensors_agree_with_mujoco_contact_forces():
     assert np.abs(contact).max() > 0.1
     # The pads weigh 1 g and are at rest: the sensor reads the contact force to well under a millinewton.
     np.testing.assert_allclose(sensor, contact, atol=1e-3)
+
+
+def _object_contacts(physics):
+    """Per fingertip touching the object: (finger index, MuJoCo's contact position, inward normal, force
+    on the object), from MuJoCo's contact list and ``mj_contactForce`` (the independent reference)."""
+    import mujoco
+
+    tips = np.array(physics.bind(physics.elements("geom", FINGERS)).element_id)
+    obj = int(physics.bind(physics.mjcf_model.find("geom", "object")).element_id)
+    found, wrench = [], np.zeros(6)
+    for k, contact in enumerate(physics.data.contact):
+        other = contact.geom2 if contact.geom1 == obj else contact.geom1
+        if obj not in (contact.geom1, contact.geom2) or other not in tips:
+            continue
+        mujoco.mj_contactForce(physics.model.ptr, physics.data.ptr, k, wrench)
+        frame = contact.frame.reshape(3, 3)  # row 0: the normal, from geom1 to geom2; the force acts on geom2
+        sign = 1.0 if contact.geom2 == obj else -1.0
+        found.append((int(np.flatnonzero(tips == other)[0]), contact.pos.copy(), sign * frame[0],
+                      sign * (frame.T @ wrench[:3])))
+    return found
+
+
+@pytest.fixture(scope="module")
+def distributed_grasp():
+    """The held grasp with the Eqs. 6.5–6.7 forces at contacts sensed by Appendix B."""
+    return _held_grasp(grip_law="eqs_6_5_to_6_7")
+
+
+def test_contacts_sensed_by_appendix_b_are_where_mujoco_puts_them(distributed_grasp):
+    # Appendix B from each fingertip's 6-axis force/torque sensor alone, against MuJoCo's contact points.
+    physics, task = distributed_grasp
+    contacts = _object_contacts(physics)
+    assert sorted(finger for finger, *_ in contacts) == [0, 1, 2, 3]
+    for finger, position, normal, _ in contacts:
+        point, sensed_normal = task.sensed_contact(finger)
+        assert np.linalg.norm(point - position) < 1e-3  # measured 0.13-0.16 mm
+        assert sensed_normal @ normal > np.cos(np.radians(2.0))
+
+
+def test_eqs_6_5_to_6_7_give_the_object_the_required_wrench(distributed_grasp):
+    # What MuJoCo's contacts exert on the object against the wrench the distribution was solved for
+    # (the net of the rotating fingers' Eq. 5.6 PD forces).  Held at rest, that is the weight (Newton).
+    physics, task = distributed_grasp
+    grasp = task.grasp
+    assert grasp is not None and grasp.fingers == (0, 1, 2, 3)
+    contacts = _object_contacts(physics)
+    centre = physics.object_position()
+    net_force = sum(force for *_, force in contacts)
+    # The contact forces' moment: the fingertips, on slide joints, exert no moment of their own.
+    net_moment = sum(np.cross(position - centre, force) for _, position, _, force in contacts)
+    np.testing.assert_allclose(net_force, grasp.required_force, atol=1e-3)  # of a 0.1 N weight
+    np.testing.assert_allclose(net_moment, grasp.required_moment, atol=1e-5)
+    assert grasp.required_force == pytest.approx([0.0, 0.0, ModelSpec().object_weight_n], abs=2e-3)
+    # Every fingertip presses with at least the margin, inside the cone of μ / grip_safety.
+    gains, normal = task.gains, np.einsum("ij,ij->i", grasp.forces, grasp.normals)
+    assert normal.min() >= gains.grip_min_n - 1e-9
+    tangential = np.linalg.norm(grasp.forces - normal[:, None] * grasp.normals, axis=1)
+    assert np.all(tangential <= ModelSpec().friction / gains.grip_safety * normal + 1e-9)
 
 
 def test_the_fast_loop_equals_a_dm_control_environment():
