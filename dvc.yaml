@@ -278,10 +278,12 @@ stages:
         - pipeline/rawio.py
         - pipeline/settings.py
         - pipeline/stage.py
+        - sim/contact_sensing.py
         - sim/fingertip.py
         - sim/fingertip_figures.py
         - sim/fingertip_model.py
         - sim/fingertip_rotation.py
+        - sim/grasp_force.py
         - sim/matsuoka.py
         - sim/matsuoka_kernel.py
         - sim/physics_util.py
@@ -315,11 +317,13 @@ stages:
       - pipeline/rawio.py
       - pipeline/settings.py
       - pipeline/stage.py
+      - sim/contact_sensing.py
       - sim/disturbance.py
       - sim/fingertip.py
       - sim/fingertip_figures.py
       - sim/fingertip_model.py
       - sim/fingertip_rotation.py
+      - sim/grasp_force.py
       - sim/matsuoka.py
       - sim/matsuoka_kernel.py
       - sim/physics_util.py
