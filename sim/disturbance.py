@@ -10,7 +10,9 @@ with the feedback and no push, Figs. 5.6 and 5.7) and figures as Figs. 5.6–5.9
 
 The model and controller are the ``fingertip`` stage's except ``sweep_fraction``: each touching
 finger's target reaches the end of its sweep after that fraction of the planned contact and
-stands there ("the fingers motions are stopped at the desired position", line 882).  "Halted"
+stands there ("the fingers motions are stopped at the desired position", line 882); and
+``grip_law``: by default the rotating fingers' forces are Eqs. 6.5–6.7's at contacts sensed by
+Appendix B from the fingertips' force/torque sensors (``sim.fingertip_model``).  "Halted"
 compares the push window with the same window one CPG period earlier, since the rotation rate
 changes over the cycle.  The network is the thesis' Table 5.1 constants on
 ``sim.matsuoka.CHAPTER5_STRUCTURE`` (the Fig. 5.1 reconstruction, which breaks the ring>index
