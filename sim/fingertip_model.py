@@ -8,9 +8,8 @@ force motors, starting at 0, 2π/3, π and 4π/3 rad around the object (thumb,
 index, middle, ring).  Fingertip–object friction 1.0 with soft, elliptic-cone
 contact and torsional friction (condim 6), since a two-finger grasp can only
 resist pivoting about the line through its contacts through torsional friction.
-Each fingertip carries a touch sensor (the contact log's FSR) and a 6-axis force/torque
-sensor: the thesis' fingertips have 3-axis force sensors (whose vertical value s_z feeds
-Eq. 5.4); the torque is our addition, for Appendix B's contact sensing (``build_model``).
+Each fingertip carries a touch sensor (the contact log's FSR) and a force/torque sensor
+(whose vertical force s_z feeds Eq. 5.4; ``build_model`` says where it departs from the thesis').
 ``FingertipPhysics`` is the compiled model (a dm_control ``mjcf.Physics``).
 
 Controller (``FingertipTask``, a dm_control ``control.Task``): the four motions of Fig. 5.4
