@@ -23,8 +23,9 @@ from pipeline.pattern import pattern_error
 from pipeline.rawio import read_run
 from pipeline.stage import StageContext
 from sim import fingertip, matsuoka
-from sim.fingertip import (CpgDriver, PatternDriver, analyse_simulated_log, rotation_metrics, simulate_rotation, timing,
-                           thesis_chapter5_network)
+from sim.fingertip import analyse_simulated_log
+from sim.fingertip_rotation import (CpgDriver, PatternDriver, rotation_direction, rotation_metrics, simulate_rotation,
+                                    thesis_chapter5_network, timing)
 from sim.fingertip_model import FINGERS, FingertipPhysics, FingertipTask, ControlGains, ModelSpec
 from sim.matsuoka import NetworkBatch, integrate_batch
 from sim.physics_util import write_contact_log
@@ -55,23 +56,111 @@ def test_static_grasp_holds_the_object_at_rest_and_carries_its_weight():
     assert (episode.touch[last_second] > 0.05).all()
 
 
+def _held_grasp(seconds: float = 2.0, grip_law: str = "eq_5_7"):
+    """The four fingertips holding the object (the initial grasp, held longer than the run)."""
+    physics = FingertipPhysics.of()
+    task = FingertipTask(PatternDriver(pattern_of(PATTERNS["A"]), 0.8), ControlGains(grip_law=grip_law), CONTROL_DT,
+                         settle_s=10.0)
+    task.initialize_episode(physics)
+    for _ in range(int(round(seconds / CONTROL_DT))):
+        task.control_step()
+        physics.step(task.substeps(physics.timestep()))
+    return physics, task
+
+
 def test_force_sensors_agree_with_mujoco_contact_forces():
-    sim = FingertipPhysics()
-    task = FingertipTask(sim, ControlGains(), 1.0, np.full(4, 0.5))
-    task.hold_until_s = 10.0
-    task.command(0.0, np.ones(4, dtype=bool), np.zeros(4, dtype=bool))
-    for k in range(400):
-        sim.set_tip_forces(task.control(k * CONTROL_DT))
-        sim.step(5)
-    sensor, contact = sim.tip_sensor_forces(), sim.tip_contact_forces()
+    physics, _ = _held_grasp()
+    sensor, contact = physics.tip_sensor_forces(), physics.tip_contact_forces()
     assert np.abs(contact).max() > 0.1
     # The pads weigh 1 g and are at rest: the sensor reads the contact force to well under a millinewton.
     np.testing.assert_allclose(sensor, contact, atol=1e-3)
 
 
+def _object_contacts(physics):
+    """Per fingertip touching the object: (finger index, MuJoCo's contact position, inward normal, force
+    on the object), from MuJoCo's contact list and ``mj_contactForce`` (the independent reference)."""
+    import mujoco
+
+    tips = np.array(physics.bind(physics.elements("geom", FINGERS)).element_id)
+    obj = int(physics.bind(physics.mjcf_model.find("geom", "object")).element_id)
+    found, wrench = [], np.zeros(6)
+    for k, contact in enumerate(physics.data.contact):
+        other = contact.geom2 if contact.geom1 == obj else contact.geom1
+        if obj not in (contact.geom1, contact.geom2) or other not in tips:
+            continue
+        mujoco.mj_contactForce(physics.model.ptr, physics.data.ptr, k, wrench)
+        frame = contact.frame.reshape(3, 3)  # row 0: the normal, from geom1 to geom2; the force acts on geom2
+        sign = 1.0 if contact.geom2 == obj else -1.0
+        found.append((int(np.flatnonzero(tips == other)[0]), contact.pos.copy(), sign * frame[0],
+                      sign * (frame.T @ wrench[:3])))
+    return found
+
+
+@pytest.fixture(scope="module")
+def distributed_grasp():
+    """The held grasp with the Eqs. 6.5–6.7 forces at contacts sensed by Appendix B."""
+    return _held_grasp(grip_law="eqs_6_5_to_6_7")
+
+
+def test_contacts_sensed_by_appendix_b_are_where_mujoco_puts_them(distributed_grasp):
+    # Appendix B from each fingertip's 6-axis force/torque sensor alone, against MuJoCo's contact points.
+    physics, task = distributed_grasp
+    contacts = _object_contacts(physics)
+    assert sorted(finger for finger, *_ in contacts) == [0, 1, 2, 3]
+    for finger, position, normal, _ in contacts:
+        point, sensed_normal = task.sensed_contact(finger)
+        assert np.linalg.norm(point - position) < 1e-3  # measured 0.13-0.16 mm
+        assert sensed_normal @ normal > np.cos(np.radians(2.0))
+
+
+def test_eqs_6_5_to_6_7_give_the_object_the_required_wrench(distributed_grasp):
+    # What MuJoCo's contacts exert on the object against the wrench the distribution was solved for
+    # (the net of the rotating fingers' Eq. 5.6 PD forces).  Held at rest, that is the weight (Newton).
+    physics, task = distributed_grasp
+    grasp = task.grasp
+    assert grasp is not None and grasp.fingers == (0, 1, 2, 3)
+    contacts = _object_contacts(physics)
+    centre = physics.object_position()
+    net_force = sum(force for *_, force in contacts)
+    # The contact forces' moment: the fingertips, on slide joints, exert no moment of their own.
+    net_moment = sum(np.cross(position - centre, force) for _, position, _, force in contacts)
+    np.testing.assert_allclose(net_force, grasp.required_force, atol=1e-3)  # of a 0.1 N weight
+    np.testing.assert_allclose(net_moment, grasp.required_moment, atol=1e-5)
+    assert grasp.required_force == pytest.approx([0.0, 0.0, ModelSpec().object_weight_n], abs=2e-3)
+    # Every fingertip presses with at least the margin, inside the cone of μ / grip_safety.
+    gains, normal = task.gains, np.einsum("ij,ij->i", grasp.forces, grasp.normals)
+    assert normal.min() >= gains.grip_min_n - 1e-9
+    tangential = np.linalg.norm(grasp.forces - normal[:, None] * grasp.normals, axis=1)
+    assert np.all(tangential <= ModelSpec().friction / gains.grip_safety * normal + 1e-9)
+
+
+def test_the_fast_loop_equals_a_dm_control_environment():
+    # simulate_rotation steps MuJoCo a whole control step per call; dm_control's Environment steps
+    # the same task one physics step at a time through before_step (its split mj_step2/mj_step1),
+    # so the sensors the controller reads are 1 ms newer there: the runs agree within that.
+    from dm_control.rl import control
+
+    driver_args = (pattern_of(PATTERNS["B"]), 0.8)
+    physics = FingertipPhysics.of()
+    task = FingertipTask(PatternDriver(*driver_args), ControlGains(), CONTROL_DT, settle_s=0.5,
+                         direction=rotation_direction(PatternDriver(*driver_args).contact_durations_s,
+                                                                PatternDriver(*driver_args).onset_phases))
+    env = control.Environment(physics, task, time_limit=4.0)
+    step = env.reset()
+    turned = 0.0
+    while not step.last():
+        step = env.step(np.zeros(0))
+        turned += step.reward * physics.timestep()  # the reward: the object's rate of turn
+    episode = simulate_rotation(PatternDriver(*driver_args), 4.0, control_dt=CONTROL_DT)
+    assert abs(episode.yaw[-1]) > 1.0  # it turned: the comparison is not between two objects at rest
+    assert turned == pytest.approx(episode.yaw[-1], abs=0.05)
+    np.testing.assert_allclose(physics.object_position(), episode.object_position[-1], atol=5e-4)
+    np.testing.assert_array_equal(step.observation["touch"] > 0.05, episode.touch[-1] > 0.05)
+
+
 def test_released_object_falls_freely():
     spec = ModelSpec()
-    sim = FingertipPhysics(spec)
+    sim = FingertipPhysics.of(spec)
     z0 = sim.object_position()[2]
     duration = 1.0
     sim.set_tip_forces(np.zeros(12))
@@ -294,7 +383,7 @@ def test_stage_without_fitted_networks_is_a_note_not_a_failure(tmp_path, capsys)
 
 @pytest.mark.parametrize("table, ring_lag", [("5.2", -0.104), ("5.1", -0.113)])
 def test_the_reconstructed_network_breaks_the_ring_index_rule(table, ring_lag):
-    # What sim.fingertip.thesis_chapter5_network's docstring claims, by the contact stage's own
+    # What sim.fingertip_rotation.thesis_chapter5_network's docstring claims, by the contact stage's own
     # check_rules at params.yaml's tolerance (0.05 of the cycle): two rules kept, ring>index broken.
     from pipeline.cycles import check_rules
     from sim.matsuoka import NetworkBatch, integrate_batch
