@@ -179,22 +179,27 @@ class Studies:
 
 
 # Runs the grasp stage in a fresh interpreter and prints its CPU time, wall time and peak RSS.
+# The CPU time is the stage's own plus its worker processes' (the stage ends them, so they count
+# among the waited-for children): the workers read, analyse and draw most of it.
 # VmHWM (the high-water mark of this process's own memory map) and not ru_maxrss: Linux carries
 # the parent's RSS at fork into the child's ru_maxrss across exec.
 _FRESH_STAGE = """
-import json, sys, time
+import json, resource, sys, time
 from fingergait.cli import main
 import pipeline.grasp
-wall, cpu = time.perf_counter(), time.process_time()
+def cpu_s():
+    return sum(u.ru_utime + u.ru_stime for u in map(resource.getrusage, (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)))
+wall, cpu = time.perf_counter(), cpu_s()
 code = main(["stage", "grasp", "--raw", sys.argv[1], "--out", sys.argv[2]])
-wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+wall, cpu = time.perf_counter() - wall, cpu_s() - cpu
 peak_kb = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:"))
 print(json.dumps({"code": code, "wall_s": wall, "cpu_s": cpu, "peak_mb": peak_kb / 1024}))
 """
 
 
 def grasp_stage_in_fresh_process(study: Path, out: Path) -> dict:
-    """``fingergait stage grasp`` in a new interpreter: {"cpu_s", "wall_s", "peak_mb"} (imports excluded)."""
+    """``fingergait stage grasp`` in a new interpreter: {"cpu_s" (workers included), "wall_s", "peak_mb"}
+    (imports excluded)."""
     done = subprocess.run([sys.executable, "-c", _FRESH_STAGE, str(study), str(out)], cwd=REPO,
                           capture_output=True, text=True)
     if done.returncode or not done.stdout.strip():

@@ -9,10 +9,12 @@ subjects: a larger study gets several pages, each named after its subjects
 under the subjects it shows.  The cost and the memory of one figure are then
 bounded whatever the size of the study.  Layouts are fixed margins in inches
 (matplotlib's constrained layout costs more than the drawing itself), at a
-fixed DPI.
+fixed DPI.  The pages of one layout reuse one figure and its axes (``_page_axes``):
+building axes costs about as much as drawing them.
 """
 from __future__ import annotations
 
+import threading
 from functools import partial
 
 import matplotlib
@@ -42,6 +44,34 @@ def _margins(figure: Figure, left: float, right: float, bottom: float, top: floa
     width, height = figure.get_size_inches()
     figure.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height,
                            wspace=wspace, hspace=hspace)
+
+
+# One figure per layout, reused page after page in this process (under the lock: ``fingergait run``
+# runs stages in threads).  Bounded: a layout is a figure kind, a page's subject count and its rows.
+_PAGE_FIGURES: dict[tuple, tuple[Figure, np.ndarray]] = {}
+_PAGE_LOCK = threading.RLock()
+
+
+def _page_axes(kind: str, size: tuple[float, float], rows: int, columns: int, **margins) -> tuple[Figure, np.ndarray]:
+    """The layout's figure and its rows x columns axes, emptied of the last page's artists.
+
+    What a page sets (limits, locators, labels, titles) it sets on every page; what it draws is
+    removed here and the data limits reset, so a page is drawn as on a new figure."""
+    key = (kind, size, rows, columns, tuple(sorted(margins.items())))
+    if key not in _PAGE_FIGURES:
+        figure = Figure(figsize=size)
+        _margins(figure, **margins)
+        _PAGE_FIGURES[key] = figure, figure.subplots(rows, columns, squeeze=False)
+    figure, axes = _PAGE_FIGURES[key]
+    for ax in axes.flat:
+        for artists in (ax.lines, ax.patches, ax.collections, ax.texts, ax.tables, ax.images, ax.artists):
+            for artist in list(artists):
+                artist.remove()
+        if ax.legend_ is not None:
+            ax.legend_.remove()
+        ax.containers.clear()
+        ax.relim()
+    return figure, axes
 
 
 def _few_ticks(ax, x: bool = True) -> None:
@@ -78,12 +108,17 @@ def timelocked(locked: dict, grid: np.ndarray, condition: str, muscle: str, wind
 
     ``subjects``: the page's subjects (default: all); mass colours are the condition's, the same on every page.
     """
+    with _PAGE_LOCK:
+        return _timelocked(locked, grid, condition, muscle, window_s, subjects)
+
+
+def _timelocked(locked: dict, grid: np.ndarray, condition: str, muscle: str, window_s: float,
+                subjects: list[str] | None) -> bytes:
     keys = sorted(k for k in locked if k[1] == condition)
     colours = _mass_colours({k[2] for k in keys})
     subjects = sorted({k[0] for k in keys}) if subjects is None else subjects
-    figure = Figure(figsize=(2.6 * len(subjects) + 1, 5.2))
-    _margins(figure, left=0.75, right=0.15, bottom=0.5, top=0.7, wspace=0.3, hspace=0.15)
-    axes = figure.subplots(2, len(subjects), squeeze=False)
+    figure, axes = _page_axes("timelocked", (2.6 * len(subjects) + 1, 5.2), 2, len(subjects),
+                              left=0.75, right=0.15, bottom=0.5, top=0.7, wspace=0.3, hspace=0.15)
     # Straight lines gain nothing from antialiasing; the traces keep it.
     plain = {"antialiased": False}
     for column, subject in enumerate(subjects):
@@ -114,15 +149,20 @@ def precontact_bars(precontact: pd.DataFrame, condition: str, subjects: list[str
 
     ``subjects``: the page's subjects (default: all); muscles and mass colours are the condition's.
     """
+    with _PAGE_LOCK:
+        return _precontact_bars(precontact, condition, subjects)
+
+
+def _precontact_bars(precontact: pd.DataFrame, condition: str, subjects: list[str] | None) -> bytes:
     data = precontact[(precontact["condition"] == condition) & ~precontact["excluded"]]
     muscles = sorted(data["muscle"].unique())
     masses = sorted(data["object_mass_g"].unique())
     colours = _mass_colours(masses)
     subjects = sorted(data["subject"].unique()) if subjects is None else subjects
     data = data[data["subject"].isin(subjects)]
-    figure = Figure(figsize=(max(5.0, 1.1 * len(subjects) + 2), 2.8 * max(len(muscles), 1) + 0.4))
-    _margins(figure, left=0.9, right=0.2, bottom=0.35, top=0.45, hspace=0.25)
-    axes = figure.subplots(max(len(muscles), 1), 1, squeeze=False)[:, 0]
+    figure, axes = _page_axes("precontact", (max(5.0, 1.1 * len(subjects) + 2), 2.8 * max(len(muscles), 1) + 0.4),
+                              max(len(muscles), 1), 1, left=0.9, right=0.2, bottom=0.35, top=0.45, hspace=0.25)
+    axes = axes[:, 0]
     width = 0.8 / max(len(masses), 1)
     for ax, muscle in zip(axes, muscles):
         rows = data[data["muscle"] == muscle]
@@ -151,18 +191,20 @@ def significance_table(grid: pd.DataFrame, condition: str, muscle: str, adjust: 
     if subjects is not None:
         data = data[data["subject"].isin(subjects)]
     table = data.pivot(index="pair", columns="subject", values="significance").reindex(index=pairs)
-    figure = Figure(figsize=(1.0 * len(table.columns) + 1.6, 0.45 * len(table) + 1.0))
-    _margins(figure, left=1.0, right=0.1, bottom=0.05, top=0.55)  # the row labels sit left of the axes
-    ax = figure.subplots()
-    ax.axis("off")
-    if len(table):
-        cells = table.fillna("").to_numpy()
-        shown = ax.table(cellText=cells, rowLabels=list(table.index), colLabels=[f"Sub. {s}" for s in table.columns],
-                         loc="center", cellLoc="center")
-        shown.scale(1, 1.4)
-    ax.set_title(f"Pooled-MSe pairwise t tests ({adjust.capitalize()}), {muscle} pre-contact EMG ({condition})\n"
-                 "**: p < 0.01, *: p < 0.05, NS: p >= 0.05 (adjusted)", fontsize=9, y=1.0)
-    return _png(figure)
+    with _PAGE_LOCK:
+        # the row labels sit left of the axes
+        figure, axes = _page_axes("significance", (1.0 * len(table.columns) + 1.6, 0.45 * len(table) + 1.0), 1, 1,
+                                  left=1.0, right=0.1, bottom=0.05, top=0.55)
+        ax = axes[0, 0]
+        ax.axis("off")
+        if len(table):
+            cells = table.fillna("").to_numpy()
+            shown = ax.table(cellText=cells, rowLabels=list(table.index),
+                             colLabels=[f"Sub. {s}" for s in table.columns], loc="center", cellLoc="center")
+            shown.scale(1, 1.4)
+        ax.set_title(f"Pooled-MSe pairwise t tests ({adjust.capitalize()}), {muscle} pre-contact EMG ({condition})\n"
+                     "**: p < 0.01, *: p < 0.05, NS: p >= 0.05 (adjusted)", fontsize=9, y=1.0)
+        return _png(figure)
 
 
 JOHANSSON_MARGIN = 1.4  # grip about 1.4-fold the slip minimum (Johansson & Westling 1984; thesis Ch. 3.3.1)
