@@ -3,10 +3,11 @@
 Analog channels are taken as the file scales them, (stored - ANALOG:OFFSET) x ANALOG:SCALE x
 ANALOG:GEN_SCALE (c3d.org user guide), in ANALOG:UNITS, at ANALOG:RATE.  ezc3d applies that
 rule on reading but with |OFFSET| (ezc3d src/Channel.cpp, release 1.7), so a negative offset is
-corrected here.  By default the channels of force platform 1 (FORCE_PLATFORM:CHANNEL, TYPE 2:
-Fx Fy Fz Mx My Mz) go to ``/force`` as Fx..Tz (moments in N*mm become N*m) and every other
-channel in volts goes to ``/emg``; ``--topic/--channel/--unit`` or a sidecar map them otherwise.
-The EVENT section (LABELS, TIMES as minutes and seconds, CONTEXTS) becomes ``/events``.
+corrected here.  By default force platform 1 (FORCE_PLATFORM:CHANNEL) goes to ``/force`` as
+Fx..Tz, forces and moments about the platform's origin in its axes (moments in N*mm become
+N*m; the TYPE conversions are in ``platform_wrench``), and every other channel in volts goes to
+``/emg``; ``--topic/--channel/--unit`` or a sidecar map them otherwise.  The EVENT section
+(LABELS, TIMES as minutes and seconds, CONTEXTS) becomes ``/events``.
 """
 from __future__ import annotations
 
@@ -21,8 +22,12 @@ from .import_signals import (SourceSignal, add_mapping_arguments, each_file, map
 from .rawio import FORCE_CHANNELS
 
 FORMAT = "c3d"
-# Force platform types whose six channels are Fx Fy Fz Mx My Mz in this order (c3d.org).
-SIX_COMPONENT_TYPES = (2,)
+# Force platform TYPE -> its analog channels (c3d.org, "FORCE_PLATFORM:TYPE"): 1 Fx Fy Fz Px Py Tz,
+# 2 Fx Fy Fz Mx My Mz, 3 Kistler fx12 fx34 fy14 fy23 fz1..fz4, 4 type 2 in volts with CAL_MATRIX.
+PLATFORM_CHANNELS = {1: 6, 2: 6, 3: 8, 4: 6}
+_LENGTH_M = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
+_MOMENT_N_M = {**{spelling: 1.0 for spelling in ("Nm", "N.m", "N*m", "N m", "N·m")},
+               **{spelling: 1e-3 for spelling in ("Nmm", "N.mm", "N*mm", "N mm", "N·mm")}}
 # ezc3d's child process: time (s) and address space (bytes) it may take for a file of a given size.
 READ_SECONDS_MIN = 5.0
 READ_BYTES_PER_S = 5e6
@@ -35,22 +40,81 @@ def _values(parameters: dict, group: str, name: str, default=()):
     return default if entry is None else entry["value"]
 
 
-def _force_platform(path: Path, parameters: dict, labels: list[str]) -> dict[str, str]:
-    """{analog label: Fx..Tz} of force platform 1, or {} when the file has none."""
+def _force_platform(path: Path, parameters: dict, signals: list[SourceSignal]) \
+        -> tuple[list[SourceSignal], list[SourceSignal], dict[str, str]]:
+    """Force platform 1: (its channels, the signals computed from them, {label: Fx..Tz}); empty when the file has none.
+
+    A TYPE 2 platform's channels map as they are; the other types' wrench is computed
+    (``platform_wrench``) into six new signals, in N and N*m."""
     used = _values(parameters, "FORCE_PLATFORM", "USED", [0])
     if not len(used) or int(used[0]) < 1:
-        return {}
+        return [], [], {}
     kinds = np.asarray(_values(parameters, "FORCE_PLATFORM", "TYPE")).ravel()
+    kind = int(kinds[0]) if kinds.size else None
+    if kind not in PLATFORM_CHANNELS:
+        raise _refuse(path, "FORCE_PLATFORM:TYPE", f"platform 1 is of type {kinds[:1].tolist()}: expected type 1, 2, 3 "
+                                                   "or 4 (no conversion to Fx..Tz is defined for it); map its channels "
+                                                   "with --channel or a sidecar")
+    count = PLATFORM_CHANNELS[kind]
     channels = np.asarray(_values(parameters, "FORCE_PLATFORM", "CHANNEL"))
-    if not kinds.size or int(kinds[0]) not in SIX_COMPONENT_TYPES:
-        raise _refuse(path, "FORCE_PLATFORM:TYPE", f"platform 1 is of type {kinds[:1].tolist()}: expected type 2 "
-                                                   "(Fx Fy Fz Mx My Mz); map its channels with --channel or a sidecar")
-    # ezc3d gives CHANNEL as (6, plates) or, for one plate written row-wise, (1, 6)
-    first = channels[:, 0] if channels.ndim == 2 and channels.shape[0] == 6 else channels.reshape(-1)[:6]
-    if first.size != 6 or not all(1 <= int(c) <= len(labels) for c in first):
-        raise _refuse(path, "FORCE_PLATFORM:CHANNEL", f"platform 1 channels {first.tolist()}: expected six analog "
-                                                      f"channel numbers between 1 and {len(labels)}")
-    return {labels[int(c) - 1]: name for c, name in zip(first, FORCE_CHANNELS)}
+    # ezc3d gives CHANNEL as (channels, plates) or, for one plate written row-wise, (1, channels)
+    first = channels[:, 0] if channels.ndim == 2 and channels.shape[0] >= count else channels.reshape(-1)[:count]
+    if first.size != count or not all(1 <= int(c) <= len(signals) for c in first):
+        raise _refuse(path, "FORCE_PLATFORM:CHANNEL", f"platform 1 channels {first.tolist()}: expected {count} analog "
+                                                      f"channel numbers between 1 and {len(signals)}")
+    chosen = [signals[int(c) - 1] for c in first]
+    if kind == 2:
+        return chosen, [], {s.label: name for s, name in zip(chosen, FORCE_CHANNELS)}
+    wrench = platform_wrench(path, kind, parameters, chosen)
+    derived = [SourceSignal(f"platform 1 {name}", "N" if i < 3 else "N*m", chosen[0].rate_hz, wrench[i], chosen[0].t0_ns)
+               for i, name in enumerate(FORCE_CHANNELS)]
+    return chosen, derived, {s.label: name for s, name in zip(derived, FORCE_CHANNELS)}
+
+
+def _platform_refusal(path: Path, kind: int, problem: str):
+    return _refuse(path, "FORCE_PLATFORM", f"platform 1 (type {kind}): {problem}")
+
+
+def _factor(path: Path, kind: int, unit: str, factors: dict[str, float], what: str) -> float:
+    if unit not in factors:
+        raise _platform_refusal(path, kind, f"{what} in {unit!r}: expected one of {', '.join(factors)}")
+    return factors[unit]
+
+
+def platform_wrench(path: Path, kind: int, parameters: dict, chosen: list[SourceSignal]) -> np.ndarray:
+    """Fx Fy Fz (N) and Tx Ty Tz (N*m) about the platform's origin, in its axes, (6, samples).
+
+    c3d.org's FORCE_PLATFORM:TYPE and ORIGIN pages: type 1 carries the centre of pressure
+    (Px, Py) on the working surface and the free moment Tz, the surface ORIGIN(3) away from
+    the origin, so M = (Px, Py, ORIGIN(3)) x F + (0, 0, Tz); type 3 (Kistler) carries the
+    sensors' forces, a = ORIGIN(1) and b = ORIGIN(2) their half distances, and the moments are
+    Kistler's about the sensor plane's centre; type 4 is CAL_MATRIX(:, :, 1) times the volts.
+    Lengths of ORIGIN and CAL_MATRIX are in POINT:UNITS."""
+    values = np.array([s.values for s in chosen], dtype=float)
+    point_units = [str(u).strip() for u in _values(parameters, "POINT", "UNITS", ["mm"])] or ["mm"]
+    metre = _factor(path, kind, point_units[0], _LENGTH_M, "POINT:UNITS")
+    if kind == 4:
+        matrix = np.asarray(_values(parameters, "FORCE_PLATFORM", "CAL_MATRIX", np.zeros(0)), dtype=float)
+        if matrix.ndim < 2 or matrix.shape[:2] != (6, 6):
+            raise _platform_refusal(path, kind, f"CAL_MATRIX of shape {list(matrix.shape)}: expected 6 x 6 per platform")
+        wrench = (matrix.reshape(6, 6, -1)[:, :, 0] @ values) * np.array([1, 1, 1, metre, metre, metre])[:, None]
+        return wrench
+    force_units = {s.unit for s in (chosen[:3] if kind == 1 else chosen)}
+    if force_units != {"N"}:
+        raise _platform_refusal(path, kind, f"force channels in {sorted(force_units)}: expected N")
+    origin = np.asarray(_values(parameters, "FORCE_PLATFORM", "ORIGIN"), dtype=float).reshape(-1)
+    if origin.size < 3:
+        raise _platform_refusal(path, kind, f"ORIGIN has {origin.size} values: expected 3")
+    if kind == 1:
+        fx, fy, fz, px, py, tz = values
+        px, py = (p * _factor(path, kind, s.unit, _LENGTH_M, f"{s.label!r}") for p, s in ((px, chosen[3]), (py, chosen[4])))
+        tz = tz * _factor(path, kind, chosen[5].unit, _MOMENT_N_M, f"free moment {chosen[5].label!r}")
+        surface = origin[2] * metre
+        return np.array([fx, fy, fz, py * fz - surface * fy, surface * fx - px * fz, px * fy - py * fx + tz])
+    fx12, fx34, fy14, fy23, fz1, fz2, fz3, fz4 = values
+    a, b = origin[0] * metre, origin[1] * metre
+    return np.array([fx12 + fx34, fy14 + fy23, fz1 + fz2 + fz3 + fz4, b * (fz1 + fz2 - fz3 - fz4),
+                     a * (-fz1 + fz2 + fz3 - fz4), b * (fx34 - fx12) + a * (fy14 - fy23)])
 
 
 def _events(parameters: dict) -> list[tuple[int, str, str]]:
@@ -77,7 +141,7 @@ def _ezc3d_contents(path: str) -> dict:
     c3d = ezc3d.c3d(path)
     return {"parameters": {group: {name: {"value": entry["value"]} for name, entry in c3d["parameters"][group].items()
                                    if isinstance(entry, dict) and "value" in entry}
-                           for group in ("ANALOG", "FORCE_PLATFORM", "EVENT") if group in c3d["parameters"]},
+                           for group in ("ANALOG", "FORCE_PLATFORM", "EVENT", "POINT") if group in c3d["parameters"]},
             "analogs": np.asarray(c3d["data"]["analogs"], dtype=float),
             "point_rate": float(c3d["header"]["points"]["frame_rate"]),
             "first_frame": int(c3d["header"]["points"]["first_frame"])}
@@ -156,8 +220,10 @@ def read_isolated(path: Path) -> dict:
     return contents
 
 
-def read_c3d_signals(path: Path) -> tuple[list[SourceSignal], dict[str, str], list[tuple[int, str, str]], dict[str, str]]:
-    """(analog signals, force-platform mapping, events, source metadata) of one C3D file."""
+def read_c3d_signals(path: Path) -> tuple[list[SourceSignal], set[str], dict[str, str], list[tuple[int, str, str]],
+                                          dict[str, str]]:
+    """(signals, force platform 1's labels, its mapping to Fx..Tz, events, source metadata) of one
+    C3D file; the signals are the analog channels and those the platform's conversion adds."""
     if not path.is_file():
         raise _refuse(path, "", "no such file: expected a C3D file")
     with open(path, "rb") as stream:
@@ -195,15 +261,16 @@ def read_c3d_signals(path: Path) -> tuple[list[SourceSignal], dict[str, str], li
     t0_ns = int(round(first_frame / point_rate * 1e9)) if point_rate > 0 else 0
     signals = [SourceSignal(label, unit, rate, analogs[i], t0_ns) for i, (label, unit) in enumerate(zip(labels, units))]
     metadata = {"source_format": "c3d", "source_files": path.name, "source_signals": ",".join(labels)}
-    return signals, _force_platform(path, parameters, labels), _events(parameters), metadata
+    chosen, derived, plate = _force_platform(path, parameters, signals)
+    return signals + derived, {s.label for s in chosen + derived}, plate, _events(parameters), metadata
 
 
 def c3d_run(path: str | Path, options: CsvOptions = CsvOptions(), labels: RunLabels = RunLabels(),
             sidecar: Path | None = None) -> ImportedRun:
     """One run from a C3D file; labels from options, sidecar or the file name."""
     path = Path(path)
-    signals, plate, events, metadata = read_c3d_signals(path)
-    default = {"/force": plate, "/emg": voltage_signals(signals, set(plate))}
+    signals, platform, plate, events, metadata = read_c3d_signals(path)
+    default = {"/force": plate, "/emg": voltage_signals(signals, platform)}
     return signal_run(path, signals, default, options, labels, _name_labels(path), metadata, sidecar, events)
 
 

@@ -24,8 +24,12 @@ POINT_RATE_HZ = 100.0
 
 
 def write_c3d(path, channels: dict[str, tuple[np.ndarray, str, float, int]], rate_hz: float, gen_scale: float = 0.5,
-              force_platform: bool = False, events=()) -> np.ndarray:
+              force_platform: bool = False, events=(), platform: dict | None = None) -> np.ndarray:
     """Write analog ``channels`` {label: (values, unit, scale, offset)} as int16 codes; return the known content.
+
+    ``force_platform``: a TYPE 2 platform on the first six channels; ``platform``: FORCE_PLATFORM
+    arrays (TYPE, CHANNEL, ORIGIN, CORNERS, CAL_MATRIX), each (values indexed as the C3D
+    parameter's dimensions, dtype), stored in the format's column-major order.
 
     The c3d package stores trunc(value / (scale x gen) + offset), so each value is written a quarter
     step away from its code towards larger magnitude: the stored integer is exactly the code.
@@ -49,6 +53,12 @@ def write_c3d(path, channels: dict[str, tuple[np.ndarray, str, float, int]], rat
         plates.add("USED", "platforms", 2, "<h", 1)
         plates.add_array("TYPE", "type", np.array([2], dtype=np.int16))
         plates.add_array("CHANNEL", "channels", np.array([[labels.index(c) + 1 for c in labels[:6]]], dtype=np.int16))
+    if platform:
+        plates = writer.add_group(writer.numeric_key_next, "FORCE_PLATFORM", "force platforms")
+        plates.add("USED", "platforms", 2, "<h", 1)
+        for name, (value, dtype) in platform.items():
+            value = np.asarray(value, dtype=dtype)  # the c3d package writes the bytes in numpy's order
+            plates.add_array(name, name.lower(), value.ravel(order="F").reshape(value.shape))
     if events:
         group = writer.add_group(writer.numeric_key_next, "EVENT", "events")
         group.add("USED", "events", 2, "<h", len(events))
@@ -138,3 +148,104 @@ def test_without_a_force_platform_channels_map_by_option(tmp_path):
     with pytest.raises(InputError, match="missing required topic /force"):
         write_runs(tmp_path / "other", [c3d_run(source, labels=grasp)])
     assert not (tmp_path / "other").exists()
+
+
+# Corners in the quadrants c3d.org orders them, so that the platform's axes are the lab's
+# (ezc3d's ForcePlatforms module turns its results into the lab's axes by the corners).
+CORNERS = (np.array([[200, 300, 0], [-200, 300, 0], [-200, -300, 0], [200, -300, 0]]).T[..., None], np.float32)
+
+
+def column(values) -> np.ndarray:
+    """One platform's entry of a (values, platforms) parameter."""
+    return np.asarray(values)[:, None]
+
+
+def ezc3d_platform(path) -> tuple[np.ndarray, np.ndarray]:
+    """The second implementation: ezc3d's ForcePlatforms module, (force, moment) as (3, samples),
+    moments about the working surface's centre ORIGIN away from the platform's origin, in N*mm."""
+    import ezc3d
+
+    plate = ezc3d.c3d(str(path), extract_forceplat_data=True)["data"]["platform"][0]
+    return plate["force"], plate["moment"]
+
+
+def test_a_kistler_type_3_platform_matches_ezc3d_force_platform_module(tmp_path):
+    rng = np.random.default_rng(3)
+    names = ("Fx12", "Fx34", "Fy14", "Fy23", "Fz1", "Fz2", "Fz3", "Fz4")
+    sensors = {name: (rng.normal(0 if i < 4 else 50, 5, 300), "N", 0.01, 0) for i, name in enumerate(names)}
+    sensors["EMG1"] = (rng.normal(0, 1e-4, 300), "V", 1e-7, 0)
+    origin = np.array([120.0, 200.0, -45.0])  # a, b, az0 in mm (POINT:UNITS)
+    source = tmp_path / "kistler.c3d"
+    known = write_c3d(source, sensors, 1000.0, platform={"TYPE": ([3], np.int16), "CORNERS": CORNERS,
+                                                         "CHANNEL": (column(range(1, 9)), np.int16),
+                                                         "ORIGIN": (column(origin), np.float32)})
+    labels = RunLabels(subject="K", task="grasp", condition="c",
+                       metadata={"object_mass_g": "300", "grip_axis": "x", "load_axis": "z"})
+    [path] = write_runs(tmp_path / "study", [c3d_run(source, labels=labels)])
+    recording = read_run(path)
+    force, emg = recording.signals["/force"], recording.signals["/emg"]
+    assert force.channels == FORCE_CHANNELS and emg.channels == ("EMG1",)
+    theirs_force, theirs_moment = ezc3d_platform(source)
+    # ezc3d moves Kistler's moments to the surface: M + F x (0, 0, az0); the importer keeps the origin's
+    theirs_moment = theirs_moment - np.cross(theirs_force.T, [0, 0, origin[2]]).T
+    np.testing.assert_allclose(force.data[:, :3].T, theirs_force, rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(force.data[:, 3:].T, theirs_moment * 1e-3, rtol=1e-5, atol=1e-5)
+    # and by hand from the known sensor forces: Fz the four sensors' sum, Mx = b (fz1 + fz2 - fz3 - fz4)
+    np.testing.assert_allclose(force.data[:, 2], known[4:8].sum(axis=0), rtol=1e-5)
+    np.testing.assert_allclose(force.data[:, 3], 0.2 * (known[4] + known[5] - known[6] - known[7]), rtol=1e-5, atol=1e-6)
+
+
+def test_a_type_4_platform_applies_its_calibration_matrix_as_ezc3d_does(tmp_path):
+    rng = np.random.default_rng(4)
+    volts = {f"ch{i}": (rng.normal(0, 0.5, 300), "V", 4e-4, 0) for i in range(6)}
+    calibration = np.diag([500.0, 500.0, 1000.0, 80.0, 80.0, 40.0]) + rng.normal(0, 5, (6, 6))  # N/V, N*mm/V
+    origin = np.array([0.5, -0.3, -40.0])
+    source = tmp_path / "amti.c3d"
+    known = write_c3d(source, volts, 1000.0, platform={"TYPE": ([4], np.int16), "CORNERS": CORNERS,
+                                                       "CHANNEL": (column(range(1, 7)), np.int16),
+                                                       "ORIGIN": (column(origin), np.float32),
+                                                       "CAL_MATRIX": (calibration[..., None], np.float32)})
+    imported = c3d_run(source, CsvOptions(topic="/force", channels={f"platform 1 {c}": c for c in FORCE_CHANNELS}),
+                       RunLabels(subject="C", task="grasp", condition="c",
+                                 metadata={"object_mass_g": "300", "grip_axis": "x", "load_axis": "z"}))
+    [topic] = imported.topics
+    theirs_force, theirs_moment = ezc3d_platform(source)
+    theirs_moment = theirs_moment - np.cross(theirs_force.T, origin).T  # ezc3d's surface moments, back to the origin
+    np.testing.assert_allclose(topic.data[:, :3].T, theirs_force, rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(topic.data[:, 3:].T, theirs_moment * 1e-3, rtol=1e-4, atol=1e-5)
+    # and by hand: Fx is the matrix's first row (CAL_MATRIX(1, :, 1)) times the six known voltages
+    np.testing.assert_allclose(topic.data[:, 0], calibration[0].astype(np.float32) @ known, rtol=1e-4, atol=1e-3)
+
+
+def test_a_type_1_platform_gives_moments_about_the_origin_computed_by_hand(tmp_path):
+    n = 200
+    channels = {"Fx": (np.full(n, 1.0), "N", 0.001, 0), "Fy": (np.full(n, 2.0), "N", 0.001, 0),
+                "Fz": (np.full(n, 10.0), "N", 0.001, 0), "Px": (np.full(n, 30.0), "mm", 0.01, 0),
+                "Py": (np.full(n, -20.0), "mm", 0.01, 0), "Tz": (np.full(n, 50.0), "Nmm", 0.01, 0)}
+    source = tmp_path / "type1.c3d"
+    write_c3d(source, channels, 1000.0, platform={"TYPE": ([1], np.int16), "CHANNEL": (column(range(1, 7)), np.int16),
+                                                  "ORIGIN": (column([0.0, 0.0, -40.0]), np.float32)})
+    imported = c3d_run(source, labels=RunLabels(subject="D", task="grasp", condition="c",
+                                                metadata={"object_mass_g": "300", "grip_axis": "x", "load_axis": "z"}))
+    [topic] = [t for t in imported.topics if t.topic == "/force"]
+    # r = (30, -20, -40) mm, F = (1, 2, 10) N, Tz = 50 N*mm: r x F + Tz =
+    # (-20*10 - (-40)*2, -40*1 - 30*10, 30*2 - (-20)*1 + 50) = (-120, -340, 130) N*mm
+    np.testing.assert_allclose(topic.data, np.tile([1.0, 2.0, 10.0, -0.120, -0.340, 0.130], (n, 1)), atol=1e-4)
+    assert [t.topic for t in imported.topics] == ["/force"]  # Px, Py and Tz are not taken for EMG
+
+
+@pytest.mark.parametrize("kind, extra, problem", [
+    (5, {}, "type [5]: expected type 1, 2, 3 or 4"),
+    (4, {}, "platform 1 (type 4): CAL_MATRIX of shape [0]"),
+    (1, {}, "platform 1 (type 1): force channels in ['V']: expected N"),
+    (3, {"ORIGIN": (column([120.0, 200.0, -45.0]), np.float32)}, "force channels in ['V']: expected N"),
+])
+def test_a_platform_without_a_defined_conversion_is_refused_naming_file_and_platform(tmp_path, kind, extra, problem):
+    volts = {f"ch{i}": (np.zeros(100), "V", 1e-4, 0) for i in range(8)}
+    source = tmp_path / "plate.c3d"
+    write_c3d(source, volts, 1000.0, platform={"TYPE": ([kind], np.int16),
+                                               "CHANNEL": (column(range(1, 9 if kind == 3 else 7)), np.int16), **extra})
+    with pytest.raises(InputError) as refused:
+        c3d_run(source)
+    message = str(refused.value)
+    assert len(message.splitlines()) == 1 and "plate.c3d" in message and problem in message, message
