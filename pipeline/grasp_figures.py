@@ -9,8 +9,9 @@ subjects: a larger study gets several pages, each named after its subjects
 under the subjects it shows.  The cost and the memory of one figure are then
 bounded whatever the size of the study.  Layouts are fixed margins in inches
 (matplotlib's constrained layout costs more than the drawing itself), at a
-fixed DPI.  The pages of one layout reuse one figure and its axes (``_page_axes``):
-building axes costs about as much as drawing them.
+fixed DPI.  The pages of one layout reuse one figure and its axes (``_page_axes``;
+building axes costs about as much as drawing them), and a time-locked page is drawn
+over an image of its layout's fixed part (``_TimelockedLayout``).
 """
 from __future__ import annotations
 
@@ -22,11 +23,12 @@ import matplotlib
 matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from .stage import draw_figures, figure_png  # noqa: E402
+from .stage import draw_figures  # noqa: E402
 
 DPI = 100
 SUBJECTS_PER_FIGURE = 6
@@ -35,7 +37,23 @@ _MAX_NAME_CHARS = 160
 
 
 def _png(figure: Figure) -> bytes:
-    return figure_png(figure, DPI)
+    """The figure drawn on its Agg canvas at ``DPI``, as PNG (``_rgb_png``)."""
+    canvas = figure.canvas if isinstance(figure.canvas, FigureCanvasAgg) else FigureCanvasAgg(figure)
+    figure.set_dpi(DPI)
+    canvas.draw()
+    return _rgb_png(canvas)
+
+
+def _rgb_png(canvas: FigureCanvasAgg) -> bytes:
+    """PNG of what the canvas holds, without matplotlib's "Software" stamp (reruns give the same bytes):
+    RGB, the figures being opaque, at zlib level 3 (level 6 takes twice the time for 5 % fewer bytes)."""
+    import io
+
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]).save(buffer, format="png", compress_level=3)
+    return buffer.getvalue()
 
 
 def _margins(figure: Figure, left: float, right: float, bottom: float, top: float, wspace: float = 0.2,
@@ -112,36 +130,96 @@ def timelocked(locked: dict, grid: np.ndarray, condition: str, muscle: str, wind
         return _timelocked(locked, grid, condition, muscle, window_s, subjects)
 
 
+class _TimelockedLayout:
+    """A time-locked page layout whose fixed part (frames, x axes, the shaded window) is drawn once.
+
+    Each page then restores that image and draws over it only what changes from page to page:
+    the traces, the y axes, the titles and the legend (``Axes.draw_artist``): a third less time
+    than drawing the page whole."""
+
+    def __init__(self, columns: int, grid: np.ndarray, window_s: float):
+        self.figure = Figure(figsize=(2.6 * columns + 1, 5.2), dpi=DPI)
+        FigureCanvasAgg(self.figure)
+        _margins(self.figure, left=0.75, right=0.15, bottom=0.5, top=0.7, wspace=0.3, hspace=0.15)
+        self.axes = self.figure.subplots(2, columns, squeeze=False)
+        self.traces: dict = {ax: [] for ax in self.axes.flat}
+        # Straight lines gain nothing from antialiasing; the traces keep it.
+        plain = {"antialiased": False}
+        for top, bottom in self.axes.T:
+            for ax in (top, bottom):
+                ax.set_xlim(grid[0], grid[-1])
+                _few_ticks(ax)
+                ax.axvline(0, color="k", lw=0.6, **plain)
+                ax.axvspan(-window_s, 0, color="0.85", zorder=0, **plain)
+                ax.yaxis.set_visible(False)
+                # a fixed place (the left margin less the label's height), not one measured on each page
+                ax.yaxis.set_label_coords(-0.52 / (ax.get_position().width * self.figure.get_figwidth()), 0.5)
+                ax.title.set_visible(False)
+            top.tick_params(labelbottom=False)
+            bottom.set_xlabel("time from contact (s)")
+        self.title = self.figure.suptitle("")
+        self.figure.canvas.draw()
+        self.background = self.figure.canvas.copy_from_bbox(self.figure.bbox)
+        for ax in self.axes.flat:
+            ax.yaxis.set_visible(True)
+            ax.title.set_visible(True)
+
+    def trace(self, ax, index: int):
+        """The axes' ``index``-th trace line (made when first needed)."""
+        while len(self.traces[ax]) <= index:
+            self.traces[ax].append(ax.plot([], [], lw=1.2)[0])
+        return self.traces[ax][index]
+
+    def page(self, columns: list[list[tuple[str, tuple, np.ndarray, np.ndarray]]], grid: np.ndarray,
+             titles: list[str], ylabels: tuple[str, str], title: str) -> bytes:
+        """PNG of one page: per column, its traces (label, colour, grip, emg)."""
+        canvas = self.figure.canvas
+        canvas.restore_region(self.background)
+        for column, (traces, subject_title) in enumerate(zip(columns, titles)):
+            top, bottom = self.axes[:, column]
+            for ax, row in ((top, 2), (bottom, 3)):
+                lines = [self.trace(ax, i) for i in range(len(traces))]
+                for line, trace in zip(lines, traces):
+                    line.set_data(grid, trace[row])
+                    line.set_color(trace[1])
+                    line.set_label(trace[0])
+                for line in self.traces[ax][len(traces):]:  # a previous page's, past this one's traces
+                    line.set_data([], [])
+                ax.relim()
+                ax.autoscale_view(scalex=False)
+                ax.set_ylabel(ylabels[ax is bottom] if column == 0 else "")
+                for line in lines:
+                    ax.draw_artist(line)
+                for spine in ax.spines.values():
+                    ax.draw_artist(spine)
+                ax.draw_artist(ax.yaxis)
+            top.set_title(subject_title, y=1.0)  # a fixed place: no search for overlapping tick labels
+            top.draw_artist(top.title)
+            if column == 0:
+                top.draw_artist(top.legend(handles=self.traces[top][:len(traces)], fontsize=7, frameon=False))
+                top.legend_.remove()
+        self.title.set_text(title)
+        self.figure.draw_artist(self.title)
+        return _rgb_png(canvas)
+
+
+_TIMELOCKED_LAYOUTS: dict[tuple, _TimelockedLayout] = {}
+
+
 def _timelocked(locked: dict, grid: np.ndarray, condition: str, muscle: str, window_s: float,
                 subjects: list[str] | None) -> bytes:
     keys = sorted(k for k in locked if k[1] == condition)
     colours = _mass_colours({k[2] for k in keys})
     subjects = sorted({k[0] for k in keys}) if subjects is None else subjects
-    figure, axes = _page_axes("timelocked", (2.6 * len(subjects) + 1, 5.2), 2, len(subjects),
-                              left=0.75, right=0.15, bottom=0.5, top=0.7, wspace=0.3, hspace=0.15)
-    # Straight lines gain nothing from antialiasing; the traces keep it.
-    plain = {"antialiased": False}
-    for column, subject in enumerate(subjects):
-        top, bottom = axes[0, column], axes[1, column]
-        for key in [k for k in keys if k[0] == subject]:
-            grip, emg = locked[key].means()
-            top.plot(grid, grip, color=colours[key[2]], lw=1.2, label=f"{key[2]:g} g")
-            bottom.plot(grid, emg, color=colours[key[2]], lw=1.2)
-        for ax in (top, bottom):
-            ax.set_xlim(grid[0], grid[-1])
-            _few_ticks(ax)
-            ax.axvline(0, color="k", lw=0.6, **plain)
-            ax.axvspan(-window_s, 0, color="0.85", zorder=0, **plain)
-        top.tick_params(labelbottom=False)
-        top.set_title(f"sub-{subject}", y=1.0)  # a fixed place: no search for overlapping tick labels
-        bottom.set_xlabel("time from contact (s)")
-        if column == 0:
-            top.set_ylabel("grip force (N)")
-            unit = next((locked[k].emg_unit for k in keys if locked[k].emg_unit), "")
-            bottom.set_ylabel(f"{muscle} processed EMG ({unit})")
-            top.legend(fontsize=7, frameon=False)
-    figure.suptitle(f"Grip force and {muscle} EMG time-locked to contact ({condition}); shaded: pre-contact window")
-    return _png(figure)
+    layout_key = (len(subjects), float(grid[0]), float(grid[-1]), float(window_s))
+    if layout_key not in _TIMELOCKED_LAYOUTS:
+        _TIMELOCKED_LAYOUTS[layout_key] = _TimelockedLayout(len(subjects), grid, window_s)
+    columns = [[(f"{key[2]:g} g", colours[key[2]], *locked[key].means()) for key in keys if key[0] == subject]
+               for subject in subjects]
+    unit = next((locked[k].emg_unit for k in keys if locked[k].emg_unit), "")
+    return _TIMELOCKED_LAYOUTS[layout_key].page(
+        columns, grid, [f"sub-{s}" for s in subjects], ("grip force (N)", f"{muscle} processed EMG ({unit})"),
+        f"Grip force and {muscle} EMG time-locked to contact ({condition}); shaded: pre-contact window")
 
 
 def precontact_bars(precontact: pd.DataFrame, condition: str, subjects: list[str] | None = None) -> bytes:

@@ -89,3 +89,21 @@ def test_a_large_study_is_paged_with_bounded_figures_the_report_files_under_thei
 def test_rerun_gives_the_same_bytes(n_subjects):
     subjects = [f"A{i}" for i in range(n_subjects)]
     assert figures_of(subjects) == figures_of(subjects)
+
+
+def test_a_page_drawn_after_others_is_the_page_drawn_on_a_new_figure():
+    """Pages reuse their layout's figure (and a time-locked page its layout's drawn background):
+    a page after a larger page (more masses, other limits) must come out as on a new figure."""
+    first, _, first_locked, grid, _ = study_tables(["A", "B"])
+    other, cells, other_locked, _, _ = study_tables(["C", "D"])
+    other_locked = {**other_locked, ("C", "rhythm", 1200.0): other_locked[("C", "rhythm", 900.0)]}
+    for key in other_locked:  # larger values: other y limits
+        other_locked[key].grip_sum *= 7
+    draws = {"timelocked": lambda locked, table: grasp_figures.timelocked(locked, grid, "rhythm", "AbPB", 0.4),
+             "precontact": lambda locked, table: grasp_figures.precontact_bars(table, "rhythm")}
+    for kind, draw in draws.items():
+        grasp_figures._PAGE_FIGURES.clear()
+        grasp_figures._TIMELOCKED_LAYOUTS.clear()
+        fresh = draw(first_locked, first)
+        draw(other_locked, other.assign(precontact_mean=other["precontact_mean"] * 50))
+        assert draw(first_locked, first) == fresh, kind
