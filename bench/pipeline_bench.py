@@ -7,11 +7,12 @@ Entries (the ``bench/results.json`` records):
 - ``ingest_msamples_per_s``: ``fingergait stage grasp`` in a fresh process on the demo's grasp
   runs with EMG resampled to 2 kHz, relabelled into 24 subjects (288 runs, 66 M samples of
   /force and /emg).  Baseline: mcap's ``iter_messages`` + ``json.loads`` of the same files
-  (``ingest_bench.mcap_json_baseline``).  CPU time, imports excluded, best of alternating repeats.
+  (``ingest_bench.mcap_json_baseline``).  CPU time of the stage and its worker processes,
+  imports excluded, best of alternating repeats.
 - ``ingest_protobuf_msamples_per_s``: ``read_run`` of every run of the 4x study in protobuf (one
   core, CPU time); baseline: mcap-protobuf-support's decoder on the same files (profiled).
-- ``grasp_stage_protobuf_msamples_per_s``: the grasp stage on the protobuf study; baseline: the
-  stage on the JSON study.  The stage's parts are printed.
+- ``grasp_stage_protobuf_msamples_per_s``: the grasp stage on the protobuf 4x study (CPU time,
+  workers included); baseline: the stage on the JSON study.  The stage's parts are printed.
 - ``peak_rss_growth_1x_to_4x``: peak RSS (VmHWM) of the same grasp stage on the study and on one
   4x its size (6 -> 24 subjects with --quick, 24 -> 96 without); goal about 1.
 - ``dvc_incremental_fraction``: in a temporary git copy of the repository, ``dvc repro`` from
@@ -329,10 +330,10 @@ def measure_grasp_protobuf(runs: StageRuns, repeats: int) -> dict:
     paths = [r.path for r in scan_study(study).runs_of("grasp")]
     reading = best_of([lambda: _read_every_run(paths)], 1)[0].cpu_s
     value, baseline_value = samples / ours["cpu_s"] / 1e6, samples / theirs["cpu_s"] / 1e6
-    unit, _ = runs.studies.study(1, "protobuf")
-    shares = _stage_breakdown(unit, runs.studies.folder / "grasp_profiled")
+    # profiled on the same study: its figures are pages, which share their layouts' drawing
+    shares = _stage_breakdown(study, runs.studies.folder / "grasp_profiled")
     print(f"  grasp stage (protobuf): {ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall), of which reading "
-          f"{reading:.1f} s (read_run alone); profiled on the 1x study: {shares}; JSON {theirs['cpu_s']:.1f} s CPU; "
+          f"{reading:.1f} s (read_run alone); profiled in one process: {shares}; JSON {theirs['cpu_s']:.1f} s CPU; "
           f"{load_note()}")
     return {"name": "grasp_stage_protobuf_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
             "baseline": "the grasp stage on the same study in JSON", "baseline_value": baseline_value,
