@@ -24,6 +24,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
@@ -245,12 +246,21 @@ def _precontact_bars(precontact: pd.DataFrame, condition: str, subjects: list[st
     for ax, muscle in zip(axes, muscles):
         rows = data[data["muscle"] == muscle]
         stats = rows.groupby(["subject", "object_mass_g"])["precontact_mean"].agg(["mean", "std"])
-        # All bars of a panel in one call (one container, one set of error-bar lines): far fewer artists.
+        # All bars of a panel as one collection and one set of error-bar lines: far fewer artists than a
+        # patch per bar (the same pixels as Axes.bar draws).
         cells = pd.MultiIndex.from_product([subjects, masses])
         means, sds = (stats[column].reindex(cells).to_numpy() for column in ("mean", "std"))
         offsets = (np.arange(len(masses)) - (len(masses) - 1) / 2) * width
-        ax.bar((np.arange(len(subjects))[:, None] + offsets).ravel(), means, width, yerr=sds, capsize=2,
-               color=[colours[m] for m in masses] * len(subjects))
+        x = (np.arange(len(subjects))[:, None] + offsets).ravel()
+        shown = np.isfinite(means)
+        x, means, sds = x[shown], means[shown], sds[shown]
+        base = np.zeros_like(x)
+        corners = [(x - width / 2, base), (x - width / 2, means), (x + width / 2, means), (x + width / 2, base)]
+        bars = PolyCollection(np.stack([np.column_stack(c) for c in corners], axis=1), edgecolors="none",
+                              facecolors=np.array([colours[m] for m in masses] * len(subjects))[shown])
+        bars.sticky_edges.y.append(0)  # as a bar's: the axis starts at the bars' base
+        ax.add_collection(bars)
+        ax.errorbar(x, means, yerr=sds, fmt="none", ecolor="k", capsize=2)
         ax.legend(handles=[Patch(color=colours[m], label=f"{m:g} g") for m in masses], fontsize=7, frameon=False,
                   ncol=len(masses))
         ax.set_xticks(np.arange(len(subjects)), [f"sub-{s}" for s in subjects])
