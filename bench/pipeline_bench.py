@@ -7,11 +7,12 @@ Entries (the ``bench/results.json`` records):
 - ``ingest_msamples_per_s``: ``fingergait stage grasp`` in a fresh process on the demo's grasp
   runs with EMG resampled to 2 kHz, relabelled into 24 subjects (288 runs, 66 M samples of
   /force and /emg).  Baseline: mcap's ``iter_messages`` + ``json.loads`` of the same files
-  (``ingest_bench.mcap_json_baseline``).  CPU time, imports excluded, best of alternating repeats.
+  (``ingest_bench.mcap_json_baseline``).  CPU time of the stage and its worker processes,
+  imports excluded, best of alternating repeats.
 - ``ingest_protobuf_msamples_per_s``: ``read_run`` of every run of the 4x study in protobuf (one
   core, CPU time); baseline: mcap-protobuf-support's decoder on the same files (profiled).
-- ``grasp_stage_protobuf_msamples_per_s``: the grasp stage on the protobuf study; baseline: the
-  stage on the JSON study.  The stage's parts are printed.
+- ``grasp_stage_protobuf_msamples_per_s``: the grasp stage on the protobuf 4x study (CPU time,
+  workers included); baseline: the stage on the JSON study.  The stage's parts are printed.
 - ``peak_rss_growth_1x_to_4x``: peak RSS (VmHWM) of the same grasp stage on the study and on one
   4x its size (6 -> 24 subjects with --quick, 24 -> 96 without); goal about 1.
 - ``dvc_incremental_fraction``: in a temporary git copy of the repository, ``dvc repro`` from
@@ -179,22 +180,27 @@ class Studies:
 
 
 # Runs the grasp stage in a fresh interpreter and prints its CPU time, wall time and peak RSS.
+# The CPU time is the stage's own plus its worker processes' (the stage ends them, so they count
+# among the waited-for children): the workers read, analyse and draw most of it.
 # VmHWM (the high-water mark of this process's own memory map) and not ru_maxrss: Linux carries
 # the parent's RSS at fork into the child's ru_maxrss across exec.
 _FRESH_STAGE = """
-import json, sys, time
+import json, resource, sys, time
 from fingergait.cli import main
 import pipeline.grasp
-wall, cpu = time.perf_counter(), time.process_time()
+def cpu_s():
+    return sum(u.ru_utime + u.ru_stime for u in map(resource.getrusage, (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)))
+wall, cpu = time.perf_counter(), cpu_s()
 code = main(["stage", "grasp", "--raw", sys.argv[1], "--out", sys.argv[2]])
-wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+wall, cpu = time.perf_counter() - wall, cpu_s() - cpu
 peak_kb = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:"))
 print(json.dumps({"code": code, "wall_s": wall, "cpu_s": cpu, "peak_mb": peak_kb / 1024}))
 """
 
 
 def grasp_stage_in_fresh_process(study: Path, out: Path) -> dict:
-    """``fingergait stage grasp`` in a new interpreter: {"cpu_s", "wall_s", "peak_mb"} (imports excluded)."""
+    """``fingergait stage grasp`` in a new interpreter: {"cpu_s" (workers included), "wall_s", "peak_mb"}
+    (imports excluded)."""
     done = subprocess.run([sys.executable, "-c", _FRESH_STAGE, str(study), str(out)], cwd=REPO,
                           capture_output=True, text=True)
     if done.returncode or not done.stdout.strip():
@@ -324,10 +330,10 @@ def measure_grasp_protobuf(runs: StageRuns, repeats: int) -> dict:
     paths = [r.path for r in scan_study(study).runs_of("grasp")]
     reading = best_of([lambda: _read_every_run(paths)], 1)[0].cpu_s
     value, baseline_value = samples / ours["cpu_s"] / 1e6, samples / theirs["cpu_s"] / 1e6
-    unit, _ = runs.studies.study(1, "protobuf")
-    shares = _stage_breakdown(unit, runs.studies.folder / "grasp_profiled")
+    # profiled on the same study: its figures are pages, which share their layouts' drawing
+    shares = _stage_breakdown(study, runs.studies.folder / "grasp_profiled")
     print(f"  grasp stage (protobuf): {ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall), of which reading "
-          f"{reading:.1f} s (read_run alone); profiled on the 1x study: {shares}; JSON {theirs['cpu_s']:.1f} s CPU; "
+          f"{reading:.1f} s (read_run alone); profiled in one process: {shares}; JSON {theirs['cpu_s']:.1f} s CPU; "
           f"{load_note()}")
     return {"name": "grasp_stage_protobuf_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
             "baseline": "the grasp stage on the same study in JSON", "baseline_value": baseline_value,
