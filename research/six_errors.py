@@ -21,13 +21,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 ERRORS = {
     "EMG chain ignored (always the thesis chain)": [
-        ("pipeline/grasp.py", "        return EmgChain(self.emg_chain, self.filter_order,",
-         "        return EmgChain(\"thesis\", self.filter_order,")],
-    "Matsuoka inhibition matrix transposed (both kernels)": [
-        ("sim/matsuoka.py", 'np.einsum("...ij,...j->...i", weights, y)', 'np.einsum("...ji,...j->...i", weights, y)'),
-        ("sim/matsuoka.py", "np.ascontiguousarray(network.weights, dtype=float))",
-         "np.ascontiguousarray(network.weights.T, dtype=float))"),
-        ("sim/matsuoka.py", "            as_float(batch.weights))", "            as_float(batch.weights.swapaxes(-1, -2)))")],
+        ("pipeline/grasp_trials.py", "process(emg.data, emg.rate_hz, params, source=",
+         "process(emg.data, emg.rate_hz, type(params)(), source=")],
+    "Matsuoka inhibition matrix transposed (both kernels: they share KernelParams)": [
+        ("sim/matsuoka.py", "np.ascontiguousarray(weights if weights.ndim == 3 else weights[None]))",
+         "np.ascontiguousarray((weights if weights.ndim == 3 else weights[None]).swapaxes(-1, -2)))")],
     "touch/release rule holds at ten times its tolerance": [
         ("pipeline/cycles.py", "holds=bool(abs(lag) <= tolerance))", "holds=bool(abs(lag) <= 10 * tolerance))")],
     "EMG in uV converted to mV ten times too large": [
