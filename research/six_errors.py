@@ -38,12 +38,13 @@ ERRORS = {
 }
 
 
-def _run_suite(tests: list[str], jobs: int) -> tuple[int, str]:
+def _run_suite(tests: list[str], jobs: int) -> tuple[int, str, str]:
+    """The suite's exit status, its first failing test ("" if none) and its last line."""
     command = [sys.executable, "-m", "pytest", "-q", "-x", "-n", str(jobs), "-p", "no:cacheprovider", *tests]
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", done.stdout, re.M)
     last = done.stdout.strip().splitlines()[-1] if done.stdout.strip() else done.stderr.strip()[-200:]
-    return done.returncode, (failed[0] if failed else "") + f" ({last})"
+    return done.returncode, failed[0] if failed else "", last
 
 
 def main(argv=None) -> int:
@@ -66,12 +67,15 @@ def main(argv=None) -> int:
                 patched[file] = patched[file].replace(text, replacement)
             for file, source in patched.items():
                 (ROOT / file).write_text(source)
-            status, first = _run_suite(args.tests, args.jobs)
+            status, first, last = _run_suite(args.tests, args.jobs)
         finally:
             for file, source in originals.items():
                 (ROOT / file).write_text(source)
-        caught += status == 1
-        print(f"{'caught' if status == 1 else 'MISSED' if status == 0 else f'exit {status}'}: {name}: {first}", flush=True)
+        # pytest-xdist's -x ends the session as interrupted (exit 2) once a test has failed.
+        failed = status == 1 or (status == 2 and first != "")
+        caught += failed
+        print(f"{'caught' if failed else 'MISSED' if status == 0 else f'exit {status}'}: {name}: {first} ({last})",
+              flush=True)
     print(f"the suite fails on {caught} of {len(ERRORS)} errors")
     return 0 if caught == len(ERRORS) else 1
 
