@@ -10,7 +10,6 @@ and arrays out: no file is read or written here.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -112,17 +111,24 @@ def analyse_run(recording: Recording, params: Params, timelock_grid: np.ndarray)
     if not episodes:
         result.qc.append(Defect(source, "/force", f"no grasp detected: grip force never stayed {params.contact_threshold_n:g} N "
                                                   f"over baseline for {params.min_contact_s:g} s; run left out", severity=NOTE))
+    # Per run, not per trial: which samples are finite, and the figure muscle's envelope as one
+    # contiguous column (np.interp would copy the strided column on every call).
+    force_finite = np.isfinite(force.data[:, :3]).all(axis=1)
+    emg_finite = np.isfinite(emg.data)
+    figure_envelope = (np.ascontiguousarray(envelope[:, emg.channels.index(params.figure_muscle)])
+                       if params.figure_muscle in emg.channels else None)
+    figure_unit = emg.unit(params.figure_muscle) if figure_envelope is not None else ""
+    units = [emg.unit(muscle) for muscle in emg.channels]
     for trial, episode in enumerate(episodes, start=1):
         measures = grasp_forces(grip, load, episode, force.rate_hz, force.start_s, params.hold_load_fraction,
                                 params.friction_coefficient)
         onset = measures.contact_onset_s
-        in_contact = slice(episode.start, episode.stop)
         force_reasons = set()
         if _overlaps(force.gaps, onset, measures.release_s):
             force_reasons.add("gap")
-        elif not np.isfinite(force.data[in_contact, :3]).all():
+        elif not force_finite[episode.start:episode.stop].all():
             force_reasons.add("non-finite")
-        result.grasps.append({**key, "trial": trial, **dataclasses.asdict(measures),
+        result.grasps.append({**key, "trial": trial, **vars(measures),
                               "contact_duration_s": measures.release_s - onset,
                               "excluded": bool(force_reasons), "exclusion_reason": _ordered(force_reasons)})
 
@@ -132,31 +138,33 @@ def analyse_run(recording: Recording, params: Params, timelock_grid: np.ndarray)
             common.add("window before recording start")
         if onset > emg.start_s + emg.n_samples / emg.rate_hz + tolerance:
             common.add("window beyond recording end")
-        force_window = _window(force, onset - window, onset)
         if _overlaps(force.gaps, onset - window, onset) or _overlaps(emg.gaps, onset - window, onset):
             common.add("gap")
-        elif not np.isfinite(force.data[force_window, :3]).all():
+        elif not force_finite[_window(force, onset - window, onset)].all():
             common.add("non-finite")
         samples = _window(emg, onset - window, onset)
+        # every muscle's window at once (booleans: the same whatever the order)
+        window_samples = envelope[samples].shape[0]
+        raw_finite = emg_finite[samples].all(axis=0)
+        saturated_any = saturated[samples].any(axis=0)
+        envelope_finite = np.isfinite(envelope[samples]).all(axis=0)
         for c, muscle in enumerate(emg.channels):
             reasons = set(common)
-            if "gap" not in reasons and not np.isfinite(emg.data[samples, c]).all():
+            if "gap" not in reasons and not raw_finite[c]:
                 reasons.add("non-finite")
-            if saturated[samples, c].any():
+            if saturated_any[c]:
                 reasons.add("saturation")
-            values = envelope[samples, c]
-            if not reasons and (values.size == 0 or not np.isfinite(values).all()):
+            if not reasons and (window_samples == 0 or not envelope_finite[c]):
                 reasons.add("non-finite")  # a finite stretch too short to filter
             result.precontact.append({**key, "trial": trial, "muscle": muscle, "contact_onset_s": onset,
-                                      "precontact_mean": float(values.mean()) if not reasons else float("nan"),
+                                      "precontact_mean": float(envelope[samples, c].mean()) if not reasons else float("nan"),
                                       "excluded": bool(reasons), "exclusion_reason": _ordered(reasons),
-                                      "emg_unit": emg.unit(muscle)})
+                                      "emg_unit": units[c]})
         grip_trace = np.interp(onset + timelock_grid, force.time, grip, left=np.nan, right=np.nan)
         emg_trace = None
-        if params.figure_muscle in emg.channels:
-            emg_trace = np.interp(onset + timelock_grid, emg.time, envelope[:, emg.channels.index(params.figure_muscle)],
-                                  left=np.nan, right=np.nan)
-        result.traces.append((grip_trace, emg_trace, emg.unit(params.figure_muscle) if emg_trace is not None else ""))
+        if figure_envelope is not None:
+            emg_trace = np.interp(onset + timelock_grid, emg.time, figure_envelope, left=np.nan, right=np.nan)
+        result.traces.append((grip_trace, emg_trace, figure_unit))
     result.qc.extend(_lost_muscles(result.precontact, source))
     return result
 
