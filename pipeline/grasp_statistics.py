@@ -50,11 +50,12 @@ def bonferroni_table(precontact: pd.DataFrame, adjust: str) -> pd.DataFrame:
     family = ["subject", "condition", "muscle"]
     if kept.empty:
         return pd.DataFrame(columns=list(BONFERRONI.columns))
-    parts = []
-    for _, data in kept.groupby(family, sort=True):
+    kept = kept.assign(value=kept["precontact_mean"])
+    # Only a family that mixes units is converted (to mV); the others keep theirs.
+    mixed = kept.groupby(family, sort=True)["emg_unit"].transform("nunique") > 1
+    for _, data in kept[mixed].groupby(family, sort=True):
         values, unit = common_unit_values(data)
-        parts.append(data.assign(value=values, emg_unit=unit))
-    kept = pd.concat(parts)
+        kept.loc[data.index, "value"], kept.loc[data.index, "emg_unit"] = values, unit
     result = pairwise_tests(kept, "value", "object_mass_g", family, adjust)
     result = result.rename(columns={"level_a": "mass_a_g", "level_b": "mass_b_g"})
     units = kept.groupby(family)["emg_unit"].first()

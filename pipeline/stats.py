@@ -90,33 +90,54 @@ def one_way_anova(values: np.ndarray, groups: np.ndarray) -> dict:
     return {"f": f, "p": p, "mse": mse, "df": n - k}
 
 
-def pairwise_family(values: np.ndarray, groups: np.ndarray) -> pd.DataFrame:
-    """Every pair of levels of one family: the pooled-MSe t test (unadjusted p)."""
+PAIR_COLUMNS = ["level_a", "level_b", "n_a", "n_b", "mean_a", "mean_b", "sd_a", "sd_b", "mse", "df", "t", "p"]
+
+
+def _family_columns(values: np.ndarray, groups: np.ndarray) -> dict[str, list] | None:
+    """Every pair of levels of one family as columns (``PAIR_COLUMNS``, the adjusted p-values and the
+    ANOVA's), None without pairs.
+
+    Columns, not a frame per family: a study has hundreds of families and building a frame each
+    cost ten times the tests."""
     levels = _sorted_levels(pd.Series(groups))
+    pairs = list(itertools.combinations(levels, 2))
+    if not pairs:
+        return None
     anova = one_way_anova(values, groups)
-    rows = []
-    for a, b in itertools.combinations(levels, 2):
-        xa, xb = values[groups == a], values[groups == b]
-        se = np.sqrt(anova["mse"] * (1 / xa.size + 1 / xb.size)) if anova["mse"] > 0 else np.nan
-        t = (xa.mean() - xb.mean()) / se if np.isfinite(se) else np.nan
-        p = 2 * sps.t.sf(abs(t), anova["df"]) if np.isfinite(t) else np.nan
-        rows.append({"level_a": a, "level_b": b, "n_a": xa.size, "n_b": xb.size,
-                     "mean_a": xa.mean(), "mean_b": xb.mean(),
-                     "sd_a": xa.std(ddof=1) if xa.size > 1 else np.nan,
-                     "sd_b": xb.std(ddof=1) if xb.size > 1 else np.nan,
-                     "mse": anova["mse"], "df": anova["df"], "t": t, "p": p,
-                     "anova_f": anova["f"], "anova_p": anova["p"]})
-    frame = pd.DataFrame(rows)
-    if frame.empty:
-        return frame
-    tested = frame["p"].notna()
+    members = {level: values[groups == level] for level in levels}
+    sizes = {level: x.size for level, x in members.items()}
+    means = {level: x.mean() for level, x in members.items()}
+    sds = {level: x.std(ddof=1) if x.size > 1 else np.nan for level, x in members.items()}
+    mse, df = anova["mse"], anova["df"]
+    t = []
+    for a, b in pairs:
+        se = np.sqrt(mse * (1 / sizes[a] + 1 / sizes[b])) if mse > 0 else np.nan
+        t.append((means[a] - means[b]) / se if np.isfinite(se) else np.nan)
+    t = np.array(t, dtype=float)
+    tested = np.isfinite(t)
+    p = np.full(t.size, np.nan)
+    if tested.any():  # one call for the family's pairs: the same values as one call per pair
+        p[tested] = 2 * sps.t.sf(np.abs(t[tested]), df)
+    columns = {"level_a": [a for a, _ in pairs], "level_b": [b for _, b in pairs],
+               "n_a": [sizes[a] for a, _ in pairs], "n_b": [sizes[b] for _, b in pairs],
+               "mean_a": [means[a] for a, _ in pairs], "mean_b": [means[b] for _, b in pairs],
+               "sd_a": [sds[a] for a, _ in pairs], "sd_b": [sds[b] for _, b in pairs],
+               "mse": [mse] * len(pairs), "df": [df] * len(pairs), "t": list(t), "p": list(p)}
     for method in ADJUSTMENTS:
-        adjusted = np.full(len(frame), np.nan)
+        adjusted = np.full(len(pairs), np.nan)
         if tested.any():
             # Families are the pairs actually tested (R's p.adjust ignores NA the same way).
-            adjusted[tested.to_numpy()] = adjust_p(frame.loc[tested, "p"].to_numpy(), method)
-        frame[f"p_{method}"] = adjusted
-    return frame
+            adjusted[tested] = adjust_p(p[tested], method)
+        columns[f"p_{method}"] = list(adjusted)
+    columns["anova_f"] = [anova["f"]] * len(pairs)
+    columns["anova_p"] = [anova["p"]] * len(pairs)
+    return columns
+
+
+def pairwise_family(values: np.ndarray, groups: np.ndarray) -> pd.DataFrame:
+    """Every pair of levels of one family: the pooled-MSe t test (unadjusted p, and adjusted)."""
+    columns = _family_columns(values, groups)
+    return pd.DataFrame(columns) if columns else pd.DataFrame()
 
 
 def pairwise_tests(table: pd.DataFrame, value: str, factor: str, by: Sequence[str] = (),
@@ -132,20 +153,20 @@ def pairwise_tests(table: pd.DataFrame, value: str, factor: str, by: Sequence[st
     by = list(by)
     data = table.dropna(subset=[value, factor])
     families = data.groupby(by, sort=True, dropna=False) if by else [((), data)]
-    parts = []
+    columns = by + PAIR_COLUMNS + ["p_bonferroni", "p_holm", "significance", "anova_f", "anova_p"]
+    found: dict[str, list] = {column: [] for column in columns if column != "significance"}
     for key, family in families:
-        result = pairwise_family(family[value].to_numpy(dtype=float), family[factor].to_numpy())
-        if result.empty:
+        pairs = _family_columns(family[value].to_numpy(dtype=float), family[factor].to_numpy())
+        if pairs is None:
             continue
         key = key if isinstance(key, tuple) else (key,)
         for column, level in zip(by, key):
-            result.insert(by.index(column), column, level)
-        parts.append(result)
-    columns = by + ["level_a", "level_b", "n_a", "n_b", "mean_a", "mean_b", "sd_a", "sd_b", "mse", "df",
-                    "t", "p", "p_bonferroni", "p_holm", "significance", "anova_f", "anova_p"]
-    if not parts:
+            found[column].extend([level] * len(pairs["level_a"]))
+        for column, values in pairs.items():
+            found[column].extend(values)
+    if not found["level_a"]:
         return pd.DataFrame(columns=columns)
-    out = pd.concat(parts, ignore_index=True)
+    out = pd.DataFrame(found)
     out["significance"] = out[f"p_{adjust}"].map(significance)
     return out[columns]
 
