@@ -11,8 +11,9 @@ Entries (the ``bench/results.json`` records):
   imports excluded, best of alternating repeats.
 - ``ingest_protobuf_msamples_per_s``: ``read_run`` of every run of the 4x study in protobuf (one
   core, CPU time); baseline: mcap-protobuf-support's decoder on the same files (profiled).
-- ``grasp_stage_protobuf_msamples_per_s``: the grasp stage on the protobuf 4x study (CPU time,
-  workers included); baseline: the stage on the JSON study.  The stage's parts are printed.
+- ``grasp_stage_protobuf_msamples_per_s``: the grasp stage on the protobuf 4x study with ``--jobs 1``
+  (CPU time: the stage's own cost, no worker's repeated set-up); baseline: the same on the JSON
+  study.  The stage's parts (timed, not profiled) and its CPU time with workers are printed.
 - ``peak_rss_growth_1x_to_4x``: peak RSS (VmHWM) of the same grasp stage on the study and on one
   4x its size (6 -> 24 subjects with --quick, 24 -> 96 without); goal about 1.
 - ``dvc_incremental_fraction``: in a temporary git copy of the repository, ``dvc repro`` from
@@ -51,11 +52,9 @@ sys.path.insert(0, str(REPO / "bench"))
 from ingest_bench import mcap_json_baseline  # noqa: E402
 from timing import best_of, load_note  # noqa: E402
 
-from pipeline import grasp  # noqa: E402
 from pipeline.demo import write_demo_study  # noqa: E402
 from pipeline.layout import run_path, scan_study  # noqa: E402
 from pipeline.rawio import RunWriter, read_run  # noqa: E402
-from pipeline.stage import StageContext  # noqa: E402
 
 ENTRIES = ("ingest_msamples_per_s", "ingest_protobuf_msamples_per_s", "grasp_stage_protobuf_msamples_per_s",
            "peak_rss_growth_1x_to_4x", "dvc_incremental_fraction", "jobs2_speedup")
@@ -182,26 +181,47 @@ class Studies:
 # Runs the grasp stage in a fresh interpreter and prints its CPU time, wall time and peak RSS.
 # The CPU time is the stage's own plus its worker processes' (the stage ends them, so they count
 # among the waited-for children): the workers read, analyse and draw most of it.
+# Imports are excluded: the stage's modules, the collect's (matplotlib) and the statistics'
+# (statsmodels) included, which the stage would otherwise import inside the clock (about 1 s CPU).
+# With --jobs 1 the stage's parts are timed too (CPU time of this process; with workers they run
+# elsewhere): a clock around each call, not a profiler, so the shares are what the stage spends.
 # VmHWM (the high-water mark of this process's own memory map) and not ru_maxrss: Linux carries
 # the parent's RSS at fork into the child's ru_maxrss across exec.
 _FRESH_STAGE = """
 import json, resource, sys, time
 from fingergait.cli import main
-import pipeline.grasp
+import pipeline.grasp, pipeline.grasp_collect, pipeline.stats
+study, out, jobs = sys.argv[1:4]
+parts = {}
+def timed(module, name, label):
+    function = getattr(module, name)
+    def clocked(*args, **kwargs):
+        start = time.process_time()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            parts[label] = parts.get(label, 0.0) + time.process_time() - start
+    setattr(module, name, clocked)
+if jobs == "1":
+    timed(pipeline.grasp, "read_run", "reading")
+    timed(pipeline.grasp, "analyse_run", "per-run analysis")
+    timed(pipeline.grasp_collect, "bonferroni_table", "pairwise tests")
+    timed(pipeline.grasp_collect, "mixed_models", "mixed models")
+    timed(pipeline.grasp_collect.grasp_figures, "all_figures", "figures")
 def cpu_s():
     return sum(u.ru_utime + u.ru_stime for u in map(resource.getrusage, (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)))
 wall, cpu = time.perf_counter(), cpu_s()
-code = main(["stage", "grasp", "--raw", sys.argv[1], "--out", sys.argv[2]])
+code = main(["stage", "grasp", "--raw", study, "--out", out] + (["--jobs", jobs] if jobs else []))
 wall, cpu = time.perf_counter() - wall, cpu_s() - cpu
 peak_kb = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:"))
-print(json.dumps({"code": code, "wall_s": wall, "cpu_s": cpu, "peak_mb": peak_kb / 1024}))
+print(json.dumps({"code": code, "wall_s": wall, "cpu_s": cpu, "peak_mb": peak_kb / 1024, "parts": parts}))
 """
 
 
-def grasp_stage_in_fresh_process(study: Path, out: Path) -> dict:
-    """``fingergait stage grasp`` in a new interpreter: {"cpu_s" (workers included), "wall_s", "peak_mb"}
-    (imports excluded)."""
-    done = subprocess.run([sys.executable, "-c", _FRESH_STAGE, str(study), str(out)], cwd=REPO,
+def grasp_stage_in_fresh_process(study: Path, out: Path, jobs: int | None = None) -> dict:
+    """``fingergait stage grasp`` in a new interpreter: {"cpu_s" (workers included), "wall_s", "peak_mb",
+    "parts" (CPU s per part, with ``jobs`` 1)} (imports excluded); ``jobs`` None: the CLI's default."""
+    done = subprocess.run([sys.executable, "-c", _FRESH_STAGE, str(study), str(out), str(jobs or "")], cwd=REPO,
                           capture_output=True, text=True)
     if done.returncode or not done.stdout.strip():
         raise RuntimeError(f"grasp stage on {study} failed: {done.stderr[-800:]}")
@@ -226,17 +246,20 @@ class StageRuns:
 
     def __init__(self, studies: Studies):
         self.studies = studies
-        self.results: dict[int, list[dict]] = {}
+        self.results: dict[tuple, list[dict]] = {}
 
-    def run(self, copies: int, encoding: str = "json") -> dict:
+    def run(self, copies: int, encoding: str = "json", jobs: int | None = None) -> dict:
         study, _ = self.studies.study(copies, encoding)
-        result = grasp_stage_in_fresh_process(study, self.studies.folder / f"grasp_out_x{copies}_{encoding}")
-        self.results.setdefault((copies, encoding), []).append(result)
+        out = self.studies.folder / f"grasp_out_x{copies}_{encoding}_jobs{jobs or 'default'}"
+        result = grasp_stage_in_fresh_process(study, out, jobs)
+        self.results.setdefault((copies, encoding, jobs), []).append(result)
         return result
 
-    def best(self, copies: int, encoding: str = "json") -> dict:
-        runs = self.results.get((copies, encoding)) or [self.run(copies, encoding)]
-        return {key: min(r[key] for r in runs) for key in ("cpu_s", "wall_s", "peak_mb")}
+    def best(self, copies: int, encoding: str = "json", jobs: int | None = None) -> dict:
+        """The least of each measure over the runs, and the parts of the run of least CPU time."""
+        runs = self.results.get((copies, encoding, jobs)) or [self.run(copies, encoding, jobs)]
+        best = {key: min(r[key] for r in runs) for key in ("cpu_s", "wall_s", "peak_mb")}
+        return {**best, "parts": min(runs, key=lambda r: r["cpu_s"])["parts"]}
 
 
 def measure_ingest(runs: StageRuns, repeats: int) -> dict:
@@ -312,31 +335,34 @@ def _read_breakdown(paths: list[Path]) -> str:
         + " of it (profiled)"
 
 
-def _stage_breakdown(study: Path, out: Path) -> str:
-    """Shares of the grasp stage's time (in this process, profiled) by part."""
-    return _profiled_shares(lambda: grasp.run(StageContext(raw=study, out=out)), {
-        "reading": "rawio.read_run", "analysis": "grasp_trials.analyse_run", "mixed models": "grasp_statistics.mixed_models",
-        "figures": "grasp_figures.all_figures"})
+def _parts_note(result: dict) -> str:
+    """The stage's parts (CPU s and share), the rest being the parts written and read back, tables and scans."""
+    parts = dict(result["parts"])
+    parts["the rest (parts files, tables, study scans)"] = result["cpu_s"] - sum(parts.values())
+    return ", ".join(f"{label} {seconds:.2f} s ({seconds / result['cpu_s']:.0%})" for label, seconds in parts.items())
 
 
 def measure_grasp_protobuf(runs: StageRuns, repeats: int) -> dict:
-    """The whole grasp stage (fresh process, CPU time) on the protobuf 4x study against the JSON one."""
+    """The whole grasp stage (fresh process, CPU time) on the protobuf 4x study against the JSON one.
+
+    Both with ``--jobs 1``: the entry is the stage's own cost per sample. With worker processes the
+    CPU time also holds what each worker repeats (its share of pickled tables, the figure layouts it
+    builds, the pages it touches after the fork), which grows with the workers, not with the data,
+    and which ``jobs2_speedup`` weighs against the time it saves; it is printed beside."""
     copies = 4
     _, samples = runs.studies.study(copies, "protobuf")
-    for _ in range(repeats):
-        runs.run(copies, "protobuf")
-    ours, theirs = runs.best(copies, "protobuf"), runs.best(copies)
-    study, _ = runs.studies.study(copies, "protobuf")
-    paths = [r.path for r in scan_study(study).runs_of("grasp")]
-    reading = best_of([lambda: _read_every_run(paths)], 1)[0].cpu_s
+    for _ in range(repeats):  # alternating, as the machine drifts
+        runs.run(copies, "protobuf", jobs=1)
+        runs.run(copies, "json", jobs=1)
+    ours, theirs = runs.best(copies, "protobuf", 1), runs.best(copies, "json", 1)
+    workers = runs.run(copies, "protobuf")
     value, baseline_value = samples / ours["cpu_s"] / 1e6, samples / theirs["cpu_s"] / 1e6
-    # profiled on the same study: its figures are pages, which share their layouts' drawing
-    shares = _stage_breakdown(study, runs.studies.folder / "grasp_profiled")
-    print(f"  grasp stage (protobuf): {ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall), of which reading "
-          f"{reading:.1f} s (read_run alone); profiled in one process: {shares}; JSON {theirs['cpu_s']:.1f} s CPU; "
-          f"{load_note()}")
-    return {"name": "grasp_stage_protobuf_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
-            "baseline": "the grasp stage on the same study in JSON", "baseline_value": baseline_value,
+    print(f"  grasp stage (protobuf, --jobs 1): {ours['cpu_s']:.1f} s CPU ({ours['wall_s']:.1f} s wall): "
+          f"{_parts_note(ours)}; with the default --jobs (workers) {workers['cpu_s']:.1f} s CPU "
+          f"({samples / workers['cpu_s'] / 1e6:.2f} M samples/s, {workers['wall_s']:.1f} s wall); "
+          f"JSON (--jobs 1) {theirs['cpu_s']:.1f} s CPU; {load_note()}")
+    return {"name": "grasp_stage_protobuf_msamples_per_s", "value": value, "unit": "M samples/s (CPU time, --jobs 1)",
+            "baseline": "the grasp stage on the same study in JSON (--jobs 1)", "baseline_value": baseline_value,
             "ratio": value / baseline_value}
 
 
