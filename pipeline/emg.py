@@ -90,6 +90,8 @@ def _filters(chain: EmgChain, rate_hz: float) -> tuple[_ZeroPhase, _ZeroPhase | 
 def finite_segments(column: np.ndarray) -> list[tuple[int, int]]:
     """(start, stop) index pairs of the runs of finite samples."""
     finite = np.isfinite(column)
+    if finite.all():  # the usual channel: no edge search over a copy of the whole run
+        return [(0, finite.size)] if finite.size else []
     edges = np.diff(np.concatenate([[0], finite.astype(np.int8), [0]]))
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 

@@ -70,6 +70,8 @@ def saturation_mask(raw: np.ndarray, params: Params) -> np.ndarray:
             if not finite.any():
                 continue
             at_rail = (x == np.nanmax(x)) | (x == np.nanmin(x))
+            if np.count_nonzero(at_rail) < params.saturation_min_samples:
+                continue  # too few samples at the extremes for one stretch: no edge search
             edges = np.diff(np.concatenate([[0], at_rail.astype(np.int8), [0]]))
             for start, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
                 if stop - start >= params.saturation_min_samples:
