@@ -51,3 +51,16 @@ def test_unknown_entry_is_refused(tmp_path):
     done = _runner("--only", "no_such_entry", "--output", str(tmp_path / "results.json"))
     assert done.returncode == 2 and "no_such_entry" in done.stderr
     assert not (tmp_path / "results.json").exists()
+
+
+def test_grasp_stage_parts_are_timed_in_one_process(tmp_path):
+    """The protobuf stage entry's fresh-process run with --jobs 1: every part is clocked, and the
+    parts (each inside the stage) add up to less than the stage's CPU time."""
+    sys.path.insert(0, str(REPO / "bench"))
+    from pipeline_bench import grasp_stage_in_fresh_process
+
+    result = grasp_stage_in_fresh_process(REPO / "raw", tmp_path / "out", jobs=1)
+    assert set(result["parts"]) == {"reading", "per-run analysis", "pairwise tests", "mixed models", "figures"}
+    assert all(seconds > 0 for seconds in result["parts"].values())
+    assert sum(result["parts"].values()) < result["cpu_s"]
+    assert (tmp_path / "out" / "derived" / "grasp" / "precontact.csv").exists()
