@@ -17,6 +17,7 @@ sensor offsets neither split one grasp nor invent one:
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,22 @@ def component(force: np.ndarray, channels: tuple[str, ...], axis: str) -> np.nda
     return force[:, channels.index("F" + axis)]
 
 
+def percentile(x: np.ndarray, q: float) -> float:
+    """``np.percentile(x, q)`` (its default, linear method) of a 1-D array without NaN, by the same
+    arithmetic: a partition at the two neighbouring ranks and numpy's lerp.  np.percentile's generic
+    machinery costs ten times the partition on a grasp's samples (tests/test_force.py checks the two
+    agree to the bit)."""
+    n = x.size
+    virtual = (n - 1) * (q / 100)
+    if virtual >= n - 1:
+        return float(x.max())
+    below = math.floor(virtual)
+    low, high = np.partition(x, (below, below + 1))[[below, below + 1]]
+    weight = virtual - below
+    step = high - low
+    return float(high - step * (1 - weight) if weight >= 0.5 else low + step * weight)
+
+
 def robust_noise_sd(x: np.ndarray) -> float:
     """Noise SD from successive differences (insensitive to slow force changes)."""
     steps = np.diff(x[np.isfinite(x)])
@@ -71,7 +88,7 @@ def unloaded_baseline(x: np.ndarray) -> float:
     finite = x[np.isfinite(x)]
     if finite.size == 0:
         return 0.0
-    low, high = np.percentile(finite, [1, 99])
+    low, high = percentile(finite, 1), percentile(finite, 99)
     band = max(0.1 * (high - low), 6 * robust_noise_sd(finite), 1e-12)
     near_low = finite[finite <= low + band]
     near_high = finite[finite >= high - band]
@@ -141,7 +158,7 @@ def grasp_forces(grip: np.ndarray, load: np.ndarray, episode: Episode, rate_hz: 
     peak_grip = float(np.nanmax(g)) if np.isfinite(g).any() else float("nan")
     hold_grip = hold_load = ratio = margin = float("nan")
     if finite.any():
-        plateau = float(np.percentile(f[finite], 95))
+        plateau = percentile(f[finite], 95)
         hold = finite & (f >= hold_load_fraction * plateau)
         if plateau > 0 and hold.any():
             hold_grip, hold_load = float(g[hold].mean()), float(f[hold].mean())

@@ -2,14 +2,14 @@
 
 References: analytic force profiles (linear ramps whose threshold crossings are
 known in closed form), the thesis' Eq. 3.1 (f_l = m g / 2 per digit) and Eq. 3.2
-(safety margin mu f_g / f_l), and the WAY-EEG-GAL per-lift table.
+(safety margin mu f_g / f_l), the WAY-EEG-GAL per-lift table, and numpy's own percentile.
 """
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipeline.force import (ContactRule, Episode, detect_contacts, grasp_forces, grip_and_load, load_force,
+from pipeline.force import (ContactRule, Episode, detect_contacts, grasp_forces, grip_and_load, load_force, percentile,
                             robust_noise_sd, unloaded_baseline)
 
 RATE = 500.0
@@ -22,6 +22,16 @@ def ramp_lift(t: np.ndarray, onset: float, hold_grip: float = 6.0, hold_load: fl
     up = np.clip((t - onset) / rise_s, 0, 1)
     down = np.clip((t - onset - rise_s - hold_s) / rise_s, 0, 1)
     return hold_grip * up * (1 - down), hold_load * np.clip((t - onset - rise_s) / rise_s, 0, 1) * (1 - down)
+
+
+def test_percentile_is_numpys_to_the_bit():
+    """The force measures' percentile is np.percentile's value exactly (the derived tables keep their
+    bytes): sizes from one sample up, ties, and the ranks the stage asks for and the ends."""
+    rng = np.random.default_rng(0)
+    for n in [*range(1, 40), *rng.integers(40, 20000, 60)]:
+        for x in (rng.normal(size=n), rng.integers(0, 5, n).astype(float), np.round(rng.exponential(size=n), 2)):
+            for q in (0, 1, 33.3, 50, 95, 99, 100):
+                assert percentile(x, q) == np.percentile(x, q), (n, q)
 
 
 def test_noise_sd_from_successive_differences():
