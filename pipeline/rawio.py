@@ -803,12 +803,32 @@ def _grid_too_large(reader: _Reader, topic: str, slots: int, received: int, chan
     return True
 
 
+def _follow_each_other(starts: list[int], lengths: list[int], rate: float) -> bool:
+    """Whether blocks, in arrival order, each start where the previous one ended (within half a
+    sample period): the general path's offsets, ``round((t - t_first) * rate / 1e9)``, by the same
+    float arithmetic on arrays (exact while the spans stay below 2**53 ns, about 104 days)."""
+    try:
+        times = np.array(starts, dtype=np.int64)
+    except OverflowError:  # a corrupt t0 beyond int64: the general path reports it
+        return False
+    spans = times - times[0]
+    if (np.diff(times) < 0).any() or spans[-1] >= 2 ** 53:
+        return False
+    ends = np.cumsum(lengths)
+    return bool(np.array_equal(np.rint(spans * rate / 1e9), ends - lengths))
+
+
 def _grid_blocks(reader: _Reader, topic: str, blocks: _Blocks) -> _Gridded | None:
     """Place blocks on one sample grid; report gaps and overlaps; fill gaps with NaN."""
+    rate = blocks.rate_hz
+    lengths = [a.shape[0] for a in blocks.arrays]
+    if _follow_each_other(blocks.starts, lengths, rate):
+        # the usual case, decided without a loop over the blocks (a run has hundreds per topic)
+        signal = Signal(topic, rate, blocks.channels, blocks.units, 0.0, np.concatenate(blocks.arrays, dtype=float))
+        return blocks.starts[0], signal, np.ones(sum(lengths), dtype=bool)
     order = np.argsort(blocks.starts, kind="stable")
     starts = [blocks.starts[i] for i in order]
     arrays = [blocks.arrays[i] for i in order]
-    rate = blocks.rate_hz
     t_first = starts[0]
     # Blocks may start up to half a sample period off the grid: rounding absorbs that.
     offsets = [int(round((t - t_first) * rate / 1e9)) for t in starts]
@@ -817,7 +837,7 @@ def _grid_blocks(reader: _Reader, topic: str, blocks: _Blocks) -> _Gridded | Non
     if _grid_too_large(reader, topic, total, sum(lengths), len(blocks.channels), rate):
         return None
     if offsets == list(itertools.accumulate(lengths[:-1], initial=0)):
-        # the usual case: each block starts where the previous one ended
+        # blocks that follow each other once sorted (they arrived out of order)
         signal = Signal(topic, rate, blocks.channels, blocks.units, 0.0, np.concatenate(arrays, dtype=float))
         return t_first, signal, np.ones(total, dtype=bool)
     data = np.full((total, len(blocks.channels)), np.nan)
