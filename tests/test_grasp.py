@@ -422,3 +422,28 @@ def test_significance_grid_rows_follow_the_thesis_table_3_2_order():
     assert grid["pair"].tolist() == ["300-600", "600-900", "300-900"]
     assert grid["significance"].tolist() == ["NS", "*", "**"]
     assert grid["p_bonferroni"].tolist() == [0.4, 0.02, 0.001]
+
+
+def test_a_family_recorded_in_two_units_is_tested_in_millivolts():
+    # One subject's runs recorded half in uV, half in mV: the family is pooled in mV, the reference
+    # being the same family with every value converted by hand; another subject keeps its uV.
+    rng = np.random.default_rng(5)
+    rows = []
+    for subject, units in (("A", ("uV", "mV")), ("B", ("uV", "uV"))):
+        for mass in MASSES_G:
+            for run in range(6):
+                unit = units[run % 2]
+                rows.append({"subject": subject, "condition": "free", "muscle": "FDI", "object_mass_g": float(mass),
+                             "excluded": False, "emg_unit": unit,
+                             "precontact_mean": rng.normal(mass / 1e4, 0.01) * (1e3 if unit == "uV" else 1.0)})
+    table = pd.DataFrame(rows)
+    result = grasp_statistics.bonferroni_table(table, "bonferroni")
+    by_hand = table.assign(precontact_mean=np.where(table.emg_unit == "uV", table.precontact_mean / 1e3,
+                                                    table.precontact_mean), emg_unit="mV")
+    reference = grasp_statistics.bonferroni_table(by_hand[by_hand.subject == "A"], "bonferroni")
+    mixed = result[result.subject == "A"].reset_index(drop=True)
+    assert (mixed.emg_unit == "mV").all()
+    np.testing.assert_allclose(mixed.mean_a, reference.mean_a, rtol=1e-12)
+    np.testing.assert_allclose(mixed.p_bonferroni, reference.p_bonferroni, rtol=1e-9)
+    kept = result[result.subject == "B"]
+    assert (kept.emg_unit == "uV").all() and kept.mean_a.min() > 1  # still in uV
