@@ -321,6 +321,7 @@ stages:
         - sim/matsuoka_kernel.py
         - sim/physics_util.py
         - sim/render.py
+        - sim/vec3.py
       params:
         - fingertip
         - contact
@@ -361,6 +362,7 @@ stages:
       - sim/matsuoka_kernel.py
       - sim/physics_util.py
       - sim/render.py
+      - sim/vec3.py
     params:
       - disturbance
       - fingertip
@@ -392,6 +394,7 @@ stages:
       - sim/matsuoka_kernel.py
       - sim/physics_util.py
       - sim/size_sweep.py
+      - sim/vec3.py
     params:
       - size_sweep
     outs:

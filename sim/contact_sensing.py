@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .vec3 import cross
+
 # Below this torsional moment (N m) the contact is solved as a point contact (K → 0).
 POINT_CONTACT_TORQUE_NM = 1e-9
 
@@ -29,11 +31,11 @@ def cylinder_contact(force, moment, radius: float) -> np.ndarray:
     k = -np.sign(fm) * abs(fm) / np.sqrt(denominator)  # B.14 with B.15's sign
     if abs(k) * radius < POINT_CONTACT_TORQUE_NM:
         # The K → 0 limit, m = r × f: r = f × m / |f|² + λ f with |r'| = R and f·r' ≤ 0 (smaller λ).
-        base = np.cross(f, m) / (f @ f)
+        base = cross(f, m) / (f @ f)
         a, b, c = f_plane @ f_plane, 2 * base[:2] @ f[:2], base[:2] @ base[:2] - radius ** 2
         return base + (-b - np.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a) * f
     e_z_m = np.array([0.0, 0.0, m[2]])
-    return (k * k * e_z_m + k * np.cross(f_plane, m) + fm * f) / (k * (f_plane @ f_plane))
+    return (k * k * e_z_m + k * cross(f_plane, m) + fm * f) / (k * (f_plane @ f_plane))
 
 
 def sphere_contact(force, moment, radius: float) -> np.ndarray:
@@ -42,7 +44,7 @@ def sphere_contact(force, moment, radius: float) -> np.ndarray:
     ff, mm, fm = float(f @ f), float(m @ m), float(f @ m)
     if ff <= 0:
         raise ValueError("no force on the fingertip: no contact to locate")
-    f_cross_m = np.cross(f, m)
+    f_cross_m = cross(f, m)
     r2 = radius ** 2
     # |K² m + K f×m + (f·m) f|² = R² K² (K² + |f|²)², a cubic in s = K².
     roots = np.roots([-r2, mm - 2 * r2 * ff, ff * mm + fm * fm - r2 * ff * ff, fm * fm * ff])
@@ -55,7 +57,7 @@ def sphere_contact(force, moment, radius: float) -> np.ndarray:
             continue
         r = (k * k * m + k * f_cross_m + fm * f) / (k * (k * k + ff))
         if f @ r <= 1e-12:
-            candidates.append((float(np.linalg.norm(m - k * r - np.cross(r, f))), r))
+            candidates.append((float(np.linalg.norm(m - k * r - cross(r, f))), r))
     if candidates:
         return min(candidates, key=lambda c: c[0])[1]
     # Point contact: r = f × m / |f|² + λ f, |r| = R, λ < 0 (f·r ≤ 0).

@@ -43,6 +43,7 @@ from dm_env import specs
 from .contact_sensing import sphere_contact
 from .grasp_force import distribute
 from .matsuoka import motion_triggers
+from .vec3 import cross
 from pipeline.settings import FRACTION, NON_NEGATIVE, POSITIVE, Each, Interval, Options, Relation, Settings
 
 FINGERS = ("thumb", "index", "middle", "ring")
@@ -645,7 +646,7 @@ class FingertipTask(control.Task):
         points = np.array([point for point, _ in contacts]) - np.asarray(centre)
         normals = np.array([normal for _, normal in contacts])
         motion = np.array([c[3:] for c in touching])
-        required_force, required_moment = motion.sum(axis=0), np.cross(points, motion).sum(axis=0)
+        required_force, required_moment = motion.sum(axis=0), cross(points, motion).sum(axis=0)
         for friction in (spec.friction / g.grip_safety, spec.friction):
             try:
                 # No soft-finger moment in the balance (torsion 0): these fingertips, on slide joints,

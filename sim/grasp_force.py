@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import highspy
 import numpy as np
 
+from .vec3 import cross
+
 
 @dataclass(frozen=True)
 class GraspForces:
@@ -41,18 +43,20 @@ def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     helper = np.where(np.abs(n[..., 2:]) < 0.9, (0.0, 0.0, 1.0), (1.0, 0.0, 0.0))
     t2 = helper - (helper * n).sum(axis=-1, keepdims=True) * n
     t2 /= np.linalg.norm(t2, axis=-1, keepdims=True)
-    return np.cross(t2, n), t2
+    return cross(t2, n), t2
 
 
 class _Solver(threading.local):
     """One HiGHS instance per thread, reused: its options are set once, and each ``passModel``
     replaces the model and clears the previous solve, so every solve starts cold, as
-    ``scipy.optimize.linprog(method="highs")`` does with the same options."""
+    ``scipy.optimize.linprog(method="highs")`` does with the same options.  One thread: the dual
+    simplex of so small an LP is serial anyway, and HiGHS's idle pool threads cost as much CPU
+    time again as the solve."""
 
     def __init__(self):
         self.highs = highspy.Highs()
-        self.highs.setOptionValue("output_flag", False)
-        self.highs.setOptionValue("presolve", "on")
+        for option, value in (("output_flag", False), ("presolve", "on"), ("threads", 1)):
+            self.highs.setOptionValue(option, value)
 
 
 _SOLVER = _Solver()
@@ -97,7 +101,7 @@ def distribute(points, normals, wrench_force, wrench_moment, friction: float, to
     upper[4:per_contact * n_contacts:per_contact] = -min_normal_n
     balance = a[per_contact * n_contacts:]
     balance[:3, :n_lambda] = generators.reshape(n_lambda, 3).T
-    balance[3:, :n_lambda] = np.cross(points[:, None, :], generators).reshape(n_lambda, 3).T
+    balance[3:, :n_lambda] = cross(points[:, None, :], generators).reshape(n_lambda, 3).T
     balance[3:, n_lambda:n_lambda + n_contacts] = unit_normals.T
     lower[per_contact * n_contacts:] = upper[per_contact * n_contacts:] = -np.concatenate(
         [np.asarray(wrench_force, float), np.asarray(wrench_moment, float)])
