@@ -23,11 +23,15 @@ from sim.fingertip_rotation import CpgDriver, Disturbance, simulate_rotation, th
 from sim.fingertip_model import FeedbackLaw
 
 # The thesis' test (Table 5.1 network, period 4.0 s; 3 N for 1.5 s) moved four cycles
-# earlier so the run is short: 9.0 s is, like 25.0 s, about 0.5 s after the thumb's
+# earlier so the run is short: 9.02 s is, like 25.0 s, about 0.5 s after the thumb's
 # contact command (the driver's cycles start at the 0.5 s hand-over), where thumb, index
 # and middle hold the object.  What follows the push depends on the grasp it meets (see
-# test_a_push_on_a_two_finger_grasp_silences_both_and_the_object_is_lost).
-SHORT = {"network": "thesis_table5.1", "start_s": 9.0, "end_s": 10.5, "duration_s": 24.0,
+# test_a_push_on_a_two_finger_grasp_silences_both_and_the_object_is_lost), even within a
+# few control steps: the halt ratio (during / the same window a cycle before, "halted" below
+# 0.2) falls from 0.31 at 8.95 s through 0.19 at 9.0 s to 0.02 at 9.1 s, and a push at
+# 9.15 s drops the object (research/disturbance_halt_margin.py).  9.02 s (0.15) is where
+# every Fig. 5.8 criterion holds for onsets 9.00–9.12 s and for 2.8 and 3.2 N as well.
+SHORT = {"network": "thesis_table5.1", "start_s": 9.02, "end_s": 10.52, "duration_s": 24.0,
          "before_window_s": 5.0, "figure_window_s": [5.0, 20.0], "phase_map_onsets": 1}
 
 
@@ -122,7 +126,7 @@ def test_with_feedback_the_contact_fingers_neurons_are_inhibited_by_the_push(pai
     assert holding
     for k in holding:
         assert with_fb.feedback[first, k].min() < 0  # S_i < 0: the sensor has seen the push
-        # Within 0.1 s each loaded finger's output falls below the unpushed run's (by 0.06–0.24 here).
+        # Within 0.1 s each loaded finger's output falls below the unpushed run's (by 0.06–0.25 here).
         # (Touch impacts had already nudged the states apart by < 0.01, never moving a trigger.)
         gap_at_onset = with_fb.y[onset, k] - without.y[onset, k]
         assert with_fb.y[onset + 10, k] - without.y[onset + 10, k] < gap_at_onset - 0.05
@@ -164,11 +168,13 @@ def test_a_push_on_a_two_finger_grasp_silences_both_and_the_object_is_lost():
 
 def test_thesis_fig_5_8_contact_commands_kept_rotation_halts_during_the_push_and_resumes_after(pair):
     """Thesis line 882: with the feedback the contact fingers keep issuing the contact command, the
-    rotation halts during the push (here: below 0.2 of the same window a cycle before; measured 0.19)
-    and resumes after it (within 30 % of the rate before), and the object is not dropped."""
+    rotation halts during the push (here: below HALT_FRACTION, 0.2, of the same window a cycle
+    before; measured 0.15, between 0.19 and 0.09 for pushes 0.02 s earlier or 0.03 s later, see
+    SHORT) and resumes after it (within 30 % of the rate before), and the object is not dropped."""
     _, _, result = pair
     run = result["with_feedback"]
-    assert abs(run["rotation_rate_during_rad_s"]) < 0.2 * run["rotation_rate_same_window_a_cycle_before_rad_s"]
+    halt = abs(run["rotation_rate_during_rad_s"]) / run["rotation_rate_same_window_a_cycle_before_rad_s"]
+    assert halt < disturbance.HALT_FRACTION
     assert result["thesis_fig_5_8"] == {"object_held": True, "contact_commands_kept": True,
                                         "rotation_halted_during_push": True, "rotation_resumed_after_push": True,
                                         "reproduced": True}
