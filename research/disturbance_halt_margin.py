@@ -4,7 +4,10 @@ tests/test_disturbance.py's short test pushes (Table 5.1 network, feedback on, 3
 0.5 s after the thumb's contact command in a 24 s run; sim.disturbance.HALT_FRACTION (0.2) calls
 the rotation halted below that fraction of the same window a cycle before.  This prints that
 ratio and the Fig. 5.8 verdict for onsets a few control steps apart and for ±0.2 N, so the test's
-push can sit where the verdict does not hang on a hundredth of a second.
+push can sit where the verdict does not hang on a hundredth of a second.  Measured 2026-12-17: the
+ratio 0.31, 0.24, 0.19, 0.15, 0.09, 0.05, 0.02, 0.005 for onsets 8.95–9.12 s (reproduced from 9.00
+to 9.12 s; at 9.15 s the object is dropped); at 9.02 s 0.15 for 2.8 and 3.2 N too (reproduced), at
+9.05 s a 2.8 N push loses a contact command.
 
     nice -n 5 .venv/bin/python research/disturbance_halt_margin.py
 """
