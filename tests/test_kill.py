@@ -2,9 +2,11 @@
 next run completes with the same bytes as a clean run (issue 9: atomic outputs)."""
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -89,36 +91,64 @@ def _workers_of(out: Path) -> list[str]:
     return [pid for pid in found if int(pid) != os.getpid()]
 
 
+# With more than one job the stages' threads share stderr, and one's message can run into
+# another's line (print writes the text and its newline apart): look for the messages, not lines.
+def _stage_seconds(stderr: str) -> dict[str, float]:
+    """Each stage's wall time, from a run's 'fingergait: stage NAME done in X s' messages."""
+    return {name: float(seconds) for name, seconds in
+            re.findall(r"fingergait: stage ([a-z_]+) done in ([0-9]+\.[0-9]) s", stderr)}
+
+
+def _signal_inside(process: subprocess.Popen, stage: str, delay_s: float, target: str, signum) -> str:
+    """Send ``signum`` ``delay_s`` after the run has said that ``stage`` starts; the run's whole stderr."""
+    lines, started = [], threading.Event()
+
+    def read():  # the whole stderr, in a thread, so the run never blocks on a full pipe
+        for line in process.stderr:
+            lines.append(line)
+            if re.search(rf"fingergait: stage \d+/\d+ {stage} \.\.\.", line):
+                started.set()
+        started.set()  # stderr closed: the run is over
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    started.wait(timeout=600)
+    time.sleep(delay_s)
+    assert process.poll() is None, f"the run ended before the signal: {''.join(lines)[-2000:]}"
+    (os.killpg if target == "group" else os.kill)(process.pid, signum)
+    try:
+        process.wait(timeout=120)
+    except subprocess.TimeoutExpired:  # workers left holding stderr: end them, then fail
+        os.killpg(process.pid, signal.SIGKILL)
+        raise
+    reader.join(timeout=30)
+    return "".join(lines)
+
+
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_ctrl_c_or_sigterm_stops_a_run_with_one_line_and_no_traceback(small, tmp_path, jobs):
     """SIGINT to the run's process group (Ctrl-C in a terminal) and SIGTERM to the run alone (what
-    `timeout` or a CI runner sends) at moments spread over a run: status 130 or 143 and one line,
-    never a traceback, also when the signal lands in the numba-compiled CPG kernel or in an idle
-    worker; no worker left running and no temporary file left behind."""
+    `timeout` or a CI runner sends) inside four stages: status 130 or 143 and one line, never a
+    traceback, also when the signal lands in the numba-compiled CPG kernel or in an idle worker; no
+    worker left running and no temporary file left behind."""
     raw, params = small
     command = _command(raw, params, tmp_path / "clean") + ["--jobs", str(jobs)]
-    # The first run also fills numba's and matplotlib's caches; the moments are fractions of a
-    # run that finds them filled, as every interrupted run below does (else the last signal can
-    # land after the run has ended).
+    # The first run also fills numba's and matplotlib's caches, as every interrupted run below finds
+    # them; the second gives each stage's duration.
     subprocess.run(command, check=True, capture_output=True)
-    started = time.perf_counter()
-    subprocess.run(command, check=True, capture_output=True)
-    full_s = time.perf_counter() - started
-    # Within the run (a SIGINT during the interpreter's own shutdown, after the report, is Python's).
-    cases = [(0.15, "group", signal.SIGINT), (0.35, "run", signal.SIGTERM), (0.55, "group", signal.SIGINT),
-             (0.7, "run", signal.SIGTERM)]
-    for number, (fraction, target, signum) in enumerate(cases):
+    seconds = _stage_seconds(subprocess.run(command, check=True, capture_output=True, text=True).stderr)
+    # Each signal goes once the run has said the stage starts, that fraction of the stage's time
+    # later: inside the stage whatever the load on the machine (a loaded run only takes longer),
+    # or, in a run more than 1/fraction times faster than the measured one, a later stage.  The
+    # last one signalled, size_sweep, still has the report after it.
+    cases = [("grasp", 0.3, "group", signal.SIGINT), ("cpg", 0.5, "run", signal.SIGTERM),
+             ("disturbance", 0.3, "group", signal.SIGINT), ("size_sweep", 0.25, "run", signal.SIGTERM)]
+    for number, (stage, fraction, target, signum) in enumerate(cases):
         out = tmp_path / f"out{number}"
         process = subprocess.Popen(_command(raw, params, out) + ["--jobs", str(jobs)],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                    start_new_session=True)
-        time.sleep(fraction * full_s)
-        (os.killpg if target == "group" else os.kill)(process.pid, signum)
-        try:
-            _, stderr = process.communicate(timeout=120)
-        except subprocess.TimeoutExpired:  # workers left holding stderr: end them, then fail
-            os.killpg(process.pid, signal.SIGKILL)
-            raise
+        stderr = _signal_inside(process, stage, fraction * seconds[stage], target, signum)
         word, status = ("interrupted", 130) if signum == signal.SIGINT else ("terminated", 143)
         assert process.returncode == status, stderr[-2000:]
         assert "Traceback" not in stderr and "Error" not in stderr, stderr[-2000:]
