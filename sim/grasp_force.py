@@ -14,7 +14,7 @@ thesis does not say how it chose among balancing forces; this choice is ours.
 
 The controller solves this every control step, so the LP goes to HiGHS (highspy) directly, built
 with numpy and cold on each call with the options ``scipy.optimize.linprog(method="highs")`` gives
-it: linprog's optimum (bit for bit on every call of a disturbance run) in about a quarter of the
+it (and one thread): linprog's optimum (bit for bit on every call of a disturbance run) in about a quarter of the
 time (bench/bench_grasp_force.py).
 """
 from __future__ import annotations
