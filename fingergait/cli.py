@@ -115,6 +115,9 @@ def _context(args) -> StageContext:
     """The stage context of a run or stage command; a misspelt params section is refused."""
     if args.jobs < 1:
         raise InputError(Defect("command line", "--jobs", f"{args.jobs}: expected a whole number of at least 1"))
+    if args.raw is not None and not args.raw.is_dir():
+        # A stage over a missing study would write empty tables as if the study had no runs.
+        raise InputError(Defect(str(args.raw), "", "not a folder: expected a study folder in the raw data contract"))
     context = StageContext.create(args.raw, args.out, args.params, args.jobs, args.scheduler)
     known = set(STAGES) | {"study"}
     unknown = sorted(set(context.params) - known)

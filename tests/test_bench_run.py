@@ -12,6 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from small_study import cut_study
+
 REPO = Path(__file__).resolve().parents[1]
 RUNNER = REPO / "bench" / "run.py"
 # The entry names of issue 8, exactly.
@@ -59,7 +61,8 @@ def test_grasp_stage_parts_are_timed_in_one_process(tmp_path):
     sys.path.insert(0, str(REPO / "bench"))
     from pipeline_bench import grasp_stage_in_fresh_process
 
-    result = grasp_stage_in_fresh_process(REPO / "raw", tmp_path / "out", jobs=1)
+    study = cut_study(tmp_path / "raw", seed=1, rotate_subjects=(), grasp_subjects=("A", "B"), grasp_runs="*run-0[12]")
+    result = grasp_stage_in_fresh_process(study, tmp_path / "out", jobs=1)
     assert set(result["parts"]) == {"reading", "per-run analysis", "pairwise tests", "mixed models", "figures"}
     assert all(seconds > 0 for seconds in result["parts"].values())
     assert sum(result["parts"].values()) < result["cpu_s"]

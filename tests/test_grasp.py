@@ -382,6 +382,16 @@ def test_missing_emg_topic_is_reported_through_the_cli(tmp_path, capsys):
     assert str(path) in err and "/emg" in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("name", ["grasp", "contact"])
+def test_a_missing_study_folder_is_one_line_and_writes_nothing(tmp_path, capsys, name):
+    """A stage over a study folder that is not there is refused (it once wrote empty tables)."""
+    missing, out = tmp_path / "no-such-study", tmp_path / "out"
+    assert main(["stage", name, "--raw", str(missing), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"fingergait: {missing}: not a folder: expected a study folder in the raw data contract"
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("bad", [{"precontact_window_s": 0}, {"emg_chain": "rms"}, {"contact_threshold_n": 0.05},
                                  {"window": 0.4}, {"seniam_band_hz": [450, 20]}])
 def test_bad_params_are_refused_with_the_key_named(bad):
