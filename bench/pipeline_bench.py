@@ -10,7 +10,8 @@ Entries (the ``bench/results.json`` records):
   (``ingest_bench.mcap_json_baseline``).  CPU time of the stage and its worker processes,
   imports excluded, best of alternating repeats.
 - ``ingest_protobuf_msamples_per_s``: ``read_run`` of every run of the 4x study in protobuf (one
-  core, CPU time); baseline: mcap-protobuf-support's decoder on the same files (profiled).
+  core, CPU time, a fresh process with the CLI's allocator setting); baseline: mcap-protobuf-support's
+  decoder on the same files, in the same process; where the time goes is profiled.
 - ``grasp_stage_protobuf_msamples_per_s``: the grasp stage on the protobuf 4x study with ``--jobs 1``
   (CPU time: the stage's own cost, no worker's repeated set-up); baseline: the same on the JSON
   study.  The stage's parts (timed, not profiled) and its CPU time with workers are printed.
@@ -298,15 +299,44 @@ def _mcap_protobuf_every_run(paths: list[Path]) -> None:
                 pass
 
 
+# Both readers in turn in a new interpreter with the CLI's allocator setting (pipeline.allocator), so
+# that reading costs what it costs in a stage: in this process the heap's state after whatever ran
+# before (the studies written, other entries) decided whether each run's arrays faulted in anew,
+# which moved this entry between 30 and 65 M samples/s on one machine.
+_FRESH_INGEST = """
+import json, sys
+from pathlib import Path
+sys.path[:0] = sys.argv[3:5]
+from pipeline.allocator import keep_freed_memory
+from pipeline.layout import scan_study
+from pipeline_bench import _mcap_protobuf_every_run, _read_every_run
+from timing import best_of
+keep_freed_memory()
+paths = [r.path for r in scan_study(Path(sys.argv[1])).runs_of("grasp")]
+ours, theirs = best_of([lambda: _read_every_run(paths), lambda: _mcap_protobuf_every_run(paths)], int(sys.argv[2]))
+print(json.dumps([ours.cpu_s, theirs.cpu_s]))
+"""
+
+
+def _fresh_ingest_protobuf(study: Path, repeats: int) -> tuple[float, float]:
+    """CPU s of read_run and of mcap-protobuf-support's decoder over every run of ``study`` (best of ``repeats``)."""
+    done = subprocess.run([sys.executable, "-c", _FRESH_INGEST, str(study), str(repeats), str(REPO), str(REPO / "bench")],
+                          cwd=REPO, capture_output=True, text=True)
+    if done.returncode:
+        raise RuntimeError(f"reading {study} failed: {done.stderr[-800:]}")
+    ours, theirs = json.loads(done.stdout.strip().splitlines()[-1])
+    return ours, theirs
+
+
 def measure_ingest_protobuf(runs: StageRuns, repeats: int) -> dict:
     """read_run of every run of the 4x study in protobuf (one core, CPU time) against
     mcap-protobuf-support's decoder on the same files; where the time goes is printed."""
     study, samples = runs.studies.study(4, "protobuf")
     paths = [r.path for r in scan_study(study).runs_of("grasp")]
-    ours, theirs = best_of([lambda: _read_every_run(paths), lambda: _mcap_protobuf_every_run(paths)], repeats)
-    value, baseline_value = samples / ours.cpu_s / 1e6, samples / theirs.cpu_s / 1e6
-    print(f"  ingest (protobuf): {len(paths)} runs, {samples / 1e6:.1f} M samples; read_run {ours.cpu_s:.2f} s CPU "
-          f"({_read_breakdown(paths[:24])}); mcap-protobuf-support {theirs.cpu_s:.2f} s CPU; {load_note()}")
+    ours, theirs = _fresh_ingest_protobuf(study, repeats)
+    value, baseline_value = samples / ours / 1e6, samples / theirs / 1e6
+    print(f"  ingest (protobuf): {len(paths)} runs, {samples / 1e6:.1f} M samples; read_run {ours:.2f} s CPU "
+          f"({_read_breakdown(paths[:24])}); mcap-protobuf-support {theirs:.2f} s CPU; {load_note()}")
     return {"name": "ingest_protobuf_msamples_per_s", "value": value, "unit": "M samples/s (CPU time)",
             "baseline": f"mcap-protobuf-support iter_decoded_messages of the same {len(paths)} runs",
             "baseline_value": baseline_value, "ratio": value / baseline_value}
@@ -516,7 +546,7 @@ def measure(quick: bool = False, only: tuple[str, ...] = ENTRIES) -> list[dict]:
         runs = StageRuns(studies)
         steps = {
             "ingest_msamples_per_s": lambda: measure_ingest(runs, 1 if quick else 3),
-            "ingest_protobuf_msamples_per_s": lambda: measure_ingest_protobuf(runs, 2 if quick else 3),
+            "ingest_protobuf_msamples_per_s": lambda: measure_ingest_protobuf(runs, 3),
             "grasp_stage_protobuf_msamples_per_s": lambda: measure_grasp_protobuf(runs, 1 if quick else 3),
             "peak_rss_growth_1x_to_4x": lambda: measure_memory(runs),
             "dvc_incremental_fraction": lambda: measure_dvc(studies),

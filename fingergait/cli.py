@@ -16,6 +16,7 @@ import threading
 from pathlib import Path
 
 from pipeline import output_lock
+from pipeline.allocator import keep_freed_memory
 from pipeline.errors import Defect, InputError, count_severities
 from pipeline.stage import DEMO_RAW, StageContext
 
@@ -179,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     asked = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(asked).parse_args(argv)
+    keep_freed_memory()  # every command reads and frees run-sized arrays: reuse them (pipeline.allocator)
     handlers = {"run": _run, "validate": _validate, "demo-data": _demo, "stage": _stage}
     replaced = {}
     if from_shell and args.command in ("run", "stage") and threading.current_thread() is threading.main_thread():
