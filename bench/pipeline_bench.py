@@ -25,7 +25,8 @@ Entries (the ``bench/results.json`` records):
   at one onset instead of its phase map's 8 (``QUICK_JOBS_PARAMS``).
 
 ``--quick`` runs ``dvc repro`` with small simulation settings (``QUICK_PARAMS``), one ingest
-repeat with the baseline on the 1x study's 72 runs, and the 6 -> 24 subject memory pair.
+repeat with the baseline on the 1x study's 72 runs, two of the protobuf stage (its CPU time moved
+by a third between two runs on one machine), and the 6 -> 24 subject memory pair.
 """
 from __future__ import annotations
 
@@ -547,7 +548,7 @@ def measure(quick: bool = False, only: tuple[str, ...] = ENTRIES) -> list[dict]:
         steps = {
             "ingest_msamples_per_s": lambda: measure_ingest(runs, 1 if quick else 3),
             "ingest_protobuf_msamples_per_s": lambda: measure_ingest_protobuf(runs, 3),
-            "grasp_stage_protobuf_msamples_per_s": lambda: measure_grasp_protobuf(runs, 1 if quick else 3),
+            "grasp_stage_protobuf_msamples_per_s": lambda: measure_grasp_protobuf(runs, 2 if quick else 3),
             "peak_rss_growth_1x_to_4x": lambda: measure_memory(runs),
             "dvc_incremental_fraction": lambda: measure_dvc(studies),
             "jobs2_speedup": lambda: measure_jobs(studies),
