@@ -7,7 +7,7 @@ with the baseline measured side by side in the same run (the machine is shared
 and absolute times drift), plus ``goal`` (the issue's goal, as text) and
 ``goal_met``; an entry that could not be measured has null numbers and a
 ``note`` saying why (skipped, missing, or the error).  ``--quick`` uses smaller
-sizes and small simulation settings and finishes in under 5 minutes on 2 idle
+sizes and small simulation settings and finishes in about 8 minutes on 2 idle
 cores.  The benchmarks themselves live in the modules named in ``PROVIDERS``.
 """
 from __future__ import annotations
