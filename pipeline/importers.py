@@ -13,7 +13,6 @@ import importlib
 import csv
 import io
 import json
-import math
 import os
 import re
 import tempfile
@@ -25,7 +24,8 @@ import numpy as np
 from .atomic import write_json, write_text
 from .errors import Defect, InputError
 from .layout import TASKS, is_label, run_path
-from .rawio import COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, KNOWN_TOPICS, REQUIRED_METADATA, RunWriter, read_run
+from .rawio import (COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, KNOWN_TOPICS, MAX_RATE_HZ, MIN_RATE_HZ, REQUIRED_METADATA,
+                    RunWriter, read_run, valid_rate)
 
 TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
@@ -669,8 +669,8 @@ def _file_topics(path: Path, sidecar: dict, source: Path, options: CsvOptions, t
     if unit not in TIME_UNITS_S:
         raise _refuse(source, "time_unit", f"{unit!r}: expected one of {', '.join(TIME_UNITS_S)}")
     rate = options.rate_hz or sidecar.get("rate_hz")
-    if rate is not None and (isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < 1e7):
-        raise _refuse(source, "rate_hz", f"{rate!r}: expected a positive number of Hz")
+    if rate is not None and not valid_rate(rate):
+        raise _refuse(source, "rate_hz", f"{rate!r}: expected a number of Hz from {MIN_RATE_HZ:.2g} to {MAX_RATE_HZ:g}")
     times_s = table.column(time_column) * TIME_UNITS_S[unit]
     grid = sample_grid(times_s, table.lines, path, time_column, rate, options.allow_gaps)
     parts = []
@@ -949,8 +949,8 @@ def _positive_rate(text: str) -> float:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number of Hz") from None
-    if not 0 < value < 1e7 or not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive number of Hz")
+    if not valid_rate(value):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number of Hz from {MIN_RATE_HZ:.2g} to {MAX_RATE_HZ:g}")
     return value
 
 

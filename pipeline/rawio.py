@@ -260,6 +260,16 @@ class RunWriter:
 MAGIC = b"\x89MCAP0\r\n"
 # Writers cut chunks of a few MB; a chunk declaring more than this is corrupt.
 MAX_CHUNK_BYTES = 256 << 20
+# Sample rates a block may declare: a period of at most 2**63 ns (the contract's times are int64
+# nanoseconds, so a slower rate cannot place a second sample) and 10 MHz at most.
+MIN_RATE_HZ, MAX_RATE_HZ = 1e9 / 2 ** 63, 1e7
+
+
+def valid_rate(rate) -> bool:
+    """A number of Hz in [MIN_RATE_HZ, MAX_RATE_HZ] (not a bool, not NaN)."""
+    return type(rate) in (int, float) and MIN_RATE_HZ <= rate <= MAX_RATE_HZ
+
+
 # A topic's sample grid may hold gaps, but not vastly more slots than samples
 # received: a corrupt timestamp would otherwise ask for gigabytes of NaN.
 _GRID_SLACK_VALUES = 1 << 24
@@ -384,8 +394,9 @@ def _header_problem(body) -> str | None:
     t0, rate, channels, units = (body.get(k) for k in ("t0", "rate_hz", "channels", "units"))
     if type(t0) is not int or t0 < 0:
         return f"t0 is {printable(repr(t0), 40)}: expected a non-negative integer of nanoseconds"
-    if type(rate) not in (int, float) or not 0 < rate <= 1e7:
-        return f"rate_hz is {printable(repr(rate), 40)}: expected a positive number of Hz (at most 1e7)"
+    if not valid_rate(rate):
+        return (f"rate_hz is {printable(repr(rate), 40)}: expected a number of Hz from {MIN_RATE_HZ:.2g} "
+                f"(a period that fits int64 nanoseconds) to {MAX_RATE_HZ:g}")
     if (type(channels) is not list or not channels or not all(type(c) is str for c in channels)
             or type(units) is not list or len(units) != len(channels) or not all(type(u) is str for u in units)):
         return "channels and units must be non-empty lists of strings of the same length"

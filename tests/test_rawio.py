@@ -22,7 +22,7 @@ from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
 from pipeline.layout import run_path, scan_study
-from pipeline.rawio import WRENCH, RunWriter, _WRENCH_MSGDEF, read_run
+from pipeline.rawio import MIN_RATE_HZ, WRENCH, RunWriter, _WRENCH_MSGDEF, read_run
 from pipeline.validate import iter_recordings
 
 from conftest import FSR_CHANNELS, T0_NS, grasp_metadata, rotate_metadata
@@ -225,6 +225,24 @@ def test_json_block_defects_name_topic_time_and_expectation(tmp_path):
         f"{path}: /fsr t=0.040000 s: samples must be numbers or null",
         f"{path}: /fsr: 2 messages refused in all (the first is listed above)"]
     assert recording.signals["/fsr"].n_samples == 2
+
+
+@pytest.mark.parametrize("rate, refused", [(1e-300, True), (MIN_RATE_HZ * 0.999, True), (MIN_RATE_HZ, False),
+                                           (1e7, False), (1e7 * 1.001, True)])
+def test_a_rate_outside_the_nanosecond_grid_is_refused_in_one_line(tmp_path, rate, refused):
+    # The fuzz case of 2026-12-25: two blocks at one t0 and 1e-300 Hz put the overlap's time at
+    # infinity, an internal error; a period beyond 2**63 ns cannot place a second sample.
+    path = run_path(tmp_path, "A", "rotate", "d65", 1)
+    block = {"t0": T0_NS, "rate_hz": rate, "channels": list(FSR_CHANNELS), "units": ["V"] * 4, "data": [[0.5, 0.25]] * 4}
+    with RunWriter(path) as writer:
+        writer.metadata(rotate_metadata("A", "d65", 1))
+        for index in range(2):
+            writer.raw_message("/fsr", json.dumps(block).encode(), T0_NS + index * 40_000_000)
+    problems = [d.problem for d in read_run(path).defects]
+    assert not any("internal error" in p for p in problems)
+    assert any(p.startswith(f"rate_hz is {rate!r}: expected a number of Hz from 1.1e-10") for p in problems) == refused
+    if not refused:  # the second block overlaps the first: reported, with its time
+        assert any("block overlaps the previous one by 2 samples" in p for p in problems)
 
 
 def test_one_corrupt_wrench_payload_is_counted_and_the_rest_decoded(tmp_path):
