@@ -302,8 +302,8 @@ def _mcap_protobuf_every_run(paths: list[Path]) -> None:
 
 # Both readers in turn in a new interpreter with the CLI's allocator setting (pipeline.allocator), so
 # that reading costs what it costs in a stage: in this process the heap's state after whatever ran
-# before (the studies written, other entries) decided whether each run's arrays faulted in anew,
-# which moved this entry between 30 and 65 M samples/s on one machine.
+# before (the studies written, other entries) decided whether each run's arrays faulted in anew:
+# on one machine the same loop took 1.0 s CPU here and 2.0 s in a process of its own.
 _FRESH_INGEST = """
 import json, sys
 from pathlib import Path
