@@ -44,13 +44,17 @@ class RunContact:
     valid: np.ndarray                      # samples, bool (every channel finite)
     cycles: list[Cycle]
     binarization: list[ChannelContact]
-    excerpt_start_s: float = 0.0
+    excerpt_first: int = 0                  # the excerpt's first sample (the first kept cycle's onset)
     excerpt: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     units: tuple[str, ...] = ()
 
+    @property
+    def excerpt_start_s(self) -> float:
+        return self.start_s + self.excerpt_first / self.rate_hz
+
     def raster(self) -> "Raster":
         """The excerpt the raster figure shows: raw output and touch over the first kept cycles."""
-        first = int(round((self.excerpt_start_s - self.start_s) * self.rate_hz))
+        first = self.excerpt_first
         return Raster(self.subject, self.condition, self.run, self.rate_hz, self.excerpt_start_s, self.channels,
                       self.units, self.excerpt, self.touch[first:first + self.excerpt.shape[0]])
 
@@ -185,8 +189,7 @@ def analyse_run(recording: Recording, params: Params = Params()) -> tuple[RunCon
     excerpt = np.column_stack([signal.channel(c) for c in channels])[first:first + int(params.raster_window_s * signal.rate_hz)]
     units = tuple(signal.unit(c) for c in channels)
     return RunContact(recording.subject, recording.condition, recording.run, file, signal.rate_hz, signal.start_s,
-                      channels, touch, valid, cycles, binarized, signal.start_s + first / signal.rate_hz, excerpt,
-                      units), qc
+                      channels, touch, valid, cycles, binarized, first, excerpt, units), qc
 
 
 @dataclass
