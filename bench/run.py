@@ -168,7 +168,7 @@ def machine() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="smaller sizes and simulation settings (< 5 min)")
+    parser.add_argument("--quick", action="store_true", help="smaller sizes and simulation settings (about 8 min)")
     parser.add_argument("--only", action="append", choices=ENTRIES, default=None, metavar="NAME",
                         help=f"measure only this entry (repeatable): {', '.join(ENTRIES)}")
     parser.add_argument("--output", type=Path, default=BENCH / "results.json", help="where to write the results")

@@ -5,8 +5,9 @@ threshold each such array is mapped fresh and unmapped on free, and heap tops ab
 threshold go back to the kernel, so every run faults its pages in again: on the bench's
 protobuf study (288 runs) that was about 180 000 page faults and a third of the grasp stage's
 CPU time.  The largest mmap threshold ``mallopt`` takes (32 MiB on 64-bit) and a trim threshold
-above it keep such blocks in the heap, where the next run reuses them.  Only memory the process
-already held is kept, so the peak RSS does not grow (``peak_rss_growth_1x_to_4x`` measures it).
+above it keep such blocks in the heap, where the next run reuses them.  What is kept is memory the
+process already held; holes between kept blocks could still grow the heap, so the peak RSS is
+measured (``peak_rss_growth_1x_to_4x``; unchanged on the bench's study).
 Other C libraries (macOS, musl) keep their own policy: the call does nothing there.
 """
 from __future__ import annotations

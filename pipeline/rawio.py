@@ -260,7 +260,7 @@ class RunWriter:
 MAGIC = b"\x89MCAP0\r\n"
 # Writers cut chunks of a few MB; a chunk declaring more than this is corrupt.
 MAX_CHUNK_BYTES = 256 << 20
-# Sample rates a block may declare: a period of at most 2**63 ns (the contract's times are int64
+# Sample rates a block may declare: a period below 2**63 ns (the contract's times are int64
 # nanoseconds, so a slower rate cannot place a second sample) and 10 MHz at most.
 MIN_RATE_HZ, MAX_RATE_HZ = 1e9 / 2 ** 63, 1e7
 
@@ -396,7 +396,7 @@ def _header_problem(body) -> str | None:
         return f"t0 is {printable(repr(t0), 40)}: expected a non-negative integer of nanoseconds"
     if not valid_rate(rate):
         return (f"rate_hz is {printable(repr(rate), 40)}: expected a number of Hz from {MIN_RATE_HZ:.2g} "
-                f"(a period that fits int64 nanoseconds) to {MAX_RATE_HZ:g}")
+                f"(a period below 2**63 ns) to {MAX_RATE_HZ:,.0f}")
     if (type(channels) is not list or not channels or not all(type(c) is str for c in channels)
             or type(units) is not list or len(units) != len(channels) or not all(type(u) is str for u in units)):
         return "channels and units must be non-empty lists of strings of the same length"
