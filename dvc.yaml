@@ -353,6 +353,7 @@ stages:
       - pipeline/stage.py
       - sim/contact_sensing.py
       - sim/disturbance.py
+      - sim/disturbance_analysis.py
       - sim/fingertip.py
       - sim/fingertip_figures.py
       - sim/fingertip_model.py

@@ -1,7 +1,7 @@
 """How far the short disturbance test's halt is from the "halted" criterion, and how firmly.
 
 tests/test_disturbance.py's short test pushes (Table 5.1 network, feedback on, 3 N for 1.5 s) about
-0.5 s after the thumb's contact command in a 24 s run; sim.disturbance.HALT_FRACTION (0.2) calls
+0.5 s after the thumb's contact command in a 24 s run; sim.disturbance_analysis.HALT_FRACTION (0.2) calls
 the rotation halted below that fraction of the same window a cycle before.  This prints that
 ratio and the Fig. 5.8 verdict for onsets a few control steps apart and for ±0.2 N, so the test's
 push can sit where the verdict does not hang on a hundredth of a second.  Measured 2026-12-17: the
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from sim import disturbance
+from sim import disturbance, disturbance_analysis
 from sim.fingertip import Params as FingertipParams
 from sim.fingertip_rotation import thesis_chapter5_network
 
@@ -34,9 +34,9 @@ def main() -> None:
         params = replace(SHORT, **change)
         hand = params.fingertip_for_disturbance(fingertip)
         episode = disturbance._simulate((network, params.feedback(), params, hand))
-        run = disturbance.disturbance_summary(episode, params, hand.drop_distance_m, hand.gains().touch_threshold_n)
+        run = disturbance_analysis.disturbance_summary(episode, params, hand.drop_distance_m, hand.gains().touch_threshold_n)
         ratio = abs(run["rotation_rate_during_rad_s"]) / run["rotation_rate_same_window_a_cycle_before_rad_s"]
-        verdict = disturbance.thesis_fig_5_8(run)
+        verdict = disturbance_analysis.thesis_fig_5_8(run)
         failed = [criterion for criterion, held in verdict.items() if not held and criterion != "reproduced"]
         print(f"{name}: during / same window a cycle before {ratio:.3f}; Fig. 5.8 "
               + ("reproduced" if verdict["reproduced"] else "not reproduced: " + ", ".join(failed)))

@@ -16,7 +16,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from sim import disturbance
+from sim import disturbance, disturbance_analysis
 from sim.fingertip import Params as FingertipParams, read_network
 from sim.fingertip_rotation import CpgDriver, rotation_metrics, simulate_rotation, thesis_chapter5_network
 
@@ -32,10 +32,10 @@ def main() -> None:
     for fraction in FRACTIONS:
         params = disturbance.Params(sweep_fraction=fraction, phase_map_onsets=1, figures=False)
         runs = disturbance.simulate_pair(network, params, fingertip)
-        summary = disturbance.disturbance_summary(runs["with_feedback"], params, fingertip.drop_distance_m,
+        summary = disturbance_analysis.disturbance_summary(runs["with_feedback"], params, fingertip.drop_distance_m,
                                                   fingertip.gains().touch_threshold_n)
         ratio = summary["rotation_rate_during_rad_s"] / summary["rotation_rate_same_window_a_cycle_before_rad_s"]
-        verdict = disturbance.thesis_fig_5_8(summary)
+        verdict = disturbance_analysis.thesis_fig_5_8(summary)
         print(f"push at 25.0 s, sweep_fraction {fraction:g}: during / same window a cycle before {ratio:.3f}; "
               f"commands kept {verdict['contact_commands_kept']}; Fig. 5.8 reproduced {verdict['reproduced']}")
     if args.derived is None:

@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 from pipeline.stage import StageContext
-from sim import disturbance
+from sim import disturbance, disturbance_analysis
 from sim.fingertip import Params as FingertipParams
 from sim.fingertip_rotation import CpgDriver, Disturbance, simulate_rotation, thesis_chapter5_network
 from sim.fingertip_model import FeedbackLaw
@@ -174,7 +174,7 @@ def test_thesis_fig_5_8_contact_commands_kept_rotation_halts_during_the_push_and
     _, _, result = pair
     run = result["with_feedback"]
     halt = abs(run["rotation_rate_during_rad_s"]) / run["rotation_rate_same_window_a_cycle_before_rad_s"]
-    assert halt < disturbance.HALT_FRACTION
+    assert halt < disturbance_analysis.HALT_FRACTION
     assert result["thesis_fig_5_8"] == {"object_held": True, "contact_commands_kept": True,
                                         "rotation_halted_during_push": True, "rotation_resumed_after_push": True,
                                         "reproduced": True}
@@ -186,16 +186,16 @@ def test_the_verdict_on_fig_5_8_follows_its_criteria():
               "contact_command_kept_through_push": ["index", "ring", "thumb"], "rotation_rate_before_rad_s": 0.5,
               "rotation_rate_same_window_a_cycle_before_rad_s": 0.4,
               "rotation_rate_during_rad_s": 0.07, "rotation_rate_after_rad_s": -0.6}
-    assert disturbance.thesis_fig_5_8(halted)["reproduced"]  # the direction of turning does not matter, only the rate
+    assert disturbance_analysis.thesis_fig_5_8(halted)["reproduced"]  # the direction of turning does not matter, only the rate
     for change in ({"dropped": True}, {"contact_command_kept_through_push": ["index"]},
                    {"rotation_rate_during_rad_s": 0.09},  # halted means below 0.2 of the same window's 0.4
                    {"rotation_rate_after_rad_s": 0.3},
                    # without a cycle before the push, the rate before (0.5) is the reference
                    {"rotation_rate_same_window_a_cycle_before_rad_s": None, "rotation_rate_during_rad_s": 0.11}):
-        verdict = disturbance.thesis_fig_5_8({**halted, **change})
+        verdict = disturbance_analysis.thesis_fig_5_8({**halted, **change})
         assert not verdict["reproduced"] and sum(not v for v in verdict.values()) == 2, change
     fallback = {**halted, "rotation_rate_same_window_a_cycle_before_rad_s": None, "rotation_rate_during_rad_s": 0.09}
-    assert disturbance.thesis_fig_5_8(fallback)["reproduced"]
+    assert disturbance_analysis.thesis_fig_5_8(fallback)["reproduced"]
 
 
 class HeldThroughPush:
@@ -338,7 +338,7 @@ def test_the_phase_map_moves_the_push_over_one_cycle_and_measures_each_onset_fro
                 "rotation_rate_after_rad_s": 0.5}
 
     starts = np.array([0.48, 4.48, 8.48, 24.48, 28.48])
-    row = disturbance.phase_map_row({"with_feedback": run(0.02, 0.4), "without_feedback": run(0.4, 0.4)},
+    row = disturbance_analysis.phase_map_row({"with_feedback": run(0.02, 0.4), "without_feedback": run(0.4, 0.4)},
                                     pushes[0], starts)
     assert row["after_cycle_start_s"] == pytest.approx(0.52)
     assert row["with_feedback_rate_during_over_undisturbed"] == pytest.approx(0.05)
@@ -346,14 +346,14 @@ def test_the_phase_map_moves_the_push_over_one_cycle_and_measures_each_onset_fro
     assert row["reproduced"] and row["undisturbed_reference"] == "same_window_a_cycle_before"
     assert row["contact_fingers_at_onset"] == "thumb index"
     # A push just after a cycle start reads as early in that cycle (not as the end of the one before).
-    late = disturbance.phase_map_row({"with_feedback": run(0.3, None), "without_feedback": run(0.3, None)},
+    late = disturbance_analysis.phase_map_row({"with_feedback": run(0.3, None), "without_feedback": run(0.3, None)},
                                      disturbance.Params(start_s=28.5, end_s=30.0, duration_s=43.5), starts)
     assert late["after_cycle_start_s"] == pytest.approx(0.02)
     # Without the window a cycle before, the rate before (0.5) is the reference, and the row says so.
     assert late["with_feedback_rate_during_over_undisturbed"] == pytest.approx(0.6)
     assert late["undisturbed_reference"] == "rate_before"
     # No cycle start before the push (a driver without one): no phase.
-    assert disturbance.phase_map_row({"with_feedback": run(0.3, 0.4), "without_feedback": run(0.3, 0.4)},
+    assert disturbance_analysis.phase_map_row({"with_feedback": run(0.3, 0.4), "without_feedback": run(0.3, 0.4)},
                                      pushes[0], np.empty(0))["after_cycle_start_s"] is None
 
 
