@@ -395,6 +395,7 @@ stages:
       - sim/matsuoka_kernel.py
       - sim/physics_util.py
       - sim/size_sweep.py
+      - sim/size_sweep_analysis.py
       - sim/vec3.py
     params:
       - size_sweep

@@ -28,7 +28,8 @@ from multiprocessing import Pool
 import numpy as np
 
 from sim.hand_model import ControllerParams, ObjectSpec, simulate_hand
-from sim.size_sweep import THESIS_FIG_6_13, Params as SweepParams, cycle_stats, dropped
+from sim.size_sweep import Params as SweepParams
+from sim.size_sweep_analysis import THESIS_FIG_6_13, cycle_stats, dropped
 
 DIAMETERS_MM = (50.0, 60.0, 75.0)
 KEYS = ("cycle_period_s", "contact_period_s", "noncontact_period_s", "rotation_rad_per_cycle")

@@ -20,6 +20,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from pipeline.stage import figure_png  # noqa: E402
 from sim.hand_model import THESIS_JOINT_RANGES, HandRun  # noqa: E402
+from sim.size_sweep_analysis import THESIS_FIG_6_13  # noqa: E402
 
 WINDOW_S = 30.0  # the thesis' figures show 30 s
 
@@ -67,8 +68,6 @@ def run_figure(run: HandRun, motion: str, diameter_mm: float, window_s: float = 
 
 def size_figure(table: pd.DataFrame) -> bytes:
     """Fig. 6.13: rotation per cycle (bars) and periods (lines) per object size, thesis beside ours."""
-    from sim.size_sweep import THESIS_FIG_6_13
-
     rotate = table[table["motion"] == "rotate"].sort_values("diameter_mm")
     sizes = rotate["diameter_mm"].to_numpy()
     x = np.arange(len(sizes))

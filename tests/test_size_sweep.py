@@ -9,7 +9,7 @@ import pytest
 
 from pipeline.errors import InputError
 from pipeline.stage import StageContext
-from sim import size_sweep
+from sim import size_sweep, size_sweep_analysis
 from sim.hand_model import HandRun
 
 CONTRACT_COLUMNS = ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncontact_period_s",
@@ -35,31 +35,31 @@ def test_lift_is_measured_against_gravity():
     # With the hand facing up (lifting) the world's up is −z: a run sinking along z rises.
     run = synthetic_run([1, 8, 15], [5, 12, 19])
     flipped = HandRun(**{**run.__dict__, "object_position": run.object_position * [1, 1, -1], "up": -1.0})
-    assert size_sweep.cycle_stats(flipped, 0).lift_m_per_cycle == pytest.approx(0.007, abs=1e-5)
-    assert not size_sweep.dropped(flipped, 0.03, 0.5)
+    assert size_sweep_analysis.cycle_stats(flipped, 0).lift_m_per_cycle == pytest.approx(0.007, abs=1e-5)
+    assert not size_sweep_analysis.dropped(flipped, 0.03, 0.5)
 
 
 def test_cycle_stats_on_a_known_square_wave():
     # Onsets every 7 s, on for 4 s: cycle 7, contact 4, non-contact 3, 0.7 rad and 7 mm per cycle.
     run = synthetic_run([1, 8, 15, 22], [5, 12, 19, 26])
-    stats = size_sweep.cycle_stats(run, settle_cycles=0)
+    stats = size_sweep_analysis.cycle_stats(run, settle_cycles=0)
     assert stats.n_cycles == 3
     assert stats.cycle_period_s == pytest.approx(7.0, abs=0.011)
     assert stats.contact_period_s == pytest.approx(4.0, abs=0.011)
     assert stats.noncontact_period_s == pytest.approx(3.0, abs=0.011)
     assert stats.rotation_rad_per_cycle == pytest.approx(0.7, abs=1e-3)
     assert stats.lift_m_per_cycle == pytest.approx(0.007, abs=1e-5)
-    assert size_sweep.cycle_stats(run, settle_cycles=1).n_cycles == 2
-    assert size_sweep.cycle_stats(run, settle_cycles=5).n_cycles == 0
+    assert size_sweep_analysis.cycle_stats(run, settle_cycles=1).n_cycles == 2
+    assert size_sweep_analysis.cycle_stats(run, settle_cycles=5).n_cycles == 0
 
 
 def test_drop_detection_uses_the_fall_from_the_highest_point():
     run = synthetic_run([1], [5])
-    assert not size_sweep.dropped(run, 0.03, 0.5)  # rising steadily
+    assert not size_sweep_analysis.dropped(run, 0.03, 0.5)  # rising steadily
     z = run.object_position[:, 2].copy()
     z[-100:] -= 0.05
     fallen = HandRun(**{**run.__dict__, "object_position": np.column_stack([np.zeros((z.size, 2)), z])})
-    assert size_sweep.dropped(fallen, 0.03, 0.5)
+    assert size_sweep_analysis.dropped(fallen, 0.03, 0.5)
 
 
 def test_params_are_validated_with_the_file_and_key_named():
