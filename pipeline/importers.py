@@ -24,8 +24,8 @@ import numpy as np
 from .atomic import write_json, write_text
 from .errors import Defect, InputError
 from .layout import TASKS, is_label, run_path
-from .rawio import (COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, KNOWN_TOPICS, MAX_RATE_HZ, MIN_RATE_HZ, REQUIRED_METADATA,
-                    RunWriter, read_run, valid_rate)
+from .rawio import (COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, KNOWN_TOPICS, RATE_RANGE, REQUIRED_METADATA, RunWriter,
+                    read_run, valid_rate)
 
 TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
@@ -670,7 +670,7 @@ def _file_topics(path: Path, sidecar: dict, source: Path, options: CsvOptions, t
         raise _refuse(source, "time_unit", f"{unit!r}: expected one of {', '.join(TIME_UNITS_S)}")
     rate = options.rate_hz or sidecar.get("rate_hz")
     if rate is not None and not valid_rate(rate):
-        raise _refuse(source, "rate_hz", f"{rate!r}: expected a number of Hz from {MIN_RATE_HZ:.2g} to {MAX_RATE_HZ:,.0f}")
+        raise _refuse(source, "rate_hz", f"{rate!r}: expected {RATE_RANGE}")
     times_s = table.column(time_column) * TIME_UNITS_S[unit]
     grid = sample_grid(times_s, table.lines, path, time_column, rate, options.allow_gaps)
     parts = []
@@ -950,7 +950,7 @@ def _positive_rate(text: str) -> float:
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number of Hz") from None
     if not valid_rate(value):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a number of Hz from {MIN_RATE_HZ:.2g} to {MAX_RATE_HZ:,.0f}")
+        raise argparse.ArgumentTypeError(f"{text!r}: expected {RATE_RANGE}")
     return value
 
 

@@ -263,6 +263,7 @@ MAX_CHUNK_BYTES = 256 << 20
 # Sample rates a block may declare: a period below 2**63 ns (the contract's times are int64
 # nanoseconds, so a slower rate cannot place a second sample) and 10 MHz at most.
 MIN_RATE_HZ, MAX_RATE_HZ = 1e9 / 2 ** 63, 1e7
+RATE_RANGE = f"a number of Hz from {MIN_RATE_HZ:.2g} (a period below 2**63 ns) to {MAX_RATE_HZ:,.0f}"
 
 
 def valid_rate(rate) -> bool:
@@ -395,8 +396,7 @@ def _header_problem(body) -> str | None:
     if type(t0) is not int or t0 < 0:
         return f"t0 is {printable(repr(t0), 40)}: expected a non-negative integer of nanoseconds"
     if not valid_rate(rate):
-        return (f"rate_hz is {printable(repr(rate), 40)}: expected a number of Hz from {MIN_RATE_HZ:.2g} "
-                f"(a period below 2**63 ns) to {MAX_RATE_HZ:,.0f}")
+        return f"rate_hz is {printable(repr(rate), 40)}: expected {RATE_RANGE}"
     if (type(channels) is not list or not channels or not all(type(c) is str for c in channels)
             or type(units) is not list or len(units) != len(channels) or not all(type(u) is str for u in units)):
         return "channels and units must be non-empty lists of strings of the same length"
