@@ -86,13 +86,16 @@ def signal_run(path: Path, signals: list[SourceSignal], default_topics: dict[str
                options: CsvOptions, labels: RunLabels, derived: dict[str, str], source_metadata: dict[str, str],
                sidecar: Path | None = None, events: list[tuple[int, str, str]] = (),
                participant: dict[str, str] | None = None, given: dict[str, str] | None = None,
-               sidecar_beside: bool = True) -> ImportedRun:
+               sidecar_beside: bool = True, reasons: dict[str, str] | None = None,
+               notes: list[str] = ()) -> ImportedRun:
     """One run of ``signals``: topics by sidecar/options, else ``default_topics`` ({topic: [labels] or {label: channel}}).
 
     ``derived`` are labels from the file or dataset (subject, task, condition, run), ``given``
     metadata a dataset states (used like a sidecar's), ``source_metadata`` what the run records
     about its source (``source_format``, ...).  Without ``sidecar``, ``<file stem>.json`` is read
     when it exists, unless ``sidecar_beside`` is False (a BIDS file's .json is BIDS's own sidecar).
+    Signals mapped to no topic are listed as left out, with ``reasons[label]`` where the format
+    knows why (a force platform not chosen, a footswitch), and ``notes`` go into the import report.
     """
     if sidecar is None and not sidecar_beside:
         description, source, from_sidecar = {}, path, {}
@@ -115,6 +118,9 @@ def signal_run(path: Path, signals: list[SourceSignal], default_topics: dict[str
     topics = [_topic(path, topic, [by_label[label] for label in mapping], tuple(mapping.values()), tuple(units),
                      scales, options.allow_gaps)
               for topic, mapping, units, scales in groups]
+    mapped = {label for _, mapping, _, _ in groups for label in mapping}
+    left_out = [(label, (reasons or {}).get(label, "not mapped to a topic (name it with --channel or in a sidecar)"))
+                for label in by_label if label not in mapped]
     for t_ns, kind, _ in events:
         if not 0 <= t_ns < 2 ** 63:
             raise _refuse(path, f"event {kind[:40]!r}", f"at {t_ns / 1e9:g} s: expected a time from the recording's "
@@ -122,7 +128,7 @@ def signal_run(path: Path, signals: list[SourceSignal], default_topics: dict[str
     for name, value in source_metadata.items():
         metadata.setdefault(name, value)
     return ImportedRun([path], *key, metadata=metadata, topics=topics, participant=participant or {},
-                       events=sorted(events))
+                       events=sorted(events), left_out=left_out, notes=list(notes))
 
 
 def _topic(path: Path, topic: str, chosen: list[SourceSignal], channels: tuple[str, ...], units: tuple[str, ...],
@@ -142,7 +148,8 @@ def _topic(path: Path, topic: str, chosen: list[SourceSignal], channels: tuple[s
         raise _refuse(path, f"signal {first.label!r}", f"{first.values.size} samples: expected at least 2")
     data = np.column_stack([np.asarray(s.values, dtype=float) for s in chosen]) * scales
     _missing_samples(data, np.arange(data.shape[0]), list(channels), path, allow_gaps, row="sample")
-    return TopicData(topic, channels, units, first.t0_ns, Grid(float(first.rate_hz), np.arange(data.shape[0])), data)
+    return TopicData(topic, channels, units, first.t0_ns, Grid(float(first.rate_hz), np.arange(data.shape[0])), data,
+                     tuple(s.label for s in chosen))
 
 
 def voltage_signals(signals: list[SourceSignal], excluded: set[str] = frozenset()) -> list[str]:

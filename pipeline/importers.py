@@ -169,6 +169,7 @@ class TopicData:
     t0_ns: int
     grid: Grid
     data: np.ndarray  # rows × channels
+    sources: tuple[str, ...] = ()  # per channel, the file's column or signal it came from (empty: the same names)
 
 
 @dataclass
@@ -185,6 +186,8 @@ class ImportedRun:
     participant: dict[str, str] = field(default_factory=dict)
     source_dataset: str | None = None
     events: list[tuple[int, str, str]] = field(default_factory=list)  # (t ns on the topics' clock, kind, label)
+    left_out: list[tuple[str, str]] = field(default_factory=list)  # (signal of the file, why it was not imported)
+    notes: list[str] = field(default_factory=list)  # choices the import made that the user should know of
 
 
 def _refuse(file, where: str, problem: str) -> InputError:
@@ -661,8 +664,9 @@ def _load_sidecars(paths: list[Path], sidecars) -> tuple[list[tuple[Path, dict, 
     return loaded, given
 
 
-def _file_topics(path: Path, sidecar: dict, source: Path, options: CsvOptions, task: str) -> list[tuple]:
-    """[(topic, channels, units, grid, data, first time in s)] of one file."""
+def _file_topics(path: Path, sidecar: dict, source: Path, options: CsvOptions, task: str) \
+        -> tuple[list[tuple], list[tuple[str, str]]]:
+    """[(topic, channels, units, grid, data, first time in s, columns)] of one file, and its columns left out."""
     table = read_table(path, options.delimiter or sidecar.get("delimiter"))
     time_column, groups = _csv_topics(table, sidecar, options, source, task)
     unit = options.time_unit or sidecar.get("time_unit", "s")
@@ -678,8 +682,11 @@ def _file_topics(path: Path, sidecar: dict, source: Path, options: CsvOptions, t
         columns = list(mapping)
         data = table.values[:, [table.columns.index(c) for c in columns]] * scales
         _missing_samples(data, table.lines, columns, path, options.allow_gaps)
-        parts.append((topic, tuple(mapping.values()), tuple(units), grid, data, float(times_s[0])))
-    return parts
+        parts.append((topic, tuple(mapping.values()), tuple(units), grid, data, float(times_s[0]), tuple(columns)))
+    mapped = {c for _, mapping, _, _ in groups for c in mapping}
+    left_out = [(c, "not mapped to a topic (name it with --channel or in the sidecar's channels)")
+                for c in table.columns if c != time_column and c not in mapped]
+    return parts, left_out
 
 
 def csv_run(paths: list[str | Path], sidecars: list[str | Path] | None = None,
@@ -697,19 +704,22 @@ def csv_run(paths: list[str | Path], sidecars: list[str | Path] | None = None,
         raise _refuse_option("--topic/--channel/--unit", "these describe one file: with several files, give a sidecar per file")
     loaded, given = _load_sidecars(paths, sidecars)
     metadata, key = _finish_run(paths[0], given, _name_labels(paths[0]), labels)
-    pending = [part for path, sidecar, source in loaded
-               for part in _file_topics(path, sidecar, source, options, metadata["task"])]
+    pending, left_out = [], []
+    for path, sidecar, source in loaded:
+        parts, unused = _file_topics(path, sidecar, source, options, metadata["task"])
+        pending.extend(parts)
+        left_out.extend((f"{path.name}: {column}" if len(paths) > 1 else column, why) for column, why in unused)
     topics_seen = [part[0] for part in pending]
     repeated = sorted({t for t in topics_seen if topics_seen.count(t) > 1})
     if repeated:
         raise _refuse(paths[0], ", ".join(repeated), "topic comes from more than one file or column group")
     # Keep the files' common clock; shift it only if it starts before 0 (t0 must be >= 0).
     origin = min(0.0, *(p[5] for p in pending))
-    topics = [TopicData(topic, channels, units, int(round((start - origin) * 1e9)), grid, data)
-              for topic, channels, units, grid, data, start in pending]
+    topics = [TopicData(topic, channels, units, int(round((start - origin) * 1e9)), grid, data, columns)
+              for topic, channels, units, grid, data, start, columns in pending]
     metadata.setdefault("source_format", "csv")
     metadata.setdefault("source_files", ",".join(p.name for p in paths))
-    return ImportedRun(paths, *key, metadata=metadata, topics=topics)
+    return ImportedRun(paths, *key, metadata=metadata, topics=topics, left_out=left_out)
 
 
 # --------------------------------------------------------------------------- PhysioNet
@@ -887,10 +897,8 @@ def _update_description(root: Path, runs: list[ImportedRun], name: str | None) -
         write_json(path, description)
 
 
-def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str = "zstd",
-               overwrite: bool = False, allow_gaps: bool = False, name: str | None = None,
-               encoding: str = "json") -> list[Path]:
-    """Write imported runs into a study folder: all of them, checked, or none."""
+def planned_targets(out_root: str | Path, runs: list[ImportedRun], overwrite: bool = False) -> dict[Path, ImportedRun]:
+    """The run file each imported run goes to; refused when two share one, or one exists (unless ``overwrite``)."""
     out_root = Path(out_root)
     targets: dict[Path, ImportedRun] = {}
     defects = []
@@ -907,6 +915,16 @@ def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str =
         targets[target] = imported
     if defects:
         raise InputError(defects)
+    return targets
+
+
+def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str = "zstd",
+               overwrite: bool = False, allow_gaps: bool = False, name: str | None = None,
+               encoding: str = "json") -> list[Path]:
+    """Write imported runs into a study folder: all of them, checked, or none."""
+    out_root = Path(out_root)
+    targets = planned_targets(out_root, runs, overwrite)
+    defects = []
     written: dict[Path, Path] = {}
     # folders this call creates, deepest first, removed again if it writes nothing
     created = sorted({p for t in targets for p in (t.parent, *t.parent.parents) if not p.exists()}, key=lambda p: -len(p.parts))
@@ -991,6 +1009,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                          help="sample block encoding (protobuf: float32, smaller and faster to read)")
         sub.add_argument("--overwrite", action="store_true", help="replace existing run files")
         sub.add_argument("--name", default=None, help="study Name for a new dataset_description.json")
+        sub.add_argument("--dry-run", action="store_true",
+                         help="print the import report (topics, channels, units, what is left out) and write nothing")
 
 
 def command(args) -> int:
@@ -1012,7 +1032,15 @@ def command(args) -> int:
                 defects.extend(exc.defects)
         if defects:
             raise InputError(defects)
-    for target in write_runs(args.out, runs, args.compression, args.overwrite, args.allow_gaps, args.name,
-                             args.encoding):
-        print(target)
+    from .import_report import report_lines
+
+    if args.dry_run:
+        targets = planned_targets(args.out, runs, args.overwrite)
+    else:
+        targets = dict(zip(write_runs(args.out, runs, args.compression, args.overwrite, args.allow_gaps, args.name,
+                                      args.encoding), runs))
+    for target, imported in targets.items():
+        print("\n".join(report_lines(imported, str(target))))
+    if args.dry_run:
+        print(f"dry run: nothing written ({len(targets)} run file{'s' if len(targets) != 1 else ''} planned)")
     return 0

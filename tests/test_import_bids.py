@@ -90,7 +90,8 @@ def test_cli_imports_the_dataset(tmp_path, original):
     result = run_cli("import", "bids-emg", str(tmp_path / "bids"), "--out", str(tmp_path / "study"),
                      "--task-map", "pinch=grasp", "--sidecar", str(sidecar), "--encoding", "protobuf")
     assert result.returncode == 0, result.stderr
-    assert len(result.stdout.split()) == 2
+    written = [line for line in result.stdout.splitlines() if not line.startswith(" ")]
+    assert len(written) == 2 and all(line.endswith(".mcap") for line in written)  # each run's report starts with its file
     result = run_cli("import", "bids-emg", str(tmp_path / "bids"), "--out", str(tmp_path / "other"))
     assert result.returncode != 0 and "Traceback" not in result.stderr and "--task-map pinch" in result.stderr
     assert not (tmp_path / "other").exists()

@@ -95,7 +95,7 @@ def test_cli_imports_an_edf_file_with_channel_options(tmp_path, original):
                      "--subject", "B", "--condition", "d65", "--topic", "/fsr", "--channel", "Fx=thumb",
                      "--channel", "Fy=index", "--meta", "object_diameter_mm=65", "--encoding", "protobuf")
     assert result.returncode == 0, result.stderr
-    recording = read_run(result.stdout.strip())
+    recording = read_run(result.stdout.splitlines()[0])
     assert recording.defects == [] and recording.signals["/fsr"].channels == ("thumb", "index")
     assert recording.signals["/fsr"].units == ("N", "N")
     broken = tmp_path / "broken.edf"

@@ -103,7 +103,7 @@ def test_cli_maps_streams_by_name(tmp_path, original):
                      "--subject", "C", "--condition", "d65", "--meta", "object_diameter_mm=65",
                      "--stream", "Delsys EMG=/fsr", "--encoding", "protobuf")
     assert result.returncode == 0, result.stderr
-    recording = read_run(result.stdout.strip())
+    recording = read_run(result.stdout.splitlines()[0])
     assert recording.defects == [] and sorted(recording.signals) == ["/force", "/fsr"]  # by name, and by type
     assert recording.signals["/fsr"].channels == original.signals["/emg"].channels
     np.testing.assert_array_equal(recording.signals["/fsr"].data, original.signals["/emg"].data.astype(np.float32))
