@@ -43,6 +43,13 @@ def add_mapping_arguments(parser: argparse.ArgumentParser, what: str = "signal")
                         help=f"{what} to import, optionally renamed (repeatable; default: the format's mapping)")
     parser.add_argument("--unit", action="append", default=[], metavar="[CHANNEL=]UNIT",
                         help="unit of every channel, or of one, overriding the file's (repeatable)")
+    add_calibration_argument(parser)
+
+
+def add_calibration_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--calibration", action="append", default=[], metavar="CHANNEL=FACTOR",
+                        help="a /force channel recorded in volts (or another unit) times FACTOR is in N (Fx Fy Fz) "
+                             "or N*m (Tx Ty Tz): its sensitivity, e.g. Fz=250 for 250 N/V (repeatable)")
 
 
 def assignments(items: list[str], option: str, allowed: tuple[str, ...]) -> dict[str, str]:
@@ -56,7 +63,7 @@ def assignments(items: list[str], option: str, allowed: tuple[str, ...]) -> dict
 
 def mapping_options(args) -> CsvOptions:
     return CsvOptions(topic=args.topic, channels=tuple(args.channel), units=tuple(args.unit),
-                      allow_gaps=args.allow_gaps)
+                      allow_gaps=args.allow_gaps, calibration=tuple(args.calibration))
 
 
 def sidecar_of(args, index: int) -> Path | None:
@@ -127,8 +134,12 @@ def signal_run(path: Path, signals: list[SourceSignal], default_topics: dict[str
                                                         "start on (events before it cannot be written)")
     for name, value in source_metadata.items():
         metadata.setdefault(name, value)
+    notes = list(notes)
+    if options.calibration:
+        metadata["source_calibration"] = ",".join(options.calibration)
+        notes.append(f"calibrated by --calibration: {', '.join(options.calibration)}")
     return ImportedRun([path], *key, metadata=metadata, topics=topics, participant=participant or {},
-                       events=sorted(events), left_out=left_out, notes=list(notes))
+                       events=sorted(events), left_out=left_out, notes=notes)
 
 
 def _topic(path: Path, topic: str, chosen: list[SourceSignal], channels: tuple[str, ...], units: tuple[str, ...],

@@ -30,14 +30,15 @@ from .rawio import (COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, KNOWN_TOPICS, RATE_
 TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
 EMG_UNITS = ("mV", "uV")
-DEFAULT_UNITS = {"/force": {**{c: "N" for c in FORCE_CHANNELS[:3]}, **{c: "N*m" for c in FORCE_CHANNELS[3:]}},
-                 "/fsr": {}}
+# The units the analysis assumes: /force forces in N and moments in N*m (raw-data.md), EMG a voltage.
+FORCE_UNITS = {**{c: "N" for c in FORCE_CHANNELS[:3]}, **{c: "N*m" for c in FORCE_CHANNELS[3:]}}
+DEFAULT_UNITS = {"/force": FORCE_UNITS, "/fsr": {}}
 DEFAULT_TIME_COLUMNS = ("time", "t")
 # Units the contract spells one way, and the factor into it (lab files write EMG in V, moments in N*mm).
 _NEWTON_METRE = {spelling: ("N*m", 1.0) for spelling in ("Nm", "N.m", "N m", "N·m")}
 _NEWTON_MILLIMETRE = {spelling: ("N*m", 1e-3) for spelling in ("Nmm", "N.mm", "N*mm", "N mm", "N·mm")}
 UNIT_CONVERSIONS = {"/emg": {"V": ("mV", 1e3), "µV": ("uV", 1.0), "μV": ("uV", 1.0)},
-                    "/force": {**_NEWTON_METRE, **_NEWTON_MILLIMETRE}}
+                    "/force": {**_NEWTON_METRE, **_NEWTON_MILLIMETRE, "kN": ("N", 1e3)}}
 GAITPDB_RATE_HZ = 100.0
 GAITPDB_CHANNELS = tuple(f"L{i}" for i in range(1, 9)) + tuple(f"R{i}" for i in range(1, 9)) + ("Ltotal", "Rtotal")
 SOURCES = {
@@ -498,6 +499,7 @@ class CsvOptions:
     channels: tuple[str, ...] = ()
     units: tuple[str, ...] = ()
     allow_gaps: bool = False
+    calibration: tuple[str, ...] = ()  # CHANNEL=FACTOR: N (or N*m) per unit of the file, for /force channels
 
 
 def read_sidecar(path: str | Path) -> dict:
@@ -541,9 +543,40 @@ def _channel_map(spec, columns: tuple[str, ...], path, excluded: tuple[str, ...]
     return mapping
 
 
+def force_unit_problem(channel: str, unit: str) -> str | None:
+    """Why ``unit`` cannot be /force channel ``channel``'s (None when it is the contract's N or N*m)."""
+    expected = FORCE_UNITS.get(channel)
+    if expected is None:
+        return f"/force channel {channel!r}: expected the channels {', '.join(FORCE_CHANNELS)}"
+    if unit == expected:
+        return None
+    what = "force" if expected == "N" else "moment"
+    if unit in ("V", "mV", "uV", "µV", "μV"):
+        return (f"{channel} in {unit}: a {what} channel must be in {expected}; a force sensor or plate in volts needs "
+                f"its calibration (give --calibration {channel}=FACTOR, {expected} per {unit}, for each channel)")
+    return f"{channel} in {unit or 'no unit'}: a {what} channel must be in {expected} (or a unit convertible to it)"
+
+
+def _calibrations(items: tuple[str, ...]) -> dict[str, float]:
+    factors = {}
+    for channel, text in _parse_assignments(list(items), "--calibration").items():
+        try:
+            factor = float(text)
+        except ValueError:
+            factor = float("nan")
+        if not (np.isfinite(factor) and factor != 0):
+            raise _refuse_option("--calibration", f"{channel}={text}: expected a finite, non-zero number")
+        factors[channel] = factor
+    return factors
+
+
 def _channel_units(topic: str, channels: list[str], spec, source,
-                   file_units: dict[str, str] | None = None) -> tuple[list[str], np.ndarray]:
-    """Each channel's unit in the contract (given > the file's > the topic's default) and the factor to it."""
+                   file_units: dict[str, str] | None = None,
+                   calibration: dict[str, float] | None = None) -> tuple[list[str], np.ndarray]:
+    """Each channel's unit in the contract (given > the file's > the topic's default) and the factor to it.
+
+    /force channels must end in N (forces) and N*m (moments) and EMG in mV or uV: anything else is
+    refused, volts with the way to give the calibration (``calibration``: factor into N or N*m)."""
     if isinstance(spec, str):
         spec = {c: spec for c in channels}
     elif spec is None:
@@ -553,15 +586,26 @@ def _channel_units(topic: str, channels: list[str], spec, source,
     unknown = sorted(set(spec) - set(channels))
     if unknown:
         raise _refuse(source, f"{topic} units", f"units given for unknown channels {unknown} (channels: {channels})")
+    calibration = (calibration or {}) if topic == "/force" else {}
+    uncalibrated = sorted(set(calibration) - set(channels))
+    if uncalibrated:
+        raise _refuse_option("--calibration", f"channels {uncalibrated}: a calibration applies to /force channels "
+                                              f"({', '.join(channels)})")
     defaults = {**DEFAULT_UNITS.get(topic, {}), **(file_units or {})}
     units, scales = [], []
     for channel in channels:
         unit = spec.get(channel, defaults.get(channel, "a.u." if topic == "/fsr" else None))
-        unit, scale = UNIT_CONVERSIONS.get(topic, {}).get(unit, (unit, 1.0))
+        if channel in calibration:
+            unit, scale = FORCE_UNITS.get(channel, unit), calibration[channel]
+        else:
+            unit, scale = UNIT_CONVERSIONS.get(topic, {}).get(unit, (unit, 1.0))
         scales.append(scale)
         if unit is None or (topic == "/emg" and unit not in EMG_UNITS):
             raise _refuse(source, f"{topic} {channel}", f"unit {unit or 'missing'}: EMG channels need one of {', '.join(EMG_UNITS)}"
                           if topic == "/emg" else f"no unit for channel {channel!r}: give --unit {channel}=UNIT")
+        problem = force_unit_problem(channel, unit) if topic == "/force" else None
+        if problem:
+            raise _refuse(source, f"/force {channel}", problem)
         units.append(unit)
     return units, np.array(scales)
 
@@ -626,7 +670,10 @@ def topic_groups(path, columns: tuple[str, ...], sidecar: dict, options, source,
                 raise _refuse(source, topic, f"column {column!r} is already mapped to {used[column]}")
             used[column] = topic
         declared = {mapping[c]: u for c, u in (file_units or {}).items() if c in mapping}
-        result.append((topic, mapping, *_channel_units(topic, list(mapping.values()), spec.get("units"), source, declared)))
+        result.append((topic, mapping, *_channel_units(topic, list(mapping.values()), spec.get("units"), source, declared,
+                                                        _calibrations(getattr(options, "calibration", ())))))
+    if getattr(options, "calibration", ()) and "/force" not in {group[0] for group in result}:
+        raise _refuse_option("--calibration", "no /force topic in this import: a calibration applies to /force channels")
     return result
 
 
@@ -973,6 +1020,8 @@ def _positive_rate(text: str) -> float:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from .import_signals import add_calibration_argument  # import_signals builds on this module
+
     parser.description = MANUAL
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     formats = parser.add_subparsers(dest="import_format", required=True, metavar="FORMAT")
@@ -990,6 +1039,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                             help="column to import, optionally renamed (repeatable; default: all but time)")
     csv_parser.add_argument("--unit", action="append", default=[], metavar="[CHANNEL=]UNIT",
                             help="unit of every channel, or of one (repeatable)")
+    add_calibration_argument(csv_parser)
     wfdb_parser = formats.add_parser("wfdb", help="PhysioNet WFDB footswitch records (e.g. gaitndd) as rotate runs")
     wfdb_parser.add_argument("files", nargs="+", type=Path, help="record headers (.hea), one run each")
     gaitpdb_parser = formats.add_parser("gaitpdb", help="PhysioNet gaitpdb insole files as rotate runs")
@@ -1020,7 +1070,7 @@ def command(args) -> int:
         runs = lab_formats[args.import_format].runs(args, labels)
     elif args.import_format == "csv":
         options = CsvOptions(args.time_column, args.time_unit, args.rate, args.delimiter, args.topic,
-                             tuple(args.channel), tuple(args.unit), args.allow_gaps)
+                             tuple(args.channel), tuple(args.unit), args.allow_gaps, tuple(args.calibration))
         runs = [csv_run(args.files, args.sidecar, options, labels)]
     else:
         reader = wfdb_run if args.import_format == "wfdb" else gaitpdb_run

@@ -205,7 +205,7 @@ def test_a_type_4_platform_applies_its_calibration_matrix_as_ezc3d_does(tmp_path
                                                        "CHANNEL": (column(range(1, 7)), np.int16),
                                                        "ORIGIN": (column(origin), np.float32),
                                                        "CAL_MATRIX": (calibration[..., None], np.float32)})
-    imported = c3d_run(source, CsvOptions(topic="/force", channels={f"platform 1 {c}": c for c in FORCE_CHANNELS}),
+    imported = c3d_run(source, CsvOptions(topic="/force", channels=tuple(f"platform 1 {c}={c}" for c in FORCE_CHANNELS)),
                        RunLabels(subject="C", task="grasp", condition="c",
                                  metadata={"object_mass_g": "300", "grip_axis": "x", "load_axis": "z"}))
     [topic] = imported.topics
