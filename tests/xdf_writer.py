@@ -43,15 +43,18 @@ class Stream:
     stamps: np.ndarray      # in the stream's own clock
     values: list | np.ndarray   # (samples, channels), or a list of strings for a marker stream
     offsets: list[tuple[float, float]] = field(default_factory=list)  # (collection time, offset value)
+    can_drop_samples: bool = False  # desc/synchronization/can_drop_samples (video, HMDs): pyxdf does not dejitter it
 
     def header(self) -> bytes:
         channels = "".join(f"<channel><label>{escape(l)}</label><unit>{escape(u)}</unit><type>{escape(self.kind)}</type></channel>"
                            for l, u in zip(self.labels, self.units))
+        synchronization = ("<synchronization><can_drop_samples>true</can_drop_samples></synchronization>"
+                           if self.can_drop_samples else "")
         xml = (f'<?xml version="1.0"?><info><name>{escape(self.name)}</name><type>{escape(self.kind)}</type>'
                f"<channel_count>{len(self.labels)}</channel_count><nominal_srate>{self.rate_hz:g}</nominal_srate>"
                f"<channel_format>{self.channel_format}</channel_format><source_id>{self.name}-1</source_id>"
                f"<version>1.1</version><created_at>{self.stamps[0] - 1:.6f}</created_at>"
-               f"<uid>{self.stream_id:08d}</uid><desc><channels>{channels}</channels></desc></info>")
+               f"<uid>{self.stream_id:08d}</uid><desc><channels>{channels}</channels>{synchronization}</desc></info>")
         return chunk(2, struct.pack("<I", self.stream_id) + xml.encode())
 
     def samples(self, start: int, stop: int) -> bytes:
