@@ -61,21 +61,16 @@ def read_edf_signals(path: Path) -> tuple[str, list[SourceSignal], list[tuple[in
 
 
 def edf_run(path: str | Path, options: CsvOptions = CsvOptions(), labels: RunLabels = RunLabels(),
-            sidecar: Path | None = None, derived: dict[str, str] | None = None, given: dict[str, str] | None = None,
-            participant: dict[str, str] | None = None, emg: list[str] | None = None,
-            events: list[tuple[int, str, str]] | None = None) -> ImportedRun:
-    """One run from an EDF/BDF file; labels from options, sidecar, ``derived`` (default: the file name).
+            sidecar: Path | None = None) -> ImportedRun:
+    """One run from an EDF/BDF file; labels from options, sidecar, else the file name.
 
-    ``emg`` names the signals of the default /emg (default: those in volts); ``events``
-    replace the file's annotations (BIDS keeps them in _events.tsv).  A BIDS-named file
-    (``*_emg.edf``) has BIDS's ``_emg.json`` beside it, which is not read as our sidecar.
+    A BIDS-named file (``*_emg.edf``) has BIDS's ``_emg.json`` beside it, which is not read as
+    our sidecar (``import bids-emg`` reads a whole dataset with its sidecars).
     """
     path = Path(path)
     _, signals, annotations, metadata = read_edf_signals(path)
-    events = annotations if events is None else events
-    return signal_run(path, signals, {"/emg": voltage_signals(signals) if emg is None else emg}, options, labels,
-                      derived if derived is not None else _name_labels(path), metadata, sidecar, events,
-                      participant, given, sidecar_beside=not path.stem.endswith("_emg"))
+    return signal_run(path, signals, {"/emg": voltage_signals(signals)}, options, labels, _name_labels(path), metadata,
+                      sidecar, annotations, sidecar_beside=not path.stem.endswith("_emg"))
 
 
 def add_parser(formats):
