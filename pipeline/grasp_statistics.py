@@ -8,10 +8,10 @@ import pandas as pd
 
 from .contract import BONFERRONI, MIXED_MODEL, SIGNIFICANCE_GRID
 from .errors import NOTE, Defect, InputError
+from .rawio import EMG_TO_MILLIVOLT as TO_MILLIVOLT
 from .settings import GraspParams as Params
 
 # Factors to millivolts, for pooling EMG recorded in different units.
-TO_MILLIVOLT = {"V": 1e3, "mV": 1.0, "uV": 1e-3, "µV": 1e-3, "μV": 1e-3}
 
 
 def untestable_families(precontact: pd.DataFrame) -> list[Defect]:

@@ -115,7 +115,7 @@ def signal_run(path: Path, signals: list[SourceSignal], default_topics: dict[str
         if signal.label in by_label:
             raise _refuse(path, f"signal {signal.label!r}", "two signals have this label: expected unique labels")
         by_label[signal.label] = signal
-    if not (description or options.topic or options.channels or options.units):
+    if not (description or options.topic or options.channels):
         if not any(default_topics.values()):
             raise _refuse(path, "", f"no signal maps to a topic by default (signals: {list(by_label)}): "
                                     "give --topic and --channel, or a sidecar with \"topics\"")

@@ -24,18 +24,16 @@ import numpy as np
 from .atomic import write_json, write_text
 from .errors import Defect, InputError
 from .layout import TASKS, is_label, run_path
-from .rawio import (COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, KNOWN_TOPICS, RATE_RANGE, REQUIRED_METADATA, RunWriter,
-                    read_run, valid_rate)
+from .rawio import (COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, FORCE_UNITS, KNOWN_TOPICS, NEWTON_METRE_SPELLINGS,
+                    RATE_RANGE, REQUIRED_METADATA, RunWriter, read_run, valid_rate)
 
 TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
 EMG_UNITS = ("mV", "uV")
-# The units the analysis assumes: /force forces in N and moments in N*m (raw-data.md), EMG a voltage.
-FORCE_UNITS = {**{c: "N" for c in FORCE_CHANNELS[:3]}, **{c: "N*m" for c in FORCE_CHANNELS[3:]}}
 DEFAULT_UNITS = {"/force": FORCE_UNITS, "/fsr": {}}
 DEFAULT_TIME_COLUMNS = ("time", "t")
 # Units the contract spells one way, and the factor into it (lab files write EMG in V, moments in N*mm).
-_NEWTON_METRE = {spelling: ("N*m", 1.0) for spelling in ("Nm", "N.m", "N m", "N·m")}
+_NEWTON_METRE = {spelling: ("N*m", 1.0) for spelling in NEWTON_METRE_SPELLINGS}
 _NEWTON_MILLIMETRE = {spelling: ("N*m", 1e-3) for spelling in ("Nmm", "N.mm", "N*mm", "N mm", "N·mm")}
 UNIT_CONVERSIONS = {"/emg": {"V": ("mV", 1e3), "µV": ("uV", 1.0), "μV": ("uV", 1.0)},
                     "/force": {**_NEWTON_METRE, **_NEWTON_MILLIMETRE, "kN": ("N", 1e3)}}
@@ -185,7 +183,8 @@ class ImportedRun:
     metadata: dict[str, str]
     topics: list[TopicData]
     participant: dict[str, str] = field(default_factory=dict)
-    source_dataset: str | None = None
+    source_dataset: str | None = None  # a key of SOURCES
+    source_description: dict | None = None  # a SourceDatasets entry the input states itself (a BIDS dataset_description.json)
     events: list[tuple[int, str, str]] = field(default_factory=list)  # (t ns on the topics' clock, kind, label)
     left_out: list[tuple[str, str]] = field(default_factory=list)  # (signal of the file, why it was not imported)
     notes: list[str] = field(default_factory=list)  # choices the import made that the user should know of
@@ -641,7 +640,10 @@ def topic_groups(path, columns: tuple[str, ...], sidecar: dict, options, source,
     ``file_units`` are the units the file itself declares per column; ``scales`` convert the
     values into the contract's units (V -> mV for EMG, N*mm -> N*m for torques).
     """
-    if options.topic or options.channels or options.units:
+    # --unit alone over several topics (a sidecar's "topics", a format's default mapping) sets units
+    # within them; with --topic/--channel it describes the one topic they make.
+    over_topics = bool(options.units) and not (options.topic or options.channels) and "topics" in sidecar
+    if (options.topic or options.channels or options.units) and not over_topics:
         spec = {"topic": options.topic or sidecar.get("topic"),
                 "channels": _parse_channel_options(options.channels) if options.channels else sidecar.get("channels"),
                 "units": _option_units(options.units) if options.units else sidecar.get("units")}
@@ -653,7 +655,8 @@ def topic_groups(path, columns: tuple[str, ...], sidecar: dict, options, source,
             raise _refuse(source, "topics", "expected {\"/topic\": {\"channels\": ..., \"units\": ...}, ...}")
     else:
         topics = {sidecar.get("topic"): sidecar}
-    result, used = [], {}
+    given_units = _option_units(options.units) if over_topics else None
+    result, used, units_used = [], {}, set()
     for topic, spec in topics.items():
         if topic is None:
             if task != "rotate":
@@ -670,8 +673,18 @@ def topic_groups(path, columns: tuple[str, ...], sidecar: dict, options, source,
                 raise _refuse(source, topic, f"column {column!r} is already mapped to {used[column]}")
             used[column] = topic
         declared = {mapping[c]: u for c, u in (file_units or {}).items() if c in mapping}
-        result.append((topic, mapping, *_channel_units(topic, list(mapping.values()), spec.get("units"), source, declared,
+        units = spec.get("units")
+        if isinstance(given_units, str):
+            units = given_units
+        elif given_units:
+            units = {**(units if isinstance(units, dict) else {c: units for c in mapping.values()} if units else {}),
+                     **{c: u for c, u in given_units.items() if c in mapping.values()}}
+            units_used |= set(given_units) & set(mapping.values())
+        result.append((topic, mapping, *_channel_units(topic, list(mapping.values()), units, source, declared,
                                                         _calibrations(getattr(options, "calibration", ())))))
+    if isinstance(given_units, dict) and set(given_units) - units_used:
+        raise _refuse_option("--unit", f"units for channels {sorted(set(given_units) - units_used)}, which no topic "
+                                       "of this import has")
     if getattr(options, "calibration", ()) and "/force" not in {group[0] for group in result}:
         raise _refuse_option("--calibration", "no /force topic in this import: a calibration applies to /force channels")
     return result
@@ -933,12 +946,14 @@ def _update_description(root: Path, runs: list[ImportedRun], name: str | None) -
     sources = description.get("SourceDatasets", [])
     if not isinstance(sources, list):
         raise _refuse(path, "SourceDatasets", "expected a list of objects")
-    for dataset in sorted({r.source_dataset for r in runs if r.source_dataset}):
-        if SOURCES[dataset] not in sources:
-            sources.append(SOURCES[dataset])
+    entries = [SOURCES[dataset] for dataset in sorted({r.source_dataset for r in runs if r.source_dataset})]
+    entries += [r.source_description for r in runs if r.source_description]
+    for entry in entries:
+        if entry not in sources:
+            sources.append(entry)
     if sources:
         description["SourceDatasets"] = sources
-        if "License" not in description and {s["License"] for s in sources} == {"ODC-By-1.0"} and not path.is_file():
+        if "License" not in description and {s.get("License") for s in sources} == {"ODC-By-1.0"} and not path.is_file():
             description["License"] = "ODC-By-1.0"
     if json.dumps(description, sort_keys=True) != before:  # leave a user's file alone when nothing is new
         write_json(path, description)

@@ -39,6 +39,10 @@ REQUIRED_METADATA = {
     "rotate": (),
 }
 FORCE_CHANNELS = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
+# The units the analyses assume (raw-data.md): forces in N, moments in N*m, EMG a voltage (factor to mV).
+FORCE_UNITS = {**{c: "N" for c in FORCE_CHANNELS[:3]}, **{c: "N*m" for c in FORCE_CHANNELS[3:]}}
+NEWTON_METRE_SPELLINGS = ("N*m", "N·m", "Nm", "N.m", "N m")
+EMG_TO_MILLIVOLT = {"V": 1e3, "mV": 1.0, "uV": 1e-3, "µV": 1e-3, "μV": 1e-3}
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 ENCODINGS = ("json", "protobuf")  # of sample blocks
 
@@ -951,6 +955,24 @@ def _check_metadata(reader: _Reader, run: RunFile | None) -> dict[str, str]:
     return metadata
 
 
+def _check_force_units(reader: _Reader, signals: dict[str, Signal]) -> None:
+    """A /force channel in a unit the analyses do not assume is an error: its numbers would be read wrong."""
+    force = signals["/force"]
+    wrong = [f"{c} in {u or 'no unit'}" for c, u in zip(force.channels, force.units) if c in FORCE_UNITS
+             and u != FORCE_UNITS[c] and not (FORCE_UNITS[c] == "N*m" and u in NEWTON_METRE_SPELLINGS)]
+    if wrong:
+        reader.defect("/force", f"{', '.join(wrong)}: expected forces in N and moments in N*m, as the grasp analysis "
+                                "assumes (fingergait import converts N*mm and takes --calibration for volts)")
+
+
+def _check_emg_units(reader: _Reader, signals: dict[str, Signal]) -> None:
+    emg = signals["/emg"]
+    wrong = [f"{c} in {u or 'no unit'}" for c, u in zip(emg.channels, emg.units) if u not in EMG_TO_MILLIVOLT]
+    if wrong:
+        reader.defect("/emg", f"{', '.join(wrong)}: expected a voltage ({', '.join(EMG_TO_MILLIVOLT)}), "
+                              "as the EMG analysis assumes")
+
+
 def _read_run(path: Path, run: RunFile | None) -> Recording:
     reader = _Reader(path, run)
     reader.read()
@@ -978,6 +1000,9 @@ def _read_run(path: Path, run: RunFile | None) -> Recording:
         missing = [c for c in FORCE_CHANNELS[:3] if c not in signals["/force"].channels]
         if missing:
             reader.defect("/force", f"missing channels {missing}: expected {list(FORCE_CHANNELS)}")
+        _check_force_units(reader, signals)
+    if "/emg" in signals:
+        _check_emg_units(reader, signals)
     reference = "/force" if task == "grasp" else "/fsr"
     origin = starts.get(reference, min(starts.values(), default=0))
     for topic, signal in list(signals.items()):

@@ -287,8 +287,6 @@ def test_an_edf_no_reader_can_parse_is_refused_naming_it():
     assert defect.problem.startswith("not a readable EDF file")
 
 
-@pytest.mark.xfail(raises=AssertionError, strict=True,
-                   reason="importers._update_description does not read ImportedRun.source_description yet")
 def test_the_real_dataset_is_written_with_its_description_in_source_datasets(tmp_path):
     runs = bids_runs(UNITS, CsvOptions(topic="/fsr"), JUMPING, {"jumping": "rotate"}, units_from="edf", recording_as="run")
     write_runs(tmp_path / "study", runs)

@@ -19,7 +19,7 @@ import pytest
 
 from pipeline.errors import InputError
 from pipeline.import_xdf import xdf_run
-from pipeline.importers import RunLabels, write_runs
+from pipeline.importers import CsvOptions, RunLabels, write_runs
 from pipeline.rawio import FORCE_CHANNELS, read_run
 from pipeline.validate import validate_study
 
@@ -343,3 +343,13 @@ def test_cli_maps_streams_by_name(tmp_path, original):
                                                   f"ATI Nano17: effective {force_rate!r} Hz (nominal 500)")
     result = run_cli("import", "xdf", str(source), "--out", str(tmp_path / "other"), "--stream", "EMG=/nowhere")
     assert result.returncode != 0 and "--stream" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_unit_option_alone_keeps_the_stream_mapping():
+    """--unit without --topic/--channel sets units inside the mapped topics (it used to drop --stream's
+    mapping and send the channels to /fsr)."""
+    [topic] = xdf_run(EXAMPLES / "minimal.xdf", {"SendDataC": "/emg"}, CsvOptions(units=("mV",)), ROTATE).topics
+    assert (topic.topic, topic.units) == ("/emg", ("mV",) * 3)
+    with pytest.raises(InputError, match="no topic of this import has"):
+        xdf_run(EXAMPLES / "minimal.xdf", {"SendDataC": "/emg"}, CsvOptions(units=("ch1=mV", "ch2=mV", "ch3=mV", "thumb=mV")),
+                ROTATE)

@@ -78,6 +78,25 @@ def missing_channel(root, subject):
     return path
 
 
+def force_in_volts(root, subject):
+    """A plate's raw volts and moments in N*mm, as an export without its calibration gives them."""
+    path = run_path(root, subject, "grasp", "volts", 1)
+    with RunWriter(path) as writer:
+        writer.metadata(grasp_metadata(subject, "volts", 1))
+        writer.samples("/force", T0_NS, 500.0, FORCE_CHANNELS, ("V",) * 3 + ("N*m", "N*mm", "Nm"), np.zeros((50, 6)))
+        writer.samples("/emg", T0_NS, 1000.0, EMG_CHANNELS, ("mV", "mV"), np.zeros((100, 2)))
+    return path
+
+
+def emg_not_a_voltage(root, subject):
+    path = run_path(root, subject, "grasp", "switch", 1)
+    with RunWriter(path) as writer:
+        writer.metadata(grasp_metadata(subject, "switch", 1))
+        writer.samples("/force", T0_NS, 500.0, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, np.zeros((50, 6)))
+        writer.samples("/emg", T0_NS, 1000.0, EMG_CHANNELS, ("uV", "a.u."), np.zeros((100, 2)))
+    return path
+
+
 def missing_key(root, subject):
     return _write_grasp_run(root, subject, "free", metadata={"object_mass_g": None}).path
 
@@ -184,6 +203,9 @@ CASES = {
     "not MCAP": Case(not_mcap, "byte 0: not an MCAP file: expected the magic bytes"),
     "missing topic": Case(missing_topic, "/emg: missing required topic /emg for task 'grasp'"),
     "missing channel": Case(missing_channel, "/force: missing channels ['Fz']"),
+    "force units": Case(force_in_volts, "/force: Fx in V, Fy in V, Fz in V, Ty in N*mm: expected forces in N and "
+                                         "moments in N*m"),
+    "EMG units": Case(emg_not_a_voltage, "/emg: AdP in a.u.: expected a voltage (V, mV, uV"),
     "missing key": Case(missing_key, "metadata: missing required key 'object_mass_g' for task 'grasp'"),
     "missing metadata": Case(missing_metadata, "metadata: no 'recording' metadata record"),
     "subject mismatch": Case(subject_mismatch, "metadata: subject is 'Q7' but the file name says"),
