@@ -2,7 +2,8 @@
 
 Signals come out in physical units (edfio maps the stored integers linearly from the digital
 to the physical range); each signal keeps its own rate, and the signals of one topic must
-share it.  By default every signal in volts (V, mV, uV) goes to ``/emg`` (V is written as mV);
+share it.  By default signals labelled Fx, Fy, Fz (and Tx, Ty, Tz) go to ``/force`` (in N and
+N*m or N*mm) and every other signal in volts (V, mV, uV) to ``/emg`` (V is written as mV);
 ``--topic/--channel/--unit`` or a sidecar (``import csv``'s keys) map signals elsewhere.
 EDF+/BDF+ annotations become ``/events`` (kind = the annotation's text).  A discontinuous
 file (EDF+D) is refused: its records do not lie on one sample grid.
@@ -14,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from .importers import CsvOptions, ImportedRun, RunLabels, _name_labels, _refuse
-from .import_signals import (SourceSignal, add_mapping_arguments, each_file, mapping_options, sidecar_of,
-                             signal_run, voltage_signals)
+from .import_signals import (SourceSignal, add_mapping_arguments, each_file, force_signals, mapping_options,
+                             sidecar_of, signal_run, voltage_signals)
 
 FORMAT = "edf"
 _BDF_MAGIC = b"\xffBIOSEMI"
@@ -69,7 +70,9 @@ def edf_run(path: str | Path, options: CsvOptions = CsvOptions(), labels: RunLab
     """
     path = Path(path)
     _, signals, annotations, metadata = read_edf_signals(path)
-    return signal_run(path, signals, {"/emg": voltage_signals(signals)}, options, labels, _name_labels(path), metadata,
+    force = force_signals(signals)
+    default = {"/force": force, "/emg": voltage_signals(signals, set(force))}
+    return signal_run(path, signals, default, options, labels, _name_labels(path), metadata,
                       sidecar, annotations, sidecar_beside=not path.stem.endswith("_emg"))
 
 

@@ -18,6 +18,7 @@ from .importers import (DATA_TOPICS, CsvOptions, Grid, ImportedRun, RunLabels, T
                         _load_sidecars, _missing_samples, _parse_assignments, _refuse, _refuse_option, topic_groups)
 from .errors import InputError
 from .layout import TASKS
+from .rawio import FORCE_CHANNELS
 
 VOLTAGE_UNITS = ("V", "mV", "uV", "µV", "μV")
 
@@ -161,6 +162,12 @@ def _topic(path: Path, topic: str, chosen: list[SourceSignal], channels: tuple[s
     _missing_samples(data, np.arange(data.shape[0]), list(channels), path, allow_gaps, row="sample")
     return TopicData(topic, channels, units, first.t0_ns, Grid(float(first.rate_hz), np.arange(data.shape[0])), data,
                      tuple(s.label for s in chosen))
+
+
+def force_signals(signals: list[SourceSignal]) -> list[str]:
+    """Labels of the signals named as /force's channels (Fx, Fy, Fz at least), for a default /force."""
+    labels = [s.label for s in signals if s.label in FORCE_CHANNELS]
+    return labels if set(FORCE_CHANNELS[:3]) <= set(labels) else []
 
 
 def voltage_signals(signals: list[SourceSignal], excluded: set[str] = frozenset()) -> list[str]:

@@ -897,13 +897,20 @@ def _write_temporary(target: Path, imported: ImportedRun, compression: str, enco
     return temporary
 
 
-def _check_written(temporary: Path, target: Path, imported: ImportedRun, allow_gaps: bool) -> list[Defect]:
+def partial_defect(defect: Defect) -> bool:
+    """A run written with --partial may lack a required topic: the one finding a later --into join mends."""
+    return defect.problem.startswith("missing required topic")
+
+
+def _check_written(temporary: Path, target: Path, imported: ImportedRun, allow_gaps: bool,
+                   partial: bool = False) -> list[Defect]:
     """Read the written file back through ingest: it must be in the contract."""
     from .layout import RunFile
 
     recording = read_run(temporary, RunFile(target, imported.subject, imported.task, imported.condition, imported.run))
     # Gaps and nulls (warnings) are what --allow-gaps asked for.
-    return [Defect(str(target), d.where, d.problem) for d in recording.defects if d.refuses(strict=not allow_gaps)]
+    return [Defect(str(target), d.where, d.problem) for d in recording.defects
+            if d.refuses(strict=not allow_gaps) and not (partial and partial_defect(d))]
 
 
 def _update_participants(root: Path, runs: list[ImportedRun]) -> None:
@@ -982,8 +989,9 @@ def planned_targets(out_root: str | Path, runs: list[ImportedRun], overwrite: bo
 
 def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str = "zstd",
                overwrite: bool = False, allow_gaps: bool = False, name: str | None = None,
-               encoding: str = "json") -> list[Path]:
-    """Write imported runs into a study folder: all of them, checked, or none."""
+               encoding: str = "json", partial: bool = False) -> list[Path]:
+    """Write imported runs into a study folder: all of them, checked, or none (``partial``: a run may
+    still lack a required topic, which ``import_join`` adds later)."""
     out_root = Path(out_root)
     targets = planned_targets(out_root, runs, overwrite)
     defects = []
@@ -996,7 +1004,7 @@ def write_runs(out_root: str | Path, runs: list[ImportedRun], compression: str =
             raise _refuse(out_root, "", "is not a folder: expected a study folder to create or extend")
         for target, imported in targets.items():
             written[target] = _write_temporary(target, imported, compression, encoding)
-            defects.extend(_check_written(written[target], target, imported, allow_gaps))
+            defects.extend(_check_written(written[target], target, imported, allow_gaps, partial))
         if defects:
             raise InputError(defects)
         for target, temporary in written.items():
@@ -1061,7 +1069,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     gaitpdb_parser.add_argument("files", nargs="+", type=Path, help=".txt or .csv walks, one run each")
     lab_formats = {module.FORMAT: module for module in map(importlib.import_module, LAB_FORMAT_MODULES)}
     for sub in (csv_parser, wfdb_parser, gaitpdb_parser, *(m.add_parser(formats) for m in lab_formats.values())):
-        sub.add_argument("--out", type=Path, required=True, help="study folder to create or extend")
+        sub.add_argument("--out", type=Path, default=None, help="study folder to create or extend")
+        sub.add_argument("--partial", action="store_true",
+                         help="write a run still missing a required topic (EMG without force), to be completed by "
+                              "a later import with --into")
+        sub.add_argument("--into", type=Path, default=None, metavar="RUN",
+                         help="join this file's topics into the run file RUN (instead of --out), on RUN's clock "
+                              "by --offset or --align-event; RUN is rewritten with both")
+        sub.add_argument("--offset", type=float, default=None, metavar="SECONDS",
+                         help="with --into: this file's time 0 is at SECONDS on RUN's clock")
+        sub.add_argument("--align-event", default=None, metavar="KIND",
+                         help="with --into: align the clocks on the events of this kind in both files")
         sub.add_argument("--subject", default=None, help="subject label (default: from the file name)")
         sub.add_argument("--condition", default=None, help="condition label (acq-; gait default: walk)")
         sub.add_argument("--run", type=int, default=None, help="run number (default: from the file name, else 1)")
@@ -1078,8 +1096,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                          help="print the import report (topics, channels, units, what is left out) and write nothing")
 
 
+def _destination(args) -> tuple[RunLabels, Path | None]:
+    """The labels the inputs are read with and the study written: --out's, or with --into RUN's own."""
+    if args.into is None:
+        if args.out is None:
+            raise _refuse_option("--out", "give the study folder to write (or --into RUN to join a run)")
+        if args.offset is not None or args.align_event is not None:
+            raise _refuse_option("--offset/--align-event", "these align a file joined with --into RUN")
+        return _labels(args), None
+    from .import_join import read_target, target_labels
+
+    given = [f"--{name}" for name in ("out", "subject", "condition", "run", "task") if getattr(args, name, None)]
+    if given:
+        raise _refuse_option(", ".join(given), "with --into, the run file names the study and the labels")
+    return target_labels(read_target(args.into)), args.into
+
+
 def command(args) -> int:
-    labels = _labels(args)
+    labels, into = _destination(args)
     lab_formats = {module.FORMAT: module for module in map(importlib.import_module, LAB_FORMAT_MODULES)}
     if args.import_format in lab_formats:
         runs = lab_formats[args.import_format].runs(args, labels)
@@ -1099,11 +1133,18 @@ def command(args) -> int:
             raise InputError(defects)
     from .import_report import report_lines
 
+    out, overwrite = args.out, args.overwrite
+    if into is not None:
+        from .import_join import join
+
+        if len(runs) != 1:
+            raise _refuse_option("--into", f"{len(runs)} runs from the inputs: a join adds one file's topics to one run")
+        runs, out, overwrite = [join(into, runs[0], args.offset, args.align_event)], into.parent.parent, True
     if args.dry_run:
-        targets = planned_targets(args.out, runs, args.overwrite)
+        targets = planned_targets(out, runs, overwrite)
     else:
-        targets = dict(zip(write_runs(args.out, runs, args.compression, args.overwrite, args.allow_gaps, args.name,
-                                      args.encoding), runs))
+        targets = dict(zip(write_runs(out, runs, args.compression, overwrite, args.allow_gaps, args.name,
+                                      args.encoding, args.partial), runs))
     for target, imported in targets.items():
         print("\n".join(report_lines(imported, str(target))))
     if args.dry_run:

@@ -76,13 +76,14 @@ def test_signals_of_one_topic_at_two_rates_are_refused_naming_the_signal(tmp_pat
         edf_run(source, labels=RunLabels(subject="A", task="grasp", condition="rhythm"), sidecar=sidecar)
 
 
-def test_default_mapping_without_force_is_refused_and_nothing_is_written(tmp_path, original):
+def test_a_grasp_run_without_force_is_refused_and_nothing_is_written(tmp_path, original):
     source = tmp_path / "sub-A_task-grasp_acq-rhythm_run-01_emg.edf"
     write_edf_plus(source, original)
-    options = CsvOptions()
     labels = RunLabels(metadata=grip_device_metadata(original))
-    imported = edf_run(source, options, labels)
-    assert [t.topic for t in imported.topics] == ["/emg"]  # the volt signals; N and Nmm are not EMG
+    by_default = edf_run(source, CsvOptions(), labels)
+    assert [(t.topic, t.channels) for t in by_default.topics] == [("/force", FORCE_CHANNELS),
+                                                                    ("/emg", ("AbPB", "AdP"))]  # N, Nmm are not EMG
+    imported = edf_run(source, CsvOptions(topic="/emg", channels=("AbPB", "AdP")), labels)
     with pytest.raises(InputError, match="missing required topic /force"):
         write_runs(tmp_path / "study", [imported])
     assert not list((tmp_path / "study").rglob("*.mcap")) and not (tmp_path / "study" / "participants.tsv").exists()
