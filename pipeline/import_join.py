@@ -103,7 +103,7 @@ def join(target: Path, imported: ImportedRun, offset_s: float | None = None,
     topics = [TopicData(t.topic, t.channels, t.units, int(round((s.start_s - origin) * 1e9)), t.grid, t.data)
               for s, t in ((s, _target_topic(s)) for s in recording.signals.values())]
     topics += [TopicData(t.topic, t.channels, t.units, int(round((t.t0_ns / 1e9 + offset_s - origin) * 1e9)), t.grid,
-                         t.data, t.sources) for t in imported.topics]
+                         t.data, t.sources, t.source_units) for t in imported.topics]
     # An event of the file that RUN already has (the same kind within a sample of the slower topic,
     # such as the pulses aligned on) is kept once, as RUN's.
     tolerance_s = 1.0 / min([s.rate_hz for s in recording.signals.values()] + [t.grid.rate_hz for t in imported.topics])

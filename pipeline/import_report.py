@@ -11,7 +11,8 @@ from __future__ import annotations
 from .importers import ImportedRun, TopicData
 
 
-def _channel(name: str, source: str, unit: str) -> str:
+def _channel(name: str, source: str, unit: str, source_unit: str) -> str:
+    unit = unit if source_unit in (unit, "") else f"{unit} from {source_unit}"
     return f"{name} [{unit}]" if source == name else f"{name}<-{source} [{unit}]"
 
 
@@ -23,7 +24,8 @@ def topic_line(topic: TopicData) -> str:
     span = f"{samples / topic.grid.rate_hz:.6g} s from {topic.t0_ns / 1e9:.6g} s"
     if gaps:
         span += f" ({gaps} gap{'s' if gaps > 1 else ''})"
-    channels = ", ".join(_channel(c, s, u) for c, s, u in zip(topic.channels, sources, topic.units))
+    file_units = topic.source_units or topic.units
+    channels = ", ".join(_channel(*names) for names in zip(topic.channels, sources, topic.units, file_units))
     count = len(topic.channels)
     return f"{topic.topic}: {count} channel{'s' if count > 1 else ''} at {topic.grid.rate_hz:.10g} Hz, {span}: {channels}"
 

@@ -161,7 +161,7 @@ def _topic(path: Path, topic: str, chosen: list[SourceSignal], channels: tuple[s
     data = np.column_stack([np.asarray(s.values, dtype=float) for s in chosen]) * scales
     _missing_samples(data, np.arange(data.shape[0]), list(channels), path, allow_gaps, row="sample")
     return TopicData(topic, channels, units, first.t0_ns, Grid(float(first.rate_hz), np.arange(data.shape[0])), data,
-                     tuple(s.label for s in chosen))
+                     tuple(s.label for s in chosen), tuple(s.unit for s in chosen))
 
 
 def force_signals(signals: list[SourceSignal]) -> list[str]:

@@ -25,7 +25,7 @@ from .atomic import write_json, write_text
 from .errors import Defect, InputError
 from .layout import TASKS, is_label, run_path
 from .rawio import (COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, FORCE_UNITS, KNOWN_TOPICS, NEWTON_METRE_SPELLINGS,
-                    RATE_RANGE, REQUIRED_METADATA, RunWriter, read_run, valid_rate)
+                    RATE_RANGE, REQUIRED_METADATA, REQUIRED_TOPICS, RunWriter, read_run, valid_rate)
 
 TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 DATA_TOPICS = tuple(t for t in KNOWN_TOPICS if t != "/events")
@@ -114,7 +114,13 @@ Output: ``STUDY/sub-<subject>/sub-<subject>_task-<task>_acq-<condition>_run-<NN>
 study's participants.tsv and dataset_description.json are created or extended.  Input files are
 never modified.  Every run file is written to a temporary name in its folder, read back and
 checked against the contract, and only then renamed into place -- all inputs of one command or
-none.  An existing run file is refused unless ``--overwrite``.
+none.  An existing run file is refused unless ``--overwrite``.  Each import prints its report
+(every topic's channels with the signal and unit each came from, what was left out and why, the
+reader's notes); ``--dry-run`` prints it and writes nothing.  Units: /force in N and N*m (N*mm
+and kN converted; volts need ``--calibration CHANNEL=FACTOR``), EMG in a voltage.
+
+Two devices, one run: write the first file with ``--partial`` (a run still missing a required
+topic), then join the second with ``--into RUN --offset S`` or ``--into RUN --align-event KIND``.
 
 Examples::
 
@@ -169,6 +175,7 @@ class TopicData:
     grid: Grid
     data: np.ndarray  # rows × channels
     sources: tuple[str, ...] = ()  # per channel, the file's column or signal it came from (empty: the same names)
+    source_units: tuple[str, ...] = ()  # per channel, the unit the file gave it (empty: as ``units``)
 
 
 @dataclass
@@ -1140,6 +1147,12 @@ def command(args) -> int:
         if len(runs) != 1:
             raise _refuse_option("--into", f"{len(runs)} runs from the inputs: a join adds one file's topics to one run")
         runs, out, overwrite = [join(into, runs[0], args.offset, args.align_event)], into.parent.parent, True
+    if args.partial:
+        for imported in runs:
+            missing = [t for t in REQUIRED_TOPICS[imported.task] if t not in {topic.topic for topic in imported.topics}]
+            if missing:
+                imported.notes.append(f"written --partial without {' and '.join(missing)}: complete it with "
+                                      "fingergait import ... --into this run (validate reports it until then)")
     if args.dry_run:
         targets = planned_targets(out, runs, overwrite)
     else:
