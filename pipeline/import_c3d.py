@@ -8,8 +8,8 @@ ANALOG:USED are cut, empty labels named by position, writers' unit spellings (``
 ``Newtons``, a four-character ``mete``) read as the units they mean, and each such reading is a
 note of the import report.  By default force platform 1 (``--platform N`` another) goes to
 ``/force`` as Fx..Tz, forces and moments about the platform's origin in its own axes (the TYPE
-conversions are in ``platform_wrench``); its channels must be in N and N*m (a platform in volts
-is refused until ``--calibration`` gives its sensitivities).  The other channels in volts go to
+conversions are in ``platform_wrench``); its channels must be in N and N*m (a TYPE 2 platform in
+volts is refused until ``--calibration`` gives its sensitivities).  The other channels in volts go to
 ``/emg``, but the other platforms' channels and those whose label names a switch, trigger or
 sensor; every channel left out is listed with the reason.  ``--topic/--channel/--unit`` or a
 sidecar map them otherwise.  The EVENT section (LABELS, TIMES as minutes and seconds, 2-D or
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .importers import CsvOptions, ImportedRun, RunLabels, _name_labels, _refuse
+from .importers import UNIT_CONVERSIONS, CsvOptions, ImportedRun, RunLabels, _name_labels, _refuse
 from .import_signals import (VOLTAGE_UNITS, SourceSignal, add_mapping_arguments, each_file, mapping_options,
                              sidecar_of, signal_run)
 from .rawio import FORCE_CHANNELS
@@ -42,8 +42,8 @@ C3D_UNIT_SPELLINGS = {**{spelling: "m" for spelling in ("mete", "meter", "metre"
                       **{spelling: "V" for spelling in ("Volt", "Volts", "volt", "volts")},
                       **{spelling: "mV" for spelling in ("millivolt", "millivolts")}}
 INTEGER_WORDS = 1 << 16
-_MOMENT_N_M = {**{spelling: 1.0 for spelling in ("Nm", "N.m", "N*m", "N m", "N·m")},
-               **{spelling: 1e-3 for spelling in ("Nmm", "N.mm", "N*mm", "N mm", "N·mm")}}
+_MOMENT_N_M = {"N*m": 1.0, **{spelling: factor for spelling, (unit, factor) in UNIT_CONVERSIONS["/force"].items()
+                                if unit == "N*m"}}
 # ezc3d's child process: time (s) and address space (bytes) it may take for a file of a given size.
 READ_SECONDS_MIN = 5.0
 READ_BYTES_PER_S = 5e6
@@ -120,11 +120,12 @@ def _force_platform(path: Path, parameters: dict, signals: list[SourceSignal], n
     chosen = [signals[c - 1] for c in first]
     if kind == 2:
         return Platforms(chosen, [], {s.label: name for s, name in zip(chosen, FORCE_CHANNELS)}, reasons, notes)
-    wrench = platform_wrench(path, kind, parameters, chosen, number)
+    wrench, names, conversion_notes = platform_wrench(path, kind, parameters, chosen, number)
     derived = [SourceSignal(f"platform {number} {name}", "N" if i < 3 else "N*m", chosen[0].rate_hz, wrench[i],
-                            chosen[0].t0_ns) for i, name in enumerate(FORCE_CHANNELS)]
+                            chosen[0].t0_ns) for i, name in enumerate(names)]
     reasons.update({s.label: f"force platform {number}'s type {kind} channel, converted into Fx..Tz" for s in chosen})
-    return Platforms(chosen, derived, {s.label: name for s, name in zip(derived, FORCE_CHANNELS)}, reasons, notes)
+    return Platforms(chosen, derived, {s.label: name for s, name in zip(derived, names)}, reasons,
+                     notes + conversion_notes)
 
 
 def _platform_refusal(path: Path, number: int, kind: int, problem: str):
@@ -145,15 +146,23 @@ def _platform_column(values: np.ndarray, rows: int, number: int) -> np.ndarray:
     return flat[(number - 1) * rows:number * rows]
 
 
-def platform_wrench(path: Path, kind: int, parameters: dict, chosen: list[SourceSignal], number: int = 1) -> np.ndarray:
-    """Fx Fy Fz (N) and Tx Ty Tz (N*m) about the platform's origin, in its axes, (6, samples).
+# Type 4 channels: CAL_MATRIX maps volts (c3d.org); a channel given in mV or uV is scaled to V first.
+_TYPE_4_VOLTS = {"V": 1.0, "mV": 1e-3, "uV": 1e-6, "": 1.0}
+
+
+def platform_wrench(path: Path, kind: int, parameters: dict, chosen: list[SourceSignal],
+                    number: int = 1) -> tuple[np.ndarray, tuple[str, ...], list[str]]:
+    """(wrench rows, their Fx..Tz names, notes): forces (N) and moments (N*m) about the platform's
+    origin, in its axes.
 
     c3d.org's FORCE_PLATFORM:TYPE and ORIGIN pages: type 1 carries the centre of pressure
     (Px, Py) on the working surface and the free moment Tz, the surface ORIGIN(3) away from
     the origin, so M = (Px, Py, ORIGIN(3)) x F + (0, 0, Tz); type 3 (Kistler) carries the
     sensors' forces, a = ORIGIN(1) and b = ORIGIN(2) their half distances, and the moments are
-    Kistler's about the sensor plane's centre; type 4 is CAL_MATRIX(:, :, n) times the volts.
-    Lengths of ORIGIN and CAL_MATRIX are in POINT:UNITS."""
+    Kistler's about the sensor plane's centre (without a and b they are unknown: left out);
+    type 4 is CAL_MATRIX(:, :, n) times the volts.  Lengths of ORIGIN and CAL_MATRIX are in
+    POINT:UNITS.  Types 1 and 3 need their channels in N: --calibration applies to Fx..Tz,
+    after this conversion, so a type 1 or 3 platform in volts is refused."""
     values = np.array([s.values for s in chosen], dtype=float)
     point_units = [str(u).strip() for u in _values(parameters, "POINT", "UNITS", ["mm"])] or ["mm"]
     metre = _factor(path, number, kind, c3d_unit(point_units[0]), _LENGTH_M, "POINT:UNITS")
@@ -162,24 +171,35 @@ def platform_wrench(path: Path, kind: int, parameters: dict, chosen: list[Source
         if matrix.ndim < 2 or matrix.shape[:2] != (6, 6) or matrix.reshape(6, 6, -1).shape[2] < number:
             raise _platform_refusal(path, number, kind, f"CAL_MATRIX of shape {list(matrix.shape)}: expected 6 x 6 "
                                                         "per platform")
-        return (matrix.reshape(6, 6, -1)[:, :, number - 1] @ values) * np.array([1, 1, 1, metre, metre, metre])[:, None]
-    force_units = {c3d_unit(s.unit) for s in (chosen[:3] if kind == 1 else chosen)}
+        volts = np.array([[_factor(path, number, kind, s.unit, _TYPE_4_VOLTS, f"channel {s.label!r}")] for s in chosen])
+        wrench = (matrix.reshape(6, 6, -1)[:, :, number - 1] @ (values * volts)) \
+            * np.array([1, 1, 1, metre, metre, metre])[:, None]
+        return wrench, FORCE_CHANNELS, []
+    force_units = {s.unit for s in (chosen[:3] if kind == 1 else chosen)}
     if force_units != {"N"}:
-        raise _platform_refusal(path, number, kind, f"force channels in {sorted(force_units)}: expected N")
+        raise _platform_refusal(path, number, kind, f"force channels in {sorted(force_units)}: expected N (a type "
+                                                    f"{kind} platform is converted from forces; calibrate its channels "
+                                                    "before the import)")
     origin = _platform_column(np.asarray(_values(parameters, "FORCE_PLATFORM", "ORIGIN"), dtype=float), 3, number)
     if origin.size < 3:
         raise _platform_refusal(path, number, kind, f"ORIGIN has {origin.size} values: expected 3")
     if kind == 1:
         fx, fy, fz, px, py, tz = values
-        px, py = (p * _factor(path, number, kind, c3d_unit(s.unit), _LENGTH_M, f"{s.label!r}")
+        px, py = (p * _factor(path, number, kind, s.unit, _LENGTH_M, f"{s.label!r}")
                   for p, s in ((px, chosen[3]), (py, chosen[4])))
-        tz = tz * _factor(path, number, kind, c3d_unit(chosen[5].unit), _MOMENT_N_M, f"free moment {chosen[5].label!r}")
+        tz = tz * _factor(path, number, kind, chosen[5].unit, _MOMENT_N_M, f"free moment {chosen[5].label!r}")
         surface = origin[2] * metre
-        return np.array([fx, fy, fz, py * fz - surface * fy, surface * fx - px * fz, px * fy - py * fx + tz])
+        wrench = np.array([fx, fy, fz, py * fz - surface * fy, surface * fx - px * fz, px * fy - py * fx + tz])
+        return wrench, FORCE_CHANNELS, []
     fx12, fx34, fy14, fy23, fz1, fz2, fz3, fz4 = values
+    forces = np.array([fx12 + fx34, fy14 + fy23, fz1 + fz2 + fz3 + fz4])
     a, b = origin[0] * metre, origin[1] * metre
-    return np.array([fx12 + fx34, fy14 + fy23, fz1 + fz2 + fz3 + fz4, b * (fz1 + fz2 - fz3 - fz4),
-                     a * (-fz1 + fz2 + fz3 - fz4), b * (fx34 - fx12) + a * (fy14 - fy23)])
+    if a == 0 or b == 0:
+        return forces, FORCE_CHANNELS[:3], [f"platform {number} (type 3): FORCE_PLATFORM:ORIGIN gives the sensors' "
+                                            f"offsets a = {a:g} m, b = {b:g} m: the moments cannot be computed, "
+                                            "Tx, Ty, Tz are left out"]
+    moments = np.array([b * (fz1 + fz2 - fz3 - fz4), a * (-fz1 + fz2 + fz3 - fz4), b * (fx34 - fx12) + a * (fy14 - fy23)])
+    return np.vstack([forces, moments]), FORCE_CHANNELS, []
 
 
 def event_times(path: Path, times: np.ndarray) -> np.ndarray:

@@ -4,8 +4,9 @@ Labs record EMG and force with separate devices (an EDF amplifier and a C3D forc
 from the grip sensor): each import gives part of a run.  The first is written with
 ``--partial`` (a run still missing a required topic), and each further file is joined with
 ``--into RUN``: its topics are placed on RUN's clock by a stated alignment and RUN is rewritten
-with all of them (written aside, checked, then renamed over it).  The alignment is either
-``--offset S`` (the file's time 0 is S seconds on RUN's clock) or ``--align-event KIND`` (the
+with all of them (written aside, checked, then renamed over it).  RUN's clock is its file's own
+(the times the import report prints).  The alignment is either ``--offset S`` (the file's time
+0 is S seconds on RUN's clock) or ``--align-event KIND`` (the
 events of that kind in both files, matched in order, must give one offset to within a sample
 of the slower topic; else the clocks drift or the events differ, and the join is refused).
 A topic RUN already has, topics that do not overlap RUN's in time, or a RUN with gaps are
@@ -87,20 +88,27 @@ def join(target: Path, imported: ImportedRun, offset_s: float | None = None,
     if shared:
         raise _refuse(imported.sources[0], ", ".join(shared), f"{target.name} has this topic already: a join adds "
                                                                "topics the run lacks")
+    added = sorted(k for k, v in imported.metadata.items() if not k.startswith("source_") and recording.metadata.get(k) != v)
+    if added:
+        raise _refuse(imported.sources[0], "metadata", f"{', '.join(added)} from its sidecar: with --into, the metadata "
+                                                       f"is {target.name}'s (import the run again to change it)")
+    # RUN's file clock: read_run's times count from its reference topic's first sample, origin_ns.
+    shift = recording.origin_ns / 1e9
     if align_event is not None:
-        offset_s = event_offset(target, recording, imported, align_event)
+        offset_s = event_offset(target, recording, imported, align_event) + shift
         how = f"event {align_event!r} x{sum(e.kind == align_event for e in recording.events)}: {offset_s:+.6f} s"
     else:
         how = f"offset {offset_s:+.6f} s"
-    ours = [(s.start_s, s.start_s + s.n_samples / s.rate_hz) for s in recording.signals.values()]
+    ours = [(s.start_s + shift, s.start_s + shift + s.n_samples / s.rate_hz) for s in recording.signals.values()]
     theirs = [(t.t0_ns / 1e9 + offset_s, t.t0_ns / 1e9 + offset_s + t.data.shape[0] / t.grid.rate_hz)
               for t in imported.topics]
     if max(b for _, b in theirs) <= min(a for a, _ in ours) or min(a for a, _ in theirs) >= max(b for _, b in ours):
         raise _refuse(imported.sources[0], "", f"placed {how} on {target.name}'s clock, its topics "
                                                f"({theirs[0][0]:.3f}-{theirs[0][1]:.3f} s) do not overlap the run's "
                                                f"({min(a for a, _ in ours):.3f}-{max(b for _, b in ours):.3f} s)")
-    origin = min(a for a, _ in ours + theirs)  # the joined run's clock starts at its earliest sample
-    topics = [TopicData(t.topic, t.channels, t.units, int(round((s.start_s - origin) * 1e9)), t.grid, t.data)
+    # RUN's file clock stays, unless the joined topics start before its 0 (file times are >= 0)
+    origin = min(0.0, min(a for a, _ in theirs))
+    topics = [TopicData(t.topic, t.channels, t.units, int(round((s.start_s + shift - origin) * 1e9)), t.grid, t.data)
               for s, t in ((s, _target_topic(s)) for s in recording.signals.values())]
     topics += [TopicData(t.topic, t.channels, t.units, int(round((t.t0_ns / 1e9 + offset_s - origin) * 1e9)), t.grid,
                          t.data, t.sources, t.source_units) for t in imported.topics]
@@ -109,8 +117,8 @@ def join(target: Path, imported: ImportedRun, offset_s: float | None = None,
     tolerance_s = 1.0 / min([s.rate_hz for s in recording.signals.values()] + [t.grid.rate_hz for t in imported.topics])
     placed = [(t_ns / 1e9 + offset_s, kind, label) for t_ns, kind, label in imported.events]
     new = [(t, kind, label) for t, kind, label in placed
-           if not any(e.kind == kind and abs(e.t_s - t) <= tolerance_s for e in recording.events)]
-    events = [(int(round((e.t_s - origin) * 1e9)), e.kind, e.label) for e in recording.events]
+           if not any(e.kind == kind and abs(e.t_s + shift - t) <= tolerance_s for e in recording.events)]
+    events = [(int(round((e.t_s + shift - origin) * 1e9)), e.kind, e.label) for e in recording.events]
     events += [(int(round((t - origin) * 1e9)), kind, label) for t, kind, label in new]
     joined = {"joined_" + key.removeprefix("source_"): value for key, value in imported.metadata.items()
               if key.startswith("source_")}
@@ -119,6 +127,8 @@ def join(target: Path, imported: ImportedRun, offset_s: float | None = None,
     for key, value in joined.items():  # a run joined twice keeps both files' entries
         metadata[key] = f"{metadata[key]}; {value}" if key in metadata else value
     note = f"joined {', '.join(t.topic for t in imported.topics)} of {imported.sources[0].name} into {target.name} ({how})"
+    if origin < 0:
+        note += f"; the run's clock moves by {-origin:+.6f} s so that its earliest sample, the joined file's, is at 0"
     if len(new) < len(placed):
         note += f"; {len(placed) - len(new)} of its events are the run's own, kept once"
     return ImportedRun(list(imported.sources), recording.subject, recording.task, recording.condition,

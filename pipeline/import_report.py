@@ -32,7 +32,8 @@ def topic_line(topic: TopicData) -> str:
 
 def report_lines(run: ImportedRun, target: str) -> list[str]:
     """The report of one run: the run file alone on the first line (scripts read it), then indented lines."""
-    source_format = run.metadata.get("source_format", "")
+    # A joined run's inputs are the file joined into it, whose format is the latest joined_format.
+    source_format = run.metadata.get("joined_format", run.metadata.get("source_format", "")).split("; ")[-1]
     inputs = ", ".join(p.name for p in run.sources)
     lines = [target, f"  from {inputs}" + (f" ({source_format})" if source_format else "")]
     lines += [f"  {topic_line(topic)}" for topic in run.topics]

@@ -18,9 +18,9 @@ from .importers import (DATA_TOPICS, CsvOptions, Grid, ImportedRun, RunLabels, T
                         _load_sidecars, _missing_samples, _parse_assignments, _refuse, _refuse_option, topic_groups)
 from .errors import InputError
 from .layout import TASKS
-from .rawio import FORCE_CHANNELS
+from .rawio import EMG_TO_MILLIVOLT, FORCE_CHANNELS
 
-VOLTAGE_UNITS = ("V", "mV", "uV", "µV", "μV")
+VOLTAGE_UNITS = tuple(EMG_TO_MILLIVOLT)
 
 
 @dataclass(frozen=True)

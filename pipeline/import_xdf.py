@@ -9,10 +9,11 @@ strings) must then be one segment (a pause or a clock reset is refused) on one r
 half a sample from its first stamp to its last.  ``--rate`` chooses the rate: ``nominal`` (the
 header's nominal_srate), ``effective`` (pyxdf's fitted effective_srate: real devices run slightly
 off their nominal rate, 128.072 Hz for 128) or ``auto`` (the default: nominal when the samples keep
-it, else effective).  The choice is written in the run's ``source_rates`` metadata and said in the
-import report.  A dropout shorter than pyxdf's break (1 s and 500 samples) is spread by its fit:
-the effective rate then reads low.  What pyxdf logs, prints or warns while reading stays off the
-terminal: each distinct message becomes a note of the report.  Marker streams (nominal rate 0)
+it, else effective if within ``AUTO_DEVIATION`` of nominal, else refused).  The choice is written
+in the run's ``source_rates`` metadata and said in the import report.  A dropout shorter than
+pyxdf's break (1 s and 500 samples) is spread by its fit: the effective rate then reads low.  What
+pyxdf logs, prints or warns while reading stays off the terminal: each distinct message becomes a
+note of the report.  Marker streams (nominal rate 0)
 become events, kind = the marker's text.  Times are seconds from the earliest synchronised stamp
 of the file.
 """
@@ -34,6 +35,10 @@ from .rawio import KNOWN_TOPICS, valid_rate
 FORMAT = "xdf"
 DEFAULT_STREAM_TOPICS = {"emg": "/emg", "force": "/force", "ft": "/force", "fsr": "/fsr", "markers": "/events"}
 RATES = ("auto", "nominal", "effective")
+# --rate auto takes the effective rate only this close to the nominal one.  The real devices of
+# issue 31 ran 0.06 % (128.072 Hz for 128), 0.08 % (250.204 for 250) and 2.2 % (50.84 for 52)
+# off; clock_resets.xdf's BioSemi, 6.8 % off (93.24 Hz for 100), has lost samples in its fit.
+AUTO_DEVIATION = 0.05
 
 
 def _first(info: dict, key: str, default: str = "") -> str:
@@ -111,7 +116,8 @@ def _one_segment(path: Path, name: str, stamps: np.ndarray, segments: list[tuple
     (start, stop), (after, end) = segments[0], segments[1]
 
     def rate(first: int, last: int) -> str:
-        return f"{(last - first) / (stamps[last] - stamps[first]):.6g} Hz" if last > first else "one sample"
+        span = stamps[last] - stamps[first]
+        return f"{(last - first) / span:.6g} Hz" if last > first and span > 0 else f"{last - first + 1} stamps at one time"
 
     raise _refuse(path, f"stream {name!r}", f"a break in the samples after sample {stop} (pyxdf finds "
                                             f"{len(segments)} segments: {stop - start + 1} samples at "
@@ -144,6 +150,12 @@ def _stream_rate(path: Path, name: str, stamps: np.ndarray, nominal: float, info
         raise _refuse(path, f"stream {name!r}", f"sample {worst} is {offset * 1e3:.3f} ms off the grid of its "
                                                 f"effective rate {effective:.10g} Hz (nominal {nominal:g} Hz): "
                                                 "expected samples at one rate")
+    deviation = abs(effective / nominal - 1)
+    if choice == "auto" and deviation > AUTO_DEVIATION:
+        raise _refuse(path, f"stream {name!r}", f"effective rate {effective:.6g} Hz is {deviation:.1%} off the nominal "
+                                                f"{nominal:g} Hz: expected a clock's drift (within "
+                                                f"{AUTO_DEVIATION:.0%}; lost samples spread by the fit read so too): "
+                                                "--rate effective writes the stream at its measured rate")
     why = f": sample {off_nominal[0]} is {off_nominal[1] * 1e3:.3f} ms off its grid" if off_nominal else ""
     return (effective, f"{name}: effective {effective!r} Hz (nominal {nominal:.10g})",
             f"stream {name!r} at its effective rate {effective:.10g} Hz, pyxdf's fit of its stamps "

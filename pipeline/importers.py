@@ -24,7 +24,7 @@ import numpy as np
 from .atomic import write_json, write_text
 from .errors import Defect, InputError
 from .layout import TASKS, is_label, run_path
-from .rawio import (COMPRESSIONS, ENCODINGS, FORCE_CHANNELS, FORCE_UNITS, KNOWN_TOPICS, NEWTON_METRE_SPELLINGS,
+from .rawio import (COMPRESSIONS, EMG_TO_MILLIVOLT, ENCODINGS, FORCE_CHANNELS, FORCE_UNITS, KNOWN_TOPICS, NEWTON_METRE_SPELLINGS,
                     RATE_RANGE, REQUIRED_METADATA, REQUIRED_TOPICS, RunWriter, read_run, valid_rate)
 
 TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -557,7 +557,7 @@ def force_unit_problem(channel: str, unit: str) -> str | None:
     if unit == expected:
         return None
     what = "force" if expected == "N" else "moment"
-    if unit in ("V", "mV", "uV", "µV", "μV"):
+    if unit in EMG_TO_MILLIVOLT:
         return (f"{channel} in {unit}: a {what} channel must be in {expected}; a force sensor or plate in volts needs "
                 f"its calibration (give --calibration {channel}=FACTOR, {expected} per {unit}, for each channel)")
     return f"{channel} in {unit or 'no unit'}: a {what} channel must be in {expected} (or a unit convertible to it)"
@@ -602,6 +602,9 @@ def _channel_units(topic: str, channels: list[str], spec, source,
     for channel in channels:
         unit = spec.get(channel, defaults.get(channel, "a.u." if topic == "/fsr" else None))
         if channel in calibration:
+            if FORCE_UNITS.get(channel) in (unit, UNIT_CONVERSIONS["/force"].get(unit, (None,))[0]):
+                raise _refuse_option("--calibration", f"{channel} is in {unit} already: a calibration converts a "
+                                                      "channel recorded in volts (or another unit) into N or N*m")
             unit, scale = FORCE_UNITS.get(channel, unit), calibration[channel]
         else:
             unit, scale = UNIT_CONVERSIONS.get(topic, {}).get(unit, (unit, 1.0))
@@ -663,6 +666,9 @@ def topic_groups(path, columns: tuple[str, ...], sidecar: dict, options, source,
     else:
         topics = {sidecar.get("topic"): sidecar}
     given_units = _option_units(options.units) if over_topics else None
+    if isinstance(given_units, str) and len(topics) > 1:
+        raise _refuse_option("--unit", f"{given_units!r} for every channel of {', '.join(map(str, topics))}: give "
+                                       "--unit CHANNEL=UNIT for the channels it is meant for")
     result, used, units_used = [], {}, set()
     for topic, spec in topics.items():
         if topic is None:
@@ -1113,10 +1119,15 @@ def _destination(args) -> tuple[RunLabels, Path | None]:
         return _labels(args), None
     from .import_join import read_target, target_labels
 
-    given = [f"--{name}" for name in ("out", "subject", "condition", "run", "task") if getattr(args, name, None)]
+    given = [f"--{name}" for name in ("out", "subject", "condition", "run", "task", "meta") if getattr(args, name, None)]
     if given:
-        raise _refuse_option(", ".join(given), "with --into, the run file names the study and the labels")
-    return target_labels(read_target(args.into)), args.into
+        raise _refuse_option(", ".join(given), "with --into, the run file names the study, the labels and the metadata")
+    recording = read_target(args.into)
+    study = args.into.parent.parent
+    if run_path(study, recording.subject, recording.task, recording.condition, recording.run) != args.into:
+        raise _refuse(args.into, "", f"not in its subject's folder sub-{recording.subject}/ of a study: --into "
+                                     "expects a run file where an import wrote it")
+    return target_labels(recording), args.into
 
 
 def command(args) -> int:

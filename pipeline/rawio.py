@@ -142,6 +142,7 @@ class Recording:
     events: list[Event] = field(default_factory=list)
     defects: list[Defect] = field(default_factory=list)
     ignored_topics: list[str] = field(default_factory=list)
+    origin_ns: int = 0  # the file's own time (MCAP ns) of the run's time 0
 
     @property
     def errors(self) -> list[Defect]:
@@ -1035,6 +1036,7 @@ def _read_run(path: Path, run: RunFile | None) -> Recording:
         events=events,
         defects=reader.defects,
         ignored_topics=sorted(reader.ignored),
+        origin_ns=int(origin),
     )
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import warnings
 
 import c3d
+import ezc3d
 import numpy as np
 import pytest
 
@@ -148,6 +149,34 @@ def test_without_a_force_platform_channels_map_by_option(tmp_path):
     with pytest.raises(InputError, match="missing required topic /force"):
         write_runs(tmp_path / "other", [c3d_run(source, labels=grasp)])
     assert not (tmp_path / "other").exists()
+
+
+def test_unsigned_integer_words_of_32768_and_over_read_as_the_standard_says(tmp_path):
+    """parameterOverflow.c3d's structure (ANALOG:FORMAT UNSIGNED, OFFSET -32768 meaning 32768) with the
+    data stored as integers, which none of the vendored real files is (theirs are floats): words of
+    32768 and over, read by ezc3d as negative int16, are 65536 x SCALE x GEN_SCALE too low there and
+    the importer adds it back.  The c3d package writes and reads unsigned words as the standard says."""
+    ramp = np.linspace(-1.0, 1.0, 200)
+    writer = c3d.Writer(point_rate=POINT_RATE_HZ, analog_rate=1000.0, point_scale=0.1)
+    writer.set_analog_labels(["thumb", "index"])
+    writer.set_analog_scales(np.array([1e-3, 2e-3]))
+    writer.set_analog_offsets(np.array([-32768, -32768]))
+    writer.set_analog_general_scale(1.0)
+    writer.analog_group.add_str("FORMAT", "format", "UNSIGNED", 8)
+    writer.analog_group.add_str("UNITS", "units", "V   V   ", 4, 2)
+    for frame in range(20):
+        writer.add_frames((np.zeros((0, 5)), np.array([ramp, -ramp])[:, frame * 10:(frame + 1) * 10]))
+    source = tmp_path / "unsigned.c3d"
+    with warnings.catch_warnings(), open(source, "wb") as stream:
+        warnings.simplefilter("ignore")
+        writer.write(stream)
+    second = reference_analogs(source)
+    assert np.abs(ezc3d.c3d(str(source))["data"]["analogs"][0] - second).max() > 60  # ezc3d: 65536 steps low
+    recording = read_run(write_runs(tmp_path / "study", [c3d_run(
+        source, CsvOptions(topic="/fsr"), RunLabels(subject="B", task="rotate", condition="d65",
+                                                    metadata={"object_diameter_mm": "65"}))])[0])
+    np.testing.assert_allclose(recording.signals["/fsr"].data.T, second, rtol=0, atol=1e-9)
+    assert second[0].min() < -0.99 and second[0].max() > 0.99  # words below and above 32768 both
 
 
 # Corners in the quadrants c3d.org orders them, so that the platform's axes are the lab's

@@ -155,15 +155,18 @@ def test_a_platform_channel_column_padded_with_zeros_and_unlabelled_channels():
     assert "analog 9" in dict(run.left_out) and any("named 'analog N'" in note for note in run.notes)
 
 
-def test_point_units_cut_to_four_characters_are_metres():
-    """FP1.C3D (c3d.org sample15): POINT:UNITS 'mete', a Kistler type-3 platform in 'Newtons'."""
+def test_a_kistler_platform_in_newtons_without_sensor_offsets_gives_forces_only():
+    """FP1.C3D (c3d.org sample15): a Kistler type-3 platform in 'Newtons', ORIGIN zero, POINT:UNITS 'mete'."""
     reader = ezc3d.c3d(str(SAMPLES / "FP1.C3D"), extract_forceplat_data=True)
     assert list(reader["parameters"]["POINT"]["UNITS"]["value"]) == ["mete"]
     run = c3d_run(SAMPLES / "FP1.C3D", labels=GRASP)
     plate = reader["data"]["platform"][0]
-    np.testing.assert_allclose(topic(run, "/force").data[:, :3].T, plate_axes(plate["corners"]).T @ plate["force"],
-                               rtol=1e-6, atol=1e-5)
+    force = topic(run, "/force")
+    np.testing.assert_allclose(force.data.T, plate_axes(plate["corners"]).T @ plate["force"], rtol=1e-6, atol=1e-5)
     assert "ANALOG:UNITS 'Newtons' read as N" in run.notes
+    # its ORIGIN is (0, 0, 0): without the sensors' offsets a, b the moments are unknown, not zero
+    assert force.channels == ("Fx", "Fy", "Fz") and not np.any(plate["origin"])
+    assert any("the moments cannot be computed, Tx, Ty, Tz are left out" in note for note in run.notes)
 
 
 def test_the_dry_run_prints_the_import_report_and_writes_nothing(tmp_path):

@@ -8,6 +8,10 @@ the offset; the joined run must hold the original's samples at the original's ti
 """
 from __future__ import annotations
 
+import dataclasses
+import shutil
+from pathlib import Path
+
 import edfio
 import numpy as np
 import pytest
@@ -102,6 +106,26 @@ def test_force_joined_by_the_sync_pulses_or_the_offset_lands_at_the_original_tim
     assert [r["contact_onset_s"] for r in ours] == pytest.approx([r["contact_onset_s"] for r in theirs], abs=0.002)
 
 
+@pytest.mark.parametrize("how", ["event", "offset"])
+def test_the_alignment_is_on_the_run_files_own_clock(tmp_path, original, how):
+    """A RUN whose first sample is 1 s into its file (a CSV whose time column starts at 1 s, or a run
+    joined before): --offset and the events are on that file clock, the one its import report
+    prints, so the force file's time 0 is 0.5 s on it and the EMG still starts 0.5 s after the force."""
+    emg_file, force_file = write_devices(tmp_path, original)
+    emg = edf_run(emg_file, labels=labels(original))
+    emg.topics = [dataclasses.replace(t, t0_ns=t.t0_ns + 1_000_000_000) for t in emg.topics]
+    emg.events = [(t + 1_000_000_000, kind, label) for t, kind, label in emg.events]
+    [target] = write_runs(tmp_path / "study", [emg], partial=True)
+    assert read_run(target).origin_ns == 1_000_000_000
+    joined = join(target, edf_run(force_file, labels=labels(original)),
+                  **({"align_event": "sync"} if how == "event" else {"offset_s": 1.0 - EMG_START_S}))
+    assert joined.metadata["joined_alignment"].endswith("+0.500000 s")
+    recording = read_run(write_runs(tmp_path / "study", [joined], overwrite=True)[0])
+    assert recording.signals["/force"].start_s == 0.0
+    assert recording.signals["/emg"].start_s == pytest.approx(EMG_START_S, abs=1e-9)
+    assert [e.t_s for e in recording.events] == pytest.approx(list(PULSES_S), abs=1e-9)
+
+
 def test_clocks_that_drift_apart_are_refused(tmp_path, original):
     emg_file, force_file = write_devices(tmp_path, original, drift_s=0.003)  # 3 ms over 18 s: 1.5 samples at 500 Hz
     target = partial_run(tmp_path, original, emg_file)
@@ -136,10 +160,19 @@ def test_the_command_line_join(tmp_path, original):
     target = first.stdout.splitlines()[0]
     refused = run_cli("import", "edf", force_file, "--into", target)
     assert refused.returncode == 2 and "Traceback" not in refused.stderr and "--offset/--align-event" in refused.stderr
+    refused = run_cli("import", "edf", force_file, "--into", target, "--offset", "-0.5", "--meta", "object_mass_g=9")
+    assert refused.returncode == 2 and refused.stderr.strip().endswith(
+        "--meta: with --into, the run file names the study, the labels and the metadata")
+    moved = tmp_path / "elsewhere" / Path(target).name
+    moved.parent.mkdir()
+    shutil.copyfile(target, moved)  # outside a study, the run could not be rewritten where it belongs
+    refused = run_cli("import", "edf", force_file, "--into", moved, "--offset", "-0.5")
+    assert refused.returncode == 2 and f"{moved}: not in its subject's folder sub-A/ of a study" in refused.stderr
     done = run_cli("import", "edf", force_file, "--into", target, "--align-event", "sync")
     assert done.returncode == 0, done.stderr
     lines = done.stdout.splitlines()
     assert lines[0] == target and lines[1] == "  from force.bdf (bdf+)"
     assert "  note: joined /force of force.bdf into sub-A_task-grasp_acq-rhythm_run-01.mcap (event 'sync' x2: " \
-           "-0.500000 s); 2 of its events are the run's own, kept once" in lines
+           "-0.500000 s); the run's clock moves by +0.500000 s so that its earliest sample, the joined file's, is at 0; " \
+           "2 of its events are the run's own, kept once" in lines
     assert sorted(read_run(target).signals) == ["/emg", "/force"] and set(GRASP_METADATA) <= set(read_run(target).metadata)

@@ -215,7 +215,8 @@ REAL_FILES = {  # file, --stream, --rate, the data stream, the marker stream, it
                       "nominal", 1e-5),  # pyxdf fits 1.00000082 Hz: 9 samples on, 7.4 us from the nominal grid
     "empty_streams-effective": ("empty_streams.xdf", {"data": "/fsr"}, "effective",
                                 "Data stream: test stream 0 counter", None, "effective", 1e-9),
-    "clock_resets-first-segment": (None, {"EEG": "/fsr"}, "auto", "BioSemi", "MyMarkerStream", "effective", 1e-9),
+    "clock_resets-first-segment": (None, {"EEG": "/fsr"}, "effective", "BioSemi", "MyMarkerStream", "effective",
+                                   1e-9),
 }
 
 
@@ -252,6 +253,17 @@ def test_the_real_stream_off_its_nominal_rate_is_refused_under_rate_nominal(firs
         f"{first_segment}: stream 'BioSemi': sample 12875 is 9336.307 ms off the nominal 100 Hz grid "
         "(effective rate 93.2388 Hz): expected samples at the nominal rate (--rate effective writes the stream at "
         "its measured rate)")
+
+
+def test_auto_takes_an_effective_rate_only_as_far_off_as_a_clock_drifts(first_segment):
+    """The BioSemi stream's fit reads 93.24 Hz for its nominal 100 (its samples are not all there):
+    more than AUTO_DEVIATION off, so --rate auto refuses and names the option that accepts it."""
+    with pytest.raises(InputError) as refused:
+        xdf_run(first_segment, {"EEG": "/fsr"}, labels=ROTATE)
+    assert str(refused.value) == (
+        f"{first_segment}: stream 'BioSemi': effective rate 93.2388 Hz is 6.8% off the nominal 100 Hz: expected a "
+        "clock's drift (within 5%; lost samples spread by the fit read so too): --rate effective writes the stream "
+        "at its measured rate")
 
 
 @pytest.mark.parametrize("rate", ["auto", "nominal", "effective"])
@@ -304,10 +316,10 @@ def test_cli_keeps_pyxdf_off_the_terminal_and_says_the_rates(tmp_path, first_seg
     terminal before): a warning is a note line of the report, a refusal one line per file."""
     result = run_cli("import", "xdf", str(EXAMPLES / "minimal.xdf"), str(first_segment), "--out", str(tmp_path),
                      "--task", "rotate", "--condition", "real", "--stream", "SendDataC=/fsr",
-                     "--stream", "EEG=/fsr", "--dry-run")
+                     "--stream", "EEG=/fsr", "--rate", "effective", "--dry-run")
     assert result.returncode == 0 and result.stderr == "", result.stderr
     lines = result.stdout.splitlines()
-    assert "  note: stream 'SendDataC' at its nominal rate 10 Hz (pyxdf's effective rate 10 Hz)" in lines
+    assert any(line.startswith("  note: stream 'SendDataC' at its effective rate 10") for line in lines)
     assert "  note: stream 'BioSemi' at its effective rate 93.23878871 Hz, pyxdf's fit of its stamps (nominal " \
            "100 Hz: sample 12875 is 9336.307 ms off its grid)" in lines
     assert "  /fsr: 8 channels at 93.23878871 Hz, 138.097 s from 0 s: ch1 [a.u.], ch2 [a.u.], ch3 [a.u.], ch4 [a.u.], " \
@@ -315,12 +327,12 @@ def test_cli_keeps_pyxdf_off_the_terminal_and_says_the_rates(tmp_path, first_seg
     pyxdf_said = [line for line in lines if "Segments and clock-segments" in line]
     assert pyxdf_said == ["  note: pyxdf: Stream 46202862: Segments and clock-segments differ"]
     result = run_cli("import", "xdf", str(EXAMPLES / "clock_resets.xdf"), str(first_segment), "--out", str(tmp_path),
-                     "--task", "rotate", "--subject", "A", "--condition", "real", "--stream", "EEG=/fsr",
-                     "--rate", "nominal")
+                     "--task", "rotate", "--subject", "A", "--condition", "real", "--stream", "EEG=/fsr")
     assert result.returncode != 0 and result.stdout == ""
     assert [line.split(": ")[1:3] for line in result.stderr.splitlines()] == [
         [str(EXAMPLES / "clock_resets.xdf"), "stream 'BioSemi'"], [str(first_segment), "stream 'BioSemi'"]]
-    assert "a break in the samples" in result.stderr and "off the nominal 100 Hz grid" in result.stderr
+    assert "a break in the samples" in result.stderr
+    assert "effective rate 93.2388 Hz is 6.8% off the nominal 100 Hz" in result.stderr
     assert "clock-segments" not in result.stderr and "Traceback" not in result.stderr
     assert not list(tmp_path.rglob("*.mcap"))
 

@@ -21,7 +21,7 @@ from pipeline.errors import InputError
 from pipeline.importers import (CsvOptions, RunLabels, csv_run, gaitpdb_run, read_table, sample_grid,
                                 wfdb_run, write_runs)
 from pipeline.layout import run_path
-from pipeline.rawio import read_run
+from pipeline.rawio import FORCE_CHANNELS, read_run
 from pipeline.validate import validate_study
 
 REPO = Path(__file__).resolve().parents[1]
@@ -345,6 +345,28 @@ def test_header_less_table_names_columns_by_number(tmp_path):
     table = read_table(GAITPDB / "GaCo02_01.txt")
     assert table.columns == tuple(str(i) for i in range(1, 20)) and table.values.shape == (2000, 19)  # TRIMMED.md
     assert table.lines[0] == 1 and table.lines[-1] == 2000
+
+
+def test_options_that_would_mislabel_a_unit_are_refused(tmp_path):
+    """A calibration of a channel already in N would scale newtons again; a bare --unit over a sidecar
+    of two topics would give the force channels the EMG's unit: both refused, naming the option."""
+    t = np.arange(400) / 1000
+    columns = {f"ch{i}": np.full(400, 1.0 + i) for i in range(6)}
+    pd.DataFrame({"t": t, **columns, "apb": np.zeros(400)}).to_csv(tmp_path / "both.csv", index=False)
+    (tmp_path / "both.json").write_text(json.dumps({
+        "topics": {"/force": {"channels": dict(zip(columns, FORCE_CHANNELS))}, "/emg": {"channels": {"apb": "AbPB"}}},
+        "metadata": {"object_mass_g": 600, "grip_axis": "x", "load_axis": "z"}}))
+    labels = RunLabels(subject="A", task="grasp", condition="free", run=1)
+    with pytest.raises(InputError) as refused:
+        csv_run([tmp_path / "both.csv"], options=CsvOptions(calibration=("Fz=100",)), labels=labels)
+    assert str(refused.value) == ("command line: --calibration: Fz is in N already: a calibration converts a channel recorded in "
+                                  "volts (or another unit) into N or N*m")
+    with pytest.raises(InputError) as refused:
+        csv_run([tmp_path / "both.csv"], options=CsvOptions(units=("mV",)), labels=labels)
+    assert str(refused.value) == ("command line: --unit: 'mV' for every channel of /force, /emg: give --unit CHANNEL=UNIT for the "
+                                  "channels it is meant for")
+    imported = csv_run([tmp_path / "both.csv"], options=CsvOptions(units=("AbPB=mV",)), labels=labels)
+    assert [t.units for t in imported.topics] == [("N",) * 3 + ("N*m",) * 3, ("mV",)]
 
 
 # --------------------------------------------------------------------------- command line
