@@ -17,7 +17,7 @@ from pathlib import Path
 
 from pipeline import output_lock
 from pipeline.allocator import keep_freed_memory
-from pipeline.errors import Defect, InputError, count_severities
+from pipeline.errors import Defect, InputError, count_severities, printable
 from pipeline.stage import DEMO_RAW, StageContext
 
 from .stages import STAGES
@@ -76,6 +76,12 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                             "parts written with --only")
     _common(stage)
 
+    hand = sub.add_parser("check-hand", help="check a hand description file against its MJCF", description=(
+        "Read a hand description (YAML: name, mjcf, and per finger role its tip_body, joints and actuators; "
+        "README: Bring your own hand), compile its MJCF and find every named part. Prints one line per "
+        "finger and exits 0, or prints each problem on its own line and exits 2."))
+    hand.add_argument("file", type=Path, help="the hand description file (YAML)")
+
     for name, (module, help_text) in MODULE_COMMANDS.items():
         module_parser = sub.add_parser(name, help=help_text)
         if name == command:
@@ -109,6 +115,21 @@ def _demo(args) -> int:
         return 0
     write_demo_study(args.dir, seed=args.seed, encoding=args.encoding)
     print(args.dir)
+    return 0
+
+
+def _check_hand(args) -> int:
+    from sim.hands import HandError, check_lines
+    from sim.hands.description_file import read_hand_description
+
+    try:
+        lines = check_lines(read_hand_description(args.file))
+    except HandError as exc:
+        raise InputError([Defect(exc.source, "", problem) for problem in exc.problems]) from None
+    # Names come from the file: escaped as a defect's are, so a hostile one cannot break the line.
+    print(printable(f"{args.file}: {lines[0]}", 2000))
+    for line in lines[1:]:
+        print(printable(f"  {line}", 2000))
     return 0
 
 
@@ -181,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     asked = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(asked).parse_args(argv)
     keep_freed_memory()  # every command reads and frees run-sized arrays: reuse them (pipeline.allocator)
-    handlers = {"run": _run, "validate": _validate, "demo-data": _demo, "stage": _stage}
+    handlers = {"run": _run, "validate": _validate, "demo-data": _demo, "stage": _stage, "check-hand": _check_hand}
     replaced = {}
     if from_shell and args.command in ("run", "stage") and threading.current_thread() is threading.main_thread():
         replaced = _stop_at_once()

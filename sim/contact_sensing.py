@@ -8,7 +8,8 @@ radius R).  Our hand's fingertips are spheres; ``sphere_contact`` is the same de
 S(r) = |r|² − R²: n = r/R, m = K·r + r × f (K = T/R), so r = (K² m + K f × m + (f·m) f) /
 (K (K² + |f|²)) and |r| = R gives a cubic in K²; sign K = −sign(f·m), as B.15 (f·r ≤ 0:
 the object pushes on the fingertip).  Where f·m → 0 (no torsion) the limit is the point
-contact, r on the line of f.
+contact, r on the line of f.  A robot hand's capsule fingertip (``capsule_contact``) is a
+cylinder between two spheres: each part's solution is tried, and the one on its own part kept.
 """
 from __future__ import annotations
 
@@ -64,6 +65,31 @@ def sphere_contact(force, moment, radius: float) -> np.ndarray:
     base = f_cross_m / ff
     lam = -np.sqrt(max(r2 - base @ base, 0.0) / ff)
     return base + lam * f
+
+
+def capsule_contact(force, moment, radius: float, half_length: float) -> np.ndarray:
+    """Contact point (capsule frame: origin at its centre, axis z) on a capsule fingertip of this
+    radius whose cylinder runs from z = −half_length to +half_length; the moment is about the
+    centre.  The cylinder's solution (Eq. B.16) holds if it lands within the cylinder; else a cap's
+    (``sphere_contact`` about that cap's centre) on the cap's own hemisphere."""
+    f, m = np.asarray(force, float), np.asarray(moment, float)
+    try:
+        on_cylinder = cylinder_contact(f, m, radius)
+    except ValueError:
+        on_cylinder = None
+    if on_cylinder is not None and abs(on_cylinder[2]) <= half_length and f @ on_cylinder <= 0:
+        return on_cylinder
+    best = None
+    for side in (1.0, -1.0):
+        centre = np.array([0.0, 0.0, side * half_length])
+        r = sphere_contact(f, m - cross(centre, f), radius)
+        # how far the point lies off its hemisphere (0 on it), then how well it explains the moment
+        off = max(0.0, -side * r[2])
+        point = centre + r
+        score = (off, float(np.linalg.norm(m - cross(point, f) - (m - cross(point, f)) @ r / radius * r / radius)))
+        if best is None or score < best[0]:
+            best = (score, point)
+    return best[1]
 
 
 def object_centre(points, normals, parallel_tolerance: float = 0.05) -> np.ndarray:

@@ -51,6 +51,7 @@ HOME_ANGLES = (0.0, 2.0 * math.pi / 3.0, math.pi, 4.0 * math.pi / 3.0)
 
 # Collision groups: fingertips touch only the object, the object also the floor.
 _TIP_TYPE, _OBJECT_TYPE, _FLOOR_TYPE = 2, 1, 4
+TIP_COLLISION_BITS = _TIP_TYPE  # a fingertip's (or a robot hand's geom's) contype and conaffinity
 
 
 @dataclass(frozen=True)
@@ -110,9 +111,10 @@ class ModelSpec(Settings):
                                 np.full(4, self.center_height_m)])
 
 
-def build_model(spec: ModelSpec = ModelSpec()) -> mjcf.RootElement:
-    """The MJCF model: floor, free cylinder, four fingertips with motors and sensors."""
-    root = mjcf.RootElement(model="fingertip_rotation")
+def build_world(spec: ModelSpec, name: str) -> mjcf.RootElement:
+    """The rig's world without fingers: options, light, camera, floor and the free cylinder (whose
+    geom touches the floor and geoms of conaffinity ``_TIP_TYPE``)."""
+    root = mjcf.RootElement(model=name)
     root.compiler.angle = "radian"
     root.option.timestep = spec.timestep_s
     root.option.gravity = (0.0, 0.0, -spec.gravity_m_s2)
@@ -139,7 +141,13 @@ def build_model(spec: ModelSpec = ModelSpec()) -> mjcf.RootElement:
     cylinder.add("geom", name="object_mark", type="box", pos=(spec.object_radius / 2, 0.0, spec.object_height_mm / 2000.0),
                  size=(spec.object_radius / 2, 0.003, 0.0005), mass=0.0, rgba=(0.2, 0.2, 0.25, 1.0),
                  contype=0, conaffinity=0)
+    return root
 
+
+def build_model(spec: ModelSpec = ModelSpec()) -> mjcf.RootElement:
+    """The MJCF model: floor, free cylinder, four fingertips with motors and sensors."""
+    root = build_world(spec, "fingertip_rotation")
+    friction = (spec.friction, spec.torsional_friction_m, spec.rolling_friction_m)
     pad_mass = spec.tip_mass_kg * 0.02
     for finger, home in zip(FINGERS, spec.home_points()):
         tip = root.worldbody.add("body", name=finger, pos=tuple(home), gravcomp=1.0)
@@ -432,6 +440,27 @@ class FingertipTask(control.Task):
         offset = sphere_contact(-(rotation @ data.sensordata[f:f + 3]), -(rotation @ data.sensordata[m:m + 3]), radius)
         return data.site_xpos[site] + offset, offset / radius
 
+    # ---- the plant: what the force laws read and drive (a subclass drives another one)
+    def tip_states(self, qpos: list, qvel: list) -> list[tuple]:
+        """Per finger (x, y, z, vx, vy, vz) of its centre, world frame: home plus its slide joints."""
+        states = []
+        for (ax, ay, az), (bx, by, bz), (hx, hy, hz) in zip(self._tip_qpos, self._tip_qvel, self._home_xyz):
+            states.append((hx + qpos[ax], hy + qpos[ay], hz + qpos[az], qvel[bx], qvel[by], qvel[bz]))
+        return states
+
+    def vertical_tip_forces(self) -> np.ndarray:
+        """(4,) s_z of Eq. 5.4: the vertical force the object exerts on each fingertip, +z up (as
+        FingertipPhysics.tip_sensor_forces)."""
+        return -self._data.sensordata[self._force_z]
+
+    def actuate(self, forces: list[float]) -> None:
+        """The 12 fingertip forces (x, y, z per finger) to the motors."""
+        self._data.ctrl[self._ctrl] = forces
+
+    def tip_touch(self) -> np.ndarray:
+        """(4,) the fingertips' touch sensors (N)."""
+        return self._data.sensordata[self._touch_adr]
+
     # ---- dm_control Task interface
     def before_step(self, action, physics):
         if self._steps_since_control == 0:
@@ -463,8 +492,7 @@ class FingertipTask(control.Task):
         self._step += 1
         now = k * dt
         if k >= self.handover_step:
-            # The force on each fingertip, +z up (as FingertipPhysics.tip_sensor_forces).
-            y = driver.step(dt, -data.sensordata[self._force_z])
+            y = driver.step(dt, self.vertical_tip_forces())
         else:
             y = driver.output
         self.y, self.s = y, driver.s
@@ -485,7 +513,7 @@ class FingertipTask(control.Task):
                     self.command(now, contact & self.driven, release & self.driven)
                 self._was_active = active
         self._finger_y = finger_y
-        data.ctrl[self._ctrl] = self.control(now)
+        self.actuate(self.control(now))
         push = self.disturbance
         if push is not None:
             pushing = push.start_s <= now < push.end_s
@@ -520,11 +548,7 @@ class FingertipTask(control.Task):
         o_z, r_contact, home_r, clearance = self._o_z, self._contact_radius, self._home_radius, self._clearance
         mode, start, home = self.mode, self.mode_start, self.home_angle
         geometry = []
-        for i in range(4):
-            (ax, ay, az), (hx, hy, hz) = self._tip_qpos[i], self._home_xyz[i]
-            px, py, pz = hx + qpos[ax], hy + qpos[ay], hz + qpos[az]
-            ax, ay, az = self._tip_qvel[i]
-            vx, vy, vz = qvel[ax], qvel[ay], qvel[az]
+        for i, (px, py, pz, vx, vy, vz) in enumerate(self.tip_states(qpos, qvel)):
             rx, ry = px - cx, py - cy
             rho = math.hypot(rx, ry)
             erx, ery = rx / rho, ry / rho

@@ -236,7 +236,7 @@ def rotation_direction(contact_durations_s: np.ndarray, onset_phases: np.ndarray
 
 def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), gains: ControlGains = ControlGains(),
                       control_dt: float = 0.01, settle_s: float = 0.5, disturbance: Disturbance | None = None,
-                      renderer=None, frame_times_s=()) -> Episode:
+                      renderer=None, frame_times_s=(), physics=None, task_type=FingertipTask) -> Episode:
     """Run the fingertip simulator closed-loop for ``duration_s`` simulated seconds.
 
     The fingertips first grasp the object together (all four approach and
@@ -250,29 +250,31 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     ``FingertipTask.control_step`` (sensors, driver, force laws) runs every ``control_dt``;
     between its calls MuJoCo advances the whole control period in one ``mj_step(..., nstep)``
     (physics every ``spec.timestep_s``, the motor forces held), as ``sim.hand_model.simulate_hand``.
+    ``physics`` and ``task_type``: another plant for the same controller (default the rig of
+    ``spec``; ``sim.hands.rotation.HandRotationTask`` on a ``sim.hands.scene.HandScenePhysics``).
     """
-    physics = FingertipPhysics.of(spec)
+    physics = FingertipPhysics.of(spec) if physics is None else physics
+    spec = physics.spec
     direction = rotation_direction(driver.contact_durations_s, driver.onset_phases)
-    task = FingertipTask(driver, gains, control_dt, settle_s, direction, disturbance)
+    task = task_type(driver, gains, control_dt, settle_s, direction, disturbance)
     substeps = task.substeps(spec.timestep_s)
     task.initialize_episode(physics)
     n = int(round(duration_s / control_dt))
     n_neurons = len(driver.neuron_fingers)
     t = np.arange(n + 1) * control_dt
     pose = np.zeros((n + 1, 7))  # object position and quaternion, as MuJoCo's free joint stores them
-    sensors = np.zeros((n + 1, physics.model.nsensordata))  # all sensor values, split after the loop
+    touch, s_z = np.zeros((n + 1, 4)), np.zeros((n + 1, 4))
     y_log, s_log = np.zeros((n + 1, n_neurons)), np.zeros((n + 1, n_neurons))
     mode = np.zeros((n + 1, 4), dtype=np.int8)
     raw_model, data = physics.model.ptr, physics.data.ptr
-    free = physics.bind(physics.mjcf_model.find("joint", "object"))
-    pose_adr = slice(int(free.qposadr), int(free.qposadr) + 7)
-    touch_adr = np.asarray(physics.bind(physics.elements("sensor", [f"{f}_touch" for f in FINGERS])).adr, dtype=int)
+    pose_adr = slice(task._object_qpos, task._object_qpos + 7)
     frame_times = sorted(frame_times_s)
     frames = []
     wall, cpu = time.perf_counter(), time.process_time()
     times = t.tolist()
     for k in range(n + 1):
-        pose[k], sensors[k], mode[k] = data.qpos[pose_adr], data.sensordata, task.mode
+        # s_z: the vertical force on each fingertip, +z up (as FingertipPhysics.tip_sensor_forces).
+        pose[k], touch[k], s_z[k], mode[k] = data.qpos[pose_adr], task.tip_touch(), task.vertical_tip_forces(), task.mode
         if frame_times and times[k] >= frame_times[0] - 1e-9 and renderer is not None:
             frames.append((float(times[k]), renderer(physics)))
             frame_times.pop(0)
@@ -290,8 +292,6 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
         rises = handover + 1 + np.flatnonzero(motion_triggers(y[:-1], y[1:])[0])  # its contact commands
         cycle_starts = np.concatenate([[max(0.0, t[handover] - control_dt)], t[rises]])
     position, quaternion = pose[:, :3].copy(), pose[:, 3:].copy()
-    # s_z: the vertical force on each fingertip, +z up (as FingertipPhysics.tip_sensor_forces).
-    touch, s_z = sensors[:, touch_adr], -sensors[:, task._force_z]
     yaw, tilt = physics_util.yaw_and_tilt(quaternion)
     if renderer is not None and hasattr(renderer, "close"):
         renderer.close()
