@@ -78,7 +78,8 @@ def test_the_readme_shows_the_allegro_file_and_what_check_hand_prints(monkeypatc
     ("[mfa0, mfa1, mfa2, mfa3]", "[mfa0, mfa1, mfa2, rfa3]", "xml",
      "middle: actuator 'rfa3' moves none of the finger's joints"),
     ("    tip_body: rf_tip", "    tip_bdy: rf_tip", "yaml", "fingers.ring.tip_bdy: unknown key (did you mean "
-     "tip_body? known keys: tip_body, joints, actuators, tip_geom, held_joints)"),
+     "tip_body? known keys: tip_body, joints, actuators, tip_geom, held_joints, "
+     "couplings)"),
     ("name: allegro_right", "name: allegro_right\ncolour: white", "yaml",
      "colour: unknown key (known keys: name, mjcf, fingers, palm_up_euler, notes)"),
     ("mjcf: right_hand.xml", "mjcf: left_hand.xml", "yaml", "mjcf: no such file: {dir}/left_hand.xml"),

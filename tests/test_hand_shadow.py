@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from sim.hands import HandError, HandPhysics, load_hand
-from sim.hands.shadow import SHADOW_RIGHT, load_shadow, shadow_root
+from sim.hands.shadow import COUPLING_RATIO, SHADOW_RIGHT, load_shadow, shadow_root
 
 HELD_KP = {"wrist": 200.0, "little": 20.0}  # N m/rad
 HELD_INERTIA = {"wrist": 0.008, "little": 0.001}  # kg m², about the joint (critical damping)
@@ -62,7 +62,7 @@ def test_the_description_loads_with_every_part(shadow):
 
 def test_a_misspelt_joint_is_refused_in_one_line_naming_the_file_and_the_joint():
     index = SHADOW_RIGHT.finger("index")
-    broken = dataclasses.replace(index, joints=("robot0:FFJ3", "robot0:FFJ2", "robot0:FFJl", "robot0:FFJ0"))
+    broken = dataclasses.replace(index, joints=("robot0:FFJ3", "robot0:FFJl", "robot0:FFJ1", "robot0:FFJ0"))
     description = dataclasses.replace(SHADOW_RIGHT, fingers=tuple(broken if f is index else f
                                                                   for f in SHADOW_RIGHT.fingers))
     with pytest.raises(HandError) as refused:
@@ -73,11 +73,12 @@ def test_a_misspelt_joint_is_refused_in_one_line_naming_the_file_and_the_joint()
     assert "'robot0:FFJl'" in message and "index" in message
 
 
-def test_torques_to_ctrl_is_least_squares_and_drops_the_coupled_distal_joint(shadow):
+def test_torques_to_ctrl_maps_the_coupled_distal_pair_as_one_coordinate(shadow):
     torques = np.array([0.01, 0.2, 0.05, 0.03])  # J3, J2, J1, J0
     for role in ("index", "middle", "ring"):
         ctrl = shadow.joint_torques_to_ctrl(role, torques)
-        assert ctrl == pytest.approx(torques[:3])  # J0 has no actuator: its torque is the residual
+        # J0 = r J1: the pair's generalised force is τ1 + r τ0, J1's motor takes it all
+        assert ctrl == pytest.approx([0.01, 0.2, 0.05 + COUPLING_RATIO * 0.03])
     assert shadow.joint_torques_to_ctrl("thumb", [0.1, 0.2, 0.3, 0.4, 0.5]) == pytest.approx([0.1, 0.2, 0.3, 0.4, 0.5])
 
 

@@ -59,6 +59,9 @@ class FingerDescription:
     actuators: tuple[str, ...]
     tip_geom: str | None = None
     held_joints: tuple[str, ...] = ()
+    # (follower, leader, ratio): joints of ``joints`` that move as ratio x another (a tendon-coupled
+    # distal pair); a controller's torques are then mapped through the pair as one coordinate.
+    couplings: tuple[tuple[str, str, float], ...] = ()
 
     def problems(self) -> list[str]:
         found = []
@@ -70,7 +73,24 @@ class FingerDescription:
             found.append(f"{self.role}: a joint named twice in {list(self.joints)}")
         if not self.actuators:
             found.append(f"{self.role}: no actuators: a finger needs at least one")
+        for follower, leader, ratio in self.couplings:
+            if follower not in self.joints or leader not in self.joints or follower == leader:
+                found.append(f"{self.role}: coupling {follower} = {ratio} x {leader}: expected two different joints "
+                             "of the finger's joints")
+        if len({follower for follower, _, _ in self.couplings}) != len(self.couplings):
+            found.append(f"{self.role}: a joint follows two couplings")
         return found
+
+    def coupling_matrix(self) -> np.ndarray:
+        """(joints, free joints) C with q = C z: the identity's columns, a follower's row its ratio at
+        its leader's column."""
+        followers = {follower: (leader, ratio) for follower, leader, ratio in self.couplings}
+        free = [j for j in self.joints if j not in followers]
+        matrix = np.zeros((len(self.joints), len(free)))
+        for row, joint in enumerate(self.joints):
+            leader, ratio = followers.get(joint, (joint, 1.0))
+            matrix[row, free.index(leader)] = ratio
+        return matrix
 
 
 @dataclass(frozen=True)
@@ -314,8 +334,12 @@ class HandPhysics(mjcf.Physics):
                 far = np.sign((centre - anchor) @ axis) or 1.0
                 self._tip_offset[i] = far * self._half_length[i]
         moments = _actuator_moments(self)
-        self._ctrl_of_torque = [np.linalg.pinv(moments[np.ix_(ids, dofs)].T)
-                                for ids, dofs in zip(self.actuator_ids, self.dof_adr)]
+        # ctrl from joint torques τ: in the finger's free coordinates z (q = C z) the torques are Cᵀτ and
+        # the actuators' moments M C, so ctrl = pinv((M C)ᵀ) Cᵀ τ (C = I without couplings).
+        self._ctrl_of_torque = []
+        for finger, ids, dofs in zip(hand.description.fingers, self.actuator_ids, self.dof_adr):
+            coupling = finger.coupling_matrix()
+            self._ctrl_of_torque.append(np.linalg.pinv((moments[np.ix_(ids, dofs)] @ coupling).T) @ coupling.T)
         self._jacp = np.zeros((3, model.nv))
 
     @property
@@ -346,7 +370,8 @@ class HandPhysics(mjcf.Physics):
 
     def joint_torques_to_ctrl(self, role: str, torques) -> np.ndarray:
         """The finger's actuator controls that exert these joint torques (least squares through the
-        actuator moments; exact for one motor per joint)."""
+        actuator moments in the finger's free coordinates, a coupled pair's torques summed along its
+        coupling; exact for one motor per free joint)."""
         i = self._index[role]
         return self._ctrl_of_torque[i] @ np.asarray(torques, float)
 

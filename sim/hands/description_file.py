@@ -9,6 +9,7 @@
         actuators: [tha0, tha1, tha2, tha3] # the actuators that drive them
         tip_geom: th_tip_capsule        # optional: default the tip body's only colliding geom
         held_joints: []                 # optional: other joints a controller holds still
+        couplings: []                   # optional: [follower, leader, ratio], follower = ratio x leader
     palm_up_euler: [0, 0, 3.14159]      # optional: xyz Euler angles (rad) turning the MJCF palm up,
                                         # thumb towards +x (HandDescription.palm_up_euler; default 0 0 0)
     notes:                              # optional: what differs from the MJCF's source
@@ -29,7 +30,8 @@ from pathlib import Path
 from sim.hands import ROLES, FingerDescription, HandDescription, HandError
 
 TOP_KEYS = {"name": True, "mjcf": True, "fingers": True, "palm_up_euler": False, "notes": False}  # key: required
-FINGER_KEYS = {"tip_body": True, "joints": True, "actuators": True, "tip_geom": False, "held_joints": False}
+FINGER_KEYS = {"tip_body": True, "joints": True, "actuators": True, "tip_geom": False, "held_joints": False,
+               "couplings": False}
 NEEDS = ("a hand description is a YAML file with name, mjcf (the MJCF file, relative to it) and "
          "fingers: a mapping of role (thumb, index, middle, ring, little) to tip_body, joints and actuators")
 
@@ -79,7 +81,8 @@ def read_hand_description(path: str | Path) -> HandDescription:
             joints=_names(finger, "joints", f"{where}.joints", problems),
             actuators=_names(finger, "actuators", f"{where}.actuators", problems),
             tip_geom=_name(finger, "tip_geom", f"{where}.tip_geom", problems),
-            held_joints=_names(finger, "held_joints", f"{where}.held_joints", problems, empty=True)))
+            held_joints=_names(finger, "held_joints", f"{where}.held_joints", problems, empty=True),
+            couplings=_couplings(finger, f"{where}.couplings", problems)))
     if problems:
         raise HandError(path, problems)
     description = HandDescription(name=name, mjcf=mjcf, fingers=tuple(fingers), notes=tuple(notes),
@@ -151,6 +154,18 @@ def _names(mapping: dict, key: str, where: str, problems: list, empty: bool = Fa
     elif len(set(value)) != len(value):
         problems.append(f"{where}: {', '.join(sorted({v for v in value if value.count(v) > 1}))} named twice")
     return tuple(value)
+
+
+def _couplings(mapping: dict, where: str, problems: list) -> tuple[tuple[str, str, float], ...]:
+    """``couplings: [[follower, leader, ratio], ...]``."""
+    value = mapping.get("couplings", [])
+    good = isinstance(value, list) and all(
+        isinstance(c, list) and len(c) == 3 and all(isinstance(n, str) and n for n in c[:2])
+        and isinstance(c[2], (int, float)) and not isinstance(c[2], bool) for c in value)
+    if not good:
+        problems.append(f"{where}: expected a list of [follower joint, leader joint, ratio], got {_kind(value)}")
+        return ()
+    return tuple((c[0], c[1], float(c[2])) for c in value)
 
 
 def _kind(value) -> str:

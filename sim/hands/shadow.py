@@ -17,10 +17,9 @@ J4 metacarpal, J3..J0) and the wrist (WRJ1, WRJ0) keep their motors but are the 
 Coupling (FF, MF, RF, LF): J0 has no actuator.  The fixed tendon T_<F>J1c = 0.00705·J0 − 0.00805·J1,
 limited to ±1 mm, ties it to J1: J0 = r·J1 (r = 0.00805/0.00705 = 1.142) within ±0.142 rad, inside
 which J0 is passive; at either end the tendon's limit carries torque between the two.
-``joint_torques_to_ctrl`` is least squares over J3, J2, J1, J0 through moments 1 on J3, J2, J1 and 0
-on J0: u = (τ3, τ2, τ1), τ0 dropped.  With the tendon at a limit the pair moves as one coordinate
-whose generalised force is τ1 + r·τ0, so τ = Jᵀf leaves it r·τ0 short and the tip force is not f
-(u1 = τ1 + r·τ0 would be exact there).
+Each finger's ``couplings`` says J0 = r·J1, so ``joint_torques_to_ctrl`` maps through the pair as one
+coordinate: u = (τ3, τ2, τ1 + r·τ0), exact while the tendon is at a limit (mapping τ0 to nothing, the
+raw joints' least squares, missed the tip force by 0.2–1.07 N of 1 N asked).
 
 Tips: each distal body's one colliding capsule, ``C_ffdistal``, ``C_mfdistal``, ``C_rfdistal`` (radius
 7.05 mm, half-length 12 mm), ``C_thdistal`` (9.18, 13 mm).  The hand's C_* geoms (capsules, palm
@@ -126,9 +125,10 @@ def _joints(finger: str, numbers) -> tuple[str, ...]:
 
 
 def _finger(role: str, code: str, numbers, actuated, held: tuple[str, ...] = ()) -> FingerDescription:
+    coupled = () if code == "TH" else ((f"{PREFIX}{code}J0", f"{PREFIX}{code}J1", COUPLING_RATIO),)
     return FingerDescription(role=role, tip_body=f"{PREFIX}{code.lower()}distal", joints=_joints(code, numbers),
                              actuators=tuple(f"{PREFIX}A_{j.removeprefix(PREFIX)}" for j in _joints(code, actuated)),
-                             tip_geom=f"{PREFIX}C_{code.lower()}distal", held_joints=held)
+                             tip_geom=f"{PREFIX}C_{code.lower()}distal", held_joints=held, couplings=coupled)
 
 
 HELD = _joints("LF", (4, 3, 2, 1, 0)) + _joints("WR", (1, 0))
@@ -145,7 +145,7 @@ SHADOW_RIGHT = HandDescription(
            "is that servo's forcerange: FF/MF/RF/LF J3, J2 and LFJ4 ±0.9, J1 ±0.7245, THJ4 ±2.3722, THJ3 ±1.45, "
            "THJ2 and THJ1 ±0.99, THJ0 ±0.81, WRJ1 ±4.785, WRJ0 ±2.175",
            "J0 of each finger but the thumb has no actuator: it follows J1 through the gym's coupling tendon "
-           "T_<F>J1c (±1 mm of slack); joint_torques_to_ctrl drops its torque",
+           "T_<F>J1c (±1 mm of slack), described as the coupling J0 = 1.142 J1, so J1's motor takes τ1 + 1.142 τ0",
            "the little finger and the wrist are held (the ring finger's held_joints), their motors kept",
            "removed: the reach task's floor plane and target/finger marker sites",
            "the mount moved and turned: the palm's origin at the world's origin, fingers +x, palm normal +z",
