@@ -8,7 +8,9 @@ export UV_PYTHON_DOWNLOADS=never
 if ! command -v uv >/dev/null 2>&1; then
   python3 -m pip install --quiet --disable-pip-version-check "uv==0.13.8"
 fi
-uv sync --frozen --quiet --compile-bytecode --python "$(command -v python3)"
+# The interpreter's real path: given a shim (pyenv's python3), uv sees another interpreter than the
+# venv's on every run and rebuilds the whole venv (about a minute); given the real one, a re-run is a check.
+uv sync --frozen --quiet --compile-bytecode --python "$(python3 -c 'import os, sys; print(os.path.realpath(sys.executable))')"
 if [ "${1:-}" = "--test" ]; then
   missing=()
   command -v chromium >/dev/null 2>&1 || missing+=(chromium)
