@@ -307,39 +307,44 @@ class HandPhysics(mjcf.Physics):
         return physics
 
     def _bind_hand(self, hand: Hand) -> None:
+        """Addresses, per finger in description order (public for controllers that index MuJoCo's
+        arrays themselves): ``body_ids``/``site_ids`` (tip body, tip site), ``touch_adr``,
+        ``force_adr``/``torque_adr`` ((fingers, 3) sensordata), ``tip_offsets`` (tip point along the
+        site's z), ``qpos_adr``/``dof_adr``/``actuator_ids`` (lists of arrays), ``torque_to_ctrl``
+        (matrices: controls from joint torques) and ``held_dofs``."""
         self.hand = hand
         model = self.model
         self._index = {role: i for i, role in enumerate(hand.description.roles)}
-        self._body = np.array(self.bind(hand.tip_bodies).element_id)
-        self._site = np.array(self.bind(hand.tip_sites).element_id)
+        self.body_ids = np.array(self.bind(hand.tip_bodies).element_id)
+        self.site_ids = np.array(self.bind(hand.tip_sites).element_id)
         geoms = np.array(self.bind(hand.tip_geoms).element_id)
         self._radius = model.geom_size[geoms, 0].copy()
         self._half_length = np.where(model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE,
                                      model.geom_size[geoms, 1], 0.0)
-        self._touch = np.array(self.bind(hand.touch_sensors).adr)
-        self._force = np.array(self.bind(hand.force_sensors).adr)[:, None] + np.arange(3)
-        self._torque = np.array(self.bind(hand.torque_sensors).adr)[:, None] + np.arange(3)
+        self.touch_adr = np.array(self.bind(hand.touch_sensors).adr)
+        self.force_adr = np.array(self.bind(hand.force_sensors).adr)[:, None] + np.arange(3)
+        self.torque_adr = np.array(self.bind(hand.torque_sensors).adr)[:, None] + np.arange(3)
         self.qpos_adr = [np.array(self.bind(joints).qposadr) for joints in hand.joints]
         self.dof_adr = [np.array(self.bind(joints).dofadr) for joints in hand.joints]
         self.actuator_ids = [np.array(self.bind(actuators).element_id) for actuators in hand.actuators]
         self.held_dofs = np.array(self.bind(list(hand.held_joints)).dofadr if hand.held_joints else [], dtype=int)
         # The tip point along the capsule axis (site frame z): the end cap farther from the first joint.
         mujoco.mj_forward(model.ptr, self.data.ptr)
-        self._tip_offset = np.zeros(len(geoms))
+        self.tip_offsets = np.zeros(len(geoms))
         for i, joints in enumerate(hand.joints):
             if self._half_length[i]:
                 anchor = self.data.xanchor[int(self.bind(joints[0]).element_id)]
-                axis = self.data.site_xmat[self._site[i]].reshape(3, 3)[:, 2]
-                centre = self.data.site_xpos[self._site[i]]
+                axis = self.data.site_xmat[self.site_ids[i]].reshape(3, 3)[:, 2]
+                centre = self.data.site_xpos[self.site_ids[i]]
                 far = np.sign((centre - anchor) @ axis) or 1.0
-                self._tip_offset[i] = far * self._half_length[i]
+                self.tip_offsets[i] = far * self._half_length[i]
         moments = _actuator_moments(self)
         # ctrl from joint torques τ: in the finger's free coordinates z (q = C z) the torques are Cᵀτ and
         # the actuators' moments M C, so ctrl = pinv((M C)ᵀ) Cᵀ τ (C = I without couplings).
-        self._ctrl_of_torque = []
+        self.torque_to_ctrl = []
         for finger, ids, dofs in zip(hand.description.fingers, self.actuator_ids, self.dof_adr):
             coupling = finger.coupling_matrix()
-            self._ctrl_of_torque.append(np.linalg.pinv((moments[np.ix_(ids, dofs)] @ coupling).T) @ coupling.T)
+            self.torque_to_ctrl.append(np.linalg.pinv((moments[np.ix_(ids, dofs)] @ coupling).T) @ coupling.T)
         self._jacp = np.zeros((3, model.nv))
 
     @property
@@ -352,12 +357,12 @@ class HandPhysics(mjcf.Physics):
     def tip_points(self) -> np.ndarray:
         """(fingers, 3) the tip points (world, m): sphere centres or far end-cap centres."""
         data = self.data
-        axes = data.site_xmat[self._site].reshape(-1, 3, 3)[:, :, 2]
-        return data.site_xpos[self._site] + self._tip_offset[:, None] * axes
+        axes = data.site_xmat[self.site_ids].reshape(-1, 3, 3)[:, :, 2]
+        return data.site_xpos[self.site_ids] + self.tip_offsets[:, None] * axes
 
     def touch(self) -> np.ndarray:
         """(fingers,) normal force inside each tip's touch zone (N)."""
-        return np.array(self.data.sensordata[self._touch])
+        return np.array(self.data.sensordata[self.touch_adr])
 
     def joint_angles(self, role: str) -> np.ndarray:
         return np.array(self.data.qpos[self.qpos_adr[self._index[role]]])
@@ -365,7 +370,7 @@ class HandPhysics(mjcf.Physics):
     def tip_jacobian(self, role: str) -> np.ndarray:
         """(3, finger joints) translational Jacobian of the tip point."""
         i = self._index[role]
-        mujoco.mj_jac(self.model.ptr, self.data.ptr, self._jacp, None, self.tip_points()[i], int(self._body[i]))
+        mujoco.mj_jac(self.model.ptr, self.data.ptr, self._jacp, None, self.tip_points()[i], int(self.body_ids[i]))
         return self._jacp[:, self.dof_adr[i]].copy()
 
     def joint_torques_to_ctrl(self, role: str, torques) -> np.ndarray:
@@ -373,18 +378,18 @@ class HandPhysics(mjcf.Physics):
         actuator moments in the finger's free coordinates, a coupled pair's torques summed along its
         coupling; exact for one motor per free joint)."""
         i = self._index[role]
-        return self._ctrl_of_torque[i] @ np.asarray(torques, float)
+        return self.torque_to_ctrl[i] @ np.asarray(torques, float)
 
     def wrench(self, role: str) -> tuple[np.ndarray, np.ndarray]:
         """(force, moment) of the contacts on the tip, world frame, the moment about the tip geom's
         centre.  The contacts' wrench is minus the sensor's less the weight of the tip body and
         all below it; the tip's inertia is not subtracted (exact while it does not accelerate)."""
         i, data, model = self._index[role], self.data, self.model
-        site, body = self._site[i], self._body[i]
+        site, body = self.site_ids[i], self.body_ids[i]
         rotation = data.site_xmat[site].reshape(3, 3)
         weight = model.body_subtreemass[body] * model.opt.gravity
-        force = -(rotation @ data.sensordata[self._force[i]]) - weight
-        moment = -(rotation @ data.sensordata[self._torque[i]]) - np.cross(data.subtree_com[body] - data.site_xpos[site],
+        force = -(rotation @ data.sensordata[self.force_adr[i]]) - weight
+        moment = -(rotation @ data.sensordata[self.torque_adr[i]]) - np.cross(data.subtree_com[body] - data.site_xpos[site],
                                                                            weight)
         return force, moment
 
@@ -392,10 +397,10 @@ class HandPhysics(mjcf.Physics):
         """(contact point, unit normal into the object), world frame, located on the tip geom from
         the force/torque reading (Appendix B); None while the touch reading is at most the threshold."""
         i = self._index[role]
-        if self.data.sensordata[self._touch[i]] <= touch_threshold_n:
+        if self.data.sensordata[self.touch_adr[i]] <= touch_threshold_n:
             return None
         force, moment = self.wrench(role)
-        rotation = self.data.site_xmat[self._site[i]].reshape(3, 3)
+        rotation = self.data.site_xmat[self.site_ids[i]].reshape(3, 3)
         f, m = rotation.T @ force, rotation.T @ moment
         if self._half_length[i]:
             local = capsule_contact(f, m, self._radius[i], self._half_length[i])
@@ -403,4 +408,4 @@ class HandPhysics(mjcf.Physics):
         else:
             local, axis_point = sphere_contact(f, m, self._radius[i]), np.zeros(3)
         normal = (local - axis_point) / self._radius[i]
-        return self.data.site_xpos[self._site[i]] + rotation @ local, rotation @ normal
+        return self.data.site_xpos[self.site_ids[i]] + rotation @ local, rotation @ normal
