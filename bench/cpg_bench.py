@@ -1,4 +1,4 @@
-"""Batch Matsuoka integrator vs a per-candidate scipy solve_ivp loop, and one demo fit's wall time.
+"""Batch Matsuoka integrator vs a per-candidate scipy solve_ivp loop, and the demo fits' wall times.
 
     .venv/bin/python bench/cpg_bench.py [--quick]
 
@@ -15,17 +15,25 @@ Measured side by side in one run:
 - ``cpg_batch_vs_solve_ivp`` = baseline CPU time per candidate / ours per candidate (CPU
   time: the machine may be shared; both run on one core);
 - ``cpg_fit_wall_s``: one fit of demo subject A's pattern with the stage's default Params
-  (CPU time and load average printed beside it: the 2 cores are shared).
+  (CPU time and load average printed beside it: the 2 cores are shared);
+- ``cpg_fits_wall_s``: the cpg stage's fits of the five demo subjects (demo study → contact
+  stage → ``sim.cpg`` parts, params.yaml, the CLI's default jobs), wall; printed beside it: CPU,
+  jobs 1 (not with --quick), and the integrator's cost of one call for five populations vs
+  five calls (the premise of issue 28's cross-subject batch: it is linear in the batch).
 """
 from __future__ import annotations
 
 import argparse
 import os
+import resource
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
@@ -133,11 +141,86 @@ def measure(quick: bool = False) -> list[dict]:
     ]
 
 
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def demo_fits(out: Path, raw: Path, jobs: int) -> dict:
+    """The cpg stage's parts (the fits, the JSON files) of every demo item, timed: wall, and CPU
+    of this process plus its workers (reaped at ``close``)."""
+    from pipeline.stage import StageContext
+
+    context = StageContext.create(raw=raw, out=out, params_file=REPO / "params.yaml", jobs=jobs)
+    items = list(cpg.PARTS.items(context))
+    load = os.getloadavg()[0]
+    wall, cpu, children = time.perf_counter(), time.process_time(), _children_cpu_s()
+    try:
+        cpg.PARTS.run(context, only=items)
+    finally:
+        context.close()
+    return {"wall_s": time.perf_counter() - wall, "cpu_s": time.process_time() - cpu + _children_cpu_s() - children,
+            "items": len(items), "load": load}
+
+
+def one_call_vs_five(population: int = 64, subjects: int = 5) -> tuple[float, float]:
+    """CPU s of ``integrate_batch`` over five generations' candidates in one call, and in five."""
+    settings = cpg.Params()
+    batch = candidates(population * subjects, seed=1)
+    assert batch.size == population * subjects, batch.size
+    dt, horizon, record = 1.0 / settings.steps_per_tau, settings.horizon_tau, settings.record_tau
+    parts = [NetworkBatch(*(a[k * population:(k + 1) * population] for a in
+                            (batch.tau, batch.tau_prime, batch.beta, batch.u0, batch.weights)), FINGERS)
+             for k in range(subjects)]
+    one = five = float("inf")
+    for _ in range(3):
+        began = time.process_time()
+        integrate_batch(batch, horizon, dt, record_s=record)
+        one = min(one, time.process_time() - began)
+        began = time.process_time()
+        for part in parts:
+            integrate_batch(part, horizon, dt, record_s=record)
+        five = min(five, time.process_time() - began)
+    return one, five
+
+
+def measure_fits(quick: bool = False) -> dict:
+    """``cpg_fits_wall_s``: the five demo subjects' fits as the demo run does them."""
+    from pipeline import contact
+    from pipeline.demo import write_demo_study
+    from pipeline.stage import StageContext
+
+    jobs = len(os.sched_getaffinity(0))  # the CLI's default
+    folder = Path(tempfile.mkdtemp(prefix="cpg_fits_bench_"))
+    try:
+        raw, out = folder / "raw", folder / "out"
+        write_demo_study(raw, seed=0)
+        setup = StageContext.create(raw=raw, out=out, params_file=REPO / "params.yaml", jobs=jobs)
+        try:
+            contact.run(setup)
+        finally:
+            setup.close()
+        runs = {jobs: demo_fits(out, raw, jobs)}
+        if not quick and jobs != 1:
+            runs[1] = demo_fits(out, raw, 1)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    one, five = one_call_vs_five()
+    for count, run in runs.items():
+        print(f"cpg stage, {run['items']} demo fits, jobs {count}: wall {run['wall_s']:.1f} s, "
+              f"CPU {run['cpu_s']:.1f} s (load average before {run['load']:.1f} on {os.cpu_count()} cores)")
+    print(f"integrate_batch, five populations of 64 (fit horizon): one call {one:.3f} s CPU, five calls {five:.3f} s")
+    wall = runs[jobs]["wall_s"]
+    return {"name": "cpg_fits_wall_s", "value": wall, "unit": "s",
+            "baseline": f"goal 20 s for the {runs[jobs]['items']} demo subjects' fits (jobs {jobs})",
+            "baseline_value": 20.0, "ratio": wall / 20.0}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
-    for entry in measure(args.quick):
+    for entry in [*measure(args.quick), measure_fits(args.quick)]:
         print(entry)
 
 

@@ -43,6 +43,8 @@ GOALS = {
     "emg_vs_pyemgpipeline": None,
     "cpg_batch_vs_solve_ivp": ("ratio", ">=", 100.0),
     "cpg_fit_wall_s": ("value", "<=", 60.0),
+    # Issue 28 item 3: the five demo subjects' fits, as the demo run does them.
+    "cpg_fits_wall_s": ("value", "<=", 20.0),
     "sim_overhead_vs_mj_step": ("value", "<=", 0.5),
     "sim_60s_at_1ms_wall_s": ("value", "<=", 5.0),
     # The Ch. 6 hand (bench/bench_hand.py): issue 6's controller + CPG overhead and 60 s budget;
@@ -51,6 +53,8 @@ GOALS = {
     "hand_sim_overhead_vs_mj_step": None,
     "hand_sim_60s_at_1ms_cpu_s": ("value", "<=", 5.0),
     "dvc_incremental_fraction": ("ratio", "<=", "1.5/N"),
+    # Issue 28 item 1: the disturbance stage's runs share their start (against each run from t = 0).
+    "disturbance_stage_cpu_s": ("ratio", "<=", 0.4),
     "jobs2_speedup": ("ratio", ">=", 1.6),
     # Per-file reader throughput from bench/ingest_bench.py (context for the ingest entry).
     "read_run_json_msamples_per_s": None,
@@ -77,6 +81,12 @@ def _pipeline(names, args):
     return pipeline_bench.measure(args.quick, tuple(names))
 
 
+def _cpg_fits(names, args):
+    import cpg_bench
+
+    return [cpg_bench.measure_fits(args.quick)]
+
+
 def _measure_function(module_name: str):
     """``module.measure(quick) -> [entries]`` of a benchmark module owned by another helper, or None."""
     if not (BENCH / f"{module_name}.py").exists():
@@ -101,9 +111,11 @@ PROVIDERS = [
     (("ingest_msamples_per_s", "ingest_protobuf_msamples_per_s", "grasp_stage_protobuf_msamples_per_s",
       "peak_rss_growth_1x_to_4x", "dvc_incremental_fraction", "jobs2_speedup"), _pipeline),
     (("cpg_batch_vs_solve_ivp", "cpg_fit_wall_s"), _other("cpg_bench")),
+    (("cpg_fits_wall_s",), _cpg_fits),
     (("sim_overhead_vs_mj_step", "sim_60s_at_1ms_wall_s"), _other("sim_bench")),
     (("hand_controller_overhead_vs_mj_step", "hand_sim_overhead_vs_mj_step", "hand_sim_60s_at_1ms_cpu_s"),
      _other("bench_hand")),
+    (("disturbance_stage_cpu_s",), _other("bench_disturbance")),
 ]
 ENTRIES = [name for names, _ in PROVIDERS for name in names]
 # Context entries, not goals of the issue: left out of --quick unless asked for with --only.

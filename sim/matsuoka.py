@@ -426,8 +426,12 @@ def _crossing_times(events, batch, dt, n):
     signs = np.where(b > 0, 1, -1)
     networks = rows[hit_rows]
     order = np.lexsort((times, hit_neurons, networks))
-    for net, neuron, time, sign in zip(networks[order], hit_neurons[order], times[order], signs[order]):
-        per.setdefault((int(net), int(neuron)), []).append((float(time), int(sign)))
+    networks, hit_neurons = networks[order], hit_neurons[order]
+    times, signs = times[order].tolist(), signs[order].tolist()
+    # One list per (network, neuron), cut from the sorted events where the pair changes.
+    cuts = [0, *(np.flatnonzero((np.diff(networks) != 0) | (np.diff(hit_neurons) != 0)) + 1).tolist(), len(times)]
+    for first, end in zip(cuts[:-1], cuts[1:]):
+        per[(int(networks[first]), int(hit_neurons[first]))] = list(zip(times[first:end], signs[first:end]))
     return per
 
 

@@ -6,6 +6,13 @@ the networks are tiny (N ≤ 8): a numpy step over a (P, N) batch costs some 25 
 operations of a few microseconds each whatever P is, while the compiled step costs what the
 arithmetic costs.  ``_derivatives`` stays the reference the tests compare this kernel with.
 
+``step`` / ``rk4_steps`` advance one network after the other (a control loop's one network);
+``rk4_steps_recording`` (the fit's and ``integrate_batch``'s loop) lays a batch out networks
+innermost, so that the compiler runs several networks per vector instruction (several times
+fewer CPU seconds per network step than one network after the other).  Its numbers are ``step``'s bits:
+the same operations in the same order per network, no fused multiply-add, nothing summed
+across networks, so a network's result does not depend on what else is in its batch.
+
 Compiled on first use and cached on disk (``cache=True``: numba's cache next to this file,
 or its user-wide cache where the package folder is read-only), so later processes load it
 in milliseconds.  No ``fastmath``: results are the same bits on every run.
@@ -74,34 +81,86 @@ def rk4_steps(u, v, dt, n_steps, u0, beta, inv_tau, inv_tau_prime, weights, feed
 
 
 @njit(cache=True, nogil=True)
+def _rhs_across(u, v, u0, beta, inv_tau, inv_tau_prime, weights, du, dv, inhibition):
+    """``_rhs`` of every network of a batch at once, networks innermost: u, v, du, dv (N, P),
+    weights (N, N, P), u0 … (P,), ``inhibition`` (P,) scratch.
+
+    Per network, the same floating-point operations in the same order as ``_rhs`` with zero
+    feedback (a term skipped where u_j <= 0 is kept as a select, the "+ 0.0" of the feedback
+    stays): the same bits, while the compiler can run several networks per vector instruction.
+    """
+    n, p = u.shape
+    for i in range(n):
+        for r in range(p):
+            inhibition[r] = 0.0
+        for j in range(n):
+            for r in range(p):
+                x = u[j, r]
+                inhibition[r] = inhibition[r] + weights[i, j, r] * x if x > 0.0 else inhibition[r]
+        for r in range(p):
+            x = u[i, r]
+            y = x if x > 0.0 else 0.0
+            du[i, r] = (u0[r] - x - beta[r] * v[i, r] - inhibition[r] + 0.0) * inv_tau[r]
+            dv[i, r] = (y - v[i, r]) * inv_tau_prime[r]
+
+
+@njit(cache=True, nogil=True)
+def _ahead(u, v, scale, ku, kv, pu, pv):
+    """pu, pv = u + scale·ku, v + scale·kv (all (N, P))."""
+    n, p = u.shape
+    for i in range(n):
+        for r in range(p):
+            pu[i, r] = u[i, r] + scale * ku[i, r]
+            pv[i, r] = v[i, r] + scale * kv[i, r]
+
+
+@njit(cache=True, nogil=True)
 def rk4_steps_recording(u, v, dt, n_steps, first_recorded, u0, beta, inv_tau, inv_tau_prime, weights):
     """``rk4_steps`` without feedback, recording every step from ``first_recorded`` on in which
     some u_i of a network changes sign (the touch onsets and offsets).
 
     Returns (step, row, u_left, v_left, u_right, v_right): per recorded (step, network), the step
-    index of the left end and the states at both ends, for locating the crossings inside the step.
+    index of the left end and the states at both ends, for locating the crossings inside the step;
+    in the order of (step, network).  u, v (P, N) are advanced in place.
+
+    Each network's numbers are those of ``step`` (the same operations in the same order, so the
+    same bits, whatever else is in the batch); the networks are laid out innermost ((N, P) states)
+    so that one vector instruction advances several of them.
     """
     p, n = u.shape
-    work = np.empty((10, n))
-    zero = np.zeros(n)
+    cu, cv = np.ascontiguousarray(u.T), np.ascontiguousarray(v.T)  # current state, (N, P)
+    nu, nv = np.empty((n, p)), np.empty((n, p))  # the next one
+    w = np.empty((n, n, p))
+    for r in range(p):
+        for i in range(n):
+            for j in range(n):
+                w[i, j, r] = weights[r, i, j]
+    k1u, k1v, k2u, k2v = np.empty((n, p)), np.empty((n, p)), np.empty((n, p)), np.empty((n, p))
+    k3u, k3v, k4u, k4v = np.empty((n, p)), np.empty((n, p)), np.empty((n, p)), np.empty((n, p))
+    pu, pv, scratch = np.empty((n, p)), np.empty((n, p)), np.empty(p)
+    half, sixth = 0.5 * dt, dt / 6.0
     capacity = 1024
     steps = np.empty(capacity, np.int64)
     rows = np.empty(capacity, np.int64)
     states = np.empty((capacity, 4, n))
     count = 0
-    left_u, left_v = np.empty(n), np.empty(n)
     for k in range(n_steps):
-        for row in range(p):
-            u_row, v_row = u[row], v[row]
-            recording = k >= first_recorded
-            if recording:
-                left_u[:] = u_row
-                left_v[:] = v_row
-            step(u_row, v_row, dt, u0, beta, inv_tau, inv_tau_prime, weights, row, zero, work)
-            if recording:
+        _rhs_across(cu, cv, u0, beta, inv_tau, inv_tau_prime, w, k1u, k1v, scratch)
+        _ahead(cu, cv, half, k1u, k1v, pu, pv)
+        _rhs_across(pu, pv, u0, beta, inv_tau, inv_tau_prime, w, k2u, k2v, scratch)
+        _ahead(cu, cv, half, k2u, k2v, pu, pv)
+        _rhs_across(pu, pv, u0, beta, inv_tau, inv_tau_prime, w, k3u, k3v, scratch)
+        _ahead(cu, cv, dt, k3u, k3v, pu, pv)
+        _rhs_across(pu, pv, u0, beta, inv_tau, inv_tau_prime, w, k4u, k4v, scratch)
+        for i in range(n):
+            for r in range(p):
+                nu[i, r] = cu[i, r] + sixth * (k1u[i, r] + 2.0 * (k2u[i, r] + k3u[i, r]) + k4u[i, r])
+                nv[i, r] = cv[i, r] + sixth * (k1v[i, r] + 2.0 * (k2v[i, r] + k3v[i, r]) + k4v[i, r])
+        if k >= first_recorded:
+            for r in range(p):
                 crossed = False
                 for i in range(n):
-                    if (left_u[i] > 0.0) != (u_row[i] > 0.0):
+                    if (cu[i, r] > 0.0) != (nu[i, r] > 0.0):
                         crossed = True
                         break
                 if crossed:
@@ -110,10 +169,15 @@ def rk4_steps_recording(u, v, dt, n_steps, first_recorded, u0, beta, inv_tau, in
                         steps = _grown(steps, capacity)
                         rows = _grown(rows, capacity)
                         states = _grown(states, capacity)
-                    steps[count], rows[count] = k, row
-                    states[count, 0], states[count, 1] = left_u, left_v
-                    states[count, 2], states[count, 3] = u_row, v_row
+                    steps[count], rows[count] = k, r
+                    for i in range(n):
+                        states[count, 0, i], states[count, 1, i] = cu[i, r], cv[i, r]
+                        states[count, 2, i], states[count, 3, i] = nu[i, r], nv[i, r]
                     count += 1
+        cu, nu = nu, cu
+        cv, nv = nv, cv
+    u[:] = cu.T
+    v[:] = cv.T
     return (steps[:count], rows[:count], states[:count, 0], states[:count, 1], states[:count, 2],
             states[:count, 3])
 

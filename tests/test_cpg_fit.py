@@ -140,6 +140,27 @@ def test_stage_writes_the_results_contract(tmp_path):
     assert (out / "A_d65.json").read_bytes() == before
 
 
+def test_an_item_fitted_alone_writes_the_bytes_of_the_whole_stage(tmp_path):
+    """dvc.yaml fits one item per process (``--only KEY``); ``fingergait run`` fits them all,
+    in workers: every item's file is the same bytes either way."""
+    from pipeline.demo_rotate import PATTERNS, pattern_of
+
+    patterns = {"A": RULE_PATTERN, "B": pattern_of(PATTERNS["B"]), "C": pattern_of(PATTERNS["C"])}
+    written = {}
+    for name, jobs, only in (("alone", 1, "each"), ("together", 1, None), ("workers", 2, None)):
+        root = tmp_path / name
+        _write_patterns(root, patterns)
+        context = StageContext(out=root, params={"cpg": {**TINY_STAGE, "figures": False}}, jobs=jobs)
+        try:
+            for items in ([[f"{s}_d65"] for s in patterns] if only else [None]):
+                cpg.run(context, only=items)
+        finally:
+            context.close()
+        written[name] = {s: (root / "derived" / "cpg" / f"{s}_d65.json").read_bytes() for s in patterns}
+    assert written["alone"] == written["together"] == written["workers"]
+    assert len(set(written["alone"].values())) == 3
+
+
 def test_stage_refuses_bad_input_naming_file_and_record(tmp_path):
     context = StageContext(out=tmp_path, params={"cpg": TINY_STAGE})
     with pytest.raises(InputError, match="patterns.*contact stage"):
