@@ -405,6 +405,62 @@ stages:
     metrics:
       - derived/sim/size_sweep.json
 
+  robot_hand:
+    # Each fitted network on each robot hand of robot_hand.hands: the fingertip stage's run with a
+    # described hand (sim/hands/) in place of the free fingertips. A subject the cpg stage left
+    # without a network gets its placeholder, as in fingertip.
+    matrix:
+      hand: ${robot_hand.hands}
+      item: ${study.items}
+    cmd: fingergait stage robot_hand --out . --params params.yaml --only ${item.hand}/${item.item}
+    deps:
+      - derived/cpg/${item.item}.json
+      - derived/contact/patterns/${item.item}.csv
+      - pipeline/atomic.py
+      - pipeline/binarize.py
+      - pipeline/contact_analysis.py
+      - pipeline/contract.py
+      - pipeline/cycles.py
+      - pipeline/errors.py
+      - pipeline/layout.py
+      - pipeline/mcap_integrity.py
+      - pipeline/params.py
+      - pipeline/pattern.py
+      - pipeline/progress.py
+      - pipeline/protoblocks.py
+      - pipeline/rawio.py
+      - pipeline/settings.py
+      - pipeline/stage.py
+      - sim/contact_sensing.py
+      - sim/fingertip.py
+      - sim/fingertip_figures.py
+      - sim/fingertip_model.py
+      - sim/fingertip_rotation.py
+      - sim/grasp_force.py
+      - sim/hands/__init__.py
+      - sim/hands/allegro/__init__.py
+      - sim/hands/description_file.py
+      - sim/hands/rotation.py
+      - sim/hands/scene.py
+      - sim/hands/shadow.py
+      - sim/matsuoka.py
+      - sim/matsuoka_kernel.py
+      - sim/physics_util.py
+      - sim/render.py
+      - sim/robot_hand.py
+      - sim/vec3.py
+      - sim/hands/allegro/hand.yaml
+      - sim/hands/allegro/right_hand.xml
+    params:
+      - robot_hand
+      - fingertip
+      - contact
+    outs:
+      - derived/robot_hand/${item.hand}/${item.item}/details.json
+      - derived/robot_hand/${item.hand}/${item.item}/figures
+    metrics:
+      - derived/robot_hand/${item.hand}/${item.item}/metrics.json
+
   report:
     cmd: fingergait stage report --raw ${study.raw} --out . --params params.yaml
     deps:
@@ -417,6 +473,7 @@ stages:
       - derived/sim
       - derived/disturbance
       - derived/size_sweep
+      - derived/robot_hand
       - pipeline/atomic.py
       - pipeline/contract.py
       - pipeline/errors.py
@@ -438,6 +495,7 @@ stages:
       - fingertip
       - disturbance
       - size_sweep
+      - robot_hand
       - report
     outs:
       - reports

@@ -140,4 +140,10 @@ size_sweep:
   drop_distance_m: 0.03
   max_tilt_rad: 0.5
 
+robot_hand:
+  hands: [allegro_right]
+  duration_s: 60.0
+  filmstrip_frames: 6
+  fsr_threshold_n: null
+
 report: {title: fingergait report, figure_max_width_px: 1200, max_figures_per_section: 8, max_table_rows: 400}

@@ -70,7 +70,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     stage.add_argument("--raw", type=Path, default=None)
     stage.add_argument("--only", action="append", default=None, metavar="ITEM",
                        help="only this subject's part (validate, grasp: SUBJECT) or fit/simulation "
-                            "(contact, cpg, fingertip: SUBJECT_CONDITION); repeatable")
+                            "(contact, cpg, fingertip: SUBJECT_CONDITION; robot_hand: HAND/SUBJECT_CONDITION); "
+                            "repeatable")
     stage.add_argument("--collect", action="store_true",
                        help="validate, grasp, contact, cpg: only the tables, summaries and figures, from the "
                             "parts written with --only")

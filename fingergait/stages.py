@@ -18,6 +18,7 @@ STAGES = {
     "fingertip": "sim.fingertip",
     "disturbance": "sim.disturbance",
     "size_sweep": "sim.size_sweep",
+    "robot_hand": "sim.robot_hand",
     "report": "pipeline.report",
 }
 
@@ -37,7 +38,8 @@ AFTER = {
     # And cpg when a network it fits drives the push (``waits_for``).
     "disturbance": ("validate",),
     "size_sweep": ("validate", "contact"),
-    "report": ("validate", "grasp", "contact", "cpg", "fingertip", "disturbance", "size_sweep"),
+    "robot_hand": ("contact", "cpg"),
+    "report": ("validate", "grasp", "contact", "cpg", "fingertip", "disturbance", "size_sweep", "robot_hand"),
 }
 
 

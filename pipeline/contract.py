@@ -119,6 +119,31 @@ class Files:
         folder = self.root / "sim"
         return {p.name: p for p in sorted(folder.iterdir()) if p.is_dir() and p.name != "figures"} if folder.is_dir() else {}
 
+    # robot_hand: one folder per hand and SUBJECT_CONDITION, the fingertip run's files on that hand
+    def robot_hand(self, hand: str, item: str) -> Path:
+        """metrics.json, details.json, fsr.mcap and figures/ of one subject's network on one hand."""
+        return self.root / "robot_hand" / hand / item
+
+    def robot_hand_metrics(self, hand: str, item: str) -> Path:
+        return self.robot_hand(hand, item) / "metrics.json"
+
+    def robot_hand_details(self, hand: str, item: str) -> Path:
+        return self.robot_hand(hand, item) / "details.json"
+
+    def robot_hand_contact_log(self, hand: str, item: str) -> Path:
+        return self.robot_hand(hand, item) / "fsr.mcap"
+
+    def robot_hand_figures(self, hand: str, item: str) -> Path:
+        return self.robot_hand(hand, item) / "figures"
+
+    def robot_hand_runs(self) -> dict[tuple[str, str], Path]:
+        """(hand, SUBJECT_CONDITION) -> its folder, in name order."""
+        base = self.root / "robot_hand"
+        if not base.is_dir():
+            return {}
+        return {(hand.name, run.name): run for hand in sorted(base.iterdir()) if hand.is_dir()
+                for run in sorted(hand.iterdir()) if run.is_dir()}
+
     # disturbance and size_sweep
     @property
     def disturbance(self) -> Path:

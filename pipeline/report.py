@@ -46,6 +46,9 @@ NUMBER_COLUMNS = ("object_mass_g", "precontact_mean", "mass_a_g", "mass_b_g", "p
 CPG_KEYS = ("tau", "tau_prime", "beta", "u0", "weights", "neuron_fingers", "period_s", "pattern", "pattern_error")
 SIM_KEYS = ("sim_duration_s", "rotation_rad", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
             "pattern_error_vs_human")
+# The robot_hand comparison's columns (its metrics.json's; the fingertip runs' have the same but the rate).
+ROBOT_HAND_KEYS = ("rotation_rad", "rotation_rate_rad_s", "rotation_rad_per_cycle", "dropped", "max_tilt_rad",
+                   "pattern_error_vs_human")
 DISTURBANCE_KEYS = ("dropped", "rotation_rate_before_rad_s", "rotation_rate_during_rad_s",
                     "rotation_rate_same_window_a_cycle_before_rad_s", "rotation_rate_after_rad_s", "max_displacement_m")
 # disturbance.json's phase_map counts, as the report's sentence names them, and its rows' columns in
@@ -124,7 +127,7 @@ def load(derived: Path) -> tuple[dict, list[dict]]:
     """Everything the report shows, per stage; a stage that has not run is None."""
     read = Reader(derived)
     data = {"validate": _load_validate(read), "grasp": _load_grasp(read), "contact": _load_contact(read),
-            "cpg": _load_cpg(read), "sim": _load_sim(read)}
+            "cpg": _load_cpg(read), "sim": _load_sim(read), "robot_hand": _load_robot_hand(read)}
     data["stage_qc"] = _load_stage_qc(read)
     return data, read.notes
 
@@ -231,6 +234,20 @@ def _load_sim(read: Reader):
             "size_sweep": size_sweep, "size_summary": size_summary,
             "disturbance_figures": disturbance_figures, "size_sweep_figures": sweep_figures,
             "other": _other_files(read, base, {"disturbance.json", "size_sweep.csv", "size_sweep.json"})}
+
+
+def _load_robot_hand(read: Reader):
+    """Each (hand, subject_condition) run of the robot_hand stage: its metrics, details and figures."""
+    runs = []
+    for (hand, key), folder in read.files.robot_hand_runs().items():
+        names = _run_name(key)
+        metrics = read.json("robot_hand", read.files.robot_hand_metrics(hand, key))
+        if names is None or not isinstance(metrics, dict) or NO_NETWORK in metrics:
+            continue  # a placeholder for a subject without a network; the cpg qc says why
+        details = read.json("robot_hand", read.files.robot_hand_details(hand, key))
+        runs.append({"hand": hand, "subject": names[0], "condition": names[1], "metrics": metrics,
+                     "details": details if isinstance(details, dict) else None, "figures": _figures(folder)})
+    return {"runs": runs} if runs else None
 
 
 def _other_files(read: Reader, base: Path, known: set[str]) -> list[dict]:
@@ -706,6 +723,34 @@ class Pages:
             "other": self.other(sim["other"], subject),
         }
 
+    def robot_hand(self, subject):
+        """The comparison table (per subject: the human pattern's error 0, the idealised fingertips'
+        and each hand's rotation, drop and pattern error, as their stages wrote them) and filmstrips."""
+        hands = self.data["robot_hand"]
+        if hands is None:
+            return None
+        runs = [r for r in hands["runs"] if subject is None or r["subject"] == subject]
+        fingertip = {(r["subject"], r["condition"]): r["metrics"] for r in (self.data["sim"] or {}).get("runs", [])
+                     if isinstance(r["metrics"], dict)}
+        rows = []
+        for key in sorted({(r["subject"], r["condition"]) for r in runs}):
+            plants = [("idealised fingertips", fingertip.get(key))]
+            plants += [(r["hand"], r["metrics"]) for r in runs if (r["subject"], r["condition"]) == key]
+            for plant, metrics in plants:
+                if metrics is not None:
+                    rows.append({"subject": key[0], "condition": key[1], "plant": plant,
+                                 **{k: metrics.get(k) for k in ROBOT_HAND_KEYS}})
+        films = []
+        for run in runs:
+            shown = [f for f in (self.figures.get(p) for p in run["figures"] if "filmstrip" in p.name) if f]
+            if shown:
+                films.append({"hand": run["hand"], "subject": run["subject"], "condition": run["condition"],
+                              "shown": shown, "renderer": (run["details"] or {}).get("filmstrip_renderer")})
+        limit = self.params.max_figures_per_section
+        return {"table": self.tab(pd.DataFrame(rows)) if rows else None,
+                "films": films if subject is not None else films[:limit],
+                "films_more": max(0, len(films) - limit) if subject is None else 0}
+
     def other(self, items: list[dict], subject: str | None) -> list[dict]:
         out = []
         for item in items:
@@ -776,7 +821,8 @@ class Pages:
 
     def context(self, subject: str | None) -> dict:
         return {"recordings": self.recordings(subject), "grasp": self.grasp(subject), "contact": self.contact(subject),
-                "cpg": self.cpg(subject), "sim": self.sim(subject), "qc": self.qc(subject)}
+                "cpg": self.cpg(subject), "sim": self.sim(subject), "robot_hand": self.robot_hand(subject),
+                "qc": self.qc(subject)}
 
 
 # --------------------------------------------------------------------------- rendering
@@ -860,6 +906,8 @@ def stage_status(data: dict) -> list[dict]:
          "headline": headline("disturbance", data)},
         {"stage": "size_sweep", "ran": sim.get("size_sweep") is not None or sim.get("size_summary") is not None,
          "outputs": "derived/sim/size_sweep.csv", "headline": headline("size_sweep", data)},
+        {"stage": "robot_hand", "ran": data["robot_hand"] is not None,
+         "outputs": "derived/robot_hand/<hand>/<subject>_<condition>/", "headline": headline("robot_hand", data)},
     ]
     return status
 
@@ -918,6 +966,12 @@ def headline(stage: str, data: dict) -> str:
         return "; ".join(parts)
     if stage == "size_sweep" and sim.get("size_sweep") is not None:
         return f"{len(sim['size_sweep'])} motion × diameter cases"
+    if stage == "robot_hand" and data["robot_hand"]:
+        metrics = [r["metrics"] for r in data["robot_hand"]["runs"]]
+        hands = sorted({r["hand"] for r in data["robot_hand"]["runs"]})
+        rotations = [m.get("rotation_rad") for m in metrics if isinstance(m.get("rotation_rad"), (int, float))]
+        return (f"{len(metrics)} runs on {', '.join(hands)}, {sum(m.get('dropped') is True for m in metrics)} dropped "
+                "the object" + (f", |rotation| ≥ {min(abs(r) for r in rotations):.3g} rad" if rotations else ""))
     return ""
 
 

@@ -17,6 +17,7 @@ TINY_PARAMS = {
                     "figure_window_s": [1.0, 6.0], "phase_map_onsets": 2},
     "size_sweep": {"rotate_diameters_mm": [50.0], "lift_diameters_mm": [50.0], "duration_s": 23.0,
                    "settle_cycles": 0},
+    "robot_hand": {"duration_s": 3.0, "filmstrip_frames": 2},
 }
 
 

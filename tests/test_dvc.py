@@ -24,8 +24,11 @@ DVC = Path(sys.executable).with_name("dvc")
 
 
 def _module_file(name: str) -> Path | None:
+    """The module's file, a subpackage's ``__init__.py`` (sim.hands; the top-level packages' are
+    empty), or None (not project code)."""
     path = REPO / (name.replace(".", "/") + ".py")
-    return path if path.exists() else None
+    package = REPO / name.replace(".", "/") / "__init__.py"
+    return path if path.exists() else package if "." in name and package.exists() else None
 
 
 def _imports(path: Path, package: str) -> set[str]:
@@ -69,7 +72,7 @@ def test_stage_code_deps_are_exactly_what_it_imports(dvc_name, name):
     if name in SPLIT:
         assert ("--collect" in body["cmd"]) == dvc_name.endswith("-collect")
         assert ("--only" in body["cmd"]) == ("foreach" in stage)
-    code = {d for d in body["deps"] if re.fullmatch(r"(pipeline|sim)/[a-z_0-9]+\.py", d)}
+    code = {d for d in body["deps"] if re.fullmatch(r"(pipeline|sim)/[a-z_0-9/]+\.py", d)}
     # A collect runs its own module (the figures, say), not the per-item code alone.
     module = stage_module(name).PARTS.collect_module if dvc_name.endswith("-collect") else STAGES[name]
     # Every stage also runs inside the stage framework (its context, params and fan-out).

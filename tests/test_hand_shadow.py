@@ -173,3 +173,28 @@ def test_a_pressed_tip_is_sensed_within_2_mm_and_the_held_joints_stay(scenes, sc
     half_length = physics.model.geom_size[tip, 1]
     assert (abs(along) <= half_length) == (where == "cylinder")
     assert excursion < HELD_BOUND_RAD
+
+
+HOLD_S = 3.0
+HOLD_DISPLACEMENT_M = 0.005
+HOLD_TILT_RAD = 0.3
+
+
+def test_the_shadow_holds_the_cylinder_with_the_thesis_network():
+    """The thesis' Table 5.1 network on the Shadow for 3 s (as research/shadow_rotation.py runs it):
+    the cylinder stays within 5 mm of its start and 0.3 rad of upright, every tip touching it."""
+    from sim.fingertip import Params
+    from sim.fingertip_rotation import CpgDriver, thesis_chapter5_network
+    from sim.hands.rotation import simulate_hand_rotation
+    from sim.hands.scene import HandScenePhysics
+    from sim.hands.shadow import SHADOW_CONTROL, SHADOW_MOUNT_M, SHADOW_START_POSE
+
+    params = Params()
+    spec = dataclasses.replace(params.model_spec(), tip_radius_mm=7.05)
+    physics = HandScenePhysics.of(load_shadow, spec, SHADOW_MOUNT_M)
+    driver = CpgDriver(thesis_chapter5_network("5.1"), params.feedback_law(), params.control_dt_s)
+    episode = simulate_hand_rotation(driver, HOLD_S, physics, SHADOW_CONTROL, params.gains(),
+                                     start_pose=SHADOW_START_POSE, settle_s=params.settle_s)
+    assert episode.displacement.max() < HOLD_DISPLACEMENT_M
+    assert episode.tilt.max() < HOLD_TILT_RAD
+    assert (episode.touch[episode.t >= params.settle_s] > 0).any(axis=0).all()

@@ -95,6 +95,10 @@ def test_contract_tables_have_their_columns(two_runs):
         assert CPG_KEYS <= set(fit)
         metrics = json.loads((derived / "sim" / key / "metrics.json").read_text())
         assert METRICS <= set(metrics)
+        # the same network on the Allegro hand (robot_hand): the fingertip run's keys and its rate
+        on_hand = derived / "robot_hand" / "allegro_right" / key
+        assert METRICS | {"rotation_rate_rad_s"} <= set(json.loads((on_hand / "metrics.json").read_text()))
+        assert (on_hand / "fsr.mcap").is_file() and (on_hand / "figures" / "filmstrip.png").is_file()
     disturbance = json.loads((derived / "sim" / "disturbance.json").read_text())
     for run in ("with_feedback", "without_feedback"):
         assert DISTURBANCE <= set(disturbance[run])

@@ -72,23 +72,28 @@ class HandControl(Settings):
 
 
 def simulate_hand_rotation(driver, duration_s: float, physics: HandScenePhysics, control: HandControl = HandControl(),
-                           gains: ControlGains = ControlGains(), **kwargs) -> Episode:
+                           gains: ControlGains = ControlGains(), start_pose=(), **kwargs) -> Episode:
     """``simulate_rotation`` on ``physics``' hand with ``control``'s period, sweep, grip bound and damping
-    compensation (``kwargs``: its other arguments)."""
-    task = functools.partial(HandRotationTask, control=control)
+    compensation, the inverse kinematics to the home points starting from ``start_pose`` (``kwargs``:
+    its other arguments)."""
+    task = functools.partial(HandRotationTask, control=control, start_pose=start_pose)
     return simulate_rotation(driver, duration_s, gains=control.gains(gains), control_dt=control.control_dt_s,
                              physics=physics, task_type=task, **kwargs)
 
 
 class HandRotationTask(FingertipTask):
-    """``FingertipTask`` driving the fingers of a ``HandScenePhysics`` (roles thumb, index, middle, ring)."""
+    """``FingertipTask`` driving the fingers of a ``HandScenePhysics`` (roles thumb, index, middle, ring).
+    ``start_pose``: (joint name in the hand's model, angle in rad) pairs set before the inverse
+    kinematics; where it starts decides which of a finger's solutions it finds (none: qpos 0)."""
 
-    def __init__(self, *args, control: HandControl = HandControl(), **kwargs):
+    def __init__(self, *args, control: HandControl = HandControl(), start_pose=(), **kwargs):
         super().__init__(*args, **kwargs)
-        self.hand_control = control
+        self.hand_control, self.start_pose = control, tuple(start_pose)
 
     def initialize_episode(self, physics: HandScenePhysics):
         data = physics.data
+        for name, angle in self.start_pose:
+            data.qpos[physics.bind(physics.hand.root.find("joint", name)).qposadr] = angle
         for role, home in zip(FINGERS, physics.spec.home_points()):
             reach(physics, role, home)
         data.qvel[:] = 0.0

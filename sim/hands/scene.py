@@ -54,10 +54,12 @@ class HandScenePhysics(HandPhysics):
 def rotation_scene(hand: Hand, spec: ModelSpec, mount) -> mjcf.RootElement:
     """The rig's world with ``hand`` attached palm up, its root frame at ``mount`` (world, m)."""
     root = build_world(spec, f"{hand.description.name}_rotation")
-    # The hand's colliding geoms touch the object and one another, never the floor it stands in.
+    # The hand's colliding geoms touch the object, never the floor it stands in, and one another
+    # unless the hand's model says not (conaffinity 0: only its explicit <pair>s).
     for geom in hand.root.find_all("geom"):
         if geom.contype != 0 or geom.conaffinity != 0:  # unset (None) is MuJoCo's default 1: colliding
-            geom.contype, geom.conaffinity = TIP_COLLISION_BITS, TIP_COLLISION_BITS
+            geom.contype = TIP_COLLISION_BITS
+            geom.conaffinity = 0 if geom.conaffinity == 0 else TIP_COLLISION_BITS
     frame = root.attach(hand.root)
     frame.pos, frame.euler = tuple(float(v) for v in mount), hand.description.palm_up_euler
     return root
@@ -91,14 +93,14 @@ def reach(physics: HandPhysics, role: str, target, iterations: int = IK_ITERATIO
     return float(np.linalg.norm(target - physics.tip_points()[i]))
 
 
-def _worst_residual(physics: HandPhysics, spec: ModelSpec) -> float:
+def _worst_residual(physics: HandPhysics, spec: ModelSpec, arc_rad: float = REACH_ARC_RAD) -> float:
     """The worst reach residual over the home points and the contact circle's arcs (from each home
     point, in turn, as a finger moves in the rotation)."""
     worst = 0.0
     mujoco.mj_resetData(physics.model.ptr, physics.data.ptr)
     for role, home in zip(FINGERS, spec.home_points()):
         worst = max(worst, reach(physics, role, home))
-    for offset in (0.0, -REACH_ARC_RAD, REACH_ARC_RAD):
+    for offset in (0.0, -arc_rad, arc_rad):
         for role, target in zip(FINGERS, home_targets(spec, offset)):
             worst = max(worst, reach(physics, role, target))
         for role, home in zip(FINGERS, spec.home_points()):
@@ -106,9 +108,10 @@ def _worst_residual(physics: HandPhysics, spec: ModelSpec) -> float:
     return worst
 
 
-def place_hand(hand_factory, spec: ModelSpec) -> tuple[float, float, float]:
-    """The mount (world position of the hand's root frame) of least worst reach residual, searched
-    around the point that puts the object's axis over the tips' centroid in the hand's mid pose."""
+def place_hand(hand_factory, spec: ModelSpec, arc_rad: float = REACH_ARC_RAD) -> tuple[float, float, float]:
+    """The mount (world position of the hand's root frame) of least worst reach residual (over the
+    home points and ``arc_rad`` either side on the contact circle), searched around the point that
+    puts the object's axis over the tips' centroid in the hand's mid pose."""
     hand = hand_factory()
     root = rotation_scene(hand, spec, (0.0, 0.0, 0.0))
     physics = HandPhysics.from_hand(hand, root)
@@ -123,7 +126,7 @@ def place_hand(hand_factory, spec: ModelSpec) -> tuple[float, float, float]:
         for depth in MOUNT_DEPTH_M:
             mount = (round(x - centre_x, 6), round(-centre_y, 6), round(spec.center_height_m - depth, 6))
             frame.pos = mount
-            residual = _worst_residual(physics, spec)
+            residual = _worst_residual(physics, spec, arc_rad)
             if best is None or residual < best[0] - 1e-9:
                 best = (residual, mount)
     return best[1]

@@ -25,7 +25,8 @@ Tips: each distal body's one colliding capsule, ``C_ffdistal``, ``C_mfdistal``, 
 7.05 mm, half-length 12 mm), ``C_thdistal`` (9.18, 13 mm).  The hand's C_* geoms (capsules, palm
 boxes, the forearm's convex mesh) have contype 1, conaffinity 0: they touch any geom of conaffinity 1
 (an object) and one another only in the gym's 19 explicit pairs (the thumb against the others,
-neighbouring links; condim 1).  The visual meshes and the 1 mm boxes V_thbase, V_thhub touch nothing.
+neighbouring links; condim 1).  The visual meshes and the 1 mm boxes V_thbase, V_thhub touch nothing
+(each geom's contype, conaffinity written on it).  Ch. 5: SHADOW_MOUNT_M, SHADOW_CONTROL, SHADOW_START_POSE.
 """
 from __future__ import annotations
 
@@ -37,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from sim.hands import FingerDescription, Hand, HandDescription, HandError, load_hand
+from sim.hands.rotation import HandControl
 
 import mujoco  # noqa: E402  (after sim.hands, which selects the GL backend)
 from dm_control import mjcf  # noqa: E402
@@ -117,7 +119,18 @@ def shadow_root() -> mjcf.RootElement:
         geom = root.find("geom", f"{PREFIX}{name}")
         geom.contype, geom.conaffinity = 0, 0
     _motors(root)
+    _explicit_collision(root)
     return root
+
+
+def _explicit_collision(root: mjcf.RootElement) -> None:
+    """Each geom's contype and conaffinity, as compiled from its class, set on the geom itself: a
+    reader of the element (``sim.hands.scene.rotation_scene``) sees an unset attribute as MuJoCo's
+    default 1, which would make the 24 visual meshes (class D_Vizual: 0, 0) collide."""
+    physics = mjcf.Physics.from_mjcf_model(root)
+    for geom in root.find_all("geom"):
+        bound = physics.bind(geom)
+        geom.contype, geom.conaffinity = int(bound.contype), int(bound.conaffinity)
 
 
 def _joints(finger: str, numbers) -> tuple[str, ...]:
@@ -135,6 +148,10 @@ HELD = _joints("LF", (4, 3, 2, 1, 0)) + _joints("WR", (1, 0))
 
 SHADOW_RIGHT = HandDescription(
     name="shadow_right",
+    # Palm up, fingers along -x (the thumb at the Ch. 5 thumb's +x) and pitched 0.3 rad about y: flat
+    # (0, 0, π), no mount lets the thumb and ring reach their home points within 7 mm with no link
+    # inside the object; pitched, all four reach them within 0.6 mm (research/shadow_rotation.py).
+    palm_up_euler=(0.0, 0.3, float(np.pi)),
     mjcf=(_folder() or Path(PACKAGE, "envs", "assets", "hand")) / HAND_XML,
     fingers=(_finger("thumb", "TH", (4, 3, 2, 1, 0), (4, 3, 2, 1, 0)),
              _finger("index", "FF", (3, 2, 1, 0), (3, 2, 1)),
@@ -150,6 +167,23 @@ SHADOW_RIGHT = HandDescription(
            "removed: the reach task's floor plane and target/finger marker sites",
            "the mount moved and turned: the palm's origin at the world's origin, fingers +x, palm normal +z",
            "V_thbase and V_thhub (1 mm boxes) made non-colliding; the gym's jointpos and touch sensors kept"))
+
+
+# The hand's root frame (world, m) under the 65 mm cylinder for SHADOW_RIGHT and SHADOW_START_POSE:
+# of a 1 cm grid, the mount whose home poses put no link more than 1.5 mm into the object with the
+# least worst home residual (0.6 mm, the ring).  sim.hands.scene.place_hand, blind to the links,
+# takes (0.146, 0, 0.07) at (0, 0, π): the middle finger's links 30 mm inside the object.
+SHADOW_MOUNT_M = (0.10, -0.01, 0.01)
+
+# The Shadow's HandControl: the Allegro's period, damping compensation and sweep, but Eq. 5.7's grip
+# bound 5.5 N (Allegro 4): the 0.72–0.9 N m J1/J2 motors over the 70–100 mm levers are 7–10 N at
+# the tip; at 4 N the cylinder sinks onto the middle links and subjects A, B, C drop (5.5: C alone).
+SHADOW_CONTROL = HandControl(grip_max_n=5.5)
+# Where the inverse kinematics to the home points starts (``simulate_hand_rotation``'s start_pose):
+# J1 0.8, J0 0.9 rad (index, middle, ring).  From qpos 0 it straightens the middle finger through
+# the object's lower half; curled, it wraps under and up the far side.
+SHADOW_START_POSE = tuple((f"{PREFIX}{code}J{n}", angle) for code in ("FF", "MF", "RF")
+                          for n, angle in ((1, 0.8), (0, 0.9)))
 
 
 def load_shadow() -> Hand:
