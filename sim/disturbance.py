@@ -19,6 +19,11 @@ changes over the cycle.  The network is the thesis' Table 5.1 constants on
 rule: ``sim.fingertip_rotation.thesis_chapter5_network``) unless ``network`` names a fitted one.  What the test finds
 and why: docs/disturbance.md (research/disturbance_sweep.py reproduces its numbers).  The measures
 of each run and the Fig. 5.8 verdict are ``sim.disturbance_analysis``'s.
+
+The 17 runs (8 onsets with and without the feedback, the undisturbed run) are two chains: until
+its push acts a run is the undisturbed run of its feedback law, so each chain simulates that once
+and branches each push off a copy of its state (``simulate_runs``), simulating each stretch once;
+every number is the one a run from the start gives (tests/test_disturbance_branching.py).
 """
 from __future__ import annotations
 
@@ -32,8 +37,8 @@ from pipeline.settings import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, Pa
 
 from .disturbance_analysis import disturbance_summary, phase_map_row, thesis_fig_5_8
 from .fingertip import Params as FingertipParams, read_network
-from .fingertip_rotation import (CpgDriver, Disturbance, Episode, rotation_metrics, simulate_rotation,
-                                 thesis_chapter5_network)
+from .fingertip_rotation import (CpgDriver, Disturbance, Episode, rotation_metrics, simulate_branches,
+                                 simulate_rotation, thesis_chapter5_network)
 from .fingertip_model import ControlGains, FeedbackLaw
 
 RUNS = ("with_feedback", "without_feedback")
@@ -112,12 +117,44 @@ def phase_map_pushes(params: Params, period_s: float) -> list[Params]:
                     duration_s=params.duration_s + k * period_s / n) for k in range(n)]
 
 
+def simulate_runs(network, runs: list[tuple[FeedbackLaw | None, Params]], fingertip: FingertipParams,
+                  map_runs=map) -> list[Episode]:
+    """The episode of each (feedback, push) of ``runs`` on ``push.fingertip_for_disturbance(fingertip)``,
+    as ``_simulate`` gives it from the start (the same numbers to the bit), with what runs share
+    simulated once: runs of one feedback law and one model differ only in their pushes, so each such
+    group is one chain (``sim.fingertip_rotation.simulate_branches``: one run without a push, each
+    pushed run a copy of it from its push on).  ``map_runs`` may be a context's parallel map (the
+    chains side by side)."""
+    groups: list[tuple[tuple, list[int]]] = []  # ((feedback, model), indices into runs)
+    for i, (feedback, push) in enumerate(runs):
+        key = (feedback, push.fingertip_for_disturbance(fingertip))
+        for known, indices in groups:
+            if known == key:
+                indices.append(i)
+                break
+        else:
+            groups.append((key, [i]))
+    chains = [(network, feedback, model, [runs[i][1] for i in indices]) for (feedback, model), indices in groups]
+    episodes: list[Episode | None] = [None] * len(runs)
+    for (_, indices), chain in zip(groups, map_runs(_simulate_chain, chains)):
+        for i, episode in zip(indices, chain):
+            episodes[i] = episode
+    return episodes
+
+
 def simulate_pairs(network, pushes: list[Params], fingertip: FingertipParams, map_runs=map) -> list[dict[str, Episode]]:
-    """Both runs (with and without the feedback) for each push, on ``push.fingertip_for_disturbance(fingertip)``;
-    ``map_runs`` may be a context's parallel map (all runs side by side)."""
-    arguments = [(network, push.feedback() if name == "with_feedback" else None, push, push.fingertip_for_disturbance(fingertip))
-                 for push in pushes for name in RUNS]
-    episodes = list(map_runs(_simulate, arguments))
+    """Both runs (with and without the feedback) for each push, on ``push.fingertip_for_disturbance(fingertip)``
+    (``simulate_runs``); ``map_runs`` may be a context's parallel map."""
+    episodes = simulate_runs(network, _paired(pushes), fingertip, map_runs)
+    return _pairs(episodes)
+
+
+def _paired(pushes: list[Params]) -> list[tuple[FeedbackLaw | None, Params]]:
+    """(feedback, push) of the runs of ``RUNS`` for each push, in that order."""
+    return [(push.feedback() if name == "with_feedback" else None, push) for push in pushes for name in RUNS]
+
+
+def _pairs(episodes: list[Episode]) -> list[dict[str, Episode]]:
     return [dict(zip(RUNS, episodes[i:i + len(RUNS)])) for i in range(0, len(episodes), len(RUNS))]
 
 
@@ -126,12 +163,25 @@ def simulate_pair(network, params: Params, fingertip: FingertipParams, map_runs=
     return simulate_pairs(network, [params], fingertip, map_runs)[0]
 
 
+def _push(params: Params) -> Disturbance | None:
+    return params.disturbance() if params.force_n > 0 else None  # none: no push window on its figures
+
+
 def _simulate(arguments) -> Episode:
+    """One run from the start: (network, feedback, push, fingertip) -> episode (what ``simulate_runs``
+    gives each run, by the long way)."""
     network, feedback, params, fingertip = arguments
     driver = CpgDriver(network, feedback, fingertip.control_dt_s)
-    push = params.disturbance() if params.force_n > 0 else None  # none: no push window on its figures
     return simulate_rotation(driver, params.duration_s, fingertip.model_spec(), fingertip.gains(),
-                             fingertip.control_dt_s, fingertip.settle_s, push)
+                             fingertip.control_dt_s, fingertip.settle_s, _push(params))
+
+
+def _simulate_chain(arguments) -> list[Episode]:
+    """The runs of one feedback law and model, (network, feedback, fingertip, pushes) -> their episodes."""
+    network, feedback, fingertip, pushes = arguments
+    driver = CpgDriver(network, feedback, fingertip.control_dt_s)
+    return simulate_branches(driver, [(push.duration_s, _push(push)) for push in pushes], fingertip.model_spec(),
+                             fingertip.gains(), fingertip.control_dt_s, fingertip.settle_s)
 
 
 def undisturbed_push(params: Params) -> Params:
@@ -214,10 +264,10 @@ def run(context, only=None) -> None:
     except ValueError as error:  # e.g. a fitted network that does not oscillate
         raise InputError(Defect(context.params_source, "disturbance.network", f"{params.network}: {error}")) from None
     pushes = phase_map_pushes(params, period)
-    calm = undisturbed_push(params)
-    arguments = [(network, params.feedback(), calm, calm.fingertip_for_disturbance(fingertip))]
-    episodes, *later = simulate_pairs(network, pushes, fingertip, context.map)
-    (undisturbed,) = context.map(_simulate, arguments)
+    # Every run of the test, the undisturbed one last: two chains (with and without the feedback).
+    *paired, undisturbed = simulate_runs(network, _paired(pushes) + [(params.feedback(), undisturbed_push(params))],
+                                         fingertip, context.map)
+    episodes, *later = _pairs(paired)
     result = write_outputs(episodes, params, fingertip, context.derived, context.map, list(zip(pushes[1:], later)),
                            undisturbed)
     for name in RUNS:

@@ -6,11 +6,15 @@
   rises and falls of that output are the motion triggers.
 - ``simulate_rotation(driver, duration_s, …) -> Episode`` runs the closed loop
   in dm_control: sensors → feedback → CPG → triggers → motions → forces → physics.
+  It is a ``ClosedLoop`` (the run that can stop, be copied and go on) run to the end;
+  ``simulate_branches`` gives the runs that differ only in their push, their common
+  start simulated once, to the same bits.
 - ``rotation_metrics(episode)`` gives the metrics.json keys of results.md but ``realtime_factor``,
   a wall-clock measurement kept apart (``timing``).
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field
@@ -252,52 +256,206 @@ def simulate_rotation(driver, duration_s: float, spec: ModelSpec = ModelSpec(), 
     (physics every ``spec.timestep_s``, the motor forces held), as ``sim.hand_model.simulate_hand``.
     ``physics`` and ``task_type``: another plant for the same controller (default the rig of
     ``spec``; ``sim.hands.rotation.HandRotationTask`` on a ``sim.hands.scene.HandScenePhysics``).
+    A ``ClosedLoop`` run to the end: runs that differ only in their push share their start
+    through ``simulate_branches``.
     """
-    physics = FingertipPhysics.of(spec) if physics is None else physics
-    spec = physics.spec
-    direction = rotation_direction(driver.contact_durations_s, driver.onset_phases)
-    task = task_type(driver, gains, control_dt, settle_s, direction, disturbance)
-    substeps = task.substeps(spec.timestep_s)
-    task.initialize_episode(physics)
-    n = int(round(duration_s / control_dt))
-    n_neurons = len(driver.neuron_fingers)
-    t = np.arange(n + 1) * control_dt
-    pose = np.zeros((n + 1, 7))  # object position and quaternion, as MuJoCo's free joint stores them
-    touch, s_z = np.zeros((n + 1, 4)), np.zeros((n + 1, 4))
-    y_log, s_log = np.zeros((n + 1, n_neurons)), np.zeros((n + 1, n_neurons))
-    mode = np.zeros((n + 1, 4), dtype=np.int8)
-    raw_model, data = physics.model.ptr, physics.data.ptr
-    pose_adr = slice(task._object_qpos, task._object_qpos + 7)
-    frame_times = sorted(frame_times_s)
-    frames = []
-    wall, cpu = time.perf_counter(), time.process_time()
-    times = t.tolist()
-    for k in range(n + 1):
+    loop = ClosedLoop(driver, spec, gains, control_dt, settle_s, disturbance, renderer, frame_times_s, physics,
+                      task_type)
+    loop.advance(int(round(duration_s / control_dt)))
+    episode = loop.episode()
+    loop.close()
+    return episode
+
+
+_KEEP = object()  # ClosedLoop.copy: keep the run's push
+
+
+class ClosedLoop:
+    """One closed-loop run of ``simulate_rotation`` that stops where asked, can be copied, and gives its
+    ``Episode`` so far: the physics, the controller (``task``, the driver in it) and the record.
+
+    ``advance(steps)`` runs the control loop on to ``steps`` control steps from the start;
+    ``episode()`` is what ``simulate_rotation`` returns for a run of that many steps (the same
+    numbers to the bit: ``simulate_rotation`` is this run advanced once).  ``copy(push)`` is the run
+    as it stands, to go on on its own, with another push that has not started yet: a push acts from
+    the first control step at or after its ``start_s`` (``steps_before``), so until then a pushed run
+    is the unpushed run step for step, and the runs of one driver and model that differ only in their
+    push can share everything before it (``simulate_branches``).
+
+    The copy is a physics of the same model (shared) whose MjData is the original's (``mj_copyData``:
+    positions, velocities, contacts, warm start, sensors), and a deep copy of the rest (the task's
+    modes and targets, the driver's CPG state, the record) with every reference to the original's
+    physics or MjData (the task's ``_data``, a hand task's ``_physics``) moved to the copy's.  Its
+    ``wall_s`` and ``cpu_s`` go on from the original's: an episode's times count the stretch it
+    shares.  A run that draws frames (``renderer``) is not copied (the renderer holds a GL context).
+    """
+
+    def __init__(self, driver, spec: ModelSpec = ModelSpec(), gains: ControlGains = ControlGains(),
+                 control_dt: float = 0.01, settle_s: float = 0.5, disturbance: Disturbance | None = None,
+                 renderer=None, frame_times_s=(), physics=None, task_type=FingertipTask):
+        self.physics = FingertipPhysics.of(spec) if physics is None else physics
+        self.driver, self.control_dt, self.settle_s = driver, control_dt, settle_s
+        self.direction = rotation_direction(driver.contact_durations_s, driver.onset_phases)
+        self.task = task_type(driver, gains, control_dt, settle_s, self.direction, disturbance)
+        self._substeps = self.task.substeps(self.physics.spec.timestep_s)
+        self.task.initialize_episode(self.physics)
+        self.renderer, self._frame_times, self.frames = renderer, sorted(frame_times_s), []
+        self.steps = 0  # control steps done; the physics is at time steps · control_dt
+        self.wall_s = self.cpu_s = 0.0  # spent advancing (a copy's include the original's)
+        # The record, one row per control step (the state before it), grown as the run goes on.
+        n_neurons = len(driver.neuron_fingers)
+        self._pose = np.zeros((0, 7))  # object position and quaternion, as MuJoCo's free joint stores them
+        self._touch, self._s_z = np.zeros((0, 4)), np.zeros((0, 4))
+        self._y, self._s = np.zeros((0, n_neurons)), np.zeros((0, n_neurons))
+        self._mode = np.zeros((0, 4), dtype=np.int8)
+
+    def _reserve(self, rows: int) -> None:
+        """Room in the record for ``rows`` rows (doubling, so a long run grows it a few times)."""
+        if rows <= len(self._pose):
+            return
+        rows = max(rows, 2 * len(self._pose))
+        for name in ("_pose", "_touch", "_s_z", "_y", "_s", "_mode"):
+            old = getattr(self, name)
+            new = np.zeros((rows, old.shape[1]), dtype=old.dtype)
+            new[:len(old)] = old
+            setattr(self, name, new)
+
+    def _record(self, k: int) -> None:
+        """Row ``k`` of the record: the state before control step ``k`` (and its frame, if one is due)."""
+        task = self.task
         # s_z: the vertical force on each fingertip, +z up (as FingertipPhysics.tip_sensor_forces).
-        pose[k], touch[k], s_z[k], mode[k] = data.qpos[pose_adr], task.tip_touch(), task.vertical_tip_forces(), task.mode
-        if frame_times and times[k] >= frame_times[0] - 1e-9 and renderer is not None:
-            frames.append((float(times[k]), renderer(physics)))
-            frame_times.pop(0)
-        if k == n:
-            y_log[k], s_log[k] = y_log[k - 1], s_log[k - 1]
-            break
-        task.control_step()
-        y_log[k], s_log[k] = task.y, task.s
-        mujoco.mj_step(raw_model, data, substeps)
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    handover = task.handover_step
-    cycle_starts = np.empty(0)
-    if driver.cycle_start_finger is not None:
-        y = y_log[handover:, list(driver.neuron_fingers).index(driver.cycle_start_finger)]
-        rises = handover + 1 + np.flatnonzero(motion_triggers(y[:-1], y[1:])[0])  # its contact commands
-        cycle_starts = np.concatenate([[max(0.0, t[handover] - control_dt)], t[rises]])
-    position, quaternion = pose[:, :3].copy(), pose[:, 3:].copy()
-    yaw, tilt = physics_util.yaw_and_tilt(quaternion)
-    if renderer is not None and hasattr(renderer, "close"):
-        renderer.close()
-    return Episode(t, position, quaternion, yaw, tilt, touch, s_z, y_log, s_log, mode, tuple(driver.neuron_fingers),
-                   driver.period_s, settle_s, task.o_d.copy(), wall, cpu, direction, disturbance,
-                   frames, driver.cycle_start_finger, cycle_starts)
+        adr = task._object_qpos
+        self._pose[k], self._touch[k], self._s_z[k], self._mode[k] = (
+            task._data.qpos[adr:adr + 7], task.tip_touch(), task.vertical_tip_forces(), task.mode)
+        if self._frame_times and k * self.control_dt >= self._frame_times[0] - 1e-9 and self.renderer is not None:
+            self.frames.append((float(k * self.control_dt), self.renderer(self.physics)))
+            self._frame_times.pop(0)
+
+    def steps_before(self, time_s: float) -> int:
+        """How many control steps start before ``time_s`` (k · control_dt < time_s, as the task
+        compares times): a push from ``time_s`` on acts from this step on."""
+        dt = self.task.control_dt
+        k = max(0, math.ceil(time_s / dt))
+        while k > 0 and (k - 1) * dt >= time_s:
+            k -= 1
+        while k * dt < time_s:
+            k += 1
+        return k
+
+    def advance(self, steps: int) -> None:
+        """Run the closed loop on until ``steps`` control steps are done (no fewer than now)."""
+        if steps < self.steps:
+            raise ValueError(f"the run is at step {self.steps}, past {steps}")
+        self._reserve(steps + 1)
+        task, substeps = self.task, self._substeps
+        raw_model, data = self.physics.model.ptr, self.physics.data.ptr
+        y_log, s_log = self._y, self._s
+        wall, cpu = time.perf_counter(), time.process_time()
+        for k in range(self.steps, steps):
+            self._record(k)
+            task.control_step()
+            y_log[k], s_log[k] = task.y, task.s
+            mujoco.mj_step(raw_model, data, substeps)
+        self.wall_s += time.perf_counter() - wall
+        self.cpu_s += time.process_time() - cpu
+        self.steps = steps
+
+    def episode(self) -> Episode:
+        """The run from its start to now (the state now its last row), as ``simulate_rotation``
+        returns it; the run can go on after it."""
+        n, driver, dt = self.steps, self.driver, self.control_dt
+        self._reserve(n + 1)
+        self._record(n)
+        # The last row has no control step of its own: it repeats the outputs and feedback before it.
+        self._y[n], self._s[n] = (self._y[n - 1], self._s[n - 1]) if n else (0.0, 0.0)
+        t = np.arange(n + 1) * dt
+        y_log, s_log = self._y[:n + 1].copy(), self._s[:n + 1].copy()
+        handover = self.task.handover_step
+        cycle_starts = np.empty(0)  # also before the hand-over (a run read that early)
+        if driver.cycle_start_finger is not None and handover <= n:
+            y = y_log[handover:, list(driver.neuron_fingers).index(driver.cycle_start_finger)]
+            rises = handover + 1 + np.flatnonzero(motion_triggers(y[:-1], y[1:])[0])  # its contact commands
+            cycle_starts = np.concatenate([[max(0.0, t[handover] - dt)], t[rises]])
+        pose = self._pose[:n + 1]
+        position, quaternion = pose[:, :3].copy(), pose[:, 3:].copy()
+        yaw, tilt = physics_util.yaw_and_tilt(quaternion)
+        return Episode(t, position, quaternion, yaw, tilt, self._touch[:n + 1].copy(), self._s_z[:n + 1].copy(),
+                       y_log, s_log, self._mode[:n + 1].copy(), tuple(driver.neuron_fingers), driver.period_s,
+                       self.settle_s, self.task.o_d.copy(), self.wall_s, self.cpu_s, self.direction,
+                       self.task.disturbance, list(self.frames), driver.cycle_start_finger, cycle_starts)
+
+    def close(self) -> None:
+        """Close the renderer, if any."""
+        if self.renderer is not None and hasattr(self.renderer, "close"):
+            self.renderer.close()
+
+    def copy(self, disturbance=_KEEP) -> "ClosedLoop":
+        """This run as it stands, to be advanced on its own; with ``disturbance`` (a ``Disturbance``
+        or None), the copy's push is that one.  A push is replaced only while neither has acted:
+        no control step done at or after its start."""
+        if self.renderer is not None:
+            raise ValueError("a run that draws frames is not copied (its renderer holds a GL context)")
+        if disturbance is not _KEEP:
+            for push in (self.task.disturbance, disturbance):
+                if push is not None and self.steps > self.steps_before(push.start_s):
+                    raise ValueError(f"the run is at {self.steps * self.control_dt:g} s, past the push at "
+                                     f"{push.start_s:g} s: the pushes differ in what is done")
+        physics = self.physics
+        twin = _copy_physics(physics)
+        memo = {id(physics): twin, id(physics.data): twin.data, id(physics.data.ptr): twin.data.ptr,
+                id(physics.model): twin.model, id(physics.model.ptr): twin.model.ptr}
+        for name, value in vars(physics).items():  # the model side (spec, mjcf_model, ...) shared, not copied
+            if name in vars(twin) and vars(twin)[name] is value:
+                memo[id(value)] = value
+        copied = copy.deepcopy(self, memo)
+        if disturbance is not _KEEP:
+            copied.task.disturbance = disturbance
+        return copied
+
+
+def _copy_physics(physics):
+    """A physics of the same (shared) model in the same state to the bit: dm_control's
+    ``copy(share_model=True)``, whose MjData is then overwritten with the original's
+    (``mj_copyData``), since dm_control's copy recomputes the forward dynamics at the current
+    positions (``after_reset``) where the original holds what its last ``mj_step`` left (the
+    sensors and contacts of the step's start).  What a subclass set on the original after it was
+    built (``FingertipPhysics``' spec and mjcf_model) is set on the copy too, the same objects."""
+    twin = physics.copy(share_model=True)
+    mujoco.mj_copyData(twin.data.ptr, physics.model.ptr, physics.data.ptr)
+    for name, value in vars(physics).items():
+        if name not in vars(twin) and name != "_contexts":  # rendering contexts stay the original's
+            setattr(twin, name, value)
+    return twin
+
+
+def simulate_branches(driver, runs, spec: ModelSpec = ModelSpec(), gains: ControlGains = ControlGains(),
+                      control_dt: float = 0.01, settle_s: float = 0.5, physics=None,
+                      task_type=FingertipTask) -> list[Episode]:
+    """``simulate_rotation(driver, duration_s, spec, gains, control_dt, settle_s, push)`` for each
+    ``(duration_s, push)`` of ``runs`` (push a ``Disturbance`` or None), each as if from a fresh
+    copy of ``driver``: the same episodes to the bit, with what they share simulated once.
+
+    Until its push acts (``ClosedLoop.steps_before``) a pushed run is the run without a push, so
+    one run without a push (driven by ``driver``) goes on to the latest branch point, and each run
+    is a ``ClosedLoop.copy`` of it taken where its push starts, with its push, advanced to its own
+    end (a run without a push, or whose push starts after its end, is that run at its end).
+    Each episode's ``wall_s`` and ``cpu_s`` count the stretch it shares with the others.
+    """
+    base = ClosedLoop(driver, spec, gains, control_dt, settle_s, physics=physics, task_type=task_type)
+    ends = [int(round(duration_s / control_dt)) for duration_s, _ in runs]
+    forks = [end if push is None else min(end, base.steps_before(push.start_s))
+             for end, (_, push) in zip(ends, runs)]
+    episodes: list[Episode | None] = [None] * len(runs)
+    for i in sorted(range(len(runs)), key=forks.__getitem__):
+        base.advance(forks[i])
+        push = runs[i][1]
+        if push is None:
+            episodes[i] = base.episode()
+        else:
+            branch = base.copy(push)
+            branch.advance(ends[i])
+            episodes[i] = branch.episode()
+    return episodes
 
 
 def rotation_metrics(episode: Episode, drop_distance_m: float = 0.02) -> dict:
