@@ -167,7 +167,7 @@ def _outputs(repo: Path) -> dict[str, bytes]:
 
 
 # Files no stage declares, so DVC neither caches nor restores them (see README, DVC).
-UNDECLARED = re.compile(r"derived/sim/[^/]+/fsr\.mcap")
+UNDECLARED = re.compile(r"derived/(sim/[^/]+|robot_hand/[^/]+/[^/]+)/fsr\.mcap")
 
 
 def _declared(files: dict[str, bytes]) -> dict[str, bytes]:
@@ -212,7 +212,8 @@ def test_repro_runs_all_then_nothing_then_only_the_changed_or_new_subject(reprod
     repo_copy, first = reproduced
     assert {"raw", "validate@A", "validate@B", "validate-collect", "grasp@A", "grasp-collect", "contact@A_d65",
             "contact@B_d65", "contact-collect", "cpg@A_d65", "cpg@B_d65", "cpg-collect", "fingertip@A_d65", "fingertip@B_d65",
-            "disturbance", "size_sweep", "report"} <= first
+            "disturbance", "size_sweep", "robot_hand@allegro_right-A_d65", "robot_hand@allegro_right-B_d65",
+            "report"} <= first
     assert (repo_copy / "reports" / "index.html").is_file()
     # The per-subject parts and their collect give the bytes of the whole stage in one process.
     whole = tmp_path / "whole"
@@ -230,7 +231,7 @@ def test_repro_runs_all_then_nothing_then_only_the_changed_or_new_subject(reprod
     third = _ran(_repro(repo_copy))
     # raw: DVC records the study's new state (its command leaves an existing study alone).
     assert third == {"raw", "validate@B", "validate-collect", "contact@B_d65", "contact-collect", "cpg@B_d65",
-                     "cpg-collect", "fingertip@B_d65", "report"}
+                     "cpg-collect", "fingertip@B_d65", "robot_hand@allegro_right-B_d65", "report"}
     # A new subject C (rotate runs only) dropped into raw/: --check fails until `fingergait study`.
     shutil.copytree(other / "sub-C", repo_copy / "raw" / "sub-C")
     with (repo_copy / "raw" / "participants.tsv").open("a") as participants:
@@ -242,7 +243,7 @@ def test_repro_runs_all_then_nothing_then_only_the_changed_or_new_subject(reprod
     fourth = _ran(_repro(repo_copy))
     # C's items, then the collects (grasp-collect too: it reads participants.tsv, which lists C now).
     assert fourth == {"raw", "validate@C", "validate-collect", "contact@C_d65", "contact-collect", "cpg@C_d65",
-                      "cpg-collect", "fingertip@C_d65", "grasp-collect", "report"}
+                      "cpg-collect", "fingertip@C_d65", "robot_hand@allegro_right-C_d65", "grasp-collect", "report"}
     assert (repo_copy / "derived" / "sim" / "C_d65" / "metrics.json").is_file()
 
 

@@ -2,7 +2,8 @@
 
 The thesis' Table 5.1 network (no fit needed) drives the vendored Allegro under the fingertip
 rig's 65 mm cylinder; research/allegro_rotation.py runs the demo subjects' fitted networks for
-the full 60 s (every one turns the cylinder over 16 rad without a drop).
+the full 60 s (every one turns the cylinder over 2π without a drop, its pattern error against the
+subject's human pattern at most 0.30).
 """
 from __future__ import annotations
 
@@ -38,8 +39,39 @@ def test_the_allegro_holds_and_turns_the_cylinder(mount):
     episode = simulate_hand_rotation(CpgDriver(thesis_chapter5_network(), FeedbackLaw()), 12.0, physics)
     metrics = rotation_metrics(episode)
     assert not metrics["dropped"] and metrics["max_tilt_rad"] < 0.35
-    assert abs(metrics["rotation_rad"]) > 1.0  # the 60 s run turns 9.4 rad (research/allegro_rotation.json)
+    assert abs(metrics["rotation_rad"]) > 1.0  # the 60 s run turns 7.2 rad (research/allegro_rotation.json)
     assert np.all(episode.touch.max(axis=0) > 0.1)  # every finger takes part
     # the rig, same network and feedback, turns the same way
     rig = simulate_rotation(CpgDriver(thesis_chapter5_network(), FeedbackLaw()), 12.0)
     assert np.sign(rotation_metrics(rig)["rotation_rad"]) == np.sign(metrics["rotation_rad"])
+
+
+def test_each_finger_approaches_and_releases_with_its_own_radial_damping_times_the_speed(mount):
+    """HandControl.free_speed_m_s: a finger's set approach (release) force is the speed times its tip's
+    radial damping at its home point; the Allegro's thumb is the most damped (research/allegro_rotation.py)."""
+    from sim.fingertip_model import APPROACH, BACK, RELEASE, ControlGains
+    from sim.hands.rotation import HandRotationTask
+
+    control = HandControl()
+    physics = HandScenePhysics.of(described_hand(ALLEGRO_RIGHT), SPEC, mount)
+    task = HandRotationTask(CpgDriver(thesis_chapter5_network(), FeedbackLaw()), control.gains(ControlGains()),
+                            control.control_dt_s, control=control)
+    task.initialize_episode(physics)
+    damping = task.radial_damping(physics)
+    assert np.allclose(task.free_forces_n, control.free_speed_m_s * damping)
+    assert np.argmax(damping) == 0 and damping[0] > 2 * damping[1:].max()
+    task.mode = [APPROACH, RELEASE, BACK, BACK]
+    rig = [0.0] * 12
+    forces = np.array(task._free_motion_forces(rig)).reshape(4, 3)
+    centre = physics.data.qpos[task._object_qpos:task._object_qpos + 2]
+    radial = task.tip_points()[:, :2] - centre
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    gains = task.gains
+    assert np.isclose(forces[0, :2] @ radial[0], -(task.free_forces_n[0] - gains.approach_force_n))
+    assert np.isclose(forces[1, :2] @ radial[1], task.free_forces_n[1] - gains.release_force_n)
+    assert not forces[2:].any()  # a finger on its way back keeps the rig's law
+    rig_control = HandControl(free_speed_m_s=None)
+    task = HandRotationTask(CpgDriver(thesis_chapter5_network(), FeedbackLaw()), rig_control.gains(ControlGains()),
+                            rig_control.control_dt_s, control=rig_control)
+    task.initialize_episode(HandScenePhysics.of(described_hand(ALLEGRO_RIGHT), SPEC, mount))
+    assert task.free_forces_n is None

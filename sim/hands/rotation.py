@@ -15,21 +15,27 @@ the spring and damper alone.  No inertia shaping: f acts on the tip's own inerti
 go to the finger's actuators through ``HandPhysics.joint_torques_to_ctrl``.  Each episode
 starts with every finger at its home point by inverse kinematics (``sim.hands.scene.reach``).
 
+The set approach and release forces (the rig's f_appr, f_rele) become, per finger, the force
+that moves its tip at ``HandControl.free_speed_m_s`` through its radial damping at its home point
+(``HandRotationTask.radial_damping``): a hand's fingers differ in it (the Allegro's thumb 2-4
+times the others), and the approach's delay is what sets each contact's onset.
+
 ``HandControl`` holds what a hand changes of the rig's control (period, sweep, grip bound,
-damping compensation); its defaults are the Allegro's, with the measurements behind them
+damping compensation, approach and release speed); its defaults are the Allegro's, with the measurements behind them
 beside each field.  ``simulate_hand_rotation`` runs ``simulate_rotation`` with them.
 """
 from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from pipeline.settings import POSITIVE, Interval, Settings
-from sim.fingertip_model import FINGERS, ControlGains, FingertipTask
+from pipeline.settings import POSITIVE, Interval, Settings, optional
+from sim.fingertip_model import APPROACH, FINGERS, RELEASE, ControlGains, FingertipTask
 from sim.fingertip_rotation import Episode, simulate_rotation
 from sim.hands.scene import HandScenePhysics, reach
 
@@ -60,11 +66,28 @@ class HandControl(Settings):
     # collide, and contacts off the tip geoms are not sensed).
     finger_sweep_rad: float = 0.3
     # Eq. 5.7's grip bound (rig: 8 N): the ±0.7 N m motors over the thumb's 0.125 m lever are 5.6 N
-    # at the tip; 4 N leaves the rest to the tangential and vertical laws (at 8 N they saturate).
-    grip_max_n: float = 4.0
+    # at the tip (at 8 N they saturate).  2.5 N, not 4: the grip peaks while a finger that has just
+    # landed pushes against one at its sweep's end, then falls to 0.3-0.8 N; at 4 N the index's touch
+    # level is 2.75-2.91 N and the contact stage's two-level rule (release level + 5-15 % of the span)
+    # puts its release threshold at 0.41-1.04 N, so its late, light contact reads as released
+    # (subjects B, C, D: the index 0.20-0.22 of the cycle off the human pattern).  At 2.5 N its touch
+    # level is 1.60-1.78 N, every contact ends at its return command, and no subject drops the object
+    # (research/allegro_rotation.py).
+    grip_max_n: float = 2.5
+    # The speed (m/s) at which each finger's set approach and release forces (the rig's f_appr, f_rele:
+    # 0.4 N for every 50 g fingertip, whose only damping is kv_back 2 N s/m) move its tip: each force
+    # becomes this speed times the tip's radial damping at its home point (its joints' uncancelled
+    # damping seen at the tip, plus kv_back).  None: the rig's forces.  The Allegro's radial damping
+    # is 18.7 N s/m at the thumb, 4.8-7.5 at the others (+2): at 0.4 N the thumb crosses the 6 mm
+    # clearance at 19 mm/s, the others at 42-59, so its contacts start 0.03-0.08 of a cycle later
+    # than theirs, shifting every phase measured from its onset.  0.12 m/s: the rig's tips cross the
+    # clearance in 0.05-0.063 of a 0.8 s cycle (40-50 ms), about 0.12-0.15 m/s; on the Allegro its
+    # forces are thumb 2.5 N, index 1.1, middle 0.8, ring 1.1, and each finger touches 0.04-0.06 of a
+    # cycle after its contact command (0.4 N: thumb 0.07-0.08, middle 0.13, ring 0.14).
+    free_speed_m_s: float | None = 0.12
 
     CONSTRAINTS = {"control_dt_s": POSITIVE, "damping_compensation": Interval(0, 1),
-                   "finger_sweep_rad": POSITIVE, "grip_max_n": POSITIVE}
+                   "finger_sweep_rad": POSITIVE, "grip_max_n": POSITIVE, "free_speed_m_s": optional(POSITIVE)}
 
     def gains(self, gains: ControlGains) -> ControlGains:
         """The rig's ``gains`` with this hand's sweep and grip bound."""
@@ -104,6 +127,35 @@ class HandRotationTask(FingertipTask):
         physics.forward()
         super().initialize_episode(physics)
         self._q_home = [np.array(data.qpos[qpos]) for qpos in self._qpos]
+        self.free_forces_n = self.free_forces(physics)
+
+    def radial_damping(self, physics: HandScenePhysics) -> np.ndarray:
+        """(4,) each finger's damping (N s/m) along the horizontal radius at its current pose (the home
+        point at the episode's start): its joints' damping less the compensated part, seen at the tip
+        point through J (1 / (e_r J D⁻¹ Jᵀ e_r)), plus the rig's kv_back; inf for a finger with an
+        undamped joint."""
+        points = self.tip_points()
+        damping = np.zeros(4)
+        for k, (body, dofs) in enumerate(zip(self._body, self._dofs)):
+            joint = (1.0 - self.hand_control.damping_compensation) * self._damping[k]
+            radius = np.array([points[k][0], points[k][1], 0.0])
+            radius /= np.linalg.norm(radius)
+            if not np.all(joint > 0):
+                damping[k] = np.inf
+                continue
+            mujoco.mj_jac(self._model, self._data, self._jacp, None, points[k], body)
+            jacobian = self._jacp[:, dofs]
+            damping[k] = 1.0 / (radius @ jacobian @ np.diag(1.0 / joint) @ jacobian.T @ radius) + self.gains.kv_back
+        return damping
+
+    def free_forces(self, physics: HandScenePhysics) -> list[float] | None:
+        """Per finger the set approach and release force (N) of ``HandControl.free_speed_m_s``, or None:
+        the rig's ``approach_force_n`` and ``release_force_n``."""
+        speed = self.hand_control.free_speed_m_s
+        if speed is None:
+            return None
+        return [float(speed * c) if np.isfinite(c) else float(self.gains.approach_force_n)
+                for c in self.radial_damping(physics)]
 
     def _bind_addresses(self, physics: HandScenePhysics):
         self.spec = spec = physics.spec
@@ -160,6 +212,8 @@ class HandRotationTask(FingertipTask):
 
     def actuate(self, forces: list[float]) -> None:
         data, compensation = self._data, self.hand_control.damping_compensation
+        if self.free_forces_n is not None:
+            forces = self._free_motion_forces(forces)
         for k, (jacobian, qpos, dofs) in enumerate(zip(self._jacobians, self._qpos, self._dofs)):
             qdot = data.qvel[dofs]
             posture = POSTURE_STIFFNESS_NM * (self._q_home[k] - data.qpos[qpos]) - POSTURE_DAMPING_NMS * qdot
@@ -173,6 +227,27 @@ class HandRotationTask(FingertipTask):
             held = self._physics.held_dofs
             data.qfrc_applied[held] = (POSTURE_STIFFNESS_NM * (self._held_home - data.qpos[self._held_qpos])
                                        - POSTURE_DAMPING_NMS * data.qvel[held] + data.qfrc_bias[held])
+
+    def _free_motion_forces(self, forces: list[float]) -> list[float]:
+        """``forces`` with each approaching (releasing) finger's set inward (outward) force
+        ``free_forces_n`` in place of the rig's ``approach_force_n`` (``release_force_n``)."""
+        mode, gains, data = self.mode, self.gains, self._data
+        moving = [k for k in range(4) if mode[k] in (APPROACH, RELEASE)]
+        if not moving:
+            return forces
+        forces = list(forces)
+        points = self.tip_points()
+        cx, cy = data.qpos[self._object_qpos], data.qpos[self._object_qpos + 1]
+        for k in moving:
+            rx, ry = points[k][0] - cx, points[k][1] - cy
+            rho = math.hypot(rx, ry)
+            if mode[k] == APPROACH:
+                extra = -(self.free_forces_n[k] - gains.approach_force_n)
+            else:
+                extra = self.free_forces_n[k] - gains.release_force_n
+            forces[3 * k] += extra * rx / rho
+            forces[3 * k + 1] += extra * ry / rho
+        return forces
 
     def tip_touch(self) -> np.ndarray:
         return self._data.sensordata[self._touch_adr]

@@ -176,9 +176,11 @@ SHADOW_RIGHT = HandDescription(
 SHADOW_MOUNT_M = (0.10, -0.01, 0.01)
 
 # The Shadow's HandControl: the Allegro's period, damping compensation and sweep, but Eq. 5.7's grip
-# bound 5.5 N (Allegro 4): the 0.72–0.9 N m J1/J2 motors over the 70–100 mm levers are 7–10 N at
-# the tip; at 4 N the cylinder sinks onto the middle links and subjects A, B, C drop (5.5: C alone).
-SHADOW_CONTROL = HandControl(grip_max_n=5.5)
+# bound 5.5 N (Allegro 2.5): the 0.72–0.9 N m J1/J2 motors over the 70–100 mm levers are 7–10 N at
+# the tip; at 4 N the cylinder sinks onto the middle links and subjects A, B, C drop (5.5: C alone);
+# and the rig's approach and release forces (free_speed_m_s None): at the Allegro's 0.12 m/s the
+# Shadow turns A 1.16 rad, C 0.38 in 30 s, no more than with them.
+SHADOW_CONTROL = HandControl(grip_max_n=5.5, free_speed_m_s=None)
 # Where the inverse kinematics to the home points starts (``simulate_hand_rotation``'s start_pose):
 # J1 0.8, J0 0.9 rad (index, middle, ring).  From qpos 0 it straightens the middle finger through
 # the object's lower half; curled, it wraps under and up the far side.
