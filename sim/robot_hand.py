@@ -71,7 +71,7 @@ class Params(Settings):
     filmstrip_frames: int = 6
     # The touch threshold written into the simulated log (fingertip's: 0.1 N).  None: the contact
     # stage's data-driven two-level rule.  A robot hand's released tips graze the object (Allegro:
-    # release levels 0.13-0.25 N against touch levels 2.5-3.2 N), so a fixed 0.1 N sees no release.
+    # release levels of 0.1-0.25 N), so a fixed 0.1 N sees no release.
     fsr_threshold_n: float | None = None
 
     CONSTRAINTS = {"hands": Each(Options(tuple(HANDS))), "duration_s": POSITIVE, "filmstrip_frames": NON_NEGATIVE,

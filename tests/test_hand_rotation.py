@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.fingertip_model import FeedbackLaw, ModelSpec
+from sim.fingertip_model import ControlGains, FeedbackLaw, ModelSpec
 from sim.fingertip_rotation import CpgDriver, rotation_metrics, simulate_rotation, thesis_chapter5_network
 from sim.hands.allegro import ALLEGRO_RIGHT
 from sim.hands.rotation import HandControl, simulate_hand_rotation
@@ -75,3 +75,34 @@ def test_each_finger_approaches_and_releases_with_its_own_radial_damping_times_t
                             rig_control.control_dt_s, control=rig_control)
     task.initialize_episode(HandScenePhysics.of(described_hand(ALLEGRO_RIGHT), SPEC, mount))
     assert task.free_forces_n is None
+
+
+def test_the_fast_loop_equals_a_dm_control_environment_on_the_hand(mount):
+    """As tests/test_fingertip.py's rig test: dm_control's Environment steps the hand task one physics
+    step at a time through before_step; the fast loop a control period per mj_step call (its sensors
+    a step older): the two agree within that."""
+    import functools
+
+    from dm_control.rl import control
+
+    from sim.fingertip_rotation import rotation_direction
+    from sim.hands.rotation import HandRotationTask
+
+    hand_control = HandControl()
+    driver = CpgDriver(thesis_chapter5_network(), FeedbackLaw(), hand_control.control_dt_s)
+    physics = HandScenePhysics.of(described_hand(ALLEGRO_RIGHT), SPEC, mount)
+    task = HandRotationTask(driver, hand_control.gains(ControlGains()), hand_control.control_dt_s, 0.5,
+                            rotation_direction(driver.contact_durations_s, driver.onset_phases), None,
+                            control=hand_control)
+    env = control.Environment(physics, task, time_limit=6.0)
+    step = env.reset()
+    turned = 0.0
+    while not step.last():
+        step = env.step(np.zeros(0))
+        turned += step.reward * physics.timestep()
+    fast = simulate_hand_rotation(CpgDriver(thesis_chapter5_network(), FeedbackLaw(), hand_control.control_dt_s), 6.0,
+                                  HandScenePhysics.of(described_hand(ALLEGRO_RIGHT), SPEC, mount))
+    assert abs(fast.yaw[-1]) > 0.3
+    assert turned == pytest.approx(fast.yaw[-1], abs=0.1 * abs(fast.yaw[-1]))
+    np.testing.assert_allclose(physics.bind(physics.mjcf_model.find("joint", "object")).qpos[:3],
+                               fast.object_position[-1], atol=2e-3)
