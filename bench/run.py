@@ -53,6 +53,9 @@ GOALS = {
     "hand_sim_overhead_vs_mj_step": None,
     "hand_sim_60s_at_1ms_cpu_s": ("value", "<=", 5.0),
     "dvc_incremental_fraction": ("ratio", "<=", "1.5/N"),
+    # Issue 27: the Ch. 5 controller on the Allegro hand (bench/bench_robot_hand.py).
+    "robot_hand_overhead_vs_mj_step": ("value", "<=", 1.0),
+    "robot_hand_60s_cpu_s": ("value", "<=", 10.0),
     # Issue 28 item 1: the disturbance stage's runs share their start (against each run from t = 0).
     "disturbance_stage_cpu_s": ("ratio", "<=", 0.4),
     "jobs2_speedup": ("ratio", ">=", 1.6),
@@ -116,6 +119,7 @@ PROVIDERS = [
     (("hand_controller_overhead_vs_mj_step", "hand_sim_overhead_vs_mj_step", "hand_sim_60s_at_1ms_cpu_s"),
      _other("bench_hand")),
     (("disturbance_stage_cpu_s",), _other("bench_disturbance")),
+    (("robot_hand_overhead_vs_mj_step", "robot_hand_60s_cpu_s"), _other("bench_robot_hand")),
 ]
 ENTRIES = [name for names, _ in PROVIDERS for name in names]
 # Context entries, not goals of the issue: left out of --quick unless asked for with --only.
