@@ -4,8 +4,8 @@ The fingertip stage's run (its model, feedback and analysis settings, ``sim.fing
 with a described hand in place of the four free fingertips (``sim.hands.scene`` mounts it,
 ``sim.hands.rotation`` drives it with that hand's ``HandControl``), for every hand of
 ``hands`` and every fitted network.  Per run, in ``derived/robot_hand/<hand>/<subject>_<condition>/``:
-``metrics.json`` (the fingertip stage's keys, plus ``rotation_rate_rad_s`` over the run after the
-first grasp), ``details.json`` (period, mount, the hand's control settings and departures, the
+``metrics.json`` (the fingertip stage's keys, plus ``rotation_rate_rad_s``: rotation_rad over the
+time after the first grasp), ``details.json`` (period, mount, the hand's control settings and departures, the
 simulated and human patterns), ``fsr.mcap`` (the tip touch sensors as a rotate run, analysed
 by the contact stage's own code for the pattern error) and ``figures/filmstrip.png``.  The
 report lays them beside the human pattern and the idealised fingertips.  Items are
@@ -33,12 +33,14 @@ TIMINGS = Path("timings") / "robot_hand"
 @dataclass(frozen=True)
 class HandSetup:
     """What the stage needs of one hand: fresh ``Hand``s, its control, its mount (None: found by
-    ``sim.hands.scene.place_hand``) and the pose its inverse kinematics starts from."""
+    ``sim.hands.scene.place_hand``), the pose its inverse kinematics starts from, and the tip radius
+    the contact circle is drawn with (None: the mean of its Ch. 5 fingers' tips)."""
 
     factory: object
     control: object
     mount: tuple[float, float, float] | None = None
     start_pose: tuple = ()
+    tip_radius_mm: float | None = None
 
 
 def _allegro() -> HandSetup:
@@ -53,8 +55,9 @@ def _shadow() -> HandSetup:
     from .hands import load_hand
     from .hands.shadow import SHADOW_CONTROL, SHADOW_MOUNT_M, SHADOW_RIGHT, SHADOW_START_POSE, shadow_root
 
+    # 7.05 mm, its fingers' capsules (the thumb's is 9.18): the radius its mount was found with.
     return HandSetup(lambda: load_hand(SHADOW_RIGHT, root=shadow_root()), SHADOW_CONTROL, SHADOW_MOUNT_M,
-                     SHADOW_START_POSE)
+                     SHADOW_START_POSE, tip_radius_mm=7.05)
 
 
 # name -> () -> its HandSetup
@@ -89,13 +92,21 @@ def hand_setup(hand: str, spec) -> tuple[HandSetup, tuple[float, float, float]]:
     return setup, mount
 
 
-def model_spec(hand: str, fingertip: FingertipParams):
-    """The fingertip stage's model with this hand's tip radius (the mean of its Ch. 5 fingers' tips)."""
+@functools.lru_cache(maxsize=None)
+def _tip_radius_mm(hand: str) -> float:
+    """The hand's setup's tip radius, else the mean of its Ch. 5 fingers' tip radii (mm)."""
     from .hands import HandPhysics
 
-    physics = HandPhysics.from_hand(HANDS[hand]().factory())
-    radius_mm = 1e3 * sum(physics.tip_radius(role) for role in FINGERS) / len(FINGERS)
-    return dataclasses.replace(fingertip.model_spec(), tip_radius_mm=round(radius_mm, 6))
+    setup = HANDS[hand]()
+    if setup.tip_radius_mm is not None:
+        return setup.tip_radius_mm
+    physics = HandPhysics.from_hand(setup.factory())
+    return round(1e3 * sum(physics.tip_radius(role) for role in FINGERS) / len(FINGERS), 6)
+
+
+def model_spec(hand: str, fingertip: FingertipParams):
+    """The fingertip stage's model with this hand's tip radius."""
+    return dataclasses.replace(fingertip.model_spec(), tip_radius_mm=_tip_radius_mm(hand))
 
 
 def run_one(hand: str, key: str, network_path: Path, human, params: Params, fingertip: FingertipParams,
@@ -167,6 +178,10 @@ def run(context, only=None) -> None:
     params = context.stage_params("robot_hand", Params)
     fingertip = context.stage_params("fingertip", FingertipParams)
     contact_params = context.stage_params("contact", ContactParams)
+    if params.duration_s <= fingertip.settle_s:
+        raise InputError(Defect(str(context.params_source), "robot_hand.duration_s",
+                                f"{params.duration_s:g} s: expected more than fingertip.settle_s "
+                                f"({fingertip.settle_s:g} s), the first grasp"))
     files = context.files
     networks = files.networks()
     items = {f"{hand}/{key}": (hand, key) for hand in params.hands for key in networks}

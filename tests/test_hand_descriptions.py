@@ -115,3 +115,37 @@ def test_a_part_missing_from_the_mjcf_is_one_line_naming_the_file_and_the_part()
     with pytest.raises(HandError) as refused:
         load_hand(broken)
     assert str(refused.value) == f"{ALLEGRO_RIGHT.mjcf}: index: no joint named 'ffj9' in the MJCF"
+
+
+def test_descriptions_a_controller_could_not_drive_are_refused_one_line_each():
+    import dataclasses
+
+    from dm_control import mjcf
+
+    thumb, index = ALLEGRO_RIGHT.fingers[:2]
+    chained = dataclasses.replace(index, couplings=(("ffj3", "ffj2", 1.0), ("ffj2", "ffj1", 1.0)))
+    assert chained.problems() == ["index: coupling leader ffj2 follows another joint: couple each follower to a "
+                                  "free joint"]
+    held = dataclasses.replace(index, held_joints=("ffj3",))
+    assert held.problems() == ["index: ffj3 both driven (joints) and held (held_joints)"]
+    shared = dataclasses.replace(ALLEGRO_RIGHT, fingers=(thumb, dataclasses.replace(index, held_joints=("thj0",))))
+    assert shared.problems() == ["joints named in two fingers: thj0"]
+    root = mjcf.from_path(str(ALLEGRO_RIGHT.mjcf))
+    root.find("body", "th_tip").add("site", name="thumb_tip")
+    with pytest.raises(HandError) as refused:
+        load_hand(ALLEGRO_RIGHT, root=root)
+    assert str(refused.value) == (f"{ALLEGRO_RIGHT.mjcf}: thumb: the MJCF has a site named 'thumb_tip': load_hand "
+                                  "adds its own by that name (rename it)")
+
+
+def test_a_visual_geom_set_by_its_class_stays_out_of_collisions():
+    """A class default turning a geom's collisions off (Menagerie's visual class) is written on the geom,
+    so a scene that changes the colliding geoms' bits leaves it alone."""
+    from dm_control import mjcf
+
+    root = mjcf.from_path(str(ALLEGRO_RIGHT.mjcf))
+    root.default.add("default", dclass="viz").geom.set_attributes(contype=0, conaffinity=0)
+    root.find("body", "ff_distal").add("geom", name="ff_visual", dclass="viz", type="sphere", size=(0.01,))
+    hand = load_hand(ALLEGRO_RIGHT, root=root)
+    visual = hand.root.find("geom", "ff_visual")
+    assert (visual.contype, visual.conaffinity) == (0, 0)

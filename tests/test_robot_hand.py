@@ -38,3 +38,14 @@ def test_an_unknown_hand_in_the_params_is_refused():
 
     with pytest.raises(ValueError, match="hands"):
         check(robot_hand.Params(hands=("allegro_right", "robonaut")))
+
+
+def test_a_run_no_longer_than_the_first_grasp_is_refused(tmp_path):
+    files = Files.of(tmp_path)
+    (files.root / "cpg").mkdir(parents=True)
+    write_no_network(files.root / "cpg" / "A_d65.json", "A_d65", "no kept cycle")
+    context = StageContext(out=tmp_path, params={"robot_hand": {"duration_s": 0.5}})
+    with pytest.raises(InputError) as refused:
+        robot_hand.run(context)
+    assert str(refused.value) == ("params.yaml: robot_hand.duration_s: 0.5 s: expected more than fingertip.settle_s "
+                                  "(0.5 s), the first grasp")

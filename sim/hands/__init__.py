@@ -77,8 +77,16 @@ class FingerDescription:
             if follower not in self.joints or leader not in self.joints or follower == leader:
                 found.append(f"{self.role}: coupling {follower} = {ratio} x {leader}: expected two different joints "
                              "of the finger's joints")
-        if len({follower for follower, _, _ in self.couplings}) != len(self.couplings):
+        followers = [follower for follower, _, _ in self.couplings]
+        if len(set(followers)) != len(followers):
             found.append(f"{self.role}: a joint follows two couplings")
+        for _, leader, _ in self.couplings:
+            if leader in followers:
+                found.append(f"{self.role}: coupling leader {leader} follows another joint: couple each "
+                             "follower to a free joint")
+        overlap = sorted(set(self.held_joints) & set(self.joints))
+        if overlap:
+            found.append(f"{self.role}: {', '.join(overlap)} both driven (joints) and held (held_joints)")
         return found
 
     def coupling_matrix(self) -> np.ndarray:
@@ -121,6 +129,10 @@ class HandDescription:
             found.append("no fingers")
         if len(set(self.roles)) != len(self.roles):
             found.append(f"a finger role named twice in {list(self.roles)}")
+        named = [j for finger in self.fingers for j in finger.joints + finger.held_joints]
+        twice = sorted({j for j in named if named.count(j) > 1})
+        if twice:
+            found.append(f"joints named in two fingers: {', '.join(twice)}")
         return found
 
 
@@ -186,6 +198,17 @@ def load_hand(description: HandDescription, root: mjcf.RootElement | None = None
         bare = mjcf.Physics.from_mjcf_model(root)
     except Exception as exc:  # noqa: BLE001
         raise HandError(source, [f"does not compile ({_mujoco_message(exc)})"]) from None
+    # Each geom's collision bits as compiled (a default class may set them: the element alone does not
+    # say), so that a scene that changes them (sim.hands.scene) sees which geoms collide.
+    for geom in root.find_all("geom"):
+        g = int(bare.bind(geom).element_id)
+        geom.contype, geom.conaffinity = int(bare.model.geom_contype[g]), int(bare.model.geom_conaffinity[g])
+    for f in description.fingers:
+        for kind, name in (("site", f"{f.role}_tip"), ("site", f"{f.role}_touch_zone"), ("sensor", f"{f.role}_touch"),
+                           ("sensor", f"{f.role}_force"), ("sensor", f"{f.role}_torque")):
+            if root.find(kind, name) is not None:
+                problems.append(f"{f.role}: the MJCF has a {kind} named {name!r}: load_hand adds its own by that "
+                                "name (rename it)")
     geoms = [_tip_geom(root, bare, f, problems) for f in description.fingers]
     for f, geom in zip(description.fingers, geoms):
         if geom is None:

@@ -20,7 +20,7 @@ import numpy as np
 from dm_control import mjcf
 
 from sim.fingertip_model import FINGERS, HOME_ANGLES, TIP_COLLISION_BITS, ModelSpec, build_world
-from sim.hands import Hand, HandPhysics, load_hand
+from sim.hands import Hand, HandError, HandPhysics, load_hand
 
 # Candidate mounts (m): along x, offsets of the tips' mid-pose centroid from the object's axis; the
 # object's centre this far above the hand's root frame.
@@ -29,6 +29,8 @@ MOUNT_DEPTH_M = tuple(np.round(np.arange(0.0, 0.1201, 0.015), 3))
 # The arcs each tip point must reach either side of its home angle.
 REACH_ARC_RAD = 0.3
 IK_ITERATIONS = 200
+# The worst reach residual a placement may leave (m).
+PLACEMENT_TOLERANCE_M = 0.002
 IK_DAMPING = 1e-4
 
 
@@ -55,9 +57,10 @@ def rotation_scene(hand: Hand, spec: ModelSpec, mount) -> mjcf.RootElement:
     """The rig's world with ``hand`` attached palm up, its root frame at ``mount`` (world, m)."""
     root = build_world(spec, f"{hand.description.name}_rotation")
     # The hand's colliding geoms touch the object, never the floor it stands in, and one another
-    # unless the hand's model says not (conaffinity 0: only its explicit <pair>s).
+    # unless the hand's model says not (conaffinity 0: only its explicit <pair>s).  load_hand wrote
+    # every geom's compiled bits on it.
     for geom in hand.root.find_all("geom"):
-        if geom.contype != 0 or geom.conaffinity != 0:  # unset (None) is MuJoCo's default 1: colliding
+        if geom.contype or geom.conaffinity:
             geom.contype = TIP_COLLISION_BITS
             geom.conaffinity = 0 if geom.conaffinity == 0 else TIP_COLLISION_BITS
     frame = root.attach(hand.root)
@@ -78,7 +81,10 @@ def reach(physics: HandPhysics, role: str, target, iterations: int = IK_ITERATIO
     i = physics.roles.index(role)
     model, data = physics.model.ptr, physics.data.ptr
     adr = physics.qpos_adr[i]
-    low, high = physics.model.jnt_range[np.array(physics.bind(physics.hand.joints[i]).element_id)].T
+    joints = np.array(physics.bind(physics.hand.joints[i]).element_id)
+    limited = physics.model.jnt_limited[joints].astype(bool)  # an unlimited joint's range reads [0, 0]
+    low = np.where(limited, physics.model.jnt_range[joints, 0], -np.inf)
+    high = np.where(limited, physics.model.jnt_range[joints, 1], np.inf)
     target = np.asarray(target, float)
     for _ in range(iterations):
         mujoco.mj_kinematics(model, data)
@@ -129,6 +135,10 @@ def place_hand(hand_factory, spec: ModelSpec, arc_rad: float = REACH_ARC_RAD) ->
             residual = _worst_residual(physics, spec, arc_rad)
             if best is None or residual < best[0] - 1e-9:
                 best = (residual, mount)
+    if best[0] > PLACEMENT_TOLERANCE_M:
+        raise HandError(hand.description.mjcf, [
+            f"no mount under the {spec.object_diameter_mm:g} mm cylinder lets every tip reach its home point and "
+            f"{arc_rad:g} rad of the contact circle either side (best: {best[0] * 1e3:.1f} mm short at {best[1]})"])
     return best[1]
 
 
