@@ -299,15 +299,20 @@ def _placeholder_reason(path: Path) -> str | None:
 
 
 def _no_network(files, key: str, reason: str) -> None:
+    write_placeholder(key, reason, files.metrics(key), files.details(key), files.contact_log(key),
+                      files.simulation_figures(key), "fingertip")
+
+
+def write_placeholder(key: str, reason: str, metrics: Path, details: Path, contact_log: Path, figures: Path,
+                      stage: str) -> None:
     """A subject the cpg stage left without a network: its two declared files repeat the cpg
     placeholder (DVC needs them), and the outputs of an earlier simulation of it go, since they
-    no longer hold."""
+    no longer hold (the fingertip and robot_hand stages' run folders alike)."""
     from pipeline.contract import write_no_network
 
-    files.contact_log(key).unlink(missing_ok=True)
-    figures = files.simulation_figures(key)
+    contact_log.unlink(missing_ok=True)
     for figure in figures.glob("*.png") if figures.is_dir() else ():
         figure.unlink()
-    write_no_network(files.metrics(key), key, reason)
-    write_no_network(files.details(key), key, reason)
-    print(f"fingertip {key}: not simulated: {reason}", file=sys.stderr)
+    write_no_network(metrics, key, reason)
+    write_no_network(details, key, reason)
+    print(f"{stage} {key}: not simulated: {reason}", file=sys.stderr)

@@ -23,7 +23,7 @@ from pipeline.errors import Defect, InputError
 from pipeline.settings import NON_NEGATIVE, POSITIVE, Each, Options, Settings, optional
 
 from . import physics_util
-from .fingertip import Params as FingertipParams, compare_with_human, read_network
+from .fingertip import Params as FingertipParams, compare_with_human, read_network, write_placeholder
 from .fingertip_model import FINGERS
 from .fingertip_rotation import CpgDriver, rotation_metrics, timing
 
@@ -171,7 +171,7 @@ def _job(args):
 
 
 def run(context, only=None) -> None:
-    from pipeline.contract import no_network_reason, read_json, read_pattern_rows, write_no_network
+    from pipeline.contract import no_network_reason, read_json, read_pattern_rows
     from pipeline.pattern import pattern_from_rows
     from pipeline.settings import ContactParams
 
@@ -200,10 +200,8 @@ def run(context, only=None) -> None:
         figures.mkdir(parents=True, exist_ok=True)  # a declared DVC output, even empty
         reason = no_network_reason(read_json(networks[key]))
         if reason is not None:  # the cpg stage's placeholder: the declared files say the same
-            for old in [files.robot_hand_contact_log(hand, key), *figures.glob("*.png")]:
-                old.unlink(missing_ok=True)
-            write_no_network(files.robot_hand_metrics(hand, key), key, reason)
-            write_no_network(files.robot_hand_details(hand, key), key, reason)
+            write_placeholder(key, reason, files.robot_hand_metrics(hand, key), files.robot_hand_details(hand, key),
+                              files.robot_hand_contact_log(hand, key), figures, f"robot_hand {hand}")
             continue
         human = pattern_from_rows(read_pattern_rows(files.pattern(key)).to_dict("records"))
         jobs.append((hand, key, networks[key], human, params, fingertip, contact_params, files,

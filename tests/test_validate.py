@@ -78,23 +78,22 @@ def missing_channel(root, subject):
     return path
 
 
+def _grasp_run_in_units(root, subject, condition, force_units, emg_units):
+    path = run_path(root, subject, "grasp", condition, 1)
+    with RunWriter(path) as writer:
+        writer.metadata(grasp_metadata(subject, condition, 1))
+        writer.samples("/force", T0_NS, 500.0, FORCE_CHANNELS, force_units, np.zeros((50, 6)))
+        writer.samples("/emg", T0_NS, 1000.0, EMG_CHANNELS, emg_units, np.zeros((100, 2)))
+    return path
+
+
 def force_in_volts(root, subject):
     """A plate's raw volts and moments in N*mm, as an export without its calibration gives them."""
-    path = run_path(root, subject, "grasp", "volts", 1)
-    with RunWriter(path) as writer:
-        writer.metadata(grasp_metadata(subject, "volts", 1))
-        writer.samples("/force", T0_NS, 500.0, FORCE_CHANNELS, ("V",) * 3 + ("N*m", "N*mm", "Nm"), np.zeros((50, 6)))
-        writer.samples("/emg", T0_NS, 1000.0, EMG_CHANNELS, ("mV", "mV"), np.zeros((100, 2)))
-    return path
+    return _grasp_run_in_units(root, subject, "volts", ("V",) * 3 + ("N*m", "N*mm", "Nm"), ("mV", "mV"))
 
 
 def emg_not_a_voltage(root, subject):
-    path = run_path(root, subject, "grasp", "switch", 1)
-    with RunWriter(path) as writer:
-        writer.metadata(grasp_metadata(subject, "switch", 1))
-        writer.samples("/force", T0_NS, 500.0, FORCE_CHANNELS, ("N",) * 3 + ("N*m",) * 3, np.zeros((50, 6)))
-        writer.samples("/emg", T0_NS, 1000.0, EMG_CHANNELS, ("uV", "a.u."), np.zeros((100, 2)))
-    return path
+    return _grasp_run_in_units(root, subject, "switch", ("N",) * 3 + ("N*m",) * 3, ("uV", "a.u."))
 
 
 def missing_key(root, subject):
