@@ -1,8 +1,8 @@
 """The thesis' Ch. 6 four-finger hand (3 DOF per finger) in MuJoCo, and its CPG controller.
 
-Model (``build_hand``, dm_control.mjcf): a palm fixed facing down above a
-cylinder with a vertical axis.  Finger i's base sits at angle (i − 1)·π/2 on a
-circle of radius ``base_radius_m`` around the hand axis; its joints are
+Model (``hand_mjcf``, dm_control.mjcf): a palm fixed facing down above a cylinder
+with a vertical axis.  Finger i's base sits at angle (i − 1)·π/2 on a circle of
+radius ``base_radius_m`` around the hand axis; its joints are
 
 * joint 1, abduction about the vertical (Table 6.2: ±π/9); positive turns the
   fingertip counter-clockwise (seen from above) around the object, so a
@@ -11,9 +11,9 @@ circle of radius ``base_radius_m`` around the hand axis; its joints are
   swings the fingertip towards the hand axis for positive angles (−π/2 … 4π/9);
 * joint 3, flexion of the distal link relative to the proximal one (0 … π/2).
 
-Each fingertip is its own body (a sphere) carrying a touch sensor (contact
-detection) and force/torque sensors (the hardware's 6-axis sensors).  Every
-joint is driven by a position servo, as the hardware's 3 ms servo loop.
+Each fingertip is its own body (a sphere); each joint has a position servo (the hardware's
+3 ms servo loop).  ``build_hand`` loads it as a robot hand (``sim.hands``, ``KURITA_HAND``):
+``load_hand`` adds each fingertip's touch and force/torque (6-axis) sensors, ``HandPhysics`` reads them.
 
 Controller (``HandTask``): the two-neuron CPG of Table 6.2 (``sim.matsuoka``)
 drives two sets of fingers, facing pairs (1, 3) and (2, 4) for rotating and
@@ -34,6 +34,7 @@ import collections
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -47,6 +48,7 @@ import mujoco  # noqa: E402
 from pipeline.settings import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, Each, Interval, Options, Pair, Relation, Settings  # noqa: E402
 from sim.contact_sensing import object_centre, sphere_contact  # noqa: E402
 from sim.grasp_force import distribute  # noqa: E402
+from sim.hands import FingerDescription, Hand, HandDescription, HandPhysics, load_hand  # noqa: E402
 from sim.matsuoka import MatsuokaNetwork, NetworkStepper, motion_triggers, output, thesis_chapter6_network  # noqa: E402
 
 N_FINGERS = 4
@@ -179,20 +181,35 @@ class ObjectSpec(Settings):
         return self.diameter_mm / 2000.0
 
 
+# The generic hand layer's roles for fingers 1-4.  The Ch. 6 hand's four fingers are alike; the
+# roles only name them in that layer (its sensors are "<role>_touch", ...), as the Allegro's four.
+FINGER_ROLES = ("thumb", "index", "middle", "ring")
+
+
+def _finger_description(finger: int) -> FingerDescription:
+    name = f"f{finger + 1}"
+    return FingerDescription(role=FINGER_ROLES[finger], tip_body=f"{name}_tip",
+                             joints=tuple(f"{name}_j{j}" for j in (1, 2, 3)),
+                             actuators=tuple(f"{name}_servo{j}" for j in (1, 2, 3)), tip_geom=f"{name}_tip")
+
+
+# The hand as sim.hands describes a robot hand.  Its MJCF is no file: hand_mjcf writes it for each
+# object and geometry and build_hand hands the root to load_hand; ``mjcf`` names the module that writes it.
+KURITA_HAND = HandDescription(
+    name="kurita_hand", mjcf=Path(__file__), fingers=tuple(_finger_description(f) for f in range(N_FINGERS)),
+    notes=("the MJCF built in code (sim.hand_model.hand_mjcf) for each object and hand geometry",))
+
+
 @dataclass(frozen=True)
 class HandModel:
-    """The compiled hand and the named elements the controller reads and drives."""
+    """The built hand: its MJCF root, the hand as ``load_hand`` read it (per finger its joints,
+    servos, tip site and sensors, in ``KURITA_HAND`` order) and the object's own elements."""
 
     root: mjcf.RootElement
+    hand: Hand
     geometry: HandGeometry
     object: ObjectSpec
     grasp_height_m: float
-    joints: list  # [finger][joint] mjcf joint elements
-    actuators: list  # [finger][joint]
-    fingertip_sites: list
-    touch_sensors: list
-    force_sensors: list
-    torque_sensors: list
     object_joint: object
     hold: object  # weld of the object to the world until the first grasp is sensed
     up: float = 1.0  # world up along z: +1 with the hand facing down, −1 facing up
@@ -223,13 +240,18 @@ GRASP_RESOLVE_RAD = 0.01
 TIP_MASS_KG = 0.01  # the fingertip body below the force/torque sensor (its weight is tared off the reading)
 
 
-def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeometry(),
-               timestep_s: float = 0.001, facing: str = "down", table: bool = False) -> HandModel:
-    """The hand above (``facing`` "down") or below ("up") the cylinder; ``table``: a table top
-    under the object's lower end (sliding)."""
-    if facing not in ("down", "up"):
+# World up along z for each way the palm faces (HandModel.up).
+UP = {"down": 1.0, "up": -1.0}
+
+
+def hand_mjcf(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeometry(),
+              timestep_s: float = 0.001, facing: str = "down", table: bool = False) -> mjcf.RootElement:
+    """The MJCF of the hand above (``facing`` "down") or below ("up") the cylinder, the object's
+    free joint "object" and its weld "hold"; ``table``: a table top under the object's lower end
+    (sliding).  ``KURITA_HAND`` names the hand's parts in it."""
+    if facing not in UP:
         raise ValueError(f"facing must be 'down' or 'up', got {facing!r}")
-    up = 1.0 if facing == "down" else -1.0
+    up = UP[facing]
     root = mjcf.RootElement(model="kurita_hand")
     root.option.timestep = timestep_s
     root.option.gravity = (0, 0, -9.81 * up)
@@ -246,7 +268,6 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
     root.worldbody.add("geom", name="palm", type="cylinder", contype=0, conaffinity=0,
                        size=(geometry.base_radius_m + 0.015, 0.01), pos=(0, 0, palm_z + 0.025),
                        rgba=(0.3, 0.3, 0.35, 1))
-    joints, actuators, sites, touches, forces, torques = [], [], [], [], [], []
     for finger in range(N_FINGERS):
         name = f"f{finger + 1}"
         base = geometry.base_position(finger, z_grasp)
@@ -269,53 +290,47 @@ def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeom
         tip = b2.add("body", name=f"{name}_tip", pos=(0, 0, -geometry.distal_m))
         tip.add("geom", name=f"{name}_tip", type="sphere", size=(geometry.fingertip_radius_m,), mass=TIP_MASS_KG,
                 condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.9, 0.5, 0.2, 1))
-        site = tip.add("site", name=f"{name}_tip", type="sphere", size=(geometry.fingertip_radius_m * 1.3,),
-                       rgba=(0, 0, 0, 0))
         for j, joint in enumerate(finger_joints):
             joint.range = geometry.joint_ranges[j]
             joint.limited = True
             joint.damping = 0.05
             joint.armature = 0.0001
-            actuators.append(root.actuator.add(
-                "position", name=f"{name}_servo{j + 1}", joint=joint, kp=SERVO_GAIN_NM_PER_RAD,
-                ctrlrange=geometry.joint_ranges[j], forcerange=(-SERVO_FORCE_LIMIT_NM, SERVO_FORCE_LIMIT_NM)))
-        touches.append(root.sensor.add("touch", name=f"{name}_touch", site=site))
-        forces.append(root.sensor.add("force", name=f"{name}_force", site=site))
-        torques.append(root.sensor.add("torque", name=f"{name}_torque", site=site))
-        joints.append(finger_joints)
-        sites.append(site)
+            root.actuator.add("position", name=f"{name}_servo{j + 1}", joint=joint, kp=SERVO_GAIN_NM_PER_RAD,
+                              ctrlrange=geometry.joint_ranges[j],
+                              forcerange=(-SERVO_FORCE_LIMIT_NM, SERVO_FORCE_LIMIT_NM))
     object_z = z_grasp - up * obj.grasp_offset_m
     if table:
         root.worldbody.add("geom", name="table", type="box", size=(0.3, 0.3, 0.01),
                            pos=(0, 0, object_z - up * (obj.length_m / 2 + 0.01)),
                            friction=(TABLE_FRICTION, obj.spin_friction_m, 0.0001), rgba=(0.6, 0.5, 0.4, 1))
     body = root.worldbody.add("body", name="object", pos=(0, 0, object_z))
-    object_joint = body.add("freejoint", name="object")
+    body.add("freejoint", name="object")
     body.add("geom", name="object", type="cylinder", size=(obj.radius_m, obj.length_m / 2), mass=obj.mass_kg,
              condim=4, friction=(obj.friction, obj.spin_friction_m, 0.0001), rgba=(0.2, 0.5, 0.8, 1))
     body.add("site", name="object_mark", pos=(obj.radius_m * 0.8, 0, obj.length_m / 2), size=(0.004,))
     # The object is handed in: held where it is until the fingertips have closed on it (HandTask).
-    hold = root.equality.add("weld", name="hold", body1="object")
-    actuator_grid = [actuators[3 * f:3 * f + 3] for f in range(N_FINGERS)]
-    return HandModel(root, geometry, obj, z_grasp, joints, actuator_grid, sites, touches, forces, torques,
-                     object_joint, hold, up, table)
+    root.equality.add("weld", name="hold", body1="object")
+    return root
 
 
-def physics_for(model: HandModel) -> mjcf.Physics:
-    return mjcf.Physics.from_mjcf_model(model.root)
+def build_hand(obj: ObjectSpec = ObjectSpec(), geometry: HandGeometry = HandGeometry(),
+               timestep_s: float = 0.001, facing: str = "down", table: bool = False) -> HandModel:
+    """``hand_mjcf``'s hand loaded as ``KURITA_HAND`` (``load_hand`` adds the fingertips' sensors)."""
+    root = hand_mjcf(obj, geometry, timestep_s, facing, table)
+    return HandModel(root, load_hand(KURITA_HAND, root=root), geometry, obj, GRASP_HEIGHT_M,
+                     root.find("joint", "object"), root.find("equality", "hold"), UP[facing], table)
 
 
-def fingertip_positions(physics: mjcf.Physics, model: HandModel) -> np.ndarray:
-    """(fingers, 3) fingertip centres read through ``physics.bind``."""
-    return np.array(physics.bind(model.fingertip_sites).xpos)
+def physics_for(model: HandModel) -> HandPhysics:
+    return HandPhysics.from_hand(model.hand)
 
 
-def set_joint_angles(physics: mjcf.Physics, model: HandModel, q) -> None:
+def set_joint_angles(physics: HandPhysics, q) -> None:
     """Put every finger at q (fingers × 3) and its servo targets there too; recompute kinematics."""
     q = np.asarray(q, dtype=float)
     for finger in range(N_FINGERS):
-        physics.bind(model.joints[finger]).qpos = q[finger]
-        physics.bind(model.actuators[finger]).ctrl = q[finger]
+        physics.data.qpos[physics.qpos_adr[finger]] = q[finger]
+        physics.data.ctrl[physics.actuator_ids[finger]] = q[finger]
     physics.forward()
 
 
@@ -442,23 +457,20 @@ class HandTask(control.Task):
             return 0.0, math.cos(a), math.sin(a)
         return norm, dx / norm, dy / norm
 
-    def _bind_addresses(self, physics):
-        """Addresses of the named elements, looked up once through ``physics.bind``, and views of
-        MuJoCo's arrays: the control loop indexes them directly (a bind per element and step
-        costs several times the physics step itself)."""
-        joints = [j for finger in self.model.joints for j in finger]
-        self._qpos = np.array(physics.bind(joints).qposadr)
-        self._dof = np.array(physics.bind(joints).dofadr).reshape(N_FINGERS, 3)
-        self._ctrl = np.array(physics.bind([a for finger in self.model.actuators for a in finger]).element_id)
-        self._touch = np.array(physics.bind(self.model.touch_sensors).adr)
-        self._force = np.array(physics.bind(self.model.force_sensors).adr)[:, None] + np.arange(3)
-        self._torque = np.array(physics.bind(self.model.torque_sensors).adr)[:, None] + np.arange(3)
+    def _bind_addresses(self, physics: HandPhysics):
+        """The hand's addresses from ``physics``'s readers (the joints' and servos' flattened in
+        finger order), the object's weld through ``physics.bind``, and MuJoCo's arrays: the control
+        loop indexes them directly (a bind per element and step costs several times the physics step)."""
+        self._physics = physics
+        self._qpos = np.concatenate(physics.qpos_adr)
+        self._dof = np.array(physics.dof_adr)
+        self._ctrl = np.concatenate(physics.actuator_ids)
         self._hold = int(physics.bind(self.model.hold).element_id)
-        self._tip_weight = TIP_MASS_KG * np.array(physics.model.opt.gravity)
+        # Each fingertip body's weight (the sensor reads it with the contacts').
+        self._tip_weight = physics.model.body_subtreemass[physics.body_ids, None] * physics.model.opt.gravity
         # The external force of Eq. 6.5: the weight, unless a table carries it.
         self._object_weight = (0.0 if self.model.table else self.model.object.mass_kg) * np.array(
             physics.model.opt.gravity)
-        self._sites = np.array(physics.bind(self.model.fingertip_sites).element_id)
         self._model, self._data = physics.model.ptr, physics.data.ptr
         self._jacp = np.zeros((3, self._model.nv))
         self._ctrl_low = np.tile(self.limits[:, 0], N_FINGERS).tolist()
@@ -469,7 +481,7 @@ class HandTask(control.Task):
         return self._data.qpos[self._qpos].reshape(N_FINGERS, 3)
 
     def touch_forces(self, physics=None) -> np.ndarray:
-        return self._data.sensordata[self._touch]
+        return self._data.sensordata[self._physics.touch_adr]
 
     # -- dm_control Task interface
     def initialize_episode(self, physics):
@@ -484,7 +496,7 @@ class HandTask(control.Task):
         self.fingers = [FingerState("approach", self.home(f), self.home(f)) for f in range(N_FINGERS)]
         q = [inverse_kinematics(geometry, f, state.target, self.model.grasp_height_m)
              for f, state in enumerate(self.fingers)]
-        set_joint_angles(physics, self.model, np.clip(q, geometry.limits[:, 0], geometry.limits[:, 1]))
+        set_joint_angles(physics, np.clip(q, geometry.limits[:, 0], geometry.limits[:, 1]))
         self._data.eq_active[self._hold] = 1
         self.grasped_for_s = math.nan  # time since all four fingertips sensed the object (NaN: not yet)
         self.cpg = NetworkStepper(self.network, np.array([0.5 * self.network.u0, 0.0]), np.zeros(2))
@@ -508,17 +520,17 @@ class HandTask(control.Task):
         sensor by intrinsic contact sensing (Appendix B, ``sim.contact_sensing``); None where the
         touch sensor does not respond.  The sensor reads the force the finger exerts on the
         fingertip body: the contact's wrench is its negative less the fingertip's own weight."""
-        data, radius = self._data, self.model.geometry.fingertip_radius_m
+        data, physics, radius = self._data, self._physics, self.model.geometry.fingertip_radius_m
         sensors, threshold = data.sensordata, self.params.touch_threshold_n
         out = []
         for finger in range(N_FINGERS):
-            if sensors[self._touch[finger]] <= threshold:
+            if sensors[physics.touch_adr[finger]] <= threshold:
                 out.append(None)
                 continue
-            site = self._sites[finger]
+            site = physics.site_ids[finger]
             rotation = data.site_xmat[site].reshape(3, 3)
-            force = -(rotation @ sensors[self._force[finger]]) - self._tip_weight
-            moment = -(rotation @ sensors[self._torque[finger]])
+            force = -(rotation @ sensors[physics.force_adr[finger]]) - self._tip_weight[finger]
+            moment = -(rotation @ sensors[physics.torque_adr[finger]])
             offset = sphere_contact(force, moment, radius)
             out.append((data.site_xpos[site] + offset, offset / radius))
         return out
@@ -627,8 +639,8 @@ class HandTask(control.Task):
         offsets = np.array([c[0] if c is not None else f.target for c, f in zip(self.contacts, self.fingers)]) \
             - self.center
         steps = (finger_velocities(velocity, angular_velocity, offsets) * dt).tolist()
-        tips = data.site_xpos[self._sites].tolist()
-        touch = data.sensordata[self._touch].tolist()
+        tips = data.site_xpos[self._physics.site_ids].tolist()
+        touch = data.sensordata[self._physics.touch_adr].tolist()
         touching = [t > p.touch_threshold_n for t in touch]
         for finger in range(N_FINGERS):
             # The other set holds the object: at least one of its fingertips senses it.
@@ -639,11 +651,11 @@ class HandTask(control.Task):
 
     def _first_grasp(self, dt: float, all_touching: bool):
         """Close every fingertip until it senses the object; count the time all four have."""
-        p = self.params
+        p, physics = self.params, self._physics
         for finger, state in enumerate(self.fingers):
             if state.phase == "approach":
-                self._advance(finger, self._data.site_xpos[self._sites[finger]].tolist(),
-                              float(self._data.sensordata[self._touch[finger]]), [0.0, 0.0, 0.0], dt)
+                self._advance(finger, self._data.site_xpos[physics.site_ids[finger]].tolist(),
+                              float(self._data.sensordata[physics.touch_adr[finger]]), [0.0, 0.0, 0.0], dt)
         if all_touching:
             self.grasped_for_s = (0.0 if math.isnan(self.grasped_for_s) else self.grasped_for_s) + dt
         self._command_servos()
@@ -670,7 +682,7 @@ class HandTask(control.Task):
 
     def _jacobian(self, finger: int) -> np.ndarray:
         """3×3 translational Jacobian of the fingertip centre with respect to this finger's joints."""
-        mujoco.mj_jacSite(self._model, self._data, self._jacp, None, int(self._sites[finger]))
+        mujoco.mj_jacSite(self._model, self._data, self._jacp, None, int(self._physics.site_ids[finger]))
         return self._jacp[:, self._dof[finger]]
 
     def _advance(self, finger: int, tip, touch_n: float, step, dt: float, held_by_others: bool = True):
@@ -787,11 +799,11 @@ def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
     wall = time.perf_counter() - wall
     pose = qpos[:, object_qpos]
     yaw, tilt = yaw_and_tilt(pose[:, 3:])  # the object turns far less than π per control period
-    joint_angles = qpos[:, task._qpos].reshape(n, N_FINGERS, 3)
-    joint_targets = ctrl[:, task._ctrl].reshape(n, N_FINGERS, 3)
+    joint_angles = qpos[:, np.concatenate(physics.qpos_adr)].reshape(n, N_FINGERS, 3)
+    joint_targets = ctrl[:, np.concatenate(physics.actuator_ids)].reshape(n, N_FINGERS, 3)
     return HandRun(t=t, y=y, feedback=feedback, angular_velocity_cmd=angular_velocity_cmd[:, 2],
                    velocity_cmd=velocity_cmd, joint_angles=joint_angles, joint_targets=joint_targets, object_yaw=yaw,
-                   object_position=pose[:, :3], object_tilt=tilt, touch=sensors[:, task._touch], phase=phase,
+                   object_position=pose[:, :3], object_tilt=tilt, touch=sensors[:, physics.touch_adr], phase=phase,
                    grasp_height_m=model.grasp_height_m,
                    realtime_factor=float(n * substeps * timestep_s / wall) if wall > 0 else float("inf"),
                    up=model.up)

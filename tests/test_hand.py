@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from sim import hand_model as hm
+from sim.hands import HandPhysics, check_lines
 from sim.matsuoka import NetworkStepper, output, thesis_chapter6_network
 
 GEOMETRY = hm.HandGeometry()
@@ -40,22 +41,47 @@ def hand():
     return model, hm.physics_for(model)
 
 
+def test_the_hand_is_a_hand_description_that_load_hand_accepts():
+    # KURITA_HAND names hand_mjcf's parts as sim.hands describes a robot hand: fingers 1-4 in role
+    # order, 10 mm sphere tips, and the position servos noted as not motors (force = ctrl).
+    lines = check_lines(hm.KURITA_HAND, hm.hand_mjcf())
+    assert lines[0] == f"hand kurita_hand, MJCF {hm.KURITA_HAND.mjcf}: 4 fingers, every named part found"
+    assert [line for line in lines[1:] if not line.startswith("note: ")] == [
+        f"{role}: tip body f{f + 1}_tip, 3 joints, 3 actuators, tip geom f{f + 1}_tip: sphere, radius 10 mm"
+        for f, role in enumerate(hm.FINGER_ROLES)]
+    assert sum(line.startswith("note: ") and "is not a motor" in line for line in lines) == 12
+
+
+def test_hand_physics_reads_each_finger_by_its_names(hand):
+    _, physics = hand
+    assert isinstance(physics, HandPhysics) and physics.roles == hm.FINGER_ROLES
+    hm.set_joint_angles(physics, random_joint_angles(np.random.default_rng(5), 4))
+    named = physics.named.data
+    for finger, role in enumerate(physics.roles):
+        joints = [f"f{finger + 1}_j{j}" for j in (1, 2, 3)]
+        np.testing.assert_array_equal(physics.joint_angles(role), named.qpos[joints])
+        np.testing.assert_array_equal(physics.data.ctrl[physics.actuator_ids[finger]],
+                                      named.ctrl[[f"f{finger + 1}_servo{j}" for j in (1, 2, 3)]])
+        assert physics.touch_adr[finger] == physics.model.sensor_adr[physics.model.name2id(f"{role}_touch", "sensor")]
+    np.testing.assert_array_equal(physics.tip_points(), named.xpos[[f"f{f + 1}_tip" for f in range(4)]])
+
+
 def test_joint_ranges_are_table_6_2(hand):
     model, physics = hand
     expected = [(-np.pi / 9, np.pi / 9), (-np.pi / 2, 4 * np.pi / 9), (0.0, np.pi / 2)]
     for finger in range(4):
-        ranges = physics.bind(model.joints[finger]).range
+        ranges = physics.bind(model.hand.joints[finger]).range
         np.testing.assert_allclose(ranges, expected, atol=1e-12)
-        assert np.all(physics.bind(model.joints[finger]).limited)
+        assert np.all(physics.bind(model.hand.joints[finger]).limited)
 
 
 def test_forward_kinematics_matches_mujoco_and_an_independent_chain(hand):
-    model, physics = hand
+    _, physics = hand
     rng = np.random.default_rng(3)
     for _ in range(5):
         q = random_joint_angles(rng, 4, margin=0.0)
-        hm.set_joint_angles(physics, model, q)
-        tips = hm.fingertip_positions(physics, model)
+        hm.set_joint_angles(physics, q)
+        tips = physics.tip_points()
         for finger in range(4):
             independent = chain_fingertip(finger, q[finger])
             np.testing.assert_allclose(tips[finger], independent, atol=1e-9)
@@ -71,7 +97,7 @@ def test_zero_pose_hangs_straight_down_below_the_base():
 
 
 def test_inverse_kinematics_round_trip_and_in_physics(hand):
-    model, physics = hand
+    _, physics = hand
     rng = np.random.default_rng(7)
     q = random_joint_angles(rng, 40)
     for k, angles in enumerate(q):
@@ -81,8 +107,8 @@ def test_inverse_kinematics_round_trip_and_in_physics(hand):
         np.testing.assert_allclose(solved, angles, atol=1e-9)
     # The solved angles put MuJoCo's fingertip sites on the targets.
     targets = [hm.forward_kinematics(GEOMETRY, f, q[f], Z) for f in range(4)]
-    hm.set_joint_angles(physics, model, [hm.inverse_kinematics(GEOMETRY, f, targets[f], Z) for f in range(4)])
-    np.testing.assert_allclose(hm.fingertip_positions(physics, model), targets, atol=1e-9)
+    hm.set_joint_angles(physics, [hm.inverse_kinematics(GEOMETRY, f, targets[f], Z) for f in range(4)])
+    np.testing.assert_allclose(physics.tip_points(), targets, atol=1e-9)
 
 
 def test_joint_margins_eqs_6_1_to_6_4():
@@ -375,6 +401,10 @@ def test_the_first_grasp_is_found_by_sensing_and_the_sensed_contacts_match_mujoc
     assert not physics.data.eq_active[task._hold]  # let go: the fingertips hold it
     assert all(f.phase == "manipulate" for f in task.fingers)
     task.contacts = task.sensed_contacts()
+    for role, (point, normal) in zip(physics.roles, task.contacts):  # the generic layer's reading agrees
+        generic_point, generic_normal = physics.sensed_contact(role, task.params.touch_threshold_n)
+        np.testing.assert_allclose(generic_point, point, atol=1e-9)
+        np.testing.assert_allclose(generic_normal, normal, atol=1e-6)
     for (point, normal), (mujoco_point, _) in zip(task.contacts, contacts):
         assert np.linalg.norm(point - mujoco_point) < 1e-3
         centre = physics.named.data.xpos["object"]

@@ -287,11 +287,12 @@ def _actuator_moments(physics) -> np.ndarray:
     return dense
 
 
-def check_lines(description: HandDescription) -> list[str]:
+def check_lines(description: HandDescription, root: mjcf.RootElement | None = None) -> list[str]:
     """What ``fingergait check-hand`` prints of a hand that loads: a summary, one line per finger (its
     tip geom's shape and size as compiled) and a note per actuator ``joint_torques_to_ctrl`` cannot
-    drive exactly (not force = ctrl).  Raises ``HandError`` as ``load_hand``."""
-    hand = load_hand(description)
+    drive exactly (not force = ctrl).  ``root``: the MJCF already read or built in code, as for
+    ``load_hand``.  Raises ``HandError`` as ``load_hand``."""
+    hand = load_hand(description, root)
     physics = HandPhysics.from_hand(hand)
     model = physics.model
 
