@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .contact_kernel import cubic_roots, sphere_candidate
 from .vec3 import cross
 
 # Below this torsional moment (N m) the contact is solved as a point contact (K → 0).
@@ -48,19 +49,15 @@ def sphere_contact(force, moment, radius: float) -> np.ndarray:
     f_cross_m = cross(f, m)
     r2 = radius ** 2
     # |K² m + K f×m + (f·m) f|² = R² K² (K² + |f|²)², a cubic in s = K².
-    roots = np.roots([-r2, mm - 2 * r2 * ff, ff * mm + fm * fm - r2 * ff * ff, fm * fm * ff])
-    candidates = []
-    for s in roots:
-        if abs(s.imag) > 1e-12 * max(1.0, abs(s.real)) or s.real <= 0:
-            continue
-        k = -np.sign(fm) * np.sqrt(s.real)
-        if abs(k) * radius < POINT_CONTACT_TORQUE_NM:
-            continue
-        r = (k * k * m + k * f_cross_m + fm * f) / (k * (k * k + ff))
-        if f @ r <= 1e-12:
-            candidates.append((float(np.linalg.norm(m - k * r - cross(r, f))), r))
-    if candidates:
-        return min(candidates, key=lambda c: c[0])[1]
+    cubic = np.array([-r2, mm - 2 * r2 * ff, ff * mm + fm * fm - r2 * ff * ff, fm * fm * ff])
+    try:
+        roots = cubic_roots(cubic) if fm != 0 else np.zeros(0)  # (fm = 0: no torsion, a point contact)
+    except ValueError:  # complex roots: only their real ones can be K²
+        roots = np.roots(cubic)
+        roots = roots.real[np.abs(roots.imag) <= 1e-12 * np.maximum(1.0, np.abs(roots.real))]
+    found, r = sphere_candidate(roots, f, m, f_cross_m, ff, fm, radius, POINT_CONTACT_TORQUE_NM)
+    if found:
+        return r
     # Point contact: r = f × m / |f|² + λ f, |r| = R, λ < 0 (f·r ≤ 0).
     base = f_cross_m / ff
     lam = -np.sqrt(max(r2 - base @ base, 0.0) / ff)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sim.contact_kernel import cubic_roots
 from sim.contact_sensing import cylinder_contact, object_centre, sphere_contact
 
 R = 0.01
@@ -28,6 +29,22 @@ def test_sphere_contact_recovers_the_point(torsion):
         f = pushing_force(rng, n)
         m = torsion * rng.uniform(-1, 1) * n + np.cross(r, f)
         np.testing.assert_allclose(sphere_contact(f, m, R), r, atol=1e-9)
+
+
+def test_the_compiled_cubic_roots_are_numpys_bit_for_bit():
+    # sphere_contact's cubic in K² on random soft contacts: the compiled companion-matrix roots are
+    # numpy.roots's (the contact points of the control loops stay the same bits); complex roots raise.
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        f = pushing_force(rng, n)
+        m = 1e-3 * rng.uniform(-1, 1) * n + np.cross(R * n, f)
+        ff, mm, fm = f @ f, m @ m, f @ m
+        cubic = np.array([-R * R, mm - 2 * R * R * ff, ff * mm + fm * fm - R * R * ff * ff, fm * fm * ff])
+        np.testing.assert_array_equal(cubic_roots(cubic), np.roots(cubic))
+    with pytest.raises(ValueError):
+        cubic_roots(np.array([1.0, 0.0, 0.0, 1.0]))  # s³ + 1: one real root, two complex
 
 
 @pytest.mark.parametrize("torsion", [0.0, 1e-3])
