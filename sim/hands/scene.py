@@ -94,21 +94,30 @@ def reach(physics: HandPhysics, role: str, target, iterations: int = IK_ITERATIO
             break
         jacobian = physics.tip_jacobian(role)
         step = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + IK_DAMPING * np.eye(3), error)
-        data.qpos[adr] = np.clip(data.qpos[adr] + step, low, high)
+        moved = np.clip(data.qpos[adr] + step, low, high)
+        if np.array_equal(moved, data.qpos[adr]):  # held at its limits: every further step is this one
+            break
+        data.qpos[adr] = moved
     mujoco.mj_kinematics(model, data)
     return float(np.linalg.norm(target - physics.tip_points()[i]))
 
 
-def _worst_residual(physics: HandPhysics, spec: ModelSpec, arc_rad: float = REACH_ARC_RAD) -> float:
+def _worst_residual(physics: HandPhysics, spec: ModelSpec, arc_rad: float = REACH_ARC_RAD,
+                    enough: float = np.inf) -> float:
     """The worst reach residual over the home points and the contact circle's arcs (from each home
-    point, in turn, as a finger moves in the rotation)."""
+    point, in turn, as a finger moves in the rotation); returned as soon as it reaches ``enough``
+    (the search's best so far: the rest cannot make it smaller)."""
     worst = 0.0
     mujoco.mj_resetData(physics.model.ptr, physics.data.ptr)
     for role, home in zip(FINGERS, spec.home_points()):
         worst = max(worst, reach(physics, role, home))
+        if worst >= enough:
+            return worst
     for offset in (0.0, -arc_rad, arc_rad):
         for role, target in zip(FINGERS, home_targets(spec, offset)):
             worst = max(worst, reach(physics, role, target))
+            if worst >= enough:
+                return worst
         for role, home in zip(FINGERS, spec.home_points()):
             reach(physics, role, home)
     return worst
@@ -132,7 +141,7 @@ def place_hand(hand_factory, spec: ModelSpec, arc_rad: float = REACH_ARC_RAD) ->
         for depth in MOUNT_DEPTH_M:
             mount = (round(x - centre_x, 6), round(-centre_y, 6), round(spec.center_height_m - depth, 6))
             frame.pos = mount
-            residual = _worst_residual(physics, spec, arc_rad)
+            residual = _worst_residual(physics, spec, arc_rad, np.inf if best is None else best[0] - 1e-9)
             if best is None or residual < best[0] - 1e-9:
                 best = (residual, mount)
     if best[0] > PLACEMENT_TOLERANCE_M:
