@@ -311,6 +311,7 @@ stages:
         - pipeline/rawio.py
         - pipeline/settings.py
         - pipeline/stage.py
+        - sim/contact_kernel.py
         - sim/contact_sensing.py
         - sim/fingertip.py
         - sim/fingertip_figures.py
@@ -351,6 +352,7 @@ stages:
       - pipeline/rawio.py
       - pipeline/settings.py
       - pipeline/stage.py
+      - sim/contact_kernel.py
       - sim/contact_sensing.py
       - sim/disturbance.py
       - sim/disturbance_analysis.py
@@ -387,10 +389,12 @@ stages:
       - pipeline/rawio.py
       - pipeline/settings.py
       - pipeline/stage.py
+      - sim/contact_kernel.py
       - sim/contact_sensing.py
       - sim/grasp_force.py
       - sim/hand_figures.py
       - sim/hand_model.py
+      - sim/hands/__init__.py
       - sim/matsuoka.py
       - sim/matsuoka_kernel.py
       - sim/physics_util.py
@@ -431,6 +435,7 @@ stages:
       - pipeline/rawio.py
       - pipeline/settings.py
       - pipeline/stage.py
+      - sim/contact_kernel.py
       - sim/contact_sensing.py
       - sim/fingertip.py
       - sim/fingertip_figures.py
