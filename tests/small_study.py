@@ -1,11 +1,21 @@
-"""Small studies cut from the demo, and stage settings small enough for end-to-end tests.
+"""Small studies cut from the demo, stage settings small enough for end-to-end tests, and what
+those tests share across a test session.
 
-Shared by the end-to-end tests (run, kill, dvc, scale-out) so they exercise the same study
-shape and the same tiny settings."""
+The end-to-end tests (run, kill, output folder, no GL, dvc, scale-out) exercise the same study
+shapes and the same tiny settings; the demo studies, one complete tiny run and the reproduced
+DVC repository are built once per session (``session_folder``) and read by every xdist worker."""
 from __future__ import annotations
 
+import fcntl
+import os
 import shutil
+import subprocess
+import sys
+import time
 from pathlib import Path
+from typing import Callable
+
+import yaml
 
 from pipeline.demo import write_demo_study
 
@@ -21,12 +31,30 @@ TINY_PARAMS = {
 }
 
 
-def cut_study(dest: Path, seed: int, rotate_subjects=("A", "B"), grasp_subjects=("A",),
-              grasp_runs: str = "*", demo: Path | None = None) -> Path:
-    """A study at ``dest`` with the demo's rotate runs of ``rotate_subjects`` and the grasp runs
-    (file-name glob ``grasp_runs``, e.g. ``*run-01*``) of ``grasp_subjects``."""
-    demo = demo or dest.with_name(dest.name + "-demo")
-    write_demo_study(demo, seed=seed)
+def session_folder(tmp_path_factory, name: str, build: Callable[[Path], None]) -> Path:
+    """The folder ``build`` fills, built once per test session and shared by every xdist worker
+    (under a lock: the first worker builds it, the others wait and read it).  Read it only."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # the session's, not the worker's
+    folder = root / f"shared-{name}"
+    with open(root / f"shared-{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (root / f"shared-{name}.done").exists():
+            shutil.rmtree(folder, ignore_errors=True)  # a worker that failed while building
+            build(folder)
+            (root / f"shared-{name}.done").touch()
+    return folder
+
+
+def demo_study(tmp_path_factory, seed: int) -> Path:
+    """The demo study of ``seed`` (``fingergait demo-data``), written once per test session."""
+    return session_folder(tmp_path_factory, f"demo-{seed}", lambda folder: write_demo_study(folder, seed=seed))
+
+
+def cut_study(dest: Path, demo: Path, rotate_subjects=("A", "B"), grasp_subjects=("A",),
+              grasp_runs: str = "*") -> Path:
+    """A study at ``dest`` with the ``demo`` study's rotate runs of ``rotate_subjects`` and the grasp
+    runs (file-name glob ``grasp_runs``, e.g. ``*run-01*``) of ``grasp_subjects``."""
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copy(demo / "dataset_description.json", dest)
     subjects = sorted(set(rotate_subjects) | set(grasp_subjects))
@@ -42,3 +70,20 @@ def cut_study(dest: Path, seed: int, rotate_subjects=("A", "B"), grasp_subjects=
         for run in sorted(files):
             shutil.copy(run, folder)
     return dest
+
+
+def tiny_run(tmp_path_factory) -> Path:
+    """One complete ``fingergait run --jobs 1`` of the one-subject study (A: the rotate run and the
+    first grasp run of each condition) with TINY_PARAMS, shared by the end-to-end tests: the folder
+    holds ``raw/``, ``tiny.yaml``, ``out/``, the run's ``stderr.txt`` and ``seconds.txt`` (its wall time)."""
+    def build(folder: Path) -> None:
+        cut_study(folder / "raw", demo_study(tmp_path_factory, 1), rotate_subjects=("A",), grasp_runs="*run-01")
+        (folder / "tiny.yaml").write_text(yaml.safe_dump(TINY_PARAMS))
+        started = time.perf_counter()
+        result = subprocess.run([sys.executable, "-m", "fingergait.cli", "run", str(folder / "raw"), "--out",
+                                 str(folder / "out"), "--params", str(folder / "tiny.yaml"), "--jobs", "1"],
+                                capture_output=True, text=True)
+        assert result.returncode == 0, result.stderr[-3000:]
+        (folder / "seconds.txt").write_text(f"{time.perf_counter() - started:.3f}\n")
+        (folder / "stderr.txt").write_text(result.stderr)
+    return session_folder(tmp_path_factory, "tiny-run", build)

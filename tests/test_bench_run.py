@@ -12,7 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from small_study import cut_study
+from small_study import cut_study, demo_study
 
 REPO = Path(__file__).resolve().parents[1]
 RUNNER = REPO / "bench" / "run.py"
@@ -55,13 +55,13 @@ def test_unknown_entry_is_refused(tmp_path):
     assert not (tmp_path / "results.json").exists()
 
 
-def test_grasp_stage_parts_are_timed_in_one_process(tmp_path):
+def test_grasp_stage_parts_are_timed_in_one_process(tmp_path_factory, tmp_path):
     """The protobuf stage entry's fresh-process run with --jobs 1: every part is clocked, and the
     parts (each inside the stage) add up to less than the stage's CPU time."""
     sys.path.insert(0, str(REPO / "bench"))
     from pipeline_bench import grasp_stage_in_fresh_process
 
-    study = cut_study(tmp_path / "raw", seed=1, rotate_subjects=(), grasp_subjects=("A", "B"), grasp_runs="*run-0[12]")
+    study = cut_study(tmp_path / "raw", demo_study(tmp_path_factory, 1), rotate_subjects=(), grasp_subjects=("A", "B"), grasp_runs="*run-0[12]")
     result = grasp_stage_in_fresh_process(study, tmp_path / "out", jobs=1)
     assert set(result["parts"]) == {"reading", "per-run analysis", "pairwise tests", "mixed models", "figures"}
     assert all(seconds > 0 for seconds in result["parts"].values())

@@ -17,7 +17,7 @@ from fingergait.stages import AFTER, SPLIT, STAGES, stage_module, waits_for
 from pipeline.demo import write_demo_study
 from pipeline.demo_rotate import write as write_rotate
 from pipeline.study_section import LISTS, study_lists
-from small_study import TINY_PARAMS, cut_study
+from small_study import TINY_PARAMS, cut_study, demo_study, session_folder
 
 REPO = Path(__file__).resolve().parents[1]
 DVC = Path(sys.executable).with_name("dvc")
@@ -185,31 +185,40 @@ def _clone(source: Path, dest: Path) -> Path:
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     """The tracked files in a fresh git repository with a two-subject study (A: rotate and grasp,
-    B: rotate) and tiny settings; ``dvc repro`` run once and its dvc.lock committed.
-    Returns the repository and the stages that first repro ran."""
-    copy = tmp_path_factory.mktemp("repo")
-    tracked = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
-    for name in tracked:
-        if (REPO / name).is_file():
-            (copy / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(REPO / name, copy / name)
-    cut_study(copy / "raw", seed=5, grasp_runs="*run-01", demo=tmp_path_factory.mktemp("demo") / "demo")
-    params = yaml.safe_load((copy / "params.yaml").read_text())
-    for section, values in TINY_PARAMS.items():
-        params[section].update(values)
-    (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    assert _study(copy).returncode == 0  # the lists: A and B
-    subprocess.run(["git", "init", "-q"], cwd=copy, check=True)
-    _git(copy, "add", "-A")
-    _git(copy, "commit", "-qm", "copy")
-    first = _ran(_repro(copy))
-    _git(copy, "add", "-A")
-    _git(copy, "commit", "-qm", "first results")
-    return copy, first
+    B: rotate) and tiny settings; ``dvc repro`` run once and its dvc.lock committed.  Built once per
+    test session (the tests work on clones of it).  Returns the repository and the stages that first
+    repro ran."""
+    def build(copy: Path) -> None:
+        tracked = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
+        for name in tracked:
+            if (REPO / name).is_file():
+                (copy / name).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(REPO / name, copy / name)
+        cut_study(copy / "raw", demo_study(tmp_path_factory, 3), grasp_runs="*run-01")
+        params = yaml.safe_load((copy / "params.yaml").read_text())
+        for section, values in TINY_PARAMS.items():
+            params[section].update(values)
+        (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+        assert _study(copy).returncode == 0  # the lists: A and B
+        subprocess.run(["git", "init", "-q"], cwd=copy, check=True)
+        _git(copy, "add", "-A")
+        _git(copy, "commit", "-qm", "copy")
+        (copy.parent / f"{copy.name}.first-repro").write_text("\n".join(sorted(_ran(_repro(copy)))))
+        _git(copy, "add", "-A")
+        _git(copy, "commit", "-qm", "first results")
+
+    copy = session_folder(tmp_path_factory, "dvc-repo", build)
+    return copy, set((copy.parent / f"{copy.name}.first-repro").read_text().split())
 
 
-def test_repro_runs_all_then_nothing_then_only_the_changed_or_new_subject(reproduced, tmp_path):
-    repo_copy, first = reproduced
+def _copy(reproduced, dest: Path) -> Path:
+    """A copy of the reproduced repository with every file (a clone lacks the undeclared fsr.mcap
+    files, whose absence alone reruns the report)."""
+    return Path(shutil.copytree(reproduced[0], dest, symlinks=True))
+
+
+def test_repro_runs_all_then_nothing(reproduced, tmp_path):
+    repo_copy, first = _copy(reproduced, tmp_path / "work"), reproduced[1]
     assert {"raw", "validate@A", "validate@B", "validate-collect", "grasp@A", "grasp-collect", "contact@A_d65",
             "contact@B_d65", "contact-collect", "cpg@A_d65", "cpg@B_d65", "cpg-collect", "fingertip@A_d65", "fingertip@B_d65",
             "disturbance", "size_sweep", "robot_hand@allegro_right-A_d65", "robot_hand@allegro_right-B_d65",
@@ -223,16 +232,26 @@ def test_repro_runs_all_then_nothing_then_only_the_changed_or_new_subject(reprod
     for path in sorted(p for p in (whole / "derived").rglob("*") if p.is_file()):
         assert path.read_bytes() == (repo_copy / path.relative_to(whole)).read_bytes(), path
     assert _ran(_repro(repo_copy)) == set()
+
+
+def test_repro_after_a_changed_recording_runs_only_that_subjects_stages(reproduced, tmp_path):
+    repo_copy = _copy(reproduced, tmp_path / "work")
     # A new recording of subject B's rotation (another seed of the demo generator).
     other = tmp_path / "other"
     write_rotate(other, seed=11)
     target = next((repo_copy / "raw" / "sub-B").glob("*_task-rotate_*.mcap"))
     shutil.copy(next((other / "sub-B").glob("*_task-rotate_*.mcap")), target)
-    third = _ran(_repro(repo_copy))
     # raw: DVC records the study's new state (its command leaves an existing study alone).
-    assert third == {"raw", "validate@B", "validate-collect", "contact@B_d65", "contact-collect", "cpg@B_d65",
-                     "cpg-collect", "fingertip@B_d65", "robot_hand@allegro_right-B_d65", "report"}
+    assert _ran(_repro(repo_copy)) == {"raw", "validate@B", "validate-collect", "contact@B_d65", "contact-collect",
+                                       "cpg@B_d65", "cpg-collect", "fingertip@B_d65", "robot_hand@allegro_right-B_d65",
+                                       "report"}
+
+
+def test_repro_after_a_new_subject_runs_its_items_and_the_collects(reproduced, tmp_path):
+    repo_copy = _copy(reproduced, tmp_path / "work")
     # A new subject C (rotate runs only) dropped into raw/: --check fails until `fingergait study`.
+    other = tmp_path / "other"
+    write_rotate(other, seed=11)
     shutil.copytree(other / "sub-C", repo_copy / "raw" / "sub-C")
     with (repo_copy / "raw" / "participants.tsv").open("a") as participants:
         participants.write("sub-C\n")
@@ -240,10 +259,10 @@ def test_repro_runs_all_then_nothing_then_only_the_changed_or_new_subject(reprod
     assert check.returncode == 1 and "study.subjects" in check.stderr and "study.items" in check.stderr
     assert _study(repo_copy).returncode == 0
     assert _study(repo_copy, "--check").returncode == 0
-    fourth = _ran(_repro(repo_copy))
     # C's items, then the collects (grasp-collect too: it reads participants.tsv, which lists C now).
-    assert fourth == {"raw", "validate@C", "validate-collect", "contact@C_d65", "contact-collect", "cpg@C_d65",
-                      "cpg-collect", "fingertip@C_d65", "robot_hand@allegro_right-C_d65", "grasp-collect", "report"}
+    assert _ran(_repro(repo_copy)) == {"raw", "validate@C", "validate-collect", "contact@C_d65", "contact-collect",
+                                       "cpg@C_d65", "cpg-collect", "fingertip@C_d65", "robot_hand@allegro_right-C_d65",
+                                       "grasp-collect", "report"}
     assert (repo_copy / "derived" / "sim" / "C_d65" / "metrics.json").is_file()
 
 

@@ -13,17 +13,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-import yaml
 
 from pipeline.rawio import read_run
-from small_study import TINY_PARAMS, cut_study
+from small_study import tiny_run
+
 
 @pytest.fixture(scope="module")
-def small(tmp_path_factory):
-    raw = cut_study(tmp_path_factory.mktemp("cut") / "raw", seed=1, rotate_subjects=("A",), grasp_runs="*run-01")
-    params = tmp_path_factory.mktemp("params") / "tiny.yaml"
-    params.write_text(yaml.safe_dump(TINY_PARAMS))
-    return raw, params
+def small(tmp_path_factory) -> Path:
+    """The shared tiny study, its settings and a clean run of it (small_study.tiny_run)."""
+    return tiny_run(tmp_path_factory)
 
 
 def _command(raw, params, out):
@@ -55,11 +53,8 @@ def _tables(out: Path) -> dict[str, object]:
 
 
 def _kill_and_resume(small, tmp_path, kills: int, seed: int):
-    raw, params = small
-    clean = tmp_path / "clean"
-    started = time.perf_counter()
-    subprocess.run(_command(raw, params, clean), check=True, capture_output=True)
-    full_s = time.perf_counter() - started
+    raw, params, clean = small / "raw", small / "tiny.yaml", small / "out"
+    full_s = float((small / "seconds.txt").read_text())
     out = tmp_path / "killed"
     # Moments spread over a whole run, so kills land in every stage.
     for delay in np.random.default_rng(seed).uniform(0.3, full_s, kills):
@@ -125,37 +120,40 @@ def _signal_inside(process: subprocess.Popen, stage: str, delay_s: float, target
     return "".join(lines)
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_ctrl_c_or_sigterm_stops_a_run_with_one_line_and_no_traceback(small, tmp_path, jobs):
+# (stage, fraction of its time, signalled: the process group or the run alone, signal, --jobs): each
+# signal and target with one job (the stages and the numba-compiled CPG kernel in the run's own
+# process) and with two (the signal meets busy and idle workers).
+SIGNAL_CASES = [("grasp", 0.3, "group", signal.SIGINT, 1), ("cpg", 0.5, "run", signal.SIGTERM, 1),
+                ("disturbance", 0.3, "group", signal.SIGINT, 2), ("size_sweep", 0.25, "run", signal.SIGTERM, 2)]
+
+
+@pytest.mark.parametrize("stage, fraction, target, signum, jobs", SIGNAL_CASES,
+                         ids=[case[0] for case in SIGNAL_CASES])
+def test_ctrl_c_or_sigterm_stops_a_run_with_one_line_and_no_traceback(small, tmp_path, stage, fraction, target,
+                                                                    signum, jobs):
     """SIGINT to the run's process group (Ctrl-C in a terminal) and SIGTERM to the run alone (what
     `timeout` or a CI runner sends) inside four stages: status 130 or 143 and one line, never a
     traceback, also when the signal lands in the numba-compiled CPG kernel or in an idle worker; no
     worker left running and no temporary file left behind."""
-    raw, params = small
-    command = _command(raw, params, tmp_path / "clean") + ["--jobs", str(jobs)]
-    # The first run also fills numba's and matplotlib's caches, as every interrupted run below finds
-    # them; the second gives each stage's duration.
-    subprocess.run(command, check=True, capture_output=True)
-    seconds = _stage_seconds(subprocess.run(command, check=True, capture_output=True, text=True).stderr)
-    # Each signal goes once the run has said the stage starts, that fraction of the stage's time
-    # later: inside the stage whatever the load on the machine (a loaded run only takes longer),
-    # or, in a run more than 1/fraction times faster than the measured one, a later stage.  The
-    # last one signalled, size_sweep, still has the report after it.
-    cases = [("grasp", 0.3, "group", signal.SIGINT), ("cpg", 0.5, "run", signal.SIGTERM),
-             ("disturbance", 0.3, "group", signal.SIGINT), ("size_sweep", 0.25, "run", signal.SIGTERM)]
-    for number, (stage, fraction, target, signum) in enumerate(cases):
-        out = tmp_path / f"out{number}"
-        process = subprocess.Popen(_command(raw, params, out) + ["--jobs", str(jobs)],
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                                   start_new_session=True)
-        stderr = _signal_inside(process, stage, fraction * seconds[stage], target, signum)
-        word, status = ("interrupted", 130) if signum == signal.SIGINT else ("terminated", 143)
-        assert process.returncode == status, stderr[-2000:]
-        assert "Traceback" not in stderr and "Error" not in stderr, stderr[-2000:]
-        assert stderr.splitlines()[-1] == f"fingergait: {word}", stderr[-2000:]
-        assert _workers_of(out) == []
-        assert not [p for p in out.rglob(".*tmp")]
-        _check_complete(out)
+    raw, params = small / "raw", small / "tiny.yaml"
+    # The clean run filled numba's and matplotlib's caches, as every interrupted run finds them, and
+    # gives each stage's duration.  The signal goes once the run has said the stage starts, that
+    # fraction of the stage's time later: inside the stage whatever the load on the machine (a
+    # loaded run only takes longer), or, in a run more than 1/fraction times faster than the
+    # measured one, a later stage.  The last one signalled, size_sweep, still has the report after it.
+    seconds = _stage_seconds((small / "stderr.txt").read_text())
+    out = tmp_path / "out"
+    process = subprocess.Popen(_command(raw, params, out) + ["--jobs", str(jobs)],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    stderr = _signal_inside(process, stage, fraction * seconds[stage], target, signum)
+    word, status = ("interrupted", 130) if signum == signal.SIGINT else ("terminated", 143)
+    assert process.returncode == status, stderr[-2000:]
+    assert "Traceback" not in stderr and "Error" not in stderr, stderr[-2000:]
+    assert stderr.splitlines()[-1] == f"fingergait: {word}", stderr[-2000:]
+    assert _workers_of(out) == []
+    assert not [p for p in out.rglob(".*tmp")]
+    _check_complete(out)
 
 
 def _alive(pid: int) -> bool:

@@ -21,12 +21,12 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, DataEnd, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from pipeline.demo import write_demo_study
 from pipeline.importers import csv_run, write_runs
 from pipeline.rawio import read_run
 from sim.physics_util import write_contact_log
 
 from conftest import _write_grasp_run, _write_rotate_run
+from small_study import demo_study
 from mcap_bytes import (ATTACHMENT, CHUNK, CHUNK_INDEX, DATA_END, METADATA, STATISTICS, SUMMARY_OFFSET, footer_offset,
                         offsets, refresh_crcs)
 
@@ -56,9 +56,8 @@ def _crc_check_by_mcap(path: Path) -> DataEnd:
     return next(r for r in records if isinstance(r, DataEnd))
 
 
-def test_files_the_project_writes_carry_crcs_statistics_and_a_chunk_index(tmp_path):
-    demo = tmp_path / "demo"
-    write_demo_study(demo, seed=3)
+def test_files_the_project_writes_carry_crcs_statistics_and_a_chunk_index(tmp_path_factory, tmp_path):
+    demo = demo_study(tmp_path_factory, 3)
     csv = tmp_path / "fsr.csv"
     t = np.arange(200) / 50
     csv.write_text("t,a\n" + "".join(f"{ti!r},{math.sin(ti)!r}\n" for ti in t.tolist()))

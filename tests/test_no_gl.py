@@ -16,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from fingergait.stages import STAGES
-from small_study import TINY_PARAMS, cut_study
+from small_study import tiny_run
 
 FINGERGAIT = Path(sys.executable).parent / "fingergait"
 # Bind /dev/null over every file of the GL libraries the loader knows, then run the command.
@@ -47,10 +46,9 @@ def test_the_probe_finds_no_backend_when_the_libraries_are_hidden():
     assert subprocess.run(probe, capture_output=True, text=True, env=env).stdout.split()[0] in ("osmesa", "egl")
 
 
-def test_every_stage_runs_alone_without_gl_and_the_report_has_drawn_filmstrips(tmp_path):
-    study = cut_study(tmp_path / "study", seed=5, rotate_subjects=("A",), grasp_subjects=("A",), grasp_runs="*run-01*")
-    params = tmp_path / "tiny.yaml"
-    params.write_text(yaml.safe_dump(TINY_PARAMS))
+def test_every_stage_runs_alone_without_gl_and_the_report_has_drawn_filmstrips(tmp_path_factory, tmp_path):
+    shared = tiny_run(tmp_path_factory)
+    study, params = shared / "raw", shared / "tiny.yaml"
     out = tmp_path / "out"
     for name in STAGES:  # pipeline order: each reads what the ones before it wrote
         raw = [] if name in ("cpg", "fingertip", "disturbance", "size_sweep") else ["--raw", str(study)]

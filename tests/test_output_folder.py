@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from small_study import TINY_PARAMS, cut_study
+from small_study import TINY_PARAMS, tiny_run
 from test_kill import _check_complete, _tables
 
 LOCK = ".fingergait.lock"
@@ -32,13 +32,12 @@ CHANGED = {**TINY_PARAMS, "grasp": {"precontact_window_s": 0.3}, "report": {"tit
 
 @pytest.fixture(scope="module")
 def previous(tmp_path_factory):
-    """A small study, the tiny and the changed settings, and the outputs of one complete run."""
-    root = tmp_path_factory.mktemp("previous")
-    raw = cut_study(root / "raw", seed=1, rotate_subjects=("A",), grasp_runs="*run-01")
-    (root / "tiny.yaml").write_text(yaml.safe_dump(TINY_PARAMS))
-    (root / "changed.yaml").write_text(yaml.safe_dump(CHANGED))
-    subprocess.run(_command(raw, root / "tiny.yaml", root / "out"), check=True, capture_output=True)
-    return raw, root
+    """The shared tiny study's folder (small_study.tiny_run: raw/, tiny.yaml and out/, the outputs
+    of one complete run; read only, the tests copy out/) and the changed settings."""
+    shared = tiny_run(tmp_path_factory)
+    changed = tmp_path_factory.mktemp("changed") / "changed.yaml"
+    changed.write_text(yaml.safe_dump(CHANGED))
+    return shared / "raw", shared, changed
 
 
 def _command(raw: Path, params: Path, out: Path) -> list[str]:
@@ -52,7 +51,7 @@ def _files(out: Path) -> dict[str, bytes]:
 
 
 def _copy_previous(previous, dest: Path) -> Path:
-    _, root = previous
+    _, root, _ = previous
     shutil.copytree(root / "out", dest)
     return dest
 
@@ -100,8 +99,8 @@ def _wait_for_lock(out: Path, pid: int, process: subprocess.Popen) -> None:
 
 
 def test_a_second_run_on_one_folder_is_refused_and_a_killed_runs_lock_does_not_block(previous, tmp_path):
-    raw, root = previous
-    shared, other = _copy_previous(previous, tmp_path / "shared"), tmp_path / "other"
+    raw, root, _ = previous
+    shared, other = _copy_previous(previous, tmp_path / "shared"), _copy_previous(previous, tmp_path / "other")
     # A run killed with SIGKILL (it and its workers) while it holds the folder: its lock file stays.
     killed = subprocess.Popen(_command(raw, root / "tiny.yaml", shared), stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL, start_new_session=True)
@@ -109,26 +108,26 @@ def test_a_second_run_on_one_folder_is_refused_and_a_killed_runs_lock_does_not_b
     os.killpg(killed.pid, signal.SIGKILL)
     killed.wait()
     assert (shared / LOCK).read_text().strip() == str(killed.pid)
-    # The next run takes the stale lock over, and a third one on the same folder is refused at once
-    # while a run on another folder goes ahead beside it.
+    # The next run takes the stale lock over; while it holds it, a writer of another folder (a stage,
+    # which takes the same lock) goes ahead, and a third run on the same folder is refused at once.
     first = subprocess.Popen(_command(raw, root / "tiny.yaml", shared), stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
-    beside = subprocess.Popen(_command(raw, root / "tiny.yaml", other), stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True)
     try:
         _wait_for_lock(shared, first.pid, first)
+        beside = subprocess.run([sys.executable, "-m", "fingergait.cli", "stage", "validate", "--raw", str(raw),
+                                 "--out", str(other), "--params", str(root / "tiny.yaml")],
+                                capture_output=True, text=True)
+        assert beside.returncode == 0, beside.stderr[-2000:]
         second = subprocess.run(_command(raw, root / "tiny.yaml", shared), capture_output=True, text=True)
-        assert first.poll() is None, "the second run waited for the first one instead of refusing at once"
+        assert first.poll() is None, "the first run ended before the others were tried: nothing was shown"
         line = _one_line_failure(second)
         assert line == (f"fingergait: {shared}: another fingergait process (pid {first.pid}) is writing this "
                         "output folder: wait for it to end, or choose another --out")
         _, first_err = first.communicate(timeout=600)
-        _, beside_err = beside.communicate(timeout=600)
     finally:
-        for process in (first, beside):
-            if process.poll() is None:
-                process.kill()
-    assert first.returncode == 0 and beside.returncode == 0, (first_err[-2000:], beside_err[-2000:])
+        if first.poll() is None:
+            first.kill()
+    assert first.returncode == 0, first_err[-2000:]
     assert f"{shared / LOCK}: lock of process {killed.pid} left by a run that was killed; taken over" in first_err
     for out in (shared, other):
         _check_complete(out)
@@ -140,7 +139,7 @@ def test_a_second_run_on_one_folder_is_refused_and_a_killed_runs_lock_does_not_b
 
 
 def test_an_output_path_that_is_a_file_is_one_line(previous, tmp_path):
-    raw, root = previous
+    raw, root, _ = previous
     blocking = tmp_path / "results"
     blocking.write_text("not a folder")
     for out in (blocking, blocking / "run1"):
@@ -152,11 +151,11 @@ def test_an_output_path_that_is_a_file_is_one_line(previous, tmp_path):
 
 
 def test_a_read_only_output_folder_is_one_line_and_changes_nothing(previous, tmp_path):
-    raw, root = previous
+    raw, root, changed = previous
     out = _copy_previous(previous, tmp_path / "ro")
     before = _files(out)
     with _mounted(["mount", "--bind", str(out), str(out)], ["mount", "-o", "remount,bind,ro", str(out)], target=out):
-        result = subprocess.run(_command(raw, root / "changed.yaml", out), capture_output=True, text=True)
+        result = subprocess.run(_command(raw, changed, out), capture_output=True, text=True)
     assert _one_line_failure(result) == (f"fingergait: {out}: output folder cannot be written (Read-only file "
                                          "system): nothing in it was changed")
     assert _files(out) == before
@@ -172,14 +171,14 @@ def _fill(folder: Path, leave_bytes: int) -> None:
 def test_a_full_disk_mid_run_is_one_line_and_the_previous_outputs_stay(previous, tmp_path):
     """The disk fills in the middle of the run (after the grasp stage rewrote its tables with the
     changed window): the previous complete run's files come back, byte for byte."""
-    raw, root = previous
+    raw, root, changed = previous
     disk = tmp_path / "disk"
     disk.mkdir()
     with _mounted(["mount", "-t", "tmpfs", "-o", "size=12m", "tmpfs", str(disk)], target=disk):
         out = _copy_previous(previous, disk / "out")
         before = _files(out)
         _fill(disk, 256 << 10)
-        result = subprocess.run(_command(raw, root / "changed.yaml", out), capture_output=True, text=True)
+        result = subprocess.run(_command(raw, changed, out), capture_output=True, text=True)
         assert "fingergait: stage grasp done" in result.stderr  # its outputs were replaced, then put back
         line = _one_line_failure(result, "cannot be written (No space left on device)")
         assert line.startswith(f"fingergait: {out}/")
@@ -203,10 +202,10 @@ sys.exit(main(sys.argv[2:]))
 
 def test_an_enospc_mid_run_is_one_line_and_the_previous_outputs_stay(previous, tmp_path):
     """The same with the ENOSPC injected at the 30th output's fsync (always runs: no mount needed)."""
-    raw, root = previous
+    raw, root, changed = previous
     out = _copy_previous(previous, tmp_path / "out")
     before = _files(out)
-    command = [sys.executable, "-c", _ENOSPC_AT_FSYNC, "30"] + _command(raw, root / "changed.yaml", out)[3:]
+    command = [sys.executable, "-c", _ENOSPC_AT_FSYNC, "30"] + _command(raw, changed, out)[3:]
     result = subprocess.run(command, capture_output=True, text=True)
     assert "fingergait: stage grasp done" in result.stderr
     line = _one_line_failure(result, "cannot be written (No space left on device)")

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from small_study import TINY_PARAMS, cut_study
+from small_study import TINY_PARAMS, cut_study, demo_study
 
 PRECONTACT = ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
               "precontact_mean", "excluded", "exclusion_reason"]
@@ -30,7 +30,7 @@ SWEEP = ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncont
 @pytest.fixture(scope="module")
 def small_study(tmp_path_factory):
     """Subject A (all grasp runs and its rotate run) and subject B (rotate only) of the demo."""
-    study = cut_study(tmp_path_factory.mktemp("cut") / "study", seed=3)
+    study = cut_study(tmp_path_factory.mktemp("cut") / "study", demo_study(tmp_path_factory, 3))
     params = tmp_path_factory.mktemp("params") / "tiny.yaml"
     params.write_text(yaml.safe_dump(TINY_PARAMS))
     for path in study.rglob("*"):  # read-only, as a lab's archive would be

@@ -5,14 +5,14 @@ import pytest
 from pipeline import contact, grasp
 from pipeline.stage import StageContext
 from sim import cpg
-from small_study import cut_study
+from small_study import cut_study, demo_study
 
 TINY_CPG = {"population": 8, "generations": 3, "initial_samples": 32, "check_starts": 2, "figures": False}
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
-    return cut_study(tmp_path_factory.mktemp("cut") / "raw", seed=2, grasp_subjects=("A", "B"))
+    return cut_study(tmp_path_factory.mktemp("cut") / "raw", demo_study(tmp_path_factory, 1), grasp_subjects=("A", "B"))
 
 
 def _outputs(raw, out, **kwargs) -> dict[str, bytes]:

@@ -10,7 +10,7 @@ from fingergait.cli import main
 from pipeline import validate
 from pipeline.errors import InputError
 from pipeline.stage import StageContext
-from small_study import cut_study
+from small_study import cut_study, demo_study
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     """Rotate runs of A and B, grasp runs of A only."""
-    return cut_study(tmp_path_factory.mktemp("study") / "raw", seed=3, grasp_runs="*run-01")
+    return cut_study(tmp_path_factory.mktemp("study") / "raw", demo_study(tmp_path_factory, 3), grasp_runs="*run-01")
 
 
 def _params(tmp_path: Path) -> Path:
