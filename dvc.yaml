@@ -320,6 +320,7 @@ stages:
         - sim/grasp_force.py
         - sim/matsuoka.py
         - sim/matsuoka_kernel.py
+        - sim/physics_clock.py
         - sim/physics_util.py
         - sim/render.py
         - sim/vec3.py
@@ -363,6 +364,7 @@ stages:
       - sim/grasp_force.py
       - sim/matsuoka.py
       - sim/matsuoka_kernel.py
+      - sim/physics_clock.py
       - sim/physics_util.py
       - sim/render.py
       - sim/vec3.py
@@ -397,6 +399,7 @@ stages:
       - sim/hands/__init__.py
       - sim/matsuoka.py
       - sim/matsuoka_kernel.py
+      - sim/physics_clock.py
       - sim/physics_util.py
       - sim/size_sweep.py
       - sim/size_sweep_analysis.py
@@ -450,6 +453,7 @@ stages:
       - sim/hands/shadow.py
       - sim/matsuoka.py
       - sim/matsuoka_kernel.py
+      - sim/physics_clock.py
       - sim/physics_util.py
       - sim/render.py
       - sim/robot_hand.py

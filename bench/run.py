@@ -59,6 +59,9 @@ GOALS = {
     # Issue 28 item 1: the disturbance stage's runs share their start (against each run from t = 0).
     "disturbance_stage_cpu_s": ("ratio", "<=", 0.4),
     "jobs2_speedup": ("ratio", ">=", 1.6),
+    # Issue 28: the Quick start's main job (bench/bench_main_job.py).
+    "main_job_wall_s": ("value", "<=", 60.0),
+    "main_job_cpu_vs_physics": ("value", "<=", 2.0),
     # Per-file reader throughput from bench/ingest_bench.py (context for the ingest entry).
     "read_run_json_msamples_per_s": None,
     "read_run_wrench_msamples_per_s": None,
@@ -120,6 +123,7 @@ PROVIDERS = [
      _other("bench_hand")),
     (("disturbance_stage_cpu_s",), _other("bench_disturbance")),
     (("robot_hand_overhead_vs_mj_step", "robot_hand_60s_cpu_s"), _other("bench_robot_hand")),
+    (("main_job_wall_s", "main_job_cpu_vs_physics"), _other("bench_main_job")),
 ]
 ENTRIES = [name for names, _ in PROVIDERS for name in names]
 # Context entries, not goals of the issue: left out of --quick unless asked for with --only.

@@ -27,7 +27,7 @@ from . import physics_util
 
 import mujoco  # noqa: E402  (after physics_util, which chooses the GL backend)
 from .fingertip_model import FINGERS, ControlGains, FeedbackLaw, FingertipPhysics, FingertipTask, ModelSpec  # noqa: E402
-from . import matsuoka  # noqa: E402
+from . import matsuoka, physics_clock  # noqa: E402
 from .matsuoka import MatsuokaNetwork, NetworkBatch, NetworkStepper, integrate_batch, motion_triggers, output  # noqa: E402
 
 # The thesis' Ch. 5 constants (τ, τ′, u0, β, w): Fig. 5.2 and Table 5.1 (the Sec. 5.3 simulation).
@@ -355,7 +355,7 @@ class ClosedLoop:
             self._record(k)
             task.control_step()
             y_log[k], s_log[k] = task.y, task.s
-            mujoco.mj_step(raw_model, data, substeps)
+            physics_clock.step(raw_model, data, substeps)
         self.wall_s += time.perf_counter() - wall
         self.cpu_s += time.process_time() - cpu
         self.steps = steps

@@ -46,6 +46,7 @@ from dm_env import specs  # noqa: E402
 import mujoco  # noqa: E402
 
 from pipeline.settings import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, Each, Interval, Options, Pair, Relation, Settings  # noqa: E402
+from sim import physics_clock  # noqa: E402
 from sim.contact_sensing import object_centre, sphere_contact  # noqa: E402
 from sim.grasp_force import distribute  # noqa: E402
 from sim.hands import FingerDescription, Hand, HandDescription, HandPhysics, load_hand  # noqa: E402
@@ -790,7 +791,7 @@ def simulate_hand(obj: ObjectSpec, params: ControllerParams, duration_s: float,
     for i in range(n):
         if i:
             task.control_step()
-        mujoco.mj_step(raw_model, data, substeps)
+        physics_clock.step(raw_model, data, substeps)
         t[i] = data.time
         qpos[i], ctrl[i], sensors[i] = data.qpos, data.ctrl, data.sensordata
         y[i], feedback[i] = task.y, task.feedback
