@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from small_study import TINY_PARAMS, cut_study, demo_study
+from small_study import TINY_PARAMS, cut_study, demo_study, session_folder
 
 PRECONTACT = ["subject", "condition", "object_mass_g", "run", "trial", "muscle", "contact_onset_s",
               "precontact_mean", "excluded", "exclusion_reason"]
@@ -29,13 +29,15 @@ SWEEP = ["motion", "diameter_mm", "cycle_period_s", "contact_period_s", "noncont
 
 @pytest.fixture(scope="module")
 def small_study(tmp_path_factory):
-    """Subject A (all grasp runs and its rotate run) and subject B (rotate only) of the demo."""
-    study = cut_study(tmp_path_factory.mktemp("cut") / "study", demo_study(tmp_path_factory, 3))
-    params = tmp_path_factory.mktemp("params") / "tiny.yaml"
-    params.write_text(yaml.safe_dump(TINY_PARAMS))
-    for path in study.rglob("*"):  # read-only, as a lab's archive would be
-        path.chmod(path.stat().st_mode & ~0o222)
-    return study, params
+    """Subject A (all grasp runs and its rotate run) and subject B (rotate only) of the demo, read only."""
+    def build(folder: Path) -> None:
+        study = cut_study(folder / "study", demo_study(tmp_path_factory, 3))
+        (folder / "tiny.yaml").write_text(yaml.safe_dump(TINY_PARAMS))
+        for path in study.rglob("*"):  # read-only, as a lab's archive would be
+            path.chmod(path.stat().st_mode & ~0o222)
+
+    folder = session_folder(tmp_path_factory, "run-study", build)
+    return folder / "study", folder / "tiny.yaml"
 
 
 def _snapshot(folder: Path) -> dict:
@@ -60,18 +62,24 @@ def _derived_files(out: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def two_runs(small_study, tmp_path_factory):
+    """The study run with one job, then with two; built once per test session (the tests of this
+    module run on either xdist worker)."""
     study, params = small_study
-    first, second = tmp_path_factory.mktemp("run1"), tmp_path_factory.mktemp("run2")
-    before = _snapshot(study)
-    result = _run(study, params, first, jobs=1)
-    _run(study, params, second, jobs=2)
-    assert _snapshot(study) == before, "the pipeline touched the raw data"
-    return first, second, result
+
+    def build(folder: Path) -> None:
+        before = _snapshot(study)
+        result = _run(study, params, folder / "run1", jobs=1)
+        _run(study, params, folder / "run2", jobs=2)
+        assert _snapshot(study) == before, "the pipeline touched the raw data"
+        (folder / "run1.stdout").write_text(result.stdout)
+
+    folder = session_folder(tmp_path_factory, "two-runs", build)
+    return folder / "run1", folder / "run2", (folder / "run1.stdout").read_text()
 
 
 def test_run_prints_the_report_path_last(two_runs):
-    first, _, result = two_runs
-    assert result.stdout.strip().splitlines()[-1] == str(first / "reports" / "index.html")
+    first, _, stdout = two_runs
+    assert stdout.strip().splitlines()[-1] == str(first / "reports" / "index.html")
     html = (first / "reports" / "index.html").read_text()
     assert "<html" in html and "sub-A" in html
 
