@@ -56,7 +56,9 @@ def _kill_and_resume(small, tmp_path, kills: int, seed: int):
     raw, params, clean = small / "raw", small / "tiny.yaml", small / "out"
     full_s = float((small / "seconds.txt").read_text())
     out = tmp_path / "killed"
-    # Moments spread over a whole run, so kills land in every stage.
+    # Moments spread over a whole run, so kills land in every stage.  The clean run had one job and
+    # the killed ones the default two, which finish in about three quarters of its time: a moment
+    # past that finds the run complete (with seed 0 none is: the latest is at 0.64 of it).
     for delay in np.random.default_rng(seed).uniform(0.3, full_s, kills):
         process = subprocess.Popen(_command(raw, params, out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                    start_new_session=True)
