@@ -61,6 +61,7 @@ def entries(run: dict) -> list[dict]:
 
 
 def measure(quick: bool = False) -> list[dict]:
+    """The two entries; ``quick`` changes nothing (the goal is about the run users make)."""
     with tempfile.TemporaryDirectory(prefix="fingergait-main-job-") as folder:
         return entries(main_job(Path(folder)))
 

@@ -4,10 +4,12 @@ the contact point among them.
 The control loops locate a contact per touching fingertip every control period, and
 ``numpy.roots`` on a cubic costs some 60 µs of array handling around a 3×3 eigenvalue problem.
 ``cubic_roots`` builds the same companion matrix and takes its eigenvalues by the same LAPACK
-routine (dgeev, through numba), so its roots are ``numpy.roots``'s bit for bit; numba's eigvals of
-a real matrix cannot return complex eigenvalues (it raises ``ValueError``), so those cubics are
-left to numpy.  ``sphere_candidate`` is sphere_contact's loop over the roots with the same
-floating-point operations.  Compiled on first use and cached on disk (``cache=True``); no fastmath.
+routine (dgeev; numba's from SciPy's OpenBLAS, numpy's from its own build): its roots were
+``numpy.roots``'s bit for bit on every contact tested (tests/test_contact_sensing.py).  numba's
+eigvals of a real matrix cannot return complex eigenvalues (it raises ``ValueError``), so those
+cubics are left to numpy.  ``sphere_candidate`` is sphere_contact's loop over the roots, its dot
+products and norm written out (numpy's may differ in the last bit; no derived file did).
+Compiled on first use and cached on disk (``cache=True``); no fastmath.
 """
 from __future__ import annotations
 

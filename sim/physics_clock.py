@@ -2,7 +2,7 @@
 
 ``step(model, data, nstep)`` is ``mujoco.mj_step``.  Where the environment variable
 FINGERGAIT_PHYSICS_CLOCK names a folder (bench/bench_main_job.py sets it for the run it times),
-each call's thread CPU time is added up and written to ``<folder>/<pid>.txt`` whenever another
+each call's thread CPU time is added up and written to ``<folder>/<pid>-<token>.txt`` whenever another
 ``FLUSH_S`` has accumulated and when the process ends (the run's at exit, a multiprocessing
 worker's through multiprocessing's own exit finalizers: a forked worker skips ``atexit``): the bare
 physics CPU of every step a run simulates, in every process, against which the run's whole CPU
@@ -14,7 +14,9 @@ from __future__ import annotations
 import atexit
 import multiprocessing.util
 import os
+import threading
 import time
+import uuid
 from pathlib import Path
 
 import mujoco
@@ -24,24 +26,33 @@ _FOLDER = os.environ.get("FINGERGAIT_PHYSICS_CLOCK")
 
 
 class _Clock:
+    """The process's count, over all its threads (a run steps several stages' simulations in threads)."""
+
     def __init__(self, folder: Path):
-        self.folder = folder
+        folder.mkdir(parents=True, exist_ok=True)
+        self.folder, self.lock = folder, threading.Lock()
         self.reset()
 
     def reset(self) -> None:
+        """A new count and file: the process's own (a forked child starts here; a token, since pids are reused)."""
         self.seconds, self.written = 0.0, 0.0
+        self.path = self.folder / f"{os.getpid()}-{uuid.uuid4().hex[:8]}.txt"
 
     def __call__(self, model, data, nstep: int = 1) -> None:
         start = time.thread_time()
         mujoco.mj_step(model, data, nstep)
-        self.seconds += time.thread_time() - start
-        if self.seconds - self.written >= FLUSH_S:
+        elapsed = time.thread_time() - start
+        with self.lock:
+            self.seconds += elapsed
+            due = self.seconds - self.written >= FLUSH_S
+        if due:
             self.flush()
 
     def flush(self) -> None:
-        if self.seconds > self.written:
-            (self.folder / f"{os.getpid()}.txt").write_text(f"{self.seconds!r}\n")
-            self.written = self.seconds
+        with self.lock:
+            if self.seconds > self.written:
+                self.path.write_text(f"{self.seconds!r}\n")
+                self.written = self.seconds
 
 
 def _clocked_step(folder: Path):

@@ -7,7 +7,6 @@ DVC repository are built once per session (``session_folder``) and read by every
 from __future__ import annotations
 
 import fcntl
-import os
 import shutil
 import subprocess
 import sys
@@ -15,6 +14,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
+import pytest
 import yaml
 
 from pipeline.demo import write_demo_study
@@ -33,16 +33,22 @@ TINY_PARAMS = {
 
 def session_folder(tmp_path_factory, name: str, build: Callable[[Path], None]) -> Path:
     """The folder ``build`` fills, built once per test session and shared by every xdist worker
-    (under a lock: the first worker builds it, the others wait and read it).  Read it only."""
+    (under a lock: the first worker builds it, the others wait and read it).  Read it only.  A
+    build that failed fails every later caller at once, with its message, instead of running again."""
     base = tmp_path_factory.getbasetemp()
-    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # the session's, not the worker's
-    folder = root / f"shared-{name}"
+    root = base.parent if base.name.startswith("popen-gw") else base  # the session's, not the worker's
+    folder, done, failed = (root / f"shared-{name}{suffix}" for suffix in ("", ".done", ".failed"))
     with open(root / f"shared-{name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        if not (root / f"shared-{name}.done").exists():
-            shutil.rmtree(folder, ignore_errors=True)  # a worker that failed while building
-            build(folder)
-            (root / f"shared-{name}.done").touch()
+        if failed.exists():
+            pytest.fail(f"building the shared {name} failed earlier in this session:\n{failed.read_text()}")
+        if not done.exists():
+            try:
+                build(folder)
+            except BaseException as error:
+                failed.write_text(f"{type(error).__name__}: {error}"[-3000:])
+                raise
+            done.touch()
     return folder
 
 
@@ -79,11 +85,14 @@ def tiny_run(tmp_path_factory) -> Path:
     def build(folder: Path) -> None:
         cut_study(folder / "raw", demo_study(tmp_path_factory, 1), rotate_subjects=("A",), grasp_runs="*run-01")
         (folder / "tiny.yaml").write_text(yaml.safe_dump(TINY_PARAMS))
-        started = time.perf_counter()
-        result = subprocess.run([sys.executable, "-m", "fingergait.cli", "run", str(folder / "raw"), "--out",
-                                 str(folder / "out"), "--params", str(folder / "tiny.yaml"), "--jobs", "1"],
-                                capture_output=True, text=True)
-        assert result.returncode == 0, result.stderr[-3000:]
+        command = [sys.executable, "-m", "fingergait.cli", "run", str(folder / "raw"), "--out", str(folder / "out"),
+                   "--params", str(folder / "tiny.yaml"), "--jobs", "1"]
+        # Twice, the second timed: the first fills numba's and matplotlib's caches (a fresh clone has
+        # none), as every run the tests time against this one finds them.
+        for _ in range(2):
+            started = time.perf_counter()
+            result = subprocess.run(command, capture_output=True, text=True)
+            assert result.returncode == 0, result.stderr[-3000:]
         (folder / "seconds.txt").write_text(f"{time.perf_counter() - started:.3f}\n")
         (folder / "stderr.txt").write_text(result.stderr)
     return session_folder(tmp_path_factory, "tiny-run", build)

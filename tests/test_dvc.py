@@ -175,7 +175,8 @@ def _declared(files: dict[str, bytes]) -> dict[str, bytes]:
 
 
 def _clone(source: Path, dest: Path) -> Path:
-    """A git clone of ``source`` sharing its DVC cache, its outputs checked out (nothing run)."""
+    """A git clone of ``source`` sharing its DVC cache, its outputs checked out (nothing run); the
+    tests clone a private copy of the session's repository, whose cache they then write."""
     subprocess.run(["git", "clone", "-q", str(source), str(dest)], check=True)
     _dvc(dest, "cache", "dir", "--local", str(source / ".dvc" / "cache"))
     _dvc(dest, "checkout")
@@ -270,7 +271,7 @@ def test_checkout_push_pull_and_an_experiment(reproduced, tmp_path):
     """An experiment on one parameter reruns only what reads it and is compared by dvc exp show,
     dvc metrics diff and dvc plots; git checkout of the earlier commit + dvc checkout restores its
     files byte for byte; dvc push then dvc pull gives a second clone the same files, running nothing."""
-    work = _clone(reproduced[0], tmp_path / "work")
+    work = _clone(_copy(reproduced, tmp_path / "source"), tmp_path / "work")
     v1 = _outputs(work)
     ran = _ran(_dvc(work, "exp", "run", "-S", "grasp.thesis_lowpass_hz=20"))
     assert ran == {"grasp@A", "grasp-collect", "report"}
@@ -315,7 +316,7 @@ def test_checkout_push_pull_and_an_experiment(reproduced, tmp_path):
 
 def test_touching_a_figure_module_reruns_only_the_stage_that_draws_it(reproduced, tmp_path):
     """Only the contact collect draws the contact figures: no per-subject entry, no simulation reruns."""
-    work = _clone(reproduced[0], tmp_path / "work")
+    work = _clone(_copy(reproduced, tmp_path / "source"), tmp_path / "work")
     with (work / "pipeline" / "contact_figures.py").open("a") as module:
         module.write("\n# touched\n")
     assert _ran(_repro(work)) == {"contact-collect", "report"}

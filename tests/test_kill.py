@@ -59,6 +59,7 @@ def _kill_and_resume(small, tmp_path, kills: int, seed: int):
     # Moments spread over a whole run, so kills land in every stage.  The clean run had one job and
     # the killed ones the default two, which finish in about three quarters of its time: a moment
     # past that finds the run complete (with seed 0 none is: the latest is at 0.64 of it).
+    killed = 0
     for delay in np.random.default_rng(seed).uniform(0.3, full_s, kills):
         process = subprocess.Popen(_command(raw, params, out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                    start_new_session=True)
@@ -67,7 +68,9 @@ def _kill_and_resume(small, tmp_path, kills: int, seed: int):
         except subprocess.TimeoutExpired:
             os.killpg(process.pid, signal.SIGKILL)  # the run and its worker processes, mid-write
             process.wait()
+            killed += 1
         _check_complete(out)
+    assert killed >= max(1, kills // 2), f"only {killed} of {kills} runs were still running when killed"
     subprocess.run(_command(raw, params, out), check=True, capture_output=True)
     assert not [p for p in out.rglob(".*tmp")], "temporary files left after a completed run"
     assert _tables(out) == _tables(clean)

@@ -34,7 +34,7 @@ def test_each_process_writes_its_own_mj_step_cpu_below_its_cpu(tmp_path):
     done = subprocess.run([sys.executable, "-c", SCRIPT], cwd=REPO, env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     printed = {role: (pid, float(seconds)) for role, pid, seconds in (line.split() for line in done.stdout.splitlines())}
-    counted = {path.stem: float(path.read_text()) for path in tmp_path.glob("*.txt")}
+    counted = {path.stem.split("-")[0]: float(path.read_text()) for path in tmp_path.glob("*.txt")}
     assert sorted(counted) == sorted(pid for pid, _ in printed.values())
     for pid, cpu in printed.values():
         assert 0 < counted[pid] < cpu, (pid, counted[pid], cpu)
