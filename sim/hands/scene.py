@@ -95,7 +95,7 @@ def reach(physics: HandPhysics, role: str, target, iterations: int = IK_ITERATIO
         jacobian = physics.tip_jacobian(role)
         step = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + IK_DAMPING * np.eye(3), error)
         moved = np.clip(data.qpos[adr] + step, low, high)
-        if np.array_equal(moved, data.qpos[adr]):  # held at its limits (or a step too small to move): every further step is this one
+        if np.array_equal(moved, data.qpos[adr]):  # at its limits or too small a step: so is every further one
             break
         data.qpos[adr] = moved
     mujoco.mj_kinematics(model, data)
