@@ -345,8 +345,8 @@ def disturbance_text(s: dict, facts: dict) -> list[str]:
     if law == "eqs_6_5_to_6_7":
         extra.append("The rotating fingertips' forces gave the object the net wrench of their position laws inside "
                      "linearised friction cones with the least total normal force (Eqs. 6.5–6.7), at contact points "
-                     "sensed from each fingertip's 6-axis force/torque sensor (Appendix B; Kurita's fingertips sense "
-                     "force only).")
+                     "sensed from each fingertip's 6-axis force/torque sensor (Appendix B, as on the thesis' Ch. 6 "
+                     "hand; of its Ch. 5 rig the thesis says only \"a force sensor on a fingertip\").")
     elif law == "eq_5_7":
         extra.append("The rotating fingertips gripped with the least force that kept each inside its friction cone "
                      "(Eq. 5.7).")
